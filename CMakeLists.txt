@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.25)
+project(tether VERSION 0.1.0 LANGUAGES C CXX)
+
+# One build for the whole stack. Options switch optional parts; everything else is required
+# and comes from Debian packages (deploy/packages.txt, installed by deploy/setup.sh).
+option(TETHER_WERROR "Treat warnings as errors (CI sets this)" OFF)
+option(TETHER_BUILD_JAVA "Build the Java types jar for lcm-spy (needs a JDK)" ON)
+option(TETHER_BUILD_TESTS "Build the test suite" ON)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Warnings apply to our code only (add_compile_options before any target).
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(TETHER_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LCM REQUIRED IMPORTED_TARGET lcm)   # LCM 1.3.1 ships no CMake config
+find_program(LCM_GEN lcm-gen REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Threads REQUIRED)
+
+include(cmake/TetherLcmTypes.cmake)
+tether_lcmtypes(tether_lcmtypes ${CMAKE_CURRENT_SOURCE_DIR}/lcmtypes/tether)
+
+# Software version for manifests and --version: git describe at configure time.
+execute_process(COMMAND git describe --always --dirty --tags
+                WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+                OUTPUT_VARIABLE TETHER_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE
+                ERROR_QUIET)
+if(NOT TETHER_GIT_DESCRIBE)
+  set(TETHER_GIT_DESCRIBE "unknown")
+endif()
+
+add_subdirectory(common)
+add_subdirectory(services)
+add_subdirectory(tools)
+
+if(TETHER_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,17 @@
+# libtether_common: clocks, frames, config, channel table, validation, node runtime, stats.
+add_library(tether_common
+  channels.cpp
+  cli.cpp
+  clock.cpp
+  config.cpp
+  fingerprint_lock.cpp
+  frames.cpp
+  node.cpp
+  runtime.cpp
+  stats.cpp
+  validate.cpp)
+target_include_directories(tether_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(tether_common PUBLIC
+  tether_lcmtypes PkgConfig::LCM Eigen3::Eigen tomlplusplus::tomlplusplus CLI11::CLI11
+  nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_definitions(tether_common PRIVATE TETHER_GIT_DESCRIBE="${TETHER_GIT_DESCRIBE}")

@@ -1,0 +1,52 @@
+#include "common/channels.hpp"
+
+#include <tether/all_types.hpp>
+
+namespace tether {
+
+// Rates follow the defaults of the services that publish them (README per service); max ages
+// are a few nominal periods, the budget a consumer allows before it treats the stream as stale.
+const std::vector<ChannelSpec>& channel_table() {
+  static const std::vector<ChannelSpec> table = {
+      {channel::kDevice, "tether.device_sample_t", &device_sample_t::getHash, 90, 0.05, true, false,
+       "operator device samples (tracked controller, SpaceMouse, joystick, leader arm, hand)"},
+      {channel::kTarget, "tether.target_t", &target_t::getHash, 90, 0.05, true, false,
+       "mapped TCP target in the robot base frame, raw and filtered"},
+      {channel::kCommand, "tether.joint_command_t", &joint_command_t::getHash, 500, 0.01, true, false,
+       "follower joint command; one owner holds the lease"},
+      {channel::kState, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false,
+       "measured follower state"},
+      {channel::kTask, "tether.task_state_t", &task_state_t::getHash, 50, 0.1, true, false,
+       "object and task state, success predicate"},
+      {channel::kCameraPrefix, "tether.image_t", &image_t::getHash, 15, 0.2, true, true,
+       "camera images, one channel per camera (TETHER_CAMERA_FRONT, TETHER_CAMERA_WRIST)"},
+      {channel::kAuthority, "tether.authority_t", &authority_t::getHash, 100, 0.05, true, false,
+       "motion authority; also a heartbeat (silence means REVOKED)"},
+      {channel::kWatchdog, "tether.watchdog_event_t", &watchdog_event_t::getHash, 0, 0, true, false,
+       "authority transitions with their reason"},
+      {channel::kOperator, "tether.operator_event_t", &operator_event_t::getHash, 0, 0, true, false,
+       "operator acks, stops, clutch, interventions, labels"},
+      {channel::kEpisode, "tether.episode_event_t", &episode_event_t::getHash, 0, 0, true, false,
+       "episode reset/start/stop/abort and labels"},
+      {channel::kCalibration, "tether.calibration_t", &calibration_t::getHash, 1, 3.0, true, false,
+       "device-to-base calibration record in use (republished at 1 Hz)"},
+      {channel::kHeartbeat, "tether.heartbeat_t", &heartbeat_t::getHash, 5, 0.6, true, false,
+       "every service's heartbeat and counters"},
+      {channel::kProcess, "tether.process_status_t", &process_status_t::getHash, 0, 0, true, false,
+       "supervised process starts, exits and restarts"},
+      {channel::kFault, "tether.fault_event_t", &fault_event_t::getHash, 0, 0, true, false,
+       "every injected fault"},
+  };
+  return table;
+}
+
+const ChannelSpec* find_channel(std::string_view channel) {
+  for (const auto& c : channel_table())
+    if (!c.is_prefix && c.name == channel) return &c;
+  for (const auto& c : channel_table())
+    if (c.is_prefix && channel.size() > c.name.size() && channel.substr(0, c.name.size()) == c.name)
+      return &c;
+  return nullptr;
+}
+
+}  // namespace tether

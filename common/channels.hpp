@@ -1,0 +1,47 @@
+#pragma once
+// The one channel table (DESIGN §4). The logger, the audit, health checks and the lcm-spy
+// launcher all read it; a channel that is not here is not part of Tether.
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace tether {
+
+struct ChannelSpec {
+  std::string_view name;         // exact channel name, or a prefix when is_prefix
+  std::string_view type;         // LCM type, "tether.device_sample_t"
+  int64_t (*fingerprint)();      // the generated type's getHash()
+  double nominal_rate_hz;        // 0 for event channels (published on change only)
+  double max_age_s;              // a consumer treats older data as stale; 0 = no bound (events)
+  bool logged;                   // recorded by the episode logger
+  bool is_prefix;                // TETHER_CAMERA_<name>
+  std::string_view description;
+};
+
+const std::vector<ChannelSpec>& channel_table();
+
+// Exact match first, then prefix entries (TETHER_CAMERA_FRONT -> TETHER_CAMERA_). nullptr if none.
+const ChannelSpec* find_channel(std::string_view channel);
+
+// Channel names used in code: one place, so a rename is one edit.
+namespace channel {
+inline constexpr const char* kDevice = "TETHER_DEVICE";
+inline constexpr const char* kTarget = "TETHER_TARGET";
+inline constexpr const char* kCommand = "TETHER_COMMAND";
+inline constexpr const char* kState = "TETHER_STATE";
+inline constexpr const char* kTask = "TETHER_TASK";
+inline constexpr const char* kCameraPrefix = "TETHER_CAMERA_";
+inline constexpr const char* kCameraFront = "TETHER_CAMERA_FRONT";
+inline constexpr const char* kCameraWrist = "TETHER_CAMERA_WRIST";
+inline constexpr const char* kAuthority = "TETHER_AUTHORITY";
+inline constexpr const char* kWatchdog = "TETHER_WATCHDOG";
+inline constexpr const char* kOperator = "TETHER_OPERATOR";
+inline constexpr const char* kEpisode = "TETHER_EPISODE";
+inline constexpr const char* kCalibration = "TETHER_CALIBRATION";
+inline constexpr const char* kHeartbeat = "TETHER_HEARTBEAT";
+inline constexpr const char* kProcess = "TETHER_PROCESS";
+inline constexpr const char* kFault = "TETHER_FAULT";
+}  // namespace channel
+
+}  // namespace tether

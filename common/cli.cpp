@@ -1,0 +1,34 @@
+#include "common/cli.hpp"
+
+#include <iostream>
+
+#include "common/runtime.hpp"
+
+namespace tether {
+
+const char* software_version() { return TETHER_GIT_DESCRIBE; }
+
+void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm) {
+  app.add_option("-c,--config", flags.config_path, "TOML config file (unknown keys are errors)")
+      ->check(CLI::ExistingFile);
+  if (with_lcm)
+    app.add_option("--lcm-url", flags.lcm_url,
+                   std::string("LCM bus URL (default $TETHER_LCM_URL or ") + kTetherDefaultLcmUrl + ")");
+  app.set_version_flag("--version", std::string(software_version()));
+}
+
+int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    return body();
+  } catch (const std::exception& e) {
+    std::cerr << app.get_name() << ": error: " << e.what() << std::endl;
+    return 2;
+  }
+}
+
+}  // namespace tether

@@ -1,0 +1,46 @@
+#pragma once
+// Time for Tether. Nodes never read the clock directly: they are handed a Clock, so the same
+// node code runs against the host clock in real time and a manual clock in lockstep.
+#include <cstdint>
+#include <string>
+
+namespace tether {
+
+// Microseconds on the Tether host clock (see lcmtypes/tether/trace_t.lcm for which clock).
+using Micros = int64_t;
+
+constexpr Micros kMicrosPerSecond = 1'000'000;
+constexpr double to_seconds(Micros us) { return static_cast<double>(us) * 1e-6; }
+constexpr Micros from_seconds(double s) { return static_cast<Micros>(s * 1e6 + (s >= 0 ? 0.5 : -0.5)); }
+// Period of a rate; throws std::invalid_argument for a rate that is not positive and finite.
+Micros period_from_rate_hz(double rate_hz);
+
+class Clock {
+ public:
+  virtual ~Clock() = default;
+  virtual Micros now_us() const = 0;
+};
+
+// CLOCK_MONOTONIC: shared by all processes on one host, never steps.
+class SystemClock final : public Clock {
+ public:
+  Micros now_us() const override;
+};
+
+// Set by the lockstep scheduler (or a test). Time never goes backwards.
+class ManualClock final : public Clock {
+ public:
+  explicit ManualClock(Micros start_us = 0) : now_us_(start_us) {}
+  Micros now_us() const override { return now_us_; }
+  // Throws std::logic_error when t_us is earlier than now.
+  void set_us(Micros t_us);
+  void advance_us(Micros dt_us) { set_us(now_us_ + dt_us); }
+
+ private:
+  Micros now_us_;
+};
+
+// Wall-clock time for humans (manifests, file names): "2026-12-13T07:09:04Z".
+std::string wall_clock_iso8601();
+
+}  // namespace tether

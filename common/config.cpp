@@ -1,0 +1,187 @@
+#include "common/config.hpp"
+
+#include <filesystem>
+#include <sstream>
+#include <toml++/toml.h>
+
+namespace tether {
+namespace {
+
+std::string where(const std::string& source, const toml::node* node) {
+  std::ostringstream s;
+  s << source;
+  if (node && node->source().begin.line > 0) s << ":" << node->source().begin.line;
+  return s.str();
+}
+
+const char* type_name(const toml::node& n) {
+  switch (n.type()) {
+    case toml::node_type::string: return "string";
+    case toml::node_type::integer: return "integer";
+    case toml::node_type::floating_point: return "float";
+    case toml::node_type::boolean: return "boolean";
+    case toml::node_type::array: return "array";
+    case toml::node_type::table: return "table";
+    default: return "date/time";
+  }
+}
+
+void collect_leaves(const toml::table& t, const std::string& prefix, std::vector<std::pair<std::string, const toml::node*>>& out) {
+  for (auto&& [k, v] : t) {
+    std::string key = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    if (auto* sub = v.as_table())
+      collect_leaves(*sub, key, out);
+    else
+      out.emplace_back(key, &v);
+  }
+}
+
+}  // namespace
+
+Config::Config() : source_("<defaults>"), table_(std::make_unique<toml::table>()) {}
+Config::~Config() = default;
+Config::Config(Config&&) noexcept = default;
+Config& Config::operator=(Config&&) noexcept = default;
+
+Config Config::load_file(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec))
+    throw ConfigError(path + ": cannot read config: " +
+                      (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file"));
+  try {
+    Config c;
+    c.source_ = path;
+    c.table_ = std::make_unique<toml::table>(toml::parse_file(path));
+    return c;
+  } catch (const toml::parse_error& e) {
+    std::ostringstream s;
+    s << path << ":" << e.source().begin.line << ":" << e.source().begin.column << ": "
+      << e.description();
+    throw ConfigError(s.str());
+  }
+}
+
+Config Config::from_string(std::string_view text, std::string source_name) {
+  try {
+    Config c;
+    c.source_ = source_name;
+    c.table_ = std::make_unique<toml::table>(toml::parse(text, source_name));
+    return c;
+  } catch (const toml::parse_error& e) {
+    std::ostringstream s;
+    s << source_name << ":" << e.source().begin.line << ":" << e.source().begin.column << ": "
+      << e.description();
+    throw ConfigError(s.str());
+  }
+}
+
+const toml::node* Config::find(std::string_view key) const {
+  return table_->at_path(key).node();
+}
+
+bool Config::has(std::string_view key) const { return find(key) != nullptr; }
+
+void Config::fail(const toml::node* node, std::string_view key, const std::string& what) const {
+  throw ConfigError(where(source_, node) + ": key '" + std::string(key) + "' " + what);
+}
+
+double Config::get_double(std::string_view key, double default_value, double min, double max) {
+  consumed_.emplace(key);
+  const toml::node* n = find(key);
+  if (!n) return default_value;
+  double v;
+  if (auto f = n->value_exact<double>())
+    v = *f;
+  else if (auto i = n->value_exact<int64_t>())
+    v = static_cast<double>(*i);
+  else
+    fail(n, key, std::string("must be a number, got ") + type_name(*n));
+  if (!(v >= min && v <= max)) {
+    std::ostringstream s;
+    s << "= " << v << " is outside [" << min << ", " << max << "]";
+    fail(n, key, s.str());
+  }
+  return v;
+}
+
+int64_t Config::get_int(std::string_view key, int64_t default_value, int64_t min, int64_t max) {
+  consumed_.emplace(key);
+  const toml::node* n = find(key);
+  if (!n) return default_value;
+  auto i = n->value_exact<int64_t>();
+  if (!i) fail(n, key, std::string("must be an integer, got ") + type_name(*n));
+  if (*i < min || *i > max)
+    fail(n, key, "= " + std::to_string(*i) + " is outside [" + std::to_string(min) + ", " +
+                     std::to_string(max) + "]");
+  return *i;
+}
+
+bool Config::get_bool(std::string_view key, bool default_value) {
+  consumed_.emplace(key);
+  const toml::node* n = find(key);
+  if (!n) return default_value;
+  auto b = n->value_exact<bool>();
+  if (!b) fail(n, key, std::string("must be true or false, got ") + type_name(*n));
+  return *b;
+}
+
+std::string Config::get_string(std::string_view key, const std::string& default_value) {
+  consumed_.emplace(key);
+  const toml::node* n = find(key);
+  if (!n) return default_value;
+  auto s = n->value_exact<std::string>();
+  if (!s) fail(n, key, std::string("must be a string, got ") + type_name(*n));
+  return *s;
+}
+
+std::string Config::get_choice(std::string_view key, const std::string& default_value,
+                               const std::vector<std::string>& allowed) {
+  std::string v = get_string(key, default_value);
+  for (const auto& a : allowed)
+    if (a == v) return v;
+  std::string list;
+  for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+  fail(find(key), key, "= \"" + v + "\" is not one of: " + list);
+}
+
+std::vector<double> Config::get_doubles(std::string_view key, const std::vector<double>& default_value,
+                                        std::optional<size_t> required_size) {
+  consumed_.emplace(key);
+  const toml::node* n = find(key);
+  if (!n) return default_value;
+  const toml::array* a = n->as_array();
+  if (!a) fail(n, key, std::string("must be an array of numbers, got ") + type_name(*n));
+  std::vector<double> out;
+  for (auto&& e : *a) {
+    if (auto f = e.value_exact<double>())
+      out.push_back(*f);
+    else if (auto i = e.value_exact<int64_t>())
+      out.push_back(static_cast<double>(*i));
+    else
+      fail(n, key, std::string("must be an array of numbers, has a ") + type_name(e));
+  }
+  if (required_size && out.size() != *required_size)
+    fail(n, key, "must have " + std::to_string(*required_size) + " numbers, has " +
+                     std::to_string(out.size()));
+  return out;
+}
+
+void Config::accept_subtree(std::string_view key) { consumed_.emplace(std::string(key) + ".*"); }
+
+void Config::finish() const {
+  std::vector<std::pair<std::string, const toml::node*>> leaves;
+  collect_leaves(*table_, "", leaves);
+  std::string errors;
+  for (const auto& [key, node] : leaves) {
+    if (consumed_.count(key)) continue;
+    bool under_subtree = false;
+    for (size_t dot = key.find('.'); dot != std::string::npos; dot = key.find('.', dot + 1))
+      if (consumed_.count(key.substr(0, dot) + ".*")) under_subtree = true;
+    if (under_subtree) continue;
+    if (!errors.empty()) errors += "; ";
+    errors += where(source_, node) + ": unknown key '" + key + "'";
+  }
+  if (!errors.empty()) throw ConfigError(errors);
+}
+
+}  // namespace tether

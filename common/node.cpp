@@ -1,0 +1,96 @@
+#include "common/node.hpp"
+
+#include <unistd.h>
+
+#include <iostream>
+
+#include "common/channels.hpp"
+
+namespace tether {
+
+NodeContext::NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service,
+                         std::string instance, int32_t pid, NodeOptions options)
+    : lcm_(lcm),
+      clock_(clock),
+      service_(std::move(service)),
+      instance_(std::move(instance)),
+      pid_(pid),
+      options_(options) {}
+
+NodeContext::~NodeContext() {
+  for (auto* s : subscriptions_) lcm_.unsubscribe(s);
+}
+
+void NodeContext::add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn,
+                            Micros phase_us) {
+  if (period_us <= 0) throw std::invalid_argument("timer '" + name + "' needs a positive period");
+  // next_us holds the phase until start() turns it into an absolute deadline.
+  timers_.push_back(Timer{std::move(name), period_us, phase_us, std::move(fn)});
+}
+
+void NodeContext::start(Micros start_us, Node& node) {
+  node_ = &node;
+  if (options_.heartbeat_period_us > 0) {
+    add_timer("heartbeat", options_.heartbeat_period_us, [this](Micros now) {
+      const Health h = node_->health();
+      publish_heartbeat(now, h.status, h.text);
+    });
+  }
+  for (auto& t : timers_) t.next_us = start_us + t.next_us;
+}
+
+void NodeContext::publish_raw(const std::string& channel, const void* data, size_t size) {
+  if (lcm_.publish(channel, data, static_cast<unsigned>(size)) != 0) {
+    counters_.add("tx." + channel + ".failed");
+    return;
+  }
+  counters_.add("tx." + channel);
+}
+
+void NodeContext::publish_heartbeat(Micros now_us, int8_t status, const std::string& text) {
+  heartbeat_t hb{};
+  hb.seq = heartbeat_seq_++;
+  hb.utime = now_us;
+  hb.service = service_;
+  hb.instance = instance_;
+  hb.pid = pid_;
+  hb.status = status;
+  hb.status_text = text;
+  for (const auto& [name, value] : counters_.all()) {
+    hb.counter_names.push_back(name);
+    hb.counter_values.push_back(value);
+  }
+  hb.num_counters = static_cast<int16_t>(hb.counter_names.size());
+  publish(channel::kHeartbeat, hb);
+}
+
+void NodeContext::count_reject(const std::string& channel, const Reason& reason) {
+  const std::string key = "rx." + channel + "." + reason.code;
+  counters_.add(key);
+  const int64_t n = counters_.get(key);
+  // First occurrence of each reason, then every power of ten: visible, never a flood.
+  bool power_of_ten = true;
+  for (int64_t v = n; v > 1; v /= 10)
+    if (v % 10) power_of_ten = false;
+  if (options_.log_rejects && power_of_ten)
+    log("rejected " + channel + " (" + reason.code + ", " + std::to_string(n) + " so far): " + reason.text);
+}
+
+void NodeContext::request_stop(int exit_code, std::string reason) {
+  if (stop_requested_) return;
+  stop_requested_ = true;
+  exit_code_ = exit_code;
+  stop_reason_ = std::move(reason);
+}
+
+void NodeContext::log(const std::string& line) const {
+  std::cerr << "tether-" << service_ << ": " << line << std::endl;
+}
+
+std::string process_instance_name(const std::string& service, Micros start_us) {
+  char host[256] = "host";
+  gethostname(host, sizeof host - 1);
+  return service + "@" + host + ":" + std::to_string(getpid()) + ":" + std::to_string(start_us);
+}
+
+}  // namespace tether

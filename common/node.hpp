@@ -1,0 +1,171 @@
+#pragma once
+// The node runtime (DESIGN §3). A Node binds a pure core to the bus: in setup() it subscribes
+// (decode-and-validate included) and adds periodic timers; the runtime owns the LCM instance,
+// the clock and the schedule. The same node runs
+//   - in real time: one process, UDP multicast, SystemClock (run_realtime), or
+//   - in lockstep: many nodes in one process on memq://, ManualClock (Lockstep).
+// Nodes never read a clock themselves and never sleep.
+#include <lcm/lcm-cpp.hpp>
+
+#include <cstdint>
+#include <cstdio>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/clock.hpp"
+#include "common/counters.hpp"
+#include "common/decode.hpp"
+
+namespace tether {
+
+// Capacity for subscription queues (LCM's default of 30 silently drops under load).
+inline constexpr int kDefaultQueueCapacity = 1000;
+inline constexpr Micros kDefaultHeartbeatPeriod_us = 200'000;  // 5 Hz (channel table)
+
+struct ReceiveInfo {
+  const std::string& channel;
+  Micros now_us;         // runtime clock at dispatch
+  int64_t lcm_recv_utime;// LCM's receive stamp (wall clock): never use it for latency
+  size_t bytes;
+};
+
+struct Health {
+  int8_t status = heartbeat_t::STATUS_OK;
+  std::string text = "ok";
+};
+
+class NodeContext;
+
+class Node {
+ public:
+  virtual ~Node() = default;
+  virtual std::string service_name() const = 0;
+  // Subscribe and add timers here. Called once, before the first tick.
+  virtual void setup(NodeContext& ctx) = 0;
+  // Last words before the runtime stops (e.g. command HOLD). May publish.
+  virtual void on_shutdown(NodeContext& /*ctx*/) {}
+  // Reported in every heartbeat.
+  virtual Health health() const { return {}; }
+};
+
+struct Timer {
+  std::string name;
+  Micros period_us;
+  Micros next_us;
+  std::function<void(Micros now_us)> fire;
+};
+
+struct NodeOptions {
+  Micros heartbeat_period_us = kDefaultHeartbeatPeriod_us;  // 0 = no heartbeat
+  bool log_rejects = true;                                 // one stderr line per new reason
+};
+
+class NodeContext {
+ public:
+  NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service, std::string instance,
+              int32_t pid, NodeOptions options = {});
+  NodeContext(const NodeContext&) = delete;
+  NodeContext& operator=(const NodeContext&) = delete;
+  ~NodeContext();
+
+  Micros now_us() const { return clock_.now_us(); }
+  const std::string& service() const { return service_; }
+  const std::string& instance() const { return instance_; }
+  Counters& counters() { return counters_; }
+  const Counters& counters() const { return counters_; }
+
+  // Calls fn(now) at start + phase + k * period. Timers fire in order of deadline; ties in the
+  // order they were added. period must be positive.
+  void add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn,
+                 Micros phase_us = 0);
+
+  // Subscribes to an exact channel name (or an LCM regex). fn only ever sees messages that
+  // decoded and validated; everything else is counted as rx.<channel>.<reason>.
+  template <class Msg>
+  void subscribe(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn,
+                 int queue_capacity = kDefaultQueueCapacity);
+
+  // Publishes and counts tx.<channel>. Throws on a message that cannot be encoded.
+  template <class Msg>
+  void publish(const std::string& channel, const Msg& msg) {
+    encode_into(msg, tx_buffer_);
+    publish_raw(channel, tx_buffer_.data(), tx_buffer_.size());
+  }
+  void publish_raw(const std::string& channel, const void* data, size_t size);
+
+  // Ask the runtime to stop after the current callback, with an exit code and a reason.
+  void request_stop(int exit_code, std::string reason);
+  bool stop_requested() const { return stop_requested_; }
+  int exit_code() const { return exit_code_; }
+  const std::string& stop_reason() const { return stop_reason_; }
+
+  // One line on stderr, prefixed with the service name.
+  void log(const std::string& line) const;
+
+  // Runtime side.
+  std::vector<Timer>& timers() { return timers_; }
+  void start(Micros start_us, Node& node);  // sets the first deadlines, adds the heartbeat
+  void publish_heartbeat(Micros now_us, int8_t status, const std::string& text);
+  lcm::LCM& lcm() { return lcm_; }
+
+ private:
+  struct RawHandler {
+    virtual ~RawHandler() = default;
+    virtual void handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) = 0;
+  };
+  template <class Msg>
+  struct TypedHandler;
+  void count_reject(const std::string& channel, const Reason& reason);
+
+  lcm::LCM& lcm_;
+  const Clock& clock_;
+  std::string service_, instance_;
+  int32_t pid_;
+  NodeOptions options_;
+  Counters counters_;
+  std::vector<Timer> timers_;
+  std::vector<std::unique_ptr<RawHandler>> handlers_;
+  std::vector<lcm::Subscription*> subscriptions_;
+  std::vector<uint8_t> tx_buffer_;
+  int64_t heartbeat_seq_ = 0;
+  const Node* node_ = nullptr;
+  bool stop_requested_ = false;
+  int exit_code_ = 0;
+  std::string stop_reason_;
+};
+
+template <class Msg>
+struct NodeContext::TypedHandler final : NodeContext::RawHandler {
+  NodeContext* ctx;
+  std::function<void(const Msg&, const ReceiveInfo&)> fn;
+  Msg msg;  // reused: no allocation per message once arrays have grown
+  void handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) override {
+    if (auto r = decode_and_validate(rbuf->data, rbuf->data_size, msg)) {
+      ctx->count_reject(channel, *r);
+      return;
+    }
+    ctx->counters_.add("rx." + channel + ".ok");
+    fn(msg, ReceiveInfo{channel, ctx->now_us(), rbuf->recv_utime, rbuf->data_size});
+  }
+};
+
+template <class Msg>
+void NodeContext::subscribe(const std::string& channel,
+                            std::function<void(const Msg&, const ReceiveInfo&)> fn,
+                            int queue_capacity) {
+  auto h = std::make_unique<TypedHandler<Msg>>();
+  h->ctx = this;
+  h->fn = std::move(fn);
+  lcm::Subscription* s = lcm_.subscribe(channel, &RawHandler::handle, static_cast<RawHandler*>(h.get()));
+  if (!s) throw std::runtime_error("cannot subscribe to " + channel);
+  s->setQueueCapacity(queue_capacity);
+  subscriptions_.push_back(s);
+  handlers_.push_back(std::move(h));
+}
+
+// Identity of a process-hosted node for heartbeats: "service@host:pid:start_us".
+std::string process_instance_name(const std::string& service, Micros start_us);
+
+}  // namespace tether

@@ -1,0 +1,175 @@
+#include "common/runtime.hpp"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+
+namespace tether {
+
+std::string default_lcm_url() {
+  const char* env = std::getenv("TETHER_LCM_URL");
+  return env && *env ? env : kTetherDefaultLcmUrl;
+}
+
+std::unique_ptr<lcm::LCM> open_lcm(const std::string& url) {
+  auto lcm = std::make_unique<lcm::LCM>(url);
+  if (!lcm->good())
+    throw std::runtime_error("cannot open the LCM bus '" + url +
+                             "' (is multicast routed? run deploy/bus-check)");
+  return lcm;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Real time
+
+namespace {
+int g_stop_pipe[2] = {-1, -1};
+std::atomic<int> g_stop_signal{0};
+
+void on_stop_signal(int sig) {
+  g_stop_signal.store(sig);
+  const char c = 1;
+  [[maybe_unused]] ssize_t n = write(g_stop_pipe[1], &c, 1);  // async-signal-safe wake-up
+}
+
+void install_stop_handlers() {
+  if (g_stop_pipe[0] < 0) {
+    if (pipe2(g_stop_pipe, O_CLOEXEC | O_NONBLOCK) != 0)
+      throw std::runtime_error(std::string("pipe2: ") + std::strerror(errno));
+  }
+  struct sigaction sa {};
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+
+Timer* earliest(std::vector<Timer>& timers) {
+  Timer* best = nullptr;
+  for (auto& t : timers)
+    if (!best || t.next_us < best->next_us) best = &t;
+  return best;
+}
+}  // namespace
+
+int run_realtime(Node& node, const RealtimeOptions& options) {
+  install_stop_handlers();
+  SystemClock clock;
+  auto lcm = open_lcm(options.lcm_url);
+  const Micros start = clock.now_us();
+  NodeContext ctx(*lcm, clock, node.service_name(), process_instance_name(node.service_name(), start),
+                  static_cast<int32_t>(getpid()), options.node);
+  node.setup(ctx);
+  ctx.start(start, node);
+  const int lcm_fd = lcm->getFileno();
+
+  while (g_stop_signal.load() == 0 && !ctx.stop_requested()) {
+    Timer* next = earliest(ctx.timers());
+    const Micros now = clock.now_us();
+    if (next && now >= next->next_us) {
+      next->fire(now);
+      next->next_us += next->period_us;
+      if (next->next_us <= now) {  // overran by a whole period: skip the missed ticks
+        const Micros missed = (now - next->next_us) / next->period_us + 1;
+        next->next_us += missed * next->period_us;
+        ctx.counters().add("timer." + next->name + ".skipped", missed);
+      }
+      continue;
+    }
+    pollfd fds[2] = {{lcm_fd, POLLIN, 0}, {g_stop_pipe[0], POLLIN, 0}};
+    timespec timeout{};
+    timespec* timeout_ptr = nullptr;
+    if (next) {
+      const Micros wait = next->next_us - now;
+      timeout.tv_sec = wait / kMicrosPerSecond;
+      timeout.tv_nsec = (wait % kMicrosPerSecond) * 1000;
+      timeout_ptr = &timeout;
+    }
+    const int n = ppoll(fds, 2, timeout_ptr, nullptr);
+    if (n < 0 && errno != EINTR) throw std::runtime_error(std::string("ppoll: ") + std::strerror(errno));
+    if (n > 0 && (fds[0].revents & POLLIN)) lcm->handle();
+  }
+
+  node.on_shutdown(ctx);
+  const int sig = g_stop_signal.load();
+  std::string why = ctx.stop_requested() ? ctx.stop_reason()
+                                         : (sig ? std::string("signal ") + strsignal(sig) : "stopped");
+  ctx.publish_heartbeat(clock.now_us(), heartbeat_t::STATUS_STOPPING, why);
+  return ctx.stop_requested() ? ctx.exit_code() : 0;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Lockstep
+
+Lockstep::Lockstep(LockstepOptions options)
+    : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")) {}
+
+Lockstep::~Lockstep() = default;
+
+NodeContext& Lockstep::add(Node& node) {
+  if (started_) throw std::logic_error("Lockstep::add after the first run");
+  auto ctx = std::make_unique<NodeContext>(*lcm_, clock_, node.service_name(),
+                                           node.service_name() + "@lockstep", 0, options_.node);
+  entries_.push_back(Entry{&node, std::move(ctx)});
+  return *entries_.back().ctx;
+}
+
+void Lockstep::start() {
+  if (started_) return;
+  started_ = true;
+  for (auto& e : entries_) e.node->setup(*e.ctx);
+  for (auto& e : entries_) e.ctx->start(clock_.now_us(), *e.node);
+  drain();
+}
+
+size_t Lockstep::drain() {
+  size_t delivered = 0;
+  while (lcm_->handleTimeout(0) > 0) {
+    if (++delivered > options_.max_messages_per_drain)
+      throw std::runtime_error("lockstep: more than " + std::to_string(options_.max_messages_per_drain) +
+                               " messages in one drain: nodes are echoing each other");
+  }
+  return delivered;
+}
+
+const NodeContext* Lockstep::stopped_by() const {
+  for (const auto& e : entries_)
+    if (e.ctx->stop_requested()) return e.ctx.get();
+  return nullptr;
+}
+
+bool Lockstep::run_until(Micros t_end_us) {
+  start();
+  drain();  // what was published from outside the nodes is delivered at the current time
+  while (!stopped_by()) {
+    Timer* best = nullptr;
+    for (auto& e : entries_)
+      for (auto& t : e.ctx->timers())
+        if (!best || t.next_us < best->next_us) best = &t;  // strict <: ties keep insertion order
+    if (!best || best->next_us > t_end_us) break;
+    clock_.set_us(best->next_us);
+    best->fire(best->next_us);
+    best->next_us += best->period_us;
+    ++ticks_;
+    drain();
+  }
+  if (!stopped_by() && clock_.now_us() < t_end_us) clock_.set_us(t_end_us);
+  return stopped_by() == nullptr;
+}
+
+void Lockstep::shutdown() {
+  if (!started_ || shut_down_) return;
+  shut_down_ = true;
+  for (auto& e : entries_) e.node->on_shutdown(*e.ctx);
+  drain();
+}
+
+}  // namespace tether

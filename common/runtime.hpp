@@ -1,0 +1,77 @@
+#pragma once
+// The two runtimes that drive nodes (DESIGN §3): real time (one process, UDP multicast, host
+// clock, sleeps until the next timer or message) and lockstep (many nodes, one memq:// bus, manual
+// clock, timers in deadline order, the bus drained between ticks: deterministic and faster than
+// real time). The node code is the same in both.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/node.hpp"
+
+namespace tether {
+
+// Where Tether talks when nothing else is said: TETHER_LCM_URL, else this (loopback only, ttl=0;
+// not LCM's default port 7667, so other LCM programs on the host are not disturbed).
+inline constexpr const char* kTetherDefaultLcmUrl = "udpm://239.255.76.67:7670?ttl=0";
+std::string default_lcm_url();
+
+// Opens an LCM instance; throws std::runtime_error with a one-line reason when it cannot.
+std::unique_ptr<lcm::LCM> open_lcm(const std::string& url);
+
+struct RealtimeOptions {
+  std::string lcm_url = default_lcm_url();
+  NodeOptions node;
+};
+
+// Runs one node until SIGINT/SIGTERM or until it requests a stop; returns its exit code.
+// On the way out the node's on_shutdown runs and a STOPPING heartbeat is sent.
+int run_realtime(Node& node, const RealtimeOptions& options);
+
+struct LockstepOptions {
+  Micros start_us = 1'000'000;  // not 0: "0 = unknown" in trace stamps
+  NodeOptions node;
+  size_t max_messages_per_drain = 1'000'000;  // guards against two nodes echoing forever
+};
+
+class Lockstep {
+ public:
+  explicit Lockstep(LockstepOptions options = {});
+  ~Lockstep();
+
+  // Adds a node (not owned; must outlive the scheduler). Only before the first run.
+  NodeContext& add(Node& node);
+
+  // Fires every timer whose deadline is <= t_end_us, in deadline order (ties: node order, then
+  // timer order), setting the clock to each deadline and draining the bus after each. Leaves the
+  // clock at t_end_us. Returns false once a node has requested a stop.
+  bool run_until(Micros t_end_us);
+  bool run_for(Micros duration_us) { return run_until(clock_.now_us() + duration_us); }
+
+  // Delivers every queued message (and what they cause). Returns how many were delivered.
+  size_t drain();
+  // on_shutdown for every node, then a final drain. Idempotent.
+  void shutdown();
+
+  lcm::LCM& lcm() { return *lcm_; }
+  ManualClock& clock() { return clock_; }
+  Micros now_us() const { return clock_.now_us(); }
+  uint64_t ticks() const { return ticks_; }
+  // The first node stop request, if any.
+  const NodeContext* stopped_by() const;
+
+ private:
+  void start();
+  LockstepOptions options_;
+  ManualClock clock_;
+  std::unique_ptr<lcm::LCM> lcm_;
+  struct Entry {
+    Node* node;
+    std::unique_ptr<NodeContext> ctx;
+  };
+  std::vector<Entry> entries_;
+  bool started_ = false, shut_down_ = false;
+  uint64_t ticks_ = 0;
+};
+
+}  // namespace tether

@@ -1,0 +1,33 @@
+# Tests: unit (cores and common/), runtime (lockstep and processes), deploy (lcm-spy, bus).
+# Every test that needs a bus uses its own UDP port with ttl=0 (tests/support/test_bus.hpp);
+# deploy/run-tests runs ctest inside a private network namespace with only loopback.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_executable(tether-test-pingpong support/pingpong_main.cpp)
+target_link_libraries(tether-test-pingpong PRIVATE tether_common)
+
+function(tether_gtest name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE tether_common GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    TETHER_PINGPONG_BIN="$<TARGET_FILE:tether-test-pingpong>")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)
+endfunction()
+
+tether_gtest(test_common unit/test_frames.cpp unit/test_config.cpp unit/test_stats.cpp
+             unit/test_decode.cpp unit/test_schema.cpp)
+tether_gtest(test_runtime runtime/test_lockstep.cpp runtime/test_processes.cpp)
+add_dependencies(test_runtime tether-test-pingpong)
+
+# The lock as CI sees it: the shipped tool against the committed file.
+add_test(NAME schema.fingerprints_match_lock
+         COMMAND tether-fingerprints --check ${PROJECT_SOURCE_DIR}/lcmtypes/fingerprints.lock)
+
+add_test(NAME deploy.lcm_spy_loads_tether_types
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_lcm_spy.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+set_tests_properties(deploy.lcm_spy_loads_tether_types PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 90)
+add_test(NAME deploy.bus_check COMMAND ${PROJECT_SOURCE_DIR}/deploy/bus-check --lcm-url "udpm://239.255.76.67:7699?ttl=0")
+set_tests_properties(deploy.bus_check PROPERTIES ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}"
+                     PASS_REGULAR_EXPRESSION "200/200 messages came back")

@@ -1,0 +1,115 @@
+// Lockstep: deterministic, deadline-ordered, drained between ticks.
+#include <gtest/gtest.h>
+
+#include "common/channels.hpp"
+#include "common/runtime.hpp"
+#include "tests/runtime/recorder.hpp"
+#include "tests/support/pingpong.hpp"
+
+using namespace tether;
+using namespace tether::testing;
+
+namespace {
+
+std::vector<RecordedMessage> run_pingpong(uint64_t seed, int64_t pings) {
+  Lockstep ls;
+  PongNode pong(0, 30'000);
+  PingNode ping(seed, pings, 10'000);
+  ls.add(pong);
+  ls.add(ping);
+  BusRecorder rec(ls.lcm());
+  EXPECT_FALSE(ls.run_for(60 * kMicrosPerSecond)) << "ping should have stopped the run";
+  EXPECT_STREQ(ls.stopped_by()->service().c_str(), "ping");
+  ls.shutdown();
+  return rec.messages();
+}
+
+}  // namespace
+
+TEST(Lockstep, SameSeedGivesByteIdenticalStreams) {
+  const auto a = run_pingpong(42, 300);
+  const auto b = run_pingpong(42, 300);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) ASSERT_EQ(a[i], b[i]) << "message " << i << " on " << a[i].channel;
+  const auto c = run_pingpong(43, 300);
+  ASSERT_EQ(a.size(), c.size());
+  EXPECT_NE(a, c) << "the seed must change the payload";
+
+  size_t pings = 0, pongs = 0, heartbeats = 0;
+  for (const auto& m : a) {
+    pings += m.channel == kPingChannel;
+    pongs += m.channel == kPongChannel;
+    heartbeats += m.channel == channel::kHeartbeat;
+  }
+  EXPECT_EQ(pings, 300u);
+  EXPECT_EQ(pongs, 300u);
+  EXPECT_GT(heartbeats, 20u);  // 3 s at 5 Hz, two nodes
+}
+
+TEST(Lockstep, EveryPingIsAnsweredInItsOwnTickWithTheTraceCarried) {
+  Lockstep ls;
+  PongNode pong(0, 30'000);
+  PingNode ping(7, 50, 10'000);
+  ls.add(pong);
+  ls.add(ping);
+  BusRecorder rec(ls.lcm());
+  ls.run_for(10 * kMicrosPerSecond);
+  const auto pings = rec.decoded<device_sample_t>(kPingChannel);
+  const auto pongs = rec.decoded<target_t>(kPongChannel);
+  ASSERT_EQ(pings.size(), 50u);
+  ASSERT_EQ(pongs.size(), 50u);
+  for (size_t i = 0; i < pongs.size(); ++i) {
+    EXPECT_EQ(pongs[i].trace.device_seq, static_cast<int64_t>(i));
+    EXPECT_EQ(pongs[i].trace.utime_acquire, pings[i].trace.utime_acquire);
+    EXPECT_EQ(pongs[i].trace.utime_mapped, pings[i].trace.utime_acquire);  // drained in the same tick
+    EXPECT_EQ(pings[i].trace.utime_acquire, 1'000'000 + static_cast<int64_t>(i) * 10'000);
+  }
+}
+
+TEST(Lockstep, TiesFireInNodeOrderSoSummariesCountExactly) {
+  // Pong (added first) has a 30 ms summary timer; ping fires every 10 ms from the same start.
+  // At t = k * 30 ms both are due: pong's summary fires first, so it has seen exactly 3k pings.
+  Lockstep ls;
+  PongNode pong(0, 30'000);
+  PingNode ping(1, 1000, 10'000);
+  ls.add(pong);
+  ls.add(ping);
+  BusRecorder rec(ls.lcm());
+  ls.run_for(900'000);
+  const auto summaries = rec.decoded<heartbeat_t>(kPongSummaryChannel);
+  ASSERT_EQ(summaries.size(), 31u);  // t = 0, 30, ..., 900 ms
+  for (size_t k = 0; k < summaries.size(); ++k) {
+    EXPECT_EQ(summaries[k].utime, 1'000'000 + static_cast<int64_t>(k) * 30'000);
+    EXPECT_EQ(summaries[k].counter_values[0], static_cast<int64_t>(3 * k)) << "summary " << k;
+  }
+  EXPECT_EQ(ls.now_us(), 1'900'000);
+}
+
+TEST(Lockstep, ClockStopsAtTheRequestedTimeAndNeverGoesBack) {
+  Lockstep ls;
+  PingNode ping(1, 1000, 10'000);
+  ls.add(ping);
+  ls.run_until(1'055'000);
+  EXPECT_EQ(ls.now_us(), 1'055'000);
+  EXPECT_EQ(ping.sent(), 6);  // 1.000 .. 1.050 s
+  EXPECT_THROW(ls.clock().set_us(1'000'000), std::logic_error);
+  EXPECT_THROW(ls.add(ping), std::logic_error);
+}
+
+TEST(Lockstep, EchoingNodesAreStoppedWithAClearError) {
+  struct Echo final : Node {
+    std::string service_name() const override { return "echo"; }
+    void setup(NodeContext& ctx) override {
+      ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [&ctx](const heartbeat_t& h, const ReceiveInfo&) {
+        heartbeat_t again = h;
+        again.seq = h.seq + 1;
+        ctx.publish(channel::kHeartbeat, again);
+      });
+    }
+  } echo;
+  LockstepOptions opt;
+  opt.max_messages_per_drain = 1000;
+  Lockstep ls(opt);
+  ls.add(echo);
+  EXPECT_THROW(ls.run_for(1), std::runtime_error);
+}

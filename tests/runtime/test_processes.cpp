@@ -1,0 +1,140 @@
+// The same ping/pong nodes as separate processes over UDP multicast (own port, ttl=0): the
+// exchanged sequence equals the lockstep one, and real-time stamps are consistent across processes.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <thread>
+
+#include "common/channels.hpp"
+#include "common/runtime.hpp"
+#include "tests/runtime/recorder.hpp"
+#include "tests/support/pingpong.hpp"
+#include "tests/support/test_bus.hpp"
+
+extern char** environ;
+using namespace tether;
+using namespace tether::testing;
+
+namespace {
+
+pid_t spawn(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  if (posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
+  return pid;
+}
+
+int wait_exit(pid_t pid, int timeout_ms) {
+  for (int waited = 0; waited < timeout_ms; waited += 10) {
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, nullptr, 0);
+  return -1000;
+}
+
+// Pumps the LCM instance until pred() holds or timeout.
+template <class Pred>
+bool pump_until(lcm::LCM& lcm, Pred pred, int timeout_ms) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (!pred()) {
+    if (std::chrono::steady_clock::now() > end) return false;
+    lcm.handleTimeout(10);
+  }
+  return true;
+}
+
+bool has_heartbeat_from(const BusRecorder& rec, const std::string& service) {
+  for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat))
+    if (h.service == service) return true;
+  return false;
+}
+
+}  // namespace
+
+TEST(Processes, PingPongOverUdpExchangesTheLockstepSequence) {
+  constexpr int64_t kPings = 100;
+  constexpr uint64_t kSeed = 42;
+
+  // Reference: the same nodes in lockstep.
+  std::vector<target_t> expected;
+  {
+    Lockstep ls;
+    PongNode pong(0, 30'000);
+    PingNode ping(kSeed, kPings, 10'000);
+    ls.add(pong);
+    ls.add(ping);
+    BusRecorder rec(ls.lcm());
+    ls.run_for(10 * kMicrosPerSecond);
+    expected = rec.decoded<target_t>(kPongChannel);
+  }
+  ASSERT_EQ(expected.size(), static_cast<size_t>(kPings));
+
+  const std::string url = unique_test_lcm_url();
+  auto lcm = open_lcm(url);
+  BusRecorder rec(*lcm);
+  const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count",
+                            std::to_string(kPings)});
+  ASSERT_GT(pong, 0);
+  // The pong's first heartbeat means it has subscribed: only then start the ping.
+  ASSERT_TRUE(pump_until(*lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000))
+      << "no heartbeat from pong on " << url << " (multicast not routed? run deploy/bus-check)";
+  const pid_t ping = spawn({TETHER_PINGPONG_BIN, "--role", "ping", "--lcm-url", url, "--seed",
+                            std::to_string(kSeed), "--count", std::to_string(kPings), "--period-us", "5000"});
+  ASSERT_GT(ping, 0);
+  const bool all = pump_until(*lcm, [&] { return rec.decoded<target_t>(kPongChannel).size() >= kPings; }, 10000);
+  EXPECT_EQ(wait_exit(pong, 5000), 0);
+  EXPECT_EQ(wait_exit(ping, 5000), 0);
+  ASSERT_TRUE(all) << "received " << rec.decoded<target_t>(kPongChannel).size() << " of " << kPings;
+
+  const auto got = rec.decoded<target_t>(kPongChannel);
+  for (size_t i = 0; i < got.size(); ++i) {
+    EXPECT_EQ(got[i].seq, expected[i].seq);
+    EXPECT_EQ(got[i].trace.device_seq, expected[i].trace.device_seq);
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(got[i].tcp_target.position[k], expected[i].tcp_target.position[k]);
+    for (int k = 0; k < 4; ++k) EXPECT_EQ(got[i].tcp_target.orientation[k], expected[i].tcp_target.orientation[k]);
+    EXPECT_EQ(got[i].gripper_opening, expected[i].gripper_opening);
+    // Host-clock stamps from two processes: mapped after acquired, within a generous second.
+    const int64_t hop = got[i].trace.utime_mapped - got[i].trace.utime_acquire;
+    EXPECT_GE(hop, 0) << i;
+    EXPECT_LT(hop, kMicrosPerSecond) << i;
+  }
+  // Both processes said goodbye with a STOPPING heartbeat naming why.
+  const auto stopping = [&] {
+    int n = 0;
+    for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat)) n += h.status == heartbeat_t::STATUS_STOPPING;
+    return n;
+  };
+  pump_until(*lcm, [&] { return stopping() >= 2; }, 2000);
+  EXPECT_EQ(stopping(), 2);
+}
+
+TEST(Processes, SigtermStopsANodeCleanlyWithAStoppingHeartbeat) {
+  const std::string url = unique_test_lcm_url();
+  auto lcm = open_lcm(url);
+  BusRecorder rec(*lcm);
+  const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count", "0"});
+  ASSERT_TRUE(pump_until(*lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000));
+  kill(pong, SIGTERM);
+  EXPECT_EQ(wait_exit(pong, 3000), 0);
+  ASSERT_TRUE(pump_until(*lcm, [&] {
+    for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat))
+      if (h.status == heartbeat_t::STATUS_STOPPING) return true;
+    return false;
+  }, 2000));
+  const auto hbs = rec.decoded<heartbeat_t>(channel::kHeartbeat);
+  EXPECT_NE(hbs.back().status_text.find("Terminated"), std::string::npos) << hbs.back().status_text;
+  EXPECT_EQ(hbs.back().pid, pong);
+}
+
+TEST(Processes, BadFlagsExitNonZeroWithOneLine) {
+  const pid_t p = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", "udpm://not-an-address:1"});
+  EXPECT_EQ(wait_exit(p, 3000), 2);
+}

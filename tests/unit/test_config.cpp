@@ -1,0 +1,93 @@
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+
+#include "common/config.hpp"
+
+using tether::Config;
+using tether::ConfigError;
+
+namespace {
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(Config, DefaultsWhenAbsentAndValuesWhenPresent) {
+  Config c = Config::from_string("[servo]\nrate_hz = 250\ngain = 2.5\nname = \"a\"\nramp = true\n", "t.toml");
+  EXPECT_DOUBLE_EQ(c.get_double("servo.rate_hz", 500), 250.0);  // integer accepted as a number
+  EXPECT_DOUBLE_EQ(c.get_double("servo.gain", 1), 2.5);
+  EXPECT_EQ(c.get_string("servo.name", "x"), "a");
+  EXPECT_TRUE(c.get_bool("servo.ramp", false));
+  EXPECT_EQ(c.get_int("servo.missing", 7), 7);
+  EXPECT_NO_THROW(c.finish());
+}
+
+TEST(Config, UnknownKeyNamesFileLineAndKey) {
+  Config c = Config::from_string("[servo]\nrate_hz = 250\n\nratee_hz = 10\n", "servo.toml");
+  c.get_double("servo.rate_hz", 500);
+  const std::string e = error_of([&] { c.finish(); });
+  EXPECT_NE(e.find("servo.toml:4"), std::string::npos) << e;
+  EXPECT_NE(e.find("servo.ratee_hz"), std::string::npos) << e;
+}
+
+TEST(Config, WrongTypeNamesLineAndType) {
+  Config c = Config::from_string("[a]\nx = \"fast\"\n", "w.toml");
+  const std::string e = error_of([&] { c.get_double("a.x", 1); });
+  EXPECT_NE(e.find("w.toml:2"), std::string::npos) << e;
+  EXPECT_NE(e.find("'a.x'"), std::string::npos) << e;
+  EXPECT_NE(e.find("got string"), std::string::npos) << e;
+  EXPECT_NE(error_of([&] { c.get_int("a.x", 1); }), "");
+  EXPECT_NE(error_of([&] { c.get_bool("a.x", true); }), "");
+}
+
+TEST(Config, FloatIsNotAnInteger) {
+  Config c = Config::from_string("n = 2.5\n");
+  EXPECT_NE(error_of([&] { c.get_int("n", 1); }).find("must be an integer"), std::string::npos);
+}
+
+TEST(Config, RangeAndChoiceAreChecked) {
+  Config c = Config::from_string("rate_hz = -5\nmode = \"warp\"\nv = [1, 2]\n", "r.toml");
+  EXPECT_NE(error_of([&] { c.get_double("rate_hz", 100, 0.1, 1000); }).find("outside"), std::string::npos);
+  EXPECT_NE(error_of([&] { c.get_choice("mode", "position", {"position", "velocity"}); }).find("not one of"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { c.get_doubles("v", {}, 3); }).find("must have 3"), std::string::npos);
+  EXPECT_EQ(c.get_doubles("v", {}, 2), (std::vector<double>{1, 2}));
+}
+
+TEST(Config, ParseErrorHasLineAndColumn) {
+  const std::string e = error_of([] { Config::from_string("a = 1\nb = = 2\n", "p.toml"); });
+  EXPECT_NE(e.find("p.toml:2:"), std::string::npos) << e;
+}
+
+TEST(Config, MissingFileIsOneLine) {
+  const std::string e = error_of([] { Config::load_file("/nonexistent/tether.toml"); });
+  EXPECT_NE(e.find("/nonexistent/tether.toml: cannot read config: no such file"), std::string::npos) << e;
+  EXPECT_EQ(e.find('\n'), std::string::npos);
+}
+
+TEST(Config, LoadsFromFile) {
+  char path[] = "/tmp/tether_config_XXXXXX";
+  int fd = mkstemp(path);
+  ASSERT_GE(fd, 0);
+  close(fd);
+  std::ofstream(path) << "[bus]\nurl = \"memq://\"\n";
+  Config c = Config::load_file(path);
+  EXPECT_EQ(c.get_string("bus.url", ""), "memq://");
+  EXPECT_NO_THROW(c.finish());
+  std::remove(path);
+}
+
+TEST(Config, AcceptedSubtreeIsNotUnknown) {
+  Config c = Config::from_string("[robots.arm7]\nurdf = \"a\"\n[robots.arm6]\nurdf = \"b\"\n[other]\nk = 1\n");
+  c.accept_subtree("robots");
+  const std::string e = error_of([&] { c.finish(); });
+  EXPECT_EQ(e.find("robots"), std::string::npos) << e;
+  EXPECT_NE(e.find("other.k"), std::string::npos) << e;
+}

@@ -1,0 +1,177 @@
+// The decode-and-validate path every subscription goes through: bad payloads are counted by
+// reason, reported in the heartbeat and never reach the handler.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "common/channels.hpp"
+#include "common/runtime.hpp"
+
+using namespace tether;
+
+namespace {
+
+device_sample_t good_sample(int64_t seq) {
+  device_sample_t s{};
+  s.seq = seq;
+  s.trace.utime_acquire = 5;
+  s.device_id = "d";
+  s.pose = identity_pose();
+  s.pose_valid = true;
+  s.confidence = 1.0f;
+  return s;
+}
+
+std::vector<uint8_t> encoded(const device_sample_t& s) {
+  std::vector<uint8_t> b;
+  encode_into(s, b);
+  return b;
+}
+
+class DeviceSink final : public Node {
+ public:
+  std::string service_name() const override { return "sink"; }
+  void setup(NodeContext& ctx) override {
+    ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo&) {
+      seen.push_back(s.seq);
+    });
+  }
+  std::vector<int64_t> seen;
+};
+
+}  // namespace
+
+TEST(DecodeOnly, ReasonsForBadBuffers) {
+  device_sample_t out;
+  auto b = encoded(good_sample(1));
+  EXPECT_FALSE(decode_only(b.data(), b.size(), out));
+  EXPECT_EQ(decode_only(b.data(), 4, out)->code, "truncated");
+  EXPECT_EQ(decode_only(b.data(), b.size() - 3, out)->code, "truncated");
+  b.push_back(0);
+  EXPECT_EQ(decode_only(b.data(), b.size(), out)->code, "trailing_bytes");
+  target_t t{};
+  t.tcp_target = t.tcp_target_raw = identity_pose();
+  std::vector<uint8_t> tb;
+  encode_into(t, tb);
+  EXPECT_EQ(decode_only(tb.data(), tb.size(), out)->code, "wrong_fingerprint");
+}
+
+TEST(DecodeOnly, CorruptArrayLengthDoesNotCrash) {
+  auto b = encoded(good_sample(1));
+  // Layout: hash 8, seq 8, trace 48, device_id (4 + 2), kind 1, pose 56, pose_valid 1, twist 48,
+  // twist_valid 1, buttons 4, trigger 4, then num_joints (int16).
+  const size_t num_joints_at = 8 + 8 + 48 + 6 + 1 + 56 + 1 + 48 + 1 + 4 + 4;
+  device_sample_t out;
+  b[num_joints_at] = 0xff;
+  b[num_joints_at + 1] = 0xff;  // -1 joints
+  auto r = decode_only(b.data(), b.size(), out);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->code, "malformed") << r->text;
+  b[num_joints_at] = 0x7f;  // 32767 joints in a buffer far too short
+  r = decode_only(b.data(), b.size(), out);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->code, "truncated");
+}
+
+TEST(Validate, DeviceSampleReasons) {
+  auto s = good_sample(0);
+  EXPECT_FALSE(validate(s));
+  s.pose.orientation[0] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(validate(s)->code, "non_finite");
+  s = good_sample(0);
+  s.pose.orientation[0] = 0.5;
+  EXPECT_EQ(validate(s)->code, "non_unit_quaternion");
+  s.pose_valid = false;  // an invalid pose is not inspected: the flag says "do not use"
+  EXPECT_FALSE(validate(s));
+  s = good_sample(0);
+  s.confidence = 1.5f;
+  EXPECT_EQ(validate(s)->code, "out_of_range");
+  s = good_sample(0);
+  s.tracking = 7;
+  EXPECT_EQ(validate(s)->code, "bad_enum");
+  s = good_sample(-1);
+  EXPECT_EQ(validate(s)->code, "negative_seq");
+  s = good_sample(0);
+  s.num_joints = 1;
+  s.joint_position = {std::numeric_limits<double>::infinity()};
+  EXPECT_EQ(validate(s)->code, "non_finite");
+}
+
+TEST(Validate, CommandAndAuthorityReasons) {
+  joint_command_t c{};
+  c.owner = "servo";
+  c.num_joints = 1;
+  c.joint_names = {"j1"};
+  c.position = {0.1};
+  c.velocity = {0.0};
+  c.scale_authority = c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1;
+  EXPECT_FALSE(validate(c));
+  c.position[0] = std::nan("");
+  EXPECT_EQ(validate(c)->code, "non_finite");
+  c.position[0] = 0;
+  c.owner = "";
+  EXPECT_EQ(validate(c)->code, "empty");
+  authority_t a{};
+  a.state = authority_t::STATE_REVOKED;
+  a.scale = 0.5;
+  EXPECT_EQ(validate(a)->code, "out_of_range");  // revoked must not carry a motion scale
+}
+
+TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
+  LockstepOptions opt;
+  opt.node.log_rejects = false;
+  Lockstep ls(opt);
+  DeviceSink sink;
+  NodeContext& ctx = ls.add(sink);
+  std::vector<heartbeat_t> heartbeats;
+  struct HbRec {
+    std::vector<heartbeat_t>* out;
+    void on(const lcm::ReceiveBuffer* rb, const std::string&) {
+      heartbeat_t h;
+      if (h.decode(rb->data, 0, rb->data_size) > 0) out->push_back(h);
+    }
+  } hbrec{&heartbeats};
+  ls.lcm().subscribe(channel::kHeartbeat, &HbRec::on, &hbrec);
+  ls.run_for(0);  // setup
+
+  auto publish = [&](const std::vector<uint8_t>& b) {
+    ls.lcm().publish(channel::kDevice, b.data(), static_cast<unsigned>(b.size()));
+  };
+  publish(encoded(good_sample(0)));
+  auto b = encoded(good_sample(1));
+  publish(std::vector<uint8_t>(b.begin(), b.end() - 10));  // truncated
+  auto nan = good_sample(2);
+  nan.pose.position[1] = std::numeric_limits<double>::quiet_NaN();
+  publish(encoded(nan));
+  auto nonunit = good_sample(3);
+  nonunit.pose.orientation[0] = 0.9;
+  nonunit.pose.orientation[1] = 0.9;
+  publish(encoded(nonunit));
+  publish(encoded(nonunit));
+  target_t t{};
+  t.tcp_target = t.tcp_target_raw = identity_pose();
+  std::vector<uint8_t> tb;
+  encode_into(t, tb);
+  publish(tb);  // wrong fingerprint
+  publish(encoded(good_sample(4)));
+  ls.run_for(kDefaultHeartbeatPeriod_us);  // one more heartbeat
+
+  EXPECT_EQ(sink.seen, (std::vector<int64_t>{0, 4}));
+  const Counters& c = ctx.counters();
+  EXPECT_EQ(c.get("rx.TETHER_DEVICE.ok"), 2);
+  EXPECT_EQ(c.get("rx.TETHER_DEVICE.truncated"), 1);
+  EXPECT_EQ(c.get("rx.TETHER_DEVICE.non_finite"), 1);
+  EXPECT_EQ(c.get("rx.TETHER_DEVICE.non_unit_quaternion"), 2);
+  EXPECT_EQ(c.get("rx.TETHER_DEVICE.wrong_fingerprint"), 1);
+
+  // The heartbeat carries the same counters.
+  ASSERT_FALSE(heartbeats.empty());
+  const heartbeat_t& last = heartbeats.back();
+  EXPECT_EQ(last.service, "sink");
+  std::map<std::string, int64_t> hb;
+  for (int i = 0; i < last.num_counters; ++i) hb[last.counter_names[i]] = last.counter_values[i];
+  EXPECT_EQ(hb["rx.TETHER_DEVICE.non_unit_quaternion"], 2);
+  EXPECT_EQ(hb["rx.TETHER_DEVICE.wrong_fingerprint"], 1);
+  EXPECT_EQ(hb["rx.TETHER_DEVICE.ok"], 2);
+}
