@@ -31,3 +31,10 @@ set_tests_properties(deploy.lcm_spy_loads_tether_types PROPERTIES SKIP_RETURN_CO
 add_test(NAME deploy.bus_check COMMAND ${PROJECT_SOURCE_DIR}/deploy/bus-check --lcm-url "udpm://239.255.76.67:7699?ttl=0")
 set_tests_properties(deploy.bus_check PROPERTIES ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}"
                      PASS_REGULAR_EXPRESSION "200/200 messages came back")
+
+# Robot models: one generator writes URDF and MJCF; KDL and MuJoCo must agree.
+find_package(mujoco REQUIRED)
+tether_gtest(test_sim sim/test_robot_models.cpp)
+target_link_libraries(test_sim PRIVATE tether_robot mujoco::mujoco)
+add_test(NAME sim.robot_files_are_generated_and_current
+         COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/sim/models/generate_robots.py --check)

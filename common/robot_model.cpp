@@ -1,0 +1,192 @@
+#include "common/robot_model.hpp"
+
+#include <fcl/geometry/shape/box.h>
+#include <fcl/geometry/shape/cylinder.h>
+#include <fcl/geometry/shape/sphere.h>
+#include <kdl/frames.hpp>
+#include <urdf_parser/urdf_parser.h>
+
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace tether {
+namespace {
+
+KDL::Frame to_kdl(const urdf::Pose& p) {
+  return KDL::Frame(KDL::Rotation::Quaternion(p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w),
+                    KDL::Vector(p.position.x, p.position.y, p.position.z));
+}
+
+Eigen::Isometry3d to_eigen(const urdf::Pose& p) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Quaterniond(p.rotation.w, p.rotation.x, p.rotation.y, p.rotation.z).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(p.position.x, p.position.y, p.position.z);
+  return T;
+}
+
+// The KDL joint for a URDF joint: axis expressed in the parent frame after the joint origin,
+// as kdl_parser does (kdl_parser itself depends on ROS in Debian).
+KDL::Joint to_kdl_joint(const urdf::Joint& j, const std::string& source) {
+  const KDL::Frame origin = to_kdl(j.parent_to_joint_origin_transform);
+  const KDL::Vector axis(j.axis.x, j.axis.y, j.axis.z);
+  switch (j.type) {
+    case urdf::Joint::FIXED: return KDL::Joint(j.name, KDL::Joint::Fixed);
+    case urdf::Joint::REVOLUTE:
+    case urdf::Joint::CONTINUOUS: return KDL::Joint(j.name, origin.p, origin.M * axis, KDL::Joint::RotAxis);
+    case urdf::Joint::PRISMATIC: return KDL::Joint(j.name, origin.p, origin.M * axis, KDL::Joint::TransAxis);
+    default: throw std::runtime_error(source + ": joint '" + j.name + "' has a type Tether does not support");
+  }
+}
+
+void add_shapes(const urdf::Link& link, std::vector<CollisionShape>& out) {
+  for (const auto& c : link.collision_array) {
+    if (!c || !c->geometry) continue;
+    CollisionShape s;
+    s.link = link.name;
+    s.link_from_shape = to_eigen(c->origin);
+    std::ostringstream d;
+    switch (c->geometry->type) {
+      case urdf::Geometry::BOX: {
+        auto* b = static_cast<urdf::Box*>(c->geometry.get());
+        s.geometry = std::make_shared<fcl::Boxd>(b->dim.x, b->dim.y, b->dim.z);
+        d << "box " << b->dim.x << "x" << b->dim.y << "x" << b->dim.z;
+        break;
+      }
+      case urdf::Geometry::CYLINDER: {
+        auto* cy = static_cast<urdf::Cylinder*>(c->geometry.get());
+        s.geometry = std::make_shared<fcl::Cylinderd>(cy->radius, cy->length);
+        d << "cylinder r=" << cy->radius << " l=" << cy->length;
+        break;
+      }
+      case urdf::Geometry::SPHERE: {
+        auto* sp = static_cast<urdf::Sphere*>(c->geometry.get());
+        s.geometry = std::make_shared<fcl::Sphered>(sp->radius);
+        d << "sphere r=" << sp->radius;
+        break;
+      }
+      default: continue;  // meshes are not used by the shipped robots
+    }
+    s.description = d.str();
+    out.push_back(std::move(s));
+  }
+}
+
+}  // namespace
+
+Eigen::Isometry3d to_eigen(const KDL::Frame& f) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) T.linear()(r, c) = f.M(r, c);
+    T.translation()[r] = f.p[r];
+  }
+  return T;
+}
+
+RobotModel RobotModel::load_urdf_file(const std::string& path, const RobotModelOptions& options) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot read URDF");
+  std::stringstream text;
+  text << in.rdbuf();
+  return load_urdf_string(text.str(), options, path);
+}
+
+RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModelOptions& options,
+                                        const std::string& source) {
+  urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(xml);
+  if (!urdf) throw std::runtime_error(source + ": URDF does not parse");
+  RobotModel m;
+  m.name_ = urdf->getName();
+  m.options_ = options;
+  if (!urdf->getLink(options.base_link))
+    throw std::runtime_error(source + ": no base link '" + options.base_link + "'");
+  urdf::LinkConstSharedPtr tip = urdf->getLink(options.tip_link);
+  if (!tip) throw std::runtime_error(source + ": no tip link '" + options.tip_link + "'");
+
+  // Walk from the tip up to the base.
+  std::vector<urdf::LinkConstSharedPtr> path;
+  for (urdf::LinkConstSharedPtr l = tip; l; l = l->getParent()) {
+    path.push_back(l);
+    if (l->name == options.base_link) break;
+  }
+  if (path.back()->name != options.base_link)
+    throw std::runtime_error(source + ": '" + options.tip_link + "' is not below '" + options.base_link + "'");
+  std::reverse(path.begin(), path.end());
+
+  add_shapes(*path.front(), m.shapes_);
+  for (size_t i = 1; i < path.size(); ++i) {
+    const urdf::Link& link = *path[i];
+    const urdf::Joint& j = *link.parent_joint;
+    const KDL::Joint kj = to_kdl_joint(j, source);
+    m.chain_.addSegment(KDL::Segment(link.name, kj, to_kdl(j.parent_to_joint_origin_transform)));
+    m.segment_links_.push_back(link.name);
+    m.adjacent_.emplace_back(path[i - 1]->name, link.name);
+    if (kj.getType() != KDL::Joint::Fixed) {
+      const bool continuous = j.type == urdf::Joint::CONTINUOUS;
+      if (!continuous && !j.limits)
+        throw std::runtime_error(source + ": joint '" + j.name + "' has no <limit>");
+      JointLimits lim{j.name,
+                      continuous ? -1e9 : j.limits->lower,
+                      continuous ? 1e9 : j.limits->upper,
+                      j.limits ? j.limits->velocity : 0.0,
+                      j.limits ? j.limits->effort : 0.0,
+                      continuous};
+      if (lim.velocity <= 0)
+        throw std::runtime_error(source + ": joint '" + j.name + "' needs a positive velocity limit");
+      m.limits_.push_back(lim);
+    }
+    add_shapes(link, m.shapes_);
+  }
+  // Links that hang off the chain (e.g. fingers) are collision bodies of their chain parent's
+  // neighbourhood; they move with joints outside the chain and are handled by their owners.
+  if (!options.tip_offset.matrix().isIdentity()) {
+    const Eigen::Isometry3d& T = options.tip_offset;
+    KDL::Frame f;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) f.M(r, c) = T.linear()(r, c);
+      f.p[r] = T.translation()[r];
+    }
+    m.chain_.addSegment(KDL::Segment(options.tip_link + "_offset", KDL::Joint(KDL::Joint::Fixed), f));
+    m.segment_links_.push_back(options.tip_link + "_offset");
+  }
+  m.fk_ = std::make_shared<KDL::ChainFkSolverPos_recursive>(m.chain_);
+  return m;
+}
+
+std::vector<std::string> RobotModel::joint_names() const {
+  std::vector<std::string> n;
+  for (const auto& l : limits_) n.push_back(l.name);
+  return n;
+}
+
+Eigen::Isometry3d RobotModel::forward_kinematics(const Eigen::VectorXd& q) const {
+  if (q.size() != num_joints())
+    throw std::invalid_argument("forward_kinematics: expected " + std::to_string(num_joints()) + " joints, got " +
+                                std::to_string(q.size()));
+  KDL::JntArray jq(num_joints());
+  jq.data = q;
+  KDL::Frame f;
+  if (fk_->JntToCart(jq, f) < 0) throw std::runtime_error("KDL forward kinematics failed");
+  return to_eigen(f);
+}
+
+std::vector<Eigen::Isometry3d> RobotModel::link_poses(const Eigen::VectorXd& q) const {
+  KDL::JntArray jq(num_joints());
+  jq.data = q;
+  std::vector<Eigen::Isometry3d> out;
+  for (unsigned s = 0; s < chain_.getNrOfSegments(); ++s) {
+    KDL::Frame f;
+    fk_->JntToCart(jq, f, static_cast<int>(s) + 1);
+    out.push_back(to_eigen(f));
+  }
+  return out;
+}
+
+bool RobotModel::adjacent(const std::string& a, const std::string& b) const {
+  for (const auto& [p, c] : adjacent_)
+    if ((p == a && c == b) || (p == b && c == a)) return true;
+  return false;
+}
+
+}  // namespace tether

@@ -1,0 +1,132 @@
+// One robot description, two files: KDL (from the URDF) and MuJoCo (from the MJCF) must agree on
+// the TCP pose everywhere in the joint space, and on the joint limits.
+#include <gtest/gtest.h>
+#include <mujoco/mujoco.h>
+
+#include <memory>
+#include <set>
+
+#include "common/robot_model.hpp"
+#include "tests/support/pingpong.hpp"  // splitmix64
+
+using namespace tether;
+
+namespace {
+
+struct MjModelDeleter {
+  void operator()(mjModel* m) const { mj_deleteModel(m); }
+};
+struct MjDataDeleter {
+  void operator()(mjData* d) const { mj_deleteData(d); }
+};
+
+std::string model_path(const std::string& robot, const std::string& ext) {
+  return std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ext;
+}
+
+class RobotModels : public ::testing::TestWithParam<std::string> {};
+
+}  // namespace
+
+TEST_P(RobotModels, KdlFromUrdfMatchesMujocoSiteOver1000Configurations) {
+  const std::string robot = GetParam();
+  const RobotModel model = RobotModel::load_urdf_file(model_path(robot, ".urdf"));
+  char err[1000] = "";
+  std::unique_ptr<mjModel, MjModelDeleter> m(mj_loadXML(model_path(robot, ".xml").c_str(), nullptr, err, sizeof err));
+  ASSERT_TRUE(m) << err;
+  std::unique_ptr<mjData, MjDataDeleter> d(mj_makeData(m.get()));
+  const int site = mj_name2id(m.get(), mjOBJ_SITE, "tcp");
+  ASSERT_GE(site, 0);
+
+  std::vector<int> qadr;
+  for (const auto& lim : model.joint_limits()) {
+    const int j = mj_name2id(m.get(), mjOBJ_JOINT, lim.name.c_str());
+    ASSERT_GE(j, 0) << lim.name << " is in the URDF chain but not in the MJCF";
+    EXPECT_NEAR(m->jnt_range[2 * j], lim.lower, 1e-9) << lim.name;
+    EXPECT_NEAR(m->jnt_range[2 * j + 1], lim.upper, 1e-9) << lim.name;
+    qadr.push_back(m->jnt_qposadr[j]);
+  }
+
+  uint64_t rng = 2026;
+  double worst_pos = 0, worst_rot = 0;
+  for (int k = 0; k < 1000; ++k) {
+    Eigen::VectorXd q(model.num_joints());
+    for (int i = 0; i < model.num_joints(); ++i) {
+      const auto& lim = model.joint_limits()[i];
+      q[i] = lim.lower + (lim.upper - lim.lower) * tether::testing::uniform01(rng);
+      d->qpos[qadr[i]] = q[i];
+    }
+    mj_kinematics(m.get(), d.get());
+    const Eigen::Isometry3d kdl = model.forward_kinematics(q);
+    const Eigen::Vector3d mj_p(d->site_xpos[3 * site], d->site_xpos[3 * site + 1], d->site_xpos[3 * site + 2]);
+    Eigen::Matrix3d mj_R;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) mj_R(r, c) = d->site_xmat[9 * site + 3 * r + c];
+    worst_pos = std::max(worst_pos, (kdl.translation() - mj_p).norm());
+    worst_rot = std::max(worst_rot, Eigen::AngleAxisd(kdl.linear().transpose() * mj_R).angle());
+  }
+  EXPECT_LT(worst_pos, 1e-6) << robot;
+  EXPECT_LT(worst_rot, 1e-6) << robot;
+  char figures[128];
+  std::snprintf(figures, sizeof figures, "%s: worst TCP error %.3e m, %.3e rad", robot.c_str(), worst_pos, worst_rot);
+  RecordProperty("figures", figures);
+  std::printf("%s\n", figures);
+}
+
+TEST_P(RobotModels, NothingIsHardCodedToOneRobot) {
+  const RobotModel model = RobotModel::load_urdf_file(model_path(GetParam(), ".urdf"));
+  EXPECT_EQ(model.num_joints(), GetParam() == "arm7" ? 7 : 6);
+  for (const auto& lim : model.joint_limits()) {
+    EXPECT_LT(lim.lower, lim.upper) << lim.name;
+    EXPECT_GT(lim.velocity, 0) << lim.name;
+    EXPECT_GT(lim.effort, 0) << lim.name;
+  }
+  // Every chain link has collision geometry except the frame-only TCP.
+  std::set<std::string> with_shapes;
+  for (const auto& s : model.collision_shapes()) with_shapes.insert(s.link);
+  for (const auto& l : model.segment_links())
+    if (l != "tcp") {
+      EXPECT_TRUE(with_shapes.count(l)) << l << " has no collision shape";
+    }
+  EXPECT_TRUE(with_shapes.count("base_link"));
+  EXPECT_TRUE(model.adjacent("link1", "link2"));
+  EXPECT_FALSE(model.adjacent("link1", "link3"));
+}
+
+INSTANTIATE_TEST_SUITE_P(Shipped, RobotModels, ::testing::Values("arm7", "arm6"));
+
+TEST(RobotModel, LoadErrorsAreOneLineReasons) {
+  auto error = [](const std::function<void()>& f) -> std::string {
+    try {
+      f();
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_NE(error([] { RobotModel::load_urdf_file("/nonexistent.urdf"); }).find("cannot read URDF"), std::string::npos);
+  EXPECT_NE(error([] { RobotModel::load_urdf_string("<robot", {}); }).find("does not parse"), std::string::npos);
+  RobotModelOptions o;
+  o.tip_link = "wrist_camera";
+  EXPECT_NE(error([&] { RobotModel::load_urdf_file(model_path("arm7", ".urdf"), o); }).find("no tip link 'wrist_camera'"),
+            std::string::npos);
+  const std::string no_limit =
+      "<robot name='r'><link name='base_link'/><link name='tcp'/>"
+      "<joint name='j' type='revolute'><parent link='base_link'/><child link='tcp'/><axis xyz='0 0 1'/></joint></robot>";
+  // urdfdom itself rejects a revolute joint without limits; either way the reason names it.
+  EXPECT_NE(error([&] { RobotModel::load_urdf_string(no_limit, {}); }), "");
+}
+
+TEST(RobotModel, TipOffsetMovesTheTcp) {
+  RobotModelOptions o;
+  o.tip_offset = Eigen::Isometry3d(Eigen::Translation3d(0, 0, 0.05));
+  const RobotModel plain = RobotModel::load_urdf_file(model_path("arm7", ".urdf"));
+  const RobotModel offset = RobotModel::load_urdf_file(model_path("arm7", ".urdf"), o);
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(7);
+  // Straight up at zero: the offset adds 5 cm of height.
+  EXPECT_NEAR(offset.forward_kinematics(q).translation().z() - plain.forward_kinematics(q).translation().z(), 0.05,
+              1e-12);
+  EXPECT_NEAR(plain.forward_kinematics(q).translation().z(), 0.1575 + 0.2025 + 0.2045 + 0.2155 + 0.1845 + 0.2155 +
+                                                                 0.081 + 0.045 + 0.12,  // flange + TCP offset
+              1e-12);
+}
