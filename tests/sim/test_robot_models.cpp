@@ -6,6 +6,11 @@
 #include <memory>
 #include <set>
 
+#include <fcl/narrowphase/distance.h>
+#include <fcl/geometry/shape/box.h>
+
+#include <map>
+
 #include "common/robot_model.hpp"
 #include "tests/support/pingpong.hpp"  // splitmix64
 
@@ -129,4 +134,52 @@ TEST(RobotModel, TipOffsetMovesTheTcp) {
   EXPECT_NEAR(plain.forward_kinematics(q).translation().z(), 0.1575 + 0.2025 + 0.2045 + 0.2155 + 0.1845 + 0.2155 +
                                                                  0.081 + 0.045 + 0.12,  // flange + TCP offset
               1e-12);
+}
+
+// FCL shapes from the URDF are placed where the geometry says: analytic distances to a table.
+namespace {
+double min_distance_to_box(const RobotModel& model, const Eigen::VectorXd& q, const fcl::Boxd& box,
+                           const Eigen::Isometry3d& box_pose, std::string* nearest) {
+  const auto poses = model.link_poses(q);
+  std::map<std::string, Eigen::Isometry3d> link_pose{{model.base_link(), Eigen::Isometry3d::Identity()}};
+  for (size_t i = 0; i < poses.size(); ++i) link_pose[model.segment_links()[i]] = poses[i];
+  double best = 1e9;
+  for (const auto& s : model.collision_shapes()) {
+    const Eigen::Isometry3d T = link_pose.at(s.link) * s.link_from_shape;
+    fcl::DistanceRequestd req;
+    req.gjk_solver_type = fcl::GST_INDEP;  // libccd (the default) is off by ~1e-5 m on cylinder-box
+    fcl::DistanceResultd res;
+    fcl::distance(s.geometry.get(), fcl::Transform3d(T.matrix()), &box, fcl::Transform3d(box_pose.matrix()), req, res);
+    if (res.min_distance < best) {
+      best = res.min_distance;
+      *nearest = s.link;
+    }
+  }
+  return best;
+}
+}  // namespace
+
+TEST(RobotModel, FclDistancesToATableMatchTheGeometry) {
+  const RobotModel model = RobotModel::load_urdf_file(model_path("arm7", ".urdf"));
+  const fcl::Boxd table(2.0, 2.0, 0.1);
+  // joint2 = +90 deg lays the arm along +x at the shoulder height (0.36 m); link2..link7 are
+  // horizontal cylinders, the widest (link2 and link3, r = 0.06) lowest at 0.30 m.
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(7);
+  q[1] = M_PI / 2;
+  for (double gap : {0.15, 0.08, 0.02}) {
+    const double top = 0.36 - 0.06 - gap;
+    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+    pose.translation() = Eigen::Vector3d(1.35, 0, top - 0.05);  // x from 0.35 m: clear of the base
+    std::string nearest;
+    const double d = min_distance_to_box(model, q, table, pose, &nearest);
+    EXPECT_NEAR(d, gap, 1e-6) << "table top at " << top;
+    EXPECT_TRUE(nearest == "link2" || nearest == "link3") << nearest;  // both r = 0.06, same height
+  }
+  // Straight up (q = 0) the arm is far above a table at 0.3 m below the base: distance 0.3 m
+  // from the base cylinder's bottom (z = 0).
+  Eigen::Isometry3d below = Eigen::Isometry3d::Identity();
+  below.translation() = Eigen::Vector3d(0, 0, -0.3 - 0.05);
+  std::string nearest;
+  EXPECT_NEAR(min_distance_to_box(model, Eigen::VectorXd::Zero(7), table, below, &nearest), 0.3, 1e-6);
+  EXPECT_EQ(nearest, "base_link");
 }
