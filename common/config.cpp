@@ -36,6 +36,12 @@ void collect_leaves(const toml::table& t, const std::string& prefix, std::vector
   }
 }
 
+ConfigError parse_failure(const std::string& source, const toml::parse_error& e) {
+  std::ostringstream s;
+  s << source << ":" << e.source().begin.line << ":" << e.source().begin.column << ": " << e.description();
+  return ConfigError(s.str());
+}
+
 }  // namespace
 
 Config::Config() : source_("<defaults>"), table_(std::make_unique<toml::table>()) {}
@@ -54,10 +60,7 @@ Config Config::load_file(const std::string& path) {
     c.table_ = std::make_unique<toml::table>(toml::parse_file(path));
     return c;
   } catch (const toml::parse_error& e) {
-    std::ostringstream s;
-    s << path << ":" << e.source().begin.line << ":" << e.source().begin.column << ": "
-      << e.description();
-    throw ConfigError(s.str());
+    throw parse_failure(path, e);
   }
 }
 
@@ -68,10 +71,7 @@ Config Config::from_string(std::string_view text, std::string source_name) {
     c.table_ = std::make_unique<toml::table>(toml::parse(text, source_name));
     return c;
   } catch (const toml::parse_error& e) {
-    std::ostringstream s;
-    s << source_name << ":" << e.source().begin.line << ":" << e.source().begin.column << ": "
-      << e.description();
-    throw ConfigError(s.str());
+    throw parse_failure(source_name, e);
   }
 }
 

@@ -40,11 +40,9 @@ void NodeContext::start(Micros start_us, Node& node) {
 }
 
 void NodeContext::publish_raw(const std::string& channel, const void* data, size_t size) {
-  if (lcm_.publish(channel, data, static_cast<unsigned>(size)) != 0) {
-    counters_.add("tx." + channel + ".failed");
-    return;
-  }
-  counters_.add("tx." + channel);
+  tx_key_.assign("tx.").append(channel);
+  if (lcm_.publish(channel, data, static_cast<unsigned>(size)) != 0) tx_key_.append(".failed");
+  counters_.add(tx_key_);
 }
 
 void NodeContext::publish_heartbeat(Micros now_us, int8_t status, const std::string& text) {

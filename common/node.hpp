@@ -129,6 +129,7 @@ class NodeContext {
   std::vector<std::unique_ptr<RawHandler>> handlers_;
   std::vector<lcm::Subscription*> subscriptions_;
   std::vector<uint8_t> tx_buffer_;
+  std::string tx_key_;  // reused for "tx.<channel>": no allocation per publish
   int64_t heartbeat_seq_ = 0;
   const Node* node_ = nullptr;
   bool stop_requested_ = false;
@@ -141,12 +142,14 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
   NodeContext* ctx;
   std::function<void(const Msg&, const ReceiveInfo&)> fn;
   Msg msg;  // reused: no allocation per message once arrays have grown
+  std::string ok_key;
   void handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) override {
     if (auto r = decode_and_validate(rbuf->data, rbuf->data_size, msg)) {
       ctx->count_reject(channel, *r);
       return;
     }
-    ctx->counters_.add("rx." + channel + ".ok");
+    if (ok_key.empty()) ok_key = "rx." + channel + ".ok";  // built once: no allocation per message
+    ctx->counters_.add(ok_key);
     fn(msg, ReceiveInfo{channel, ctx->now_us(), rbuf->recv_utime, rbuf->data_size});
   }
 };

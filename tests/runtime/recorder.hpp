@@ -21,15 +21,7 @@ class BusRecorder {
   }
   const std::vector<RecordedMessage>& messages() const { return messages_; }
   template <class Msg>
-  std::vector<Msg> decoded(const std::string& channel) const {
-    std::vector<Msg> out;
-    for (const auto& m : messages_)
-      if (m.channel == channel) {
-        Msg msg;
-        if (msg.decode(m.bytes.data(), 0, static_cast<int>(m.bytes.size())) > 0) out.push_back(msg);
-      }
-    return out;
-  }
+  std::vector<Msg> decoded(const std::string& channel) const;
 
  private:
   void on(const lcm::ReceiveBuffer* rb, const std::string& channel) {
@@ -39,5 +31,45 @@ class BusRecorder {
   lcm::Subscription* sub_;
   std::vector<RecordedMessage> messages_;
 };
+
+template <class Msg>
+std::vector<Msg> decode_channel(const std::vector<RecordedMessage>& messages, const std::string& channel);
+
+template <class Msg>
+std::vector<Msg> BusRecorder::decoded(const std::string& channel) const {
+  return decode_channel<Msg>(messages_, channel);
+}
+
+}  // namespace tether::testing
+
+#include "common/runtime.hpp"
+#include "tests/support/pingpong.hpp"
+
+namespace tether::testing {
+
+// The reference run: pong (added first, 30 ms summaries) answers `pings` seeded pings sent
+// every 10 ms, in lockstep until the ping stops. Returns everything that crossed the bus.
+inline std::vector<RecordedMessage> lockstep_pingpong(uint64_t seed, int64_t pings) {
+  Lockstep ls;
+  PongNode pong(0, 30'000);
+  PingNode ping(seed, pings, 10'000);
+  ls.add(pong);
+  ls.add(ping);
+  BusRecorder rec(ls.lcm());
+  ls.run_for(1000 * kMicrosPerSecond);
+  ls.shutdown();
+  return rec.messages();
+}
+
+template <class Msg>
+std::vector<Msg> decode_channel(const std::vector<RecordedMessage>& messages, const std::string& channel) {
+  std::vector<Msg> out;
+  for (const auto& m : messages)
+    if (m.channel == channel) {
+      Msg msg;
+      if (msg.decode(m.bytes.data(), 0, static_cast<int>(m.bytes.size())) > 0) out.push_back(msg);
+    }
+  return out;
+}
 
 }  // namespace tether::testing

@@ -9,29 +9,12 @@
 using namespace tether;
 using namespace tether::testing;
 
-namespace {
-
-std::vector<RecordedMessage> run_pingpong(uint64_t seed, int64_t pings) {
-  Lockstep ls;
-  PongNode pong(0, 30'000);
-  PingNode ping(seed, pings, 10'000);
-  ls.add(pong);
-  ls.add(ping);
-  BusRecorder rec(ls.lcm());
-  EXPECT_FALSE(ls.run_for(60 * kMicrosPerSecond)) << "ping should have stopped the run";
-  EXPECT_STREQ(ls.stopped_by()->service().c_str(), "ping");
-  ls.shutdown();
-  return rec.messages();
-}
-
-}  // namespace
-
 TEST(Lockstep, SameSeedGivesByteIdenticalStreams) {
-  const auto a = run_pingpong(42, 300);
-  const auto b = run_pingpong(42, 300);
+  const auto a = lockstep_pingpong(42, 300);
+  const auto b = lockstep_pingpong(42, 300);
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) ASSERT_EQ(a[i], b[i]) << "message " << i << " on " << a[i].channel;
-  const auto c = run_pingpong(43, 300);
+  const auto c = lockstep_pingpong(43, 300);
   ASSERT_EQ(a.size(), c.size());
   EXPECT_NE(a, c) << "the seed must change the payload";
 
@@ -46,16 +29,21 @@ TEST(Lockstep, SameSeedGivesByteIdenticalStreams) {
   EXPECT_GT(heartbeats, 20u);  // 3 s at 5 Hz, two nodes
 }
 
-TEST(Lockstep, EveryPingIsAnsweredInItsOwnTickWithTheTraceCarried) {
+TEST(Lockstep, PingStopsTheRunAtItsCount) {
   Lockstep ls;
-  PongNode pong(0, 30'000);
-  PingNode ping(7, 50, 10'000);
-  ls.add(pong);
+  PingNode ping(1, 5, 10'000);
   ls.add(ping);
-  BusRecorder rec(ls.lcm());
-  ls.run_for(10 * kMicrosPerSecond);
-  const auto pings = rec.decoded<device_sample_t>(kPingChannel);
-  const auto pongs = rec.decoded<target_t>(kPongChannel);
+  EXPECT_FALSE(ls.run_for(60 * kMicrosPerSecond));
+  ASSERT_NE(ls.stopped_by(), nullptr);
+  EXPECT_EQ(ls.stopped_by()->service(), "ping");
+  EXPECT_EQ(ls.stopped_by()->stop_reason(), "sent 5 pings");
+  EXPECT_EQ(ls.now_us(), 1'050'000);  // the clock stops at the tick that asked to stop
+}
+
+TEST(Lockstep, EveryPingIsAnsweredInItsOwnTickWithTheTraceCarried) {
+  const auto messages = lockstep_pingpong(7, 50);
+  const auto pings = decode_channel<device_sample_t>(messages, kPingChannel);
+  const auto pongs = decode_channel<target_t>(messages, kPongChannel);
   ASSERT_EQ(pings.size(), 50u);
   ASSERT_EQ(pongs.size(), 50u);
   for (size_t i = 0; i < pongs.size(); ++i) {

@@ -64,17 +64,7 @@ TEST(Processes, PingPongOverUdpExchangesTheLockstepSequence) {
   constexpr uint64_t kSeed = 42;
 
   // Reference: the same nodes in lockstep.
-  std::vector<target_t> expected;
-  {
-    Lockstep ls;
-    PongNode pong(0, 30'000);
-    PingNode ping(kSeed, kPings, 10'000);
-    ls.add(pong);
-    ls.add(ping);
-    BusRecorder rec(ls.lcm());
-    ls.run_for(10 * kMicrosPerSecond);
-    expected = rec.decoded<target_t>(kPongChannel);
-  }
+  const auto expected = decode_channel<target_t>(lockstep_pingpong(kSeed, kPings), kPongChannel);
   ASSERT_EQ(expected.size(), static_cast<size_t>(kPings));
 
   const std::string url = unique_test_lcm_url();
