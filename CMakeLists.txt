@@ -29,6 +29,12 @@ find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(orocos_kdl REQUIRED)
+find_package(urdfdom REQUIRED)   # its pkg-config file forces -std=c++11; the CMake config does not
+find_package(fcl REQUIRED)
+find_package(mujoco REQUIRED)    # needs libqhull-dev for its include path
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenGL REQUIRED COMPONENTS EGL)
 
 include(cmake/TetherLcmTypes.cmake)
 tether_lcmtypes(tether_lcmtypes ${CMAKE_CURRENT_SOURCE_DIR}/lcmtypes/tether)
@@ -43,6 +49,7 @@ if(NOT TETHER_GIT_DESCRIBE)
 endif()
 
 add_subdirectory(common)
+add_subdirectory(sim)
 add_subdirectory(services)
 add_subdirectory(tools)
 

@@ -17,9 +17,6 @@ target_link_libraries(tether_common PUBLIC
 target_compile_definitions(tether_common PRIVATE TETHER_GIT_DESCRIBE="${TETHER_GIT_DESCRIBE}")
 
 # libtether_robot: URDF -> KDL chain, limits, FK, FCL collision shapes (common/robot_model).
-find_package(orocos_kdl REQUIRED)
-find_package(urdfdom REQUIRED)   # its pkg-config file forces -std=c++11; the CMake config does not
-find_package(fcl REQUIRED)
 add_library(tether_robot robot_model.cpp)
 target_include_directories(tether_robot PUBLIC ${PROJECT_SOURCE_DIR} ${orocos_kdl_INCLUDE_DIRS})
 target_include_directories(tether_robot SYSTEM PUBLIC ${urdfdom_INCLUDE_DIRS})

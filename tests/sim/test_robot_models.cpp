@@ -132,7 +132,7 @@ TEST(RobotModel, TipOffsetMovesTheTcp) {
   EXPECT_NEAR(offset.forward_kinematics(q).translation().z() - plain.forward_kinematics(q).translation().z(), 0.05,
               1e-12);
   EXPECT_NEAR(plain.forward_kinematics(q).translation().z(), 0.1575 + 0.2025 + 0.2045 + 0.2155 + 0.1845 + 0.2155 +
-                                                                 0.081 + 0.045 + 0.12,  // flange + TCP offset
+                                                                 0.081 + 0.045 + 0.075,  // flange + TCP offset
               1e-12);
 }
 

@@ -93,6 +93,6 @@
     <collision><origin xyz="0 -0.006 0.025"/><geometry><box size="0.02 0.012 0.05"/></geometry></collision>
   </link>
   <joint name="tcp_joint" type="fixed"><parent link="hand"/><child link="tcp"/>
-    <origin xyz="0 0 0.12" rpy="0 0 0"/></joint>
+    <origin xyz="0 0 0.075" rpy="0 0 0"/></joint>
   <link name="tcp"/>
 </robot>

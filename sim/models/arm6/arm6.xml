@@ -38,8 +38,8 @@
                   <body name="hand" pos="0 0.1 0" quat="0.707106781 -0.707106781 0 0">
                     <inertial pos="0 0 0.02" mass="0.6" diaginertia="0.0015 0.0005 0.0015"/>
                     <geom name="hand_geom" type="box" size="0.03 0.08 0.02" pos="0 0 0.02" rgba="0.2 0.2 0.2 1"/>
-                    <site name="tcp" pos="0 0 0.12" size="0.005"/>
-                    <camera name="wrist" pos="0.06 0 0" xyaxes="0 -1 0 0.5 0 0.866" fovy="70"/>
+                    <site name="tcp" pos="0 0 0.075" size="0.005"/>
+                    <camera name="wrist" pos="0.05 0 0.01" xyaxes="0 -1 0 -0.94 0 0.34" fovy="75"/>
                     <body name="finger_left" pos="0 0 0.04">
                       <joint name="finger_left_joint" type="slide" axis="0 1 0" range="0 0.04" damping="5" armature="0.01"/>
                       <inertial pos="0 0.006 0.025" mass="0.05" diaginertia="0.00001 0.00001 0.000005"/>
@@ -71,7 +71,4 @@
     <position name="joint6_act" joint="joint6" ctrlrange="-6.283 6.283" forcerange="-28 28"/>
     <position name="gripper_act" joint="finger_left_joint" ctrlrange="0 0.04" kp="400" forcerange="-40 40"/>
   </actuator>
-  <keyframe>
-    <key name="home" qpos="0 0.6 1.5 1 0 0 0 0" ctrl="0 0.6 1.5 1 0 0 0"/>
-  </keyframe>
 </mujoco>

@@ -1,0 +1,331 @@
+#include "sim/follower/follower.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <stdexcept>
+
+#include "common/frames.hpp"
+#include "common/robot_model.hpp"
+
+namespace tether {
+namespace {
+
+std::string resolve(const std::string& path, const std::string& base_dir) {
+  if (path.empty() || std::filesystem::path(path).is_absolute()) return path;
+  return (std::filesystem::path(base_dir) / path).lexically_normal().string();
+}
+
+// splitmix64: portable, so a seed means the same cube pose everywhere.
+uint64_t splitmix64(uint64_t& s) {
+  uint64_t z = (s += 0x9e3779b97f4a7c15ull);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  return z ^ (z >> 31);
+}
+double uniform(uint64_t& s, double lo, double hi) {
+  return lo + (hi - lo) * (static_cast<double>(splitmix64(s) >> 11) * 0x1.0p-53);
+}
+
+int require_id(const mjModel* m, mjtObj type, const std::string& name, const char* what) {
+  const int id = mj_name2id(m, type, name.c_str());
+  if (id < 0) throw std::runtime_error(std::string("scene has no ") + what + " '" + name + "'");
+  return id;
+}
+
+Eigen::Isometry3d body_pose(const mjData* d, int body) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  const mjtNum* q = d->xquat + 4 * body;
+  T.linear() = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(d->xpos[3 * body], d->xpos[3 * body + 1], d->xpos[3 * body + 2]);
+  return T;
+}
+
+}  // namespace
+
+FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
+  FollowerConfig c;
+  c.robot_config = resolve(cfg.get_string("follower.robot", c.robot_config), base_dir);
+  c.scene = resolve(cfg.get_string("follower.scene", c.scene), base_dir);
+  c.physics_rate_hz = cfg.get_double("follower.physics_rate_hz", c.physics_rate_hz, 100, 20000);
+  c.command_rate_hz = cfg.get_double("follower.command_rate_hz", c.command_rate_hz, 1, 10000);
+  c.stale_timeout_s = cfg.get_double("follower.stale_timeout_s", c.stale_timeout_s, 0, 10);
+  c.gravity_compensation = cfg.get_bool("follower.gravity_compensation", c.gravity_compensation);
+  c.cube_x_min_m = cfg.get_double("follower.cube_x_min_m", c.cube_x_min_m);
+  c.cube_x_max_m = cfg.get_double("follower.cube_x_max_m", c.cube_x_max_m);
+  c.cube_y_min_m = cfg.get_double("follower.cube_y_min_m", c.cube_y_min_m);
+  c.cube_y_max_m = cfg.get_double("follower.cube_y_max_m", c.cube_y_max_m);
+  c.cube_yaw_max_rad = cfg.get_double("follower.cube_yaw_max_rad", c.cube_yaw_max_rad, 0, M_PI);
+  c.success_hold_s = cfg.get_double("follower.success_hold_s", c.success_hold_s, 0, 60);
+  c.rest_speed_m_s = cfg.get_double("follower.rest_speed_m_s", c.rest_speed_m_s, 0, 10);
+  if (c.cube_x_min_m > c.cube_x_max_m || c.cube_y_min_m > c.cube_y_max_m)
+    throw ConfigError(cfg.source() + ": follower cube region has min > max");
+  return c;
+}
+
+Micros FollowerConfig::stale_timeout_us() const {
+  return stale_timeout_s > 0 ? from_seconds(stale_timeout_s) : 3 * period_from_rate_hz(command_rate_hz);
+}
+
+RobotDescription RobotDescription::load(const std::string& toml_path) {
+  Config cfg = Config::load_file(toml_path);
+  const std::string dir = std::filesystem::path(toml_path).parent_path().string();
+  RobotDescription r;
+  r.name = cfg.get_string("robot.name", "");
+  r.urdf = resolve(cfg.get_string("robot.urdf", ""), dir);
+  r.mjcf = resolve(cfg.get_string("robot.mjcf", ""), dir);
+  r.base_link = cfg.get_string("robot.base_link", "base_link");
+  r.tip_link = cfg.get_string("robot.tip_link", "tcp");
+  r.gripper_joint = cfg.get_string("robot.gripper_joint", "");
+  r.gripper_actuator = cfg.get_string("robot.gripper_actuator", "");
+  r.gripper_travel_m = cfg.get_double("robot.gripper_travel_m", 0.04, 1e-4, 1.0);
+  r.home = cfg.get_doubles("robot.home", {});
+  cfg.finish();
+  if (r.name.empty() || r.urdf.empty()) throw ConfigError(toml_path + ": robot.name and robot.urdf are required");
+  return r;
+}
+
+MujocoFollower::MujocoFollower(const FollowerConfig& config)
+    : cfg_(config), robot_(RobotDescription::load(config.robot_config)), gate_({}) {
+  const RobotModel model = RobotModel::load_urdf_file(robot_.urdf, {robot_.base_link, robot_.tip_link});
+  joint_names_ = model.joint_names();
+  if (robot_.home.size() != joint_names_.size())
+    throw std::runtime_error(config.robot_config + ": robot.home has " + std::to_string(robot_.home.size()) +
+                             " values for " + std::to_string(joint_names_.size()) + " joints");
+  gate_ = CommandGate(joint_names_);
+
+  char err[1000] = "";
+  if (!std::filesystem::is_regular_file(cfg_.scene)) throw std::runtime_error(cfg_.scene + ": no such scene file");
+  m_ = mj_loadXML(cfg_.scene.c_str(), nullptr, err, sizeof err);
+  if (!m_) throw std::runtime_error(cfg_.scene + ": " + err);
+  d_ = mj_makeData(m_);
+  dt_us_ = period_from_rate_hz(cfg_.physics_rate_hz);
+  m_->opt.timestep = static_cast<double>(dt_us_) * 1e-6;
+  stale_timeout_us_ = cfg_.stale_timeout_us();
+
+  for (const auto& name : joint_names_) {
+    const int j = require_id(m_, mjOBJ_JOINT, name, "joint");
+    qpos_adr_.push_back(m_->jnt_qposadr[j]);
+    dof_adr_.push_back(m_->jnt_dofadr[j]);
+    int act = -1;
+    for (int a = 0; a < m_->nu; ++a)
+      if (m_->actuator_trntype[a] == mjTRN_JOINT && m_->actuator_trnid[2 * a] == j) act = a;
+    if (act < 0) throw std::runtime_error(cfg_.scene + ": joint '" + name + "' has no actuator");
+    actuator_.push_back(act);
+  }
+  const int gj = require_id(m_, mjOBJ_JOINT, robot_.gripper_joint, "gripper joint");
+  gripper_qpos_ = m_->jnt_qposadr[gj];
+  gripper_dof_ = m_->jnt_dofadr[gj];
+  gripper_actuator_ = require_id(m_, mjOBJ_ACTUATOR, robot_.gripper_actuator, "gripper actuator");
+  cube_body_ = require_id(m_, mjOBJ_BODY, cfg_.cube_body, "cube body");
+  if (m_->body_jntnum[cube_body_] != 1 || m_->jnt_type[m_->body_jntadr[cube_body_]] != mjJNT_FREE)
+    throw std::runtime_error(cfg_.scene + ": body '" + cfg_.cube_body + "' needs exactly one free joint");
+  cube_qpos_ = m_->jnt_qposadr[m_->body_jntadr[cube_body_]];
+  cube_geom_ = m_->body_geomadr[cube_body_];
+  goal_geom_ = require_id(m_, mjOBJ_GEOM, cfg_.goal_geom, "goal geom");
+  for (const auto& g : cfg_.finger_geoms) finger_geoms_.push_back(require_id(m_, mjOBJ_GEOM, g, "finger geom"));
+  reset(0, "", 0);
+}
+
+MujocoFollower::~MujocoFollower() {
+  mj_deleteData(d_);
+  mj_deleteModel(m_);
+}
+
+void MujocoFollower::reset(int64_t seed, const std::string& episode_id, Micros now_us) {
+  mj_resetData(m_, d_);
+  for (size_t i = 0; i < qpos_adr_.size(); ++i) {
+    d_->qpos[qpos_adr_[i]] = robot_.home[i];
+    d_->ctrl[actuator_[i]] = robot_.home[i];
+  }
+  // Gripper open; a joint coupled to it by an equality (the mimic finger) opens with it.
+  const int gj = mj_name2id(m_, mjOBJ_JOINT, robot_.gripper_joint.c_str());
+  d_->qpos[gripper_qpos_] = robot_.gripper_travel_m;
+  for (int e = 0; e < m_->neq; ++e)
+    if (m_->eq_type[e] == mjEQ_JOINT && m_->eq_obj2id[e] == gj)
+      d_->qpos[m_->jnt_qposadr[m_->eq_obj1id[e]]] = robot_.gripper_travel_m;
+  gripper_cmd_ = 1.0;
+  d_->ctrl[gripper_actuator_] = robot_.gripper_travel_m;
+
+  uint64_t rng = static_cast<uint64_t>(seed) * 0x2545F4914F6CDD1Dull + 1;
+  const double x = uniform(rng, cfg_.cube_x_min_m, cfg_.cube_x_max_m);
+  const double y = uniform(rng, cfg_.cube_y_min_m, cfg_.cube_y_max_m);
+  const double yaw = uniform(rng, -cfg_.cube_yaw_max_rad, cfg_.cube_yaw_max_rad);
+  const double half = m_->geom_size[3 * cube_geom_ + 2];
+  double* cq = d_->qpos + cube_qpos_;
+  cq[0] = x;
+  cq[1] = y;
+  cq[2] = half;
+  cq[3] = std::cos(yaw / 2);
+  cq[4] = 0;
+  cq[5] = 0;
+  cq[6] = std::sin(yaw / 2);
+  mj_forward(m_, d_);
+
+  t0_us_ = now_us;
+  steps_ = 0;
+  mode_ = follower_state_t::MODE_IDLE;
+  gate_.clear();
+  last_trace_ = trace_t{};
+  last_trace_.device_seq = -1;
+  episode_id_ = episode_id;
+  seed_ = seed;
+  grasped_ = in_goal_ = was_lifted_ = success_ = false;
+  phase_ = task_state_t::PHASE_RESET;
+  rest_since_us_ = -1;
+}
+
+void MujocoFollower::advance_to(Micros now_us) {
+  const int64_t target = (now_us - t0_us_) / dt_us_;
+  while (steps_ < target) step_once();
+}
+
+void MujocoFollower::step_once() {
+  const Micros t = t0_us_ + steps_ * dt_us_;
+  const bool commanded = mode_ == follower_state_t::MODE_FOLLOWING || mode_ == follower_state_t::MODE_HOLD_COMMANDED;
+  if (commanded && t - gate_.last_accept_us() > stale_timeout_us_) {
+    hold_measured();  // defense in depth: stale commands never keep the arm moving
+    mode_ = follower_state_t::MODE_HOLD_STALE;
+    ++stale_holds_;
+  }
+  if (cfg_.gravity_compensation)  // bias forces of the current state (computed by the last step)
+    for (int dof : dof_adr_) d_->qfrc_applied[dof] = d_->qfrc_bias[dof];
+  mj_step(m_, d_);
+  ++steps_;
+  update_task();
+}
+
+void MujocoFollower::hold_measured() {
+  for (size_t i = 0; i < qpos_adr_.size(); ++i) d_->ctrl[actuator_[i]] = d_->qpos[qpos_adr_[i]];
+  d_->ctrl[gripper_actuator_] = d_->qpos[gripper_qpos_];
+}
+
+CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Micros now_us) {
+  const auto v = gate_.check(c, now_us, stale_timeout_us_);
+  if (v != CommandGate::Verdict::kAccepted && v != CommandGate::Verdict::kTakeover) {
+    ++rejected_;
+    return v;
+  }
+  switch (c.mode) {
+    case joint_command_t::MODE_POSITION:
+      for (size_t i = 0; i < actuator_.size(); ++i) d_->ctrl[actuator_[i]] = c.position[i];
+      gripper_cmd_ = std::clamp(c.gripper_opening, 0.0, 1.0);
+      d_->ctrl[gripper_actuator_] = gripper_cmd_ * robot_.gripper_travel_m;
+      mode_ = follower_state_t::MODE_FOLLOWING;
+      break;
+    case joint_command_t::MODE_HOLD:  // keep the last approved command
+      if (mode_ == follower_state_t::MODE_HOLD_STALE || mode_ == follower_state_t::MODE_IDLE) hold_measured();
+      mode_ = follower_state_t::MODE_HOLD_COMMANDED;
+      break;
+    default:  // MODE_HOLD_MEASURED
+      hold_measured();
+      mode_ = follower_state_t::MODE_HOLD_COMMANDED;
+      break;
+  }
+  last_trace_ = c.trace;
+  return v;
+}
+
+bool MujocoFollower::cube_touches(int geom) const {
+  for (int i = 0; i < d_->ncon; ++i) {
+    const mjContact& c = d_->contact[i];
+    if ((c.geom1 == geom && c.geom2 == cube_geom_) || (c.geom2 == geom && c.geom1 == cube_geom_)) return true;
+  }
+  return false;
+}
+
+void MujocoFollower::update_task() {
+  bool all_fingers = true, any_finger = false;
+  for (int g : finger_geoms_) {
+    const bool t = cube_touches(g);
+    all_fingers = all_fingers && t;
+    any_finger = any_finger || t;
+  }
+  grasped_ = all_fingers;
+  const double half = m_->geom_size[3 * cube_geom_ + 2];
+  const double* p = d_->xpos + 3 * cube_body_;
+  const double* gp = d_->geom_xpos + 3 * goal_geom_;
+  const double* gs = m_->geom_size + 3 * goal_geom_;
+  const bool on_table = p[2] < half + 0.005;
+  const bool lifted = p[2] > half + 0.01;
+  if (grasped_ && lifted) was_lifted_ = true;
+  in_goal_ = std::abs(p[0] - gp[0]) <= gs[0] && std::abs(p[1] - gp[1]) <= gs[1] && on_table;
+  const double* v = d_->qvel + m_->jnt_dofadr[m_->body_jntadr[cube_body_]];
+  const bool at_rest = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) < cfg_.rest_speed_m_s;
+  const Micros t = t0_us_ + steps_ * dt_us_;
+  if (in_goal_ && !any_finger && at_rest) {
+    if (rest_since_us_ < 0) rest_since_us_ = t;
+    success_ = t - rest_since_us_ >= from_seconds(cfg_.success_hold_s);
+  } else {
+    rest_since_us_ = -1;
+    success_ = false;
+  }
+  if (in_goal_ && !any_finger)
+    phase_ = task_state_t::PHASE_PLACED;
+  else if (grasped_)
+    phase_ = lifted ? task_state_t::PHASE_TRANSPORT : task_state_t::PHASE_GRASPED;
+  else if (was_lifted_ && on_table && !in_goal_)
+    phase_ = task_state_t::PHASE_DROPPED;
+  else if (phase_ != task_state_t::PHASE_DROPPED)
+    phase_ = task_state_t::PHASE_REACH;
+}
+
+std::vector<double> MujocoFollower::measured_positions() const {
+  std::vector<double> q;
+  for (int a : qpos_adr_) q.push_back(d_->qpos[a]);
+  return q;
+}
+
+follower_state_t MujocoFollower::state(Micros now_us) const {
+  follower_state_t s{};
+  s.trace = last_trace_;
+  s.trace.utime_state = now_us;
+  s.robot = robot_.name;
+  s.num_joints = static_cast<int16_t>(joint_names_.size());
+  s.joint_names = joint_names_;
+  for (size_t i = 0; i < joint_names_.size(); ++i) {
+    s.position.push_back(d_->qpos[qpos_adr_[i]]);
+    s.velocity.push_back(d_->qvel[dof_adr_[i]]);
+    s.effort.push_back(d_->actuator_force[actuator_[i]]);
+  }
+  s.gripper_opening = std::clamp(d_->qpos[gripper_qpos_] / robot_.gripper_travel_m, 0.0, 1.0);
+  const int base = mj_name2id(m_, mjOBJ_BODY, robot_.base_link.c_str());
+  const int site = mj_name2id(m_, mjOBJ_SITE, robot_.tip_link.c_str());
+  Eigen::Isometry3d tcp = Eigen::Isometry3d::Identity();
+  if (site >= 0) {
+    Eigen::Matrix3d R;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) R(r, c) = d_->site_xmat[9 * site + 3 * r + c];
+    tcp.linear() = R;
+    tcp.translation() = Eigen::Vector3d(d_->site_xpos[3 * site], d_->site_xpos[3 * site + 1], d_->site_xpos[3 * site + 2]);
+  }
+  s.tcp_pose = to_pose(body_pose(d_, std::max(base, 0)).inverse() * tcp);
+  s.mode = mode_;
+  s.accepted_owner = gate_.owner();
+  s.last_command_seq = gate_.has_owner() ? gate_.last_seq() : -1;
+  s.rejected_commands = rejected_;
+  return s;
+}
+
+task_state_t MujocoFollower::task(Micros now_us) const {
+  task_state_t t{};
+  t.trace.utime_state = now_us;
+  t.trace.device_seq = -1;
+  t.task = "pick_place_cube";
+  t.episode_id = episode_id_;
+  t.seed = seed_;
+  const int base = mj_name2id(m_, mjOBJ_BODY, robot_.base_link.c_str());
+  const Eigen::Isometry3d base_inv = body_pose(d_, std::max(base, 0)).inverse();
+  t.object_pose = to_pose(base_inv * body_pose(d_, cube_body_));
+  Eigen::Isometry3d goal = Eigen::Isometry3d::Identity();
+  goal.translation() = Eigen::Vector3d(d_->geom_xpos[3 * goal_geom_], d_->geom_xpos[3 * goal_geom_ + 1],
+                                       d_->geom_xpos[3 * goal_geom_ + 2]);
+  t.goal_pose = to_pose(base_inv * goal);
+  t.grasp_detected = grasped_;
+  t.object_in_goal = in_goal_;
+  t.success = success_;
+  t.phase = phase_;
+  return t;
+}
+
+}  // namespace tether

@@ -1,0 +1,223 @@
+// The MuJoCo follower core: who may command it, what it does when commands stop, determinism,
+// and the task's success predicate.
+#include <gtest/gtest.h>
+
+#include "common/decode.hpp"
+#include "tests/sim/follower_fixture.hpp"
+
+using namespace tether;
+using namespace tether::testing;
+
+namespace {
+joint_command_t gate_cmd(const std::string& owner, int64_t lease, int64_t seq, int64_t expiry = 0) {
+  joint_command_t c{};
+  c.owner = owner;
+  c.lease_id = lease;
+  c.seq = seq;
+  c.lease_expiry_utime = expiry;
+  c.joint_names = {"a", "b"};
+  c.num_joints = 2;
+  return c;
+}
+using V = CommandGate::Verdict;
+}  // namespace
+
+TEST(CommandGate, OneOwnerAtATimeUntilItsLeaseLapses) {
+  CommandGate g({"a", "b"});
+  const Micros stale = 6000;
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 0), 1000, stale), V::kTakeover);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 1), 2000, stale), V::kAccepted);
+  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 0), 3000, stale), V::kNotOwner);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 8, 0), 3000, stale), V::kNotOwner);  // same name, new lease
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 1), 3000, stale), V::kSeqNotIncreasing);
+  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 1), 2000 + stale, stale), V::kNotOwner);  // still alive at the edge
+  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 2), 2001 + stale, stale), V::kTakeover);  // lapsed: take over
+  EXPECT_EQ(g.owner(), "servo2");
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 5), 9000, stale), V::kNotOwner);
+}
+
+TEST(CommandGate, ExpiredLeasesAndWrongJointsAreRejected) {
+  CommandGate g({"a", "b"});
+  EXPECT_EQ(g.check(gate_cmd("s", 1, 0, 500), 1000, 6000), V::kExpired);
+  auto c = gate_cmd("s", 1, 0);
+  c.joint_names = {"b", "a"};
+  EXPECT_EQ(g.check(c, 1000, 6000), V::kJointMismatch);
+  EXPECT_FALSE(g.has_owner());
+  EXPECT_EQ(g.check(gate_cmd("s", 1, 0, 5000), 1000, 6000), V::kTakeover);
+  EXPECT_EQ(g.check(gate_cmd("t", 2, 0), 5001, 60000), V::kTakeover);  // s's lease expired at 5000
+}
+
+TEST(Follower, HoldsHomeWithoutCommands) {
+  MujocoFollower f(shipped_follower_config());
+  const auto home = f.measured_positions();
+  f.advance_to(1'000'000);
+  EXPECT_EQ(f.steps(), 1000);
+  const auto q = f.measured_positions();
+  for (size_t i = 0; i < q.size(); ++i) EXPECT_NEAR(q[i], home[i], 2e-3) << f.joint_names()[i];
+  EXPECT_EQ(f.mode(), +follower_state_t::MODE_IDLE);
+  const follower_state_t s = f.state(1'000'000);
+  EXPECT_FALSE(validate(s)) << validate(s)->text;
+  EXPECT_NEAR(s.tcp_pose.position[0], 0.45, 5e-3);
+  EXPECT_NEAR(s.tcp_pose.position[2], 0.25, 5e-3);
+}
+
+TEST(Follower, RejectsASecondOwnerAndCountsIt) {
+  MujocoFollower f(shipped_follower_config());
+  auto q = f.measured_positions();
+  Micros t = 0;
+  for (int k = 0; k < 50; ++k) {
+    t += 2000;
+    q[0] += 0.002;
+    EXPECT_EQ(f.apply_command(position_command(f, "servoA", 1, k, q, 1.0, t), t), k ? V::kAccepted : V::kTakeover);
+    f.advance_to(t);
+  }
+  auto intruder = q;
+  intruder[0] = -1.0;  // would swing joint1 the other way
+  t += 1000;
+  EXPECT_EQ(f.apply_command(position_command(f, "servoB", 2, 0, intruder, 0.0, t), t), V::kNotOwner);
+  EXPECT_EQ(f.rejected(), 1);
+  f.advance_to(t + 1000);
+  EXPECT_EQ(f.state(t).accepted_owner, "servoA");
+  EXPECT_EQ(f.state(t).rejected_commands, 1);
+  EXPECT_GT(f.measured_positions()[0], 0.05);  // still where A sent it
+}
+
+TEST(Follower, StaleCommandsHoldTheMeasuredPositionWithinOnePeriodAndDoNotDrift) {
+  FollowerConfig cfg = shipped_follower_config();
+  MujocoFollower f(cfg);
+  const Micros period = 2000, timeout = cfg.stale_timeout_us();
+  ASSERT_EQ(timeout, 3 * period);
+  auto q = f.measured_positions();
+  Micros t = 0;
+  for (int k = 0; k < 500; ++k) {  // joint1 at 0.5 rad/s for 1 s
+    t += period;
+    q[0] += 0.5 * 2e-3;
+    f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t);
+    f.advance_to(t);
+  }
+  const Micros last = t;
+  ASSERT_EQ(f.mode(), +follower_state_t::MODE_FOLLOWING);
+  Micros switched = -1;
+  while (t < last + timeout + 5 * period) {
+    t += 1000;
+    f.advance_to(t);
+    if (switched < 0 && f.mode() == follower_state_t::MODE_HOLD_STALE) switched = t;
+  }
+  ASSERT_GT(switched, 0) << "never held";
+  EXPECT_GT(switched, last + timeout);
+  EXPECT_LE(switched, last + timeout + period) << "held later than one period after the timeout";
+  EXPECT_EQ(f.stale_holds(), 1);
+  const double at_hold = f.measured_positions()[0];
+  f.advance_to(last + 500'000);
+  const double settled = f.measured_positions()[0];
+  f.advance_to(last + 2'500'000);
+  EXPECT_LT(std::abs(settled - at_hold), 0.02) << "moved on after the hold";
+  EXPECT_LT(std::abs(f.measured_positions()[0] - settled), 1e-4) << "drifts while holding";
+  EXPECT_LT(std::abs(f.state(t).velocity[0]), 1e-3);
+}
+
+TEST(Follower, SameSeedAndCommandsGiveABitwiseIdenticalStateStream) {
+  auto run = [](int64_t seed) {
+    MujocoFollower f(shipped_follower_config());
+    f.reset(seed, "ep", 0);
+    std::vector<uint8_t> stream, buf;
+    auto q = f.measured_positions();
+    for (int k = 0; k < 400; ++k) {
+      const Micros t = 2000 * (k + 1);
+      q[1] += 0.0005;
+      q[3] -= 0.0005;
+      f.apply_command(position_command(f, "servo", 1, k, q, k < 200 ? 1.0 : 0.3, t), t);
+      f.advance_to(t);
+      encode_into(f.state(t), buf);
+      stream.insert(stream.end(), buf.begin(), buf.end());
+      encode_into(f.task(t), buf);
+      stream.insert(stream.end(), buf.begin(), buf.end());
+    }
+    return stream;
+  };
+  const auto a = run(11), b = run(11), c = run(12);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+}
+
+TEST(Follower, ResetDrawsTheCubeFromTheDeclaredRegion) {
+  FollowerConfig cfg = shipped_follower_config();
+  MujocoFollower f(cfg);
+  std::set<double> xs;
+  for (int seed = 0; seed < 50; ++seed) {
+    f.reset(seed, "ep" + std::to_string(seed), 0);
+    const task_state_t t = f.task(0);
+    EXPECT_GE(t.object_pose.position[0], cfg.cube_x_min_m);
+    EXPECT_LE(t.object_pose.position[0], cfg.cube_x_max_m);
+    EXPECT_GE(t.object_pose.position[1], cfg.cube_y_min_m);
+    EXPECT_LE(t.object_pose.position[1], cfg.cube_y_max_m);
+    EXPECT_NEAR(t.object_pose.position[2], 0.02, 1e-9);
+    EXPECT_EQ(t.seed, seed);
+    EXPECT_EQ(t.phase, +task_state_t::PHASE_RESET);
+    xs.insert(t.object_pose.position[0]);
+  }
+  EXPECT_EQ(xs.size(), 50u);
+}
+
+namespace {
+task_state_t run_pick_place(const std::string& robot, int64_t seed, bool into_goal, bool* saw_grasp, bool* saw_transport) {
+  MujocoFollower f(shipped_follower_config(robot));
+  f.reset(seed, "ep", 0);
+  const task_state_t start = f.task(0);
+  const Eigen::Isometry3d cube = to_isometry(start.object_pose);
+  const double yaw = std::atan2(cube.linear()(1, 0), cube.linear()(0, 0));
+  Eigen::Vector2d drop(start.goal_pose.position[0], start.goal_pose.position[1]);
+  if (!into_goal) drop += Eigen::Vector2d(0.0, 0.2);  // 0.2 m beside the goal
+  ScriptedArm arm(f);
+  Micros now = 0;
+  arm.run(pick_and_place(cube.translation(), yaw, drop), now, [&] {
+    const task_state_t t = f.task(now);
+    *saw_grasp = *saw_grasp || t.grasp_detected;
+    *saw_transport = *saw_transport || t.phase == task_state_t::PHASE_TRANSPORT;
+  });
+  // Hold the retreat pose for 1.5 s so the success predicate can see the cube at rest.
+  arm.run({{Eigen::Vector3d(drop.x(), drop.y(), 0.15), 0.0, 1.0, 1.5}}, now);
+  return f.task(now);
+}
+}  // namespace
+
+TEST(Follower, ScriptedPickAndPlaceIntoTheGoalSucceeds) {
+  for (const std::string robot : {"arm7", "arm6"}) {
+    bool grasp = false, transport = false;
+    const task_state_t t = run_pick_place(robot, 3, true, &grasp, &transport);
+    EXPECT_TRUE(grasp) << robot;
+    EXPECT_TRUE(transport) << robot;
+    EXPECT_TRUE(t.object_in_goal) << robot << " cube at " << t.object_pose.position[0] << ", " << t.object_pose.position[1];
+    EXPECT_TRUE(t.success) << robot;
+    EXPECT_EQ(t.phase, +task_state_t::PHASE_PLACED) << robot;
+  }
+}
+
+TEST(Follower, DroppingTheCubeBesideTheGoalFails) {
+  bool grasp = false, transport = false;
+  const task_state_t t = run_pick_place("arm7", 3, false, &grasp, &transport);
+  EXPECT_TRUE(grasp);
+  EXPECT_FALSE(t.object_in_goal);
+  EXPECT_FALSE(t.success);
+  EXPECT_EQ(t.phase, +task_state_t::PHASE_DROPPED);
+}
+
+TEST(Follower, BadConfigsFailWithOneLineReasons) {
+  auto error = [](FollowerConfig c) -> std::string {
+    try {
+      MujocoFollower f(c);
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  };
+  FollowerConfig c = shipped_follower_config();
+  c.scene = "/nonexistent/scene.xml";
+  EXPECT_NE(error(c).find("no such scene file"), std::string::npos);
+  c = shipped_follower_config();
+  c.cube_body = "ball";
+  EXPECT_NE(error(c).find("scene has no cube body 'ball'"), std::string::npos);
+  c = shipped_follower_config();
+  c.robot_config = "/nonexistent/robot.toml";
+  EXPECT_NE(error(c).find("cannot read config"), std::string::npos);
+}
