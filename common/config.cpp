@@ -166,6 +166,21 @@ std::vector<double> Config::get_doubles(std::string_view key, const std::vector<
   return out;
 }
 
+std::vector<std::string> Config::get_strings(std::string_view key, const std::vector<std::string>& default_value) {
+  consumed_.emplace(key);
+  const toml::node* n = find(key);
+  if (!n) return default_value;
+  const toml::array* a = n->as_array();
+  if (!a) fail(n, key, std::string("must be an array of strings, got ") + type_name(*n));
+  std::vector<std::string> out;
+  for (auto&& e : *a) {
+    auto v = e.value_exact<std::string>();
+    if (!v) fail(n, key, std::string("must be an array of strings, has a ") + type_name(e));
+    out.push_back(*v);
+  }
+  return out;
+}
+
 void Config::accept_subtree(std::string_view key) { consumed_.emplace(std::string(key) + ".*"); }
 
 void Config::finish() const {

@@ -56,6 +56,8 @@ class Config {
   std::vector<double> get_doubles(std::string_view key, const std::vector<double>& default_value,
                                   std::optional<size_t> required_size = std::nullopt);
 
+  std::vector<std::string> get_strings(std::string_view key, const std::vector<std::string>& default_value);
+
   // Marks a whole subtree as consumed (a caller that walks it itself).
   void accept_subtree(std::string_view key);
 

@@ -1,2 +1,3 @@
-# One folder per process: services/<name>/{<name>.hpp,<name>.cpp (pure core), node, main.cpp}.
-# Services arrive with their issues (follower, pipeline, logger).
+# One folder per process: services/<name>/ holds its node adapter and a thin main.cpp; pure
+# cores live beside it or in sim/ (the follower). Binaries are named tether-<name>.
+add_subdirectory(follower_sim)

@@ -40,3 +40,7 @@ add_test(NAME sim.robot_files_are_generated_and_current
 tether_gtest(test_render sim/test_render.cpp)
 target_link_libraries(test_render PRIVATE tether_follower tether_render)
 target_compile_definitions(test_render PRIVATE TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
+tether_gtest(test_follower_node sim/test_follower_node.cpp)
+target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
+target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
+add_dependencies(test_follower_node tether-follower-sim)

@@ -91,3 +91,10 @@ TEST(Config, AcceptedSubtreeIsNotUnknown) {
   EXPECT_EQ(e.find("robots"), std::string::npos) << e;
   EXPECT_NE(e.find("other.k"), std::string::npos) << e;
 }
+
+TEST(Config, StringArrays) {
+  Config c = Config::from_string("cams = [\"front\", \"wrist\"]\nbad = [1]\n", "s.toml");
+  EXPECT_EQ(c.get_strings("cams", {}), (std::vector<std::string>{"front", "wrist"}));
+  EXPECT_NE(error_of([&] { c.get_strings("bad", {}); }).find("array of strings"), std::string::npos);
+  EXPECT_EQ(c.get_strings("none", {"x"}), (std::vector<std::string>{"x"}));
+}

@@ -1,0 +1,5 @@
+add_library(tether_follower_sim_node follower_sim_node.cpp)
+target_link_libraries(tether_follower_sim_node PUBLIC tether_follower tether_render)
+add_executable(tether-follower-sim main.cpp)
+target_link_libraries(tether-follower-sim PRIVATE tether_follower_sim_node)
+target_compile_definitions(tether-follower-sim PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,0 +1,37 @@
+// tether-follower-sim: the MuJoCo follower as a process on the bus.
+#include <filesystem>
+
+#include "common/cli.hpp"
+#include "common/runtime.hpp"
+#include "services/follower_sim/follower_sim_node.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app(
+      "MuJoCo follower: applies TETHER_COMMAND from the lease owner, publishes TETHER_STATE, TETHER_TASK and "
+      "camera images, holds by itself when commands go stale.",
+      "tether-follower-sim");
+  tether::CommonFlags flags;
+  tether::add_common_flags(app, flags);
+  std::string robot = "arm7";
+  bool no_cameras = false;
+  app.add_option("--robot", robot, "shipped robot when the config names none")->check(CLI::IsMember({"arm7", "arm6"}));
+  app.add_flag("--no-cameras", no_cameras, "do not render or publish camera images");
+  return tether::run_main(app, argc, argv, [&] {
+    tether::Config cfg = flags.config_path.empty() ? tether::Config() : tether::Config::load_file(flags.config_path);
+    const std::string base = flags.config_path.empty()
+                                 ? std::string(TETHER_SOURCE_DIR)
+                                 : std::filesystem::path(flags.config_path).parent_path().string();
+    tether::FollowerSimOptions o = tether::FollowerSimOptions::from(cfg, base);
+    cfg.finish();
+    if (o.follower.robot_config.empty())
+      o.follower.robot_config = std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ".toml";
+    if (o.follower.scene.empty())
+      o.follower.scene = std::string(TETHER_SOURCE_DIR) + "/sim/scenes/pick_place_" + robot + ".xml";
+    if (no_cameras) o.cameras.clear();
+    o.render_in_thread = true;  // real time: cameras must never stall the state loop
+    tether::FollowerSimNode node(std::move(o));
+    tether::RealtimeOptions rt;
+    if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;
+    return tether::run_realtime(node, rt);
+  });
+}

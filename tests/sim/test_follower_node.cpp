@@ -1,0 +1,224 @@
+// tether-follower-sim on the bus: in lockstep (rates, images, owner rejection, determinism,
+// resets) and as a real process over UDP (follows, then holds when commands stop).
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <thread>
+
+#include "common/channels.hpp"
+#include "common/runtime.hpp"
+#include "services/follower_sim/follower_sim_node.hpp"
+#include "tests/runtime/recorder.hpp"
+#include "tests/sim/follower_fixture.hpp"
+#include "tests/support/test_bus.hpp"
+
+extern char** environ;
+using namespace tether;
+using namespace tether::testing;
+
+namespace {
+
+// Sends position commands at 500 Hz that move joint1 at `speed` rad/s from the home pose.
+class Commander final : public Node {
+ public:
+  Commander(std::string owner, int64_t lease, std::vector<std::string> joints, std::vector<double> home, double speed)
+      : owner_(std::move(owner)), lease_(lease), joints_(std::move(joints)), q_(std::move(home)), speed_(speed) {}
+  std::string service_name() const override { return "commander-" + owner_; }
+  void setup(NodeContext& ctx) override {
+    ctx.add_timer("command", 2000, [this, &ctx](Micros now) {
+      q_[0] += speed_ * 0.002;
+      joint_command_t c{};
+      c.seq = seq_++;
+      c.trace.utime_command = now;
+      c.trace.device_seq = -1;
+      c.owner = owner_;
+      c.lease_id = lease_;
+      c.mode = joint_command_t::MODE_POSITION;
+      c.authority_state = 2;
+      c.num_joints = static_cast<int16_t>(joints_.size());
+      c.joint_names = joints_;
+      c.position = q_;
+      c.velocity.assign(q_.size(), 0);
+      c.gripper_opening = 1.0;
+      c.scale_authority = c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1;
+      ctx.publish(channel::kCommand, c);
+    });
+  }
+  double commanded() const { return q_[0]; }
+
+ private:
+  std::string owner_;
+  int64_t lease_;
+  std::vector<std::string> joints_;
+  std::vector<double> q_;
+  double speed_;
+  int64_t seq_ = 0;
+};
+
+FollowerSimOptions options(bool cameras) {
+  FollowerSimOptions o;
+  o.follower = shipped_follower_config("arm7");
+  if (!cameras) o.cameras.clear();
+  return o;
+}
+
+size_t count(const std::vector<RecordedMessage>& msgs, const std::string& channel) {
+  size_t n = 0;
+  for (const auto& m : msgs) n += m.channel == channel;
+  return n;
+}
+
+}  // namespace
+
+TEST(FollowerSimNode, LockstepPublishesAtItsRatesAndFollowsTheOwner) {
+  Lockstep ls;
+  FollowerSimNode follower(options(true));
+  Commander cmd("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.3);
+  ls.add(follower);
+  ls.add(cmd);
+  BusRecorder rec(ls.lcm());
+  ls.run_for(kMicrosPerSecond - 1);  // ticks at 0 .. 998 ms
+  const auto& msgs = rec.messages();
+  EXPECT_EQ(count(msgs, channel::kState), 500u);
+  EXPECT_EQ(count(msgs, channel::kTask), 50u);
+  EXPECT_EQ(count(msgs, channel::kCameraFront), 15u);
+  EXPECT_EQ(count(msgs, channel::kCameraWrist), 15u);
+  for (const auto& img : rec.decoded<image_t>(channel::kCameraFront)) {
+    ASSERT_FALSE(validate(img)) << validate(img)->text;
+    EXPECT_EQ(img.width, 320);
+    EXPECT_EQ(img.data[0], 0xFF);
+    EXPECT_EQ(img.data[1], 0xD8);
+  }
+  const auto states = rec.decoded<follower_state_t>(channel::kState);
+  for (const auto& s : states) ASSERT_FALSE(validate(s)) << validate(s)->text;
+  const follower_state_t& last = states.back();
+  EXPECT_EQ(last.accepted_owner, "servoA");
+  EXPECT_EQ(last.mode, +follower_state_t::MODE_FOLLOWING);
+  EXPECT_NEAR(last.position[0], cmd.commanded(), 0.01);  // 0.3 rad/s tracked within 10 mrad
+  EXPECT_GT(last.position[0], 0.25);
+  // The state carries the trace of the command it executes.
+  EXPECT_GT(last.trace.utime_command, 0);
+  EXPECT_LE(last.trace.utime_command, last.trace.utime_state);
+}
+
+TEST(FollowerSimNode, ASecondServoOnTheBusIsRejectedAndCounted) {
+  Lockstep ls;
+  FollowerSimNode follower(options(false));
+  Commander a("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.3);
+  Commander b("servoB", 2, follower.core().joint_names(), follower.core().robot().home, -0.3);
+  NodeContext& fctx = ls.add(follower);
+  ls.add(a);
+  ls.add(b);
+  BusRecorder rec(ls.lcm());
+  ls.run_for(500'000);
+  const auto states = rec.decoded<follower_state_t>(channel::kState);
+  EXPECT_EQ(states.back().accepted_owner, "servoA");
+  EXPECT_GT(states.back().position[0], 0.1);  // moved A's way, not B's
+  // Ticks at 0, 2, ..., 500 ms: 251 commands each. The follower was added first, so its state at
+  // 500 ms went out before that tick's rejection.
+  EXPECT_EQ(fctx.counters().get("command.not_owner"), 251);
+  EXPECT_EQ(states.back().rejected_commands, 250);
+}
+
+TEST(FollowerSimNode, LockstepIsDeterministicAndResetsBySeed) {
+  auto run = [](int64_t seed) {
+    Lockstep ls;
+    FollowerSimNode follower(options(false));
+    Commander cmd("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.2);
+    ls.add(follower);
+    ls.add(cmd);
+    BusRecorder rec(ls.lcm(), "TETHER_(STATE|TASK)");
+    ls.run_for(100'000);
+    episode_event_t e{};
+    e.kind = episode_event_t::KIND_RESET;
+    e.episode_id = "ep1";
+    e.seed = seed;
+    std::vector<uint8_t> buf;
+    encode_into(e, buf);
+    ls.lcm().publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+    ls.run_for(400'000);
+    return rec.messages();
+  };
+  const auto a = run(4), b = run(4), c = run(5);
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_TRUE(a == b) << "same seed and commands must give identical bytes";
+  EXPECT_FALSE(a == c);
+  const auto tasks = decode_channel<task_state_t>(a, channel::kTask);
+  EXPECT_EQ(tasks.front().episode_id, "");
+  EXPECT_EQ(tasks.back().episode_id, "ep1");
+  EXPECT_EQ(tasks.back().seed, 4);
+}
+
+namespace {
+pid_t spawn(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const auto& s : args) argv.push_back(const_cast<char*>(s.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  return posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ) == 0 ? pid : -1;
+}
+}  // namespace
+
+TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
+  const std::string url = unique_test_lcm_url();
+  auto lcm = open_lcm(url);
+  BusRecorder rec(*lcm, "TETHER_(STATE|HEARTBEAT)");
+  const pid_t pid = spawn({TETHER_FOLLOWER_SIM_BIN, "--lcm-url", url, "--no-cameras"});
+  ASSERT_GT(pid, 0);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (rec.decoded<follower_state_t>(channel::kState).empty() && std::chrono::steady_clock::now() < deadline)
+    lcm->handleTimeout(10);
+  auto states = rec.decoded<follower_state_t>(channel::kState);
+  ASSERT_FALSE(states.empty()) << "no TETHER_STATE from tether-follower-sim on " << url;
+
+  // 1 s of commands at 500 Hz moving joint1 at 0.3 rad/s, from this process.
+  std::vector<double> q = states.back().position;
+  const double start = q[0];
+  std::vector<uint8_t> buf;
+  SystemClock clock;
+  auto next = std::chrono::steady_clock::now();
+  for (int k = 0; k < 500; ++k) {
+    q[0] += 0.3 * 0.002;
+    joint_command_t c{};
+    c.seq = k;
+    c.trace.utime_command = clock.now_us();
+    c.trace.device_seq = -1;
+    c.owner = "test";
+    c.lease_id = 1;
+    c.mode = joint_command_t::MODE_POSITION;
+    c.authority_state = 2;
+    c.num_joints = static_cast<int16_t>(q.size());
+    c.joint_names = states.back().joint_names;
+    c.position = q;
+    c.velocity.assign(q.size(), 0);
+    c.gripper_opening = 1;
+    c.scale_authority = c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1;
+    encode_into(c, buf);
+    lcm->publish(channel::kCommand, buf.data(), static_cast<unsigned>(buf.size()));
+    next += std::chrono::microseconds(2000);
+    while (std::chrono::steady_clock::now() < next) lcm->handleTimeout(1);
+  }
+  const auto stop_at = std::chrono::steady_clock::now() + std::chrono::milliseconds(500);
+  while (std::chrono::steady_clock::now() < stop_at) lcm->handleTimeout(10);
+  kill(pid, SIGTERM);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+
+  states = rec.decoded<follower_state_t>(channel::kState);
+  bool followed = false, held = false;
+  double max_q = -1e9;
+  for (const auto& s : states) {
+    followed = followed || (s.mode == follower_state_t::MODE_FOLLOWING && s.accepted_owner == "test");
+    held = held || s.mode == follower_state_t::MODE_HOLD_STALE;
+    max_q = std::max(max_q, s.position[0]);
+  }
+  EXPECT_TRUE(followed);
+  EXPECT_TRUE(held) << "the follower did not hold by itself after the commands stopped";
+  EXPECT_NEAR(max_q - start, 0.3, 0.05);
+  EXPECT_EQ(states.back().mode, +follower_state_t::MODE_HOLD_STALE);
+  EXPECT_GT(states.size(), 600u);  // ~1.5 s at 500 Hz, allowing for start-up and a busy machine
+}
