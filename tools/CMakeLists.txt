@@ -6,3 +6,10 @@ endfunction()
 
 tether_tool(fingerprints fingerprints/main.cpp)
 tether_tool(bus-check bus_check/main.cpp)
+
+# Benchmarks: programs that print figures (and JSON), never timed tests.
+add_executable(tether-bench-follower bench/follower_bench.cpp)
+target_link_libraries(tether-bench-follower PRIVATE tether_follower tether_render)
+target_compile_definitions(tether-bench-follower PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
+add_dependencies(tether-bench-follower tether-follower-sim)
