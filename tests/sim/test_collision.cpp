@@ -1,0 +1,140 @@
+// The collision checker (FCL, from the URDF and the scene) against MuJoCo (from the MJCF):
+// penetration depth at a known overlap, and agreement on which pairs touch over random poses.
+#include <gtest/gtest.h>
+
+#include <map>
+#include <set>
+
+#include "common/collision_checker.hpp"
+#include "sim/follower/scene_obstacles.hpp"
+#include "tests/sim/follower_fixture.hpp"
+#include "tests/support/pingpong.hpp"
+
+using namespace tether;
+using namespace tether::testing;
+
+namespace {
+
+struct Scene {
+  explicit Scene(const std::string& robot)
+      : follower(shipped_follower_config(robot)),
+        model(RobotModel::load_urdf_file(follower.robot().urdf, {follower.robot().base_link, follower.robot().tip_link})) {}
+  std::set<std::string> robot_bodies() const {
+    std::set<std::string> b(model.segment_links().begin(), model.segment_links().end());
+    b.insert(model.base_link());
+    return b;
+  }
+  MujocoFollower follower;
+  RobotModel model;
+};
+
+void set_arm(MujocoFollower& f, const Eigen::VectorXd& q) {
+  const mjModel* m = f.model();
+  for (size_t i = 0; i < f.joint_names().size(); ++i)
+    f.data()->qpos[m->jnt_qposadr[mj_name2id(m, mjOBJ_JOINT, f.joint_names()[i].c_str())]] = q[i];
+  mj_forward(m, f.data());
+}
+
+}  // namespace
+
+TEST(CollisionChecker, SceneObstaclesAreTheStaticCollidableGeoms) {
+  Scene s("arm7");
+  const auto obstacles = static_obstacles(s.follower.model(), s.follower.data(), "base_link", s.robot_bodies());
+  ASSERT_EQ(obstacles.size(), 1u);  // the goal zone is visual only, the cube moves
+  EXPECT_EQ(obstacles[0].name, "table");
+  EXPECT_NEAR(obstacles[0].pose.translation().z(), -0.02, 1e-12);
+  CollisionChecker checker(s.model, obstacles);
+  bool mount_disabled = false, adjacent_disabled = false;
+  for (const auto& d : checker.disabled()) {
+    mount_disabled = mount_disabled || d.rfind("base_link:table (touching", 0) == 0;
+    adjacent_disabled = adjacent_disabled || d == "link1:link2 (adjacent)";
+  }
+  EXPECT_TRUE(mount_disabled) << "the base stands on the table: that pair must not be checked";
+  EXPECT_TRUE(adjacent_disabled);
+  for (const auto& p : checker.pairs()) EXPECT_NE(checker.pair_name(p), "base_link:table");
+
+  Eigen::VectorXd home = Eigen::Map<const Eigen::VectorXd>(s.follower.robot().home.data(), 7);
+  const CollisionReport at_home = checker.check(home);
+  EXPECT_GT(at_home.min_scene_m, 0.05);
+  EXPECT_GT(at_home.min_self_m, 0.0);
+  // Arm laid along +x: link2's 0.06 m cylinder is 0.30 m above the table top (z = 0), and the
+  // vertical link1 starts 0.1575 m above it, which makes it the nearest to the table.
+  Eigen::VectorXd flat = Eigen::VectorXd::Zero(7);
+  flat[1] = M_PI / 2;
+  std::map<std::string, double> d;
+  for (const auto& p : checker.pairs()) d[checker.pair_name(p)] = checker.pair_distance(p, flat);
+  EXPECT_NEAR(d.at("link2:table"), 0.30, 1e-6);
+  EXPECT_NEAR(d.at("link1:table"), 0.1575, 1e-6);
+  EXPECT_NEAR(checker.check(flat).min_scene_m, 0.1575, 1e-6);
+}
+
+TEST(CollisionChecker, PenetrationDepthAgreesWithMujocoContactAtAKnownOverlap) {
+  Scene s("arm7");
+  Eigen::VectorXd flat = Eigen::VectorXd::Zero(7);
+  flat[1] = M_PI / 2;
+  const int table = mj_name2id(s.follower.model(), mjOBJ_GEOM, "table");
+  const int link2 = mj_name2id(s.follower.model(), mjOBJ_GEOM, "link2_geom");
+  for (double overlap : {0.002, 0.005, 0.01}) {
+    // Raise the table so its top cuts `overlap` into the lowest arm cylinders (at 0.30 m).
+    const_cast<mjModel*>(s.follower.model())->geom_pos[3 * table + 2] = 0.30 + overlap - 0.02;
+    set_arm(s.follower, flat);
+    double mj_depth = 0;
+    for (int i = 0; i < s.follower.data()->ncon; ++i) {
+      const mjContact& c = s.follower.data()->contact[i];
+      if ((c.geom1 == table && c.geom2 == link2) || (c.geom2 == table && c.geom1 == link2)) mj_depth = std::min(mj_depth, c.dist);
+    }
+    const auto obstacles = static_obstacles(s.follower.model(), s.follower.data(), "base_link", s.robot_bodies());
+    CollisionChecker checker(s.model, obstacles, {50, 0.99, 1});
+    double fcl_depth = 0;
+    for (const auto& p : checker.pairs())
+      if (checker.pair_name(p) == "link2:table") fcl_depth = checker.pair_distance(p, flat);
+    EXPECT_NEAR(mj_depth, -overlap, 2e-4) << "MuJoCo at overlap " << overlap;
+    EXPECT_NEAR(fcl_depth, -overlap, 2e-4) << "FCL at overlap " << overlap;
+    EXPECT_NEAR(fcl_depth, mj_depth, 2e-4);
+  }
+}
+
+TEST(CollisionChecker, FclAndMujocoAgreeOnWhichPairsTouchOverRandomPoses) {
+  for (const std::string robot : {"arm7", "arm6"}) {
+    Scene s(robot);
+    const auto obstacles = static_obstacles(s.follower.model(), s.follower.data(), "base_link", s.robot_bodies());
+    CollisionChecker checker(s.model, obstacles);
+    const mjModel* m = s.follower.model();
+    auto geom_of = [&](const std::string& link) { return mj_name2id(m, mjOBJ_GEOM, (link + "_geom").c_str()); };
+    uint64_t rng = 99;
+    int compared = 0, touching = 0;
+    for (int k = 0; k < 300; ++k) {
+      Eigen::VectorXd q(s.model.num_joints());
+      for (int i = 0; i < q.size(); ++i) {
+        const auto& l = s.model.joint_limits()[i];
+        q[i] = l.lower + (l.upper - l.lower) * uniform01(rng);
+      }
+      set_arm(s.follower, q);
+      std::map<std::pair<int, int>, double> mj;  // deepest MuJoCo contact per geom pair
+      for (int i = 0; i < s.follower.data()->ncon; ++i) {
+        const mjContact& c = s.follower.data()->contact[i];
+        auto key = std::minmax(c.geom1, c.geom2);
+        mj[{key.first, key.second}] = std::min(mj.count({key.first, key.second}) ? mj[{key.first, key.second}] : 0.0, c.dist);
+      }
+      for (const auto& p : checker.pairs()) {
+        const std::string a = s.model.collision_shapes()[p.a].link;
+        const int ga = geom_of(a);
+        const int gb = p.scene ? mj_name2id(m, mjOBJ_GEOM, obstacles[p.b].name.c_str())
+                               : geom_of(s.model.collision_shapes()[p.b].link);
+        ASSERT_GE(ga, 0);
+        ASSERT_GE(gb, 0);
+        const double d = checker.pair_distance(p, q);
+        if (std::abs(d) < 2e-3) continue;  // too close to contact to call either way
+        const auto key = std::minmax(ga, gb);
+        const bool mj_touch = mj.count({key.first, key.second}) && mj[{key.first, key.second}] < 0;
+        EXPECT_EQ(d < 0, mj_touch) << robot << " " << checker.pair_name(p) << " FCL " << d << " at sample " << k;
+        ++compared;
+        touching += d < 0;
+      }
+    }
+    std::printf("%s: %zu pairs checked, %zu left out; %d pair distances compared with MuJoCo, %d in contact\n",
+                robot.c_str(), checker.pairs().size(), checker.disabled().size(), compared, touching);
+    EXPECT_GT(compared, 1000) << robot;
+    EXPECT_GT(touching, 10) << robot << ": random poses should include some self or table contacts";
+  }
+}
