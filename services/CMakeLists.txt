@@ -1,3 +1,4 @@
 # One folder per process: services/<name>/ holds its node adapter and a thin main.cpp; pure
 # cores live beside it or in sim/ (the follower). Binaries are named tether-<name>.
 add_subdirectory(follower_sim)
+add_subdirectory(authority)

@@ -1,0 +1,2 @@
+add_library(tether_authority authority.cpp)
+target_link_libraries(tether_authority PUBLIC tether_common)

@@ -1,0 +1,243 @@
+#include "services/authority/authority.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace tether {
+
+using W = watchdog_event_t;
+using A = authority_t;
+
+AuthorityConfig AuthorityConfig::from(Config& cfg) {
+  AuthorityConfig c;
+  c.device_rate_hz = cfg.get_double("authority.device_rate_hz", c.device_rate_hz, 1, 2000);
+  c.soft_age_s = cfg.get_double("authority.soft_age_s", c.soft_age_s, 0, 10);
+  c.hard_age_s = cfg.get_double("authority.hard_age_s", c.hard_age_s, 0, 10);
+  c.soft_confidence = cfg.get_double("authority.soft_confidence", c.soft_confidence, 0, 1);
+  c.hard_confidence = cfg.get_double("authority.hard_confidence", c.hard_confidence, 0, 1);
+  c.missed_samples_soft = static_cast<int>(cfg.get_int("authority.missed_samples_soft", c.missed_samples_soft, 1, 1000));
+  c.missed_window_s = cfg.get_double("authority.missed_window_s", c.missed_window_s, 0.01, 60);
+  c.frozen_samples = static_cast<int>(cfg.get_int("authority.frozen_samples", c.frozen_samples, 2, 1000));
+  c.arm_samples = static_cast<int>(cfg.get_int("authority.arm_samples", c.arm_samples, 1, 10000));
+  c.recover_samples = static_cast<int>(cfg.get_int("authority.recover_samples", c.recover_samples, 1, 10000));
+  c.degraded_scale = cfg.get_double("authority.degraded_scale", c.degraded_scale, 0, 1);
+  c.heartbeat_timeout_s = cfg.get_double("authority.heartbeat_timeout_s", c.heartbeat_timeout_s, 0.05, 60);
+  c.required_services = cfg.get_strings("authority.required_services", c.required_services);
+  c.publish_rate_hz = cfg.get_double("authority.publish_rate_hz", c.publish_rate_hz, 1, 2000);
+  if (c.hard_confidence > c.soft_confidence)
+    throw ConfigError(cfg.source() + ": authority.hard_confidence must not exceed soft_confidence");
+  if (c.soft_age_s > 0 && c.hard_age_s > 0 && c.soft_age_s >= c.hard_age_s)
+    throw ConfigError(cfg.source() + ": authority.soft_age_s must be below hard_age_s");
+  return c;
+}
+
+Micros AuthorityConfig::soft_age_us() const {
+  return soft_age_s > 0 ? from_seconds(soft_age_s) : 3 * period_from_rate_hz(device_rate_hz);
+}
+Micros AuthorityConfig::hard_age_us() const {
+  return hard_age_s > 0 ? from_seconds(hard_age_s) : 9 * period_from_rate_hz(device_rate_hz);
+}
+
+const char* authority_state_name(int8_t s) {
+  switch (s) {
+    case A::STATE_REVOKED: return "REVOKED";
+    case A::STATE_HOLD: return "HOLD";
+    case A::STATE_ACTIVE: return "ACTIVE";
+    case A::STATE_DEGRADED: return "DEGRADED";
+  }
+  return "?";
+}
+
+AuthorityMonitor::AuthorityMonitor(AuthorityConfig config, Micros now_us)
+    : cfg_(std::move(config)), since_(now_us), revoked_at_(now_us), start_us_(now_us) {}
+
+double AuthorityMonitor::sample_age_s(Micros now) const {
+  return have_sample_ ? to_seconds(now - last_sample_rx_) : std::numeric_limits<double>::infinity();
+}
+
+double AuthorityMonitor::scale() const {
+  if (state_ == A::STATE_ACTIVE) return 1.0;
+  if (state_ == A::STATE_DEGRADED) return cfg_.degraded_scale;
+  return 0.0;
+}
+
+void AuthorityMonitor::go(int8_t to, int16_t reason, const std::string& text, Micros now) {
+  if (to == state_) return;
+  AuthorityTransition t{state_, to, reason, text, now, have_sample_ ? sample_age_s(now) : -1.0,
+                        missed_in_window(now), last_device_seq_};
+  transitions_.push_back(t);
+  state_ = to;
+  reason_ = reason;
+  reason_text_ = text;
+  since_ = now;
+  if (to == A::STATE_REVOKED) {
+    revoked_at_ = now;
+    acked_ = false;  // recovery needs an ACK after this fault
+    fresh_valid_ = 0;
+  }
+  if (to == A::STATE_ACTIVE && t.from == A::STATE_HOLD) ++grant_epoch_;
+  good_run_ = 0;
+}
+
+int AuthorityMonitor::missed_in_window(Micros now) const {
+  int64_t n = 0;
+  for (const auto& [when, missed] : gaps_)
+    if (now - when <= from_seconds(cfg_.missed_window_s)) n += missed;
+  return static_cast<int>(n);
+}
+
+void AuthorityMonitor::on_invalid_device(const std::string& code, Micros now) {
+  fresh_valid_ = 0;
+  good_run_ = 0;
+  const int16_t reason = code == "non_finite" ? W::REASON_NON_FINITE : W::REASON_INVALID_SAMPLE;
+  revoke(reason, "device sample rejected: " + code, now);
+}
+
+void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
+  // Sequence first: a repeated or backwards seq means the stream is not what it claims.
+  if (last_seq_ >= 0 && s.seq == last_seq_) {
+    revoke(W::REASON_SEQ_REPEATED, "device seq " + std::to_string(s.seq) + " repeated", now);
+    fresh_valid_ = 0;
+    return;
+  }
+  if (last_seq_ >= 0 && s.seq < last_seq_) {
+    revoke(W::REASON_SEQ_BACKWARDS, "device seq went back from " + std::to_string(last_seq_) + " to " + std::to_string(s.seq), now);
+    fresh_valid_ = 0;
+    return;
+  }
+  if (last_seq_ >= 0 && s.seq > last_seq_ + 1) {
+    gaps_.emplace_back(now, s.seq - last_seq_ - 1);
+  }
+  gaps_.erase(std::remove_if(gaps_.begin(), gaps_.end(),
+                             [&](const auto& g) { return now - g.first > from_seconds(cfg_.missed_window_s); }),
+              gaps_.end());
+  same_stamp_ = (have_sample_ && s.trace.utime_device == last_device_stamp_) ? same_stamp_ + 1 : 0;
+  last_seq_ = s.seq;
+  last_device_seq_ = s.seq;
+  last_device_stamp_ = s.trace.utime_device;
+  have_sample_ = true;
+  last_sample_rx_ = now;
+  const bool was_clutch = clutch();
+  last_buttons_ = s.buttons;
+
+  // Operator stop and ack buttons (edges).
+  const bool stop_button = s.buttons & device_sample_t::BUTTON_STOP;
+  const bool ack_button = s.buttons & device_sample_t::BUTTON_ACK;
+  if (stop_button && !prev_stop_button_) revoke(W::REASON_OPERATOR_STOP, "operator stop button", now);
+  if (ack_button && !prev_ack_button_ && state_ == A::STATE_REVOKED && now > revoked_at_) acked_ = true;
+  prev_stop_button_ = stop_button;
+  prev_ack_button_ = ack_button;
+
+  // Hard faults.
+  bool hard = false;
+  if (same_stamp_ + 1 >= cfg_.frozen_samples) {
+    revoke(W::REASON_FROZEN_DEVICE_STAMP, "device stamp frozen for " + std::to_string(same_stamp_ + 1) + " samples", now);
+    hard = true;
+  } else if (s.tracking == device_sample_t::TRACKING_LOST) {
+    revoke(W::REASON_TRACKING_LOST, "tracking lost", now);
+    hard = true;
+  } else if (s.confidence < cfg_.hard_confidence) {
+    char b[96];
+    std::snprintf(b, sizeof b, "confidence %.2f under the hard floor %.2f", s.confidence, cfg_.hard_confidence);
+    revoke(W::REASON_CONFIDENCE_HARD, b, now);
+    hard = true;
+  } else if (s.device_kind == device_sample_t::KIND_TRACKED_CONTROLLER && !s.pose_valid) {
+    revoke(W::REASON_INVALID_SAMPLE, "tracked controller sample without a valid pose", now);
+    hard = true;
+  }
+  if (hard || stop_button) {
+    fresh_valid_ = 0;
+    return;
+  }
+
+  const bool soft_bad = s.confidence < cfg_.soft_confidence || missed_in_window(now) >= cfg_.missed_samples_soft;
+  ++fresh_valid_;
+  good_run_ = soft_bad ? 0 : good_run_ + 1;
+
+  switch (state_) {
+    case A::STATE_REVOKED:
+      if (fresh_valid_ >= cfg_.arm_samples && !clutch() && acked_)
+        go(A::STATE_HOLD, W::REASON_ARMED, "armed: fresh samples, clutch released, acknowledged", now);
+      break;
+    case A::STATE_HOLD:
+      if (clutch() && !was_clutch && !soft_bad) go(A::STATE_ACTIVE, W::REASON_CLUTCH_ENGAGED, "clutch engaged", now);
+      break;
+    case A::STATE_ACTIVE:
+      if (!clutch()) {
+        go(A::STATE_HOLD, W::REASON_CLUTCH_RELEASED, "clutch released", now);
+      } else if (soft_bad) {
+        const bool conf = s.confidence < cfg_.soft_confidence;
+        go(A::STATE_DEGRADED, conf ? W::REASON_CONFIDENCE_SOFT : W::REASON_MISSED_SAMPLES,
+           conf ? "confidence under the soft floor" : std::to_string(missed_in_window(now)) + " samples missed", now);
+      }
+      break;
+    case A::STATE_DEGRADED:
+      if (!clutch())
+        go(A::STATE_HOLD, W::REASON_CLUTCH_RELEASED, "clutch released", now);
+      else if (good_run_ >= cfg_.recover_samples)
+        go(A::STATE_ACTIVE, W::REASON_RECOVERED, "recovered: " + std::to_string(good_run_) + " good samples", now);
+      break;
+  }
+}
+
+void AuthorityMonitor::on_operator(const operator_event_t& e, Micros now) {
+  if (e.kind == operator_event_t::KIND_STOP) revoke(W::REASON_OPERATOR_STOP, "operator stop (" + e.source + ")", now);
+  if (e.kind == operator_event_t::KIND_ACK && state_ == A::STATE_REVOKED && now > revoked_at_) acked_ = true;
+}
+
+void AuthorityMonitor::on_heartbeat(const heartbeat_t& h, Micros now) {
+  if (h.status == heartbeat_t::STATUS_STOPPING) {
+    heartbeats_[h.service] = -1;  // said goodbye: treated as lost at once
+    return;
+  }
+  heartbeats_[h.service] = now;
+}
+
+void AuthorityMonitor::evaluate(Micros now) {
+  for (const auto& svc : cfg_.required_services) {
+    auto it = heartbeats_.find(svc);
+    const bool never = it == heartbeats_.end();
+    const Micros last = never ? start_us_ : it->second;
+    if (last < 0 || now - last > from_seconds(cfg_.heartbeat_timeout_s)) {
+      if (state_ != A::STATE_REVOKED || reason_ != W::REASON_HEARTBEAT_LOST)
+        revoke(W::REASON_HEARTBEAT_LOST, "no heartbeat from required service '" + svc + "'", now);
+      fresh_valid_ = 0;
+      return;
+    }
+  }
+  if (!have_sample_) return;
+  const Micros age = now - last_sample_rx_;
+  if (age > cfg_.hard_age_us()) {
+    char b[96];
+    std::snprintf(b, sizeof b, "newest sample %.0f ms old (hard budget %.0f ms)", age / 1e3, cfg_.hard_age_us() / 1e3);
+    if (state_ != A::STATE_REVOKED) revoke(W::REASON_AGE_HARD, b, now);
+    fresh_valid_ = 0;
+  } else if (age > cfg_.soft_age_us() && state_ == A::STATE_ACTIVE) {
+    char b[96];
+    std::snprintf(b, sizeof b, "newest sample %.0f ms old (soft budget %.0f ms)", age / 1e3, cfg_.soft_age_us() / 1e3);
+    go(A::STATE_DEGRADED, W::REASON_AGE_SOFT, b, now);
+  }
+}
+
+authority_t AuthorityMonitor::message(Micros now) const {
+  authority_t a{};
+  a.utime = now;
+  a.state = state_;
+  a.reason = reason_;
+  a.reason_text = reason_text_;
+  a.scale = scale();
+  a.sample_age_s = have_sample_ ? sample_age_s(now) : -1.0;
+  a.missed_samples = missed_in_window(now);
+  a.grant_epoch = grant_epoch_;
+  a.since_utime = since_;
+  return a;
+}
+
+std::vector<AuthorityTransition> AuthorityMonitor::take_transitions() {
+  std::vector<AuthorityTransition> t;
+  t.swap(transitions_);
+  return t;
+}
+
+}  // namespace tether

@@ -1,0 +1,103 @@
+#pragma once
+// The authority monitor (DESIGN §5): who may move the follower, decided from the device stream,
+// the operator's events and the required services' heartbeats. Pure: inputs in, time passed in.
+//
+//   REVOKED --(K fresh valid samples, clutch released, ACK after the fault)--> HOLD
+//   HOLD --(clutch engaged, samples good)--> ACTIVE        ACTIVE/DEGRADED --(clutch released)--> HOLD
+//   ACTIVE --(age > soft, confidence < soft floor, missed samples)--> DEGRADED
+//   DEGRADED --(N good samples in a row)--> ACTIVE
+//   any --(age > hard, frozen device stamp, repeated/backwards seq, tracking lost, NaN/invalid,
+//          confidence < hard floor, required heartbeat lost, operator stop)--> REVOKED
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <tether/all_types.hpp>
+
+#include "common/clock.hpp"
+#include "common/config.hpp"
+
+namespace tether {
+
+struct AuthorityConfig {
+  double device_rate_hz = 90;        // [Hz] nominal device rate; budgets default from it
+  double soft_age_s = 0;             // [s] 0 = 3 device periods (33 ms at 90 Hz)
+  double hard_age_s = 0;             // [s] 0 = 9 device periods (100 ms, MoveIt Servo's timeout)
+  double soft_confidence = 0.6;      // [0..1] under it: DEGRADED
+  double hard_confidence = 0.3;      // [0..1] under it: REVOKED
+  int missed_samples_soft = 3;       // missed samples within the window: DEGRADED
+  double missed_window_s = 0.5;      // [s]
+  int frozen_samples = 3;            // this many samples in a row with the same device stamp: REVOKED
+  int arm_samples = 10;              // K: fresh valid samples before REVOKED -> HOLD
+  int recover_samples = 10;          // N: good samples before DEGRADED -> ACTIVE
+  double degraded_scale = 0.5;       // [0..1] motion scale while DEGRADED
+  double heartbeat_timeout_s = 0.6;  // [s] a required service silent this long: REVOKED
+  std::vector<std::string> required_services;  // e.g. {"servo", "follower-sim"}
+  double publish_rate_hz = 100;      // [Hz] TETHER_AUTHORITY
+
+  static AuthorityConfig from(Config& cfg);
+  Micros soft_age_us() const;
+  Micros hard_age_us() const;
+};
+
+struct AuthorityTransition {
+  int8_t from, to;
+  int16_t reason;
+  std::string text;
+  Micros utime;
+  double sample_age_s;
+  int32_t missed;
+  int64_t device_seq;
+};
+
+class AuthorityMonitor {
+ public:
+  explicit AuthorityMonitor(AuthorityConfig config, Micros now_us = 0);
+
+  void on_device(const device_sample_t& s, Micros now_us);
+  // A device message that failed decode or validation (its reason code, e.g. "non_finite").
+  void on_invalid_device(const std::string& code, Micros now_us);
+  void on_operator(const operator_event_t& e, Micros now_us);
+  void on_heartbeat(const heartbeat_t& h, Micros now_us);
+  // Time-based checks (sample age, heartbeats); call at the publish rate.
+  void evaluate(Micros now_us);
+
+  int8_t state() const { return state_; }
+  double scale() const;
+  authority_t message(Micros now_us) const;  // seq left 0 for the node
+  std::vector<AuthorityTransition> take_transitions();
+  const AuthorityConfig& config() const { return cfg_; }
+  double sample_age_s(Micros now_us) const;
+
+ private:
+  void go(int8_t to, int16_t reason, const std::string& text, Micros now);
+  void revoke(int16_t reason, const std::string& text, Micros now) { go(authority_t::STATE_REVOKED, reason, text, now); }
+  int missed_in_window(Micros now) const;
+  bool clutch() const { return (last_buttons_ & device_sample_t::BUTTON_CLUTCH) != 0; }
+
+  AuthorityConfig cfg_;
+  int8_t state_ = authority_t::STATE_REVOKED;
+  int16_t reason_ = watchdog_event_t::REASON_STARTUP;
+  std::string reason_text_ = "start-up: waiting for samples, clutch released and an ACK";
+  Micros since_ = 0, revoked_at_ = 0;
+  int64_t grant_epoch_ = 0;
+
+  bool have_sample_ = false;
+  Micros last_sample_rx_ = 0;
+  int64_t last_seq_ = -1, last_device_stamp_ = 0, last_device_seq_ = -1;
+  int same_stamp_ = 0;
+  int32_t last_buttons_ = 0;
+  bool prev_ack_button_ = false, prev_stop_button_ = false;
+  int fresh_valid_ = 0, good_run_ = 0;
+  bool acked_ = false;
+  std::vector<std::pair<Micros, int64_t>> gaps_;  // (when, how many missed)
+  std::map<std::string, Micros> heartbeats_;
+  std::vector<AuthorityTransition> transitions_;
+  Micros start_us_;
+};
+
+const char* authority_state_name(int8_t s);
+
+}  // namespace tether
