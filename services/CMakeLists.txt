@@ -2,3 +2,4 @@
 # cores live beside it or in sim/ (the follower). Binaries are named tether-<name>.
 add_subdirectory(follower_sim)
 add_subdirectory(authority)
+add_subdirectory(mapper)

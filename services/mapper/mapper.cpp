@@ -1,0 +1,215 @@
+#include "services/mapper/mapper.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/frames.hpp"
+
+namespace tether {
+namespace {
+
+// Applies the rotation increment dR (base frame) scaled by s to R.
+Eigen::Matrix3d rotate_scaled(const Eigen::Matrix3d& dR, double s, const Eigen::Matrix3d& R) {
+  Eigen::AngleAxisd aa(dR);
+  if (std::abs(aa.angle()) < 1e-15) return R;
+  return (Eigen::AngleAxisd(aa.angle() * s, aa.axis()).toRotationMatrix() * R);
+}
+
+}  // namespace
+
+MapperConfig MapperConfig::from(Config& cfg) {
+  MapperConfig c;
+  const auto p = cfg.get_doubles("mapper.calibration.position_m", {0, 0, 0}, 3);
+  const auto q = cfg.get_doubles("mapper.calibration.orientation_wxyz", {1, 0, 0, 0}, 4);
+  if (auto bad = check_quaternion_wxyz(q.data(), "mapper.calibration.orientation_wxyz"))
+    throw ConfigError(cfg.source() + ": " + bad->text);
+  c.base_from_device = Eigen::Isometry3d::Identity();
+  c.base_from_device.linear() = quaternion_from_wxyz(q.data()).toRotationMatrix();
+  c.base_from_device.translation() = Eigen::Vector3d(p[0], p[1], p[2]);
+  c.calibration_epoch = cfg.get_int("mapper.calibration.epoch", 0, 0);
+  c.quaternion_order = cfg.get_choice("mapper.quaternion_order", c.quaternion_order, {"wxyz", "xyzw"});
+  c.handedness = cfg.get_choice("mapper.handedness", c.handedness, {"right", "left"});
+  c.base_frame = cfg.get_string("mapper.base_frame", c.base_frame);
+  c.scale_translation = cfg.get_double("mapper.scale_translation", c.scale_translation, 0.01, 10);
+  c.scale_rotation = cfg.get_double("mapper.scale_rotation", c.scale_rotation, 0.0, 10);
+  c.filter = cfg.get_bool("mapper.filter.enabled", c.filter);
+  c.filter_position.min_cutoff_hz = cfg.get_double("mapper.filter.min_cutoff_hz", c.filter_position.min_cutoff_hz, 0.01, 100);
+  c.filter_position.beta = cfg.get_double("mapper.filter.beta", c.filter_position.beta, 0, 1000);
+  c.filter_rotation.min_cutoff_hz =
+      cfg.get_double("mapper.filter.rotation_min_cutoff_hz", c.filter_rotation.min_cutoff_hz, 0.01, 100);
+  c.filter_rotation.beta = cfg.get_double("mapper.filter.rotation_beta", c.filter_rotation.beta, 0, 1000);
+  const auto lo = cfg.get_doubles("mapper.workspace.min_m", {c.workspace.min.x(), c.workspace.min.y(), c.workspace.min.z()}, 3);
+  const auto hi = cfg.get_doubles("mapper.workspace.max_m", {c.workspace.max.x(), c.workspace.max.y(), c.workspace.max.z()}, 3);
+  c.workspace.min = Eigen::Vector3d(lo[0], lo[1], lo[2]);
+  c.workspace.max = Eigen::Vector3d(hi[0], hi[1], hi[2]);
+  if ((c.workspace.max - c.workspace.min).minCoeff() <= 0)
+    throw ConfigError(cfg.source() + ": mapper.workspace.max_m must exceed min_m on every axis");
+  c.soft_margin_m = cfg.get_double("mapper.workspace.soft_margin_m", c.soft_margin_m, 0, 1);
+  c.trigger_open = cfg.get_double("mapper.gripper.trigger_open", c.trigger_open, 0, 1);
+  c.trigger_closed = cfg.get_double("mapper.gripper.trigger_closed", c.trigger_closed, 0, 1);
+  if (c.trigger_closed <= c.trigger_open)
+    throw ConfigError(cfg.source() + ": mapper.gripper.trigger_closed must exceed trigger_open");
+  c.gripper_deadband = cfg.get_double("mapper.gripper.deadband", c.gripper_deadband, 0, 0.5);
+  c.gripper_rate_per_s = cfg.get_double("mapper.gripper.rate_per_s", c.gripper_rate_per_s, 0.01, 100);
+  return c;
+}
+
+Mapper::Mapper(MapperConfig config) : cfg_(std::move(config)), filter_(cfg_.filter_position, cfg_.filter_rotation) {}
+
+void Mapper::on_state(const Eigen::Isometry3d& tcp, double gripper) {
+  measured_tcp_ = tcp;
+  measured_gripper_ = gripper;
+  if (!have_state_) {
+    have_state_ = true;
+    target_ = raw_target_ = tcp;
+    gripper_ = gripper;
+    have_target_ = true;
+  }
+}
+
+void Mapper::on_authority(int8_t state, double scale, int64_t grant_epoch) {
+  if (state == authority_t::STATE_REVOKED) revoked_since_origin_ = true;
+  authority_ = state;
+  authority_scale_ = scale;
+  grant_epoch_ = grant_epoch;
+}
+
+void Mapper::set_calibration(const Eigen::Isometry3d& base_from_device, int64_t epoch) {
+  cfg_.base_from_device = base_from_device;
+  cfg_.calibration_epoch = epoch;
+  engaged_ = false;  // a new calibration needs a new origin
+}
+
+Eigen::Isometry3d Mapper::device_in_base(const device_sample_t& s) const {
+  double wxyz[4];
+  if (cfg_.quaternion_order == "xyzw") {
+    wxyz[0] = s.pose.orientation[3];
+    wxyz[1] = s.pose.orientation[0];
+    wxyz[2] = s.pose.orientation[1];
+    wxyz[3] = s.pose.orientation[2];
+  } else {
+    std::copy(s.pose.orientation, s.pose.orientation + 4, wxyz);
+  }
+  Eigen::Vector3d p(s.pose.position[0], s.pose.position[1], s.pose.position[2]);
+  Eigen::Quaterniond q = quaternion_from_wxyz(wxyz);
+  if (cfg_.handedness == "left") {  // mirror in y: M R M with M = diag(1, -1, 1)
+    p.y() = -p.y();
+    q = Eigen::Quaterniond(q.w(), -q.x(), q.y(), -q.z());
+  }
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = q.toRotationMatrix();
+  T.translation() = p;
+  return cfg_.base_from_device * T;
+}
+
+int8_t Mapper::zone_of(const Eigen::Vector3d& p) const {
+  const auto& w = cfg_.workspace;
+  for (int i = 0; i < 3; ++i)
+    if (p[i] < w.min[i] || p[i] > w.max[i]) return target_t::ZONE_FORBIDDEN;
+  for (int i = 0; i < 3; ++i)
+    if (p[i] < w.min[i] + cfg_.soft_margin_m || p[i] > w.max[i] - cfg_.soft_margin_m) return target_t::ZONE_SOFT;
+  return target_t::ZONE_OPERATING;
+}
+
+// Moves p by step: in the soft zone, motion toward the boundary scales with the distance left;
+// the hard envelope is never crossed (closest feasible point: per-axis clamp of a box).
+void Mapper::project(Eigen::Vector3d& p, const Eigen::Vector3d& step, bool& saturated) const {
+  const auto& w = cfg_.workspace;
+  Eigen::Vector3d s = step;
+  for (int i = 0; i < 3; ++i) {
+    const double room = s[i] > 0 ? w.max[i] - p[i] : p[i] - w.min[i];
+    if (s[i] != 0 && cfg_.soft_margin_m > 0 && room < cfg_.soft_margin_m) {
+      s[i] *= std::max(room, 0.0) / cfg_.soft_margin_m;
+      saturated = true;
+    }
+  }
+  const Eigen::Vector3d wanted = p + s;
+  p = wanted.cwiseMax(w.min).cwiseMin(w.max);
+  if ((p - wanted).norm() > 0) saturated = true;
+}
+
+std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) {
+  if (!have_state_ || !s.pose_valid) return std::nullopt;
+  const double dt = last_us_ > 0 ? to_seconds(now - last_us_) : 0.0;
+  last_us_ = now;
+  const Eigen::Isometry3d raw = device_in_base(s);
+  if (cfg_.filter)
+    filter_.filter(raw.translation(), Eigen::Quaterniond(raw.linear()), dt);
+  else
+    filter_.reset(raw.translation(), Eigen::Quaterniond(raw.linear()));
+  Eigen::Isometry3d filtered = Eigen::Isometry3d::Identity();
+  filtered.linear() = filter_.orientation().toRotationMatrix();
+  filtered.translation() = filter_.position();
+
+  const bool moving = authority_ == authority_t::STATE_ACTIVE || authority_ == authority_t::STATE_DEGRADED;
+  const bool clutch = s.buttons & device_sample_t::BUTTON_CLUTCH;
+  const bool recenter = s.buttons & device_sample_t::BUTTON_RECENTER;
+  const bool engaged = clutch && moving;
+  const bool new_origin = engaged && (!engaged_ || grant_epoch_ != origin_grant_epoch_ || (recenter && !prev_recenter_));
+  prev_recenter_ = recenter;
+
+  if (new_origin) {
+    // After a revoke the robot held its measured pose: start from it. Otherwise from the last
+    // target, which the follower holds: engaging never moves the target.
+    if (revoked_since_origin_) target_ = measured_tcp_;
+    raw_target_ = target_;
+    filter_.reset(raw.translation(), Eigen::Quaterniond(raw.linear()));
+    filtered = raw;
+    ++epoch_;
+    origin_grant_epoch_ = grant_epoch_;
+    revoked_since_origin_ = false;
+    saturated_ = false;
+    saturation_m_ = 0;
+  } else if (engaged) {
+    const double st = cfg_.scale_translation * authority_scale_;
+    const double sr = cfg_.scale_rotation * authority_scale_;
+    const Eigen::Vector3d step = st * (filtered.translation() - prev_filtered_.translation());
+    Eigen::Vector3d p = target_.translation();
+    bool sat = false;
+    project(p, step, sat);
+    target_.translation() = p;
+    target_.linear() = rotate_scaled(filtered.linear() * prev_filtered_.linear().transpose(), sr, target_.linear());
+    raw_target_.translation() += st * (raw.translation() - prev_raw_.translation());
+    raw_target_.linear() = rotate_scaled(raw.linear() * prev_raw_.linear().transpose(), sr, raw_target_.linear());
+    // Orthonormalize against drift from many small rotations.
+    target_.linear() = Eigen::Quaterniond(target_.linear()).normalized().toRotationMatrix();
+    raw_target_.linear() = Eigen::Quaterniond(raw_target_.linear()).normalized().toRotationMatrix();
+    saturation_m_ = (raw_target_.translation() - target_.translation()).norm();
+    saturated_ = sat || zone_of(raw_target_.translation()) != target_t::ZONE_OPERATING;
+  }
+  engaged_ = engaged;
+  prev_filtered_ = filtered;
+  prev_raw_ = raw;
+
+  // Gripper: follows the trigger only while engaged; otherwise it holds (never keeps closing on
+  // an old trigger).
+  if (engaged && dt > 0) {
+    const double pressed = std::clamp((s.trigger - cfg_.trigger_open) / (cfg_.trigger_closed - cfg_.trigger_open), 0.0, 1.0);
+    const double want = 1.0 - pressed;
+    if (std::abs(want - gripper_) > cfg_.gripper_deadband || want == 0.0 || want == 1.0) {
+      const double max_step = cfg_.gripper_rate_per_s * dt;
+      gripper_ += std::clamp(want - gripper_, -max_step, max_step);
+    }
+  }
+
+  target_t t{};
+  t.seq = 0;  // the node numbers its messages
+  t.trace = s.trace;
+  t.trace.device_seq = s.seq;
+  t.trace.utime_mapped = now;
+  t.base_frame = cfg_.base_frame;
+  t.tcp_target = to_pose(target_);
+  t.tcp_target_raw = to_pose(raw_target_);
+  t.gripper_opening = std::clamp(gripper_, 0.0, 1.0);
+  t.clutch_engaged = engaged;
+  t.mapping_epoch = epoch_;
+  t.calibration_epoch = cfg_.calibration_epoch;
+  t.scale_translation = cfg_.scale_translation * (moving ? authority_scale_ : 0.0);
+  t.scale_rotation = cfg_.scale_rotation * (moving ? authority_scale_ : 0.0);
+  t.zone = zone_of(raw_target_.translation());
+  t.saturated = saturated_;
+  t.saturation_distance_m = saturation_m_;
+  return t;
+}
+
+}  // namespace tether
