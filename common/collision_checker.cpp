@@ -107,6 +107,14 @@ double CollisionChecker::pair_distance(const Pair& p, const Eigen::VectorXd& q) 
   return distance_at(p, shape_poses(q));
 }
 
+std::vector<double> CollisionChecker::distances(const Eigen::VectorXd& q) const {
+  const auto poses = shape_poses(q);
+  std::vector<double> d;
+  d.reserve(pairs_.size());
+  for (const auto& p : pairs_) d.push_back(distance_at(p, poses));
+  return d;
+}
+
 CollisionReport CollisionChecker::check(const Eigen::VectorXd& q) const {
   const auto poses = shape_poses(q);
   const auto& shapes = model_.collision_shapes();

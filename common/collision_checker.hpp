@@ -47,6 +47,8 @@ class CollisionChecker {
       : CollisionChecker(model, std::move(obstacles), Options{}) {}
 
   CollisionReport check(const Eigen::VectorXd& q) const;
+  // Signed distance of every checked pair at q, in pairs() order.
+  std::vector<double> distances(const Eigen::VectorXd& q) const;
   // Signed distance of one pair at q.
   double pair_distance(const Pair& p, const Eigen::VectorXd& q) const;
 

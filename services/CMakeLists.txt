@@ -3,3 +3,4 @@
 add_subdirectory(follower_sim)
 add_subdirectory(authority)
 add_subdirectory(mapper)
+add_subdirectory(servo)

@@ -1,0 +1,347 @@
+#include "services/servo/servo.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/frames.hpp"
+
+namespace tether {
+namespace {
+constexpr double kHalted = 0.01;  // a scale under 1% is reported as a halt
+}  // namespace
+
+ServoConfig ServoConfig::from(Config& cfg) {
+  ServoConfig c;
+  c.rate_hz = cfg.get_double("servo.rate_hz", c.rate_hz, 10, 5000);
+  c.linear_gain = cfg.get_double("servo.linear_gain", c.linear_gain, 0.1, 1000);
+  c.angular_gain = cfg.get_double("servo.angular_gain", c.angular_gain, 0.1, 1000);
+  c.max_linear_m_s = cfg.get_double("servo.max_linear_m_s", c.max_linear_m_s, 0.001, 10);
+  c.max_angular_rad_s = cfg.get_double("servo.max_angular_rad_s", c.max_angular_rad_s, 0.001, 50);
+  c.damping_min = cfg.get_double("servo.damping_min", c.damping_min, 0, 1);
+  c.damping_max = cfg.get_double("servo.damping_max", c.damping_max, 0, 1);
+  c.damping_sigma = cfg.get_double("servo.damping_sigma", c.damping_sigma, 1e-6, 1);
+  c.singularity_slow = cfg.get_double("servo.singularity_slow", c.singularity_slow, 1, 1e6);
+  c.singularity_halt = cfg.get_double("servo.singularity_halt", c.singularity_halt, 1, 1e6);
+  c.joint_margin_rad = cfg.get_double("servo.joint_margin_rad", c.joint_margin_rad, 0, 1);
+  c.velocity_scale = cfg.get_double("servo.velocity_scale", c.velocity_scale, 0.01, 1);
+  c.max_joint_accel_rad_s2 = cfg.get_double("servo.max_joint_accel_rad_s2", c.max_joint_accel_rad_s2, 0.1, 1000);
+  c.self_stop_m = cfg.get_double("servo.self_stop_m", c.self_stop_m, 0, 1);
+  c.scene_stop_m = cfg.get_double("servo.scene_stop_m", c.scene_stop_m, 0, 1);
+  c.slow_band_m = cfg.get_double("servo.slow_band_m", c.slow_band_m, 0.001, 1);
+  c.target_max_age_s = cfg.get_double("servo.target_max_age_s", c.target_max_age_s, 0.001, 10);
+  c.authority_timeout_s = cfg.get_double("servo.authority_timeout_s", c.authority_timeout_s, 0.001, 10);
+  c.ramp_time_s = cfg.get_double("servo.ramp_time_s", c.ramp_time_s, 0, 10);
+  c.drift_bound_rad = cfg.get_double("servo.drift_bound_rad", c.drift_bound_rad, 0.001, 1);
+  c.lease_periods = cfg.get_double("servo.lease_periods", c.lease_periods, 1, 1000);
+  if (c.singularity_halt <= c.singularity_slow)
+    throw ConfigError(cfg.source() + ": servo.singularity_halt must exceed singularity_slow");
+  return c;
+}
+
+Servo::Servo(const RobotModel& model, const CollisionChecker* collision, ServoConfig config, std::string owner,
+             int64_t lease_id)
+    : model_(model),
+      collision_(collision),
+      cfg_(config),
+      owner_(std::move(owner)),
+      lease_id_(lease_id),
+      jac_(std::make_unique<KDL::ChainJntToJacSolver>(model.chain())),
+      n_(model.num_joints()) {
+  q_meas_ = q_cmd_ = v_prev_ = Eigen::VectorXd::Zero(n_);
+  joint_names_ = model.joint_names();
+}
+
+void Servo::on_state(const follower_state_t& s, Micros) {
+  if (s.joint_names != joint_names_) return;  // not our robot
+  for (int i = 0; i < n_; ++i) q_meas_[i] = s.position[i];
+  if (!have_state_) {
+    have_state_ = true;
+    q_cmd_ = q_meas_;  // start from the measured state, never from a remembered one
+  }
+}
+
+void Servo::on_target(const target_t& t, Micros now) {
+  target_ = t;
+  target_rx_ = now;
+  have_target_ = true;
+}
+
+void Servo::on_authority(const authority_t& a, Micros now) {
+  const bool moving = a.state == authority_t::STATE_ACTIVE || a.state == authority_t::STATE_DEGRADED;
+  if (moving && a.grant_epoch != ramp_epoch_) {
+    ramp_epoch_ = a.grant_epoch;
+    ramp_start_ = now;
+    grant_time_ = a.since_utime;
+  }
+  authority_ = a;
+  authority_rx_ = now;
+}
+
+void Servo::on_command_heard(const joint_command_t& c, Micros now) {
+  if (c.owner == owner_ && c.lease_id == lease_id_) return;
+  if (c.lease_id < lease_id_) {  // an older servo holds the channel: stand by and say so
+    conflict_ = true;
+    conflict_owner_ = c.owner;
+    conflict_seen_ = now;
+  }
+}
+
+int8_t Servo::effective_authority(Micros now) const {
+  if (authority_rx_ < 0 || now - authority_rx_ > from_seconds(cfg_.authority_timeout_s)) return authority_t::STATE_REVOKED;
+  return authority_.state;
+}
+
+double Servo::condition_number(const Eigen::VectorXd& q) const {
+  KDL::JntArray jq(n_);
+  jq.data = q;
+  KDL::Jacobian J(n_);
+  jac_->JntToJac(jq, J);
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(J.data);
+  const auto& s = svd.singularValues();
+  return s[s.size() - 1] > 1e-12 ? s[0] / s[s.size() - 1] : 1e12;
+}
+
+joint_command_t Servo::base_command(Micros now, int8_t mode, int8_t authority) {
+  joint_command_t c{};
+  c.seq = seq_++;
+  c.trace = have_target_ ? target_.trace : trace_t{};
+  if (!have_target_) c.trace.device_seq = -1;
+  c.trace.utime_command = now;
+  c.owner = owner_;
+  c.lease_id = lease_id_;
+  c.lease_expiry_utime = now + static_cast<Micros>(cfg_.lease_periods * static_cast<double>(cfg_.period_us()));
+  c.mode = mode;
+  c.authority_state = authority;
+  c.num_joints = static_cast<int16_t>(n_);
+  c.joint_names = joint_names_;
+  c.position.assign(q_cmd_.data(), q_cmd_.data() + n_);
+  c.velocity.assign(n_, 0.0);
+  c.gripper_opening = have_target_ ? target_.gripper_opening : 1.0;
+  c.scale_authority = authority_.scale;
+  c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1.0;
+  c.min_distance_m = -1;
+  return c;
+}
+
+std::optional<joint_command_t> Servo::step(Micros now) {
+  if (!have_state_) return std::nullopt;
+  if (conflict_) {
+    if (now - conflict_seen_ <= static_cast<Micros>(cfg_.lease_periods * static_cast<double>(cfg_.period_us())))
+      return std::nullopt;
+    conflict_ = false;  // the other servo's lease lapsed
+  }
+  const int8_t auth = effective_authority(now);
+  if (auth == authority_t::STATE_REVOKED) {
+    q_cmd_ = q_meas_;
+    v_prev_.setZero();
+    joint_command_t c = base_command(now, joint_command_t::MODE_HOLD_MEASURED, auth);
+    c.scale_authority = 0;
+    c.limiting = joint_command_t::LIMIT_AUTHORITY;
+    return c;
+  }
+  const Micros max_age = from_seconds(cfg_.target_max_age_s);
+  const bool target_ok = have_target_ && now - target_rx_ <= max_age && target_.trace.utime_mapped >= grant_time_;
+  if (auth == authority_t::STATE_HOLD || !target_ok) {
+    v_prev_.setZero();
+    joint_command_t c = base_command(now, joint_command_t::MODE_HOLD, auth);
+    c.limiting = joint_command_t::LIMIT_AUTHORITY;
+    return c;
+  }
+
+  const double dt = to_seconds(cfg_.period_us());
+  const double ramp = cfg_.ramp_time_s > 0 ? std::clamp(to_seconds(now - ramp_start_) / cfg_.ramp_time_s, 0.0, 1.0) : 1.0;
+  joint_command_t c = base_command(now, joint_command_t::MODE_POSITION, auth);
+  int32_t limiting = 0;
+
+  // Pose error at the commanded state -> twist.
+  const Eigen::Isometry3d T_cmd = model_.forward_kinematics(q_cmd_);
+  const Eigen::Isometry3d T_tgt = to_isometry(target_.tcp_target);
+  Eigen::Vector3d v = cfg_.linear_gain * (T_tgt.translation() - T_cmd.translation());
+  const Eigen::AngleAxisd err_R(T_tgt.linear() * T_cmd.linear().transpose());
+  Eigen::Vector3d w = cfg_.angular_gain * err_R.angle() * err_R.axis();
+  if (v.norm() > cfg_.max_linear_m_s) v *= cfg_.max_linear_m_s / v.norm();
+  if (w.norm() > cfg_.max_angular_rad_s) w *= cfg_.max_angular_rad_s / w.norm();
+  Eigen::Matrix<double, 6, 1> twist;
+  twist << v, w;
+  twist *= ramp * authority_.scale;
+  if (authority_.scale < 1.0) limiting |= joint_command_t::LIMIT_AUTHORITY;
+  if (target_.saturated) limiting |= joint_command_t::LIMIT_WORKSPACE;
+
+  // Damped least squares; damping rises as the smallest singular value falls.
+  KDL::JntArray jq(n_);
+  jq.data = q_cmd_;
+  KDL::Jacobian J(n_);
+  jac_->JntToJac(jq, J);
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(J.data, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXd sig = svd.singularValues();
+  const double smin = sig[sig.size() - 1];
+  double lambda2 = cfg_.damping_min * cfg_.damping_min;
+  if (smin < cfg_.damping_sigma) {
+    const double r = smin / cfg_.damping_sigma;
+    lambda2 += (1.0 - r * r) * cfg_.damping_max * cfg_.damping_max;
+  }
+  Eigen::VectorXd sinv(sig.size());
+  for (int i = 0; i < sig.size(); ++i) sinv[i] = sig[i] / (sig[i] * sig[i] + lambda2);
+  Eigen::VectorXd dq = svd.matrixV() * sinv.asDiagonal() * svd.matrixU().transpose() * (twist * dt);
+  const double cond = smin > 1e-12 ? sig[0] / smin : 1e12;
+  c.condition_number = cond;
+
+  // Velocity limit (uniform: keeps the direction).
+  Eigen::VectorXd vq = dq / dt;
+  double s_vel = 1.0;
+  for (int i = 0; i < n_; ++i) {
+    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
+    if (std::abs(vq[i]) > vmax) s_vel = std::min(s_vel, vmax / std::abs(vq[i]));
+  }
+  vq *= s_vel;
+  if (s_vel < 1.0) limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
+  dq = vq * dt;
+
+  // Singularity: only the part of the motion that raises the condition number is slowed (to
+  // nothing at the halt threshold); the rest proceeds, so the arm can always leave.
+  double s_sing = 1.0;
+  if (cond > cfg_.singularity_slow && condition_number(q_cmd_ + dq) > cond) {
+    s_sing = std::clamp((cfg_.singularity_halt - cond) / (cfg_.singularity_halt - cfg_.singularity_slow), 0.0, 1.0);
+    limiting |= s_sing < kHalted ? int{joint_command_t::LIMIT_SINGULARITY_HALT} : int{joint_command_t::LIMIT_SINGULARITY_SLOW};
+    Eigen::VectorXd grad(n_);  // numerical gradient of the condition number
+    for (int i = 0; i < n_; ++i) {
+      Eigen::VectorXd qh = q_cmd_;
+      qh[i] += 1e-6;
+      grad[i] = (condition_number(qh) - cond) / 1e-6;
+    }
+    Eigen::VectorXd free = dq;
+    const double g2 = grad.squaredNorm();
+    if (g2 > 0 && std::isfinite(g2) && dq.dot(grad) > 0) free -= (dq.dot(grad) / g2) * grad;
+    // The cond-neutral part is only worth taking if it brings the TCP closer to the target;
+    // otherwise it just winds joints around while chasing a target out of reach.
+    auto task_error = [&](const Eigen::VectorXd& q) {
+      const Eigen::Isometry3d T = model_.forward_kinematics(q);
+      return (T_tgt.translation() - T.translation()).norm() +
+             0.1 * Eigen::AngleAxisd(T_tgt.linear() * T.linear().transpose()).angle();
+    };
+    if (task_error(q_cmd_ + free) >= task_error(q_cmd_)) free.setZero();
+    dq = s_sing * dq + (1.0 - s_sing) * free;
+  }
+  c.scale_singularity = s_sing;
+  if (dq.norm() < 1e-9 && cond > cfg_.singularity_slow) {
+    // Blocked at a singularity: first-order motion cannot leave it (the target needs a direction
+    // whose singular value is ~0). Probe small steps along the near-null joint directions and take
+    // the one that lowers the condition number and the pose error most: leaving is always allowed.
+    // Candidates: +-v for the least singular direction and, at a double singularity (a stretched
+    // elbow with aligned wrist axes), +-v for the next one and the +-/+- combinations.
+    const int last = static_cast<int>(sig.size()) - 1;
+    std::vector<Eigen::VectorXd> dirs;
+    const Eigen::VectorXd v1 = svd.matrixV().col(last);
+    dirs.push_back(v1);
+    dirs.push_back(-v1);
+    if (last >= 1 && sig[last - 1] < cfg_.damping_sigma) {
+      const Eigen::VectorXd v2 = svd.matrixV().col(last - 1);
+      for (double a : {1.0, -1.0})
+        for (double b : {1.0, -1.0}) dirs.push_back((a * v1 + b * v2).normalized());
+      dirs.push_back(v2);
+      dirs.push_back(-v2);
+    }
+    const double probe = 0.5 * dt * ramp * authority_.scale;  // 0.5 rad/s along the null directions
+    double best_err = std::numeric_limits<double>::infinity();
+    for (const auto& d : dirs) {
+      const Eigen::VectorXd q_try = q_cmd_ + probe * d;
+      if (condition_number(q_try) >= cond) continue;
+      const Eigen::Isometry3d T = model_.forward_kinematics(q_try);
+      const double err = (T_tgt.translation() - T.translation()).norm() +
+                         0.1 * Eigen::AngleAxisd(T_tgt.linear() * T.linear().transpose()).angle();
+      if (err < best_err) {
+        best_err = err;
+        dq = probe * d;
+      }
+    }
+  }
+
+  // Collision: direction-aware, per pair.
+  double s_col = 1.0;
+  if (collision_ && !collision_->pairs().empty()) {
+    const auto d_now = collision_->distances(q_cmd_);
+    const auto d_next = collision_->distances(q_cmd_ + dq);
+    size_t nearest = 0;
+    for (size_t k = 0; k < d_now.size(); ++k) {
+      if (d_now[k] < d_now[nearest]) nearest = k;
+      // Moving away or parallel is free. The epsilon keeps a pair at constant distance (noise in the
+      // last digits) from flickering into "approaching" and throttling every other cycle.
+      if (d_next[k] >= d_now[k] - 1e-7) continue;
+      const double stop = collision_->pairs()[k].scene ? cfg_.scene_stop_m : cfg_.self_stop_m;
+      double s = std::clamp((d_now[k] - stop) / cfg_.slow_band_m, 0.0, 1.0);
+      if (d_next[k] < stop && d_now[k] > stop) s = std::min(s, (d_now[k] - stop) / (d_now[k] - d_next[k]));
+      s_col = std::min(s_col, s);
+    }
+    c.min_distance_m = d_now[nearest];
+    c.nearest_pair = collision_->pair_name(collision_->pairs()[nearest]);
+    if (s_col < 1.0) limiting |= s_col < kHalted ? int{joint_command_t::LIMIT_COLLISION_HALT} : int{joint_command_t::LIMIT_COLLISION_SLOW};
+  }
+  dq *= s_col;
+  c.scale_collision = s_col;
+
+  // Joint position margins: a joint slows in its margin and stops at its limit; out is free.
+  double s_jl = 1.0;
+  for (int i = 0; i < n_; ++i) {
+    const auto& lim = model_.joint_limits()[i];
+    if (lim.continuous || dq[i] == 0.0) continue;
+    const double room = dq[i] > 0 ? lim.upper - q_cmd_[i] : q_cmd_[i] - lim.lower;
+    if (room < cfg_.joint_margin_rad) {
+      const double s = std::max(room, 0.0) / std::max(cfg_.joint_margin_rad, 1e-12);
+      dq[i] *= s;
+      s_jl = std::min(s_jl, s);
+    }
+    const double next = std::clamp(q_cmd_[i] + dq[i], lim.lower, lim.upper);
+    dq[i] = next - q_cmd_[i];
+  }
+  if (s_jl < 1.0) limiting |= joint_command_t::LIMIT_JOINT_POSITION;
+  c.scale_joint_limit = s_jl;
+
+  // The singularity projection can enlarge single joints: the velocity limits hold on the final
+  // step too (a uniform scale down is always safe).
+  Eigen::VectorXd v_out = dq / dt;
+  for (int i = 0; i < n_; ++i) {
+    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
+    if (std::abs(v_out[i]) > vmax) {
+      s_vel *= vmax / std::abs(v_out[i]);
+      v_out *= vmax / std::abs(v_out[i]);
+      limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
+    }
+  }
+  dq = v_out * dt;
+  // Acceleration limit on the final velocity, for speeding up only: slowing down and stopping
+  // (limits, collision) are never delayed. Uniform on the change, so its direction is kept.
+  double s_acc = 1.0;
+  if (v_out.norm() > v_prev_.norm()) {
+    const Eigen::VectorXd dv = v_out - v_prev_;
+    for (int i = 0; i < n_; ++i)
+      if (std::abs(dv[i]) > cfg_.max_joint_accel_rad_s2 * dt)
+        s_acc = std::min(s_acc, cfg_.max_joint_accel_rad_s2 * dt / std::abs(dv[i]));
+    v_out = v_prev_ + s_acc * dv;
+    for (int i = 0; i < n_; ++i) {  // the blend must not step past a limit either
+      const auto& lim = model_.joint_limits()[i];
+      if (!lim.continuous) v_out[i] = std::clamp(q_cmd_[i] + v_out[i] * dt, lim.lower, lim.upper) / dt - q_cmd_[i] / dt;
+    }
+    dq = v_out * dt;
+  }
+  if (s_acc < 1.0) limiting |= joint_command_t::LIMIT_JOINT_ACCELERATION;
+  c.scale_velocity = s_vel * s_acc;
+  v_prev_ = v_out;
+
+  q_cmd_ += dq;
+  // Never run ahead of the real arm by more than the drift bound (contact, saturation).
+  for (int i = 0; i < n_; ++i) q_cmd_[i] = std::clamp(q_cmd_[i], q_meas_[i] - cfg_.drift_bound_rad, q_meas_[i] + cfg_.drift_bound_rad);
+
+  c.position.assign(q_cmd_.data(), q_cmd_.data() + n_);
+  c.velocity.assign(v_out.data(), v_out.data() + n_);
+  c.limiting = limiting;
+  return c;
+}
+
+std::optional<joint_command_t> Servo::shutdown_command(Micros now) {
+  if (!have_state_ || conflict_) return std::nullopt;
+  joint_command_t c = base_command(now, joint_command_t::MODE_HOLD, effective_authority(now));
+  c.limiting = joint_command_t::LIMIT_AUTHORITY;
+  return c;
+}
+
+}  // namespace tether

@@ -1,0 +1,109 @@
+#pragma once
+// The servo: TCP target -> joint command, at its own rate, on the KDL chain from the URDF.
+//   pose error -> twist (gains, speed caps, x authority scale, x ramp-in after every grant)
+//   -> damped least squares (damping grows as the smallest singular value falls)
+//   -> limits, each reported as a reason bit with its scale in the command:
+//      acceleration (uniform), velocity (uniform, keeps the direction), singularity (only motion
+//      that raises the condition number is slowed: the arm can always leave), collision
+//      (direction-aware: approaching slows and stops at the stop distance, moving away is free),
+//      joint position margins (a joint slows in its margin and stops at its limit; motion out of
+//      the limit is free).
+// It integrates its own commanded state (never stale feedback) and keeps it within a drift bound
+// of the measured state. Without ACTIVE/DEGRADED authority it commands HOLD (REVOKED: hold the
+// measured position). Exactly one servo commands: one that hears an older lease goes standby.
+#include <Eigen/Dense>
+#include <kdl/chainjnttojacsolver.hpp>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include <tether/all_types.hpp>
+
+#include "common/clock.hpp"
+#include "common/collision_checker.hpp"
+#include "common/config.hpp"
+#include "common/robot_model.hpp"
+
+namespace tether {
+
+struct ServoConfig {
+  double rate_hz = 500;                // [Hz] command rate
+  double linear_gain = 8.0;            // [1/s] position error -> linear velocity
+  double angular_gain = 8.0;           // [1/s] rotation error -> angular velocity
+  double max_linear_m_s = 0.5;         // [m/s] TCP speed cap
+  double max_angular_rad_s = 2.0;      // [rad/s]
+  double damping_min = 0.005;          // DLS damping away from singularities
+  double damping_max = 0.08;           // DLS damping at a singularity
+  double damping_sigma = 0.05;         // smallest singular value under which damping grows
+  double singularity_slow = 17;        // condition number: slow from here (MoveIt Servo default)
+  double singularity_halt = 30;        // condition number: halt here (only motion that raises it)
+  double joint_margin_rad = 0.1;       // [rad] slow-down zone before a joint limit (MoveIt: 0.1)
+  double velocity_scale = 1.0;         // [-] fraction of the URDF velocity limits
+  double max_joint_accel_rad_s2 = 10;  // [rad/s^2]
+  double self_stop_m = 0.01;           // [m] self-collision stop distance (MoveIt: 0.01)
+  double scene_stop_m = 0.02;          // [m] scene-collision stop distance (MoveIt: 0.02)
+  double slow_band_m = 0.05;           // [m] slowing starts this far before the stop distance
+  double target_max_age_s = 0.1;       // [s] older targets are ignored (HOLD)
+  double authority_timeout_s = 0.1;    // [s] no TETHER_AUTHORITY this long = REVOKED
+  double ramp_time_s = 0.3;            // [s] twist ramps from 0 to 1 after every grant
+  double drift_bound_rad = 0.05;       // [rad] commanded state stays this close to measured
+  double lease_periods = 5;            // lease expiry = now + this many periods
+
+  static ServoConfig from(Config& cfg);
+  Micros period_us() const { return period_from_rate_hz(rate_hz); }
+};
+
+class Servo {
+ public:
+  // collision may be null (no collision limits). owner and lease_id identify this instance; an
+  // older instance (smaller lease_id) keeps the command channel.
+  Servo(const RobotModel& model, const CollisionChecker* collision, ServoConfig config, std::string owner, int64_t lease_id);
+
+  void on_state(const follower_state_t& s, Micros now_us);
+  void on_target(const target_t& t, Micros now_us);
+  void on_authority(const authority_t& a, Micros now_us);
+  // Every TETHER_COMMAND heard, including our own (ignored).
+  void on_command_heard(const joint_command_t& c, Micros now_us);
+
+  // The command for this cycle; nullopt while standing by (no follower state yet, or another
+  // servo holds the channel).
+  std::optional<joint_command_t> step(Micros now_us);
+  // What to send on the way out: HOLD at the commanded state.
+  std::optional<joint_command_t> shutdown_command(Micros now_us);
+
+  bool in_conflict() const { return conflict_; }
+  const std::string& conflict_owner() const { return conflict_owner_; }
+  const Eigen::VectorXd& commanded() const { return q_cmd_; }
+  int8_t effective_authority(Micros now_us) const;
+  const ServoConfig& config() const { return cfg_; }
+
+ private:
+  joint_command_t base_command(Micros now, int8_t mode, int8_t authority);
+  double condition_number(const Eigen::VectorXd& q) const;
+
+  const RobotModel& model_;
+  const CollisionChecker* collision_;
+  ServoConfig cfg_;
+  std::string owner_;
+  int64_t lease_id_;
+  std::unique_ptr<KDL::ChainJntToJacSolver> jac_;
+  int n_;
+
+  bool have_state_ = false;
+  Eigen::VectorXd q_meas_, q_cmd_, v_prev_;
+  std::vector<std::string> joint_names_;
+  bool have_target_ = false;
+  target_t target_{};
+  Micros target_rx_ = 0;
+  authority_t authority_{};
+  Micros authority_rx_ = -1;
+  int64_t ramp_epoch_ = -1;
+  Micros ramp_start_ = 0;
+  Micros grant_time_ = 0;
+  bool conflict_ = false;
+  std::string conflict_owner_;
+  Micros conflict_seen_ = 0;
+  int64_t seq_ = 0;
+};
+
+}  // namespace tether
