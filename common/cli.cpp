@@ -1,7 +1,9 @@
 #include "common/cli.hpp"
 
+#include <algorithm>
 #include <iostream>
 
+#include "common/config.hpp"
 #include "common/runtime.hpp"
 
 namespace tether {
@@ -16,6 +18,15 @@ void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm) {
                    std::string("LCM bus URL (default $TETHER_LCM_URL or ") + kTetherDefaultLcmUrl + ")");
   app.set_version_flag("--version", std::string(software_version()));
 }
+
+void accept_other_service_sections(Config& cfg, const std::vector<std::string>& own) {
+  static const char* kSections[] = {"authority", "mapper", "servo", "follower", "follower_sim", "operator",
+                                    "device_sim", "calibration", "session", "feedback", "logger", "lockstep"};
+  for (const char* s : kSections)
+    if (std::find(own.begin(), own.end(), s) == own.end()) cfg.accept_subtree(s);
+}
+
+Config load_config_or_defaults(const std::string& path) { return path.empty() ? Config() : Config::load_file(path); }
 
 int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
   try {

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include <functional>
+#include <vector>
 #include <string>
 
 namespace tether {
@@ -16,6 +17,13 @@ struct CommonFlags {
 };
 
 void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm = true);
+
+// One session file may configure every service ([authority], [mapper], ...). A service reads its
+// own sections strictly and accepts the other known ones without reading them; an unknown
+// top-level section is still an error (typos are caught by the service that owns the section).
+void accept_other_service_sections(class Config& cfg, const std::vector<std::string>& own);
+// Loads --config (or an empty config when none was given).
+class Config load_config_or_defaults(const std::string& path);
 
 // Parses argv into app, then runs body. Exceptions become "<program>: error: <what>", exit 2.
 int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body);

@@ -72,6 +72,7 @@ void NodeContext::count_reject(const std::string& channel, const Reason& reason)
     if (v % 10) power_of_ten = false;
   if (options_.log_rejects && power_of_ten)
     log("rejected " + channel + " (" + reason.code + ", " + std::to_string(n) + " so far): " + reason.text);
+  if (reject_hook_) reject_hook_(channel, reason);
 }
 
 void NodeContext::request_stop(int exit_code, std::string reason) {

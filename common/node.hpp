@@ -87,6 +87,10 @@ class NodeContext {
   void subscribe(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn,
                  int queue_capacity = kDefaultQueueCapacity);
 
+  // Called (after counting) for every message that failed decode or validation, with the channel
+  // and the reason: for nodes that must act on bad input (the authority revokes on a NaN pose).
+  void on_reject(std::function<void(const std::string& channel, const Reason& reason)> fn) { reject_hook_ = std::move(fn); }
+
   // Publishes and counts tx.<channel>. Throws on a message that cannot be encoded.
   template <class Msg>
   void publish(const std::string& channel, const Msg& msg) {
@@ -128,6 +132,7 @@ class NodeContext {
   std::vector<Timer> timers_;
   std::vector<std::unique_ptr<RawHandler>> handlers_;
   std::vector<lcm::Subscription*> subscriptions_;
+  std::function<void(const std::string&, const Reason&)> reject_hook_;
   std::vector<uint8_t> tx_buffer_;
   std::string tx_key_;  // reused for "tx.<channel>": no allocation per publish
   int64_t heartbeat_seq_ = 0;

@@ -150,9 +150,37 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
     m.chain_.addSegment(KDL::Segment(options.tip_link + "_offset", KDL::Joint(KDL::Joint::Fixed), f));
     m.segment_links_.push_back(options.tip_link + "_offset");
   }
-  m.fk_ = std::make_shared<KDL::ChainFkSolverPos_recursive>(m.chain_);
+  m.fk_ = std::make_unique<KDL::ChainFkSolverPos_recursive>(m.chain_);
   return m;
 }
+
+RobotModel::RobotModel(const RobotModel& o)
+    : name_(o.name_), options_(o.options_), chain_(o.chain_), limits_(o.limits_), segment_links_(o.segment_links_),
+      shapes_(o.shapes_), adjacent_(o.adjacent_), fk_(std::make_unique<KDL::ChainFkSolverPos_recursive>(chain_)) {}
+
+RobotModel::RobotModel(RobotModel&& o) noexcept
+    : name_(std::move(o.name_)), options_(std::move(o.options_)), chain_(std::move(o.chain_)), limits_(std::move(o.limits_)),
+      segment_links_(std::move(o.segment_links_)), shapes_(std::move(o.shapes_)), adjacent_(std::move(o.adjacent_)),
+      fk_(std::make_unique<KDL::ChainFkSolverPos_recursive>(chain_)) {}
+
+RobotModel& RobotModel::operator=(const RobotModel& o) {
+  if (this != &o) *this = RobotModel(o);
+  return *this;
+}
+
+RobotModel& RobotModel::operator=(RobotModel&& o) noexcept {
+  name_ = std::move(o.name_);
+  options_ = std::move(o.options_);
+  chain_ = std::move(o.chain_);
+  limits_ = std::move(o.limits_);
+  segment_links_ = std::move(o.segment_links_);
+  shapes_ = std::move(o.shapes_);
+  adjacent_ = std::move(o.adjacent_);
+  fk_ = std::make_unique<KDL::ChainFkSolverPos_recursive>(chain_);
+  return *this;
+}
+
+RobotModel::~RobotModel() = default;
 
 std::vector<std::string> RobotModel::joint_names() const {
   std::vector<std::string> n;

@@ -47,6 +47,14 @@ class RobotModel {
   static RobotModel load_urdf_string(const std::string& xml, const RobotModelOptions& options = {},
                                      const std::string& source = "<string>");
 
+  // KDL's solver keeps a reference to the chain it was made from: copies and moves rebuild it
+  // against their own chain (a defaulted move would leave it pointing at the moved-from one).
+  RobotModel(const RobotModel& o);
+  RobotModel(RobotModel&& o) noexcept;
+  RobotModel& operator=(const RobotModel& o);
+  RobotModel& operator=(RobotModel&& o) noexcept;
+  ~RobotModel();
+
   const std::string& name() const { return name_; }
   const std::string& base_link() const { return options_.base_link; }
   const std::string& tip_link() const { return options_.tip_link; }
@@ -76,7 +84,7 @@ class RobotModel {
   std::vector<std::string> segment_links_;
   std::vector<CollisionShape> shapes_;
   std::vector<std::pair<std::string, std::string>> adjacent_;
-  std::shared_ptr<KDL::ChainFkSolverPos_recursive> fk_;
+  std::unique_ptr<KDL::ChainFkSolverPos_recursive> fk_;
 };
 
 Eigen::Isometry3d to_eigen(const KDL::Frame& f);

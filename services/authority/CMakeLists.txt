@@ -1,2 +1,6 @@
 add_library(tether_authority authority.cpp)
 target_link_libraries(tether_authority PUBLIC tether_common)
+add_library(tether_authority_node authority_node.cpp)
+target_link_libraries(tether_authority_node PUBLIC tether_authority)
+add_executable(tether-authority main.cpp)
+target_link_libraries(tether-authority PRIVATE tether_authority_node)

@@ -194,6 +194,10 @@ void AuthorityMonitor::on_heartbeat(const heartbeat_t& h, Micros now) {
   heartbeats_[h.service] = now;
 }
 
+void AuthorityMonitor::on_episode(const episode_event_t& e, Micros now) {
+  if (e.kind == episode_event_t::KIND_RESET) revoke(W::REASON_REQUESTED, "episode reset (" + e.episode_id + ")", now);
+}
+
 void AuthorityMonitor::evaluate(Micros now) {
   for (const auto& svc : cfg_.required_services) {
     auto it = heartbeats_.find(svc);

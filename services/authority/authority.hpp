@@ -61,6 +61,9 @@ class AuthorityMonitor {
   void on_invalid_device(const std::string& code, Micros now_us);
   void on_operator(const operator_event_t& e, Micros now_us);
   void on_heartbeat(const heartbeat_t& h, Micros now_us);
+  // An episode reset moves the follower under everyone's feet: revoke, so every stage re-syncs
+  // from the measured state and the operator re-arms.
+  void on_episode(const episode_event_t& e, Micros now_us);
   // Time-based checks (sample age, heartbeats); call at the publish rate.
   void evaluate(Micros now_us);
 

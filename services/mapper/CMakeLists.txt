@@ -1,2 +1,6 @@
 add_library(tether_mapper mapper.cpp)
 target_link_libraries(tether_mapper PUBLIC tether_common)
+add_library(tether_mapper_node mapper_node.cpp)
+target_link_libraries(tether_mapper_node PUBLIC tether_mapper)
+add_executable(tether-mapper main.cpp)
+target_link_libraries(tether-mapper PRIVATE tether_mapper_node)

@@ -148,6 +148,11 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
   const bool new_origin = engaged && (!engaged_ || grant_epoch_ != origin_grant_epoch_ || (recenter && !prev_recenter_));
   prev_recenter_ = recenter;
 
+  if (authority_ == authority_t::STATE_REVOKED) {
+    // REVOKED holds the measured pose: the published target says so, so that nothing jumps when
+    // the operator engages again (and logs show what the robot was told to hold).
+    target_ = raw_target_ = measured_tcp_;
+  }
   if (new_origin) {
     // After a revoke the robot held its measured pose: start from it. Otherwise from the last
     // target, which the follower holds: engaging never moves the target.

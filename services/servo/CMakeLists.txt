@@ -1,2 +1,7 @@
 add_library(tether_servo servo.cpp)
 target_link_libraries(tether_servo PUBLIC tether_robot)
+add_library(tether_servo_node servo_node.cpp)
+target_link_libraries(tether_servo_node PUBLIC tether_servo tether_follower)
+add_executable(tether-servo main.cpp)
+target_link_libraries(tether-servo PRIVATE tether_servo_node)
+target_compile_definitions(tether-servo PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -266,3 +266,14 @@ TEST(Authority, ConfigRejectsInconsistentBudgets) {
   Config f = Config::from_string("[authority]\nsoft_confidence = 0.2\nhard_confidence = 0.5\n", "a.toml");
   EXPECT_THROW(AuthorityConfig::from(f), ConfigError);
 }
+
+TEST(Authority, AnEpisodeResetRevokesSoEveryoneResyncs) {
+  Driver d;
+  d.activate();
+  episode_event_t e{};
+  e.kind = episode_event_t::KIND_RESET;
+  e.episode_id = "ep1";
+  d.mon.on_episode(e, d.now);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  EXPECT_EQ(d.last_transition().reason, +W::REASON_REQUESTED);
+}

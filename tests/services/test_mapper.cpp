@@ -226,3 +226,18 @@ TEST(Mapper, NoTargetBeforeTheFirstStateOrWithoutAPose) {
   s.pose_valid = false;
   EXPECT_FALSE(m.on_device(s, 3000));
 }
+
+TEST(Mapper, WhileRevokedTheTargetIsTheMeasuredPoseSoReengagingDoesNotJump) {
+  Rig r;
+  r.send({0, 0, 0}, true);
+  r.send({0.1, 0, 0}, true);  // target moved 10 cm
+  r.mapper.on_authority(authority_t::STATE_REVOKED, 0.0, 1);
+  Eigen::Isometry3d held = Eigen::Isometry3d::Identity();
+  held.translation() = Eigen::Vector3d(0.45, 0.02, 0.31);  // where the follower really stopped
+  held.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  r.mapper.on_state(held, 1.0);
+  const Eigen::Vector3d revoked = Rig::pos(r.send({0.1, 0, 0}, false));
+  EXPECT_LE((revoked - held.translation()).norm(), 1e-12);
+  r.mapper.on_authority(authority_t::STATE_ACTIVE, 1.0, 2);
+  EXPECT_LE((Rig::pos(r.send({0.3, 0.1, 0}, true)) - revoked).norm(), 1e-9);
+}

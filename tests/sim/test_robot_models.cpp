@@ -183,3 +183,15 @@ TEST(RobotModel, FclDistancesToATableMatchTheGeometry) {
   EXPECT_NEAR(min_distance_to_box(model, Eigen::VectorXd::Zero(7), table, below, &nearest), 0.3, 1e-6);
   EXPECT_EQ(nearest, "base_link");
 }
+
+TEST(RobotModel, MovedAndCopiedModelsKeepWorkingForwardKinematics) {
+  // KDL's FK solver holds a reference to its chain: a model that was moved (into a unique_ptr,
+  // a vector) must not keep using the moved-from chain.
+  RobotModel original = RobotModel::load_urdf_file(model_path("arm7", ".urdf"));
+  const Eigen::VectorXd q = Eigen::VectorXd::Constant(7, 0.3);
+  const Eigen::Isometry3d expected = original.forward_kinematics(q);
+  auto moved = std::make_unique<RobotModel>(std::move(original));
+  std::vector<RobotModel> copies(3, *moved);
+  for (const auto& m : copies) EXPECT_LT((m.forward_kinematics(q).translation() - expected.translation()).norm(), 1e-15);
+  EXPECT_LT((moved->forward_kinematics(q).translation() - expected.translation()).norm(), 1e-15);
+}

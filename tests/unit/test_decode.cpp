@@ -133,6 +133,8 @@ TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
     }
   } hbrec{&heartbeats};
   ls.lcm().subscribe(channel::kHeartbeat, &HbRec::on, &hbrec);
+  std::vector<std::string> hooked;
+  ctx.on_reject([&](const std::string& channel, const Reason& r) { hooked.push_back(channel + ":" + r.code); });
   ls.run_for(0);  // setup
 
   auto publish = [&](const std::vector<uint8_t>& b) {
@@ -164,6 +166,9 @@ TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
   EXPECT_EQ(c.get("rx.TETHER_DEVICE.non_finite"), 1);
   EXPECT_EQ(c.get("rx.TETHER_DEVICE.non_unit_quaternion"), 2);
   EXPECT_EQ(c.get("rx.TETHER_DEVICE.wrong_fingerprint"), 1);
+  EXPECT_EQ(hooked, (std::vector<std::string>{"TETHER_DEVICE:truncated", "TETHER_DEVICE:non_finite",
+                                              "TETHER_DEVICE:non_unit_quaternion", "TETHER_DEVICE:non_unit_quaternion",
+                                              "TETHER_DEVICE:wrong_fingerprint"}));
 
   // The heartbeat carries the same counters.
   ASSERT_FALSE(heartbeats.empty());

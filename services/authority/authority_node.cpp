@@ -1,0 +1,61 @@
+#include "services/authority/authority_node.hpp"
+
+#include "common/channels.hpp"
+
+namespace tether {
+
+void AuthorityNode::setup(NodeContext& ctx) {
+  core_ = AuthorityMonitor(cfg_, ctx.now_us());
+  ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
+    core_.on_device(s, i.now_us);
+    publish_transitions(ctx);
+  });
+  ctx.on_reject([this, &ctx](const std::string& channel, const Reason& r) {
+    if (channel != channel::kDevice) return;
+    core_.on_invalid_device(r.code, ctx.now_us());
+    publish_transitions(ctx);
+  });
+  ctx.subscribe<operator_event_t>(channel::kOperator, [this, &ctx](const operator_event_t& e, const ReceiveInfo& i) {
+    core_.on_operator(e, i.now_us);
+    publish_transitions(ctx);
+  });
+  ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& h, const ReceiveInfo& i) { core_.on_heartbeat(h, i.now_us); });
+  ctx.subscribe<episode_event_t>(channel::kEpisode, [this, &ctx](const episode_event_t& e, const ReceiveInfo& i) {
+    core_.on_episode(e, i.now_us);
+    publish_transitions(ctx);
+  });
+  ctx.add_timer("authority", period_from_rate_hz(cfg_.publish_rate_hz), [this, &ctx](Micros now) {
+    core_.evaluate(now);
+    publish_transitions(ctx);
+    authority_t a = core_.message(now);
+    a.seq = seq_++;
+    ctx.publish(channel::kAuthority, a);
+  });
+}
+
+void AuthorityNode::publish_transitions(NodeContext& ctx) {
+  for (const auto& t : core_.take_transitions()) {
+    watchdog_event_t e{};
+    e.seq = event_seq_++;
+    e.utime = t.utime;
+    e.from_state = t.from;
+    e.to_state = t.to;
+    e.reason = t.reason;
+    e.reason_text = t.text;
+    e.sample_age_s = t.sample_age_s;
+    e.missed_samples = t.missed;
+    e.device_seq = t.device_seq;
+    ctx.publish(channel::kWatchdog, e);
+    ctx.counters().add(std::string("transition.to_") + authority_state_name(t.to));
+    // A transition is news: publish the new state now, not at the next tick.
+    authority_t a = core_.message(t.utime);
+    a.seq = seq_++;
+    ctx.publish(channel::kAuthority, a);
+  }
+}
+
+Health AuthorityNode::health() const {
+  return {heartbeat_t::STATUS_OK, std::string(authority_state_name(core_.state()))};
+}
+
+}  // namespace tether

@@ -1,0 +1,24 @@
+#pragma once
+// tether-authority on the bus: TETHER_DEVICE (and its rejects), TETHER_OPERATOR, TETHER_HEARTBEAT,
+// TETHER_EPISODE in; TETHER_AUTHORITY at its rate and every transition on TETHER_WATCHDOG out.
+#include "common/node.hpp"
+#include "services/authority/authority.hpp"
+
+namespace tether {
+
+class AuthorityNode final : public Node {
+ public:
+  explicit AuthorityNode(AuthorityConfig cfg) : cfg_(std::move(cfg)), core_(cfg_, 0) {}
+  std::string service_name() const override { return "authority"; }
+  void setup(NodeContext& ctx) override;
+  Health health() const override;
+  const AuthorityMonitor& core() const { return core_; }
+
+ private:
+  void publish_transitions(NodeContext& ctx);
+  AuthorityConfig cfg_;
+  AuthorityMonitor core_;
+  int64_t seq_ = 0, event_seq_ = 0;
+};
+
+}  // namespace tether

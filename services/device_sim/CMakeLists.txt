@@ -1,0 +1,4 @@
+add_library(tether_device_sim_node device_sim_node.cpp)
+target_link_libraries(tether_device_sim_node PUBLIC tether_operator)
+add_executable(tether-device-sim main.cpp)
+target_link_libraries(tether-device-sim PRIVATE tether_device_sim_node)

@@ -1,0 +1,180 @@
+#include "services/device_sim/device_sim_node.hpp"
+
+#include <lcm/lcm-cpp.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "common/channels.hpp"
+#include "common/decode.hpp"
+#include "common/frames.hpp"
+
+namespace tether {
+
+DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir) {
+  DeviceSimOptions o;
+  o.rate_hz = cfg.get_double("device_sim.rate_hz", o.rate_hz, 1, 2000);
+  o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay"});
+  o.path = cfg.get_string("device_sim.path", "");
+  if (!o.path.empty() && !std::filesystem::path(o.path).is_absolute()) o.path = (std::filesystem::path(base_dir) / o.path).string();
+  o.op = OperatorConfig::from(cfg);
+  o.fault.kind = cfg.get_choice("device_sim.fault.kind", o.fault.kind,
+                                {"none", "frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence", "nan_pose",
+                                 "rate_drop", "exit"});
+  o.fault.start_s = cfg.get_double("device_sim.fault.start_s", o.fault.start_s, 0, 1e6);
+  o.fault.duration_s = cfg.get_double("device_sim.fault.duration_s", o.fault.duration_s, 0, 1e6);
+  o.fault.value = cfg.get_double("device_sim.fault.value", o.fault.value, 0, 1e6);
+  if (o.source != "scripted" && o.path.empty()) throw ConfigError(cfg.source() + ": device_sim.path is needed for source " + o.source);
+  return o;
+}
+
+DeviceSimNode::DeviceSimNode(DeviceSimOptions options) : options_(std::move(options)) {
+  if (options_.source == "scripted") {
+    op_ = std::make_unique<ScriptedOperator>(options_.op);
+  } else if (options_.source == "trajectory") {
+    std::ifstream in(options_.path);
+    if (!in) throw std::runtime_error(options_.path + ": cannot read the trajectory file");
+    std::string line;
+    int n = 0;
+    while (std::getline(in, line)) {
+      ++n;
+      if (line.empty() || line[0] == '#' || line.rfind("t_s", 0) == 0) continue;
+      std::replace(line.begin(), line.end(), ',', ' ');
+      std::istringstream f(line);
+      double t, v[7];
+      int buttons;
+      float trigger;
+      if (!(f >> t >> v[0] >> v[1] >> v[2] >> v[3] >> v[4] >> v[5] >> v[6] >> buttons >> trigger))
+        throw std::runtime_error(options_.path + ":" + std::to_string(n) + ": expected t_s,x,y,z,qw,qx,qy,qz,buttons,trigger");
+      device_sample_t s{};
+      std::copy(v, v + 3, s.pose.position);
+      std::copy(v + 3, v + 7, s.pose.orientation);
+      if (auto bad = check_pose(s.pose, "trajectory pose"))
+        throw std::runtime_error(options_.path + ":" + std::to_string(n) + ": " + bad->text);
+      s.pose_valid = true;
+      s.buttons = buttons;
+      s.trigger = trigger;
+      frames_.push_back({from_seconds(t), s});
+    }
+    if (frames_.empty()) throw std::runtime_error(options_.path + ": no samples in the trajectory file");
+  } else {
+    lcm::LogFile log(options_.path, "r");
+    if (!log.good()) throw std::runtime_error(options_.path + ": cannot read the LCM log");
+    Micros first = -1;
+    while (const lcm::LogEvent* e = log.readNextEvent()) {
+      if (e->channel != channel::kDevice) continue;
+      device_sample_t s;
+      if (decode_only(e->data, static_cast<size_t>(e->datalen), s)) continue;
+      const Micros t = s.trace.utime_acquire ? s.trace.utime_acquire : e->timestamp;
+      if (first < 0) first = t;
+      frames_.push_back({t - first, s});
+    }
+    if (frames_.empty()) throw std::runtime_error(options_.path + ": no TETHER_DEVICE samples in the log");
+  }
+}
+
+void DeviceSimNode::setup(NodeContext& ctx) {
+  start_us_ = ctx.now_us();
+  if (op_) {
+    op_->reset(options_.op.seed, options_.op.failure, start_us_);
+    ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { op_->observe_state(s, i.now_us); });
+    ctx.subscribe<task_state_t>(channel::kTask, [this](const task_state_t& t, const ReceiveInfo& i) { op_->observe_task(t, i.now_us); });
+    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { op_->observe_authority(a, i.now_us); });
+    // A reset starts a new attempt; its label may ask for a failure ("failure=miss_grasp").
+    ctx.subscribe<episode_event_t>(channel::kEpisode, [this](const episode_event_t& e, const ReceiveInfo& i) {
+      if (e.kind != episode_event_t::KIND_RESET) return;
+      std::string failure = options_.op.failure;
+      if (e.label.rfind("failure=", 0) == 0) failure = e.label.substr(8);
+      op_->reset(static_cast<uint64_t>(e.seed), failure, i.now_us);
+    });
+  }
+  ctx.add_timer("device", period_from_rate_hz(options_.rate_hz), [this, &ctx](Micros now) { tick(ctx, now); });
+  ctx.add_timer("calibration", kMicrosPerSecond, [this, &ctx](Micros now) {
+    calibration_t c{};
+    c.utime = now;
+    c.epoch = 1;
+    c.device_id = "scripted_vr_right";
+    c.device_frame = "tracking";
+    c.base_frame = "base_link";
+    c.base_from_device = to_pose(options_.op.base_from_device);
+    c.handedness = calibration_t::HANDED_RIGHT;
+    c.method = "scene_default";
+    ctx.publish(channel::kCalibration, c);
+  });
+}
+
+bool DeviceSimNode::apply_fault(NodeContext& ctx, device_sample_t& s, Micros now) {
+  const auto& f = options_.fault;
+  if (f.kind == "none" || fault_done_) return true;
+  const Micros t = now - start_us_;
+  const bool in_window = t >= from_seconds(f.start_s) && t < from_seconds(f.start_s + f.duration_s);
+  if (in_window != fault_active_) {
+    fault_active_ = in_window;
+    if (!in_window) fault_done_ = true;
+    fault_event_t e{};
+    e.seq = fault_seq_++;
+    e.utime = now;
+    e.scenario = "device_sim";
+    e.fault = f.kind;
+    e.target = channel::kDevice;
+    e.phase = in_window ? fault_event_t::PHASE_INJECT : fault_event_t::PHASE_CLEAR;
+    std::ostringstream p;
+    p << "{\"start_s\": " << f.start_s << ", \"duration_s\": " << f.duration_s << ", \"value\": " << f.value << "}";
+    e.parameters = p.str();
+    ctx.publish(channel::kFault, e);
+    ctx.log(std::string(in_window ? "injecting fault " : "cleared fault ") + f.kind);
+    if (in_window) frozen_stamp_ = last_.trace.utime_device;
+    if (in_window && f.kind == "exit") ctx.request_stop(3, "fault drill: exit");
+  }
+  if (!fault_active_) return true;
+  if (f.kind == "frozen_stamp") s.trace.utime_device = frozen_stamp_;
+  if (f.kind == "repeated_packet") {
+    s = last_;  // the same packet again, seq and all
+    return true;
+  }
+  if (f.kind == "tracking_loss") {
+    s.tracking = device_sample_t::TRACKING_LOST;
+    s.pose_valid = false;
+  }
+  if (f.kind == "low_confidence") s.confidence = static_cast<float>(f.value > 0 ? f.value : 0.2);
+  if (f.kind == "nan_pose") s.pose.position[0] = std::numeric_limits<double>::quiet_NaN();
+  if (f.kind == "rate_drop") {
+    const int64_t keep = f.value >= 1 ? static_cast<int64_t>(f.value) : 10;
+    if (tick_count_ % keep != 0) {
+      ++seq_;  // a dropped sample still used its number: the receiver sees the gap
+      return false;
+    }
+  }
+  return true;
+}
+
+void DeviceSimNode::tick(NodeContext& ctx, Micros now) {
+  ++tick_count_;
+  device_sample_t s{};
+  if (op_) {
+    s = op_->sample(now);
+    for (auto& e : op_->take_events()) ctx.publish(channel::kOperator, e);
+  } else {
+    const Micros t = now - start_us_;
+    while (next_frame_ + 1 < frames_.size() && frames_[next_frame_ + 1].t <= t) ++next_frame_;
+    s = frames_[next_frame_].s;
+    s.trace.utime_device = now;
+    s.trace.utime_acquire = now;
+    s.device_kind = device_sample_t::KIND_SYNTHETIC;
+    s.tracking = device_sample_t::TRACKING_OK;
+    s.confidence = 1.0f;
+  }
+  s.seq = seq_;
+  s.trace.device_seq = s.seq;
+  s.trace.utime_acquire = now;
+  const bool send = apply_fault(ctx, s, now);
+  if (!send) return;
+  if (!(options_.fault.kind == "repeated_packet" && fault_active_)) ++seq_;
+  last_ = s;
+  ctx.publish(channel::kDevice, s);
+}
+
+}  // namespace tether

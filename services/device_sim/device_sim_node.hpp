@@ -1,0 +1,61 @@
+#pragma once
+// tether-device-sim: publishes TETHER_DEVICE as a tracked 6-DoF controller would, from one of
+//   - the scripted operator (sim/operator), which watches TETHER_STATE/TASK/AUTHORITY,
+//   - a trajectory file (CSV: t_s, x, y, z, qw, qx, qy, qz, buttons, trigger),
+//   - a recorded LCM log (its TETHER_DEVICE events, replayed at their recorded pace),
+// with device faults as first-class options (for the authority drills). Also publishes the
+// scripted operator's events on TETHER_OPERATOR, the sim's calibration record on
+// TETHER_CALIBRATION (1 Hz), and every injected fault on TETHER_FAULT.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/node.hpp"
+#include "sim/operator/scripted_operator.hpp"
+
+namespace tether {
+
+struct DeviceFault {
+  std::string kind = "none";  // none frozen_stamp repeated_packet tracking_loss low_confidence nan_pose rate_drop exit
+  double start_s = 0;         // [s] after the node starts
+  double duration_s = 1.0;    // [s]
+  double value = 0;           // low_confidence: the confidence (default 0.2); rate_drop: keep 1 in N (default 10)
+};
+
+struct DeviceSimOptions {
+  double rate_hz = 90;               // [Hz]
+  std::string source = "scripted";   // scripted | trajectory | replay
+  std::string path;                  // trajectory CSV or LCM log
+  OperatorConfig op;
+  DeviceFault fault;
+  static DeviceSimOptions from(Config& cfg, const std::string& base_dir);
+};
+
+class DeviceSimNode final : public Node {
+ public:
+  explicit DeviceSimNode(DeviceSimOptions options);
+  std::string service_name() const override { return "device-sim"; }
+  void setup(NodeContext& ctx) override;
+  ScriptedOperator* scripted_operator() { return op_.get(); }
+  int64_t published() const { return seq_; }
+
+ private:
+  struct Frame {
+    Micros t;
+    device_sample_t s;
+  };
+  void tick(NodeContext& ctx, Micros now);
+  bool apply_fault(NodeContext& ctx, device_sample_t& s, Micros now);
+
+  DeviceSimOptions options_;
+  std::unique_ptr<ScriptedOperator> op_;
+  std::vector<Frame> frames_;  // trajectory or replay
+  size_t next_frame_ = 0;
+  Micros start_us_ = 0;
+  int64_t seq_ = 0, fault_seq_ = 0, tick_count_ = 0;
+  bool fault_active_ = false, fault_done_ = false;
+  int64_t frozen_stamp_ = 0;
+  device_sample_t last_{};
+};
+
+}  // namespace tether

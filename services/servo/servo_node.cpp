@@ -1,0 +1,82 @@
+#include "services/servo/servo_node.hpp"
+
+#include <filesystem>
+#include <set>
+
+#include "common/channels.hpp"
+#include "sim/follower/follower.hpp"
+#include "sim/follower/scene_obstacles.hpp"
+
+namespace tether {
+namespace {
+std::string resolve(const std::string& p, const std::string& base) {
+  if (p.empty() || std::filesystem::path(p).is_absolute()) return p;
+  return (std::filesystem::path(base) / p).lexically_normal().string();
+}
+}  // namespace
+
+ServoNodeOptions ServoNodeOptions::from(Config& cfg, const std::string& base_dir) {
+  ServoNodeOptions o;
+  o.robot_config = resolve(cfg.get_string("servo.robot", ""), base_dir);
+  o.scene = resolve(cfg.get_string("servo.scene", ""), base_dir);
+  o.self_collision = cfg.get_bool("servo.self_collision", o.self_collision);
+  o.servo = ServoConfig::from(cfg);
+  return o;
+}
+
+ServoNode::ServoNode(ServoNodeOptions options) : options_(std::move(options)) {
+  const RobotDescription robot = RobotDescription::load(options_.robot_config);
+  model_ = std::make_unique<RobotModel>(RobotModel::load_urdf_file(robot.urdf, {robot.base_link, robot.tip_link}));
+  std::vector<Obstacle> obstacles;
+  if (!options_.scene.empty()) {
+    char err[1000] = "";
+    mjModel* m = mj_loadXML(options_.scene.c_str(), nullptr, err, sizeof err);
+    if (!m) throw std::runtime_error(options_.scene + ": " + err);
+    mjData* d = mj_makeData(m);
+    mj_forward(m, d);
+    std::set<std::string> robot_bodies(model_->segment_links().begin(), model_->segment_links().end());
+    robot_bodies.insert(model_->base_link());
+    obstacles = static_obstacles(m, d, robot.base_link, robot_bodies);
+    mj_deleteData(d);
+    mj_deleteModel(m);
+  }
+  if (options_.self_collision || !obstacles.empty()) collision_ = std::make_unique<CollisionChecker>(*model_, obstacles);
+}
+
+ServoNode::~ServoNode() = default;
+
+void ServoNode::setup(NodeContext& ctx) {
+  // The lease is the start time: an older servo (smaller lease) keeps the command channel.
+  servo_ = std::make_unique<Servo>(*model_, collision_.get(), options_.servo, ctx.instance(), ctx.now_us());
+  ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { servo_->on_state(s, i.now_us); });
+  ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) { servo_->on_target(t, i.now_us); });
+  ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { servo_->on_authority(a, i.now_us); });
+  ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& i) {
+    const bool was = servo_->in_conflict();
+    servo_->on_command_heard(c, i.now_us);
+    if (!was && servo_->in_conflict()) ctx.log("another servo ('" + c.owner + "') holds TETHER_COMMAND: standing by");
+  });
+  ctx.add_timer("command", options_.servo.period_us(), [this, &ctx](Micros now) {
+    if (auto c = servo_->step(now)) {
+      ctx.publish(channel::kCommand, *c);
+      for (int bit = 0; bit < 10; ++bit)
+        if (c->limiting & (1 << bit)) ctx.counters().add("limit.bit" + std::to_string(bit));
+    } else {
+      ctx.counters().add(servo_->in_conflict() ? "standby.conflict" : "standby.no_state");
+    }
+  });
+}
+
+void ServoNode::on_shutdown(NodeContext& ctx) {
+  if (servo_) {
+    if (auto c = servo_->shutdown_command(ctx.now_us())) ctx.publish(channel::kCommand, *c);  // HOLD on the way out
+  }
+}
+
+Health ServoNode::health() const {
+  if (servo_ && servo_->in_conflict())
+    return {heartbeat_t::STATUS_ERROR, "conflict: '" + servo_->conflict_owner() + "' holds TETHER_COMMAND; not commanding"};
+  return {heartbeat_t::STATUS_OK, "commanding"};
+}
+
+}  // namespace tether

@@ -1,0 +1,2 @@
+add_library(tether_operator scripted_operator.cpp)
+target_link_libraries(tether_operator PUBLIC tether_common)

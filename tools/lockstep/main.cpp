@@ -1,0 +1,64 @@
+// tether-lockstep: the whole loop in one process, faster than real time, deterministic.
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "common/cli.hpp"
+#include "tools/lockstep/session.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app("Runs device-sim + scripted operator, mapper, authority, servo and the MuJoCo follower in lockstep "
+               "for K episodes and writes DIR/summary.json.", "tether-lockstep");
+  tether::CommonFlags flags;
+  tether::add_common_flags(app, flags, false);
+  int64_t seed = 1;
+  int episodes = 10;
+  std::string out = "lockstep-out", robot = "arm7", failure = "none";
+  app.add_option("--seed", seed, "first episode seed (episode k uses seed + k)");
+  app.add_option("--episodes", episodes, "episodes to run")->check(CLI::Range(1, 100000));
+  app.add_option("--out", out, "output folder (created)");
+  app.add_option("--robot", robot, "shipped robot")->check(CLI::IsMember({"arm7", "arm6"}));
+  app.add_option("--failure", failure, "scripted operator failure for every episode")
+      ->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
+  return tether::run_main(app, argc, argv, [&] {
+    tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
+    const std::string base = flags.config_path.empty() ? "." : std::filesystem::path(flags.config_path).parent_path().string();
+    tether::SessionOptions o = tether::SessionOptions::from(cfg, base, robot);
+    tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "calibration", "servo", "authority",
+                                                 "device_sim", "operator", "session"});
+    cfg.finish();
+    std::filesystem::create_directories(out);
+    tether::LockstepSession session(o);
+    nlohmann::json summary;
+    summary["robot"] = robot;
+    summary["software_version"] = tether::software_version();
+    int successes = 0;
+    for (int k = 0; k < episodes; ++k) {
+      const auto r = session.run_episode(seed + k, failure);
+      successes += r.outcome == "success";
+      std::cerr << "lockstep: " << r.episode_id << " seed " << r.seed << ": " << r.outcome << " in " << r.duration_s
+                << " s sim (" << r.transitions.size() << " transitions, " << r.recenters << " recenters, max clutch-edge jump "
+                << r.max_target_jump_at_clutch_m << " m)\n";
+      summary["episodes"].push_back({{"episode_id", r.episode_id},
+                                     {"seed", r.seed},
+                                     {"failure_requested", r.failure_requested},
+                                     {"outcome", r.outcome == "success" ? "success" : "failure"},
+                                     {"failure_reason", r.outcome == "success" ? "" : r.outcome},
+                                     {"failure_onset_utime", r.failure_onset_us},
+                                     {"success_predicate", r.success_predicate},
+                                     {"duration_s", r.duration_s},
+                                     {"authority_transitions", r.transitions},
+                                     {"max_target_jump_at_clutch_edges_m", r.max_target_jump_at_clutch_m},
+                                     {"clutch_edges", r.clutch_edges},
+                                     {"recenters", r.recenters},
+                                     {"commands", r.commands},
+                                     {"motion_commands_while_revoked", r.motion_commands_while_revoked}});
+    }
+    summary["successes"] = successes;
+    summary["episodes_run"] = episodes;
+    std::ofstream(out + "/summary.json") << summary.dump(2) << "\n";
+    std::cout << "lockstep: " << successes << "/" << episodes << " episodes succeeded; summary in " << out << "/summary.json\n";
+    return 0;
+  });
+}

@@ -1,0 +1,156 @@
+#include "tools/lockstep/session.hpp"
+
+#include "common/channels.hpp"
+#include "common/frames.hpp"
+
+namespace tether {
+
+SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, const std::string& robot) {
+  const std::string root = TETHER_SOURCE_DIR;
+  SessionOptions o;
+  o.follower = FollowerSimOptions::from(cfg, base_dir);
+  if (o.follower.follower.robot_config.empty()) o.follower.follower.robot_config = root + "/sim/models/" + robot + "/" + robot + ".toml";
+  if (o.follower.follower.scene.empty()) o.follower.follower.scene = root + "/sim/scenes/pick_place_" + robot + ".xml";
+  if (!cfg.has("follower_sim.cameras")) o.follower.cameras.clear();  // lockstep default: no cameras (speed)
+  o.mapper = MapperConfig::from(cfg);
+  o.servo = ServoNodeOptions::from(cfg, base_dir);
+  if (o.servo.robot_config.empty()) o.servo.robot_config = o.follower.follower.robot_config;
+  if (o.servo.scene.empty()) o.servo.scene = o.follower.follower.scene;
+  o.authority = AuthorityConfig::from(cfg);
+  if (!cfg.has("authority.required_services")) o.authority.required_services = {"servo", "follower-sim"};
+  o.device = DeviceSimOptions::from(cfg, base_dir);
+  o.episode_timeout_s = cfg.get_double("session.episode_timeout_s", o.episode_timeout_s, 1, 3600);
+  o.session_id = cfg.get_string("session.id", o.session_id);
+  return o;
+}
+
+// Watches the bus for what the summary reports.
+struct LockstepSession::Observer {
+  explicit Observer(lcm::LCM& lcm) {
+    subs.push_back(lcm.subscribe(channel::kTarget, &Observer::on_target, this));
+    subs.push_back(lcm.subscribe(channel::kWatchdog, &Observer::on_watchdog, this));
+    subs.push_back(lcm.subscribe(channel::kAuthority, &Observer::on_authority, this));
+    subs.push_back(lcm.subscribe(channel::kCommand, &Observer::on_command, this));
+    for (auto* s : subs) s->setQueueCapacity(100000);
+  }
+  void on_target(const lcm::ReceiveBuffer* rb, const std::string&) {
+    target_t t;
+    if (decode_only(rb->data, rb->data_size, t)) return;
+    if (have_target && (t.clutch_engaged != last_target.clutch_engaged || t.mapping_epoch != last_target.mapping_epoch)) {
+      const double jump = (to_isometry(t.tcp_target).translation() - to_isometry(last_target.tcp_target).translation()).norm();
+      result->max_target_jump_at_clutch_m = std::max(result->max_target_jump_at_clutch_m, jump);
+      ++result->clutch_edges;
+    }
+    last_target = t;
+    have_target = true;
+  }
+  void on_watchdog(const lcm::ReceiveBuffer* rb, const std::string&) {
+    watchdog_event_t e;
+    if (decode_only(rb->data, rb->data_size, e)) return;
+    result->transitions.push_back(std::string(authority_state_name(e.from_state)) + "->" + authority_state_name(e.to_state) + " (" +
+                                  e.reason_text + ")");
+  }
+  void on_authority(const lcm::ReceiveBuffer* rb, const std::string&) {
+    authority_t a;
+    if (decode_only(rb->data, rb->data_size, a)) return;
+    // After a revoke the mapper re-syncs its target to the measured TCP on purpose (the follower
+    // held the measured pose, or was reset): that is not a jump at a clutch edge.
+    if (a.state == authority_t::STATE_REVOKED) have_target = false;
+    authority_state = a.state;
+  }
+  void on_command(const lcm::ReceiveBuffer* rb, const std::string&) {
+    joint_command_t c;
+    if (decode_only(rb->data, rb->data_size, c)) return;
+    ++result->commands;
+    if (authority_state == authority_t::STATE_REVOKED && c.mode == joint_command_t::MODE_POSITION) ++result->motion_commands_while_revoked;
+  }
+  std::vector<lcm::Subscription*> subs;
+  EpisodeResult* result = nullptr;
+  EpisodeResult scratch;
+  target_t last_target{};
+  bool have_target = false;
+  int8_t authority_state = authority_t::STATE_REVOKED;
+};
+
+LockstepSession::LockstepSession(SessionOptions options) : options_(std::move(options)) {
+  LockstepOptions lo;
+  lo.node.log_rejects = false;
+  ls_ = std::make_unique<Lockstep>(lo);
+  follower_ = std::make_unique<FollowerSimNode>(options_.follower);
+  authority_ = std::make_unique<AuthorityNode>(options_.authority);
+  mapper_ = std::make_unique<MapperNode>(options_.mapper);
+  servo_ = std::make_unique<ServoNode>(options_.servo);
+  device_ = std::make_unique<DeviceSimNode>(options_.device);
+  // Order breaks ties at equal deadlines: the sensor side first, the follower last.
+  ls_->add(*device_);
+  ls_->add(*mapper_);
+  ls_->add(*authority_);
+  ls_->add(*servo_);
+  ls_->add(*follower_);
+  observer_ = std::make_unique<Observer>(ls_->lcm());
+  observer_->result = &observer_->scratch;
+  ls_->run_for(0);
+}
+
+LockstepSession::~LockstepSession() {
+  if (ls_) ls_->shutdown();
+}
+
+void LockstepSession::publish_episode(int8_t kind, const std::string& id, int64_t seed, int8_t outcome, const std::string& reason,
+                                      const std::string& label, Micros onset) {
+  episode_event_t e{};
+  e.seq = episode_seq_++;
+  e.utime = ls_->now_us();
+  e.kind = kind;
+  e.episode_id = id;
+  e.session_id = options_.session_id;
+  e.seed = seed;
+  e.outcome = outcome;
+  e.failure_reason = reason;
+  e.failure_onset_utime = onset;
+  e.label = label;
+  std::vector<uint8_t> buf;
+  encode_into(e, buf);
+  ls_->lcm().publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+  ls_->drain();
+}
+
+EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& failure) {
+  EpisodeResult r;
+  char id[32];
+  std::snprintf(id, sizeof id, "ep%06d", episode_++);
+  r.episode_id = id;
+  r.seed = seed;
+  r.failure_requested = failure;
+  observer_->result = &r;
+  observer_->have_target = false;
+  const Micros start = ls_->now_us();
+  publish_episode(episode_event_t::KIND_RESET, id, seed, episode_event_t::OUTCOME_UNKNOWN, "",
+                  failure == "none" ? "" : "failure=" + failure, 0);
+  publish_episode(episode_event_t::KIND_START, id, seed, episode_event_t::OUTCOME_UNKNOWN, "", "", 0);
+  ScriptedOperator* op = device_->scripted_operator();
+  const Micros timeout = from_seconds(options_.episode_timeout_s);
+  while (ls_->now_us() - start < timeout) {
+    if (!ls_->run_for(100'000)) break;  // a node stopped (device exit fault)
+    if (op && op->done()) break;
+  }
+  r.duration_s = to_seconds(ls_->now_us() - start);
+  r.success_predicate = follower_->core().task(ls_->now_us()).success;
+  if (op && op->done()) {
+    r.outcome = op->outcome();
+    r.failure_onset_us = op->failure_onset_us();
+    r.recenters = op->recenters();
+  } else {
+    r.outcome = "timeout";
+    r.failure_onset_us = ls_->now_us();
+  }
+  const bool ok = r.outcome == "success";
+  publish_episode(ok ? episode_event_t::KIND_STOP : episode_event_t::KIND_ABORT, id, seed,
+                  ok ? episode_event_t::OUTCOME_SUCCESS : (r.outcome == "operator_abort" ? episode_event_t::OUTCOME_ABORTED
+                                                                                         : episode_event_t::OUTCOME_FAILURE),
+                  ok ? "" : r.outcome, "", ok ? 0 : r.failure_onset_us);
+  observer_->result = &observer_->scratch;
+  return r;
+}
+
+}  // namespace tether

@@ -1,0 +1,73 @@
+#pragma once
+// The whole teleoperation loop in one process, in lockstep: device-sim (scripted operator),
+// mapper, authority, servo and the MuJoCo follower on one memq:// bus with a manual clock, plus
+// an episode director. Deterministic for a given config and seeds; the same node code as the
+// processes. Used by tether-lockstep and the end-to-end tests.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/runtime.hpp"
+#include "services/authority/authority_node.hpp"
+#include "services/device_sim/device_sim_node.hpp"
+#include "services/follower_sim/follower_sim_node.hpp"
+#include "services/mapper/mapper_node.hpp"
+#include "services/servo/servo_node.hpp"
+
+namespace tether {
+
+struct SessionOptions {
+  FollowerSimOptions follower;
+  MapperConfig mapper;
+  ServoNodeOptions servo;
+  AuthorityConfig authority;
+  DeviceSimOptions device;
+  double episode_timeout_s = 45;  // [s] simulated
+  std::string session_id = "lockstep";
+
+  // The shipped defaults for a robot (arm7 or arm6), cameras off; then [sections] of cfg on top.
+  static SessionOptions from(Config& cfg, const std::string& base_dir, const std::string& robot);
+};
+
+struct EpisodeResult {
+  std::string episode_id;
+  int64_t seed = 0;
+  std::string failure_requested;        // "none" or the scripted failure
+  std::string outcome;                  // "success" or a failure label, or "timeout"
+  bool success_predicate = false;       // the follower's task predicate at the end
+  double duration_s = 0;
+  Micros failure_onset_us = 0;
+  std::vector<std::string> transitions;  // "REVOKED->HOLD (armed: ...)"
+  double max_target_jump_at_clutch_m = 0;
+  int clutch_edges = 0;
+  int recenters = 0;
+  int64_t motion_commands_while_revoked = 0;
+  int64_t commands = 0;
+};
+
+class LockstepSession {
+ public:
+  explicit LockstepSession(SessionOptions options);
+  ~LockstepSession();
+  // Resets the follower and the operator with the seed, runs until the operator is done (or the
+  // timeout), and marks the episode on TETHER_EPISODE.
+  EpisodeResult run_episode(int64_t seed, const std::string& failure = "none");
+  Lockstep& lockstep() { return *ls_; }
+
+ private:
+  struct Observer;
+  void publish_episode(int8_t kind, const std::string& id, int64_t seed, int8_t outcome, const std::string& reason,
+                       const std::string& label, Micros onset);
+  SessionOptions options_;
+  std::unique_ptr<Lockstep> ls_;
+  std::unique_ptr<FollowerSimNode> follower_;
+  std::unique_ptr<AuthorityNode> authority_;
+  std::unique_ptr<MapperNode> mapper_;
+  std::unique_ptr<ServoNode> servo_;
+  std::unique_ptr<DeviceSimNode> device_;
+  std::unique_ptr<Observer> observer_;
+  int episode_ = 0;
+  int64_t episode_seq_ = 0;
+};
+
+}  // namespace tether
