@@ -46,3 +46,7 @@ target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$
 add_dependencies(test_follower_node tether-follower-sim)
 tether_gtest(test_services services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp)
 target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo)
+
+# End to end: the whole loop in lockstep.
+tether_gtest(test_e2e e2e/test_lockstep_session.cpp)
+target_link_libraries(test_e2e PRIVATE tether_session)

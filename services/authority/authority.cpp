@@ -118,7 +118,6 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
   last_device_stamp_ = s.trace.utime_device;
   have_sample_ = true;
   last_sample_rx_ = now;
-  const bool was_clutch = clutch();
   last_buttons_ = s.buttons;
 
   // Operator stop and ack buttons (edges).
@@ -161,7 +160,9 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
         go(A::STATE_HOLD, W::REASON_ARMED, "armed: fresh samples, clutch released, acknowledged", now);
       break;
     case A::STATE_HOLD:
-      if (clutch() && !was_clutch && !soft_bad) go(A::STATE_ACTIVE, W::REASON_CLUTCH_ENGAGED, "clutch engaged", now);
+      // A level, not an edge: a clutch held while samples recover (missed samples after a fault)
+      // grants as soon as they are good. The mapper takes its new origin on the grant epoch.
+      if (clutch() && !soft_bad) go(A::STATE_ACTIVE, W::REASON_CLUTCH_ENGAGED, "clutch engaged", now);
       break;
     case A::STATE_ACTIVE:
       if (!clutch()) {

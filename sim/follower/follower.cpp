@@ -195,9 +195,10 @@ void MujocoFollower::step_once() {
   update_task();
 }
 
+// The arm holds where it is; the gripper keeps its last command. Latching the gripper's measured
+// opening would take the squeeze off a held object and drop it on every fault.
 void MujocoFollower::hold_measured() {
   for (size_t i = 0; i < qpos_adr_.size(); ++i) d_->ctrl[actuator_[i]] = d_->qpos[qpos_adr_[i]];
-  d_->ctrl[gripper_actuator_] = d_->qpos[gripper_qpos_];
 }
 
 CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Micros now_us) {

@@ -240,6 +240,8 @@ device_sample_t ScriptedOperator::sample(Micros now) {
     }
 
   bool want_clutch = false;
+  const bool moving = authority_.state == authority_t::STATE_ACTIVE || authority_.state == authority_t::STATE_DEGRADED;
+  if (!moving && phase_ != Phase::kArm) phase_since_ += from_seconds(dt);  // a person waits out a fault
   if (have_view_ && have_task_ && have_authority_) {
     if (authority_.state == authority_t::STATE_REVOKED) {
       // Let go, and acknowledge once the fault is a reaction time old.

@@ -277,3 +277,15 @@ TEST(Authority, AnEpisodeResetRevokesSoEveryoneResyncs) {
   EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
   EXPECT_EQ(d.last_transition().reason, +W::REASON_REQUESTED);
 }
+
+TEST(Authority, AClutchHeldWhileSamplesRecoverGrantsOnceTheyAreGood) {
+  Driver d;
+  d.activate();
+  d.sample(0);
+  ASSERT_EQ(d.mon.state(), +A::STATE_HOLD);
+  d.seq += 4;  // samples lost: soft-bad for the window
+  d.sample(device_sample_t::BUTTON_CLUTCH);
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD) << "no grant on bad samples";
+  for (int i = 0; i < 60 && d.mon.state() == A::STATE_HOLD; ++i) d.sample(device_sample_t::BUTTON_CLUTCH);
+  EXPECT_EQ(d.mon.state(), +A::STATE_ACTIVE) << "the held clutch must grant once the window is clean";
+}

@@ -1,0 +1,143 @@
+// The whole loop in lockstep: the scripted operator succeeds, failures are labelled, every
+// clutch edge is jump-free, the run is deterministic, and device faults revoke authority with
+// their reason while no motion command leaves.
+#include <gtest/gtest.h>
+
+#include "common/channels.hpp"
+#include "tests/runtime/recorder.hpp"
+#include "tools/lockstep/session.hpp"
+
+using namespace tether;
+using namespace tether::testing;
+
+namespace {
+
+SessionOptions options(const std::string& robot = "arm7") {
+  Config cfg;
+  return SessionOptions::from(cfg, ".", robot);
+}
+
+}  // namespace
+
+class SessionSeeds : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(SessionSeeds, TheScriptedOperatorSucceedsInAtLeastNineOfTenSeeds) {
+  LockstepSession session(options(GetParam()));
+  int successes = 0;
+  for (int seed = 1; seed <= 10; ++seed) {
+    const EpisodeResult r = session.run_episode(seed);
+    successes += r.outcome == "success";
+    EXPECT_EQ(r.outcome == "success", r.success_predicate) << "operator and task predicate disagree, seed " << seed;
+    EXPECT_LE(r.max_target_jump_at_clutch_m, 1e-9) << "target jumped at a clutch edge, seed " << seed;
+    EXPECT_GE(r.clutch_edges, 2);
+    EXPECT_EQ(r.motion_commands_while_revoked, 0) << "seed " << seed;
+    ASSERT_FALSE(r.transitions.empty());
+    EXPECT_EQ(r.transitions.front().rfind("HOLD->REVOKED (episode reset", 0) == 0 ||
+                  r.transitions.front().rfind("REVOKED->HOLD", 0) == 0,
+              true)
+        << r.transitions.front();
+  }
+  std::printf("%s: %d/10 scripted episodes succeeded\n", GetParam().c_str(), successes);
+  EXPECT_GE(successes, 9);
+}
+
+INSTANTIATE_TEST_SUITE_P(BothArms, SessionSeeds, ::testing::Values("arm7", "arm6"));
+
+TEST(Session, ScriptedFailuresAreLabelled) {
+  LockstepSession session(options());
+  const auto miss = session.run_episode(3, "miss_grasp");
+  EXPECT_EQ(miss.outcome, "missed_grasp");
+  EXPECT_FALSE(miss.success_predicate);
+  const auto drop = session.run_episode(3, "drop");
+  EXPECT_EQ(drop.outcome, "slip");
+  EXPECT_GT(drop.failure_onset_us, 0);
+  EXPECT_FALSE(drop.success_predicate);
+  const auto abort = session.run_episode(3, "abort");
+  EXPECT_EQ(abort.outcome, "operator_abort");
+  // And the next normal episode is fine again.
+  EXPECT_EQ(session.run_episode(3).outcome, "success");
+}
+
+TEST(Session, LockstepSessionsAreDeterministic) {
+  auto run = [] {
+    LockstepSession session(options());
+    BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|STATE|TARGET|AUTHORITY)");
+    const auto r = session.run_episode(5);
+    EXPECT_EQ(r.outcome, "success");
+    return rec.messages();
+  };
+  const auto a = run(), b = run();
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_TRUE(a == b);
+}
+
+// Device faults injected mid-episode (at 6 s, while the operator is moving the arm).
+struct FaultCase {
+  const char* kind;
+  const char* reason_text;  // part of the REVOKED/DEGRADED reason ('|' separates alternatives)
+  bool revokes;
+  double value = 0;
+};
+
+class SessionFaults : public ::testing::TestWithParam<FaultCase> {};
+
+TEST_P(SessionFaults, RevokeWithTheirReasonAndNoMotionCommandLeavesWhileRevoked) {
+  SessionOptions o = options();
+  o.device.fault.kind = GetParam().kind;
+  o.device.fault.start_s = 6.0;
+  o.device.fault.duration_s = 1.0;
+  o.device.fault.value = GetParam().value;
+  o.episode_timeout_s = 25;
+  LockstepSession session(o);
+  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|AUTHORITY|WATCHDOG|FAULT)");
+  const auto r = session.run_episode(2);
+  const auto events = rec.decoded<watchdog_event_t>(channel::kWatchdog);
+  const auto faults = rec.decoded<fault_event_t>(channel::kFault);
+  ASSERT_EQ(faults.size(), 2u) << "inject and clear are on the bus";
+  EXPECT_EQ(faults[0].fault, GetParam().kind);
+  const Micros injected = faults[0].utime;
+  // The first transition after the injection.
+  const watchdog_event_t* hit = nullptr;
+  for (const auto& e : events)
+    if (e.utime >= injected && (e.to_state == authority_t::STATE_REVOKED || e.to_state == authority_t::STATE_DEGRADED)) {
+      hit = &e;
+      break;
+    }
+  ASSERT_NE(hit, nullptr) << GetParam().kind << " changed nothing";
+  EXPECT_EQ(hit->to_state, GetParam().revokes ? +authority_t::STATE_REVOKED : +authority_t::STATE_DEGRADED) << hit->reason_text;
+  bool reason_ok = false;  // alternatives separated by '|'
+  for (std::string alts = GetParam().reason_text; !alts.empty();) {
+    const auto bar = alts.find('|');
+    reason_ok = reason_ok || hit->reason_text.find(alts.substr(0, bar)) != std::string::npos;
+    alts = bar == std::string::npos ? "" : alts.substr(bar + 1);
+  }
+  EXPECT_TRUE(reason_ok) << hit->reason_text;
+  EXPECT_LT(hit->utime - injected, 150'000) << "detected too late";
+  // No motion command from the revoke until authority was granted again.
+  if (GetParam().revokes) {
+    Micros regranted = std::numeric_limits<Micros>::max();
+    for (const auto& e : events)
+      if (e.utime > hit->utime && e.to_state == authority_t::STATE_ACTIVE) {
+        regranted = e.utime;
+        break;
+      }
+    int motion = 0, holds = 0;
+    for (const auto& c : rec.decoded<joint_command_t>(channel::kCommand))
+      if (c.trace.utime_command > hit->utime && c.trace.utime_command < regranted) {
+        motion += c.mode == joint_command_t::MODE_POSITION;
+        holds += c.mode == joint_command_t::MODE_HOLD_MEASURED;
+      }
+    EXPECT_EQ(motion, 0);
+    EXPECT_GT(holds, 100);
+  }
+  EXPECT_EQ(r.motion_commands_while_revoked, 0);
+  // The operator re-arms after the fault and still finishes the task.
+  EXPECT_EQ(r.outcome, "success") << GetParam().kind;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    DeviceFaults, SessionFaults,
+    ::testing::Values(FaultCase{"nan_pose", "non_finite", true}, FaultCase{"tracking_loss", "tracking lost", true},
+                      FaultCase{"frozen_stamp", "frozen", true}, FaultCase{"repeated_packet", "repeated", true},
+                      FaultCase{"low_confidence", "hard floor", true}, FaultCase{"rate_drop", "samples missed|soft budget", false, 3}),
+    [](const auto& info) { return std::string(info.param.kind); });
