@@ -44,9 +44,17 @@ tether_gtest(test_follower_node sim/test_follower_node.cpp)
 target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
 target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(test_follower_node tether-follower-sim)
-tether_gtest(test_services services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp)
-target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo)
+tether_gtest(test_services services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
+             services/test_feedback.cpp)
+target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_feedback)
 
 # End to end: the whole loop in lockstep.
 tether_gtest(test_e2e e2e/test_lockstep_session.cpp)
 target_link_libraries(test_e2e PRIVATE tether_session)
+
+# The same session as separate processes over UDP: the follower moves and the cube is placed.
+add_test(NAME e2e.process_session_places_the_cube
+         COMMAND ${PROJECT_SOURCE_DIR}/deploy/session.sh --episodes 1 --seed 3 --no-cameras
+                 --lcm-url "udpm://239.255.76.67:7702?ttl=0" --log-dir ${PROJECT_BINARY_DIR}/test-artifacts/process-session)
+set_tests_properties(e2e.process_session_places_the_cube PROPERTIES TIMEOUT 150
+                     ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "1/1 episodes succeeded")

@@ -21,3 +21,4 @@ target_link_libraries(tether_session PUBLIC tether_follower_sim_node tether_auth
 target_compile_definitions(tether_session PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(tether-lockstep lockstep/main.cpp)
 target_link_libraries(tether-lockstep PRIVATE tether_session)
+tether_tool(episode episode/main.cpp)

@@ -152,12 +152,14 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
     // REVOKED holds the measured pose: the published target says so, so that nothing jumps when
     // the operator engages again (and logs show what the robot was told to hold).
     target_ = raw_target_ = measured_tcp_;
+    intent_ = target_.translation();
   }
   if (new_origin) {
     // After a revoke the robot held its measured pose: start from it. Otherwise from the last
     // target, which the follower holds: engaging never moves the target.
     if (revoked_since_origin_) target_ = measured_tcp_;
     raw_target_ = target_;
+    intent_ = target_.translation();
     filter_.reset(raw.translation(), Eigen::Quaterniond(raw.linear()));
     filtered = raw;
     ++epoch_;
@@ -173,14 +175,15 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
     bool sat = false;
     project(p, step, sat);
     target_.translation() = p;
+    intent_ += step;
     target_.linear() = rotate_scaled(filtered.linear() * prev_filtered_.linear().transpose(), sr, target_.linear());
     raw_target_.translation() += st * (raw.translation() - prev_raw_.translation());
     raw_target_.linear() = rotate_scaled(raw.linear() * prev_raw_.linear().transpose(), sr, raw_target_.linear());
     // Orthonormalize against drift from many small rotations.
     target_.linear() = Eigen::Quaterniond(target_.linear()).normalized().toRotationMatrix();
     raw_target_.linear() = Eigen::Quaterniond(raw_target_.linear()).normalized().toRotationMatrix();
-    saturation_m_ = (raw_target_.translation() - target_.translation()).norm();
-    saturated_ = sat || zone_of(raw_target_.translation()) != target_t::ZONE_OPERATING;
+    saturation_m_ = (intent_ - target_.translation()).norm();
+    saturated_ = sat || zone_of(intent_) != target_t::ZONE_OPERATING;
   }
   engaged_ = engaged;
   prev_filtered_ = filtered;
@@ -211,7 +214,7 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
   t.calibration_epoch = cfg_.calibration_epoch;
   t.scale_translation = cfg_.scale_translation * (moving ? authority_scale_ : 0.0);
   t.scale_rotation = cfg_.scale_rotation * (moving ? authority_scale_ : 0.0);
-  t.zone = zone_of(raw_target_.translation());
+  t.zone = zone_of(intent_);
   t.saturated = saturated_;
   t.saturation_distance_m = saturation_m_;
   return t;

@@ -78,6 +78,7 @@ class Mapper {
   OneEuroPose filter_;
   Eigen::Isometry3d prev_filtered_ = Eigen::Isometry3d::Identity(), prev_raw_ = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d target_ = Eigen::Isometry3d::Identity(), raw_target_ = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d intent_ = Eigen::Vector3d::Zero();  // filtered but not projected: saturation is intent - target
   double gripper_ = 1.0;
   Micros last_us_ = 0;
   bool saturated_ = false;

@@ -96,10 +96,12 @@ TEST_P(SessionFaults, RevokeWithTheirReasonAndNoMotionCommandLeavesWhileRevoked)
   ASSERT_EQ(faults.size(), 2u) << "inject and clear are on the bus";
   EXPECT_EQ(faults[0].fault, GetParam().kind);
   const Micros injected = faults[0].utime;
-  // The first transition after the injection.
+  // The first transition after the injection into the expected state (a hard fault may pass
+  // through DEGRADED first: an old sample is soft-old before it is hard-old).
+  const int8_t expected = GetParam().revokes ? authority_t::STATE_REVOKED : authority_t::STATE_DEGRADED;
   const watchdog_event_t* hit = nullptr;
   for (const auto& e : events)
-    if (e.utime >= injected && (e.to_state == authority_t::STATE_REVOKED || e.to_state == authority_t::STATE_DEGRADED)) {
+    if (e.utime >= injected && e.to_state == expected) {
       hit = &e;
       break;
     }
@@ -139,5 +141,44 @@ INSTANTIATE_TEST_SUITE_P(
     DeviceFaults, SessionFaults,
     ::testing::Values(FaultCase{"nan_pose", "non_finite", true}, FaultCase{"tracking_loss", "tracking lost", true},
                       FaultCase{"frozen_stamp", "frozen", true}, FaultCase{"repeated_packet", "repeated", true},
-                      FaultCase{"low_confidence", "hard floor", true}, FaultCase{"rate_drop", "samples missed|soft budget", false, 3}),
-    [](const auto& info) { return std::string(info.param.kind); });
+                      FaultCase{"low_confidence", "hard floor", true}, FaultCase{"rate_drop", "samples missed|soft budget", false, 3},
+                      FaultCase{"rate_drop", "hard budget", true, 12}),
+    [](const auto& info) { return std::string(info.param.kind) + (info.param.value > 0 ? "_" + std::to_string(int(info.param.value)) : ""); });
+
+TEST(Session, AnOperatorStopRevokesAndNoMotionCommandLeavesUntilReArmed) {
+  LockstepSession session(options());
+  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|WATCHDOG)");
+  Micros stop_at = 0;
+  const auto r = session.run_episode(4, "none", [&](Micros elapsed) {
+    if (stop_at == 0 && elapsed >= 5'000'000) {
+      operator_event_t e{};
+      e.utime = session.lockstep().now_us();
+      e.source = "test";
+      e.kind = operator_event_t::KIND_STOP;
+      std::vector<uint8_t> buf;
+      encode_into(e, buf);
+      session.lockstep().lcm().publish(channel::kOperator, buf.data(), static_cast<unsigned>(buf.size()));
+      stop_at = e.utime;
+    }
+  });
+  const auto events = rec.decoded<watchdog_event_t>(channel::kWatchdog);
+  const watchdog_event_t* stop = nullptr;
+  for (const auto& e : events)
+    if (e.reason == watchdog_event_t::REASON_OPERATOR_STOP) {
+      stop = &e;
+      break;
+    }
+  ASSERT_NE(stop, nullptr);
+  Micros regranted = std::numeric_limits<Micros>::max();
+  for (const auto& e : events)
+    if (e.utime > stop->utime && e.to_state == authority_t::STATE_ACTIVE) {
+      regranted = e.utime;
+      break;
+    }
+  int motion = 0;
+  for (const auto& c : rec.decoded<joint_command_t>(channel::kCommand))
+    motion += c.trace.utime_command > stop->utime && c.trace.utime_command < regranted && c.mode == joint_command_t::MODE_POSITION;
+  EXPECT_EQ(motion, 0);
+  EXPECT_EQ(r.motion_commands_while_revoked, 0);
+  EXPECT_EQ(r.outcome, "success") << "the operator re-arms after the stop and finishes";
+}

@@ -161,7 +161,7 @@ TEST(Mapper, WorkspaceBoundarySaturatesFlagsThenStopsAtTheHardEnvelope) {
   EXPECT_TRUE(saw_soft);
   EXPECT_TRUE(saw_forbidden);
   EXPECT_GT(prev_x, 0.84);  // reached the boundary (asymptotically)
-  EXPECT_NEAR(r.last.saturation_distance_m, 0.5 + 1.0 - prev_x, 1e-9);  // raw intent is 1.5 m out
+  EXPECT_NEAR(r.last.saturation_distance_m, 0.5 + 1.0 - prev_x, 1e-9);  // the intent is 1.5 m out
   // Back out: the target responds at once (no wind-up beyond the boundary).
   const double x0 = r.last.tcp_target.position[0];
   r.send({0.995, 0, 0}, true);
@@ -240,4 +240,16 @@ TEST(Mapper, WhileRevokedTheTargetIsTheMeasuredPoseSoReengagingDoesNotJump) {
   EXPECT_LE((revoked - held.translation()).norm(), 1e-12);
   r.mapper.on_authority(authority_t::STATE_ACTIVE, 1.0, 2);
   EXPECT_LE((Rig::pos(r.send({0.3, 0.1, 0}, true)) - revoked).norm(), 1e-9);
+}
+
+TEST(Mapper, SaturationIsTheProjectionOnlyNotFilterLag) {
+  MapperConfig cfg;
+  cfg.filter = true;
+  Rig r(cfg);
+  r.send({0, 0, 0}, true);
+  for (int i = 1; i <= 90; ++i) r.send({0.2 * i * kPeriod * 1e-6, 0, 0}, true);  // a fast sweep inside the envelope
+  EXPECT_EQ(r.last.zone, +target_t::ZONE_OPERATING);
+  EXPECT_FALSE(r.last.saturated);
+  EXPECT_LT(r.last.saturation_distance_m, 1e-12);
+  EXPECT_GT(r.last.tcp_target_raw.position[0] - r.last.tcp_target.position[0], 1e-4);  // the lag is there, and is not saturation
 }

@@ -115,7 +115,8 @@ void LockstepSession::publish_episode(int8_t kind, const std::string& id, int64_
   ls_->drain();
 }
 
-EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& failure) {
+EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& failure,
+                                           const std::function<void(Micros)>& during) {
   EpisodeResult r;
   char id[32];
   std::snprintf(id, sizeof id, "ep%06d", episode_++);
@@ -132,6 +133,7 @@ EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& fail
   const Micros timeout = from_seconds(options_.episode_timeout_s);
   while (ls_->now_us() - start < timeout) {
     if (!ls_->run_for(100'000)) break;  // a node stopped (device exit fault)
+    if (during) during(ls_->now_us() - start);
     if (op && op->done()) break;
   }
   r.duration_s = to_seconds(ls_->now_us() - start);

@@ -3,6 +3,7 @@
 // mapper, authority, servo and the MuJoCo follower on one memq:// bus with a manual clock, plus
 // an episode director. Deterministic for a given config and seeds; the same node code as the
 // processes. Used by tether-lockstep and the end-to-end tests.
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -51,7 +52,9 @@ class LockstepSession {
   ~LockstepSession();
   // Resets the follower and the operator with the seed, runs until the operator is done (or the
   // timeout), and marks the episode on TETHER_EPISODE.
-  EpisodeResult run_episode(int64_t seed, const std::string& failure = "none");
+  // during(elapsed_us) is called every 100 ms of simulated time (tests inject events with it).
+  EpisodeResult run_episode(int64_t seed, const std::string& failure = "none",
+                            const std::function<void(Micros elapsed_us)>& during = {});
   Lockstep& lockstep() { return *ls_; }
 
  private:

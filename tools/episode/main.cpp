@@ -1,0 +1,105 @@
+// tether-episode: directs one episode on a live bus: reset (with a seed) and start, then waits
+// for the task's success predicate or an operator failure label, and marks the outcome.
+#include <chrono>
+#include <iostream>
+
+#include "common/channels.hpp"
+#include "common/cli.hpp"
+#include "common/decode.hpp"
+#include "common/runtime.hpp"
+
+namespace {
+struct Watch {
+  tether::task_state_t task{};
+  bool have_task = false;
+  std::string label;
+  int64_t label_utime = 0;
+  void on_task(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::task_state_t t;
+    if (!tether::decode_and_validate(rb->data, rb->data_size, t)) {
+      task = t;
+      have_task = true;
+    }
+  }
+  void on_operator(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::operator_event_t e;
+    if (!tether::decode_and_validate(rb->data, rb->data_size, e) && e.kind == tether::operator_event_t::KIND_LABEL) {
+      label = e.label;
+      label_utime = e.utime;
+    }
+  }
+};
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app("Runs one episode on a live Tether bus: reset with a seed, start, wait for success or a failure label.",
+               "tether-episode");
+  tether::CommonFlags flags;
+  tether::add_common_flags(app, flags);
+  int64_t seed = 1;
+  double timeout_s = 60;
+  std::string id = "ep000000", failure = "none", session = "live";
+  app.add_option("--seed", seed, "reset seed (cube start pose)");
+  app.add_option("--id", id, "episode id");
+  app.add_option("--session", session, "session id");
+  app.add_option("--failure", failure, "ask the scripted operator to fail")->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
+  app.add_option("--timeout", timeout_s, "seconds before the episode counts as failed (timeout)");
+  return tether::run_main(app, argc, argv, [&] {
+    auto lcm = tether::open_lcm(flags.lcm_url.empty() ? tether::default_lcm_url() : flags.lcm_url);
+    Watch w;
+    lcm->subscribe(tether::channel::kTask, &Watch::on_task, &w)->setQueueCapacity(1000);
+    lcm->subscribe(tether::channel::kOperator, &Watch::on_operator, &w)->setQueueCapacity(1000);
+    tether::SystemClock clock;
+    int64_t seq = 0;
+    auto publish = [&](int8_t kind, int8_t outcome, const std::string& reason, const std::string& label) {
+      tether::episode_event_t e{};
+      e.seq = seq++;
+      e.utime = clock.now_us();
+      e.kind = kind;
+      e.episode_id = id;
+      e.session_id = session;
+      e.seed = seed;
+      e.outcome = outcome;
+      e.failure_reason = reason;
+      e.failure_onset_utime = reason.empty() ? 0 : clock.now_us();
+      e.label = label;
+      std::vector<uint8_t> buf;
+      tether::encode_into(e, buf);
+      lcm->publish(tether::channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+    };
+    // Wait until the follower is there (its task state) before resetting it.
+    const auto t0 = std::chrono::steady_clock::now();
+    auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+    while (!w.have_task && elapsed() < 10) lcm->handleTimeout(50);
+    if (!w.have_task) throw std::runtime_error("no TETHER_TASK on the bus: is tether-follower-sim running?");
+    publish(tether::episode_event_t::KIND_RESET, 0, "", failure == "none" ? "" : "failure=" + failure);
+    publish(tether::episode_event_t::KIND_START, 0, "", "");
+    std::cerr << "episode " << id << ": reset with seed " << seed << ", waiting up to " << timeout_s << " s\n";
+    w.label.clear();
+    // The reset takes effect at the follower's next step: ignore task states of the old episode.
+    while (elapsed() < 10 && !(w.task.episode_id == id && w.task.seed == seed)) lcm->handleTimeout(20);
+    const auto start = std::chrono::steady_clock::now();
+    int last_phase = -1;
+    while (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < timeout_s) {
+      lcm->handleTimeout(50);
+      if (w.task.phase != last_phase) {
+        last_phase = w.task.phase;
+        std::cerr << "episode " << id << ": task phase " << static_cast<int>(w.task.phase) << "\n";
+      }
+      if (w.task.episode_id == id && w.task.success) {
+        publish(tether::episode_event_t::KIND_STOP, tether::episode_event_t::OUTCOME_SUCCESS, "", "");
+        std::cout << id << " seed " << seed << ": success, cube at " << w.task.object_pose.position[0] << ", "
+                  << w.task.object_pose.position[1] << "\n";
+        return 0;
+      }
+      if (!w.label.empty()) {
+        publish(tether::episode_event_t::KIND_ABORT, tether::episode_event_t::OUTCOME_FAILURE, w.label, "");
+        std::cout << id << " seed " << seed << ": failure (" << w.label << ")\n";
+        return 1;
+      }
+    }
+    publish(tether::episode_event_t::KIND_ABORT, tether::episode_event_t::OUTCOME_FAILURE, "timeout", "");
+    std::cout << id << " seed " << seed << ": failure (timeout after " << timeout_s << " s)\n";
+    return 1;
+  });
+}
