@@ -5,14 +5,10 @@
 
 #include <stdexcept>
 
+#include "common/random.hpp"
+
 namespace tether {
 namespace {
-uint64_t splitmix64(uint64_t& s) {
-  uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  return z ^ (z >> 31);
-}
 fcl::Transform3d to_fcl(const Eigen::Isometry3d& T) { return fcl::Transform3d(T.matrix()); }
 }  // namespace
 
@@ -51,7 +47,7 @@ CollisionChecker::CollisionChecker(const RobotModel& model, std::vector<Obstacle
     for (int i = 0; i < model_.num_joints(); ++i) {
       const auto& l = model_.joint_limits()[i];
       const double lo = l.continuous ? -M_PI : l.lower, hi = l.continuous ? M_PI : l.upper;
-      q[i] = lo + (hi - lo) * (static_cast<double>(splitmix64(rng) >> 11) * 0x1.0p-53);
+      q[i] = lo + (hi - lo) * uniform01(rng);
     }
     const auto poses = shape_poses(q);
     for (size_t c = 0; c < candidates.size(); ++c) touching[c] += distance_at(candidates[c], poses) <= 0.0;

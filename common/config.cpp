@@ -44,6 +44,11 @@ ConfigError parse_failure(const std::string& source, const toml::parse_error& e)
 
 }  // namespace
 
+std::string resolve_path(const std::string& path, const std::string& base_dir) {
+  if (path.empty() || std::filesystem::path(path).is_absolute()) return path;
+  return (std::filesystem::path(base_dir) / path).lexically_normal().string();
+}
+
 Config::Config() : source_("<defaults>"), table_(std::make_unique<toml::table>()) {}
 Config::~Config() = default;
 Config::Config(Config&&) noexcept = default;

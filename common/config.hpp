@@ -21,6 +21,9 @@ class node;
 
 namespace tether {
 
+// A path from a config file: relative paths are relative to base_dir (the file's folder).
+std::string resolve_path(const std::string& path, const std::string& base_dir);
+
 class ConfigError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;

@@ -8,17 +8,10 @@
 #include "sim/follower/scene_obstacles.hpp"
 
 namespace tether {
-namespace {
-std::string resolve(const std::string& p, const std::string& base) {
-  if (p.empty() || std::filesystem::path(p).is_absolute()) return p;
-  return (std::filesystem::path(base) / p).lexically_normal().string();
-}
-}  // namespace
-
 ServoNodeOptions ServoNodeOptions::from(Config& cfg, const std::string& base_dir) {
   ServoNodeOptions o;
-  o.robot_config = resolve(cfg.get_string("servo.robot", ""), base_dir);
-  o.scene = resolve(cfg.get_string("servo.scene", ""), base_dir);
+  o.robot_config = resolve_path(cfg.get_string("servo.robot", ""), base_dir);
+  o.scene = resolve_path(cfg.get_string("servo.scene", ""), base_dir);
   o.self_collision = cfg.get_bool("servo.self_collision", o.self_collision);
   o.servo = ServoConfig::from(cfg);
   return o;

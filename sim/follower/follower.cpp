@@ -6,26 +6,13 @@
 #include <stdexcept>
 
 #include "common/frames.hpp"
+#include "common/random.hpp"
 #include "common/robot_model.hpp"
 
 namespace tether {
 namespace {
 
-std::string resolve(const std::string& path, const std::string& base_dir) {
-  if (path.empty() || std::filesystem::path(path).is_absolute()) return path;
-  return (std::filesystem::path(base_dir) / path).lexically_normal().string();
-}
-
-// splitmix64: portable, so a seed means the same cube pose everywhere.
-uint64_t splitmix64(uint64_t& s) {
-  uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  return z ^ (z >> 31);
-}
-double uniform(uint64_t& s, double lo, double hi) {
-  return lo + (hi - lo) * (static_cast<double>(splitmix64(s) >> 11) * 0x1.0p-53);
-}
+double uniform(uint64_t& s, double lo, double hi) { return lo + (hi - lo) * uniform01(s); }
 
 int require_id(const mjModel* m, mjtObj type, const std::string& name, const char* what) {
   const int id = mj_name2id(m, type, name.c_str());
@@ -45,8 +32,8 @@ Eigen::Isometry3d body_pose(const mjData* d, int body) {
 
 FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
   FollowerConfig c;
-  c.robot_config = resolve(cfg.get_string("follower.robot", c.robot_config), base_dir);
-  c.scene = resolve(cfg.get_string("follower.scene", c.scene), base_dir);
+  c.robot_config = resolve_path(cfg.get_string("follower.robot", c.robot_config), base_dir);
+  c.scene = resolve_path(cfg.get_string("follower.scene", c.scene), base_dir);
   c.physics_rate_hz = cfg.get_double("follower.physics_rate_hz", c.physics_rate_hz, 100, 20000);
   c.command_rate_hz = cfg.get_double("follower.command_rate_hz", c.command_rate_hz, 1, 10000);
   c.stale_timeout_s = cfg.get_double("follower.stale_timeout_s", c.stale_timeout_s, 0, 10);
@@ -72,8 +59,8 @@ RobotDescription RobotDescription::load(const std::string& toml_path) {
   const std::string dir = std::filesystem::path(toml_path).parent_path().string();
   RobotDescription r;
   r.name = cfg.get_string("robot.name", "");
-  r.urdf = resolve(cfg.get_string("robot.urdf", ""), dir);
-  r.mjcf = resolve(cfg.get_string("robot.mjcf", ""), dir);
+  r.urdf = resolve_path(cfg.get_string("robot.urdf", ""), dir);
+  r.mjcf = resolve_path(cfg.get_string("robot.mjcf", ""), dir);
   r.base_link = cfg.get_string("robot.base_link", "base_link");
   r.tip_link = cfg.get_string("robot.tip_link", "tcp");
   r.gripper_joint = cfg.get_string("robot.gripper_joint", "");

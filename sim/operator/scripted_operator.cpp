@@ -4,16 +4,11 @@
 #include <cmath>
 
 #include "common/frames.hpp"
+#include "common/random.hpp"
 
 namespace tether {
 namespace {
 
-uint64_t splitmix64(uint64_t& s) {
-  uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  return z ^ (z >> 31);
-}
 
 double yaw_of(const Eigen::Matrix3d& R) { return std::atan2(R(1, 0), R(0, 0)); }
 double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
@@ -84,7 +79,7 @@ void ScriptedOperator::reset(uint64_t seed, const std::string& failure, Micros n
   last_ack_us_ = -1;
 }
 
-double ScriptedOperator::uniform() { return static_cast<double>(splitmix64(rng_) >> 11) * 0x1.0p-53; }
+double ScriptedOperator::uniform() { return uniform01(rng_); }
 double ScriptedOperator::normal() {  // Box-Muller
   const double u1 = std::max(uniform(), 1e-300), u2 = uniform();
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);

@@ -12,33 +12,13 @@
 #include "common/runtime.hpp"
 #include "tests/runtime/recorder.hpp"
 #include "tests/support/pingpong.hpp"
+#include "tests/support/process.hpp"
 #include "tests/support/test_bus.hpp"
 
-extern char** environ;
 using namespace tether;
 using namespace tether::testing;
 
 namespace {
-
-pid_t spawn(const std::vector<std::string>& args) {
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  pid_t pid = -1;
-  if (posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
-  return pid;
-}
-
-int wait_exit(pid_t pid, int timeout_ms) {
-  for (int waited = 0; waited < timeout_ms; waited += 10) {
-    int status = 0;
-    if (waitpid(pid, &status, WNOHANG) == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, nullptr, 0);
-  return -1000;
-}
 
 // Pumps the LCM instance until pred() holds or timeout.
 template <class Pred>

@@ -13,9 +13,9 @@
 #include "services/follower_sim/follower_sim_node.hpp"
 #include "tests/runtime/recorder.hpp"
 #include "tests/sim/follower_fixture.hpp"
+#include "tests/support/process.hpp"
 #include "tests/support/test_bus.hpp"
 
-extern char** environ;
 using namespace tether;
 using namespace tether::testing;
 
@@ -152,15 +152,6 @@ TEST(FollowerSimNode, LockstepIsDeterministicAndResetsBySeed) {
   EXPECT_EQ(tasks.back().seed, 4);
 }
 
-namespace {
-pid_t spawn(const std::vector<std::string>& args) {
-  std::vector<char*> argv;
-  for (const auto& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-  argv.push_back(nullptr);
-  pid_t pid = -1;
-  return posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ) == 0 ? pid : -1;
-}
-}  // namespace
 
 TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
   const std::string url = unique_test_lcm_url();

@@ -11,6 +11,7 @@
 
 #include "common/frames.hpp"
 #include "common/node.hpp"
+#include "common/random.hpp"
 
 namespace tether::testing {
 
@@ -18,14 +19,8 @@ inline constexpr const char* kPingChannel = "TEST_PING";
 inline constexpr const char* kPongChannel = "TEST_PONG";
 inline constexpr const char* kPongSummaryChannel = "TEST_PONG_SUMMARY";
 
-// splitmix64: a tiny generator whose output is the same on every platform and standard library.
-inline uint64_t splitmix64(uint64_t& state) {
-  uint64_t z = (state += 0x9e3779b97f4a7c15ull);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  return z ^ (z >> 31);
-}
-inline double uniform01(uint64_t& state) { return static_cast<double>(splitmix64(state) >> 11) * 0x1.0p-53; }
+using tether::splitmix64;
+using tether::uniform01;
 
 class PingNode final : public Node {
  public:
