@@ -45,8 +45,9 @@ target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
 target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(test_follower_node tether-follower-sim)
 tether_gtest(test_services services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
-             services/test_feedback.cpp)
-target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_feedback)
+             services/test_feedback.cpp services/test_device_sim.cpp)
+target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_feedback
+                      tether_device_sim_node)
 
 # End to end: the whole loop in lockstep.
 tether_gtest(test_e2e e2e/test_lockstep_session.cpp)

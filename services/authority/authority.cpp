@@ -63,7 +63,18 @@ double AuthorityMonitor::scale() const {
 }
 
 void AuthorityMonitor::go(int8_t to, int16_t reason, const std::string& text, Micros now) {
-  if (to == state_) return;
+  if (to == state_) {
+    if (to == A::STATE_REVOKED) {
+      // New fault evidence while revoked: the reason says what is wrong now, and an ACK given
+      // before it no longer counts (recovery needs an ACK after the fault).
+      reason_ = reason;
+      reason_text_ = text;
+      revoked_at_ = now;
+      acked_ = false;
+      fresh_valid_ = 0;
+    }
+    return;
+  }
   AuthorityTransition t{state_, to, reason, text, now, have_sample_ ? sample_age_s(now) : -1.0,
                         missed_in_window(now), last_device_seq_};
   transitions_.push_back(t);
@@ -156,7 +167,7 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
 
   switch (state_) {
     case A::STATE_REVOKED:
-      if (fresh_valid_ >= cfg_.arm_samples && !clutch() && acked_)
+      if (fresh_valid_ >= cfg_.arm_samples && !clutch() && acked_ && required_alive(now))
         go(A::STATE_HOLD, W::REASON_ARMED, "armed: fresh samples, clutch released, acknowledged", now);
       break;
     case A::STATE_HOLD:
@@ -193,6 +204,14 @@ void AuthorityMonitor::on_heartbeat(const heartbeat_t& h, Micros now) {
     return;
   }
   heartbeats_[h.service] = now;
+}
+
+bool AuthorityMonitor::required_alive(Micros now) const {
+  for (const auto& svc : cfg_.required_services) {
+    auto it = heartbeats_.find(svc);
+    if (it == heartbeats_.end() || it->second < 0 || now - it->second > from_seconds(cfg_.heartbeat_timeout_s)) return false;
+  }
+  return true;
 }
 
 void AuthorityMonitor::on_episode(const episode_event_t& e, Micros now) {

@@ -78,6 +78,8 @@ class AuthorityMonitor {
   void go(int8_t to, int16_t reason, const std::string& text, Micros now);
   void revoke(int16_t reason, const std::string& text, Micros now) { go(authority_t::STATE_REVOKED, reason, text, now); }
   int missed_in_window(Micros now) const;
+  // Every required service heard within its timeout (a service never heard is not alive).
+  bool required_alive(Micros now) const;
   bool clutch() const { return (last_buttons_ & device_sample_t::BUTTON_CLUTCH) != 0; }
 
   AuthorityConfig cfg_;

@@ -240,7 +240,9 @@ device_sample_t ScriptedOperator::sample(Micros now) {
   if (have_view_ && have_task_ && have_authority_) {
     if (authority_.state == authority_t::STATE_REVOKED) {
       // Let go, and acknowledge once the fault is a reaction time old.
-      if (last_ack_us_ < authority_.since_utime && !clutch_ && now - authority_.since_utime > from_seconds(cfg_.reaction_delay_s)) {
+      // ... and press again after a second if nothing happened (the fault went on).
+      const bool due = last_ack_us_ < authority_.since_utime || now - last_ack_us_ > kMicrosPerSecond;
+      if (due && !clutch_ && now - authority_.since_utime > from_seconds(cfg_.reaction_delay_s)) {
         operator_event_t e{};
         e.seq = event_seq_++;
         e.utime = now;

@@ -182,3 +182,21 @@ TEST(Session, AnOperatorStopRevokesAndNoMotionCommandLeavesUntilReArmed) {
   EXPECT_EQ(r.motion_commands_while_revoked, 0);
   EXPECT_EQ(r.outcome, "success") << "the operator re-arms after the stop and finishes";
 }
+
+TEST(Session, ARequiredServiceWithoutAHeartbeatKeepsAuthorityRevokedAndTheArmStill) {
+  SessionOptions o = options();
+  o.authority.required_services = {"servo", "follower-sim", "logger"};  // no logger runs here
+  o.episode_timeout_s = 8;
+  LockstepSession session(o);
+  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|AUTHORITY)");
+  const auto r = session.run_episode(1);
+  EXPECT_EQ(r.outcome, "timeout");
+  int motion = 0;
+  for (const auto& c : rec.decoded<joint_command_t>(channel::kCommand)) motion += c.mode == joint_command_t::MODE_POSITION;
+  EXPECT_EQ(motion, 0);
+  const auto auth = rec.decoded<authority_t>(channel::kAuthority);
+  ASSERT_FALSE(auth.empty());
+  for (const auto& a : auth) ASSERT_EQ(a.state, +authority_t::STATE_REVOKED);
+  EXPECT_EQ(auth.back().reason, +watchdog_event_t::REASON_HEARTBEAT_LOST);
+  EXPECT_NE(auth.back().reason_text.find("'logger'"), std::string::npos) << auth.back().reason_text;
+}

@@ -289,3 +289,31 @@ TEST(Authority, AClutchHeldWhileSamplesRecoverGrantsOnceTheyAreGood) {
   for (int i = 0; i < 60 && d.mon.state() == A::STATE_HOLD; ++i) d.sample(device_sample_t::BUTTON_CLUTCH);
   EXPECT_EQ(d.mon.state(), +A::STATE_ACTIVE) << "the held clutch must grant once the window is clean";
 }
+
+TEST(Authority, DoesNotArmBeforeEveryRequiredServiceHasBeenHeard) {
+  AuthorityConfig cfg;
+  cfg.required_services = {"servo"};
+  Driver d(cfg);
+  d.samples(12);
+  d.ack();
+  d.samples(5);  // 0.2 s: inside the heartbeat timeout, but the servo was never heard
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  heartbeat_t hb{};
+  hb.service = "servo";
+  d.mon.on_heartbeat(hb, d.now);
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD);
+}
+
+TEST(Authority, FaultEvidenceWhileRevokedUpdatesTheReasonAndVoidsEarlierAcks) {
+  Driver d;
+  d.samples(12);
+  d.ack();  // acknowledged...
+  d.mon.on_invalid_device("non_finite", d.now);  // ...then a new fault while still revoked
+  EXPECT_EQ(d.mon.message(d.now).reason, +W::REASON_NON_FINITE);
+  d.samples(12);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED) << "the ACK came before the fault";
+  d.ack();
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD);
+}
