@@ -45,9 +45,9 @@ target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
 target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(test_follower_node tether-follower-sim)
 tether_gtest(test_services services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
-             services/test_feedback.cpp services/test_device_sim.cpp)
+             services/test_feedback.cpp services/test_device_sim.cpp services/test_logger.cpp)
 target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_feedback
-                      tether_device_sim_node)
+                      tether_device_sim_node tether_logger)
 
 # End to end: the whole loop in lockstep.
 tether_gtest(test_e2e e2e/test_lockstep_session.cpp)
@@ -59,3 +59,7 @@ add_test(NAME e2e.process_session_places_the_cube
                  --lcm-url "udpm://239.255.76.67:7702?ttl=0" --log-dir ${PROJECT_BINARY_DIR}/test-artifacts/process-session)
 set_tests_properties(e2e.process_session_places_the_cube PROPERTIES TIMEOUT 150
                      ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "1/1 episodes succeeded")
+
+tether_gtest(test_logger_process services/test_logger_process.cpp)
+target_compile_definitions(test_logger_process PRIVATE TETHER_LOGGER_BIN="$<TARGET_FILE:tether-logger>")
+add_dependencies(test_logger_process tether-logger)

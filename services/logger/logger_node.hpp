@@ -1,0 +1,87 @@
+#pragma once
+// tether-logger: records every channel (include/exclude regexes) into LCM event-log files that
+// lcm-logplayer and lcm::LogFile read. One file per episode (TETHER_EPISODE start .. stop/abort)
+// and session files for the time between, each with a JSON manifest beside it. The bus thread
+// only copies events into a bounded queue; a writer thread writes and flushes. Drops are
+// counted (heartbeat and manifest), never silent; a write failure (full disk, unwritable
+// folder) stops recording cleanly, reports ERROR and asks the authority to revoke.
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "common/config.hpp"
+#include "common/node.hpp"
+#include "services/logger/episode_log.hpp"
+
+namespace lcm {
+class LogFile;
+}
+
+namespace tether {
+
+struct LoggerOptions {
+  std::string out_dir = "tether-logs";  // sessions go to <out_dir>/<session_id>/
+  std::string session_id;               // default: UTC date-time and pid
+  std::string include = ".*";           // channels to record (LCM regex)
+  std::string exclude;                  // channels not to record (regex), e.g. "TETHER_CAMERA_.*"
+  double flush_interval_s = 0.2;        // [s] data older than this is on disk
+  int64_t queue_events = 50000;         // bounded queue between the bus and the writer
+  static LoggerOptions from(Config& cfg);
+};
+
+class LoggerNode final : public Node {
+ public:
+  explicit LoggerNode(LoggerOptions options);
+  ~LoggerNode() override;
+  std::string service_name() const override { return "logger"; }
+  void setup(NodeContext& ctx) override;
+  void on_shutdown(NodeContext& ctx) override;
+  Health health() const override;
+  const std::string& session_dir() const { return session_dir_; }
+  // Blocks until everything queued so far is written and flushed (tests, shutdown).
+  void sync();
+
+ private:
+  struct Item {
+    std::string channel;
+    std::vector<uint8_t> data;
+    int64_t utime;
+  };
+  void on_event(const lcm::ReceiveBuffer* rb, const std::string& channel);
+  void writer();
+  void write_item(const Item& item);
+  void open(const std::string& kind, const std::string& id);
+  void close(const std::string& outcome, const std::string& reason, int64_t onset);
+  void fail(const std::string& what);
+
+  LoggerOptions options_;
+  std::regex exclude_;
+  bool has_exclude_ = false;
+  std::string session_dir_;
+  lcm::Subscription* sub_ = nullptr;
+
+  // Shared between the bus thread and the writer.
+  mutable std::mutex mutex_;
+  std::condition_variable wake_, idle_;
+  std::deque<Item> queue_;
+  bool stop_ = false, busy_ = false;
+  std::atomic<uint64_t> dropped_{0}, written_{0}, max_queue_{0};
+  std::atomic<bool> failed_{false}, revoke_sent_{false};
+  std::string error_;
+
+  // Writer-thread only.
+  std::thread thread_;
+  std::unique_ptr<lcm::LogFile> file_;
+  std::unique_ptr<EpisodeLog> log_;
+  int64_t event_number_ = 0;
+  int session_segment_ = 0;
+  std::chrono::steady_clock::time_point last_flush_;
+};
+
+}  // namespace tether
