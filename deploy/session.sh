@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Starts the teleoperation loop as separate processes on one bus, runs episodes with
-# tether-episode, and stops everything (SIGTERM; the servo commands HOLD on its way out).
+# Starts the teleoperation loop as separate processes on one bus (config deploy/session.toml),
+# records it with tether-logger, runs episodes with tether-episode, and stops everything
+# (SIGTERM; the servo commands HOLD on its way out).
 #   deploy/session.sh [--lcm-url URL] [--episodes N] [--seed S] [--robot arm7|arm6] [--no-cameras] [--log-dir DIR]
 # (The per-service process supervisor arrives with its own issue; this is a plain launcher.)
 set -uo pipefail
@@ -28,12 +29,14 @@ stop_all() {
   wait 2>/dev/null
 }
 trap stop_all EXIT
+config=${TETHER_SESSION_CONFIG:-$here/session.toml}
 start() {  # name args...
   local name=$1; shift
-  "$@" --lcm-url "$url" >"$logdir/$name.log" 2>&1 &
+  "$@" --lcm-url "$url" --config "$config" >"$logdir/$name.log" 2>&1 &
   pids+=($!)
   echo "session: started $name (pid $!), log $logdir/$name.log"
 }
+start logger "$build/services/logger/tether-logger" --out "$logdir/episodes"
 start follower-sim "$build/services/follower_sim/tether-follower-sim" --robot "$robot" "${cameras[@]}"
 start authority "$build/services/authority/tether-authority"
 start mapper "$build/services/mapper/tether-mapper"
@@ -48,5 +51,5 @@ for ((k = 0; k < episodes; k++)); do
     ok=$((ok + 1))
   fi
 done
-echo "session: $ok/$episodes episodes succeeded (logs in $logdir; feedback lines in $logdir/feedback.log)"
+echo "session: $ok/$episodes episodes succeeded (process logs in $logdir, recorded episodes in $logdir/episodes)"
 [ "$ok" -eq "$episodes" ]

@@ -17,7 +17,7 @@ add_dependencies(tether-bench-follower tether-follower-sim)
 # The whole loop in one process (lockstep).
 add_library(tether_session lockstep/session.cpp)
 target_link_libraries(tether_session PUBLIC tether_follower_sim_node tether_authority_node tether_mapper_node
-                      tether_servo_node tether_device_sim_node)
+                      tether_servo_node tether_device_sim_node tether_logger)
 target_compile_definitions(tether_session PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(tether-lockstep lockstep/main.cpp)
 target_link_libraries(tether-lockstep PRIVATE tether_session)

@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
                                  ? std::string(TETHER_SOURCE_DIR)
                                  : std::filesystem::path(flags.config_path).parent_path().string();
     tether::FollowerSimOptions o = tether::FollowerSimOptions::from(cfg, base);
+    tether::accept_other_service_sections(cfg, {"follower", "follower_sim"});
     cfg.finish();
     if (o.follower.robot_config.empty())
       o.follower.robot_config = std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ".toml";

@@ -15,20 +15,23 @@ int main(int argc, char** argv) {
   int64_t seed = 1;
   int episodes = 10;
   std::string out = "lockstep-out", robot = "arm7", failure = "none";
+  bool no_log = false;
   app.add_option("--seed", seed, "first episode seed (episode k uses seed + k)");
   app.add_option("--episodes", episodes, "episodes to run")->check(CLI::Range(1, 100000));
   app.add_option("--out", out, "output folder (created)");
   app.add_option("--robot", robot, "shipped robot")->check(CLI::IsMember({"arm7", "arm6"}));
   app.add_option("--failure", failure, "scripted operator failure for every episode")
       ->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
+  app.add_flag("--no-log", no_log, "do not record the episodes (summary.json only)");
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base = flags.config_path.empty() ? "." : std::filesystem::path(flags.config_path).parent_path().string();
     tether::SessionOptions o = tether::SessionOptions::from(cfg, base, robot);
     tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "calibration", "servo", "authority",
-                                                 "device_sim", "operator", "session"});
+                                                 "device_sim", "operator", "session", "logger"});
     cfg.finish();
     std::filesystem::create_directories(out);
+    if (!no_log) o.log_dir = out + "/episodes";
     tether::LockstepSession session(o);
     nlohmann::json summary;
     summary["robot"] = robot;
@@ -56,9 +59,11 @@ int main(int argc, char** argv) {
                                      {"motion_commands_while_revoked", r.motion_commands_while_revoked}});
     }
     summary["successes"] = successes;
+    summary["episodes_dir"] = session.log_session_dir();
     summary["episodes_run"] = episodes;
     std::ofstream(out + "/summary.json") << summary.dump(2) << "\n";
-    std::cout << "lockstep: " << successes << "/" << episodes << " episodes succeeded; summary in " << out << "/summary.json\n";
+    std::cout << "lockstep: " << successes << "/" << episodes << " episodes succeeded; summary in " << out << "/summary.json"
+              << (no_log ? "" : ", episodes in " + session.log_session_dir()) << "\n";
     return 0;
   });
 }

@@ -21,6 +21,7 @@ SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, co
   o.device = DeviceSimOptions::from(cfg, base_dir);
   o.episode_timeout_s = cfg.get_double("session.episode_timeout_s", o.episode_timeout_s, 1, 3600);
   o.session_id = cfg.get_string("session.id", o.session_id);
+  o.logger = LoggerOptions::from(cfg);
   return o;
 }
 
@@ -81,12 +82,22 @@ LockstepSession::LockstepSession(SessionOptions options) : options_(std::move(op
   mapper_ = std::make_unique<MapperNode>(options_.mapper);
   servo_ = std::make_unique<ServoNode>(options_.servo);
   device_ = std::make_unique<DeviceSimNode>(options_.device);
+  if (!options_.log_dir.empty()) {
+    LoggerOptions lo = options_.logger;
+    lo.out_dir = options_.log_dir;
+    if (lo.session_id.empty()) lo.session_id = options_.session_id;
+    logger_ = std::make_unique<LoggerNode>(lo);
+    // Recording is part of the loop: a logger that stops revokes motion.
+    options_.authority.required_services.push_back("logger");
+    authority_ = std::make_unique<AuthorityNode>(options_.authority);
+  }
   // Order breaks ties at equal deadlines: the sensor side first, the follower last.
   ls_->add(*device_);
   ls_->add(*mapper_);
   ls_->add(*authority_);
   ls_->add(*servo_);
   ls_->add(*follower_);
+  if (logger_) ls_->add(*logger_);
   observer_ = std::make_unique<Observer>(ls_->lcm());
   observer_->result = &observer_->scratch;
   ls_->run_for(0);
@@ -152,6 +163,7 @@ EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& fail
                                                                                          : episode_event_t::OUTCOME_FAILURE),
                   ok ? "" : r.outcome, "", ok ? 0 : r.failure_onset_us);
   observer_->result = &observer_->scratch;
+  if (logger_) logger_->sync();
   return r;
 }
 

@@ -12,6 +12,7 @@
 #include "services/authority/authority_node.hpp"
 #include "services/device_sim/device_sim_node.hpp"
 #include "services/follower_sim/follower_sim_node.hpp"
+#include "services/logger/logger_node.hpp"
 #include "services/mapper/mapper_node.hpp"
 #include "services/servo/servo_node.hpp"
 
@@ -25,6 +26,8 @@ struct SessionOptions {
   DeviceSimOptions device;
   double episode_timeout_s = 45;  // [s] simulated
   std::string session_id = "lockstep";
+  std::string log_dir;             // record every episode with tether-logger there ("" = no logger)
+  LoggerOptions logger;
 
   // The shipped defaults for a robot (arm7 or arm6), cameras off; then [sections] of cfg on top.
   static SessionOptions from(Config& cfg, const std::string& base_dir, const std::string& robot);
@@ -56,6 +59,11 @@ class LockstepSession {
   EpisodeResult run_episode(int64_t seed, const std::string& failure = "none",
                             const std::function<void(Micros elapsed_us)>& during = {});
   Lockstep& lockstep() { return *ls_; }
+  // Where the episodes were recorded ("" without a logger); sync() waits for the writer.
+  std::string log_session_dir() const { return logger_ ? logger_->session_dir() : ""; }
+  void sync_log() {
+    if (logger_) logger_->sync();
+  }
 
  private:
   struct Observer;
@@ -68,6 +76,7 @@ class LockstepSession {
   std::unique_ptr<MapperNode> mapper_;
   std::unique_ptr<ServoNode> servo_;
   std::unique_ptr<DeviceSimNode> device_;
+  std::unique_ptr<LoggerNode> logger_;
   std::unique_ptr<Observer> observer_;
   int episode_ = 0;
   int64_t episode_seq_ = 0;
