@@ -22,3 +22,13 @@ target_compile_definitions(tether_session PRIVATE TETHER_SOURCE_DIR="${PROJECT_S
 add_executable(tether-lockstep lockstep/main.cpp)
 target_link_libraries(tether-lockstep PRIVATE tether_session)
 tether_tool(episode episode/main.cpp)
+
+# Evidence tools on recorded episodes.
+add_library(tether_plot plot/plot.cpp)
+target_include_directories(tether_plot PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(tether_plot SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(tether_plot PUBLIC ${OpenCV_LIBS})
+add_library(tether_latency latency/latency.cpp)
+target_link_libraries(tether_latency PUBLIC tether_common)
+tether_tool(latency latency/main.cpp)
+target_link_libraries(tether-latency PRIVATE tether_latency tether_plot)

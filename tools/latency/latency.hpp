@@ -1,0 +1,59 @@
+#pragma once
+// Per-stage latency from recorded logs, reconstructed from the trace stamps every message
+// carries (never from LCM's receive time): acquire->mapped (TETHER_TARGET), mapped->command
+// (TETHER_COMMAND while moving under authority), command->state and acquire->state (TETHER_STATE
+// while following). Each for all samples and split into stationary and moving segments (arm
+// joint speed over 0.05 rad/s), plus per-channel effective rates, receive jitter and seq gaps.
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "common/stats.hpp"
+
+namespace tether {
+
+// Rates and receive jitter are computed within each file (files are separate spans of time).
+struct ChannelRate {
+  uint64_t events = 0;
+  StreamingStats intervals_us;  // receive intervals within a file
+  double active_s = 0;          // sum over files of the channel's span
+  int64_t file_first = 0, file_last = 0;
+  bool in_file = false;
+  SeqTracker seq;
+  double rate_hz() const { return active_s > 0 ? static_cast<double>(intervals_us.count()) / active_s : 0.0; }
+};
+
+struct LatencyReport {
+  // stage -> segment ("all", "stationary", "moving") -> microseconds
+  std::map<std::string, std::map<std::string, StreamingStats>> stages;
+  std::map<std::string, ChannelRate> channels;
+  std::vector<double> e2e_t_s, e2e_ms;  // acquire->state over time (every 10th state)
+  uint64_t files = 0, events = 0, undecodable = 0;
+
+  nlohmann::json to_json() const;
+  std::string to_text() const;
+};
+
+class LatencyAnalyzer {
+ public:
+  static constexpr double kMovingJointSpeed = 0.05;  // [rad/s]
+  // Throws std::runtime_error("<path>: ...") when a file cannot be read as an LCM log.
+  void add_log(const std::string& path);
+  // Every *.lcmlog under a folder (sorted), or the file itself.
+  void add_path(const std::string& path);
+  const LatencyReport& report();
+  // The raw samples of a stage in ms (for histograms; at most kMaxSamples per stage kept).
+  std::vector<double> samples_ms(const std::string& stage) const;
+  static constexpr size_t kMaxSamples = 2'000'000;
+
+ private:
+  void add(const std::string& stage, double us);
+  LatencyReport report_;
+  std::map<std::string, std::vector<double>> samples_ms_;
+  bool moving_ = false;
+  std::vector<std::pair<int64_t, double>> e2e_;
+  uint64_t states_ = 0;
+};
+
+}  // namespace tether

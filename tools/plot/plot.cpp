@@ -1,0 +1,128 @@
+#include "tools/plot/plot.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+namespace tether::plot {
+namespace {
+
+const cv::Scalar kColors[] = {{180, 119, 31}, {14, 127, 255}, {44, 160, 44}, {40, 39, 214}, {189, 103, 148}, {75, 86, 140}};
+constexpr int kW = 900, kH = 500, kLeft = 80, kRight = 30, kTop = 50, kBottom = 60;
+
+std::string tick(double v) {
+  char b[32];
+  if (std::abs(v) >= 100 || v == std::floor(v))
+    std::snprintf(b, sizeof b, "%.0f", v);
+  else
+    std::snprintf(b, sizeof b, "%.2g", v);
+  return b;
+}
+
+double nice_max(double v) {
+  if (!(v > 0)) return 1;
+  const double p = std::pow(10, std::floor(std::log10(v)));
+  for (double m : {1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0})
+    if (m * p >= v) return m * p;
+  return 10 * p;
+}
+
+struct Frame {
+  cv::Mat img{kH, kW, CV_8UC3, cv::Scalar(255, 255, 255)};
+  double x0, x1, y0, y1;
+  int px(double x) const { return kLeft + static_cast<int>((x - x0) / (x1 - x0) * (kW - kLeft - kRight)); }
+  int py(double y) const { return kH - kBottom - static_cast<int>((y - y0) / (y1 - y0) * (kH - kTop - kBottom)); }
+  void axes(const std::string& title, const std::string& xl, const std::string& yl) {
+    cv::putText(img, title, {kLeft, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.65, {0, 0, 0}, 1, cv::LINE_AA);
+    cv::rectangle(img, {kLeft, kTop}, {kW - kRight, kH - kBottom}, {0, 0, 0}, 1);
+    for (int i = 0; i <= 5; ++i) {
+      const double xv = x0 + (x1 - x0) * i / 5, yv = y0 + (y1 - y0) * i / 5;
+      cv::line(img, {px(xv), kH - kBottom}, {px(xv), kH - kBottom + 5}, {0, 0, 0});
+      cv::putText(img, tick(xv), {px(xv) - 15, kH - kBottom + 22}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+      cv::line(img, {kLeft - 5, py(yv)}, {kLeft, py(yv)}, {0, 0, 0});
+      cv::line(img, {kLeft, py(yv)}, {kW - kRight, py(yv)}, {225, 225, 225});
+      cv::putText(img, tick(yv), {5, py(yv) + 5}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+    }
+    cv::putText(img, xl, {kW / 2 - 60, kH - 15}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1, cv::LINE_AA);
+    cv::putText(img, yl, {5, kTop - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+  }
+  void legend(const std::vector<Series>& s) {
+    for (size_t i = 0; i < s.size(); ++i) {
+      const int y = kTop + 20 + 20 * static_cast<int>(i);
+      cv::rectangle(img, {kW - kRight - 260, y - 10}, {kW - kRight - 245, y + 2}, kColors[i % 6], cv::FILLED);
+      cv::putText(img, s[i].name, {kW - kRight - 238, y}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+    }
+  }
+  void save(const std::string& path) const {
+    if (!cv::imwrite(path, img)) throw std::runtime_error("cannot write " + path);
+  }
+};
+
+}  // namespace
+
+void histogram_png(const std::string& path, const std::string& title, const std::string& x_label,
+                   const std::vector<Series>& series, int bins, double x_max) {
+  double hi = x_max;
+  if (hi <= 0)
+    for (const auto& s : series)
+      for (double v : s.y) hi = std::max(hi, v);
+  hi = nice_max(hi);
+  std::vector<std::vector<double>> counts(series.size(), std::vector<double>(bins, 0));
+  double top = 0;
+  for (size_t k = 0; k < series.size(); ++k) {
+    for (double v : series[k].y) {
+      const int b = std::clamp(static_cast<int>(v / hi * bins), 0, bins - 1);
+      counts[k][b] += 1;
+    }
+    for (double c : counts[k]) top = std::max(top, c);
+  }
+  Frame f;
+  f.x0 = 0;
+  f.x1 = hi;
+  f.y0 = 0;
+  f.y1 = nice_max(top);
+  f.axes(title, x_label, "count");
+  // Overlaid step outlines: every series stays readable where they overlap.
+  for (size_t k = 0; k < series.size(); ++k) {
+    std::vector<cv::Point> pts;
+    pts.push_back({f.px(0), f.py(0)});
+    for (int b = 0; b < bins; ++b) {
+      pts.push_back({f.px(hi * b / bins), f.py(counts[k][b])});
+      pts.push_back({f.px(hi * (b + 1) / bins), f.py(counts[k][b])});
+    }
+    pts.push_back({f.px(hi), f.py(0)});
+    cv::polylines(f.img, pts, false, kColors[k % 6], 2, cv::LINE_AA);
+  }
+  f.legend(series);
+  f.save(path);
+}
+
+void timeline_png(const std::string& path, const std::string& title, const std::string& x_label, const std::string& y_label,
+                  const std::vector<Series>& series) {
+  double x0 = 1e300, x1 = -1e300, y1 = 0;
+  for (const auto& s : series)
+    for (size_t i = 0; i < s.x.size(); ++i) {
+      x0 = std::min(x0, s.x[i]);
+      x1 = std::max(x1, s.x[i]);
+      y1 = std::max(y1, s.y[i]);
+    }
+  if (x0 > x1) x0 = 0, x1 = 1;
+  if (x1 <= x0) x1 = x0 + 1;
+  Frame f;
+  f.x0 = x0;
+  f.x1 = x1;
+  f.y0 = 0;
+  f.y1 = nice_max(y1);
+  f.axes(title, x_label, y_label);
+  // Points, not lines: samples from several files need not be contiguous in time.
+  for (size_t k = 0; k < series.size(); ++k)
+    for (size_t i = 0; i < series[k].x.size(); ++i)
+      cv::circle(f.img, {f.px(series[k].x[i]), f.py(series[k].y[i])}, 1, kColors[k % 6], cv::FILLED, cv::LINE_AA);
+  f.legend(series);
+  f.save(path);
+}
+
+}  // namespace tether::plot
