@@ -1,0 +1,183 @@
+// tether-audit on crafted folders: a clean recorded session passes; each blocker planted into a
+// copy (mixed epochs, gap, missing stream, relabelled clutch, split leakage, near-duplicate
+// leakage) is caught by name; an acceptance rule excludes without deleting.
+#include <gtest/gtest.h>
+#include <lcm/lcm-cpp.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <optional>
+
+#include "common/channels.hpp"
+#include "common/decode.hpp"
+#include "tools/audit/audit.hpp"
+#include "tools/lockstep/session.hpp"
+
+using namespace tether;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string g_clean;  // session folder with ep000000 (seed 1) and ep000001 (seed 1 again)
+
+class Audit : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    g_clean = "/tmp/tether_audit_clean_" + std::to_string(getpid());
+    fs::remove_all(g_clean);
+    Config cfg;
+    SessionOptions o = SessionOptions::from(cfg, ".", "arm7");
+    o.log_dir = g_clean;
+    o.session_id = "s";
+    LockstepSession session(o);
+    ASSERT_EQ(session.run_episode(1).outcome, "success");
+    ASSERT_EQ(session.run_episode(1).outcome, "success");  // the same scene seed twice
+    session.sync_log();
+  }
+  static void TearDownTestSuite() { fs::remove_all(g_clean); }
+
+  // A copy of the clean folder whose ep000000 log is rewritten event by event.
+  using Edit = std::function<std::optional<std::vector<uint8_t>>(const std::string& channel, const std::vector<uint8_t>& data)>;
+  std::string crafted(const std::string& name, const Edit& edit, const std::function<void(lcm::LogFile&)>& extra = {}) {
+    const std::string dir = g_clean + "_" + name;
+    fs::remove_all(dir);
+    fs::copy(g_clean, dir, fs::copy_options::recursive);
+    const std::string path = dir + "/s/ep000000.lcmlog";
+    std::vector<std::pair<std::string, std::vector<uint8_t>>> events;
+    std::vector<int64_t> stamps;
+    {
+      lcm::LogFile in(path, "r");
+      while (const lcm::LogEvent* e = in.readNextEvent()) {
+        const auto* d = static_cast<const uint8_t*>(e->data);
+        events.emplace_back(e->channel, std::vector<uint8_t>(d, d + e->datalen));
+        stamps.push_back(e->timestamp);
+      }
+    }
+    lcm::LogFile out(path, "w");
+    if (extra) extra(out);
+    int64_t n = 1000;
+    for (size_t i = 0; i < events.size(); ++i) {
+      auto data = edit ? edit(events[i].first, events[i].second) : events[i].second;
+      if (!data) continue;
+      lcm::LogEvent e{};
+      e.eventnum = n++;
+      e.timestamp = stamps[i];
+      e.channel = events[i].first;
+      e.datalen = static_cast<int32_t>(data->size());
+      e.data = data->data();
+      out.writeEvent(&e);
+    }
+    return dir;
+  }
+  static bool has(const EpisodeAudit& e, const std::string& blocker) {
+    return std::find(e.blockers.begin(), e.blockers.end(), blocker) != e.blockers.end();
+  }
+  static const EpisodeAudit& ep0(const AuditResult& r) { return r.episodes.at(0); }
+};
+
+}  // namespace
+
+TEST_F(Audit, ACleanRecordedSessionPasses) {
+  const auto r = audit_folder(g_clean, "", {});
+  ASSERT_EQ(r.episodes.size(), 2u);
+  for (const auto& e : r.episodes) {
+    EXPECT_TRUE(e.blockers.empty()) << e.id << ": " << (e.blockers.empty() ? "" : e.blockers[0]);
+    EXPECT_FALSE(e.excluded());
+    EXPECT_EQ(e.outcome, "success");
+    EXPECT_GT(e.duration_s, 5.0);
+    EXPECT_EQ(e.calibration_epochs, std::set<int64_t>{1});
+  }
+  EXPECT_FALSE(r.has_blockers());
+}
+
+TEST_F(Audit, MixedCalibrationEpochsAreABlocker) {
+  const auto dir = crafted("epochs", {}, [](lcm::LogFile& out) {
+    calibration_t c{};
+    c.epoch = 7;
+    c.base_from_device.orientation[0] = 1;
+    std::vector<uint8_t> buf;
+    encode_into(c, buf);
+    lcm::LogEvent e{};
+    e.timestamp = 1;
+    e.channel = channel::kCalibration;
+    e.datalen = static_cast<int32_t>(buf.size());
+    e.data = buf.data();
+    out.writeEvent(&e);
+  });
+  EXPECT_TRUE(has(ep0(audit_folder(dir, "", {})), "mixed_calibration_epochs"));
+}
+
+TEST_F(Audit, AGapLongerThanTheChannelsMaxAgeIsABlocker) {
+  int64_t first = -1;
+  const auto dir = crafted("gap", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+    if (ch != channel::kState) return d;
+    follower_state_t s;
+    decode_only(d.data(), d.size(), s);
+    if (first < 0) first = s.trace.utime_state;
+    const int64_t t = s.trace.utime_state - first;
+    if (t > 2'000'000 && t < 2'500'000) return std::nullopt;  // 0.5 s of state missing
+    return d;
+  });
+  const auto r = audit_folder(dir, "", {});
+  EXPECT_TRUE(has(ep0(r), "gap:TETHER_STATE"));
+  EXPECT_TRUE(has(ep0(r), "manifest_mismatch")) << "the manifest no longer matches the log";
+  EXPECT_TRUE(ep0(r).excluded());
+  EXPECT_NEAR(ep0(r).max_gap_s, 0.5, 0.01);
+}
+
+TEST_F(Audit, AMissingStreamIsABlocker) {
+  const auto dir = crafted("missing", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+    if (ch == channel::kTask) return std::nullopt;
+    return d;
+  });
+  EXPECT_TRUE(has(ep0(audit_folder(dir, "", {})), "missing_stream:TETHER_TASK"));
+}
+
+TEST_F(Audit, ClutchPeriodsRelabelledAsActionsAreABlocker) {
+  // Someone "cleans" the data by turning the HOLD commands of clutch-released periods into
+  // position commands (zero actions): the clutch periods stop being states.
+  const auto dir = crafted("relabel", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+    if (ch != channel::kCommand) return d;
+    joint_command_t c;
+    decode_only(d.data(), d.size(), c);
+    if (c.mode == joint_command_t::MODE_HOLD) c.mode = joint_command_t::MODE_POSITION;
+    std::vector<uint8_t> out;
+    encode_into(c, out);
+    return out;
+  });
+  EXPECT_TRUE(has(ep0(audit_folder(dir, "", {})), "clutch_relabelled"));
+}
+
+TEST_F(Audit, SplitLeakageAndNearDuplicateLeakageAreBlockers) {
+  const std::string split = g_clean + "_split.json";
+  std::ofstream(split) << R"({"train": ["ep000000"], "valid": ["ep000000"]})";
+  auto r = audit_folder(g_clean, split, {});
+  EXPECT_NE(std::find(r.dataset_blockers.begin(), r.dataset_blockers.end(), "split_leakage:ep000000"), r.dataset_blockers.end());
+  // Different episodes, but the same scene seed in train and valid.
+  std::ofstream(split) << R"({"train": ["ep000000"], "valid": ["ep000001"]})";
+  r = audit_folder(g_clean, split, {});
+  EXPECT_NE(std::find(r.dataset_blockers.begin(), r.dataset_blockers.end(), "near_duplicate_leakage:seed_1"), r.dataset_blockers.end());
+  EXPECT_TRUE(r.has_blockers());
+  fs::remove(split);
+}
+
+TEST_F(Audit, ASlowCommandRateIsExcludedWithItsReasonAndKept) {
+  int k = 0;
+  const auto dir = crafted("rate", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+    if (ch == channel::kCommand && (k++ % 4) == 0) return std::nullopt;  // 25% of commands lost: 375 of 500 Hz
+    return d;
+  });
+  const auto r = audit_folder(dir, "", {});
+  ASSERT_FALSE(ep0(r).exclusions.empty());
+  EXPECT_NE(ep0(r).exclusions[0].find("command_rate"), std::string::npos) << ep0(r).exclusions[0];
+  EXPECT_TRUE(fs::exists(dir + "/s/ep000000.lcmlog")) << "excluded episodes are kept";
+}
+
+TEST_F(Audit, AFolderWithoutEpisodesIsAOneLineError) {
+  EXPECT_THROW(audit_folder("/nonexistent", "", {}), std::runtime_error);
+  const std::string empty = "/tmp/tether_audit_empty_" + std::to_string(getpid());
+  fs::create_directories(empty);
+  EXPECT_THROW(audit_folder(empty, "", {}), std::runtime_error);
+  fs::remove_all(empty);
+}

@@ -1,0 +1,276 @@
+#include "tools/audit/audit.hpp"
+
+#include <lcm/lcm-cpp.hpp>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "common/channels.hpp"
+#include "common/decode.hpp"
+#include "common/stats.hpp"
+
+namespace tether {
+namespace fs = std::filesystem;
+
+namespace {
+
+struct ChannelScan {
+  uint64_t events = 0;
+  int64_t first = 0, last = 0, max_gap = 0;
+  std::set<uint64_t> fingerprints;
+  int64_t last_stamp = -1;
+  bool backwards = false;
+};
+
+// A channel's own stamp (host clock: real time in processes, simulated time in lockstep), or -1:
+// what gaps, durations and ordering are measured on. LCM's receive time is only a fallback.
+int64_t own_stamp(const std::string& channel, const uint8_t* d, size_t n) {
+  if (channel == channel::kDevice) {
+    device_sample_t s;
+    return decode_only(d, n, s) ? -1 : s.trace.utime_acquire;
+  }
+  if (channel == channel::kTarget) {
+    target_t s;
+    return decode_only(d, n, s) ? -1 : s.trace.utime_mapped;
+  }
+  if (channel == channel::kCommand) {
+    joint_command_t s;
+    return decode_only(d, n, s) ? -1 : s.trace.utime_command;
+  }
+  if (channel == channel::kState) {
+    follower_state_t s;
+    return decode_only(d, n, s) ? -1 : s.trace.utime_state;
+  }
+  if (channel == channel::kTask) {
+    task_state_t s;
+    return decode_only(d, n, s) ? -1 : s.trace.utime_state;
+  }
+  if (channel == channel::kAuthority) {
+    authority_t s;
+    return decode_only(d, n, s) ? -1 : s.utime;
+  }
+  return -1;
+}
+
+EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
+  EpisodeAudit a;
+  a.file = path;
+  a.id = fs::path(path).stem().string();
+  std::map<std::string, ChannelScan> ch;
+  StreamingStats latency_us;
+  int64_t relabelled = 0;
+  {
+    lcm::LogFile log(path, "r");
+    if (!log.good()) {
+      a.blockers.push_back("unreadable_log");
+      return a;
+    }
+    while (const lcm::LogEvent* e = log.readNextEvent()) {
+      const auto* d = static_cast<const uint8_t*>(e->data);
+      const size_t n = static_cast<size_t>(e->datalen);
+      ChannelScan& c = ch[e->channel];
+      const int64_t own = own_stamp(e->channel, d, n);
+      const int64_t t = own > 0 ? own : e->timestamp;
+      if (own > 0 && own < c.last_stamp) c.backwards = true;
+      if (own > 0) c.last_stamp = own;
+      if (c.events++ == 0) c.first = t;
+      else c.max_gap = std::max(c.max_gap, t - c.last);
+      c.last = std::max(c.last, t);
+      if (n >= 8) c.fingerprints.insert(static_cast<uint64_t>(wire_fingerprint(d)));
+      if (e->channel == channel::kCommand) {
+        // The command records the authority its servo acted under: motion under HOLD/REVOKED
+        // means clutch periods (or faults) were turned into actions.
+        joint_command_t m;
+        if (!decode_only(d, n, m) && m.mode == joint_command_t::MODE_POSITION &&
+            (m.authority_state == authority_t::STATE_HOLD || m.authority_state == authority_t::STATE_REVOKED))
+          ++relabelled;
+      } else if (e->channel == channel::kState) {
+        follower_state_t m;
+        if (!decode_only(d, n, m) && m.mode == follower_state_t::MODE_FOLLOWING && m.trace.utime_acquire > 0)
+          latency_us.add(static_cast<double>(m.trace.utime_state - m.trace.utime_acquire));
+      } else if (e->channel == channel::kCalibration) {
+        calibration_t m;
+        if (!decode_only(d, n, m)) a.calibration_epochs.insert(m.epoch);
+      } else if (e->channel == channel::kTarget) {
+        target_t m;
+        if (!decode_only(d, n, m) && m.clutch_engaged) a.calibration_epochs.insert(m.calibration_epoch);
+      } else if (e->channel == channel::kTask && a.seed < 0) {
+        task_state_t m;
+        if (!decode_only(d, n, m) && !m.episode_id.empty()) a.seed = m.seed;
+      } else if (e->channel == channel::kWatchdog) {
+        ++a.watchdog_events;
+      }
+    }
+  }
+  // Duration on one clock: the follower state's own stamps (host clock), else the receive times.
+  if (ch.count(channel::kState)) {
+    a.duration_s = (ch[channel::kState].last - ch[channel::kState].first) * 1e-6;
+  } else {
+    int64_t t0 = 0, t1 = 0;
+    for (const auto& [name, c] : ch) {
+      if (t0 == 0 || c.first < t0) t0 = c.first;
+      t1 = std::max(t1, c.last);
+    }
+    a.duration_s = (t1 - t0) * 1e-6;
+  }
+
+  // Manifest: present and agreeing with the log.
+  const std::string manifest_path = path.substr(0, path.size() - 7) + ".manifest.json";
+  std::ifstream in(manifest_path);
+  if (!in) {
+    a.blockers.push_back("missing_manifest");
+  } else {
+    const auto m = nlohmann::json::parse(in, nullptr, false);
+    if (m.is_discarded()) {
+      a.blockers.push_back("missing_manifest");
+    } else {
+      a.outcome = m.value("outcome", "unknown");
+      a.failure_reason = m.value("failure_reason", "");
+      for (const auto& l : m.value("labels", nlohmann::json::array())) a.labels.push_back(l.value("label", ""));
+      a.interventions = static_cast<int>(m.value("interventions", nlohmann::json::array()).size());
+      bool agrees = true;
+      for (const auto& [name, c] : ch)
+        if (!m["channels"].contains(name) || m["channels"][name].value("events", 0ull) != c.events) agrees = false;
+      if (m["channels"].size() != ch.size()) agrees = false;
+      if (!agrees) a.blockers.push_back("manifest_mismatch");
+    }
+  }
+
+  for (const auto& req : rules.required_channels)
+    if (!ch.count(req) || ch[req].events == 0) a.blockers.push_back("missing_stream:" + req);
+  for (const auto& [name, c] : ch) {
+    const ChannelSpec* spec = find_channel(name);
+    if (!spec) continue;
+    for (uint64_t fp : c.fingerprints)
+      if (fp != static_cast<uint64_t>(spec->fingerprint())) {
+        a.blockers.push_back("schema_mismatch:" + name);
+        break;
+      }
+    if (c.backwards) a.blockers.push_back("non_monotonic_stamps:" + name);
+    const double gap_s = c.max_gap * 1e-6;
+    if (spec->max_age_s > 0 && gap_s > a.max_gap_s) {
+      a.max_gap_s = gap_s;
+      a.max_gap_channel = name;
+    }
+    if (spec->max_age_s > 0 && c.events > 1 && gap_s > spec->max_age_s * 2)
+      a.blockers.push_back("gap:" + name);  // twice its max age: a consumer would have treated it as dead
+  }
+  if (a.calibration_epochs.size() > 1) a.blockers.push_back("mixed_calibration_epochs");
+  if (relabelled > 0) a.blockers.push_back("clutch_relabelled");
+
+  // Acceptance rules.
+  if (ch.count(channel::kCommand)) {
+    const auto& c = ch[channel::kCommand];
+    a.command_rate_hz = c.last > c.first ? (c.events - 1) * 1e6 / static_cast<double>(c.last - c.first) : 0;
+    const double nominal = find_channel(channel::kCommand)->nominal_rate_hz;
+    if (a.command_rate_hz < rules.min_command_rate_fraction * nominal) {
+      char b[96];
+      std::snprintf(b, sizeof b, "command_rate %.1f Hz < %.0f%% of %.0f Hz", a.command_rate_hz, 100 * rules.min_command_rate_fraction, nominal);
+      a.exclusions.push_back(b);
+    }
+  }
+  a.p99_latency_ms = latency_us.p99() * 1e-3;
+  if (latency_us.count() > 0 && a.p99_latency_ms > rules.max_p99_latency_s * 1e3) {
+    char b[96];
+    std::snprintf(b, sizeof b, "p99 acquire->state %.1f ms > %.0f ms", a.p99_latency_ms, rules.max_p99_latency_s * 1e3);
+    a.exclusions.push_back(b);
+  }
+  if (a.outcome != "success" && !a.outcome.empty()) a.warnings.push_back("outcome " + a.outcome + (a.failure_reason.empty() ? "" : " (" + a.failure_reason + ")"));
+  for (const auto& l : a.labels) a.warnings.push_back("label " + l);
+  if (a.interventions) a.warnings.push_back(std::to_string(a.interventions) + " interventions");
+  return a;
+}
+
+}  // namespace
+
+bool AuditResult::has_blockers() const {
+  if (!dataset_blockers.empty()) return true;
+  for (const auto& e : episodes)
+    if (!e.blockers.empty()) return true;
+  return false;
+}
+
+AuditResult audit_folder(const std::string& folder, const std::string& split_path, const AuditRules& rules) {
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) throw std::runtime_error(folder + ": not a folder");
+  std::vector<std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(folder))
+    if (e.path().extension() == ".lcmlog" && e.path().filename().string().rfind("ep", 0) == 0) files.push_back(e.path().string());
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw std::runtime_error(folder + ": no episode files (ep*.lcmlog)");
+  AuditResult r;
+  for (const auto& f : files) r.episodes.push_back(audit_episode(f, rules));
+
+  if (!split_path.empty()) {
+    std::ifstream in(split_path);
+    if (!in) throw std::runtime_error(split_path + ": cannot read the split file");
+    const auto split = nlohmann::json::parse(in, nullptr, false);
+    if (split.is_discarded() || !split.is_object()) throw std::runtime_error(split_path + ": not a JSON object of split -> [episode ids]");
+    std::map<std::string, std::set<std::string>> where;  // episode -> splits
+    std::map<int64_t, std::set<std::string>> seed_where;
+    std::map<std::string, int64_t> seed_of;
+    for (const auto& e : r.episodes) seed_of[e.id] = e.seed;
+    for (const auto& [name, ids] : split.items())
+      for (const auto& id : ids) {
+        where[id.get<std::string>()].insert(name);
+        auto s = seed_of.find(id.get<std::string>());
+        if (s != seed_of.end() && s->second >= 0) seed_where[s->second].insert(name);
+      }
+    for (const auto& [id, splits] : where)
+      if (splits.size() > 1) r.dataset_blockers.push_back("split_leakage:" + id);
+    for (const auto& [seed, splits] : seed_where)
+      if (splits.size() > 1) r.dataset_blockers.push_back("near_duplicate_leakage:seed_" + std::to_string(seed));
+  }
+  return r;
+}
+
+nlohmann::json AuditResult::to_json() const {
+  nlohmann::json j;
+  j["dataset_blockers"] = dataset_blockers;
+  int retained = 0, successes = 0;
+  for (const auto& e : episodes) {
+    retained += !e.excluded();
+    successes += e.outcome == "success";
+    j["episodes"].push_back({{"id", e.id},
+                             {"file", e.file},
+                             {"seed", e.seed},
+                             {"outcome", e.outcome},
+                             {"failure_reason", e.failure_reason},
+                             {"duration_s", e.duration_s},
+                             {"command_rate_hz", e.command_rate_hz},
+                             {"p99_acquire_to_state_ms", e.p99_latency_ms},
+                             {"max_gap_s", e.max_gap_s},
+                             {"max_gap_channel", e.max_gap_channel},
+                             {"calibration_epochs", e.calibration_epochs},
+                             {"watchdog_events", e.watchdog_events},
+                             {"blockers", e.blockers},
+                             {"warnings", e.warnings},
+                             {"exclusions", e.exclusions},
+                             {"excluded", e.excluded()}});
+  }
+  j["attempted"] = episodes.size();
+  j["retained"] = retained;
+  j["successes"] = successes;
+  j["has_blockers"] = has_blockers();
+  return j;
+}
+
+std::string AuditResult::to_text() const {
+  std::ostringstream o;
+  int retained = 0;
+  for (const auto& e : episodes) {
+    retained += !e.excluded();
+    o << e.id << " (" << (e.outcome.empty() ? "?" : e.outcome) << ", " << e.duration_s << " s, seed " << e.seed << "): "
+      << (e.excluded() ? "EXCLUDED" : "ok") << "\n";
+    for (const auto& b : e.blockers) o << "  BLOCKER " << b << "\n";
+    for (const auto& x : e.exclusions) o << "  excluded: " << x << "\n";
+    for (const auto& w : e.warnings) o << "  warning: " << w << "\n";
+  }
+  for (const auto& b : dataset_blockers) o << "BLOCKER " << b << "\n";
+  o << episodes.size() << " attempted, " << retained << " retained, " << (has_blockers() ? "BLOCKERS found" : "no blockers") << "\n";
+  return o.str();
+}
+
+}  // namespace tether

@@ -1,0 +1,52 @@
+#pragma once
+// Read-only audit of an episodes folder (what tether-logger wrote). The logs are authoritative;
+// manifests are checked against them. Per episode:
+//   blockers (the episode must not be trained on, or the folder is broken):
+//     missing_manifest, manifest_mismatch, missing_stream:<CH>, schema_mismatch:<CH>,
+//     mixed_calibration_epochs, gap:<CH> (longer than the channel's max age while the stream
+//     runs), non_monotonic_stamps:<CH>, clutch_relabelled (motion commands while authority was
+//     HOLD/REVOKED: clutch periods must stay states, not become zero actions)
+//   acceptance rules (kept, marked excluded with the reason): command rate under 84% of nominal
+//   (ALOHA's 42-of-50 Hz), p99 acquire->state latency over budget, any gap blocker
+//   warnings: failure outcome, labels, interventions, watchdog events
+// Across episodes, with a split file: split_leakage:<id> (an episode in two splits) and
+// near_duplicate_leakage:<seed> (the same scene seed in two splits).
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace tether {
+
+struct AuditRules {
+  double min_command_rate_fraction = 0.84;  // of the channel table's nominal rate
+  double max_p99_latency_s = 0.05;          // [s] acquire->state
+  std::vector<std::string> required_channels = {"TETHER_DEVICE", "TETHER_TARGET", "TETHER_COMMAND",
+                                                "TETHER_STATE",  "TETHER_TASK",   "TETHER_AUTHORITY"};
+};
+
+struct EpisodeAudit {
+  std::string id, file, outcome, failure_reason;
+  int64_t seed = -1;
+  double duration_s = 0, command_rate_hz = 0, p99_latency_ms = 0, max_gap_s = 0;
+  std::string max_gap_channel;
+  std::set<int64_t> calibration_epochs;
+  int watchdog_events = 0, interventions = 0;
+  std::vector<std::string> labels, blockers, warnings, exclusions;
+  bool excluded() const { return !blockers.empty() || !exclusions.empty(); }
+};
+
+struct AuditResult {
+  std::vector<EpisodeAudit> episodes;
+  std::vector<std::string> dataset_blockers;  // split leakage
+  bool has_blockers() const;
+  nlohmann::json to_json() const;
+  std::string to_text() const;
+};
+
+// Audits every episode file (epNNNNNN*.lcmlog) under folder; split_path may be "" (JSON:
+// {"train": [ids], "valid": [ids], ...}). Throws std::runtime_error for a folder without episodes.
+AuditResult audit_folder(const std::string& folder, const std::string& split_path, const AuditRules& rules);
+
+}  // namespace tether
