@@ -181,3 +181,24 @@ TEST_F(Audit, AFolderWithoutEpisodesIsAOneLineError) {
   EXPECT_THROW(audit_folder(empty, "", {}), std::runtime_error);
   fs::remove_all(empty);
 }
+
+TEST_F(Audit, TheCollectionReportSummarisesTheFolderOnOnePage) {
+  const auto dir = crafted("report", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+    if (ch == channel::kTask) return std::nullopt;  // one episode with a missing stream
+    return d;
+  });
+  const auto r = audit_folder(dir, "", {});
+  const std::string out = dir + "_report";
+  write_collection_report(r, out);
+  std::ifstream in(out + "/collection_report.md");
+  const std::string md((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_NE(md.find("| episodes attempted | 2 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| retained | 1 |"), std::string::npos);
+  EXPECT_NE(md.find("| successes | 2 |"), std::string::npos);
+  EXPECT_NE(md.find("- TETHER_TASK: 1 episodes"), std::string::npos);
+  EXPECT_NE(md.find("missing_stream: 1"), std::string::npos);
+  EXPECT_NE(md.find("| calibration epochs | 1 |"), std::string::npos);
+  EXPECT_TRUE(fs::file_size(out + "/durations.png") > 1000);
+  EXPECT_TRUE(fs::file_size(out + "/actions.png") > 1000);
+  fs::remove_all(out);
+}

@@ -3,6 +3,7 @@
 #include <lcm/lcm-cpp.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -10,6 +11,7 @@
 #include "common/channels.hpp"
 #include "common/decode.hpp"
 #include "common/stats.hpp"
+#include "tools/plot/plot.hpp"
 
 namespace tether {
 namespace fs = std::filesystem;
@@ -25,7 +27,8 @@ struct ChannelScan {
 };
 
 // A channel's own stamp (host clock: real time in processes, simulated time in lockstep), or -1:
-// what gaps, durations and ordering are measured on. LCM's receive time is only a fallback.
+// what gaps, durations and ordering are measured on. LCM's receive time (wall clock) is only
+// used for event channels, whose gaps do not matter.
 int64_t own_stamp(const std::string& channel, const uint8_t* d, size_t n) {
   if (channel == channel::kDevice) {
     device_sample_t s;
@@ -51,7 +54,19 @@ int64_t own_stamp(const std::string& channel, const uint8_t* d, size_t n) {
     authority_t s;
     return decode_only(d, n, s) ? -1 : s.utime;
   }
-  return -1;
+  if (channel == channel::kCalibration) {
+    calibration_t s;
+    return decode_only(d, n, s) ? -1 : s.utime;
+  }
+  if (channel == channel::kHeartbeat) {
+    heartbeat_t s;
+    return decode_only(d, n, s) ? -1 : s.utime;
+  }
+  if (channel.rfind(channel::kCameraPrefix, 0) == 0) {
+    image_t s;
+    return decode_only(d, n, s) ? -1 : s.trace.utime_state;
+  }
+  return -1;  // event channels (no rate to keep): receive time
 }
 
 EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
@@ -60,7 +75,7 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
   a.id = fs::path(path).stem().string();
   std::map<std::string, ChannelScan> ch;
   StreamingStats latency_us;
-  int64_t relabelled = 0;
+  int64_t relabelled = 0, engaged_targets = 0, saturated_targets = 0, motion_commands = 0;
   {
     lcm::LogFile log(path, "r");
     if (!log.good()) {
@@ -83,9 +98,14 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
         // The command records the authority its servo acted under: motion under HOLD/REVOKED
         // means clutch periods (or faults) were turned into actions.
         joint_command_t m;
-        if (!decode_only(d, n, m) && m.mode == joint_command_t::MODE_POSITION &&
-            (m.authority_state == authority_t::STATE_HOLD || m.authority_state == authority_t::STATE_REVOKED))
-          ++relabelled;
+        if (!decode_only(d, n, m) && m.mode == joint_command_t::MODE_POSITION) {
+          if (m.authority_state == authority_t::STATE_HOLD || m.authority_state == authority_t::STATE_REVOKED) ++relabelled;
+          if (motion_commands++ % 10 == 0) {
+            double v2 = 0;
+            for (double v : m.velocity) v2 += v * v;
+            a.action_speed.push_back(std::sqrt(v2));
+          }
+        }
       } else if (e->channel == channel::kState) {
         follower_state_t m;
         if (!decode_only(d, n, m) && m.mode == follower_state_t::MODE_FOLLOWING && m.trace.utime_acquire > 0)
@@ -95,7 +115,11 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
         if (!decode_only(d, n, m)) a.calibration_epochs.insert(m.epoch);
       } else if (e->channel == channel::kTarget) {
         target_t m;
-        if (!decode_only(d, n, m) && m.clutch_engaged) a.calibration_epochs.insert(m.calibration_epoch);
+        if (!decode_only(d, n, m) && m.clutch_engaged) {
+          a.calibration_epochs.insert(m.calibration_epoch);
+          ++engaged_targets;
+          saturated_targets += m.saturated;
+        }
       } else if (e->channel == channel::kTask && a.seed < 0) {
         task_state_t m;
         if (!decode_only(d, n, m) && !m.episode_id.empty()) a.seed = m.seed;
@@ -140,6 +164,7 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
 
   for (const auto& req : rules.required_channels)
     if (!ch.count(req) || ch[req].events == 0) a.blockers.push_back("missing_stream:" + req);
+  double worst_ratio = 0;
   for (const auto& [name, c] : ch) {
     const ChannelSpec* spec = find_channel(name);
     if (!spec) continue;
@@ -150,7 +175,10 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
       }
     if (c.backwards) a.blockers.push_back("non_monotonic_stamps:" + name);
     const double gap_s = c.max_gap * 1e-6;
-    if (spec->max_age_s > 0 && gap_s > a.max_gap_s) {
+    // The gap that came closest to its channel's max age (a 1 s gap in a 1 Hz record is fine,
+    // 0.5 s of missing state is not).
+    if (spec->max_age_s > 0 && gap_s / spec->max_age_s > worst_ratio) {
+      worst_ratio = gap_s / spec->max_age_s;
       a.max_gap_s = gap_s;
       a.max_gap_channel = name;
     }
@@ -158,6 +186,7 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
       a.blockers.push_back("gap:" + name);  // twice its max age: a consumer would have treated it as dead
   }
   if (a.calibration_epochs.size() > 1) a.blockers.push_back("mixed_calibration_epochs");
+  a.saturated_fraction = engaged_targets ? static_cast<double>(saturated_targets) / static_cast<double>(engaged_targets) : 0;
   if (relabelled > 0) a.blockers.push_back("clutch_relabelled");
 
   // Acceptance rules.
@@ -271,6 +300,69 @@ std::string AuditResult::to_text() const {
   for (const auto& b : dataset_blockers) o << "BLOCKER " << b << "\n";
   o << episodes.size() << " attempted, " << retained << " retained, " << (has_blockers() ? "BLOCKERS found" : "no blockers") << "\n";
   return o.str();
+}
+
+}  // namespace tether
+
+namespace tether {
+
+void write_collection_report(const AuditResult& r, const std::string& dir) {
+  fs::create_directories(dir);
+  int retained = 0, successes = 0, interventions = 0, watchdog = 0;
+  double max_gap = 0;
+  std::string max_gap_where;
+  std::set<int64_t> epochs;
+  std::map<std::string, int> exclusion_reasons, missing_streams;
+  plot::Series ok{"success", {}, {}}, failed{"failure", {}, {}}, actions{"retained episodes", {}, {}};
+  for (const auto& e : r.episodes) {
+    retained += !e.excluded();
+    successes += e.outcome == "success";
+    interventions += e.interventions;
+    watchdog += e.watchdog_events;
+    epochs.insert(e.calibration_epochs.begin(), e.calibration_epochs.end());
+    if (e.max_gap_s > max_gap) {
+      max_gap = e.max_gap_s;
+      max_gap_where = e.id + " " + e.max_gap_channel;
+    }
+    for (const auto& b : e.blockers) {
+      ++exclusion_reasons[b.substr(0, b.find(':'))];
+      if (b.rfind("missing_stream:", 0) == 0) ++missing_streams[b.substr(15)];
+    }
+    for (const auto& x : e.exclusions) ++exclusion_reasons[x.substr(0, x.find(' '))];
+    (e.outcome == "success" ? ok : failed).y.push_back(e.duration_s);
+    if (!e.excluded()) actions.y.insert(actions.y.end(), e.action_speed.begin(), e.action_speed.end());
+  }
+  plot::histogram_png(dir + "/durations.png", "Episode durations", "duration [s]", {ok, failed}, 30);
+  plot::histogram_png(dir + "/actions.png", "Commanded joint speed (every 10th motion command)", "|qdot| [rad/s]", {actions}, 40);
+
+  std::ofstream md(dir + "/collection_report.md");
+  md << "# Collection report\n\n";
+  md << "| | |\n|---|---|\n";
+  md << "| episodes attempted | " << r.episodes.size() << " |\n| retained | " << retained << " |\n| successes | " << successes
+     << " |\n| interventions | " << interventions << " |\n| watchdog events | " << watchdog << " |\n";
+  md << "| calibration epochs | ";
+  for (auto ep : epochs) md << ep << " ";
+  md << "|\n| largest gap (relative to its channel's max age) | " << max_gap << " s (" << max_gap_where << ") |\n";
+  md << "| dataset blockers | " << (r.dataset_blockers.empty() ? "none" : "") ;
+  for (const auto& b : r.dataset_blockers) md << b << " ";
+  md << "|\n\n";
+  md << "## Exclusion reasons\n\n";
+  if (exclusion_reasons.empty()) md << "none\n";
+  for (const auto& [why, n] : exclusion_reasons) md << "- " << why << ": " << n << "\n";
+  md << "\n## Missing streams\n\n";
+  if (missing_streams.empty()) md << "none\n";
+  for (const auto& [ch, n] : missing_streams) md << "- " << ch << ": " << n << " episodes\n";
+  md << "\n## Episodes\n\n| episode | seed | outcome | duration [s] | command rate [Hz] | p99 latency [ms] | saturated | status |\n"
+        "|---|---|---|---|---|---|---|---|\n";
+  char b[256];
+  for (const auto& e : r.episodes) {
+    std::snprintf(b, sizeof b, "| %s | %lld | %s | %.1f | %.1f | %.1f | %.0f%% | %s |\n", e.id.c_str(), static_cast<long long>(e.seed),
+                  e.outcome.c_str(), e.duration_s, e.command_rate_hz, e.p99_latency_ms, 100 * e.saturated_fraction,
+                  e.excluded() ? "excluded" : "retained");
+    md << b;
+  }
+  md << "\n![durations](durations.png)\n\n![actions](actions.png)\n";
+  if (!md) throw std::runtime_error("cannot write " + dir + "/collection_report.md");
 }
 
 }  // namespace tether

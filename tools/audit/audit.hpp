@@ -29,10 +29,13 @@ struct AuditRules {
 struct EpisodeAudit {
   std::string id, file, outcome, failure_reason;
   int64_t seed = -1;
-  double duration_s = 0, command_rate_hz = 0, p99_latency_ms = 0, max_gap_s = 0;
-  std::string max_gap_channel;
+  double duration_s = 0, command_rate_hz = 0, p99_latency_ms = 0;
+  double max_gap_s = 0;          // the gap closest to its channel's max age ...
+  std::string max_gap_channel;   // ... and its channel
   std::set<int64_t> calibration_epochs;
   int watchdog_events = 0, interventions = 0;
+  double saturated_fraction = 0;       // targets flagged saturated / targets while engaged
+  std::vector<double> action_speed;    // |commanded joint velocity| [rad/s], every 10th motion command
   std::vector<std::string> labels, blockers, warnings, exclusions;
   bool excluded() const { return !blockers.empty() || !exclusions.empty(); }
 };
@@ -48,5 +51,8 @@ struct AuditResult {
 // Audits every episode file (epNNNNNN*.lcmlog) under folder; split_path may be "" (JSON:
 // {"train": [ids], "valid": [ids], ...}). Throws std::runtime_error for a folder without episodes.
 AuditResult audit_folder(const std::string& folder, const std::string& split_path, const AuditRules& rules);
+
+// The one-page collection report: DIR/collection_report.md with durations.png and actions.png.
+void write_collection_report(const AuditResult& r, const std::string& dir);
 
 }  // namespace tether
