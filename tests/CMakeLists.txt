@@ -64,5 +64,5 @@ tether_gtest(test_logger_process services/test_logger_process.cpp)
 target_compile_definitions(test_logger_process PRIVATE TETHER_LOGGER_BIN="$<TARGET_FILE:tether-logger>")
 add_dependencies(test_logger_process tether-logger)
 
-tether_gtest(test_tools tools/test_latency.cpp tools/test_audit.cpp)
-target_link_libraries(test_tools PRIVATE tether_latency tether_plot tether_audit tether_session)
+tether_gtest(test_tools tools/test_latency.cpp tools/test_audit.cpp tools/test_review.cpp)
+target_link_libraries(test_tools PRIVATE tether_latency tether_plot tether_audit tether_session tether_review)

@@ -12,6 +12,7 @@ namespace {
 
 const cv::Scalar kColors[] = {{180, 119, 31}, {14, 127, 255}, {44, 160, 44}, {40, 39, 214}, {189, 103, 148}, {75, 86, 140}};
 constexpr int kW = 900, kH = 500, kLeft = 80, kRight = 30, kTop = 50, kBottom = 60;
+int g_w = kW, g_h = kH;  // the frame being drawn (timeline_image draws other sizes)
 
 std::string tick(double v) {
   char b[32];
@@ -31,7 +32,8 @@ double nice_max(double v) {
 }
 
 struct Frame {
-  cv::Mat img{kH, kW, CV_8UC3, cv::Scalar(255, 255, 255)};
+  int kW = g_w, kH = g_h;
+  cv::Mat img{g_h, g_w, CV_8UC3, cv::Scalar(255, 255, 255)};
   double x0, x1, y0, y1;
   int px(double x) const { return kLeft + static_cast<int>((x - x0) / (x1 - x0) * (kW - kLeft - kRight)); }
   int py(double y) const { return kH - kBottom - static_cast<int>((y - y0) / (y1 - y0) * (kH - kTop - kBottom)); }
@@ -98,6 +100,43 @@ void histogram_png(const std::string& path, const std::string& title, const std:
   }
   f.legend(series);
   f.save(path);
+}
+
+cv::Mat timeline_image(const std::string& title, const std::string& x_label, const std::string& y_label,
+                       const std::vector<Series>& series, int width, int height, bool lines, double x_min, double x_max) {
+  g_w = width;
+  g_h = height;
+  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+  for (const auto& s : series)
+    for (size_t i = 0; i < s.x.size(); ++i) {
+      x0 = std::min(x0, s.x[i]);
+      x1 = std::max(x1, s.x[i]);
+      y0 = std::min(y0, s.y[i]);
+      y1 = std::max(y1, s.y[i]);
+    }
+  if (x_max > x_min) x0 = x_min, x1 = x_max;
+  if (x0 > x1) x0 = 0, x1 = 1;
+  if (x1 <= x0) x1 = x0 + 1;
+  if (y0 > y1) y0 = 0, y1 = 1;
+  const double pad = std::max(1e-9, (y1 - y0) * 0.08);
+  Frame f;
+  f.x0 = x0;
+  f.x1 = x1;
+  f.y0 = y0 - pad;
+  f.y1 = y1 + pad;
+  f.axes(title, x_label, y_label);
+  for (size_t k = 0; k < series.size(); ++k)
+    for (size_t i = 0; i < series[k].x.size(); ++i) {
+      const cv::Point p{f.px(series[k].x[i]), f.py(series[k].y[i])};
+      if (lines && i > 0)
+        cv::line(f.img, {f.px(series[k].x[i - 1]), f.py(series[k].y[i - 1])}, p, kColors[k % 6], 2, cv::LINE_AA);
+      else if (!lines)
+        cv::circle(f.img, p, 1, kColors[k % 6], cv::FILLED, cv::LINE_AA);
+    }
+  f.legend(series);
+  g_w = kW;
+  g_h = kH;
+  return f.img;
 }
 
 void timeline_png(const std::string& path, const std::string& title, const std::string& x_label, const std::string& y_label,
