@@ -126,6 +126,38 @@ TEST_F(Audit, AGapLongerThanTheChannelsMaxAgeIsABlocker) {
   EXPECT_NEAR(ep0(r).max_gap_s, 0.5, 0.01);
 }
 
+TEST_F(Audit, TargetsThatAreNotOnePerDeviceSampleAreABlocker) {
+  int k = 0;
+  const auto dir = crafted("inconsistent", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+    if (ch == channel::kTarget && (k++ % 2) == 0) return std::nullopt;  // half the mapped targets gone
+    return d;
+  });
+  const auto r = audit_folder(dir, "", {});
+  EXPECT_TRUE(has(ep0(r), "raw_mapped_inconsistent"));
+  bool warned = false;
+  for (const auto& w : ep0(r).warnings) warned = warned || w.find("TETHER_TARGET samples missing") != std::string::npos;
+  EXPECT_TRUE(warned) << "the seq gaps of the dropped targets are reported";
+}
+
+TEST_F(Audit, AGapOverTheMaxAgeButUnderTwiceItExcludesWithoutABlocker) {
+  int64_t first = -1;
+  const auto dir = crafted("shortgap", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+    if (ch != channel::kTask) return d;
+    task_state_t t;
+    decode_only(d.data(), d.size(), t);
+    if (first < 0) first = t.trace.utime_state;
+    const int64_t dt = t.trace.utime_state - first;
+    if (dt > 3'000'000 && dt < 3'130'000) return std::nullopt;  // 0.14 s gap: max age 0.1 s
+    return d;
+  });
+  const auto r = audit_folder(dir, "", {});
+  EXPECT_FALSE(has(ep0(r), "gap:TETHER_TASK"));
+  bool excluded = false;
+  for (const auto& x : ep0(r).exclusions) excluded = excluded || x.find("gap TETHER_TASK") != std::string::npos;
+  EXPECT_TRUE(excluded);
+  EXPECT_TRUE(ep0(r).excluded());
+}
+
 TEST_F(Audit, AMissingStreamIsABlocker) {
   const auto dir = crafted("missing", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
     if (ch == channel::kTask) return std::nullopt;

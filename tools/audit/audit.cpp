@@ -19,7 +19,8 @@ namespace fs = std::filesystem;
 namespace {
 
 struct ChannelScan {
-  uint64_t events = 0;
+  uint64_t events = 0, missing = 0;
+  SeqTracker seq;
   int64_t first = 0, last = 0, max_gap = 0;
   std::set<uint64_t> fingerprints;
   int64_t last_stamp = -1;
@@ -94,6 +95,10 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
       else c.max_gap = std::max(c.max_gap, t - c.last);
       c.last = std::max(c.last, t);
       if (n >= 8) c.fingerprints.insert(static_cast<uint64_t>(wire_fingerprint(d)));
+      if (n >= 16 && find_channel(e->channel)) {
+        c.seq.observe(wire_fingerprint(d + 8));
+        c.missing = c.seq.missing();
+      }
       if (e->channel == channel::kCommand) {
         // The command records the authority its servo acted under: motion under HOLD/REVOKED
         // means clutch periods (or faults) were turned into actions.
@@ -182,10 +187,24 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
       a.max_gap_s = gap_s;
       a.max_gap_channel = name;
     }
-    if (spec->max_age_s > 0 && c.events > 1 && gap_s > spec->max_age_s * 2)
-      a.blockers.push_back("gap:" + name);  // twice its max age: a consumer would have treated it as dead
+    if (spec->max_age_s > 0 && c.events > 1 && gap_s > spec->max_age_s * 2) {
+      a.blockers.push_back("gap:" + name);  // twice its max age: the stream was dead
+    } else if (spec->max_age_s > 0 && c.events > 1 && gap_s > spec->max_age_s) {
+      char b[128];
+      std::snprintf(b, sizeof b, "gap %s %.3f s > max age %.3f s", name.c_str(), gap_s, spec->max_age_s);
+      a.exclusions.push_back(b);  // the acceptance rule: kept, excluded
+    }
+    if (c.missing > 0) a.warnings.push_back(std::to_string(c.missing) + " " + name + " samples missing (seq gaps)");
   }
   if (a.calibration_epochs.size() > 1) a.blockers.push_back("mixed_calibration_epochs");
+  // Raw, mapped and sent must tell one story: one target per device sample with a pose, and
+  // commands whenever there are targets.
+  if (ch.count(channel::kDevice) && ch.count(channel::kTarget)) {
+    const double dev = static_cast<double>(ch[channel::kDevice].events), tgt = static_cast<double>(ch[channel::kTarget].events);
+    if (std::abs(dev - tgt) > 0.05 * dev + 5) a.blockers.push_back("raw_mapped_inconsistent");
+  }
+  if (ch.count(channel::kTarget) && ch[channel::kTarget].events > 0 && (!ch.count(channel::kCommand) || ch[channel::kCommand].events == 0))
+    a.blockers.push_back("mapped_without_commands");
   a.saturated_fraction = engaged_targets ? static_cast<double>(saturated_targets) / static_cast<double>(engaged_targets) : 0;
   if (relabelled > 0) a.blockers.push_back("clutch_relabelled");
 

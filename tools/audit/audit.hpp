@@ -5,10 +5,12 @@
 //     missing_manifest, manifest_mismatch, missing_stream:<CH>, schema_mismatch:<CH>,
 //     mixed_calibration_epochs, gap:<CH> (longer than the channel's max age while the stream
 //     runs), non_monotonic_stamps:<CH>, clutch_relabelled (motion commands while authority was
-//     HOLD/REVOKED: clutch periods must stay states, not become zero actions)
+//     HOLD/REVOKED: clutch periods must stay states, not become zero actions),
+//     raw_mapped_inconsistent (targets are not one per device sample), mapped_without_commands
 //   acceptance rules (kept, marked excluded with the reason): command rate under 84% of nominal
-//   (ALOHA's 42-of-50 Hz), p99 acquire->state latency over budget, any gap blocker
-//   warnings: failure outcome, labels, interventions, watchdog events
+//   (ALOHA's 42-of-50 Hz), p99 acquire->state latency over budget, a gap over the channel's max
+//   age (over twice it is a blocker)
+//   warnings: failure outcome, labels, interventions, samples missing (seq gaps)
 // Across episodes, with a split file: split_leakage:<id> (an episode in two splits) and
 // near_duplicate_leakage:<seed> (the same scene seed in two splits).
 #include <map>
