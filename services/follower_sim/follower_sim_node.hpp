@@ -56,7 +56,6 @@ class FollowerSimNode final : public Node {
   std::vector<std::string> camera_channels_;
   int64_t state_seq_ = 0, task_seq_ = 0;
   std::vector<int64_t> image_seq_;
-  std::vector<uint8_t> scratch_;
 
   // Render worker (render_in_thread): one snapshot slot, handed over under mutex_.
   std::thread worker_;

@@ -21,7 +21,6 @@ struct ChannelLog {
   int64_t first_utime = 0, last_utime = 0;  // LCM receive time [us, wall clock]
   std::map<uint64_t, uint64_t> fingerprints;  // wire fingerprint -> count
   SeqTracker seq;                             // Tether types carry seq right after the fingerprint
-  uint64_t seq_gaps_missing() const { return seq.missing(); }
 };
 
 class EpisodeLog {

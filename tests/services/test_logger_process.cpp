@@ -137,7 +137,9 @@ TEST(LoggerProcess, RecordsWhatLcmLoggerRecordsAndLcmLogplayerReplaysIt) {
   const std::string url2 = unique_test_lcm_url();
   auto lcm2 = open_lcm(url2);
   BusRecorder replayed(*lcm2, channel::kDevice);
-  const pid_t player = spawn({"/usr/bin/lcm-logplayer", "-s", "4", "-l", url2, episode_file});
+  // Recorded speed (2 kHz): at -s 4 the 8 kHz burst can overflow the socket when the other core
+  // is busy (seen once under ctest -j2).
+  const pid_t player = spawn({"/usr/bin/lcm-logplayer", "-s", "1", "-l", url2, episode_file});
   const auto end = Steady::now() + std::chrono::seconds(10);
   while (replayed.messages().size() < 2000 && Steady::now() < end) lcm2->handleTimeout(20);
   wait_exit(player, 5000);
