@@ -33,7 +33,9 @@ const std::vector<ChannelSpec>& channel_table() {
       {channel::kHeartbeat, "tether.heartbeat_t", &heartbeat_t::getHash, 5, 0.6, true, false,
        "every service's heartbeat and counters"},
       {channel::kProcess, "tether.process_status_t", &process_status_t::getHash, 0, 0, true, false,
-       "supervised process starts, exits and restarts"},
+       "supervised process starts, exits and restarts (1 Hz and on change)"},
+      {channel::kProcessV2, "tether.process_status_v2_t", &process_status_v2_t::getHash, 0, 0, true, false,
+       "the same, plus readiness, CPU, RSS and heartbeat age (published beside TETHER_PROCESS)"},
       {channel::kFault, "tether.fault_event_t", &fault_event_t::getHash, 0, 0, true, false,
        "every injected fault"},
   };

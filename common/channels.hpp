@@ -41,6 +41,7 @@ inline constexpr const char* kEpisode = "TETHER_EPISODE";
 inline constexpr const char* kCalibration = "TETHER_CALIBRATION";
 inline constexpr const char* kHeartbeat = "TETHER_HEARTBEAT";
 inline constexpr const char* kProcess = "TETHER_PROCESS";
+inline constexpr const char* kProcessV2 = "TETHER_PROCESS_V2";
 inline constexpr const char* kFault = "TETHER_FAULT";
 }  // namespace channel
 

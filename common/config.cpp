@@ -29,9 +29,12 @@ const char* type_name(const toml::node& n) {
 void collect_leaves(const toml::table& t, const std::string& prefix, std::vector<std::pair<std::string, const toml::node*>>& out) {
   for (auto&& [k, v] : t) {
     std::string key = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
-    if (auto* sub = v.as_table())
+    if (auto* sub = v.as_table()) {
       collect_leaves(*sub, key, out);
-    else
+    } else if (auto* arr = v.as_array(); arr && !arr->empty() && arr->is_array_of_tables()) {
+      // [[service]] entries are read as "service[0].name", ...
+      for (size_t i = 0; i < arr->size(); ++i) collect_leaves(*arr->get(i)->as_table(), key + "[" + std::to_string(i) + "]", out);
+    } else
       out.emplace_back(key, &v);
   }
 }
@@ -187,6 +190,24 @@ std::vector<std::string> Config::get_strings(std::string_view key, const std::ve
 }
 
 void Config::accept_subtree(std::string_view key) { consumed_.emplace(std::string(key) + ".*"); }
+
+size_t Config::array_size(std::string_view key) const {
+  const toml::node* n = find(key);
+  if (!n) return 0;
+  const toml::array* a = n->as_array();
+  if (!a) fail(n, key, std::string("must be an array, got ") + type_name(*n));
+  return a->size();
+}
+
+std::vector<std::string> Config::table_keys(std::string_view key) const {
+  const toml::node* n = find(key);
+  if (!n) return {};
+  const toml::table* t = n->as_table();
+  if (!t) fail(n, key, std::string("must be a table, got ") + type_name(*n));
+  std::vector<std::string> keys;
+  for (auto&& [k, v] : *t) keys.emplace_back(k.str());
+  return keys;
+}
 
 void Config::finish() const {
   std::vector<std::pair<std::string, const toml::node*>> leaves;

@@ -61,6 +61,11 @@ class Config {
 
   std::vector<std::string> get_strings(std::string_view key, const std::vector<std::string>& default_value);
 
+  // Arrays of tables ([[service]]) are read element by element: "service[0].name".
+  size_t array_size(std::string_view key) const;  // 0 when absent
+  // The keys of a table (e.g. an env = {A = "1"} table), sorted; empty when absent.
+  std::vector<std::string> table_keys(std::string_view key) const;
+
   // Marks a whole subtree as consumed (a caller that walks it itself).
   void accept_subtree(std::string_view key);
 

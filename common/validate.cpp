@@ -188,6 +188,15 @@ Check validate(const process_status_t& m) {
   return std::nullopt;
 }
 
+Check validate(const process_status_v2_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  if (m.service.empty()) return bad("empty", "service is empty");
+  TETHER_TRY(enum_ok(m.state, process_status_t::STATE_STARTING, process_status_t::STATE_STOPPED, "state"));
+  if (!std::isfinite(m.cpu_percent) || m.cpu_percent < 0) return bad("out_of_range", "cpu_percent must be finite and >= 0");
+  if (!std::isfinite(m.uptime_s) || !std::isfinite(m.heartbeat_age_s)) return bad("non_finite", "uptime_s/heartbeat_age_s not finite");
+  return std::nullopt;
+}
+
 Check validate(const fault_event_t& m) {
   TETHER_TRY(seq_ok(m.seq));
   if (m.fault.empty()) return bad("empty", "fault is empty");

@@ -23,6 +23,7 @@ Check validate(const episode_event_t& m);
 Check validate(const calibration_t& m);
 Check validate(const heartbeat_t& m);
 Check validate(const process_status_t& m);
+Check validate(const process_status_v2_t& m);
 Check validate(const fault_event_t& m);
 
 }  // namespace tether

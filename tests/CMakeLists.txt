@@ -66,3 +66,7 @@ add_dependencies(test_logger_process tether-logger)
 
 tether_gtest(test_tools tools/test_latency.cpp tools/test_audit.cpp tools/test_review.cpp)
 target_link_libraries(test_tools PRIVATE tether_latency tether_plot tether_audit tether_session tether_review)
+
+# The supervisor: its core with events and time, and the real thing with real services.
+tether_gtest(test_supervisor supervisor/test_supervisor_core.cpp)
+target_link_libraries(test_supervisor PRIVATE tether_supervisor)

@@ -39,6 +39,18 @@ Micros AuthorityConfig::hard_age_us() const {
   return hard_age_s > 0 ? from_seconds(hard_age_s) : 9 * period_from_rate_hz(device_rate_hz);
 }
 
+const char* process_state_text(int8_t s) {
+  switch (s) {
+    case process_status_t::STATE_STARTING: return "STARTING";
+    case process_status_t::STATE_RUNNING: return "RUNNING";
+    case process_status_t::STATE_EXITED: return "EXITED";
+    case process_status_t::STATE_RESTARTING: return "RESTARTING";
+    case process_status_t::STATE_FAILED: return "FAILED";
+    case process_status_t::STATE_STOPPED: return "STOPPED";
+  }
+  return "?";
+}
+
 const char* authority_state_name(int8_t s) {
   switch (s) {
     case A::STATE_REVOKED: return "REVOKED";
@@ -203,10 +215,35 @@ void AuthorityMonitor::on_heartbeat(const heartbeat_t& h, Micros now) {
     heartbeats_[h.service] = -1;  // said goodbye: treated as lost at once
     return;
   }
+  const bool required = std::find(cfg_.required_services.begin(), cfg_.required_services.end(), h.service) != cfg_.required_services.end() ||
+                        process_down_.count(h.service) || motion_processes_.count(h.service);
+  auto& seen = instances_[h.service];
+  if (required && !seen.empty() && seen != h.instance)
+    revoke(W::REASON_HEARTBEAT_LOST, "required service '" + h.service + "' restarted (new instance " + h.instance + ")", now);
+  seen = h.instance;
   heartbeats_[h.service] = now;
 }
 
+void AuthorityMonitor::on_process(const process_status_v2_t& p, Micros now) {
+  const bool required = p.required_for_motion ||
+                        std::find(cfg_.required_services.begin(), cfg_.required_services.end(), p.service) != cfg_.required_services.end();
+  if (!required) return;
+  motion_processes_.insert(p.service);
+  if (p.state == process_status_t::STATE_RUNNING) {
+    process_down_.erase(p.service);
+    return;
+  }
+  // Down (exited, restarting, failed, stopped) or not ready yet: no motion until it is back,
+  // heard again, and the operator has acknowledged.
+  const bool was_down = process_down_.count(p.service) > 0;
+  process_down_[p.service] = p.reason;
+  heartbeats_[p.service] = -1;
+  if (!was_down || state_ != A::STATE_REVOKED)
+    revoke(W::REASON_HEARTBEAT_LOST, "required service '" + p.service + "' is " + process_state_text(p.state) + " (" + p.reason + ")", now);
+}
+
 bool AuthorityMonitor::required_alive(Micros now) const {
+  if (!process_down_.empty()) return false;
   for (const auto& svc : cfg_.required_services) {
     auto it = heartbeats_.find(svc);
     if (it == heartbeats_.end() || it->second < 0 || now - it->second > from_seconds(cfg_.heartbeat_timeout_s)) return false;

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <map>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -61,6 +62,10 @@ class AuthorityMonitor {
   void on_invalid_device(const std::string& code, Micros now_us);
   void on_operator(const operator_event_t& e, Micros now_us);
   void on_heartbeat(const heartbeat_t& h, Micros now_us);
+  // The supervisor's view (TETHER_PROCESS_V2): a required service (in required_services, or
+  // flagged required_for_motion by its deploy file) that is not RUNNING revokes at once, without
+  // waiting for its heartbeat to time out, and blocks arming until it runs again.
+  void on_process(const process_status_v2_t& p, Micros now_us);
   // An episode reset moves the follower under everyone's feet: revoke, so every stage re-syncs
   // from the measured state and the operator re-arms.
   void on_episode(const episode_event_t& e, Micros now_us);
@@ -99,10 +104,14 @@ class AuthorityMonitor {
   bool acked_ = false;
   std::vector<std::pair<Micros, int64_t>> gaps_;  // (when, how many missed)
   std::map<std::string, Micros> heartbeats_;
+  std::map<std::string, std::string> instances_;      // last heartbeat instance per service
+  std::map<std::string, std::string> process_down_;   // required processes not RUNNING, why
+  std::set<std::string> motion_processes_;           // flagged required_for_motion by the supervisor
   std::vector<AuthorityTransition> transitions_;
   Micros start_us_;
 };
 
 const char* authority_state_name(int8_t s);
+const char* process_state_text(int8_t s);  // process_status_t::STATE_*
 
 }  // namespace tether

@@ -19,7 +19,14 @@ void AuthorityNode::setup(NodeContext& ctx) {
     core_.on_operator(e, i.now_us);
     publish_transitions(ctx);
   });
-  ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& h, const ReceiveInfo& i) { core_.on_heartbeat(h, i.now_us); });
+  ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this, &ctx](const heartbeat_t& h, const ReceiveInfo& i) {
+    core_.on_heartbeat(h, i.now_us);
+    publish_transitions(ctx);
+  });
+  ctx.subscribe<process_status_v2_t>(channel::kProcessV2, [this, &ctx](const process_status_v2_t& p, const ReceiveInfo& i) {
+    core_.on_process(p, i.now_us);
+    publish_transitions(ctx);
+  });
   ctx.subscribe<episode_event_t>(channel::kEpisode, [this, &ctx](const episode_event_t& e, const ReceiveInfo& i) {
     core_.on_episode(e, i.now_us);
     publish_transitions(ctx);

@@ -317,3 +317,67 @@ TEST(Authority, FaultEvidenceWhileRevokedUpdatesTheReasonAndVoidsEarlierAcks) {
   d.sample();
   EXPECT_EQ(d.mon.state(), +A::STATE_HOLD);
 }
+
+namespace {
+process_status_v2_t process(const std::string& service, int8_t state, bool required, const std::string& reason = "test") {
+  process_status_v2_t p{};
+  p.service = service;
+  p.state = state;
+  p.required_for_motion = required;
+  p.reason = reason;
+  return p;
+}
+}  // namespace
+
+TEST(Authority, ARequiredProcessThatExitsRevokesAtOnceAndBlocksArmingUntilItRunsAgain) {
+  Driver d;
+  d.activate();
+  d.mon.on_process(process("servo", process_status_t::STATE_RESTARTING, true, "exited (killed by SIGKILL)"), d.now);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED) << "no waiting for the heartbeat timeout";
+  const auto t = d.last_transition();
+  EXPECT_EQ(t.reason, +W::REASON_HEARTBEAT_LOST);
+  EXPECT_NE(t.text.find("'servo' is RESTARTING (exited (killed by SIGKILL))"), std::string::npos) << t.text;
+  // Samples, a released clutch and an ACK are not enough while it is down ...
+  d.samples(15);
+  d.ack();
+  d.samples(3);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  // ... it must run again (and be heard), then a new ACK arms.
+  d.mon.on_process(process("servo", process_status_t::STATE_RUNNING, true), d.now);
+  heartbeat_t hb{};
+  hb.service = "servo";
+  hb.instance = "servo@host:2:2";
+  d.mon.on_heartbeat(hb, d.now);
+  d.samples(3);
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD) << "the ACK came after the fault and the service is back";
+}
+
+TEST(Authority, ANonRequiredProcessDoesNotRevoke) {
+  Driver d;
+  d.activate();
+  d.mon.on_process(process("feedback", process_status_t::STATE_RESTARTING, false), d.now);
+  EXPECT_EQ(d.mon.state(), +A::STATE_ACTIVE);
+}
+
+TEST(Authority, ARequiredServiceRestartedWithinTheHeartbeatTimeoutStillRevokes) {
+  AuthorityConfig cfg;
+  cfg.required_services = {"servo"};
+  Driver d(cfg);
+  heartbeat_t hb{};
+  hb.service = "servo";
+  hb.instance = "servo@host:100:1";
+  for (int i = 0; i < 12; ++i) {
+    d.mon.on_heartbeat(hb, d.now);
+    d.sample();
+  }
+  d.ack();
+  d.mon.on_heartbeat(hb, d.now);
+  d.sample();
+  d.sample(device_sample_t::BUTTON_CLUTCH);
+  ASSERT_EQ(d.mon.state(), +A::STATE_ACTIVE);
+  d.mon.take_transitions();
+  hb.instance = "servo@host:101:2";  // a new process, heard 11 ms later: faster than any timeout
+  d.mon.on_heartbeat(hb, d.now);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  EXPECT_NE(d.last_transition().text.find("restarted"), std::string::npos);
+}

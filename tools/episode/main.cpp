@@ -1,5 +1,7 @@
-// tether-episode: directs one episode on a live bus: reset (with a seed) and start, then waits
+// tether-episode: directs episodes on a live bus: reset (with a seed) and start, then waits
 // for the task's success predicate or an operator failure label, and marks the outcome.
+// --count N runs N episodes (seeds seed..seed+N-1, ids <id>, <id>+1, ...): the supervisor's
+// session job.
 #include <chrono>
 #include <iostream>
 
@@ -44,6 +46,8 @@ int main(int argc, char** argv) {
   app.add_option("--session", session, "session id");
   app.add_option("--failure", failure, "ask the scripted operator to fail")->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
   app.add_option("--timeout", timeout_s, "seconds before the episode counts as failed (timeout)");
+  int count = 1;
+  app.add_option("--count", count, "episodes to run, seeds seed, seed+1, ...; exit 0 only if all succeed")->check(CLI::Range(1, 100000));
   return tether::run_main(app, argc, argv, [&] {
     auto lcm = tether::open_lcm(flags.lcm_url.empty() ? tether::default_lcm_url() : flags.lcm_url);
     Watch w;
@@ -72,34 +76,55 @@ int main(int argc, char** argv) {
     auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
     while (!w.have_task && elapsed() < 10) lcm->handleTimeout(50);
     if (!w.have_task) throw std::runtime_error("no TETHER_TASK on the bus: is tether-follower-sim running?");
-    publish(tether::episode_event_t::KIND_RESET, 0, "", failure == "none" ? "" : "failure=" + failure);
-    publish(tether::episode_event_t::KIND_START, 0, "", "");
-    std::cerr << "episode " << id << ": reset with seed " << seed << ", waiting up to " << timeout_s << " s\n";
-    w.label.clear();
-    // The reset takes effect at the follower's next step: ignore task states of the old episode.
-    while (elapsed() < 10 && !(w.task.episode_id == id && w.task.seed == seed)) lcm->handleTimeout(20);
-    const auto start = std::chrono::steady_clock::now();
-    int last_phase = -1;
-    while (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < timeout_s) {
-      lcm->handleTimeout(50);
-      if (w.task.phase != last_phase) {
-        last_phase = w.task.phase;
-        std::cerr << "episode " << id << ": task phase " << static_cast<int>(w.task.phase) << "\n";
+    auto run_one = [&]() -> bool {
+      publish(tether::episode_event_t::KIND_RESET, 0, "", failure == "none" ? "" : "failure=" + failure);
+      publish(tether::episode_event_t::KIND_START, 0, "", "");
+      std::cerr << "episode " << id << ": reset with seed " << seed << ", waiting up to " << timeout_s << " s\n";
+      w.label.clear();
+      // The reset takes effect at the follower's next step: ignore task states of the old episode.
+      const auto reset_at = std::chrono::steady_clock::now();
+      while (std::chrono::steady_clock::now() - reset_at < std::chrono::seconds(10) && !(w.task.episode_id == id && w.task.seed == seed))
+        lcm->handleTimeout(20);
+      const auto start = std::chrono::steady_clock::now();
+      int last_phase = -1;
+      while (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < timeout_s) {
+        lcm->handleTimeout(50);
+        if (w.task.phase != last_phase) {
+          last_phase = w.task.phase;
+          std::cerr << "episode " << id << ": task phase " << static_cast<int>(w.task.phase) << "\n";
+        }
+        if (w.task.episode_id == id && w.task.success) {
+          publish(tether::episode_event_t::KIND_STOP, tether::episode_event_t::OUTCOME_SUCCESS, "", "");
+          std::cout << id << " seed " << seed << ": success, cube at " << w.task.object_pose.position[0] << ", "
+                    << w.task.object_pose.position[1] << "\n";
+          return true;
+        }
+        if (!w.label.empty()) {
+          publish(tether::episode_event_t::KIND_ABORT, tether::episode_event_t::OUTCOME_FAILURE, w.label, "");
+          std::cout << id << " seed " << seed << ": failure (" << w.label << ")\n";
+          return false;
+        }
       }
-      if (w.task.episode_id == id && w.task.success) {
-        publish(tether::episode_event_t::KIND_STOP, tether::episode_event_t::OUTCOME_SUCCESS, "", "");
-        std::cout << id << " seed " << seed << ": success, cube at " << w.task.object_pose.position[0] << ", "
-                  << w.task.object_pose.position[1] << "\n";
-        return 0;
+      publish(tether::episode_event_t::KIND_ABORT, tether::episode_event_t::OUTCOME_FAILURE, "timeout", "");
+      std::cout << id << " seed " << seed << ": failure (timeout after " << timeout_s << " s)\n";
+      return false;
+    };
+    const int64_t first_seed = seed;
+    const std::string first_id = id;
+    int ok = 0;
+    for (int k = 0; k < count; ++k) {
+      seed = first_seed + k;
+      if (k > 0) {
+        // epNNNNNN + k: keep the prefix, count on from the number at the end.
+        size_t digits = first_id.find_last_not_of("0123456789") + 1;
+        const long base = digits < first_id.size() ? std::stol(first_id.substr(digits)) : 0;
+        char num[32];
+        std::snprintf(num, sizeof num, "%0*ld", static_cast<int>(first_id.size() - digits), base + k);
+        id = first_id.substr(0, digits) + num;
       }
-      if (!w.label.empty()) {
-        publish(tether::episode_event_t::KIND_ABORT, tether::episode_event_t::OUTCOME_FAILURE, w.label, "");
-        std::cout << id << " seed " << seed << ": failure (" << w.label << ")\n";
-        return 1;
-      }
+      if (run_one()) ++ok;
     }
-    publish(tether::episode_event_t::KIND_ABORT, tether::episode_event_t::OUTCOME_FAILURE, "timeout", "");
-    std::cout << id << " seed " << seed << ": failure (timeout after " << timeout_s << " s)\n";
-    return 1;
+    if (count > 1) std::cout << "episodes: " << ok << "/" << count << " succeeded\n";
+    return ok == count ? 0 : 1;
   });
 }
