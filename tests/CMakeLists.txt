@@ -58,7 +58,7 @@ add_test(NAME e2e.process_session_places_the_cube
          COMMAND ${PROJECT_SOURCE_DIR}/deploy/session.sh --episodes 1 --seed 3 --no-cameras
                  --lcm-url "udpm://239.255.76.67:7702?ttl=0" --log-dir ${PROJECT_BINARY_DIR}/test-artifacts/process-session)
 set_tests_properties(e2e.process_session_places_the_cube PROPERTIES TIMEOUT 150
-                     ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "1/1 episodes succeeded")
+                     ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "episodes: 1/1 succeeded")
 
 tether_gtest(test_logger_process services/test_logger_process.cpp)
 target_compile_definitions(test_logger_process PRIVATE TETHER_LOGGER_BIN="$<TARGET_FILE:tether-logger>")
@@ -70,3 +70,8 @@ target_link_libraries(test_tools PRIVATE tether_latency tether_plot tether_audit
 # The supervisor: its core with events and time, and the real thing with real services.
 tether_gtest(test_supervisor supervisor/test_supervisor_core.cpp)
 target_link_libraries(test_supervisor PRIVATE tether_supervisor)
+tether_gtest(test_supervisor_process supervisor/test_supervisor_process.cpp)
+target_compile_definitions(test_supervisor_process PRIVATE TETHER_SUPERVISOR_BIN="$<TARGET_FILE:tether-supervisor>"
+                           TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
+add_dependencies(test_supervisor_process tether-supervisor tether-follower-sim tether-authority tether-mapper tether-servo
+                 tether-device-sim)

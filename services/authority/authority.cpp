@@ -235,11 +235,14 @@ void AuthorityMonitor::on_process(const process_status_v2_t& p, Micros now) {
   }
   // Down (exited, restarting, failed, stopped) or not ready yet: no motion until it is back,
   // heard again, and the operator has acknowledged.
-  const bool was_down = process_down_.count(p.service) > 0;
-  process_down_[p.service] = p.reason;
+  // Revoke on news (a new state or reason), not on the 1 Hz repeats of the same status.
+  const std::string what = std::string(process_state_text(p.state)) + " (" + p.reason + ")";
+  auto it = process_down_.find(p.service);
+  const bool news = it == process_down_.end() || it->second != what;
+  process_down_[p.service] = what;
   heartbeats_[p.service] = -1;
-  if (!was_down || state_ != A::STATE_REVOKED)
-    revoke(W::REASON_HEARTBEAT_LOST, "required service '" + p.service + "' is " + process_state_text(p.state) + " (" + p.reason + ")", now);
+  if (news || state_ != A::STATE_REVOKED)
+    revoke(W::REASON_HEARTBEAT_LOST, "required service '" + p.service + "' is " + what, now);
 }
 
 bool AuthorityMonitor::required_alive(Micros now) const {

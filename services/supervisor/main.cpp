@@ -9,6 +9,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 
@@ -37,6 +38,16 @@ struct HeartbeatInbox {
     seen.push_back({h.service, h.instance, h.pid});
   }
 };
+
+std::vector<std::string> tail_lines(const std::string& path, size_t n) {
+  std::ifstream f(path);
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(f, l);) {
+    lines.push_back(l);
+    if (lines.size() > n) lines.erase(lines.begin());
+  }
+  return lines;
+}
 
 struct CpuSample {
   double cpu_s = 0;
@@ -145,7 +156,13 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet
     for (const auto& e : sup.take_events())
       if (!quiet) std::cout << "supervisor: " << e << "\n" << std::flush;
     const auto changed = sup.take_changed();
-    for (const auto& name : changed) publish_status(*sup.find(name), now);
+    for (const auto& name : changed) {
+      const tether::ServiceStatus& st = *sup.find(name);
+      publish_status(st, now);
+      // A job's result is its last lines: show them here, not only in its log.
+      if (st.spec->job && st.state != tether::process_status_t::STATE_RUNNING && st.state != tether::process_status_t::STATE_STARTING)
+        for (const auto& line : tail_lines(deploy.log_dir + "/" + name + ".log", 5)) std::cout << name << "| " << line << "\n";
+    }
     if (now >= next_status) {
       for (const auto& s : sup.services()) publish_status(s, now);
       next_status = now + tether::from_seconds(deploy.status_period_s);

@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
       }
       if (run_one()) ++ok;
     }
-    if (count > 1) std::cout << "episodes: " << ok << "/" << count << " succeeded\n";
+    std::cout << "episodes: " << ok << "/" << count << " succeeded\n";
     return ok == count ? 0 : 1;
   });
 }
