@@ -10,6 +10,8 @@ const std::vector<ChannelSpec>& channel_table() {
   static const std::vector<ChannelSpec> table = {
       {channel::kDevice, "tether.device_sample_t", &device_sample_t::getHash, 90, 0.05, true, false,
        "operator device samples (tracked controller, SpaceMouse, joystick, leader arm, hand)"},
+      {channel::kDeviceUpstream, "tether.device_sample_t", &device_sample_t::getHash, 90, 0.05, true, false,
+       "device samples before a fault relay (tether-fault drops/delays/reorders/duplicates them onto TETHER_DEVICE)"},
       {channel::kTarget, "tether.target_t", &target_t::getHash, 90, 0.05, true, false,
        "mapped TCP target in the robot base frame, raw and filtered"},
       {channel::kCommand, "tether.joint_command_t", &joint_command_t::getHash, 500, 0.01, true, false,

@@ -27,6 +27,7 @@ const ChannelSpec* find_channel(std::string_view channel);
 // Channel names used in code: one place, so a rename is one edit.
 namespace channel {
 inline constexpr const char* kDevice = "TETHER_DEVICE";
+inline constexpr const char* kDeviceUpstream = "TETHER_DEVICE_UPSTREAM";
 inline constexpr const char* kTarget = "TETHER_TARGET";
 inline constexpr const char* kCommand = "TETHER_COMMAND";
 inline constexpr const char* kState = "TETHER_STATE";

@@ -109,6 +109,9 @@ class NodeContext {
   void log(const std::string& line) const;
 
   // Runtime side.
+  // Lockstep's SIGSTOP: messages for a suspended node are dropped (counted rx.<channel>.suspended).
+  void set_suspended(bool s) { suspended_ = s; }
+  bool suspended() const { return suspended_; }
   std::vector<Timer>& timers() { return timers_; }
   void start(Micros start_us, Node& node);  // sets the first deadlines, adds the heartbeat
   void publish_heartbeat(Micros now_us, int8_t status, const std::string& text);
@@ -137,7 +140,7 @@ class NodeContext {
   std::string tx_key_;  // reused for "tx.<channel>": no allocation per publish
   int64_t heartbeat_seq_ = 0;
   const Node* node_ = nullptr;
-  bool stop_requested_ = false;
+  bool stop_requested_ = false, suspended_ = false;
   int exit_code_ = 0;
   std::string stop_reason_;
 };
@@ -149,6 +152,10 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
   Msg msg;  // reused: no allocation per message once arrays have grown
   std::string ok_key;
   void handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) override {
+    if (ctx->suspended_) {
+      ctx->counters_.add("rx." + channel + ".suspended");
+      return;
+    }
     if (auto r = decode_and_validate(rbuf->data, rbuf->data_size, msg)) {
       ctx->count_reject(channel, *r);
       return;

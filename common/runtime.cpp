@@ -140,6 +140,45 @@ size_t Lockstep::drain() {
   return delivered;
 }
 
+Lockstep::Entry& Lockstep::entry(const Node& node) {
+  for (auto& e : entries_)
+    if (e.node == &node) return e;
+  throw std::logic_error("Lockstep: node " + node.service_name() + " was not added");
+}
+
+void Lockstep::suspend(const Node& node) {
+  Entry& e = entry(node);
+  e.suspended = true;
+  e.ctx->set_suspended(true);
+}
+
+void Lockstep::resume(const Node& node) {
+  Entry& e = entry(node);
+  e.suspended = false;
+  e.ctx->set_suspended(false);
+  for (auto& t : e.ctx->timers())
+    if (t.next_us < clock_.now_us()) t.next_us = clock_.now_us();
+}
+
+bool Lockstep::suspended(const Node& node) const {
+  for (const auto& e : entries_)
+    if (e.node == &node) return e.suspended;
+  return false;
+}
+
+void Lockstep::replace(const Node& old_node, Node& new_node) {
+  Entry& e = entry(old_node);
+  e.ctx.reset();  // unsubscribes the old node
+  e.ctx = std::make_unique<NodeContext>(*lcm_, clock_, new_node.service_name(),
+                                        new_node.service_name() + "@lockstep#" + std::to_string(++restarts_), 0, options_.node);
+  e.node = &new_node;
+  e.suspended = false;
+  if (started_) {
+    new_node.setup(*e.ctx);
+    e.ctx->start(clock_.now_us(), new_node);
+  }
+}
+
 const NodeContext* Lockstep::stopped_by() const {
   for (const auto& e : entries_)
     if (e.ctx->stop_requested()) return e.ctx.get();
@@ -151,9 +190,11 @@ bool Lockstep::run_until(Micros t_end_us) {
   drain();  // what was published from outside the nodes is delivered at the current time
   while (!stopped_by()) {
     Timer* best = nullptr;
-    for (auto& e : entries_)
+    for (auto& e : entries_) {
+      if (e.suspended) continue;
       for (auto& t : e.ctx->timers())
         if (!best || t.next_us < best->next_us) best = &t;  // strict <: ties keep insertion order
+    }
     if (!best || best->next_us > t_end_us) break;
     clock_.set_us(best->next_us);
     best->fire(best->next_us);
@@ -168,7 +209,8 @@ bool Lockstep::run_until(Micros t_end_us) {
 void Lockstep::shutdown() {
   if (!started_ || shut_down_) return;
   shut_down_ = true;
-  for (auto& e : entries_) e.node->on_shutdown(*e.ctx);
+  for (auto& e : entries_)
+    if (!e.suspended) e.node->on_shutdown(*e.ctx);
   drain();
 }
 

@@ -48,6 +48,17 @@ class Lockstep {
   bool run_until(Micros t_end_us);
   bool run_for(Micros duration_us) { return run_until(clock_.now_us() + duration_us); }
 
+  // A process that stops (SIGSTOP, or killed and not restarted): no timers, no heartbeats, and
+  // the messages it would have received are dropped. resume() continues it (SIGCONT): timers
+  // that fell due meanwhile fire once, then keep their period.
+  void suspend(const Node& node);
+  void resume(const Node& node);
+  bool suspended(const Node& node) const;
+  // A process restart: the old node's subscriptions and timers go, the new node is set up and
+  // started now with a new instance name ("<service>@lockstep#<n>"). The old node may be
+  // destroyed after this returns. Call from a timer, never from a message handler.
+  void replace(const Node& old_node, Node& new_node);
+
   // Delivers every queued message (and what they cause). Returns how many were delivered.
   size_t drain();
   // on_shutdown for every node, then a final drain. Idempotent.
@@ -68,7 +79,10 @@ class Lockstep {
   struct Entry {
     Node* node;
     std::unique_ptr<NodeContext> ctx;
+    bool suspended = false;
   };
+  Entry& entry(const Node& node);
+  int restarts_ = 0;
   std::vector<Entry> entries_;
   bool started_ = false, shut_down_ = false;
   uint64_t ticks_ = 0;

@@ -43,3 +43,10 @@ target_link_libraries(tether-review PRIVATE tether_review)
 add_executable(tether-bench-servo bench/servo_bench.cpp)
 target_link_libraries(tether-bench-servo PRIVATE tether_servo tether_follower)
 target_compile_definitions(tether-bench-servo PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Fault drills: scenarios in deploy/faults, lockstep or live against tether-supervisor.
+add_library(tether_fault fault/scenario.cpp fault/fault_runner.cpp fault/process_control.cpp)
+target_link_libraries(tether_fault PUBLIC tether_session tether_feedback tether_supervisor)
+add_executable(tether-fault fault/main.cpp)
+target_link_libraries(tether-fault PRIVATE tether_fault)
+target_compile_definitions(tether-fault PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

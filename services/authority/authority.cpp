@@ -39,6 +39,43 @@ Micros AuthorityConfig::hard_age_us() const {
   return hard_age_s > 0 ? from_seconds(hard_age_s) : 9 * period_from_rate_hz(device_rate_hz);
 }
 
+namespace {
+struct ReasonName {
+  int16_t code;
+  const char* name;
+};
+constexpr ReasonName kReasonNames[] = {
+    {W::REASON_STARTUP, "startup"},          {W::REASON_ARMED, "armed"},
+    {W::REASON_CLUTCH_ENGAGED, "clutch_engaged"}, {W::REASON_CLUTCH_RELEASED, "clutch_released"},
+    {W::REASON_RECOVERED, "recovered"},      {W::REASON_AGE_SOFT, "age_soft"},
+    {W::REASON_CONFIDENCE_SOFT, "confidence_soft"}, {W::REASON_MISSED_SAMPLES, "missed_samples"},
+    {W::REASON_AGE_HARD, "age_hard"},        {W::REASON_FROZEN_DEVICE_STAMP, "frozen_device_stamp"},
+    {W::REASON_SEQ_REPEATED, "seq_repeated"}, {W::REASON_SEQ_BACKWARDS, "seq_backwards"},
+    {W::REASON_TRACKING_LOST, "tracking_lost"}, {W::REASON_NON_FINITE, "non_finite"},
+    {W::REASON_CONFIDENCE_HARD, "confidence_hard"}, {W::REASON_HEARTBEAT_LOST, "heartbeat_lost"},
+    {W::REASON_OPERATOR_STOP, "operator_stop"}, {W::REASON_INVALID_SAMPLE, "invalid_sample"},
+    {W::REASON_REQUESTED, "requested"},
+};
+}  // namespace
+
+const char* watchdog_reason_name(int16_t reason) {
+  for (const auto& r : kReasonNames)
+    if (r.code == reason) return r.name;
+  return "unknown";
+}
+
+int16_t watchdog_reason_from_name(const std::string& name) {
+  for (const auto& r : kReasonNames)
+    if (name == r.name) return r.code;
+  return -1;
+}
+
+int8_t authority_state_from_name(const std::string& name) {
+  for (int8_t s : {A::STATE_REVOKED, A::STATE_HOLD, A::STATE_ACTIVE, A::STATE_DEGRADED})
+    if (name == authority_state_name(s)) return s;
+  return -1;
+}
+
 const char* process_state_text(int8_t s) {
   switch (s) {
     case process_status_t::STATE_STARTING: return "STARTING";
@@ -127,6 +164,9 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
   if (last_seq_ >= 0 && s.seq < last_seq_) {
     revoke(W::REASON_SEQ_BACKWARDS, "device seq went back from " + std::to_string(last_seq_) + " to " + std::to_string(s.seq), now);
     fresh_valid_ = 0;
+    // The new numbering is the stream from now on (a restarted device starts again at 0):
+    // without this, a restarted leader could never re-arm. The revoke and its ACK still stand.
+    last_seq_ = s.seq;
     return;
   }
   if (last_seq_ >= 0 && s.seq > last_seq_ + 1) {

@@ -113,5 +113,9 @@ class AuthorityMonitor {
 
 const char* authority_state_name(int8_t s);
 const char* process_state_text(int8_t s);  // process_status_t::STATE_*
+// watchdog_event_t::REASON_* as a word ("tracking_lost"), and back (-1 when unknown).
+const char* watchdog_reason_name(int16_t reason);
+int16_t watchdog_reason_from_name(const std::string& name);
+int8_t authority_state_from_name(const std::string& name);  // "REVOKED" -> STATE_REVOKED, -1 when unknown
 
 }  // namespace tether

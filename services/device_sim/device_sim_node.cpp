@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "common/channels.hpp"
@@ -20,10 +22,12 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
   o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay"});
   o.path = cfg.get_string("device_sim.path", "");
   if (!o.path.empty() && !std::filesystem::path(o.path).is_absolute()) o.path = (std::filesystem::path(base_dir) / o.path).string();
+  o.channel = cfg.get_string("device_sim.channel", o.channel);
+  if (!find_channel(o.channel)) throw ConfigError(cfg.source() + ": device_sim.channel \"" + o.channel + "\" is not in the channel table");
   o.op = OperatorConfig::from(cfg);
   o.fault.kind = cfg.get_choice("device_sim.fault.kind", o.fault.kind,
                                 {"none", "frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence", "nan_pose",
-                                 "rate_drop", "exit"});
+                                 "rate_drop", "clutch_release", "exit"});
   o.fault.start_s = cfg.get_double("device_sim.fault.start_s", o.fault.start_s, 0, 1e6);
   o.fault.duration_s = cfg.get_double("device_sim.fault.duration_s", o.fault.duration_s, 0, 1e6);
   o.fault.value = cfg.get_double("device_sim.fault.value", o.fault.value, 0, 1e6);
@@ -91,6 +95,7 @@ void DeviceSimNode::setup(NodeContext& ctx) {
       op_->reset(static_cast<uint64_t>(e.seed), failure, i.now_us);
     });
   }
+  ctx.subscribe<fault_event_t>(channel::kFault, [this, &ctx](const fault_event_t& e, const ReceiveInfo& i) { on_fault_event(ctx, e, i.now_us); });
   ctx.add_timer("device", period_from_rate_hz(options_.rate_hz), [this, &ctx](Micros now) { tick(ctx, now); });
   ctx.add_timer("calibration", kMicrosPerSecond, [this, &ctx](Micros now) {
     calibration_t c{};
@@ -106,43 +111,86 @@ void DeviceSimNode::setup(NodeContext& ctx) {
   });
 }
 
-bool DeviceSimNode::apply_fault(NodeContext& ctx, device_sample_t& s, Micros now) {
-  const auto& f = options_.fault;
-  if (f.kind == "none" || fault_done_) return true;
-  const Micros t = now - start_us_;
-  const bool in_window = t >= from_seconds(f.start_s) && t < from_seconds(f.start_s + f.duration_s);
-  if (in_window != fault_active_) {
-    fault_active_ = in_window;
-    if (!in_window) fault_done_ = true;
-    fault_event_t e{};
-    e.seq = fault_seq_++;
-    e.utime = now;
-    e.scenario = "device_sim";
-    e.fault = f.kind;
-    e.target = channel::kDevice;
-    e.phase = in_window ? fault_event_t::PHASE_INJECT : fault_event_t::PHASE_CLEAR;
-    std::ostringstream p;
-    p << "{\"start_s\": " << f.start_s << ", \"duration_s\": " << f.duration_s << ", \"value\": " << f.value << "}";
-    e.parameters = p.str();
-    ctx.publish(channel::kFault, e);
-    ctx.log(std::string(in_window ? "injecting fault " : "cleared fault ") + f.kind);
-    if (in_window) frozen_stamp_ = last_.trace.utime_device;
-    if (in_window && f.kind == "exit") ctx.request_stop(3, "fault drill: exit");
+void DeviceSimNode::on_fault_event(NodeContext& ctx, const fault_event_t& e, Micros now) {
+  if (e.target != service_name()) return;
+  if (e.phase == fault_event_t::PHASE_CLEAR) {
+    if (active_.kind == e.fault || e.fault == "all") active_ = ActiveFault{};
+    ctx.log("fault cleared by " + e.scenario + ": " + e.fault);
+    return;
   }
-  if (!fault_active_) return true;
-  if (f.kind == "frozen_stamp") s.trace.utime_device = frozen_stamp_;
-  if (f.kind == "repeated_packet") {
+  static const std::vector<std::string> kinds = {"frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence", "nan_pose",
+                                                 "rate_drop", "clutch_release", "exit"};
+  if (std::find(kinds.begin(), kinds.end(), e.fault) == kinds.end()) {
+    ctx.counters().add("fault.unknown_kind");
+    ctx.log("ignored an unknown fault '" + e.fault + "' from " + e.scenario);
+    return;
+  }
+  double duration_s = 0, value = 0;
+  try {
+    const auto p = nlohmann::json::parse(e.parameters.empty() ? "{}" : e.parameters);
+    duration_s = p.value("duration_s", 0.0);
+    value = p.value("value", 0.0);
+  } catch (const std::exception& ex) {
+    ctx.counters().add("fault.bad_parameters");
+    ctx.log("ignored fault '" + e.fault + "': parameters are not JSON (" + ex.what() + ")");
+    return;
+  }
+  start_fault(ctx, e.fault, value, duration_s > 0 ? now + from_seconds(duration_s) : 0);
+  ctx.log("fault injected by " + e.scenario + ": " + e.fault);
+}
+
+void DeviceSimNode::start_fault(NodeContext& ctx, const std::string& kind, double value, Micros until) {
+  active_ = ActiveFault{kind, value, until};
+  frozen_stamp_ = last_.trace.utime_device;
+  ctx.counters().add("fault." + kind);
+  if (kind == "exit") ctx.request_stop(3, "fault drill: exit");
+}
+
+bool DeviceSimNode::apply_fault(NodeContext& ctx, device_sample_t& s, Micros now) {
+  // A fault scheduled in the config ([device_sim.fault]): announced on TETHER_FAULT by us.
+  const auto& f = options_.fault;
+  if (f.kind != "none" && !fault_done_) {
+    const Micros t = now - start_us_;
+    const bool in_window = t >= from_seconds(f.start_s) && t < from_seconds(f.start_s + f.duration_s);
+    if (in_window != fault_active_) {
+      fault_active_ = in_window;
+      if (!in_window) fault_done_ = true;
+      fault_event_t e{};
+      e.seq = fault_seq_++;
+      e.utime = now;
+      e.scenario = "device_sim";
+      e.fault = f.kind;
+      e.target = service_name();
+      e.phase = in_window ? fault_event_t::PHASE_INJECT : fault_event_t::PHASE_CLEAR;
+      std::ostringstream p;
+      p << "{\"start_s\": " << f.start_s << ", \"duration_s\": " << f.duration_s << ", \"value\": " << f.value << "}";
+      e.parameters = p.str();
+      ctx.publish(channel::kFault, e);
+      ctx.log(std::string(in_window ? "injecting fault " : "cleared fault ") + f.kind);
+      if (in_window)
+        start_fault(ctx, f.kind, f.value, 0);
+      else
+        active_ = ActiveFault{};
+    }
+  }
+  // A fault injected over the bus (tether-fault) ends at its CLEAR or its duration.
+  if (active_.until_us > 0 && now >= active_.until_us) active_ = ActiveFault{};
+  const std::string& kind = active_.kind;
+  if (kind == "none") return true;
+  if (kind == "frozen_stamp") s.trace.utime_device = frozen_stamp_;
+  if (kind == "repeated_packet") {
     s = last_;  // the same packet again, seq and all
     return true;
   }
-  if (f.kind == "tracking_loss") {
+  if (kind == "tracking_loss") {
     s.tracking = device_sample_t::TRACKING_LOST;
     s.pose_valid = false;
   }
-  if (f.kind == "low_confidence") s.confidence = static_cast<float>(f.value > 0 ? f.value : 0.2);
-  if (f.kind == "nan_pose") s.pose.position[0] = std::numeric_limits<double>::quiet_NaN();
-  if (f.kind == "rate_drop") {
-    const int64_t keep = f.value >= 1 ? static_cast<int64_t>(f.value) : 10;
+  if (kind == "clutch_release") s.buttons &= ~device_sample_t::BUTTON_CLUTCH;  // the hand opened
+  if (kind == "low_confidence") s.confidence = static_cast<float>(active_.value > 0 ? active_.value : 0.2);
+  if (kind == "nan_pose") s.pose.position[0] = std::numeric_limits<double>::quiet_NaN();
+  if (kind == "rate_drop") {
+    const int64_t keep = active_.value >= 1 ? static_cast<int64_t>(active_.value) : 10;
     if (tick_count_ % keep != 0) {
       ++seq_;  // a dropped sample still used its number: the receiver sees the gap
       return false;
@@ -172,9 +220,9 @@ void DeviceSimNode::tick(NodeContext& ctx, Micros now) {
   s.trace.utime_acquire = now;
   const bool send = apply_fault(ctx, s, now);
   if (!send) return;
-  if (!(options_.fault.kind == "repeated_packet" && fault_active_)) ++seq_;
+  if (active_.kind != "repeated_packet") ++seq_;
   last_ = s;
-  ctx.publish(channel::kDevice, s);
+  ctx.publish(options_.channel, s);
 }
 
 }  // namespace tether

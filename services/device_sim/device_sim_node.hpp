@@ -5,7 +5,9 @@
 //   - a recorded LCM log (its TETHER_DEVICE events, replayed at their recorded pace),
 // with device faults as first-class options (for the authority drills). Also publishes the
 // scripted operator's events on TETHER_OPERATOR, the sim's calibration record on
-// TETHER_CALIBRATION (1 Hz), and every injected fault on TETHER_FAULT.
+// TETHER_CALIBRATION (1 Hz), and every injected fault on TETHER_FAULT. It also takes device
+// faults from TETHER_FAULT (target "device-sim", parameters {"duration_s", "value"}), which is
+// how tether-fault drives it; a real device driver never does.
 #include <memory>
 #include <string>
 #include <vector>
@@ -16,7 +18,7 @@
 namespace tether {
 
 struct DeviceFault {
-  std::string kind = "none";  // none frozen_stamp repeated_packet tracking_loss low_confidence nan_pose rate_drop exit
+  std::string kind = "none";  // none frozen_stamp repeated_packet tracking_loss low_confidence nan_pose rate_drop clutch_release exit
   double start_s = 0;         // [s] after the node starts
   double duration_s = 1.0;    // [s]
   double value = 0;           // low_confidence: the confidence (default 0.2); rate_drop: keep 1 in N (default 10)
@@ -26,6 +28,7 @@ struct DeviceSimOptions {
   double rate_hz = 90;               // [Hz]
   std::string source = "scripted";   // scripted | trajectory | replay
   std::string path;                  // trajectory CSV or LCM log
+  std::string channel = "TETHER_DEVICE";  // TETHER_DEVICE_UPSTREAM when a fault relay sits between
   OperatorConfig op;
   DeviceFault fault;
   static DeviceSimOptions from(Config& cfg, const std::string& base_dir);
@@ -46,6 +49,14 @@ class DeviceSimNode final : public Node {
   };
   void tick(NodeContext& ctx, Micros now);
   bool apply_fault(NodeContext& ctx, device_sample_t& s, Micros now);
+  void on_fault_event(NodeContext& ctx, const fault_event_t& e, Micros now);
+  void start_fault(NodeContext& ctx, const std::string& kind, double value, Micros until_us);
+  struct ActiveFault {
+    std::string kind = "none";
+    double value = 0;
+    Micros until_us = 0;  // 0 = until cleared
+  };
+  ActiveFault active_;
 
   DeviceSimOptions options_;
   std::unique_ptr<ScriptedOperator> op_;

@@ -121,6 +121,7 @@ MujocoFollower::~MujocoFollower() {
 
 void MujocoFollower::reset(int64_t seed, const std::string& episode_id, Micros now_us) {
   mj_resetData(m_, d_);
+  measured_hold_latched_ = false;
   for (size_t i = 0; i < qpos_adr_.size(); ++i) {
     d_->qpos[qpos_adr_[i]] = robot_.home[i];
     d_->ctrl[actuator_[i]] = robot_.home[i];
@@ -173,6 +174,7 @@ void MujocoFollower::step_once() {
   if (commanded && t - gate_.last_accept_us() > stale_timeout_us_) {
     hold_measured();  // defense in depth: stale commands never keep the arm moving
     mode_ = follower_state_t::MODE_HOLD_STALE;
+    measured_hold_latched_ = true;
     ++stale_holds_;
   }
   if (cfg_.gravity_compensation)  // bias forces of the current state (computed by the last step)
@@ -200,13 +202,19 @@ CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Mic
       gripper_cmd_ = std::clamp(c.gripper_opening, 0.0, 1.0);
       d_->ctrl[gripper_actuator_] = gripper_cmd_ * robot_.gripper_travel_m;
       mode_ = follower_state_t::MODE_FOLLOWING;
+      measured_hold_latched_ = false;
       break;
     case joint_command_t::MODE_HOLD:  // keep the last approved command
       if (mode_ == follower_state_t::MODE_HOLD_STALE || mode_ == follower_state_t::MODE_IDLE) hold_measured();
       mode_ = follower_state_t::MODE_HOLD_COMMANDED;
+      measured_hold_latched_ = false;
       break;
     default:  // MODE_HOLD_MEASURED
-      hold_measured();
+      // Latch the measured pose once, when the hold begins. Re-latching on every command (500 Hz)
+      // leaves no restoring force: a moving or loaded arm creeps (the fault drill measured 5-7 mm
+      // of drift after braking).
+      if (!measured_hold_latched_) hold_measured();
+      measured_hold_latched_ = true;
       mode_ = follower_state_t::MODE_HOLD_COMMANDED;
       break;
   }

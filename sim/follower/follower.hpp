@@ -99,6 +99,7 @@ class MujocoFollower {
   Micros t0_us_ = 0;       // host time at reset
   int64_t steps_ = 0;
   int8_t mode_ = follower_state_t::MODE_IDLE;
+  bool measured_hold_latched_ = false;  // MODE_HOLD_MEASURED latched its pose already
   trace_t last_trace_{};
   int64_t rejected_ = 0, stale_holds_ = 0;
   double gripper_cmd_ = 1.0;

@@ -36,6 +36,7 @@ OperatorConfig OperatorConfig::from(Config& cfg) {
   c.tremor_m = cfg.get_double("operator.tremor_m", c.tremor_m, 0, 0.05);
   c.comfort_radius_m = cfg.get_double("operator.comfort_radius_m", c.comfort_radius_m, 0.05, 2);
   c.position_tolerance_m = cfg.get_double("operator.position_tolerance_m", c.position_tolerance_m, 0.0005, 0.1);
+  c.auto_ack = cfg.get_bool("operator.auto_ack", c.auto_ack);
   c.failure = cfg.get_choice("operator.failure", c.failure, {"none", "miss_grasp", "drop", "abort"});
   c.seed = static_cast<uint64_t>(cfg.get_int("operator.seed", 1, 0));
   return c;
@@ -242,7 +243,7 @@ device_sample_t ScriptedOperator::sample(Micros now) {
       // Let go, and acknowledge once the fault is a reaction time old.
       // ... and press again after a second if nothing happened (the fault went on).
       const bool due = last_ack_us_ < authority_.since_utime || now - last_ack_us_ > kMicrosPerSecond;
-      if (due && !clutch_ && now - authority_.since_utime > from_seconds(cfg_.reaction_delay_s)) {
+      if (cfg_.auto_ack && due && !clutch_ && now - authority_.since_utime > from_seconds(cfg_.reaction_delay_s)) {
         operator_event_t e{};
         e.seq = event_seq_++;
         e.utime = now;

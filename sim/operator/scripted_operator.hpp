@@ -30,6 +30,7 @@ struct OperatorConfig {
   double yaw_tolerance_rad = 0.05;
   double settle_s = 0.25;               // [s] a waypoint must hold this long
   std::string failure = "none";         // none | miss_grasp | drop | abort
+  bool auto_ack = true;                 // acknowledge faults by itself (false: a drill sends the ACKs)
   uint64_t seed = 1;
 
   static Eigen::Isometry3d default_base_from_device();

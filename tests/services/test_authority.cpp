@@ -381,3 +381,17 @@ TEST(Authority, ARequiredServiceRestartedWithinTheHeartbeatTimeoutStillRevokes) 
   EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
   EXPECT_NE(d.last_transition().text.find("restarted"), std::string::npos);
 }
+
+TEST(Authority, ARestartedDeviceStreamRevokesAndCanReArmAfterAnAck) {
+  Driver d;
+  d.activate();
+  d.seq = 0;  // the leader process restarted: its numbering starts again
+  d.sample(device_sample_t::BUTTON_CLUTCH);
+  ASSERT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  EXPECT_EQ(d.last_transition().reason, +W::REASON_SEQ_BACKWARDS);
+  d.samples(12);  // the new stream, clutch released
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED) << "no ACK yet";
+  d.ack();
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD) << "the new stream is accepted once acknowledged";
+}

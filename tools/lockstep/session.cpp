@@ -73,12 +73,11 @@ struct LockstepSession::Observer {
   int8_t authority_state = authority_t::STATE_REVOKED;
 };
 
-LockstepSession::LockstepSession(SessionOptions options) : options_(std::move(options)) {
+LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extra_nodes) : options_(std::move(options)) {
   LockstepOptions lo;
   lo.node.log_rejects = false;
   ls_ = std::make_unique<Lockstep>(lo);
   follower_ = std::make_unique<FollowerSimNode>(options_.follower);
-  authority_ = std::make_unique<AuthorityNode>(options_.authority);
   mapper_ = std::make_unique<MapperNode>(options_.mapper);
   servo_ = std::make_unique<ServoNode>(options_.servo);
   device_ = std::make_unique<DeviceSimNode>(options_.device);
@@ -89,8 +88,11 @@ LockstepSession::LockstepSession(SessionOptions options) : options_(std::move(op
     logger_ = std::make_unique<LoggerNode>(lo);
     // Recording is part of the loop: a logger that stops revokes motion.
     options_.authority.required_services.push_back("logger");
-    authority_ = std::make_unique<AuthorityNode>(options_.authority);
   }
+  if (options_.make_authority)
+    authority_ = options_.make_authority(options_.authority);
+  else
+    authority_ = std::make_unique<AuthorityNode>(options_.authority);
   // Order breaks ties at equal deadlines: the sensor side first, the follower last.
   ls_->add(*device_);
   ls_->add(*mapper_);
@@ -98,6 +100,7 @@ LockstepSession::LockstepSession(SessionOptions options) : options_(std::move(op
   ls_->add(*servo_);
   ls_->add(*follower_);
   if (logger_) ls_->add(*logger_);
+  for (Node* n : extra_nodes) ls_->add(*n);
   observer_ = std::make_unique<Observer>(ls_->lcm());
   observer_->result = &observer_->scratch;
   ls_->run_for(0);
@@ -124,6 +127,43 @@ void LockstepSession::publish_episode(int8_t kind, const std::string& id, int64_
   encode_into(e, buf);
   ls_->lcm().publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
   ls_->drain();
+}
+
+std::string LockstepSession::start_episode(int64_t seed, const std::string& failure) {
+  char id[32];
+  std::snprintf(id, sizeof id, "ep%06d", episode_++);
+  publish_episode(episode_event_t::KIND_RESET, id, seed, episode_event_t::OUTCOME_UNKNOWN, "",
+                  failure == "none" ? "" : "failure=" + failure, 0);
+  publish_episode(episode_event_t::KIND_START, id, seed, episode_event_t::OUTCOME_UNKNOWN, "", "", 0);
+  return id;
+}
+
+Node& LockstepSession::service_node(const std::string& service) {
+  for (Node* n : std::initializer_list<Node*>{device_.get(), mapper_.get(), authority_.get(), servo_.get(), follower_.get(), logger_.get()})
+    if (n && n->service_name() == service) return *n;
+  throw std::invalid_argument("no service '" + service + "' in the lockstep session");
+}
+
+void LockstepSession::suspend_service(const std::string& service) { ls_->suspend(service_node(service)); }
+void LockstepSession::resume_service(const std::string& service) { ls_->resume(service_node(service)); }
+
+void LockstepSession::restart_service(const std::string& service) {
+  auto swap_in = [&](auto& slot, auto fresh) {
+    ls_->replace(*slot, *fresh);
+    retired_.push_back(std::move(slot));
+    slot = std::move(fresh);
+  };
+  if (service == "device-sim")
+    swap_in(device_, std::make_unique<DeviceSimNode>(options_.device));
+  else if (service == "mapper")
+    swap_in(mapper_, std::make_unique<MapperNode>(options_.mapper));
+  else if (service == "servo")
+    swap_in(servo_, std::make_unique<ServoNode>(options_.servo));
+  else if (service == "authority")
+    swap_in(authority_, options_.make_authority ? options_.make_authority(options_.authority)
+                                                : std::unique_ptr<Node>(std::make_unique<AuthorityNode>(options_.authority)));
+  else
+    throw std::invalid_argument("service '" + service + "' cannot restart in lockstep (device-sim, mapper, servo, authority can)");
 }
 
 EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& failure,

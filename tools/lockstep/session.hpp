@@ -28,6 +28,9 @@ struct SessionOptions {
   std::string session_id = "lockstep";
   std::string log_dir;             // record every episode with tether-logger there ("" = no logger)
   LoggerOptions logger;
+  // Tests only: builds the authority node instead of AuthorityNode (a deliberately broken
+  // watchdog, to prove a drill can fail).
+  std::function<std::unique_ptr<Node>(const AuthorityConfig&)> make_authority;
 
   // The shipped defaults for a robot (arm7 or arm6), cameras off; then [sections] of cfg on top.
   static SessionOptions from(Config& cfg, const std::string& base_dir, const std::string& robot);
@@ -51,7 +54,9 @@ struct EpisodeResult {
 
 class LockstepSession {
  public:
-  explicit LockstepSession(SessionOptions options);
+  // extra_nodes (not owned, must outlive the session) join the loop after the follower: a fault
+  // runner, a relay.
+  explicit LockstepSession(SessionOptions options, std::vector<Node*> extra_nodes = {});
   ~LockstepSession();
   // Resets the follower and the operator with the seed, runs until the operator is done (or the
   // timeout), and marks the episode on TETHER_EPISODE.
@@ -59,6 +64,17 @@ class LockstepSession {
   EpisodeResult run_episode(int64_t seed, const std::string& failure = "none",
                             const std::function<void(Micros elapsed_us)>& during = {});
   Lockstep& lockstep() { return *ls_; }
+  // Marks a new episode (reset with the seed, then start) and returns; drive it with lockstep().
+  std::string start_episode(int64_t seed, const std::string& failure = "none");
+
+  // Process-level faults in lockstep (what the supervisor and signals do live):
+  // restart = a fresh node of the same kind, new instance, state lost (device-sim, mapper,
+  // servo, authority); suspend = SIGSTOP; resume = SIGCONT. Throw std::invalid_argument for a
+  // service that is not in the session or cannot restart here.
+  void restart_service(const std::string& service);
+  void suspend_service(const std::string& service);
+  void resume_service(const std::string& service);
+  Node& service_node(const std::string& service);
   // Where the episodes were recorded ("" without a logger); sync() waits for the writer.
   std::string log_session_dir() const { return logger_ ? logger_->session_dir() : ""; }
   void sync_log() {
@@ -72,7 +88,8 @@ class LockstepSession {
   SessionOptions options_;
   std::unique_ptr<Lockstep> ls_;
   std::unique_ptr<FollowerSimNode> follower_;
-  std::unique_ptr<AuthorityNode> authority_;
+  std::unique_ptr<Node> authority_;
+  std::vector<std::unique_ptr<Node>> retired_;  // replaced nodes (kept until the session ends)
   std::unique_ptr<MapperNode> mapper_;
   std::unique_ptr<ServoNode> servo_;
   std::unique_ptr<DeviceSimNode> device_;

@@ -1,0 +1,511 @@
+#include "tools/fault/fault_runner.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "common/channels.hpp"
+#include "common/random.hpp"
+#include "services/authority/authority.hpp"
+
+namespace tether {
+
+using A = authority_t;
+
+namespace {
+constexpr Micros kTick_us = 1000;  // 1 kHz: the resolution of steps, the relay and floods
+const char* kRogueOwner = "rogue";
+std::string fmt(double v, const char* f = "%.3f") {
+  char b[64];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+}  // namespace
+
+FaultRunner::FaultRunner(Scenario scenario, ProcessControl& processes, bool publish_episode)
+    : sc_(std::move(scenario)), processes_(processes), publish_episode_(publish_episode) {
+  obs_.injected.assign(sc_.steps.size(), -1);
+  obs_.step_errors.assign(sc_.steps.size(), "");
+  clear_at_.assign(sc_.steps.size(), 0);
+  cleared_.assign(sc_.steps.size(), false);
+  rng_ = static_cast<uint64_t>(sc_.seed) * 0x9e3779b97f4a7c15ULL + 1;
+}
+
+void FaultRunner::setup(NodeContext& ctx) {
+  ctx.subscribe<watchdog_event_t>(channel::kWatchdog, [this](const watchdog_event_t& e, const ReceiveInfo& i) {
+    if (started_ && !finished_) obs_.transitions.push_back({i.now_us, e.from_state, e.to_state, e.reason, e.reason_text});
+    authority_state_ = e.to_state;
+  });
+  ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) {
+    authority_state_ = a.state;
+    authority_reason_ = a.reason_text;
+    heard_authority_ = true;
+    feedback_.on_authority(a, i.now_us);
+  });
+  ctx.subscribe<joint_command_t>(channel::kCommand, [this](const joint_command_t& c, const ReceiveInfo& i) {
+    if (c.owner == kRogueOwner) return;
+    feedback_.on_command(c, i.now_us);
+    if (started_ && !finished_) obs_.commands.push_back({i.now_us, c.mode, c.authority_state});
+  });
+  ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) {
+    last_state_ = s;
+    have_state_ = true;
+    if (started_ && !finished_)
+      obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2])});
+  });
+  ctx.subscribe<operator_event_t>(channel::kOperator, [this](const operator_event_t& e, const ReceiveInfo& i) {
+    if (e.kind == operator_event_t::KIND_ACK && started_ && !finished_) obs_.acks.push_back(i.now_us);
+  });
+  ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo& i) { feedback_.on_device(s, i.now_us); });
+  ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) { feedback_.on_target(t, i.now_us); });
+  ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& h, const ReceiveInfo&) {
+    auto& c = obs_.counters[h.service];
+    for (int k = 0; k < h.num_counters; ++k) c[h.counter_names[k]] = h.counter_values[k];
+  });
+  ctx.subscribe<process_status_v2_t>(channel::kProcessV2,
+                                     [this](const process_status_v2_t& p, const ReceiveInfo&) {
+                                       process_state_[p.service] = p.state;
+                                       processes_.on_process(p);
+                                     });
+  if (sc_.relay) {
+    ctx.subscribe<device_sample_t>(channel::kDeviceUpstream, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
+      last_upstream_ = s;
+      relay(ctx, s, i.now_us);
+    });
+  }
+  ctx.add_timer("fault", kTick_us, [this, &ctx](Micros now) { tick(ctx, now); });
+}
+
+void FaultRunner::publish_episode(NodeContext& ctx, int8_t kind, Micros now) {
+  episode_event_t e{};
+  e.seq = episode_seq_++;
+  e.utime = now;
+  e.kind = kind;
+  e.episode_id = episode_id_;
+  e.session_id = "fault-" + sc_.name;
+  e.seed = sc_.seed;
+  e.outcome = kind == episode_event_t::KIND_ABORT ? episode_event_t::OUTCOME_ABORTED : episode_event_t::OUTCOME_UNKNOWN;
+  e.label = kind == episode_event_t::KIND_RESET ? "fault drill " + sc_.name : "";
+  e.failure_reason = kind == episode_event_t::KIND_ABORT ? "fault drill" : "";
+  ctx.publish(channel::kEpisode, e);
+}
+
+void FaultRunner::start(NodeContext& ctx, Micros now) {
+  started_ = true;
+  obs_.t0 = now;
+  char id[48];
+  std::snprintf(id, sizeof id, "drill-%s", sc_.name.c_str());
+  episode_id_ = id;
+  if (publish_episode_) {
+    publish_episode(ctx, episode_event_t::KIND_RESET, now);  // revokes: every drill starts REVOKED
+    publish_episode(ctx, episode_event_t::KIND_START, now);
+    obs_.initial_state = A::STATE_REVOKED;
+  } else {
+    obs_.initial_state = authority_state_;
+  }
+  ctx.log("scenario " + sc_.name + " started (" + std::to_string(sc_.steps.size()) + " steps, " + fmt(sc_.duration_s, "%.1f") + " s)");
+}
+
+void FaultRunner::tick(NodeContext& ctx, Micros now) {
+  if (finished_) return;
+  if (!started_) {
+    // Live: wait until the loop is up: authority heard and every supervised process RUNNING.
+    bool up = heard_authority_;
+    for (const auto& [svc, st] : process_state_) up = up && (st == process_status_t::STATE_RUNNING || svc == "fault");
+    if (!wait_for_loop_ || up) start(ctx, now);
+    if (!started_) {
+      if (first_tick_ == 0) first_tick_ = now;
+      if (now - first_tick_ > from_seconds(sc_.start_timeout_s))
+        ctx.request_stop(2, "the loop did not come up within " + fmt(sc_.start_timeout_s, "%.0f") +
+                                " s (no TETHER_AUTHORITY, or a supervised process not RUNNING)");
+      return;
+    }
+  }
+  processes_.tick(now);
+  const Micros t = now - obs_.t0;
+  while (next_step_ < sc_.steps.size() && t >= from_seconds(sc_.steps[next_step_].at_s)) inject(ctx, next_step_++, now);
+  for (size_t i = 0; i < sc_.steps.size(); ++i)
+    if (clear_at_[i] > 0 && !cleared_[i] && now >= clear_at_[i]) clear(ctx, i, now);
+  // Relay: release delayed samples whose time has come.
+  while (!delayed_.empty() && delayed_.front().first <= now) {
+    ctx.publish(channel::kDevice, delayed_.front().second);
+    delayed_.erase(delayed_.begin());
+  }
+  // Floods and the rogue owner.
+  for (auto& f : floods_) {
+    const FaultStep& st = sc_.steps[f.step];
+    for (; f.next <= now && f.next < f.until; f.next += f.period) {
+      if (st.payload == "copy" && st.target == channel::kDevice) {
+        ctx.publish(st.target, last_upstream_);
+      } else {
+        uint8_t junk[64];
+        for (auto& b : junk) b = static_cast<uint8_t>(splitmix64(rng_) & 0xff);
+        ctx.publish_raw(st.target, junk, sizeof junk);
+      }
+    }
+  }
+  for (auto& r : rogues_) {
+    const FaultStep& st = sc_.steps[r.step];
+    for (; r.next <= now && r.next < r.until && have_state_; r.next += r.period) {
+      joint_command_t c{};
+      c.seq = rogue_seq_++;
+      c.trace.utime_command = now;
+      c.owner = kRogueOwner;
+      c.lease_id = 666;
+      c.lease_expiry_utime = now + 100'000;
+      c.mode = joint_command_t::MODE_POSITION;
+      c.authority_state = A::STATE_ACTIVE;  // it lies
+      c.num_joints = last_state_.num_joints;
+      c.joint_names = last_state_.joint_names;
+      c.position = last_state_.position;
+      for (auto& q : c.position) q += st.value > 0 ? st.value : 0.3;  // [rad] a jump if accepted
+      c.velocity.assign(c.position.size(), 0.0);
+      c.gripper_opening = 1;
+      c.scale_authority = c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1;
+      c.condition_number = 1;
+      ctx.publish(channel::kCommand, c);
+    }
+  }
+  if (now >= next_indication_) {
+    obs_.indications.push_back({now, feedback_.status_line(now)});
+    next_indication_ = now + 50'000;
+  }
+  if (t >= from_seconds(sc_.duration_s)) {
+    finished_ = true;
+    obs_.t_end = now;
+    obs_.final_state = authority_state_;
+    obs_.final_reason = authority_reason_;
+    for (size_t i = 0; i < sc_.steps.size(); ++i)
+      if (clear_at_[i] > 0 && !cleared_[i]) clear(ctx, i, now);
+    if (publish_episode_) publish_episode(ctx, episode_event_t::KIND_ABORT, now);
+    ctx.request_stop(0, "scenario " + sc_.name + " finished");
+  }
+}
+
+void FaultRunner::publish_fault(NodeContext& ctx, const FaultStep& st, const std::string& fault, const std::string& target, int8_t phase,
+                                Micros now) {
+  fault_event_t e{};
+  e.seq = fault_seq_++;
+  e.utime = now;
+  e.scenario = sc_.name;
+  e.fault = fault;
+  e.target = target;
+  e.phase = phase;
+  nlohmann::json p = {{"action", st.action}, {"at_s", st.at_s}, {"duration_s", st.duration_s}, {"value", st.value}};
+  if (st.action == "relay_delay") p["delay_s"] = st.delay_s;
+  if (st.action == "flood" || st.action == "rogue_command") p["rate_hz"] = st.rate_hz;
+  e.parameters = p.dump();
+  ctx.publish(channel::kFault, e);
+}
+
+void FaultRunner::inject(NodeContext& ctx, size_t i, Micros now) {
+  const FaultStep& st = sc_.steps[i];
+  obs_.injected[i] = now;
+  const std::string kind = device_fault_kind(st.action);
+  std::string err;
+  if (!kind.empty()) {
+    publish_fault(ctx, st, kind, "device-sim", fault_event_t::PHASE_INJECT, now);  // device-sim acts on it
+  } else {
+    publish_fault(ctx, st, st.action, st.target.empty() ? (st.action.rfind("relay_", 0) == 0 ? channel::kDevice : "") : st.target,
+                  fault_event_t::PHASE_INJECT, now);
+    if (st.action == "operator_ack" || st.action == "operator_stop") {
+      operator_event_t e{};
+      e.seq = op_seq_++;
+      e.utime = now;
+      e.source = "tether-fault";
+      e.kind = st.action == "operator_ack" ? operator_event_t::KIND_ACK : operator_event_t::KIND_STOP;
+      ctx.publish(channel::kOperator, e);
+    } else if (st.action.rfind("relay_", 0) == 0) {
+      if (!sc_.relay) err = "the relay is off ([scenario] relay = false)";
+      relay_mode_ = st.action.substr(6);
+      relay_value_ = st.value;
+      relay_delay_s_ = st.delay_s;
+    } else if (st.action == "flood") {
+      const Micros period = std::max<Micros>(1, static_cast<Micros>(1e6 / st.rate_hz));
+      floods_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 1.0), now, period});
+    } else if (st.action == "rogue_command") {
+      const Micros period = std::max<Micros>(1, static_cast<Micros>(1e6 / st.rate_hz));
+      rogues_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 1.0), now, period});
+    } else if (st.action == "kill_service") {
+      err = processes_.kill(st.target, st, now);
+    } else if (st.action == "stop_service") {
+      err = processes_.stop(st.target, st, now);
+    } else if (st.action == "restart_service") {
+      err = processes_.restart(st.target, now);
+    }
+  }
+  obs_.step_errors[i] = err;
+  if (st.duration_s > 0) clear_at_[i] = now + from_seconds(st.duration_s);
+  ctx.log("t=" + fmt(to_seconds(now - obs_.t0), "%.2f") + " s: " + st.label + (st.target.empty() ? "" : " " + st.target) +
+          (err.empty() ? "" : " FAILED: " + err));
+}
+
+void FaultRunner::clear(NodeContext& ctx, size_t i, Micros now) {
+  const FaultStep& st = sc_.steps[i];
+  cleared_[i] = true;
+  const std::string kind = device_fault_kind(st.action);
+  if (!kind.empty()) {
+    publish_fault(ctx, st, kind, "device-sim", fault_event_t::PHASE_CLEAR, now);
+    return;
+  }
+  publish_fault(ctx, st, st.action, st.target, fault_event_t::PHASE_CLEAR, now);
+  if (st.action.rfind("relay_", 0) == 0) {
+    relay_mode_ = "none";
+    if (held_) {
+      ctx.publish(channel::kDevice, *held_);
+      held_.reset();
+    }
+  }
+  if (st.action == "stop_service") {
+    const std::string err = processes_.resume(st.target, now);
+    if (!err.empty()) ctx.log("resume " + st.target + ": " + err);
+  }
+}
+
+void FaultRunner::relay(NodeContext& ctx, const device_sample_t& s, Micros now) {
+  if (relay_mode_ == "drop") {
+    const double p = relay_value_ > 0 ? relay_value_ : 1.0;  // probability of dropping a sample
+    if (uniform01(rng_) < p) return;
+  } else if (relay_mode_ == "delay") {
+    delayed_.push_back({now + from_seconds(relay_delay_s_), s});
+    return;
+  } else if (relay_mode_ == "reorder") {
+    if (!held_) {
+      held_ = std::make_unique<device_sample_t>(s);
+      return;
+    }
+    ctx.publish(channel::kDevice, s);  // the newer one first, then the one held back
+    ctx.publish(channel::kDevice, *held_);
+    held_.reset();
+    return;
+  } else if (relay_mode_ == "duplicate") {
+    ctx.publish(channel::kDevice, s);
+  }
+  if (!delayed_.empty()) {  // keep order behind samples still delayed
+    delayed_.push_back({delayed_.back().first, s});
+    return;
+  }
+  ctx.publish(channel::kDevice, s);
+}
+
+void FaultRunner::on_shutdown(NodeContext& ctx) {
+  for (size_t i = 0; i < sc_.steps.size(); ++i)
+    if (clear_at_[i] > 0 && !cleared_[i]) clear(ctx, i, ctx.now_us());
+}
+
+// ------------------------------------------------------------------------------------------
+// Judging
+
+bool FaultReport::pass() const {
+  return !checks.empty() && std::all_of(checks.begin(), checks.end(), [](const FaultCheck& c) { return c.pass; });
+}
+
+std::string FaultReport::table() const {
+  std::ostringstream o;
+  char line[512];
+  std::snprintf(line, sizeof line, "%-4s %7s  %-40s %-34s %-40s %s\n", "STEP", "AT", "CHECK", "EXPECTED", "OBSERVED", "RESULT");
+  o << line;
+  for (const auto& c : checks) {
+    std::snprintf(line, sizeof line, "%-4s %6.2fs  %-40s %-34s %-40s %s\n", c.step < 0 ? "-" : std::to_string(c.step + 1).c_str(), c.at_s,
+                  c.what.c_str(), c.expected.c_str(), c.observed.c_str(), c.pass ? "PASS" : "FAIL");
+    o << line;
+  }
+  int failed = 0;
+  for (const auto& c : checks) failed += !c.pass;
+  o << scenario << " (" << mode << "): " << (pass() ? "PASS" : "FAIL") << ", " << checks.size() - failed << "/" << checks.size()
+    << " checks passed\n";
+  return o.str();
+}
+
+std::string FaultReport::json() const {
+  nlohmann::json j;
+  j["scenario"] = scenario;
+  j["mode"] = mode;
+  j["pass"] = pass();
+  for (const auto& c : checks)
+    j["checks"].push_back({{"step", c.step + 1}, {"at_s", c.at_s}, {"check", c.what}, {"expected", c.expected}, {"observed", c.observed}, {"pass", c.pass}});
+  return j.dump(2);
+}
+
+namespace {
+
+std::string transition_text(const FaultObservations::Transition& t, Micros since) {
+  return std::string(authority_state_name(t.from)) + "->" + authority_state_name(t.to) + ":" + watchdog_reason_name(t.reason) + "@+" +
+         fmt(to_seconds(t.t - since), "%.3f") + "s";
+}
+
+bool matches(const TransitionPattern& p, const FaultObservations::Transition& t) {
+  if (p.from >= 0 && p.from != t.from) return false;
+  if (p.to != t.to) return false;
+  return p.reasons.empty() || std::find(p.reasons.begin(), p.reasons.end(), t.reason) != p.reasons.end();
+}
+
+int8_t mode_from_name(const std::string& s) {
+  if (s == "position") return joint_command_t::MODE_POSITION;
+  if (s == "hold") return joint_command_t::MODE_HOLD;
+  return joint_command_t::MODE_HOLD_MEASURED;
+}
+
+const char* mode_name(int8_t m) {
+  switch (m) {
+    case joint_command_t::MODE_POSITION: return "position";
+    case joint_command_t::MODE_HOLD: return "hold";
+    case joint_command_t::MODE_HOLD_MEASURED: return "hold_measured";
+  }
+  return "?";
+}
+
+}  // namespace
+
+FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace, const std::string& mode) {
+  FaultReport rep;
+  rep.scenario = sc.name;
+  rep.mode = mode;
+  const auto& tr = obs.transitions;
+  for (size_t i = 0; i < sc.steps.size(); ++i) {
+    const FaultStep& st = sc.steps[i];
+    const Micros t_in = obs.injected[i];
+    auto add = [&](const std::string& what, const std::string& exp, const std::string& got, bool ok) {
+      rep.checks.push_back({static_cast<int>(i), st.at_s, st.label + ": " + what, exp, got, ok});
+    };
+    if (t_in < 0) {
+      add("injected", "yes", "no (the run ended first)", false);
+      continue;
+    }
+    if (!obs.step_errors[i].empty()) add("injected", "yes", obs.step_errors[i], false);
+    if (st.expect_transitions.empty()) continue;
+    const Micros t_next = i + 1 < sc.steps.size() && obs.injected[i + 1] >= 0 ? obs.injected[i + 1] : obs.t_end;
+    // The expected transitions, in order, among those in [injection, next step).
+    std::vector<const FaultObservations::Transition*> window;
+    for (const auto& t : tr)
+      if (t.t >= t_in && t.t < t_next) window.push_back(&t);
+    size_t k = 0;
+    const FaultObservations::Transition* first = nullptr;
+    for (const auto* t : window)
+      if (k < st.expect_transitions.size() && matches(st.expect_transitions[k], *t)) {
+        if (k == 0) first = t;
+        ++k;
+      }
+    std::string exp, got;
+    for (const auto& p : st.expect_transitions) exp += (exp.empty() ? "" : ", ") + p.text;
+    for (const auto* t : window) got += (got.empty() ? "" : ", ") + transition_text(*t, t_in);
+    if (got.empty()) got = "none";
+    add("transitions", exp, got, k == st.expect_transitions.size());
+    if (!first) continue;
+    const double took = to_seconds(first->t - t_in);
+    add("time to " + std::string(authority_state_name(first->to)), "<= " + fmt(st.within_s, "%.3f") + " s", fmt(took, "%.3f") + " s",
+        took <= st.within_s);
+    // The state entered by the first expected transition, until it is left.
+    Micros state_end = obs.t_end;
+    for (const auto& t : tr)
+      if (t.t > first->t) {
+        state_end = t.t;
+        break;
+      }
+    if (!st.expect_output.empty()) {
+      const int8_t want = mode_from_name(st.expect_output);
+      int n = 0, wrong = 0;
+      std::string wrong_mode;
+      for (const auto& c : obs.commands)
+        if (c.t > first->t + grace && c.t < state_end) {
+          ++n;
+          if (c.mode != want) ++wrong, wrong_mode = mode_name(c.mode);
+        }
+      add("follower output", st.expect_output + " (every command)",
+          n == 0 ? "no commands" : wrong ? std::to_string(wrong) + "/" + std::to_string(n) + " were " + wrong_mode : std::to_string(n) + " " + st.expect_output,
+          n > 0 && wrong == 0);
+    }
+    if (!st.expect_indication.empty()) {
+      std::string line = "none";
+      for (const auto& ind : obs.indications)
+        if (ind.t >= first->t + 50'000) {
+          line = ind.line;
+          break;
+        }
+      add("operator indication", "\"" + st.expect_indication + "\"", "\"" + line.substr(0, 38) + "\"", line.find(st.expect_indication) != std::string::npos);
+    }
+    if (st.max_travel_m >= 0) {
+      // Travel from where it was at the transition; and, separately, after 0.25 s (braking is
+      // over by then: what moves later is drift, which a hold must not have).
+      const Eigen::Vector3d* from = nullptr;
+      const Eigen::Vector3d* settled = nullptr;
+      double travel = 0, drift = 0;
+      for (const auto& s : obs.states) {
+        if (s.t < first->t || s.t >= state_end) continue;
+        if (!from) from = &s.tcp;
+        travel = std::max(travel, (s.tcp - *from).norm());
+        if (s.t >= first->t + 250'000) {
+          if (!settled) settled = &s.tcp;
+          drift = std::max(drift, (s.tcp - *settled).norm());
+        }
+      }
+      add("TCP travel", "<= " + fmt(st.max_travel_m * 1000, "%.1f") + " mm",
+          from ? fmt(travel * 1000, "%.2f") + " mm (" + fmt(drift * 1000, "%.2f") + " after 0.25 s)" : "no states", from && travel <= st.max_travel_m);
+    }
+  }
+  auto add_run = [&](const std::string& what, const std::string& exp, const std::string& got, bool ok) {
+    rep.checks.push_back({-1, to_seconds(obs.t_end - obs.t0), what, exp, got, ok});
+  };
+  // REVOKED intervals, from the initial state and the transitions.
+  std::vector<std::pair<Micros, Micros>> revoked;  // [start, end)
+  {
+    Micros since = obs.initial_state == A::STATE_REVOKED ? obs.t0 : -1;
+    for (const auto& t : tr) {
+      if (t.to == A::STATE_REVOKED && since < 0) since = t.t;
+      if (t.to != A::STATE_REVOKED && since >= 0) {
+        revoked.push_back({since, t.t});
+        since = -1;
+      }
+    }
+    if (since >= 0) revoked.push_back({since, obs.t_end + 1});
+  }
+  if (sc.no_motion_while_revoked) {
+    int motion = 0, holds = 0;
+    for (const auto& c : obs.commands) {
+      bool in = false;
+      for (const auto& [a, b] : revoked) in |= c.t > a + grace && c.t < b;
+      if (!in) continue;
+      if (c.mode == joint_command_t::MODE_POSITION) ++motion;
+      else ++holds;
+    }
+    add_run("no motion command while REVOKED", "0 position commands", std::to_string(motion) + " (of " + std::to_string(motion + holds) + ")",
+            motion == 0);
+  }
+  if (sc.recovery_only_after_ack) {
+    int arms = 0, unacked = 0;
+    Micros revoked_at = obs.initial_state == A::STATE_REVOKED ? obs.t0 : -1;
+    for (const auto& t : tr) {
+      if (t.to == A::STATE_REVOKED) revoked_at = t.t;
+      if (t.from == A::STATE_REVOKED && t.to != A::STATE_REVOKED) {
+        ++arms;
+        bool acked = false;
+        for (Micros a : obs.acks) acked |= a > revoked_at && a <= t.t;
+        unacked += !acked;
+      }
+    }
+    add_run("recovery only after an ACK", "every re-arm acknowledged", std::to_string(arms - unacked) + "/" + std::to_string(arms), unacked == 0);
+  }
+  if (!sc.final_state.empty())
+    add_run("final authority state", sc.final_state,
+            obs.final_state >= 0 ? std::string(authority_state_name(obs.final_state)) + " (" + obs.final_reason.substr(0, 40) + ")" : "none",
+            obs.final_state >= 0 && sc.final_state == authority_state_name(obs.final_state));
+  if (sc.max_follower_step_m >= 0) {
+    double worst = 0;
+    for (size_t k = 1; k < obs.states.size(); ++k) worst = std::max(worst, (obs.states[k].tcp - obs.states[k - 1].tcp).norm());
+    add_run("largest follower step", "<= " + fmt(sc.max_follower_step_m * 1000, "%.1f") + " mm", fmt(worst * 1000, "%.2f") + " mm",
+            !obs.states.empty() && worst <= sc.max_follower_step_m);
+  }
+  for (const auto& c : sc.counters) {
+    int64_t v = 0;
+    if (auto s = obs.counters.find(c.service); s != obs.counters.end())
+      if (auto n = s->second.find(c.name); n != s->second.end()) v = n->second;
+    add_run(c.service + " counter " + c.name, ">= " + std::to_string(c.min), std::to_string(v), v >= c.min);
+  }
+  return rep;
+}
+
+}  // namespace tether

@@ -1,0 +1,150 @@
+#pragma once
+// tether-fault's node: plays a scenario's steps on the bus at their times (device faults as
+// TETHER_FAULT events that device-sim acts on, the relay for device samples, floods, a rogue
+// command owner, process faults through a ProcessControl), observes what the loop does, and
+// judges it against the scenario (PASS/FAIL per step and check). The same node runs in lockstep
+// (LockstepSession, deterministic) and live (run_realtime against a supervised deploy).
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "common/node.hpp"
+#include "services/feedback/feedback.hpp"
+#include "tools/fault/scenario.hpp"
+
+namespace tether {
+
+// Process faults: the supervisor and signals live, node surgery in lockstep.
+class ProcessControl {
+ public:
+  virtual ~ProcessControl() = default;
+  // Each returns "" or a one-line reason it could not act. Times are the runner's clock.
+  virtual std::string kill(const std::string& service, const FaultStep& step, Micros now) = 0;
+  virtual std::string stop(const std::string& service, const FaultStep& step, Micros now) = 0;  // SIGSTOP
+  virtual std::string resume(const std::string& service, Micros now) = 0;                      // SIGCONT
+  virtual std::string restart(const std::string& service, Micros now) = 0;
+  // Called every tick (lockstep emulates the supervisor's restarts here).
+  virtual void tick(Micros /*now*/) {}
+  // The supervisor's status as it arrives (live: where the pids come from).
+  virtual void on_process(const process_status_v2_t& /*p*/) {}
+};
+
+struct FaultObservations {
+  struct Transition {
+    Micros t;
+    int8_t from, to;
+    int16_t reason;
+    std::string text;
+  };
+  struct Command {
+    Micros t;
+    int8_t mode, authority_state;
+  };
+  struct State {
+    Micros t;
+    Eigen::Vector3d tcp;
+  };
+  struct Indication {
+    Micros t;
+    std::string line;
+  };
+  Micros t0 = 0, t_end = 0;
+  int8_t initial_state = -1;             // authority state when the scenario started
+  std::vector<Micros> injected;          // per step
+  std::vector<std::string> step_errors;  // per step: "" or why the action could not be done
+  std::vector<Transition> transitions;
+  std::vector<Command> commands;         // the servo's (rogue commands excluded)
+  std::vector<State> states;
+  std::vector<Micros> acks;
+  std::vector<Indication> indications;   // the operator's status line, every 50 ms
+  std::map<std::string, std::map<std::string, int64_t>> counters;  // latest heartbeat counters
+  int8_t final_state = -1;
+  std::string final_reason;
+};
+
+struct FaultCheck {
+  int step = -1;            // -1: the whole run
+  double at_s = 0;
+  std::string what;         // "cover_tracker: transitions"
+  std::string expected, observed;
+  bool pass = false;
+};
+
+struct FaultReport {
+  std::string scenario, mode;
+  std::vector<FaultCheck> checks;
+  bool pass() const;
+  std::string table() const;  // the PASS/FAIL table
+  std::string json() const;
+};
+
+// Judges observations against the scenario. motion_grace_us: how long a revoke may take to
+// reach the servo over the bus (0 in lockstep; one bus hop live).
+FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros motion_grace_us, const std::string& mode);
+
+class FaultRunner final : public Node {
+ public:
+  FaultRunner(Scenario scenario, ProcessControl& processes, bool publish_episode = true);
+  std::string service_name() const override { return "fault"; }
+  void setup(NodeContext& ctx) override;
+  void on_shutdown(NodeContext& ctx) override;
+
+  // Live: the timeline starts once the loop is up (authority heard, required processes
+  // running); lockstep: at setup. Stops the runtime (request_stop) at duration_s.
+  bool started() const { return started_; }
+  bool finished() const { return finished_; }
+  const FaultObservations& observations() const { return obs_; }
+  const Scenario& scenario() const { return sc_; }
+  void set_wait_for_loop(bool wait) { wait_for_loop_ = wait; }
+
+ private:
+  void tick(NodeContext& ctx, Micros now);
+  void start(NodeContext& ctx, Micros now);
+  void inject(NodeContext& ctx, size_t i, Micros now);
+  void clear(NodeContext& ctx, size_t i, Micros now);
+  void publish_fault(NodeContext& ctx, const FaultStep& st, const std::string& fault, const std::string& target, int8_t phase,
+                     Micros now);
+  void relay(NodeContext& ctx, const device_sample_t& s, Micros now);
+  void publish_episode(NodeContext& ctx, int8_t kind, Micros now);
+
+  Scenario sc_;
+  ProcessControl& processes_;
+  bool publish_episode_;
+  bool wait_for_loop_ = false;
+  bool started_ = false, finished_ = false;
+  FaultObservations obs_;
+  size_t next_step_ = 0;
+  std::vector<Micros> clear_at_;   // per step, 0 = nothing to clear
+  std::vector<bool> cleared_;
+  int64_t fault_seq_ = 0, op_seq_ = 0, episode_seq_ = 0, rogue_seq_ = 0;
+  int8_t authority_state_ = -1;
+  std::string authority_reason_;
+  bool heard_authority_ = false;
+  std::map<std::string, int8_t> process_state_;
+  FeedbackCore feedback_;
+  Micros next_indication_ = 0;
+  // Relay state.
+  std::string relay_mode_ = "none";
+  double relay_value_ = 0, relay_delay_s_ = 0;
+  std::vector<std::pair<Micros, device_sample_t>> delayed_;
+  std::unique_ptr<device_sample_t> held_;  // relay_reorder: waits for the next one
+  uint64_t rng_ = 0x5eed;
+  // Flood and rogue owner.
+  struct Emitter {
+    size_t step;
+    Micros until, next;
+    Micros period;
+  };
+  std::vector<Emitter> floods_, rogues_;
+  follower_state_t last_state_{};
+  bool have_state_ = false;
+  device_sample_t last_upstream_{};
+  std::string episode_id_;
+  Micros first_tick_ = 0;
+};
+
+}  // namespace tether
