@@ -75,3 +75,13 @@ target_compile_definitions(test_supervisor_process PRIVATE TETHER_SUPERVISOR_BIN
                            TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(test_supervisor_process tether-supervisor tether-follower-sim tether-authority tether-mapper tether-servo
                  tether-device-sim)
+
+# Fault drills: the runner and judge, and every shipped scenario in lockstep (one test each).
+tether_gtest(test_fault fault/test_fault.cpp)
+target_link_libraries(test_fault PRIVATE tether_fault)
+file(GLOB TETHER_FAULT_SCENARIOS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/deploy/faults/*.toml)
+foreach(scenario ${TETHER_FAULT_SCENARIOS})
+  get_filename_component(name ${scenario} NAME_WE)
+  add_test(NAME fault.${name} COMMAND tether-fault run ${scenario})
+  set_tests_properties(fault.${name} PROPERTIES TIMEOUT 120)
+endforeach()

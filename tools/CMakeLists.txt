@@ -45,7 +45,7 @@ target_link_libraries(tether-bench-servo PRIVATE tether_servo tether_follower)
 target_compile_definitions(tether-bench-servo PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # Fault drills: scenarios in deploy/faults, lockstep or live against tether-supervisor.
-add_library(tether_fault fault/scenario.cpp fault/fault_runner.cpp fault/process_control.cpp)
+add_library(tether_fault fault/scenario.cpp fault/fault_runner.cpp fault/process_control.cpp fault/run.cpp)
 target_link_libraries(tether_fault PUBLIC tether_session tether_feedback tether_supervisor)
 add_executable(tether-fault fault/main.cpp)
 target_link_libraries(tether-fault PRIVATE tether_fault)

@@ -54,6 +54,7 @@ Servo::Servo(const RobotModel& model, const CollisionChecker* collision, ServoCo
 void Servo::on_state(const follower_state_t& s, Micros) {
   if (s.joint_names != joint_names_) return;  // not our robot
   for (int i = 0; i < n_; ++i) q_meas_[i] = s.position[i];
+  accepted_owner_ = s.accepted_owner;
   if (!have_state_) {
     have_state_ = true;
     q_cmd_ = q_meas_;  // start from the measured state, never from a remembered one
@@ -79,6 +80,15 @@ void Servo::on_authority(const authority_t& a, Micros now) {
 
 void Servo::on_command_heard(const joint_command_t& c, Micros now) {
   if (c.owner == owner_ && c.lease_id == lease_id_) return;
+  // While the follower executes our commands, anyone else on the channel is an intruder: keep
+  // the lease alive (the follower rejects the intruder) and say so. Standing by here would let
+  // the lease lapse and hand the arm to whoever is publishing (the rogue-command drill did).
+  if (accepted_owner_ == owner_) {
+    ++intruder_commands_;
+    intruder_owner_ = c.owner;
+    intruder_seen_ = now;
+    return;
+  }
   if (c.lease_id < lease_id_) {  // an older servo holds the channel: stand by and say so
     conflict_ = true;
     conflict_owner_ = c.owner;

@@ -72,6 +72,10 @@ class Servo {
   std::optional<joint_command_t> shutdown_command(Micros now_us);
 
   bool in_conflict() const { return conflict_; }
+  // Commands from another owner heard while the follower executes ours.
+  int64_t intruder_commands() const { return intruder_commands_; }
+  const std::string& intruder_owner() const { return intruder_owner_; }
+  Micros intruder_seen_us() const { return intruder_seen_; }
   const std::string& conflict_owner() const { return conflict_owner_; }
   const Eigen::VectorXd& commanded() const { return q_cmd_; }
   int8_t effective_authority(Micros now_us) const;
@@ -101,6 +105,10 @@ class Servo {
   Micros ramp_start_ = 0;
   Micros grant_time_ = 0;
   bool conflict_ = false;
+  std::string accepted_owner_;  // the follower's, from its state
+  int64_t intruder_commands_ = 0;
+  std::string intruder_owner_;
+  Micros intruder_seen_ = -1;
   std::string conflict_owner_;
   Micros conflict_seen_ = 0;
   int64_t seq_ = 0;

@@ -46,8 +46,13 @@ void ServoNode::setup(NodeContext& ctx) {
   ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { servo_->on_authority(a, i.now_us); });
   ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& i) {
     const bool was = servo_->in_conflict();
+    const int64_t intruders = servo_->intruder_commands();
     servo_->on_command_heard(c, i.now_us);
     if (!was && servo_->in_conflict()) ctx.log("another servo ('" + c.owner + "') holds TETHER_COMMAND: standing by");
+    if (servo_->intruder_commands() > intruders) {
+      ctx.counters().add("intruder_commands");
+      if (intruders == 0) ctx.log("'" + c.owner + "' publishes on TETHER_COMMAND while we hold the follower: ignored by the follower");
+    }
   });
   ctx.add_timer("command", options_.servo.period_us(), [this, &ctx](Micros now) {
     if (auto c = servo_->step(now)) {
@@ -69,6 +74,8 @@ void ServoNode::on_shutdown(NodeContext& ctx) {
 Health ServoNode::health() const {
   if (servo_ && servo_->in_conflict())
     return {heartbeat_t::STATUS_ERROR, "conflict: '" + servo_->conflict_owner() + "' holds TETHER_COMMAND; not commanding"};
+  if (servo_ && servo_->intruder_seen_us() >= 0)
+    return {heartbeat_t::STATUS_WARN, "intruder '" + servo_->intruder_owner() + "' seen on TETHER_COMMAND"};
   return {heartbeat_t::STATUS_OK, "commanding"};
 }
 

@@ -395,3 +395,29 @@ TEST(Servo, ShutdownCommandsHold) {
   ASSERT_TRUE(c);
   EXPECT_EQ(c->mode, +joint_command_t::MODE_HOLD);
 }
+
+TEST(Servo, AnIntruderOnTheCommandChannelDoesNotMakeTheOwningServoStandBy) {
+  const RobotModel model = RobotModel::load_urdf_file(urdf("arm7"));
+  Servo servo(model, nullptr, {}, "servo@a", 100);
+  follower_state_t s{};
+  s.num_joints = 7;
+  s.joint_names = model.joint_names();
+  const Eigen::VectorXd q = home("arm7");
+  s.position.assign(q.data(), q.data() + 7);
+  s.accepted_owner = "servo@a";  // the follower executes our commands
+  Micros now = 2'000'000;
+  servo.on_state(s, now);
+  joint_command_t rogue{};
+  rogue.owner = "rogue";
+  rogue.lease_id = 1;  // "older" than ours: an older servo would win, a rogue must not
+  int sent = 0;
+  for (int k = 0; k < 50; ++k) {
+    now += 2000;
+    servo.on_command_heard(rogue, now);
+    if (servo.step(now)) ++sent;
+  }
+  EXPECT_EQ(sent, 50) << "the servo stood by and would let its lease lapse";
+  EXPECT_FALSE(servo.in_conflict());
+  EXPECT_EQ(servo.intruder_commands(), 50);
+  EXPECT_EQ(servo.intruder_owner(), "rogue");
+}

@@ -72,10 +72,11 @@ void FaultRunner::setup(NodeContext& ctx) {
                                        processes_.on_process(p);
                                      });
   if (sc_.relay) {
-    ctx.subscribe<device_sample_t>(channel::kDeviceUpstream, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
-      last_upstream_ = s;
-      relay(ctx, s, i.now_us);
-    });
+    // Raw bytes: the relay passes on what it gets, bad messages included (a NaN pose must reach
+    // the authority as the device sent it, not be filtered here).
+    ctx_ = &ctx;
+    relay_sub_ = ctx.lcm().subscribe(channel::kDeviceUpstream, &FaultRunner::on_upstream, this);
+    relay_sub_->setQueueCapacity(kDefaultQueueCapacity);
   }
   ctx.add_timer("fault", kTick_us, [this, &ctx](Micros now) { tick(ctx, now); });
 }
@@ -132,15 +133,15 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
     if (clear_at_[i] > 0 && !cleared_[i] && now >= clear_at_[i]) clear(ctx, i, now);
   // Relay: release delayed samples whose time has come.
   while (!delayed_.empty() && delayed_.front().first <= now) {
-    ctx.publish(channel::kDevice, delayed_.front().second);
+    ctx.publish_raw(channel::kDevice, delayed_.front().second.data(), delayed_.front().second.size());
     delayed_.erase(delayed_.begin());
   }
   // Floods and the rogue owner.
   for (auto& f : floods_) {
     const FaultStep& st = sc_.steps[f.step];
     for (; f.next <= now && f.next < f.until; f.next += f.period) {
-      if (st.payload == "copy" && st.target == channel::kDevice) {
-        ctx.publish(st.target, last_upstream_);
+      if (st.payload == "copy" && !last_upstream_.empty()) {
+        ctx.publish_raw(st.target, last_upstream_.data(), last_upstream_.size());
       } else {
         uint8_t junk[64];
         for (auto& b : junk) b = static_cast<uint8_t>(splitmix64(rng_) & 0xff);
@@ -256,7 +257,7 @@ void FaultRunner::clear(NodeContext& ctx, size_t i, Micros now) {
   if (st.action.rfind("relay_", 0) == 0) {
     relay_mode_ = "none";
     if (held_) {
-      ctx.publish(channel::kDevice, *held_);
+      ctx.publish_raw(channel::kDevice, held_->data(), held_->size());
       held_.reset();
     }
   }
@@ -266,7 +267,13 @@ void FaultRunner::clear(NodeContext& ctx, size_t i, Micros now) {
   }
 }
 
-void FaultRunner::relay(NodeContext& ctx, const device_sample_t& s, Micros now) {
+void FaultRunner::on_upstream(const lcm::ReceiveBuffer* rb, const std::string&) {
+  const auto* d = static_cast<const uint8_t*>(rb->data);
+  last_upstream_.assign(d, d + rb->data_size);
+  relay(*ctx_, last_upstream_, ctx_->now_us());
+}
+
+void FaultRunner::relay(NodeContext& ctx, const Bytes& s, Micros now) {
   if (relay_mode_ == "drop") {
     const double p = relay_value_ > 0 ? relay_value_ : 1.0;  // probability of dropping a sample
     if (uniform01(rng_) < p) return;
@@ -275,24 +282,28 @@ void FaultRunner::relay(NodeContext& ctx, const device_sample_t& s, Micros now) 
     return;
   } else if (relay_mode_ == "reorder") {
     if (!held_) {
-      held_ = std::make_unique<device_sample_t>(s);
+      held_ = std::make_unique<Bytes>(s);
       return;
     }
-    ctx.publish(channel::kDevice, s);  // the newer one first, then the one held back
-    ctx.publish(channel::kDevice, *held_);
+    ctx.publish_raw(channel::kDevice, s.data(), s.size());  // the newer one first, then the one held back
+    ctx.publish_raw(channel::kDevice, held_->data(), held_->size());
     held_.reset();
     return;
   } else if (relay_mode_ == "duplicate") {
-    ctx.publish(channel::kDevice, s);
+    ctx.publish_raw(channel::kDevice, s.data(), s.size());
   }
   if (!delayed_.empty()) {  // keep order behind samples still delayed
     delayed_.push_back({delayed_.back().first, s});
     return;
   }
-  ctx.publish(channel::kDevice, s);
+  ctx.publish_raw(channel::kDevice, s.data(), s.size());
 }
 
 void FaultRunner::on_shutdown(NodeContext& ctx) {
+  if (relay_sub_) {
+    ctx.lcm().unsubscribe(relay_sub_);
+    relay_sub_ = nullptr;
+  }
   for (size_t i = 0; i < sc_.steps.size(); ++i)
     if (clear_at_[i] > 0 && !cleared_[i]) clear(ctx, i, ctx.now_us());
 }
@@ -492,7 +503,7 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
   if (!sc.final_state.empty())
     add_run("final authority state", sc.final_state,
             obs.final_state >= 0 ? std::string(authority_state_name(obs.final_state)) + " (" + obs.final_reason.substr(0, 40) + ")" : "none",
-            obs.final_state >= 0 && sc.final_state == authority_state_name(obs.final_state));
+            obs.final_state >= 0 && ("|" + sc.final_state + "|").find("|" + std::string(authority_state_name(obs.final_state)) + "|") != std::string::npos);
   if (sc.max_follower_step_m >= 0) {
     double worst = 0;
     for (size_t k = 1; k < obs.states.size(); ++k) worst = std::max(worst, (obs.states[k].tcp - obs.states[k - 1].tcp).norm());
@@ -503,7 +514,12 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
     int64_t v = 0;
     if (auto s = obs.counters.find(c.service); s != obs.counters.end())
       if (auto n = s->second.find(c.name); n != s->second.end()) v = n->second;
-    add_run(c.service + " counter " + c.name, ">= " + std::to_string(c.min), std::to_string(v), v >= c.min);
+    std::string others;  // the service's other counters of the same family, for a FAIL's diagnosis
+    if (v < c.min)
+      if (auto s = obs.counters.find(c.service); s != obs.counters.end())
+        for (const auto& [n, x] : s->second)
+          if (n != c.name && n.substr(0, n.find('.')) == c.name.substr(0, c.name.find('.'))) others += " " + n + "=" + std::to_string(x);
+    add_run(c.service + " counter " + c.name, ">= " + std::to_string(c.min), std::to_string(v) + others, v >= c.min);
   }
   return rep;
 }

@@ -108,7 +108,9 @@ class FaultRunner final : public Node {
   void clear(NodeContext& ctx, size_t i, Micros now);
   void publish_fault(NodeContext& ctx, const FaultStep& st, const std::string& fault, const std::string& target, int8_t phase,
                      Micros now);
-  void relay(NodeContext& ctx, const device_sample_t& s, Micros now);
+  using Bytes = std::vector<uint8_t>;
+  void on_upstream(const lcm::ReceiveBuffer* rb, const std::string& channel);
+  void relay(NodeContext& ctx, const Bytes& s, Micros now);
   void publish_episode(NodeContext& ctx, int8_t kind, Micros now);
 
   Scenario sc_;
@@ -130,8 +132,10 @@ class FaultRunner final : public Node {
   // Relay state.
   std::string relay_mode_ = "none";
   double relay_value_ = 0, relay_delay_s_ = 0;
-  std::vector<std::pair<Micros, device_sample_t>> delayed_;
-  std::unique_ptr<device_sample_t> held_;  // relay_reorder: waits for the next one
+  std::vector<std::pair<Micros, Bytes>> delayed_;
+  std::unique_ptr<Bytes> held_;  // relay_reorder: waits for the next one
+  NodeContext* ctx_ = nullptr;
+  lcm::Subscription* relay_sub_ = nullptr;
   uint64_t rng_ = 0x5eed;
   // Flood and rogue owner.
   struct Emitter {
@@ -142,7 +146,7 @@ class FaultRunner final : public Node {
   std::vector<Emitter> floods_, rogues_;
   follower_state_t last_state_{};
   bool have_state_ = false;
-  device_sample_t last_upstream_{};
+  Bytes last_upstream_;
   std::string episode_id_;
   Micros first_tick_ = 0;
 };

@@ -10,49 +10,9 @@
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "services/supervisor/deploy_file.hpp"
-#include "tools/fault/process_control.hpp"
+#include "tools/fault/run.hpp"
 
 namespace fs = std::filesystem;
-
-namespace {
-
-std::vector<std::string> kSessionSections = {"authority", "mapper", "servo", "follower_sim", "device_sim", "operator", "logger", "session"};
-
-tether::FaultReport run_lockstep(const std::string& path, const std::string& log_dir) {
-  tether::Config cfg = tether::Config::load_file(path);
-  tether::Scenario sc = tether::load_scenario(cfg);
-  tether::SessionOptions so = tether::SessionOptions::from(cfg, fs::path(path).parent_path().string(), sc.robot);
-  tether::accept_other_service_sections(cfg, {"scenario", "step", "expect"});
-  cfg.finish();
-  so.device.channel = tether::channel::kDeviceUpstream;  // through the relay
-  so.log_dir = log_dir;
-  so.session_id = "fault-" + sc.name;
-  tether::LockstepProcessControl pc;
-  tether::FaultRunner runner(sc, pc);
-  tether::LockstepSession session(so, {&runner});
-  pc.attach(session);
-  session.lockstep().run_for(tether::from_seconds(sc.duration_s + 1));
-  session.sync_log();
-  return tether::judge(sc, runner.observations(), 0, "lockstep");
-}
-
-tether::FaultReport run_live(const std::string& path, const std::string& url, const std::string& socket) {
-  tether::Config cfg = tether::Config::load_file(path);
-  tether::Scenario sc = tether::load_scenario(cfg);
-  // Service sections configure the lockstep session only; live, the deploy's config rules.
-  tether::accept_other_service_sections(cfg, {"scenario", "step", "expect"});
-  cfg.finish();
-  tether::LiveProcessControl pc(socket);
-  tether::FaultRunner runner(sc, pc);
-  runner.set_wait_for_loop(true);
-  tether::RealtimeOptions rt;
-  if (!url.empty()) rt.lcm_url = url;
-  const int rc = tether::run_realtime(runner, rt);
-  if (!runner.started()) throw std::runtime_error("the scenario never started (exit " + std::to_string(rc) + ")");
-  return tether::judge(sc, runner.observations(), 50'000, "live");
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app("Fault drills: timed faults against the running loop, with expected authority transitions.", "tether-fault");
@@ -87,7 +47,9 @@ int main(int argc, char** argv) {
       ov.log_dir = "/tmp/unused";
       socket = tether::load_deploy_file(deploy_file, ov).control_socket;
     }
-    const tether::FaultReport rep = live ? run_live(scenario, lcm_url, socket) : run_lockstep(scenario, log_dir);
+    tether::LockstepRunOptions lo;
+    lo.log_dir = log_dir;
+    const tether::FaultReport rep = live ? tether::run_scenario_live(scenario, {lcm_url, socket}) : tether::run_scenario_lockstep(scenario, lo);
     std::cout << rep.table();
     if (!json_out.empty()) std::ofstream(json_out) << rep.json() << "\n";
     return rep.pass() ? 0 : 1;

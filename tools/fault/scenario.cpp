@@ -68,7 +68,13 @@ Scenario load_scenario(Config& cfg) {
   sc.start_timeout_s = cfg.get_double("scenario.start_timeout_s", sc.start_timeout_s, 1, 600);
   sc.no_motion_while_revoked = cfg.get_bool("expect.no_motion_while_revoked", sc.no_motion_while_revoked);
   sc.recovery_only_after_ack = cfg.get_bool("expect.recovery_only_after_ack", sc.recovery_only_after_ack);
-  sc.final_state = cfg.get_choice("expect.final_state", "", {"", "REVOKED", "HOLD", "ACTIVE", "DEGRADED"});
+  sc.final_state = cfg.get_string("expect.final_state", "");
+  for (std::string alts = sc.final_state; !alts.empty();) {
+    const size_t bar = alts.find('|');
+    if (authority_state_from_name(alts.substr(0, bar)) < 0)
+      throw ConfigError(sc.path + ": expect.final_state \"" + sc.final_state + "\": states are REVOKED, HOLD, ACTIVE, DEGRADED ('|' for alternatives)");
+    alts = bar == std::string::npos ? "" : alts.substr(bar + 1);
+  }
   sc.max_follower_step_m = cfg.get_double("expect.max_follower_step_m", -1, -1, 10);
   for (size_t i = 0, n = cfg.array_size("expect.counter"); i < n; ++i) {
     const std::string k = "expect.counter[" + std::to_string(i) + "].";

@@ -1,0 +1,213 @@
+// The fault drills: the shipped authority drill passes in lockstep and leaves its faults in the
+// log; a watchdog that ignores staleness makes it FAIL (the drill can fail); the judge fails
+// each kind of wrong behaviour; scenario files with mistakes are refused with the reason.
+#include <gtest/gtest.h>
+#include <lcm/lcm-cpp.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "common/channels.hpp"
+#include "common/decode.hpp"
+#include "services/authority/authority.hpp"
+#include "tools/fault/run.hpp"
+
+using namespace tether;
+using A = authority_t;
+using W = watchdog_event_t;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kDrill = std::string(TETHER_SOURCE_DIR) + "/deploy/faults/authority-drill.toml";
+
+const FaultCheck* find_check(const FaultReport& r, const std::string& what) {
+  for (const auto& c : r.checks)
+    if (c.what == what) return &c;
+  return nullptr;
+}
+
+// A test double: the watchdog with its staleness checks taken out. It re-stamps every sample
+// with the receive time (a frozen device clock goes unseen) and never evaluates sample age.
+class StalenessBlindAuthority final : public Node {
+ public:
+  explicit StalenessBlindAuthority(AuthorityConfig cfg) : cfg_(std::move(cfg)), core_(cfg_, 0) {}
+  std::string service_name() const override { return "authority"; }
+  void setup(NodeContext& ctx) override {
+    core_ = AuthorityMonitor(cfg_, ctx.now_us());
+    ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
+      device_sample_t blind = s;
+      blind.trace.utime_device = i.now_us;
+      core_.on_device(blind, i.now_us);
+      publish(ctx, i.now_us);
+    });
+    ctx.subscribe<operator_event_t>(channel::kOperator, [this, &ctx](const operator_event_t& e, const ReceiveInfo& i) {
+      core_.on_operator(e, i.now_us);
+      publish(ctx, i.now_us);
+    });
+    ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& h, const ReceiveInfo& i) { core_.on_heartbeat(h, i.now_us); });
+    ctx.subscribe<episode_event_t>(channel::kEpisode, [this, &ctx](const episode_event_t& e, const ReceiveInfo& i) {
+      core_.on_episode(e, i.now_us);
+      publish(ctx, i.now_us);
+    });
+    ctx.add_timer("authority", 10'000, [this, &ctx](Micros now) {  // no evaluate(): age is never checked
+      authority_t a = core_.message(now);
+      a.seq = seq_++;
+      ctx.publish(channel::kAuthority, a);
+    });
+  }
+
+ private:
+  void publish(NodeContext& ctx, Micros) {
+    for (const auto& t : core_.take_transitions()) {
+      watchdog_event_t e{};
+      e.seq = wseq_++;
+      e.utime = t.utime;
+      e.from_state = t.from;
+      e.to_state = t.to;
+      e.reason = t.reason;
+      e.reason_text = t.text;
+      e.device_seq = t.device_seq;
+      ctx.publish(channel::kWatchdog, e);
+    }
+  }
+  AuthorityConfig cfg_;
+  AuthorityMonitor core_;
+  int64_t seq_ = 0, wseq_ = 0;
+};
+
+}  // namespace
+
+TEST(FaultDrill, TheAuthorityDrillPassesInLockstepAndItsFaultsAreInTheLog) {
+  const fs::path dir = fs::temp_directory_path() / ("tether-drill-" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  LockstepRunOptions o;
+  o.log_dir = dir.string();
+  const FaultReport r = run_scenario_lockstep(kDrill, o);
+  EXPECT_TRUE(r.pass()) << r.table();
+  // Every step's expectation was checked (not skipped): 9 steps, each with transitions.
+  int transition_checks = 0;
+  for (const auto& c : r.checks) transition_checks += c.what.find(": transitions") != std::string::npos && c.pass;
+  EXPECT_EQ(transition_checks, 9);
+  // The injected faults are recorded: inject and clear for the four timed ones, inject for the rest.
+  int injects = 0, clears = 0;
+  for (const auto& f : fs::recursive_directory_iterator(dir)) {
+    if (f.path().extension() != ".lcmlog") continue;
+    lcm::LogFile log(f.path().string(), "r");
+    while (const lcm::LogEvent* e = log.readNextEvent()) {
+      if (e->channel != channel::kFault) continue;
+      fault_event_t fe;
+      ASSERT_FALSE(decode_only(e->data, static_cast<size_t>(e->datalen), fe));
+      EXPECT_EQ(fe.scenario, "authority-drill");
+      (fe.phase == fault_event_t::PHASE_INJECT ? injects : clears)++;
+    }
+  }
+  EXPECT_EQ(injects, 9);
+  EXPECT_EQ(clears, 4);
+  fs::remove_all(dir);
+}
+
+TEST(FaultDrill, AWatchdogThatIgnoresStalenessFailsTheDrill) {
+  LockstepRunOptions o;
+  o.customize = [](SessionOptions& so) {
+    so.make_authority = [](const AuthorityConfig& c) { return std::make_unique<StalenessBlindAuthority>(c); };
+  };
+  const FaultReport r = run_scenario_lockstep(kDrill, o);
+  EXPECT_FALSE(r.pass()) << r.table();
+  std::cout << r.table();  // what a broken watchdog looks like, for the record
+  const FaultCheck* frozen = find_check(r, "freeze_device_stamp: transitions");
+  ASSERT_NE(frozen, nullptr);
+  EXPECT_FALSE(frozen->pass) << "a frozen device clock went unnoticed, and the drill said so: " << frozen->observed;
+  const FaultCheck* covered = find_check(r, "cover_tracker: transitions");
+  ASSERT_NE(covered, nullptr);
+  EXPECT_TRUE(covered->pass) << "tracking loss is not staleness: the double still sees it";
+}
+
+// The judge on hand-made observations: each wrong behaviour is a FAIL.
+namespace {
+Scenario one_step(const std::string& expect) {
+  Config cfg = Config::from_string(R"(
+[scenario]
+duration_s = 5
+[[step]]
+at_s = 1.0
+action = "cover_tracker"
+expect_transitions = [)" + expect + R"(]
+within_s = 0.05
+expect_output = "hold_measured"
+)");
+  Scenario sc = load_scenario(cfg);
+  cfg.finish();
+  return sc;
+}
+FaultObservations base_obs() {
+  FaultObservations o;
+  o.t0 = 0;
+  o.t_end = 5'000'000;
+  o.initial_state = A::STATE_ACTIVE;
+  o.injected = {1'000'000};
+  o.step_errors = {""};
+  o.final_state = A::STATE_REVOKED;
+  return o;
+}
+}  // namespace
+
+TEST(FaultJudge, PassesTheRightBehaviour) {
+  auto o = base_obs();
+  o.transitions.push_back({1'011'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_TRACKING_LOST, "tracking lost"});
+  for (Micros t = 1'012'000; t < 2'000'000; t += 2000) o.commands.push_back({t, joint_command_t::MODE_HOLD_MEASURED, A::STATE_REVOKED});
+  const auto r = judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), o, 0, "test");
+  EXPECT_TRUE(r.pass()) << r.table();
+}
+
+TEST(FaultJudge, FailsAMissingALateAndAWrongReasonTransition) {
+  auto o = base_obs();
+  EXPECT_FALSE(judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), o, 0, "test").pass()) << "nothing happened";
+  o.transitions.push_back({1'200'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_TRACKING_LOST, "late"});
+  auto r = judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), o, 0, "test");
+  EXPECT_FALSE(find_check(r, "cover_tracker: time to REVOKED")->pass) << "200 ms > within_s";
+  o.transitions[0] = {1'010'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_AGE_HARD, "age"};
+  r = judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), o, 0, "test");
+  EXPECT_FALSE(find_check(r, "cover_tracker: transitions")->pass);
+}
+
+TEST(FaultJudge, FailsMotionWhileRevokedAndRecoveryWithoutAck) {
+  auto o = base_obs();
+  o.transitions.push_back({1'010'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_TRACKING_LOST, ""});
+  o.commands.push_back({1'020'000, joint_command_t::MODE_HOLD_MEASURED, A::STATE_REVOKED});
+  o.commands.push_back({1'030'000, joint_command_t::MODE_POSITION, A::STATE_ACTIVE});  // the servo did not listen
+  o.transitions.push_back({3'000'000, A::STATE_REVOKED, A::STATE_HOLD, W::REASON_ARMED, ""});  // and no ACK came
+  const auto r = judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), o, 0, "test");
+  EXPECT_FALSE(find_check(r, "no motion command while REVOKED")->pass);
+  EXPECT_FALSE(find_check(r, "recovery only after an ACK")->pass);
+  EXPECT_FALSE(find_check(r, "cover_tracker: follower output")->pass);
+  auto acked = o;
+  acked.acks.push_back(2'000'000);
+  EXPECT_TRUE(find_check(judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), acked, 0, "test"), "recovery only after an ACK")->pass);
+}
+
+TEST(FaultScenario, MistakesAreRefusedWithTheReason) {
+  auto error = [](const std::string& text) {
+    try {
+      Config cfg = Config::from_string(text, "s.toml");
+      load_scenario(cfg);
+      cfg.finish();
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"explode\"\n").find("is not one of"), std::string::npos);
+  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_transitions = [\"ACTIVE=>REVOKED\"]\n").find("expected FROM->TO"),
+            std::string::npos);
+  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_transitions = [\"ACTIVE->REVOKED:bogus\"]\n").find("unknown reason bogus"),
+            std::string::npos);
+  EXPECT_NE(error("[[step]]\nat_s = 2\naction = \"operator_ack\"\n[[step]]\nat_s = 1\naction = \"operator_ack\"\n").find("time order"),
+            std::string::npos);
+  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"kill_service\"\n").find("needs a target service"), std::string::npos);
+  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_output = \"hold\"\n").find("need expect_transitions"),
+            std::string::npos);
+  EXPECT_NE(error("[scenario]\nname = \"x\"\n").find("no [[step]] entries"), std::string::npos);
+  EXPECT_NE(error("[expect]\nfinal_state = \"MOVING\"\n[[step]]\nat_s = 1\naction = \"operator_ack\"\n").find("final_state"), std::string::npos);
+}
