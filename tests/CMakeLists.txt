@@ -85,3 +85,7 @@ foreach(scenario ${TETHER_FAULT_SCENARIOS})
   add_test(NAME fault.${name} COMMAND tether-fault run ${scenario})
   set_tests_properties(fault.${name} PROPERTIES TIMEOUT 120)
 endforeach()
+# The same drill live, under the supervisor (timing-sensitive: runs alone).
+add_test(NAME fault.authority_drill_live
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_drill.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7713)
+set_tests_properties(fault.authority_drill_live PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live drill: PASS")

@@ -372,7 +372,7 @@ const char* mode_name(int8_t m) {
 
 }  // namespace
 
-FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace, const std::string& mode) {
+FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace, const std::string& mode, Micros slack) {
   FaultReport rep;
   rep.scenario = sc.name;
   rep.mode = mode;
@@ -408,8 +408,9 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
     add("transitions", exp, got, k == st.expect_transitions.size());
     if (!first) continue;
     const double took = to_seconds(first->t - t_in);
-    add("time to " + std::string(authority_state_name(first->to)), "<= " + fmt(st.within_s, "%.3f") + " s", fmt(took, "%.3f") + " s",
-        took <= st.within_s);
+    const double budget = st.within_s + to_seconds(slack);
+    add("time to " + std::string(authority_state_name(first->to)), "<= " + fmt(budget, "%.3f") + " s", fmt(took, "%.3f") + " s",
+        took <= budget);
     // The state entered by the first expected transition, until it is left.
     Micros state_end = obs.t_end;
     for (const auto& t : tr)

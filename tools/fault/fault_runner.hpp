@@ -83,8 +83,10 @@ struct FaultReport {
 };
 
 // Judges observations against the scenario. motion_grace_us: how long a revoke may take to
-// reach the servo over the bus (0 in lockstep; one bus hop live).
-FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros motion_grace_us, const std::string& mode);
+// reach the servo over the bus (0 in lockstep; one bus hop live). within_slack_us is added to
+// every step's within_s (live: the injection and the transition each cross the bus twice).
+FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros motion_grace_us, const std::string& mode,
+                  Micros within_slack_us = 0);
 
 class FaultRunner final : public Node {
  public:

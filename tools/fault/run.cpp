@@ -41,8 +41,10 @@ FaultReport run_scenario_live(const std::string& path, const LiveRunOptions& opt
   if (!options.lcm_url.empty()) rt.lcm_url = options.lcm_url;
   const int rc = run_realtime(runner, rt);
   if (!runner.started()) throw std::runtime_error("the scenario never started (exit " + std::to_string(rc) + ")");
-  // One bus hop for a revoke to reach the servo, and one servo period.
-  return judge(sc, runner.observations(), 50'000, "live");
+  // 50 ms for a revoke to reach the servo over the bus; 50 ms more for every time budget (a
+  // device fault crosses the bus four times: fault event, upstream sample, relayed sample,
+  // watchdog event).
+  return judge(sc, runner.observations(), 50'000, "live", 50'000);
 }
 
 }  // namespace tether
