@@ -89,3 +89,10 @@ endforeach()
 add_test(NAME fault.authority_drill_live
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_drill.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7713)
 set_tests_properties(fault.authority_drill_live PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live drill: PASS")
+
+# Replay tests: lcm-logplayer into live services, against tests/fixtures/replay.
+tether_gtest(test_replay replay/test_replay.cpp)
+target_link_libraries(test_replay PRIVATE tether_replay)
+target_compile_definitions(test_replay PRIVATE TETHER_AUTHORITY_BIN="$<TARGET_FILE:tether-authority>"
+                           TETHER_MAPPER_BIN="$<TARGET_FILE:tether-mapper>" TETHER_SERVO_BIN="$<TARGET_FILE:tether-servo>")
+add_dependencies(test_replay tether-authority tether-mapper tether-servo)

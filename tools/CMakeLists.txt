@@ -50,3 +50,9 @@ target_link_libraries(tether_fault PUBLIC tether_session tether_feedback tether_
 add_executable(tether-fault fault/main.cpp)
 target_link_libraries(tether-fault PRIVATE tether_fault)
 target_compile_definitions(tether-fault PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Replay tests: reference logs and the field-by-field comparison.
+add_library(tether_replay replay/replay_compare.cpp)
+target_link_libraries(tether_replay PUBLIC tether_common)
+add_executable(tether-replay replay/main.cpp)
+target_link_libraries(tether-replay PRIVATE tether_replay tether_session)

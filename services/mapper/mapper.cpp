@@ -130,7 +130,14 @@ void Mapper::project(Eigen::Vector3d& p, const Eigen::Vector3d& step, bool& satu
 
 std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) {
   if (!have_state_ || !s.pose_valid) return std::nullopt;
-  const double dt = last_us_ > 0 ? to_seconds(now - last_us_) : 0.0;
+  // The filter runs on the device's clock: the sample interval is what the device measured, not
+  // when the bus delivered it (arrival jitter is not motion; and a replayed log filters the same).
+  // A stamp that did not advance falls back to the arrival interval.
+  const Micros stamp = s.trace.utime_device;
+  const double dt = last_device_us_ > 0 && stamp > last_device_us_ ? to_seconds(stamp - last_device_us_)
+                    : last_us_ > 0                                  ? to_seconds(now - last_us_)
+                                                                    : 0.0;
+  last_device_us_ = stamp;
   last_us_ = now;
   const Eigen::Isometry3d raw = device_in_base(s);
   if (cfg_.filter)

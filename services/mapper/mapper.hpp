@@ -80,7 +80,7 @@ class Mapper {
   Eigen::Isometry3d target_ = Eigen::Isometry3d::Identity(), raw_target_ = Eigen::Isometry3d::Identity();
   Eigen::Vector3d intent_ = Eigen::Vector3d::Zero();  // filtered but not projected: saturation is intent - target
   double gripper_ = 1.0;
-  Micros last_us_ = 0;
+  Micros last_us_ = 0, last_device_us_ = 0;
   bool saturated_ = false;
   double saturation_m_ = 0;
 };

@@ -1,0 +1,170 @@
+// Replay tests (the acceptance ladder's first rungs), with lcm-logplayer and live processes:
+//   1. device replay, no follower: the recorded device stream into tether-authority and
+//      tether-mapper: stamps and validity intact, the same authority transitions, no target;
+//   2. process replay: the recorded inputs into live tether-mapper and tether-servo; their
+//      outputs equal the recorded ones field by field within the stated tolerances.
+// The reference log: tests/fixtures/replay (regenerate with the command in its README).
+#include <gtest/gtest.h>
+#include <lcm/lcm-cpp.hpp>
+
+#include <chrono>
+#include <iostream>
+#include <set>
+
+#include "common/channels.hpp"
+#include "common/decode.hpp"
+#include "common/runtime.hpp"
+#include "tests/support/process.hpp"
+#include "tests/support/test_bus.hpp"
+#include "tools/replay/replay_compare.hpp"
+
+using namespace tether;
+using Steady = std::chrono::steady_clock;
+
+namespace {
+
+const std::string kFixtureDir = std::string(TETHER_SOURCE_DIR) + "/tests/fixtures/replay";
+const std::string kFixture = kFixtureDir + "/replay-arm7.lcmlog";
+const std::string kConfig = kFixtureDir + "/replay.toml";
+
+struct Recorded {
+  std::vector<std::pair<std::string, std::vector<uint8_t>>> events;
+};
+Recorded read_log(const std::string& path, const std::set<std::string>& channels) {
+  Recorded r;
+  lcm::LogFile log(path, "r");
+  while (const lcm::LogEvent* e = log.readNextEvent())
+    if (channels.count(e->channel)) {
+      const auto* d = static_cast<const uint8_t*>(e->data);
+      r.events.emplace_back(e->channel, std::vector<uint8_t>(d, d + e->datalen));
+    }
+  return r;
+}
+
+struct Bus {
+  explicit Bus(const std::string& url) : lcm(open_lcm(url)) {
+    lcm->subscribe(".*", &Bus::on, this)->setQueueCapacity(1000000);
+  }
+  void on(const lcm::ReceiveBuffer* rb, const std::string& channel) {
+    const auto* d = static_cast<const uint8_t*>(rb->data);
+    events.emplace_back(channel, std::vector<uint8_t>(d, d + rb->data_size));
+    if (channel == channel::kHeartbeat) {
+      heartbeat_t h;
+      if (!decode_only(rb->data, rb->data_size, h)) heartbeats[h.service] = h;
+    }
+  }
+  void pump_until(const std::function<bool()>& done, double timeout_s) {
+    const auto end = Steady::now() + std::chrono::duration<double>(timeout_s);
+    while (Steady::now() < end && !done()) lcm->handleTimeout(20);
+  }
+  std::unique_ptr<lcm::LCM> lcm;
+  std::vector<std::pair<std::string, std::vector<uint8_t>>> events;
+  std::map<std::string, heartbeat_t> heartbeats;
+};
+
+// Runs lcm-logplayer to completion while the bus is pumped.
+void play(Bus& bus, const std::string& url, const std::string& regex) {
+  const pid_t p = tether::testing::spawn({"/usr/bin/lcm-logplayer", "--lcm-url=" + url, "--regexp=" + regex, kFixture});
+  ASSERT_GT(p, 0);
+  int status = 0;
+  bus.pump_until([&] { return waitpid(p, &status, WNOHANG) == p; }, 60);
+  bus.pump_until([] { return false; }, 0.5);  // the last outputs
+}
+
+int64_t counter(const heartbeat_t& h, const std::string& name) {
+  for (int i = 0; i < h.num_counters; ++i)
+    if (h.counter_names[i] == name) return h.counter_values[i];
+  return 0;
+}
+
+struct Service {
+  pid_t pid;
+  ~Service() {
+    kill(pid, SIGINT);
+    tether::testing::wait_exit(pid, 5000);
+  }
+};
+
+}  // namespace
+
+TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
+  const std::string url = tether::testing::unique_test_lcm_url();
+  Bus bus(url);
+  Service authority{tether::testing::spawn({TETHER_AUTHORITY_BIN, "--lcm-url", url, "--config", kConfig})};
+  Service mapper{tether::testing::spawn({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig})};
+  bus.pump_until([&] { return bus.heartbeats.count("authority") && bus.heartbeats.count("mapper"); }, 10);
+  ASSERT_TRUE(bus.heartbeats.count("authority") && bus.heartbeats.count("mapper"));
+  bus.events.clear();
+  play(bus, url, "^TETHER_(DEVICE|OPERATOR|EPISODE)$");
+
+  // Stamps intact: the replayed device samples are the recorded ones, byte for byte, in order.
+  const Recorded rec = read_log(kFixture, {channel::kDevice, channel::kWatchdog});
+  std::vector<std::vector<uint8_t>> rec_dev, rep_dev;
+  for (const auto& [c, b] : rec.events)
+    if (c == channel::kDevice) rec_dev.push_back(b);
+  for (const auto& [c, b] : bus.events)
+    if (c == channel::kDevice) rep_dev.push_back(b);
+  ASSERT_GT(rec_dev.size(), 200u);
+  ASSERT_EQ(rep_dev.size(), rec_dev.size());
+  EXPECT_TRUE(rep_dev == rec_dev);
+  // Validity: every sample decoded and validated in both services, none rejected.
+  bus.pump_until([] { return false; }, 0.4);  // a heartbeat after the last sample
+  for (const char* svc : {"authority", "mapper"}) {
+    const heartbeat_t& h = bus.heartbeats.at(svc);
+    EXPECT_EQ(counter(h, "rx.TETHER_DEVICE.ok"), static_cast<int64_t>(rec_dev.size())) << svc;
+    for (int i = 0; i < h.num_counters; ++i)
+      if (h.counter_names[i].rfind("rx.TETHER_DEVICE.", 0) == 0) {
+        EXPECT_EQ(h.counter_names[i], "rx.TETHER_DEVICE.ok") << svc;
+      }
+  }
+  // The authority makes the recorded decisions: the same transitions (state and reason), in order.
+  auto transitions = [](const std::vector<std::pair<std::string, std::vector<uint8_t>>>& ev) {
+    std::vector<std::string> t;
+    for (const auto& [c, b] : ev)
+      if (c == channel::kWatchdog) {
+        watchdog_event_t e;
+        if (!decode_only(b.data(), b.size(), e)) t.push_back(std::to_string(e.from_state) + ">" + std::to_string(e.to_state) + ":" + std::to_string(e.reason));
+      }
+    return t;
+  };
+  const auto rec_t = transitions(rec.events), rep_t = transitions(bus.events);
+  ASSERT_GE(rec_t.size(), 2u) << "the fixture should arm and engage";
+  ASSERT_GE(rep_t.size(), rec_t.size());
+  EXPECT_EQ(std::vector<std::string>(rep_t.begin(), rep_t.begin() + static_cast<long>(rec_t.size())), rec_t);
+  // Then the log ends: the stream goes stale and the authority revokes on age, as it must.
+  ASSERT_GT(rep_t.size(), rec_t.size());
+  EXPECT_EQ(rep_t.back(), "3>0:" + std::to_string(watchdog_event_t::REASON_AGE_HARD)) << "DEGRADED -> REVOKED on age after the last sample";
+  // No follower, no state: the mapper has nothing to map onto and publishes no target.
+  int targets = 0;
+  for (const auto& [c, b] : bus.events) targets += c == channel::kTarget;
+  EXPECT_EQ(targets, 0);
+}
+
+TEST(Replay, LiveMapperAndServoReproduceTheRecordedOutputsFieldByField) {
+  const std::string url = tether::testing::unique_test_lcm_url();
+  Bus bus(url);
+  Service mapper{tether::testing::spawn({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig})};
+  Service servo{tether::testing::spawn({TETHER_SERVO_BIN, "--lcm-url", url, "--config", kConfig})};
+  bus.pump_until([&] { return bus.heartbeats.count("servo") && bus.heartbeats.count("mapper"); }, 10);
+  ASSERT_TRUE(bus.heartbeats.count("servo") && bus.heartbeats.count("mapper"));
+  bus.events.clear();
+  play(bus, url, "^TETHER_(DEVICE|OPERATOR|STATE|AUTHORITY|CALIBRATION|EPISODE)$");
+  ReplayOutputs replayed;
+  for (const auto& [c, b] : bus.events) replayed.add(c, b.data(), b.size());
+  const ReplayOutputs recorded = ReplayOutputs::from_log(kFixture);
+  const ReplayComparison cmp = compare_replay(recorded, replayed);
+  std::cout << cmp.table();
+  EXPECT_TRUE(cmp.pass()) << cmp.table();
+}
+
+TEST(Replay, TheComparisonCatchesAChangedOutput) {
+  const ReplayOutputs recorded = ReplayOutputs::from_log(kFixture);
+  EXPECT_TRUE(compare_replay(recorded, recorded).pass());
+  ReplayOutputs moved = recorded;
+  auto it = std::next(moved.targets.begin(), static_cast<long>(moved.targets.size() / 2));
+  it->second.tcp_target.position[2] += 0.001;  // one target 1 mm off
+  EXPECT_FALSE(compare_replay(recorded, moved).pass());
+  ReplayOutputs lost = recorded;
+  for (auto c = lost.commands.begin(); c != lost.commands.end();) c = lost.commands.size() > recorded.commands.size() / 2 ? lost.commands.erase(c) : std::next(c);
+  EXPECT_FALSE(compare_replay(recorded, lost).pass()) << "half the commands missing";
+}
