@@ -35,6 +35,7 @@ find_package(fcl REQUIRED)
 find_package(mujoco REQUIRED)    # needs libqhull-dev for its include path
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(OpenGL REQUIRED COMPONENTS EGL)
+find_package(benchmark REQUIRED)  # Google Benchmark (libbenchmark-dev), for tools/bench
 
 include(cmake/TetherLcmTypes.cmake)
 tether_lcmtypes(tether_lcmtypes ${CMAKE_CURRENT_SOURCE_DIR}/lcmtypes/tether)

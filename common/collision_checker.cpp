@@ -1,5 +1,8 @@
 #include "common/collision_checker.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 #include <fcl/narrowphase/collision.h>
 #include <fcl/narrowphase/distance.h>
 
@@ -12,9 +15,68 @@ namespace {
 fcl::Transform3d to_fcl(const Eigen::Isometry3d& T) { return fcl::Transform3d(T.matrix()); }
 }  // namespace
 
+namespace {
+
+// Smallest distance between segments [p0,p1] and [q0,q1] (Ericson, Real-Time Collision
+// Detection, 5.1.9).
+double segment_distance(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& q0, const Eigen::Vector3d& q1) {
+  const Eigen::Vector3d d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  double s = 0, t = 0;
+  constexpr double eps = 1e-12;
+  if (a <= eps && e <= eps) return r.norm();
+  if (a <= eps) {
+    t = std::clamp(f / e, 0.0, 1.0);
+  } else {
+    const double c = d1.dot(r);
+    if (e <= eps) {
+      s = std::clamp(-c / a, 0.0, 1.0);
+    } else {
+      const double b = d1.dot(d2), denom = a * e - b * b;
+      s = denom > eps ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0) {
+        t = 0;
+        s = std::clamp(-c / a, 0.0, 1.0);
+      } else if (t > 1) {
+        t = 1;
+        s = std::clamp((b - c) / a, 0.0, 1.0);
+      }
+    }
+  }
+  return ((p0 + d1 * s) - (q0 + d2 * t)).norm();
+}
+
+}  // namespace
+
+// A capsule (segment + radius, in the shape's frame) that contains the shape: the cylinder's
+// axis with its radius, a box's longest axis with its cross-section half-diagonal, a sphere's
+// centre; anything else its local AABB's bounding sphere.
+CollisionChecker::Sphere CollisionChecker::bounding_capsule(fcl::CollisionGeometry<double>& g) {
+  if (auto* c = dynamic_cast<const fcl::Cylinderd*>(&g)) return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
+  if (auto* c = dynamic_cast<const fcl::Capsuled*>(&g)) return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
+  if (auto* s = dynamic_cast<const fcl::Sphered*>(&g)) return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), s->radius};
+  if (auto* b = dynamic_cast<const fcl::Boxd*>(&g)) {
+    const Eigen::Vector3d h = b->side / 2;
+    int axis = 0;
+    h.maxCoeff(&axis);
+    Eigen::Vector3d end = Eigen::Vector3d::Zero();
+    end[axis] = h[axis];
+    double r2 = 0;
+    for (int i = 0; i < 3; ++i)
+      if (i != axis) r2 += h[i] * h[i];
+    return {-end, end, std::sqrt(r2)};
+  }
+  g.computeLocalAABB();
+  return {g.aabb_center, g.aabb_center, g.aabb_radius};
+}
+
 CollisionChecker::CollisionChecker(const RobotModel& model, std::vector<Obstacle> obstacles, Options options)
     : model_(model), obstacles_(std::move(obstacles)) {
   const auto& shapes = model_.collision_shapes();
+  auto sphere = [](fcl::CollisionGeometry<double>& g) { return bounding_capsule(g); };
+  for (const auto& sh : shapes) shape_spheres_.push_back(sphere(*sh.geometry));
+  for (const auto& o : obstacles_) obstacle_spheres_.push_back(sphere(*o.geometry));
   const auto& links = model_.segment_links();
   for (const auto& s : shapes) {
     int seg = -1;
@@ -103,11 +165,26 @@ double CollisionChecker::pair_distance(const Pair& p, const Eigen::VectorXd& q) 
   return distance_at(p, shape_poses(q));
 }
 
-std::vector<double> CollisionChecker::distances(const Eigen::VectorXd& q) const {
+std::vector<double> CollisionChecker::distances(const Eigen::VectorXd& q, double exact_below_m) const {
   const auto poses = shape_poses(q);
   std::vector<double> d;
   d.reserve(pairs_.size());
-  for (const auto& p : pairs_) d.push_back(distance_at(p, poses));
+  for (const auto& p : pairs_) {
+    if (std::isfinite(exact_below_m)) {
+      // Bounding capsules first: a pair whose capsules are this far apart cannot be nearer, and
+      // FCL is not asked.
+      const Sphere& sa = shape_spheres_[p.a];
+      const Sphere& sb = p.scene ? obstacle_spheres_[p.b] : shape_spheres_[p.b];
+      const Eigen::Isometry3d& Tb = p.scene ? obstacles_[p.b].pose : poses[p.b];
+      const double bound =
+          segment_distance(poses[p.a] * sa.p0, poses[p.a] * sa.p1, Tb * sb.p0, Tb * sb.p1) - sa.radius - sb.radius;
+      if (bound >= exact_below_m) {
+        d.push_back(bound);
+        continue;
+      }
+    }
+    d.push_back(distance_at(p, poses));
+  }
   return d;
 }
 

@@ -47,8 +47,11 @@ class CollisionChecker {
       : CollisionChecker(model, std::move(obstacles), Options{}) {}
 
   CollisionReport check(const Eigen::VectorXd& q) const;
-  // Signed distance of every checked pair at q, in pairs() order.
-  std::vector<double> distances(const Eigen::VectorXd& q) const;
+  // Signed distance of every checked pair at q, in pairs() order. With exact_below_m, a pair
+  // whose bounding capsules are at least that far apart gets the sphere distance instead (a lower
+  // bound >= exact_below_m, no FCL call): exact where it matters, cheap where it does not.
+  std::vector<double> distances(const Eigen::VectorXd& q,
+                                double exact_below_m = std::numeric_limits<double>::infinity()) const;
   // Signed distance of one pair at q.
   double pair_distance(const Pair& p, const Eigen::VectorXd& q) const;
 
@@ -65,6 +68,12 @@ class CollisionChecker {
                          const Eigen::Isometry3d& Tb) const;
   const RobotModel& model_;
   std::vector<Obstacle> obstacles_;
+  struct Sphere {  // a bounding capsule: segment p0-p1 in the shape's frame, radius
+    Eigen::Vector3d p0, p1;
+    double radius;
+  };
+  static Sphere bounding_capsule(fcl::CollisionGeometry<double>& g);
+  std::vector<Sphere> shape_spheres_, obstacle_spheres_;
   std::vector<int> shape_segment_;  // -1 = base link
   std::vector<Pair> pairs_;
   std::vector<std::string> disabled_;

@@ -28,6 +28,7 @@ ServoConfig ServoConfig::from(Config& cfg) {
   c.self_stop_m = cfg.get_double("servo.self_stop_m", c.self_stop_m, 0, 1);
   c.scene_stop_m = cfg.get_double("servo.scene_stop_m", c.scene_stop_m, 0, 1);
   c.slow_band_m = cfg.get_double("servo.slow_band_m", c.slow_band_m, 0.001, 1);
+  c.collision_exact_margin_m = cfg.get_double("servo.collision_exact_margin_m", c.collision_exact_margin_m, 0, 10);
   c.target_max_age_s = cfg.get_double("servo.target_max_age_s", c.target_max_age_s, 0.001, 10);
   c.authority_timeout_s = cfg.get_double("servo.authority_timeout_s", c.authority_timeout_s, 0.001, 10);
   c.ramp_time_s = cfg.get_double("servo.ramp_time_s", c.ramp_time_s, 0, 10);
@@ -269,8 +270,14 @@ std::optional<joint_command_t> Servo::step(Micros now) {
   // Collision: direction-aware, per pair.
   double s_col = 1.0;
   if (collision_ && !collision_->pairs().empty()) {
-    const auto d_now = collision_->distances(q_cmd_);
-    const auto d_next = collision_->distances(q_cmd_ + dq);
+    // Only pairs within the slow band (plus this cycle's motion) can scale the motion: those are
+    // computed exactly; the rest get a cheaper lower bound that is beyond the band anyway.
+    // This cycle's motion moves any point of the arm by at most sum|dq_j| x reach (1.5 m bounds
+    // both shipped arms' reach), so the band grows with the step.
+    const double band = std::max(cfg_.scene_stop_m, cfg_.self_stop_m) + cfg_.slow_band_m + cfg_.collision_exact_margin_m +
+                        1.5 * dq.cwiseAbs().sum();
+    const auto d_now = collision_->distances(q_cmd_, band);
+    const auto d_next = collision_->distances(q_cmd_ + dq, band);
     size_t nearest = 0;
     for (size_t k = 0; k < d_now.size(); ++k) {
       if (d_now[k] < d_now[nearest]) nearest = k;

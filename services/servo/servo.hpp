@@ -43,6 +43,7 @@ struct ServoConfig {
   double self_stop_m = 0.01;           // [m] self-collision stop distance (MoveIt: 0.01)
   double scene_stop_m = 0.02;          // [m] scene-collision stop distance (MoveIt: 0.02)
   double slow_band_m = 0.05;           // [m] slowing starts this far before the stop distance
+  double collision_exact_margin_m = 0.01;  // [m] beyond stop + slow band + this, pair distances are sphere bounds (no FCL)
   double target_max_age_s = 0.1;       // [s] older targets are ignored (HOLD)
   double authority_timeout_s = 0.1;    // [s] no TETHER_AUTHORITY this long = REVOKED
   double ramp_time_s = 0.3;            // [s] twist ramps from 0 to 1 after every grant

@@ -138,3 +138,34 @@ TEST(CollisionChecker, FclAndMujocoAgreeOnWhichPairsTouchOverRandomPoses) {
     EXPECT_GT(touching, 10) << robot << ": random poses should include some self or table contacts";
   }
 }
+
+TEST(CollisionChecker, BoundedDistancesAreExactInsideTheBandAndLowerBoundsOutside) {
+  for (const std::string robot : {"arm7", "arm6"}) {
+    Scene s(robot);
+    CollisionChecker checker(s.model, static_obstacles(s.follower.model(), s.follower.data(), "base_link", s.robot_bodies()));
+    uint64_t rng = 7;
+    const double band = 0.13;
+    int exact = 0, bounded = 0;
+    for (int k = 0; k < 200; ++k) {
+      Eigen::VectorXd q(s.model.num_joints());
+      for (int i = 0; i < q.size(); ++i) {
+        const auto& l = s.model.joint_limits()[i];
+        q[i] = l.lower + (l.upper - l.lower) * uniform01(rng);
+      }
+      const auto all = checker.distances(q), cheap = checker.distances(q, band);
+      ASSERT_EQ(all.size(), cheap.size());
+      for (size_t p = 0; p < all.size(); ++p) {
+        EXPECT_LE(cheap[p], all[p] + 1e-9) << robot << " " << checker.pair_name(checker.pairs()[p]) << ": a bound above the distance";
+        if (all[p] < band) {
+          EXPECT_EQ(cheap[p], all[p]) << "inside the band the distance is exact";
+          ++exact;
+        } else if (cheap[p] != all[p]) {
+          EXPECT_GE(cheap[p], band);
+          ++bounded;
+        }
+      }
+    }
+    EXPECT_GT(exact, 100) << robot;
+    EXPECT_GT(bounded, 1000) << robot << ": the bound should spare most FCL calls";
+  }
+}

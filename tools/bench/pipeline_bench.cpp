@@ -1,0 +1,231 @@
+// tether-bench-pipeline: the loop's latency live. device-sim -> mapper -> servo -> follower-sim
+// (plus authority) as separate processes over UDP multicast at each rate (device, servo and
+// follower state all at that rate), for --seconds each: per-stage and end-to-end p50/p95/p99/max
+// from the trace stamps. In the same run, on the same bus, a bare LCM hop between two trivial
+// processes at the same rate: the ratio end-to-end / (3 hops x bare hop) at p50 says what the
+// stack adds beyond the transport.
+#include <fcntl.h>
+
+#include <filesystem>
+#include <iostream>
+#include <map>
+
+#include "common/channels.hpp"
+#include "common/cli.hpp"
+#include "common/decode.hpp"
+#include "common/runtime.hpp"
+#include "tools/bench/bench_util.hpp"
+
+namespace {
+
+constexpr const char* kHopChannel = "BENCH_HOP";
+volatile sig_atomic_t g_stop = 0;
+
+// --role hop: publish a stamped sample at the rate (the bare hop's sender).
+int run_hop_sender(const std::string& url, double rate_hz, double seconds) {
+  auto lcm = tether::open_lcm(url);
+  tether::SystemClock clock;
+  const tether::Micros period = tether::period_from_rate_hz(rate_hz);
+  tether::Micros next = clock.now_us();
+  const tether::Micros end = next + tether::from_seconds(seconds);
+  std::vector<uint8_t> buf;
+  int64_t seq = 0;
+  signal(SIGINT, [](int) { g_stop = 1; });
+  while (!g_stop && clock.now_us() < end) {
+    tether::device_sample_t s{};
+    s.seq = seq++;
+    s.trace.utime_acquire = s.trace.utime_device = clock.now_us();
+    s.trace.device_seq = s.seq;
+    s.pose.orientation[0] = 1;
+    s.device_id = "hop";
+    tether::encode_into(s, buf);
+    lcm->publish(kHopChannel, buf.data(), static_cast<unsigned>(buf.size()));
+    next += period;
+    const tether::Micros wait = next - clock.now_us();
+    if (wait > 0) std::this_thread::sleep_for(std::chrono::microseconds(wait));
+  }
+  return 0;
+}
+
+struct Collector {
+  tether::SystemClock clock;
+  bool measuring = false;
+  tether::StreamingStats acquire_mapped, mapped_command, command_state, acquire_state, hop;
+  tether::StreamingStats acquire_state_moving;
+  int64_t last_state_command_us = 0;
+  int8_t authority = -1;
+  bool task_success = false;
+  std::string episode;
+  int64_t targets = 0, commands = 0, states = 0, hops = 0;
+  void on_target(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::target_t t;
+    if (tether::decode_only(rb->data, rb->data_size, t) || !measuring) return;
+    ++targets;
+    if (t.trace.utime_acquire > 0) acquire_mapped.add(static_cast<double>(t.trace.utime_mapped - t.trace.utime_acquire));
+  }
+  void on_command(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::joint_command_t c;
+    if (tether::decode_only(rb->data, rb->data_size, c) || !measuring) return;
+    ++commands;
+    if (c.mode == tether::joint_command_t::MODE_POSITION && c.trace.utime_mapped > 0)
+      mapped_command.add(static_cast<double>(c.trace.utime_command - c.trace.utime_mapped));
+  }
+  void on_state(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::follower_state_t s;
+    if (tether::decode_only(rb->data, rb->data_size, s) || !measuring) return;
+    ++states;
+    // The first state after each accepted command: that command's effect is visible from here.
+    if (s.trace.utime_command <= 0 || s.trace.utime_command == last_state_command_us) return;
+    last_state_command_us = s.trace.utime_command;
+    command_state.add(static_cast<double>(s.trace.utime_state - s.trace.utime_command));
+    if (s.trace.utime_acquire > 0) {
+      const double e2e = static_cast<double>(s.trace.utime_state - s.trace.utime_acquire);
+      acquire_state.add(e2e);
+      if (s.mode == tether::follower_state_t::MODE_FOLLOWING && authority == tether::authority_t::STATE_ACTIVE) acquire_state_moving.add(e2e);
+    }
+  }
+  void on_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::device_sample_t s;
+    if (tether::decode_only(rb->data, rb->data_size, s) || !measuring) return;
+    ++hops;
+    hop.add(static_cast<double>(clock.now_us() - s.trace.utime_acquire));
+  }
+  void on_authority(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::authority_t a;
+    if (!tether::decode_only(rb->data, rb->data_size, a)) authority = a.state;
+  }
+  void on_task(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::task_state_t t;
+    if (!tether::decode_only(rb->data, rb->data_size, t)) task_success = t.success && t.episode_id == episode;
+  }
+};
+
+nlohmann::json run_rate(double rate, double seconds, int port, const std::string& robot, const std::string& self, std::string& table) {
+  namespace fs = std::filesystem;
+  using namespace tether;
+  const std::string url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
+  const fs::path dir = fs::temp_directory_path() / ("tether-bench-pipeline-" + std::to_string(getpid()) + "-" + std::to_string(port));
+  fs::create_directories(dir);
+  const std::string cfg = (dir / "session.toml").string();
+  {
+    std::ofstream f(cfg);
+    f << "[authority]\ndevice_rate_hz = " << rate << "\nrequired_services = [\"servo\", \"follower-sim\"]\n"
+      << "[device_sim]\nrate_hz = " << rate << "\n[servo]\nrate_hz = " << rate << "\n[follower_sim]\nstate_rate_hz = " << rate
+      << "\ncameras = []\n";
+  }
+  const std::string b = bench::build_dir();
+  std::vector<pid_t> pids;
+  auto start = [&](const std::vector<std::string>& args, const std::string& name) {
+    pids.push_back(bench::spawn(args, (dir / (name + ".log")).string()));
+  };
+  start({b + "/services/follower_sim/tether-follower-sim", "--lcm-url", url, "--config", cfg, "--robot", robot}, "follower-sim");
+  start({b + "/services/authority/tether-authority", "--lcm-url", url, "--config", cfg}, "authority");
+  start({b + "/services/mapper/tether-mapper", "--lcm-url", url, "--config", cfg}, "mapper");
+  start({b + "/services/servo/tether-servo", "--lcm-url", url, "--config", cfg, "--robot", robot}, "servo");
+  start({b + "/services/device_sim/tether-device-sim", "--lcm-url", url, "--config", cfg}, "device-sim");
+  start({self, "--role", "hop", "--lcm-url", url, "--rate", std::to_string(rate), "--seconds", std::to_string(seconds + 5)}, "hop");
+
+  auto lcm = open_lcm(url);
+  Collector c;
+  for (const char* ch : {channel::kTarget, channel::kCommand, channel::kState, kHopChannel, channel::kAuthority, channel::kTask}) {
+    lcm::Subscription* s = nullptr;
+    if (std::string(ch) == channel::kTarget) s = lcm->subscribe(ch, &Collector::on_target, &c);
+    if (std::string(ch) == channel::kCommand) s = lcm->subscribe(ch, &Collector::on_command, &c);
+    if (std::string(ch) == channel::kState) s = lcm->subscribe(ch, &Collector::on_state, &c);
+    if (std::string(ch) == kHopChannel) s = lcm->subscribe(ch, &Collector::on_hop, &c);
+    if (std::string(ch) == channel::kAuthority) s = lcm->subscribe(ch, &Collector::on_authority, &c);
+    if (std::string(ch) == channel::kTask) s = lcm->subscribe(ch, &Collector::on_task, &c);
+    s->setQueueCapacity(100000);
+  }
+  SystemClock clock;
+  int64_t ep = 0, eseq = 0;
+  std::vector<uint8_t> buf;
+  auto new_episode = [&] {
+    for (int8_t kind : {episode_event_t::KIND_RESET, episode_event_t::KIND_START}) {
+      episode_event_t e{};
+      e.seq = eseq++;
+      e.utime = clock.now_us();
+      e.kind = kind;
+      e.episode_id = "bench" + std::to_string(ep);
+      e.session_id = "bench";
+      e.seed = ep + 1;
+      encode_into(e, buf);
+      lcm->publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+    }
+    c.episode = "bench" + std::to_string(ep++);
+    c.task_success = false;
+  };
+  const Micros t0 = clock.now_us();
+  Micros episode_at = t0 + kMicrosPerSecond, end = t0 + from_seconds(2 + seconds), last_progress = t0;
+  bool started = false;
+  while (clock.now_us() < end) {
+    lcm->handleTimeout(20);
+    const Micros now = clock.now_us();
+    if (now >= episode_at || (started && c.task_success)) {
+      new_episode();
+      episode_at = now + 15 * kMicrosPerSecond;  // the operator repeats the task
+      started = true;
+    }
+    if (!c.measuring && now >= t0 + 2 * kMicrosPerSecond) c.measuring = true;  // warm-up over
+    if (now - last_progress >= 5 * kMicrosPerSecond) {
+      std::cerr << "pipeline " << rate << " Hz: " << to_seconds(now - t0 - 2 * kMicrosPerSecond) << "/" << seconds << " s, e2e p50 "
+                << c.acquire_state.p50() / 1e3 << " ms\n";
+      last_progress = now;
+    }
+  }
+  for (auto it = pids.rbegin(); it != pids.rend(); ++it) bench::stop(*it);
+  fs::remove_all(dir);
+
+  const double hop50 = c.hop.p50();
+  const double ratio = hop50 > 0 ? c.acquire_state.p50() / (3 * hop50) : 0;
+  char head[160];
+  std::snprintf(head, sizeof head, "\n%.0f Hz, %.0f s, %s\n", rate, seconds, robot.c_str());
+  table += head + bench::stats_header();
+  table += bench::stats_row("acquire->mapped", c.acquire_mapped) + bench::stats_row("mapped->command", c.mapped_command) +
+           bench::stats_row("command->state", c.command_state) + bench::stats_row("acquire->state (e2e)", c.acquire_state) +
+           bench::stats_row("  e2e while moving", c.acquire_state_moving) + bench::stats_row("bare LCM hop", c.hop);
+  char r[200];
+  std::snprintf(r, sizeof r, "ratio e2e p50 / (3 x bare hop p50) = %.2f   (target <= 1.5); e2e p99 %.3f ms (target <= 1 ms at 1 kHz)\n", ratio,
+                c.acquire_state.quantile(0.99) / 1e3);
+  table += r;
+  return {{"rate_hz", rate},
+          {"seconds", seconds},
+          {"robot", robot},
+          {"stages",
+           {{"acquire_mapped", bench::stats_json(c.acquire_mapped)},
+            {"mapped_command", bench::stats_json(c.mapped_command)},
+            {"command_state", bench::stats_json(c.command_state)},
+            {"acquire_state", bench::stats_json(c.acquire_state)},
+            {"acquire_state_moving", bench::stats_json(c.acquire_state_moving)},
+            {"bare_hop", bench::stats_json(c.hop)}}},
+          {"ratio_e2e_p50_to_3_hops", ratio},
+          {"messages", {{"targets", c.targets}, {"commands", c.commands}, {"states", c.states}, {"hops", c.hops}}}};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app("Live pipeline latency per stage and end to end, beside a bare LCM hop in the same run.", "tether-bench-pipeline");
+  std::vector<double> rates = {500, 1000};
+  double seconds = 30;
+  std::string robot = "arm7", json, role, url;
+  double rate = 0;
+  app.add_option("--rates", rates, "device/servo/state rates to run [Hz]")->delimiter(',');
+  app.add_option("--seconds", seconds, "measuring time per rate (after 2 s of warm-up)");
+  app.add_option("--robot", robot)->check(CLI::IsMember({"arm7", "arm6"}));
+  app.add_option("--json", json, "write the results here");
+  app.add_option("--role", role, "internal: hop (the bare hop's sender)")->group("");
+  app.add_option("--lcm-url", url)->group("");
+  app.add_option("--rate", rate)->group("");
+  return tether::run_main(app, argc, argv, [&]() -> int {
+    if (role == "hop") return run_hop_sender(url, rate, seconds);
+    const std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
+    nlohmann::json out = {{"benchmark", "pipeline"}, {"runs", nlohmann::json::array()}};
+    std::string table;
+    int port = 7730;
+    for (double r : rates) out["runs"].push_back(run_rate(r, seconds, port++, robot, self, table));
+    std::cout << table;
+    tether::bench::write_json(json, out);
+    return 0;
+  });
+}

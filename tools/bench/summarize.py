@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""Merges the benchmark JSON files of tools/bench/run-all into bench-results.json, with the
+machine they ran on and each target of issue 8 checked; prints the summary table (Markdown)."""
+import json
+import os
+import platform
+import sys
+import time
+
+tmp, out, elapsed, version = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+
+
+def load(name):
+    with open(os.path.join(tmp, name + ".json")) as f:
+        return json.load(f)
+
+
+def cpu_model():
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+results = {name: load(name) for name in ("pipeline", "servo", "logger", "lockstep", "cpu")}
+mem_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+machine = {"cpu": cpu_model(), "cores": os.cpu_count(), "memory_gib": round(mem_gib, 1), "kernel": platform.release(),
+           "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "software": version, "elapsed_s": elapsed}
+
+rows = []  # (figure, value, target, met)
+for run in results["pipeline"]["runs"]:
+    st = run["stages"]
+    e2e, hop = st["acquire_state"], st["bare_hop"]
+    rate = int(run["rate_hz"])
+    rows.append((f"pipeline {rate} Hz: end-to-end p50 / p99 / max", f'{e2e["p50_ms"]:.3f} / {e2e["p99_ms"]:.3f} / {e2e["max_ms"]:.3f} ms',
+                 "p99 <= 1 ms at 1 kHz" if rate == 1000 else "-", (e2e["p99_ms"] <= 1.0) if rate == 1000 else None))
+    rows.append((f"pipeline {rate} Hz: stages p50 (acquire->mapped, mapped->command, command->state)",
+                 f'{st["acquire_mapped"]["p50_ms"]:.3f}, {st["mapped_command"]["p50_ms"]:.3f}, {st["command_state"]["p50_ms"]:.3f} ms', "-", None))
+    rows.append((f"pipeline {rate} Hz: bare LCM hop p50 / p99", f'{hop["p50_ms"]:.3f} / {hop["p99_ms"]:.3f} ms', "-", None))
+    rows.append((f"pipeline {rate} Hz: e2e p50 / (3 x bare hop p50)", f'{run["ratio_e2e_p50_to_3_hops"]:.2f}', "<= 1.5",
+                 run["ratio_e2e_p50_to_3_hops"] <= 1.5))
+servo = {}
+for b in results["servo"]["benchmarks"]:
+    if b.get("aggregate_name") == "median":
+        servo[b["run_name"]] = b["real_time"]
+for arm in ("arm7", "arm6"):
+    c, n, k = servo.get(f"servo_cycle/{arm}/collision"), servo.get(f"servo_cycle/{arm}/no_collision"), servo.get(f"kdl_wdls_solve/{arm}")
+    if c is not None:
+        rows.append((f"servo cycle {arm}, collision on (median)", f"{c:.1f} us", "<= 30 us (arm7)" if arm == "arm7" else "-",
+                     (c <= 30) if arm == "arm7" else None))
+        rows.append((f"servo cycle {arm}, no collision / bare KDL wdls solve", f"{n:.1f} / {k:.1f} us", "-", None))
+lg = results["logger"]["zero_loss_max_rate_hz"]
+
+
+def clean_up_to(key):
+    """The highest rate such that every trial up to it lost nothing (one lossy trial ends it)."""
+    best = 0
+    for t in sorted(results["logger"]["trials"], key=lambda t: t["aggregate_rate_hz"]):
+        if t[key]["lost"] != 0:
+            break
+        best = t["aggregate_rate_hz"]
+    return best
+
+
+strict = {k: clean_up_to(k) for k in ("tether_logger", "lcm_logger")}
+losses = "; ".join(f'{t["aggregate_rate_hz"]:.0f}/s: {t["tether_logger"]["lost"]} vs {t["lcm_logger"]["lost"]}' for t in results["logger"]["trials"])
+rows.append(("logger: highest zero-loss trial, tether-logger / lcm-logger", f'{lg["tether_logger"]:.0f} / {lg["lcm_logger"]:.0f} msg/s', "-", None))
+rows.append(("logger: zero loss at every rate up to, tether-logger / lcm-logger", f'{strict["tether_logger"]:.0f} / {strict["lcm_logger"]:.0f} msg/s',
+             ">= 20000 and >= lcm-logger", strict["tether_logger"] >= 20000 and strict["tether_logger"] >= strict["lcm_logger"]))
+rows.append(("logger: messages lost per trial, tether-logger vs lcm-logger", losses, "-", None))
+ls = results["lockstep"]
+rows.append(("lockstep real-time factor, cameras off / on / bare mj_step",
+             f'{ls["cameras_off"]["real_time_factor"]:.1f} / {ls["cameras_on"]["real_time_factor"]:.1f} / {ls["bare_mj_step"]["real_time_factor"]:.0f} x',
+             ">= 20x cameras off", ls["cameras_off"]["real_time_factor"] >= 20))
+cpu = results["cpu"]
+per = ", ".join(f'{k} {v["cpu_percent_mean"]:.1f}' for k, v in sorted(cpu["services"].items()))
+rows.append(("CPU whole stack, cameras off (% of one core)", f'{cpu["stack_cpu_percent"]:.1f} %', "< 50 %", cpu["stack_cpu_percent"] < 50))
+rows.append(("CPU per service (%)", per, "-", None))
+
+results["machine"] = machine
+results["summary"] = [{"figure": r[0], "value": r[1], "target": r[2], "met": r[3]} for r in rows]
+with open(out, "w") as f:
+    json.dump(results, f, indent=2)
+print(f"Machine: {machine['cpu']}, {machine['cores']} cores, {machine['memory_gib']} GiB, Linux {machine['kernel']}; "
+      f"{machine['date']}; {version}; run-all took {elapsed} s\n")
+print("| figure | value | target | met |\n|---|---|---|---|")
+for fig, val, tgt, met in rows:
+    print(f"| {fig} | {val} | {tgt} | {'-' if met is None else ('yes' if met else '**no**')} |")
+print(f"\nwrote {out}")
