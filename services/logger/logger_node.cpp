@@ -21,6 +21,7 @@ LoggerOptions LoggerOptions::from(Config& cfg) {
   o.include = cfg.get_string("logger.include", o.include);
   o.exclude = cfg.get_string("logger.exclude", o.exclude);
   o.flush_interval_s = cfg.get_double("logger.flush_interval_s", o.flush_interval_s, 0.0, 60);
+  o.recv_buf_bytes = cfg.get_int("logger.recv_buf_bytes", o.recv_buf_bytes, 0, 1LL << 31);
   o.queue_events = cfg.get_int("logger.queue_events", o.queue_events, 10, 100'000'000);
   try {
     std::regex check(o.exclude);
