@@ -56,7 +56,7 @@ target_link_libraries(tether-replay PRIVATE tether_replay tether_session)
 
 # Benchmarks of issue 8 (tools/bench/run-all runs them all and writes bench-results.json).
 add_executable(tether-bench-pipeline bench/pipeline_bench.cpp)
-target_link_libraries(tether-bench-pipeline PRIVATE tether_common)
+target_link_libraries(tether-bench-pipeline PRIVATE tether_common tether_plot)
 target_compile_definitions(tether-bench-pipeline PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(tether-bench-pipeline tether-follower-sim tether-authority tether-mapper tether-servo tether-device-sim)
 add_executable(tether-bench-servo-cycle bench/servo_gbench.cpp)

@@ -15,6 +15,7 @@
 #include "common/decode.hpp"
 #include "common/runtime.hpp"
 #include "tools/bench/bench_util.hpp"
+#include "tools/plot/plot.hpp"
 
 namespace {
 
@@ -57,6 +58,11 @@ struct Collector {
   bool task_success = false;
   std::string episode;
   int64_t targets = 0, commands = 0, states = 0, hops = 0;
+  // Raw samples [ms] for the histogram (capped: the stats above see everything).
+  std::vector<double> e2e_ms, mapped_command_ms, command_state_ms, hop_ms;
+  static void keep(std::vector<double>& v, double us) {
+    if (v.size() < 500000) v.push_back(us / 1e3);
+  }
   void on_target(const lcm::ReceiveBuffer* rb, const std::string&) {
     tether::target_t t;
     if (tether::decode_only(rb->data, rb->data_size, t) || !measuring) return;
@@ -67,8 +73,10 @@ struct Collector {
     tether::joint_command_t c;
     if (tether::decode_only(rb->data, rb->data_size, c) || !measuring) return;
     ++commands;
-    if (c.mode == tether::joint_command_t::MODE_POSITION && c.trace.utime_mapped > 0)
+    if (c.mode == tether::joint_command_t::MODE_POSITION && c.trace.utime_mapped > 0) {
       mapped_command.add(static_cast<double>(c.trace.utime_command - c.trace.utime_mapped));
+      keep(mapped_command_ms, static_cast<double>(c.trace.utime_command - c.trace.utime_mapped));
+    }
   }
   void on_state(const lcm::ReceiveBuffer* rb, const std::string&) {
     tether::follower_state_t s;
@@ -78,9 +86,11 @@ struct Collector {
     if (s.trace.utime_command <= 0 || s.trace.utime_command == last_state_command_us) return;
     last_state_command_us = s.trace.utime_command;
     command_state.add(static_cast<double>(s.trace.utime_state - s.trace.utime_command));
+    keep(command_state_ms, static_cast<double>(s.trace.utime_state - s.trace.utime_command));
     if (s.trace.utime_acquire > 0) {
       const double e2e = static_cast<double>(s.trace.utime_state - s.trace.utime_acquire);
       acquire_state.add(e2e);
+      keep(e2e_ms, e2e);
       if (s.mode == tether::follower_state_t::MODE_FOLLOWING && authority == tether::authority_t::STATE_ACTIVE) acquire_state_moving.add(e2e);
     }
   }
@@ -88,7 +98,9 @@ struct Collector {
     tether::device_sample_t s;
     if (tether::decode_only(rb->data, rb->data_size, s) || !measuring) return;
     ++hops;
-    hop.add(static_cast<double>(clock.now_us() - s.trace.utime_acquire));
+    const double us = static_cast<double>(clock.now_us() - s.trace.utime_acquire);
+    hop.add(us);
+    keep(hop_ms, us);
   }
   void on_authority(const lcm::ReceiveBuffer* rb, const std::string&) {
     tether::authority_t a;
@@ -100,7 +112,8 @@ struct Collector {
   }
 };
 
-nlohmann::json run_rate(double rate, double seconds, int port, const std::string& robot, const std::string& self, std::string& table) {
+nlohmann::json run_rate(double rate, double seconds, int port, const std::string& robot, const std::string& self, std::string& table,
+                        const std::string& png_dir) {
   namespace fs = std::filesystem;
   using namespace tether;
   const std::string url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
@@ -176,6 +189,19 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   for (auto it = pids.rbegin(); it != pids.rend(); ++it) bench::stop(*it);
   fs::remove_all(dir);
 
+  if (!png_dir.empty()) {
+    fs::create_directories(png_dir);
+    char path[512], title[160];
+    std::snprintf(path, sizeof path, "%s/pipeline-%.0fhz.png", png_dir.c_str(), rate);
+    std::snprintf(title, sizeof title, "Pipeline latency at %.0f Hz, %.0f s, %s (processes over UDP)", rate, seconds, robot.c_str());
+    plot::histogram_png(path, title, "latency [ms]",
+                        {{"acquire->state (end to end)", {}, c.e2e_ms},
+                         {"mapped->command", {}, c.mapped_command_ms},
+                         {"command->state", {}, c.command_state_ms},
+                         {"bare LCM hop", {}, c.hop_ms}},
+                        80, std::max(1.0, 1.5 * c.acquire_state.quantile(0.99) / 1e3));
+    std::cerr << "wrote " << path << "\n";
+  }
   const double hop50 = c.hop.p50();
   const double ratio = hop50 > 0 ? c.acquire_state.p50() / (3 * hop50) : 0;
   char head[160];
@@ -208,12 +234,13 @@ int main(int argc, char** argv) {
   CLI::App app("Live pipeline latency per stage and end to end, beside a bare LCM hop in the same run.", "tether-bench-pipeline");
   std::vector<double> rates = {500, 1000};
   double seconds = 30;
-  std::string robot = "arm7", json, role, url;
+  std::string robot = "arm7", json, role, url, png_dir;
   double rate = 0;
   app.add_option("--rates", rates, "device/servo/state rates to run [Hz]")->delimiter(',');
   app.add_option("--seconds", seconds, "measuring time per rate (after 2 s of warm-up)");
   app.add_option("--robot", robot)->check(CLI::IsMember({"arm7", "arm6"}));
   app.add_option("--json", json, "write the results here");
+  app.add_option("--png", png_dir, "write a latency histogram per rate into this folder");
   app.add_option("--role", role, "internal: hop (the bare hop's sender)")->group("");
   app.add_option("--lcm-url", url)->group("");
   app.add_option("--rate", rate)->group("");
@@ -223,7 +250,7 @@ int main(int argc, char** argv) {
     nlohmann::json out = {{"benchmark", "pipeline"}, {"runs", nlohmann::json::array()}};
     std::string table;
     int port = 7730;
-    for (double r : rates) out["runs"].push_back(run_rate(r, seconds, port++, robot, self, table));
+    for (double r : rates) out["runs"].push_back(run_rate(r, seconds, port++, robot, self, table, png_dir));
     std::cout << table;
     tether::bench::write_json(json, out);
     return 0;
