@@ -21,7 +21,9 @@ if [ $drill -ne 0 ] || [ $stopped -ne 0 ]; then
   exit 1
 fi
 grep -q '"pass": true' "$dir/report.json" || { echo "report says FAIL" >&2; exit 1; }
-# Every injected fault reached the recorded log of the session.
-ls "$dir"/logs/episodes/*/*.lcmlog >/dev/null || { echo "nothing recorded" >&2; exit 1; }
+# Every injected fault is in the session's recorded log: 9 injections and 4 clears.
+faults=$("$build/tools/tether-latency" "$dir/logs/episodes" --json 2>/dev/null |
+  python3 -c 'import json, sys; print(json.load(sys.stdin)["channels"].get("TETHER_FAULT", {}).get("events", 0))')
+[ "$faults" = 13 ] || { echo "expected 13 TETHER_FAULT events in the recorded log, found $faults; logs in $dir" >&2; exit 1; }
 rm -rf "$dir"
 echo "live drill: PASS"
