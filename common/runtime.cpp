@@ -160,12 +160,6 @@ void Lockstep::resume(const Node& node) {
     if (t.next_us < clock_.now_us()) t.next_us = clock_.now_us();
 }
 
-bool Lockstep::suspended(const Node& node) const {
-  for (const auto& e : entries_)
-    if (e.node == &node) return e.suspended;
-  return false;
-}
-
 void Lockstep::replace(const Node& old_node, Node& new_node) {
   Entry& e = entry(old_node);
   e.ctx.reset();  // unsubscribes the old node

@@ -53,7 +53,6 @@ class Lockstep {
   // that fell due meanwhile fire once, then keep their period.
   void suspend(const Node& node);
   void resume(const Node& node);
-  bool suspended(const Node& node) const;
   // A process restart: the old node's subscriptions and timers go, the new node is set up and
   // started now with a new instance name ("<service>@lockstep#<n>"). The old node may be
   // destroyed after this returns. Call from a timer, never from a message handler.

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include "common/validate.hpp"
+
 namespace tether {
 
 using W = watchdog_event_t;
@@ -76,18 +78,6 @@ int8_t authority_state_from_name(const std::string& name) {
   return -1;
 }
 
-const char* process_state_text(int8_t s) {
-  switch (s) {
-    case process_status_t::STATE_STARTING: return "STARTING";
-    case process_status_t::STATE_RUNNING: return "RUNNING";
-    case process_status_t::STATE_EXITED: return "EXITED";
-    case process_status_t::STATE_RESTARTING: return "RESTARTING";
-    case process_status_t::STATE_FAILED: return "FAILED";
-    case process_status_t::STATE_STOPPED: return "STOPPED";
-  }
-  return "?";
-}
-
 const char* authority_state_name(int8_t s) {
   switch (s) {
     case A::STATE_REVOKED: return "REVOKED";
@@ -96,6 +86,20 @@ const char* authority_state_name(int8_t s) {
     case A::STATE_DEGRADED: return "DEGRADED";
   }
   return "?";
+}
+
+watchdog_event_t to_watchdog_event(const AuthorityTransition& t, int64_t seq) {
+  watchdog_event_t e{};
+  e.seq = seq;
+  e.utime = t.utime;
+  e.from_state = t.from;
+  e.to_state = t.to;
+  e.reason = t.reason;
+  e.reason_text = t.text;
+  e.sample_age_s = t.sample_age_s;
+  e.missed_samples = t.missed;
+  e.device_seq = t.device_seq;
+  return e;
 }
 
 AuthorityMonitor::AuthorityMonitor(AuthorityConfig config, Micros now_us)
@@ -276,7 +280,7 @@ void AuthorityMonitor::on_process(const process_status_v2_t& p, Micros now) {
   // Down (exited, restarting, failed, stopped) or not ready yet: no motion until it is back,
   // heard again, and the operator has acknowledged.
   // Revoke on news (a new state or reason), not on the 1 Hz repeats of the same status.
-  const std::string what = std::string(process_state_text(p.state)) + " (" + p.reason + ")";
+  const std::string what = std::string(process_state_name(p.state)) + " (" + p.reason + ")";
   auto it = process_down_.find(p.service);
   const bool news = it == process_down_.end() || it->second != what;
   process_down_[p.service] = what;

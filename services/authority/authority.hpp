@@ -53,6 +53,9 @@ struct AuthorityTransition {
   int64_t device_seq;
 };
 
+// The TETHER_WATCHDOG message of a transition.
+watchdog_event_t to_watchdog_event(const AuthorityTransition& t, int64_t seq);
+
 class AuthorityMonitor {
  public:
   explicit AuthorityMonitor(AuthorityConfig config, Micros now_us = 0);
@@ -112,7 +115,6 @@ class AuthorityMonitor {
 };
 
 const char* authority_state_name(int8_t s);
-const char* process_state_text(int8_t s);  // process_status_t::STATE_*
 // watchdog_event_t::REASON_* as a word ("tracking_lost"), and back (-1 when unknown).
 const char* watchdog_reason_name(int16_t reason);
 int16_t watchdog_reason_from_name(const std::string& name);

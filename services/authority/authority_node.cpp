@@ -42,17 +42,7 @@ void AuthorityNode::setup(NodeContext& ctx) {
 
 void AuthorityNode::publish_transitions(NodeContext& ctx) {
   for (const auto& t : core_.take_transitions()) {
-    watchdog_event_t e{};
-    e.seq = event_seq_++;
-    e.utime = t.utime;
-    e.from_state = t.from;
-    e.to_state = t.to;
-    e.reason = t.reason;
-    e.reason_text = t.text;
-    e.sample_age_s = t.sample_age_s;
-    e.missed_samples = t.missed;
-    e.device_seq = t.device_seq;
-    ctx.publish(channel::kWatchdog, e);
+    ctx.publish(channel::kWatchdog, to_watchdog_event(t, event_seq_++));
     ctx.counters().add(std::string("transition.to_") + authority_state_name(t.to));
     // A transition is news: publish the new state now, not at the next tick.
     authority_t a = core_.message(t.utime);

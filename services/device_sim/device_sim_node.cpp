@@ -25,9 +25,9 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
   o.channel = cfg.get_string("device_sim.channel", o.channel);
   if (!find_channel(o.channel)) throw ConfigError(cfg.source() + ": device_sim.channel \"" + o.channel + "\" is not in the channel table");
   o.op = OperatorConfig::from(cfg);
-  o.fault.kind = cfg.get_choice("device_sim.fault.kind", o.fault.kind,
-                                {"none", "frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence", "nan_pose",
-                                 "rate_drop", "clutch_release", "exit"});
+  std::vector<std::string> kinds = kDeviceFaultKinds;
+  kinds.insert(kinds.begin(), "none");
+  o.fault.kind = cfg.get_choice("device_sim.fault.kind", o.fault.kind, kinds);
   o.fault.start_s = cfg.get_double("device_sim.fault.start_s", o.fault.start_s, 0, 1e6);
   o.fault.duration_s = cfg.get_double("device_sim.fault.duration_s", o.fault.duration_s, 0, 1e6);
   o.fault.value = cfg.get_double("device_sim.fault.value", o.fault.value, 0, 1e6);
@@ -118,9 +118,7 @@ void DeviceSimNode::on_fault_event(NodeContext& ctx, const fault_event_t& e, Mic
     ctx.log("fault cleared by " + e.scenario + ": " + e.fault);
     return;
   }
-  static const std::vector<std::string> kinds = {"frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence", "nan_pose",
-                                                 "rate_drop", "clutch_release", "exit"};
-  if (std::find(kinds.begin(), kinds.end(), e.fault) == kinds.end()) {
+  if (std::find(kDeviceFaultKinds.begin(), kDeviceFaultKinds.end(), e.fault) == kDeviceFaultKinds.end()) {
     ctx.counters().add("fault.unknown_kind");
     ctx.log("ignored an unknown fault '" + e.fault + "' from " + e.scenario);
     return;

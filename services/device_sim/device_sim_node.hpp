@@ -17,6 +17,10 @@
 
 namespace tether {
 
+// The device faults device-sim can act out (config [device_sim.fault] or TETHER_FAULT events).
+inline const std::vector<std::string> kDeviceFaultKinds = {"frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence",
+                                                           "nan_pose",     "rate_drop",       "clutch_release", "exit"};
+
 struct DeviceFault {
   std::string kind = "none";  // none frozen_stamp repeated_packet tracking_loss low_confidence nan_pose rate_drop clutch_release exit
   double start_s = 0;         // [s] after the node starts

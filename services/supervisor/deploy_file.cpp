@@ -2,12 +2,14 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <functional>
 #include <set>
 
+#include "common/clock.hpp"
 #include "common/config.hpp"
 
 namespace tether {
@@ -36,13 +38,11 @@ const std::map<std::string, int>& signal_table() {
   return t;
 }
 
+// Like the logger's session ids: the UTC time with ':' made file-name safe.
 std::string utc_stamp() {
-  std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H-%M-%SZ", &tm);
-  return buf;
+  std::string t = wall_clock_iso8601();
+  std::replace(t.begin(), t.end(), ':', '-');
+  return t;
 }
 
 // ${name} expansion; an unknown name is an error naming the key.

@@ -80,31 +80,9 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet
   int64_t seq = 0;
   std::map<std::string, CpuSample> cpu;
   auto publish_status = [&](const tether::ServiceStatus& s, tether::Micros now) {
-    tether::process_status_t v1{};
-    v1.seq = seq;
-    v1.utime = now;
-    v1.service = s.spec->name;
-    const bool up = s.state == tether::process_status_t::STATE_STARTING || s.state == tether::process_status_t::STATE_RUNNING;
-    v1.pid = up ? s.pid : 0;
-    v1.state = s.state;
-    v1.exit_code = s.exit_code;
-    v1.restarts = s.restarts;
-    v1.reason = s.reason;
-    tether::process_status_v2_t v2{};
+    tether::process_status_v2_t v2 = tether::status_message(s, now, deploy.log_dir + "/" + s.spec->name + ".log");
     v2.seq = seq++;
-    v2.utime = now;
-    v2.service = v1.service;
-    v2.pid = v1.pid;
-    v2.state = v1.state;
-    v2.exit_code = v1.exit_code;
-    v2.restarts = v1.restarts;
-    v2.reason = v1.reason;
-    v2.ready = s.ready;
-    v2.required_for_motion = s.spec->required_for_motion;
-    v2.uptime_s = up ? tether::to_seconds(now - s.started_us) : 0;
-    v2.heartbeat_age_s = up && s.last_heartbeat_us >= 0 ? tether::to_seconds(now - s.last_heartbeat_us) : -1;
-    v2.log_path = deploy.log_dir + "/" + s.spec->name + ".log";
-    if (up) {
+    if (v2.pid > 0) {
       if (auto u = tether::ProcessHost::usage(s.pid)) {
         auto& c = cpu[s.spec->name];
         if (c.at > 0 && now > c.at && u->cpu_s >= c.cpu_s) c.percent = 100.0 * (u->cpu_s - c.cpu_s) / tether::to_seconds(now - c.at);
@@ -116,6 +94,7 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet
     } else {
       cpu.erase(s.spec->name);
     }
+    const tether::process_status_t v1 = tether::status_v1(v2);
     std::vector<uint8_t> buf;
     tether::encode_into(v1, buf);
     lcm->publish(tether::channel::kProcess, buf.data(), static_cast<unsigned>(buf.size()));

@@ -10,18 +10,6 @@ namespace tether {
 
 using P = process_status_t;
 
-const char* process_state_name(int8_t s) {
-  switch (s) {
-    case P::STATE_STARTING: return "STARTING";
-    case P::STATE_RUNNING: return "RUNNING";
-    case P::STATE_EXITED: return "EXITED";
-    case P::STATE_RESTARTING: return "RESTARTING";
-    case P::STATE_FAILED: return "FAILED";
-    case P::STATE_STOPPED: return "STOPPED";
-  }
-  return "?";
-}
-
 namespace {
 bool is_up(int8_t s) { return s == P::STATE_STARTING || s == P::STATE_RUNNING; }
 std::string fmt_s(double s) {
@@ -31,6 +19,37 @@ std::string fmt_s(double s) {
 }
 std::string exit_text(int code) { return code < 0 ? "killed by " + signal_name(-code) : "code " + std::to_string(code); }
 }  // namespace
+
+process_status_v2_t status_message(const ServiceStatus& s, Micros now, const std::string& log_path) {
+  process_status_v2_t m{};
+  const bool up = is_up(s.state);
+  m.utime = now;
+  m.service = s.spec->name;
+  m.pid = up ? s.pid : 0;
+  m.state = s.state;
+  m.exit_code = s.exit_code;
+  m.restarts = s.restarts;
+  m.reason = s.reason;
+  m.ready = s.ready;
+  m.required_for_motion = s.spec->required_for_motion;
+  m.uptime_s = up ? to_seconds(now - s.started_us) : 0;
+  m.heartbeat_age_s = up && s.last_heartbeat_us >= 0 ? to_seconds(now - s.last_heartbeat_us) : -1;
+  m.log_path = log_path;
+  return m;
+}
+
+process_status_t status_v1(const process_status_v2_t& v2) {
+  process_status_t m{};
+  m.seq = v2.seq;
+  m.utime = v2.utime;
+  m.service = v2.service;
+  m.pid = v2.pid;
+  m.state = v2.state;
+  m.exit_code = v2.exit_code;
+  m.restarts = v2.restarts;
+  m.reason = v2.reason;
+  return m;
+}
 
 Supervisor::Supervisor(const DeployFile& deploy) {
   for (const auto& s : deploy.services) {

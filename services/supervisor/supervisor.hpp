@@ -18,6 +18,7 @@
 #include <tether/all_types.hpp>
 
 #include "common/clock.hpp"
+#include "common/validate.hpp"  // process_state_name
 #include "services/supervisor/deploy_file.hpp"
 
 namespace tether {
@@ -40,6 +41,11 @@ struct ServiceStatus {
   Micros started_us = 0, last_heartbeat_us = -1;
   std::string instance;  // from its heartbeats
 };
+
+// TETHER_PROCESS_V2 for a service at `now` (seq left 0; CPU and RSS are the host's to fill).
+process_status_v2_t status_message(const ServiceStatus& s, Micros now, const std::string& log_path);
+// The same as a TETHER_PROCESS (v1) message.
+process_status_t status_v1(const process_status_v2_t& v2);
 
 class Supervisor {
  public:
@@ -93,6 +99,5 @@ class Supervisor {
   std::vector<std::string> restart_after_stop_;  // "restart S" = stop, then start again
 };
 
-const char* process_state_name(int8_t s);
 
 }  // namespace tether

@@ -60,17 +60,7 @@ class StalenessBlindAuthority final : public Node {
 
  private:
   void publish(NodeContext& ctx, Micros) {
-    for (const auto& t : core_.take_transitions()) {
-      watchdog_event_t e{};
-      e.seq = wseq_++;
-      e.utime = t.utime;
-      e.from_state = t.from;
-      e.to_state = t.to;
-      e.reason = t.reason;
-      e.reason_text = t.text;
-      e.device_seq = t.device_seq;
-      ctx.publish(channel::kWatchdog, e);
-    }
+    for (const auto& t : core_.take_transitions()) ctx.publish(channel::kWatchdog, to_watchdog_event(t, wseq_++));
   }
   AuthorityConfig cfg_;
   AuthorityMonitor core_;

@@ -71,13 +71,12 @@ void FaultRunner::setup(NodeContext& ctx) {
                                        process_state_[p.service] = p.state;
                                        processes_.on_process(p);
                                      });
-  if (sc_.relay) {
-    // Raw bytes: the relay passes on what it gets, bad messages included (a NaN pose must reach
-    // the authority as the device sent it, not be filtered here).
-    ctx_ = &ctx;
-    relay_sub_ = ctx.lcm().subscribe(channel::kDeviceUpstream, &FaultRunner::on_upstream, this);
-    relay_sub_->setQueueCapacity(kDefaultQueueCapacity);
-  }
+  // The relay (device-sim publishes on TETHER_DEVICE_UPSTREAM in drills). Raw bytes: it passes
+  // on what it gets, bad messages included (a NaN pose must reach the authority as the device
+  // sent it, not be filtered here).
+  ctx_ = &ctx;
+  relay_sub_ = ctx.lcm().subscribe(channel::kDeviceUpstream, &FaultRunner::on_upstream, this);
+  relay_sub_->setQueueCapacity(kDefaultQueueCapacity);
   ctx.add_timer("fault", kTick_us, [this, &ctx](Micros now) { tick(ctx, now); });
 }
 
@@ -221,7 +220,6 @@ void FaultRunner::inject(NodeContext& ctx, size_t i, Micros now) {
       e.kind = st.action == "operator_ack" ? operator_event_t::KIND_ACK : operator_event_t::KIND_STOP;
       ctx.publish(channel::kOperator, e);
     } else if (st.action.rfind("relay_", 0) == 0) {
-      if (!sc_.relay) err = "the relay is off ([scenario] relay = false)";
       relay_mode_ = st.action.substr(6);
       relay_value_ = st.value;
       relay_delay_s_ = st.delay_s;

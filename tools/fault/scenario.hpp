@@ -51,7 +51,6 @@ struct Scenario {
   int64_t seed = 3;                 // episode seed (cube start pose)
   double duration_s = 10;           // [s]
   double start_timeout_s = 30;      // [s] live: wait this long for the loop to be up
-  bool relay = true;                // device samples go device-sim -> TETHER_DEVICE_UPSTREAM -> relay -> TETHER_DEVICE
   std::vector<FaultStep> steps;
   // Over the whole run:
   bool no_motion_while_revoked = true;
