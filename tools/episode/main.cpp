@@ -16,6 +16,11 @@ struct Watch {
   bool have_task = false;
   std::string label;
   int64_t label_utime = 0;
+  int8_t authority = tether::authority_t::STATE_REVOKED;
+  void on_authority(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::authority_t a;
+    if (!tether::decode_and_validate(rb->data, rb->data_size, a)) authority = a.state;
+  }
   void on_task(const lcm::ReceiveBuffer* rb, const std::string&) {
     tether::task_state_t t;
     if (!tether::decode_and_validate(rb->data, rb->data_size, t)) {
@@ -47,13 +52,30 @@ int main(int argc, char** argv) {
   app.add_option("--failure", failure, "ask the scripted operator to fail")->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
   app.add_option("--timeout", timeout_s, "seconds before the episode counts as failed (timeout)");
   int count = 1;
+  int acks = 0;
+  app.add_option("--ack", acks,
+                 "act as the supervising operator of a leader that cannot ACK (tether-policy): send an ACK 1 s after each "
+                 "reset, and again every 2 s while authority is REVOKED, at most this many times per episode")
+      ->check(CLI::Range(0, 100));
   app.add_option("--count", count, "episodes to run, seeds seed, seed+1, ...; exit 0 only if all succeed")->check(CLI::Range(1, 100000));
   return tether::run_main(app, argc, argv, [&] {
+    tether::SystemClock clock;
     auto lcm = tether::open_lcm(flags.lcm_url.empty() ? tether::default_lcm_url() : flags.lcm_url);
     Watch w;
     lcm->subscribe(tether::channel::kTask, &Watch::on_task, &w)->setQueueCapacity(1000);
     lcm->subscribe(tether::channel::kOperator, &Watch::on_operator, &w)->setQueueCapacity(1000);
-    tether::SystemClock clock;
+    lcm->subscribe(tether::channel::kAuthority, &Watch::on_authority, &w)->setQueueCapacity(1000);
+    int64_t ack_seq = 0;
+    auto ack = [&] {
+      tether::operator_event_t e{};
+      e.seq = ack_seq++;
+      e.utime = clock.now_us();
+      e.source = "episode_supervisor";
+      e.kind = tether::operator_event_t::KIND_ACK;
+      std::vector<uint8_t> buf;
+      tether::encode_into(e, buf);
+      lcm->publish(tether::channel::kOperator, buf.data(), static_cast<unsigned>(buf.size()));
+    };
     int64_t seq = 0;
     auto publish = [&](int8_t kind, int8_t outcome, const std::string& reason, const std::string& label) {
       tether::episode_event_t e{};
@@ -86,9 +108,17 @@ int main(int argc, char** argv) {
       while (std::chrono::steady_clock::now() - reset_at < std::chrono::seconds(10) && !(w.task.episode_id == id && w.task.seed == seed))
         lcm->handleTimeout(20);
       const auto start = std::chrono::steady_clock::now();
-      int last_phase = -1;
+      int last_phase = -1, acks_sent = 0;
+      double next_ack_s = 1.0;
       while (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < timeout_s) {
         lcm->handleTimeout(50);
+        const double since = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        if (acks_sent < acks && since >= next_ack_s && w.authority == tether::authority_t::STATE_REVOKED) {
+          ack();
+          ++acks_sent;
+          next_ack_s = since + 2.0;
+          std::cerr << "episode " << id << ": ACK " << acks_sent << "/" << acks << " sent (authority was REVOKED)\n";
+        }
         if (w.task.phase != last_phase) {
           last_phase = w.task.phase;
           std::cerr << "episode " << id << ": task phase " << static_cast<int>(w.task.phase) << "\n";

@@ -5,7 +5,20 @@
 #include <nlohmann/json.hpp>
 
 #include "common/cli.hpp"
+#include "common/random.hpp"
 #include "tools/lockstep/session.hpp"
+
+namespace tether {
+// Which scripted failure (if any) the episode with this seed gets: a fixed draw per seed, so a
+// collection is the same whatever order or shard its episodes run in.
+std::string failure_for_seed(int64_t seed, double rate) {
+  uint64_t state = static_cast<uint64_t>(seed) ^ 0xFA11FA11ull;
+  const double u = static_cast<double>(splitmix64(state) >> 11) * 0x1.0p-53;
+  if (u >= rate) return "none";
+  static const char* kinds[] = {"miss_grasp", "drop", "abort"};
+  return kinds[splitmix64(state) % 3];
+}
+}  // namespace tether
 
 int main(int argc, char** argv) {
   CLI::App app("Runs device-sim + scripted operator, mapper, authority, servo and the MuJoCo follower in lockstep "
@@ -16,12 +29,22 @@ int main(int argc, char** argv) {
   int episodes = 10;
   std::string out = "lockstep-out", robot = "arm7", failure = "none";
   bool no_log = false;
+  double failure_rate = 0;
+  int first_episode = 0;
+  std::string session_id;
   app.add_option("--seed", seed, "first episode seed (episode k uses seed + k)");
   app.add_option("--episodes", episodes, "episodes to run")->check(CLI::Range(1, 100000));
   app.add_option("--out", out, "output folder (created)");
   app.add_option("--robot", robot, "shipped robot")->check(CLI::IsMember({"arm7", "arm6"}));
   app.add_option("--failure", failure, "scripted operator failure for every episode")
       ->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
+  app.add_option("--failure-rate", failure_rate,
+                 "fraction of episodes (drawn per seed) with a labelled scripted failure: miss_grasp, drop or abort")
+      ->check(CLI::Range(0.0, 1.0))
+      ->excludes("--failure");
+  app.add_option("--first-episode", first_episode, "number of the first episode id (shards of one collection: ep000125 ...)")
+      ->check(CLI::Range(0, 999999));
+  app.add_option("--session-id", session_id, "session id (the episodes' subfolder; default: session.id or 'lockstep')");
   app.add_flag("--no-log", no_log, "do not record the episodes (summary.json only)");
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
@@ -30,6 +53,8 @@ int main(int argc, char** argv) {
     tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "calibration", "servo", "authority",
                                                  "device_sim", "operator", "session", "logger"});
     cfg.finish();
+    o.first_episode_index = first_episode;
+    if (!session_id.empty()) o.session_id = session_id;
     std::filesystem::create_directories(out);
     if (!no_log) o.log_dir = out + "/episodes";
     tether::LockstepSession session(o);
@@ -38,7 +63,7 @@ int main(int argc, char** argv) {
     summary["software_version"] = tether::software_version();
     int successes = 0;
     for (int k = 0; k < episodes; ++k) {
-      const auto r = session.run_episode(seed + k, failure);
+      const auto r = session.run_episode(seed + k, failure_rate > 0 ? tether::failure_for_seed(seed + k, failure_rate) : failure);
       successes += r.outcome == "success";
       std::cerr << "lockstep: " << r.episode_id << " seed " << r.seed << ": " << r.outcome << " in " << r.duration_s
                 << " s sim (" << r.transitions.size() << " transitions, " << r.recenters << " recenters, max clutch-edge jump "

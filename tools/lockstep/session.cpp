@@ -78,9 +78,11 @@ LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extr
   lo.node.log_rejects = false;
   ls_ = std::make_unique<Lockstep>(lo);
   follower_ = std::make_unique<FollowerSimNode>(options_.follower);
-  mapper_ = std::make_unique<MapperNode>(options_.mapper);
+  if (options_.teleop) {
+    mapper_ = std::make_unique<MapperNode>(options_.mapper);
+    device_ = std::make_unique<DeviceSimNode>(options_.device);
+  }
   servo_ = std::make_unique<ServoNode>(options_.servo);
-  device_ = std::make_unique<DeviceSimNode>(options_.device);
   if (!options_.log_dir.empty()) {
     LoggerOptions lo = options_.logger;
     lo.out_dir = options_.log_dir;
@@ -94,13 +96,14 @@ LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extr
   else
     authority_ = std::make_unique<AuthorityNode>(options_.authority);
   // Order breaks ties at equal deadlines: the sensor side first, the follower last.
-  ls_->add(*device_);
-  ls_->add(*mapper_);
+  if (device_) ls_->add(*device_);
+  if (mapper_) ls_->add(*mapper_);
   ls_->add(*authority_);
   ls_->add(*servo_);
   ls_->add(*follower_);
   if (logger_) ls_->add(*logger_);
   for (Node* n : extra_nodes) ls_->add(*n);
+  episode_ = options_.first_episode_index;
   observer_ = std::make_unique<Observer>(ls_->lcm());
   observer_->result = &observer_->scratch;
   ls_->run_for(0);
@@ -138,6 +141,13 @@ std::string LockstepSession::start_episode(int64_t seed, const std::string& fail
   return id;
 }
 
+void LockstepSession::finish_episode(const std::string& id, int64_t seed, bool success, const std::string& failure_reason) {
+  publish_episode(success ? episode_event_t::KIND_STOP : episode_event_t::KIND_ABORT, id, seed,
+                  success ? episode_event_t::OUTCOME_SUCCESS : episode_event_t::OUTCOME_FAILURE, success ? "" : failure_reason, "",
+                  success ? 0 : ls_->now_us());
+  if (logger_) logger_->sync();
+}
+
 Node& LockstepSession::service_node(const std::string& service) {
   for (Node* n : std::initializer_list<Node*>{device_.get(), mapper_.get(), authority_.get(), servo_.get(), follower_.get(), logger_.get()})
     if (n && n->service_name() == service) return *n;
@@ -153,9 +163,9 @@ void LockstepSession::restart_service(const std::string& service) {
     retired_.push_back(std::move(slot));
     slot = std::move(fresh);
   };
-  if (service == "device-sim")
+  if (service == "device-sim" && device_)
     swap_in(device_, std::make_unique<DeviceSimNode>(options_.device));
-  else if (service == "mapper")
+  else if (service == "mapper" && mapper_)
     swap_in(mapper_, std::make_unique<MapperNode>(options_.mapper));
   else if (service == "servo")
     swap_in(servo_, std::make_unique<ServoNode>(options_.servo));
@@ -180,6 +190,7 @@ EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& fail
   publish_episode(episode_event_t::KIND_RESET, id, seed, episode_event_t::OUTCOME_UNKNOWN, "",
                   failure == "none" ? "" : "failure=" + failure, 0);
   publish_episode(episode_event_t::KIND_START, id, seed, episode_event_t::OUTCOME_UNKNOWN, "", "", 0);
+  if (!device_) throw std::logic_error("run_episode needs the teleop session (device-sim and mapper)");
   ScriptedOperator* op = device_->scripted_operator();
   const Micros timeout = from_seconds(options_.episode_timeout_s);
   while (ls_->now_us() - start < timeout) {

@@ -28,6 +28,12 @@ struct SessionOptions {
   std::string session_id = "lockstep";
   std::string log_dir;             // record every episode with tether-logger there ("" = no logger)
   LoggerOptions logger;
+  // false: no device-sim and no mapper; a leader among extra_nodes (tether-policy, a replay)
+  // drives the loop, and run_episode() is not available (use start_episode/finish_episode).
+  bool teleop = true;
+  // Episode ids start here (ep000125 ...): shards of one collection run side by side without
+  // two episodes sharing an id.
+  int first_episode_index = 0;
   // Tests only: builds the authority node instead of AuthorityNode (a deliberately broken
   // watchdog, to prove a drill can fail).
   std::function<std::unique_ptr<Node>(const AuthorityConfig&)> make_authority;
@@ -66,6 +72,9 @@ class LockstepSession {
   Lockstep& lockstep() { return *ls_; }
   // Marks a new episode (reset with the seed, then start) and returns; drive it with lockstep().
   std::string start_episode(int64_t seed, const std::string& failure = "none");
+  // Marks the end of an episode begun with start_episode (TETHER_EPISODE stop or abort).
+  void finish_episode(const std::string& id, int64_t seed, bool success, const std::string& failure_reason);
+  FollowerSimNode& follower() { return *follower_; }
 
   // Process-level faults in lockstep (what the supervisor and signals do live):
   // restart = a fresh node of the same kind, new instance, state lost (device-sim, mapper,
