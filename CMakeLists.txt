@@ -33,7 +33,8 @@ find_package(orocos_kdl REQUIRED)
 find_package(urdfdom REQUIRED)   # its pkg-config file forces -std=c++11; the CMake config does not
 find_package(fcl REQUIRED)
 find_package(mujoco REQUIRED)    # needs libqhull-dev for its include path
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs ml dnn)
+find_package(HDF5 REQUIRED COMPONENTS C)  # libhdf5-dev: tether-dataset writes robomimic-compatible HDF5
 find_package(OpenGL REQUIRED COMPONENTS EGL)
 find_package(benchmark REQUIRED)  # Google Benchmark (libbenchmark-dev), for tools/bench
 

@@ -40,6 +40,8 @@ const std::vector<ChannelSpec>& channel_table() {
        "the same, plus readiness, CPU, RSS and heartbeat age (published beside TETHER_PROCESS)"},
       {channel::kFault, "tether.fault_event_t", &fault_event_t::getHash, 0, 0, true, false,
        "every injected fault"},
+      {channel::kPolicyShadow, "tether.target_t", &target_t::getHash, 20, 0.2, true, false,
+       "what tether-policy would command in shadow mode (no authority, never TETHER_TARGET)"},
   };
   return table;
 }

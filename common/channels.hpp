@@ -44,6 +44,7 @@ inline constexpr const char* kHeartbeat = "TETHER_HEARTBEAT";
 inline constexpr const char* kProcess = "TETHER_PROCESS";
 inline constexpr const char* kProcessV2 = "TETHER_PROCESS_V2";
 inline constexpr const char* kFault = "TETHER_FAULT";
+inline constexpr const char* kPolicyShadow = "TETHER_POLICY_SHADOW";
 }  // namespace channel
 
 }  // namespace tether

@@ -96,3 +96,18 @@ target_link_libraries(test_replay PRIVATE tether_replay)
 target_compile_definitions(test_replay PRIVATE TETHER_AUTHORITY_BIN="$<TARGET_FILE:tether-authority>"
                            TETHER_MAPPER_BIN="$<TARGET_FILE:tether-mapper>" TETHER_SERVO_BIN="$<TARGET_FILE:tether-servo>")
 add_dependencies(test_replay tether-authority tether-mapper tether-servo)
+
+# The learned-policy cycle (issue 7): features, checkpoints (incl. the ONNX fixture), the policy
+# core, datasets (HDF5 read back by h5py), the policy node in lockstep, and the whole cycle small.
+tether_gtest(test_policy policy/test_policy_core.cpp policy/test_dataset.cpp)
+target_link_libraries(test_policy PRIVATE tether_policy tether_dataset tether_eval)
+tether_gtest(test_policy_loop policy/test_policy_lockstep.cpp policy/test_cycle.cpp)
+target_link_libraries(test_policy_loop PRIVATE tether_eval tether_train)
+# The ONNX fixture's script still produces the committed fixture (same seed, same outputs).
+add_test(NAME policy.onnx_fixture_script_reproduces_the_fixture
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/policy/test_onnx_fixture.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(policy.onnx_fixture_script_reproduces_the_fixture PROPERTIES TIMEOUT 120)
+# tether-policy as a process under the supervisor (deploy/evaluate.toml), armed by tether-episode --ack.
+add_test(NAME policy.live_evaluate_deploy
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_policy.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7714)
+set_tests_properties(policy.live_evaluate_deploy PROPERTIES TIMEOUT 90 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live policy: PASS")

@@ -74,3 +74,17 @@ target_link_libraries(tether-bench-cpu PRIVATE tether_common)
 target_compile_definitions(tether-bench-cpu PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(tether-bench-cpu tether-supervisor tether-episode tether-logger tether-follower-sim tether-authority tether-mapper
                  tether-servo tether-device-sim tether-feedback)
+
+# The learned-policy cycle (issue 7): dataset -> train -> eval; the policy itself is services/policy.
+add_library(tether_dataset dataset/episode_frames.cpp dataset/hdf5_io.cpp dataset/dataset.cpp)
+target_link_libraries(tether_dataset PUBLIC tether_policy tether_audit hdf5::hdf5)
+tether_tool(dataset dataset/main.cpp)
+target_link_libraries(tether-dataset PRIVATE tether_dataset)
+add_library(tether_train train/train.cpp)
+target_link_libraries(tether_train PUBLIC tether_dataset tether_plot)
+tether_tool(train train/main.cpp)
+target_link_libraries(tether-train PRIVATE tether_train)
+add_library(tether_eval eval/eval_stats.cpp eval/evaluator.cpp eval/report.cpp)
+target_link_libraries(tether_eval PUBLIC tether_dataset tether_session tether_plot)
+add_executable(tether-eval eval/main.cpp)
+target_link_libraries(tether-eval PRIVATE tether_eval)

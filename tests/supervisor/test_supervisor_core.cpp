@@ -316,7 +316,7 @@ TEST(DeployFile, RejectsMistakesWithTheReason) {
 TEST(DeployFile, TheShippedDeployFilesLoad) {
   DeployOverrides ov;
   ov.log_dir = "/tmp/unused";
-  for (const char* f : {"sim-teleop.toml", "collect.toml", "drill.toml"}) {
+  for (const char* f : {"sim-teleop.toml", "collect.toml", "drill.toml", "evaluate.toml"}) {
     const DeployFile d = load_deploy_file(std::string(TETHER_SOURCE_DIR) + "/deploy/" + f, ov);
     EXPECT_GE(d.services.size(), 7u) << f;
     for (const auto& s : d.services) EXPECT_TRUE(std::filesystem::exists(s.command)) << f << ": " << s.command;

@@ -164,4 +164,46 @@ void timeline_png(const std::string& path, const std::string& title, const std::
   f.save(path);
 }
 
+void bars_png(const std::string& path, const std::string& title, const std::string& y_label,
+              const std::vector<std::string>& categories, const std::vector<BarSeries>& series, double y_max) {
+  g_w = kW;
+  g_h = kH;
+  Frame f;
+  f.x0 = 0;
+  f.x1 = std::max<double>(1, static_cast<double>(categories.size()));
+  f.y0 = 0;
+  f.y1 = y_max > 0 ? y_max : 1;
+  f.img.setTo(cv::Scalar(255, 255, 255));
+  cv::putText(f.img, title, {kLeft, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.65, {0, 0, 0}, 1, cv::LINE_AA);
+  cv::rectangle(f.img, {kLeft, kTop}, {kW - kRight, kH - kBottom}, {0, 0, 0}, 1);
+  for (int i = 0; i <= 5; ++i) {
+    const double yv = f.y1 * i / 5;
+    cv::line(f.img, {kLeft, f.py(yv)}, {kW - kRight, f.py(yv)}, {225, 225, 225});
+    cv::putText(f.img, tick(yv), {5, f.py(yv) + 5}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+  }
+  cv::putText(f.img, y_label, {5, kTop - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+  const double group = 1.0, bar = 0.8 / std::max<size_t>(1, series.size());
+  for (size_t c = 0; c < categories.size(); ++c) {
+    cv::putText(f.img, categories[c], {f.px(c * group + 0.1), kH - kBottom + 22}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1,
+                cv::LINE_AA);
+    for (size_t s = 0; s < series.size(); ++s) {
+      if (c >= series[s].y.size()) continue;
+      const double x = c * group + 0.1 + s * bar;
+      const double y = std::clamp(series[s].y[c], 0.0, f.y1);
+      cv::rectangle(f.img, {f.px(x), f.py(y)}, {f.px(x + bar * 0.9), f.py(0)}, kColors[s % 6], cv::FILLED);
+      if (c < series[s].err_low.size() && c < series[s].err_high.size()) {
+        const int xm = (f.px(x) + f.px(x + bar * 0.9)) / 2;
+        const int lo = f.py(std::clamp(series[s].err_low[c], 0.0, f.y1)), hi = f.py(std::clamp(series[s].err_high[c], 0.0, f.y1));
+        cv::line(f.img, {xm, lo}, {xm, hi}, {0, 0, 0}, 1);
+        cv::line(f.img, {xm - 5, lo}, {xm + 5, lo}, {0, 0, 0}, 1);
+        cv::line(f.img, {xm - 5, hi}, {xm + 5, hi}, {0, 0, 0}, 1);
+      }
+    }
+  }
+  std::vector<Series> legend;
+  for (const auto& s : series) legend.push_back({s.name, {}, {}});
+  f.legend(legend);
+  if (!cv::imwrite(path, f.img)) throw std::runtime_error(path + ": cannot write the PNG");
+}
+
 }  // namespace tether::plot

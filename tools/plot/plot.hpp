@@ -27,4 +27,13 @@ cv::Mat timeline_image(const std::string& title, const std::string& x_label, con
 void timeline_png(const std::string& path, const std::string& title, const std::string& x_label,
                   const std::string& y_label, const std::vector<Series>& series);
 
+// Grouped bars: one group per category, one bar per series (y = value in [0, y_max]), with an
+// interval whisker per bar when err_low/err_high are given (same length as y).
+struct BarSeries {
+  std::string name;
+  std::vector<double> y, err_low, err_high;
+};
+void bars_png(const std::string& path, const std::string& title, const std::string& y_label,
+              const std::vector<std::string>& categories, const std::vector<BarSeries>& series, double y_max = 1);
+
 }  // namespace tether::plot

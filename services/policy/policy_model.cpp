@@ -1,0 +1,200 @@
+#include "services/policy/policy_model.hpp"
+
+#include <opencv2/dnn.hpp>
+#include <opencv2/ml.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+namespace tether {
+
+std::vector<double> Normalization::normalize_input(const std::vector<double>& x) const {
+  if (x.size() != input_mean.size())
+    throw std::invalid_argument("input has " + std::to_string(x.size()) + " values, the normalization " +
+                                std::to_string(input_mean.size()));
+  std::vector<double> y(x.size());
+  for (size_t i = 0; i < x.size(); ++i) y[i] = (x[i] - input_mean[i]) / input_std[i];
+  return y;
+}
+
+std::vector<double> Normalization::normalize_action(const Action& a) const {
+  const auto v = a.to_vector();
+  std::vector<double> y(kActionWidth);
+  for (int i = 0; i < kActionWidth; ++i) y[i] = std::clamp((v[i] - action_offset[i]) / action_scale[i], -1.0, 1.0);
+  return y;
+}
+
+Action Normalization::denormalize_action(std::vector<double> y) const {
+  if (y.size() != kActionWidth) throw std::invalid_argument("the model gave " + std::to_string(y.size()) + " outputs, not 7");
+  for (int i = 0; i < kActionWidth; ++i) y[i] = action_offset[i] + action_scale[i] * std::clamp(y[i], -1.0, 1.0);
+  return Action::from_vector(y);
+}
+
+nlohmann::json Normalization::to_json() const {
+  return {{"input_mean", input_mean}, {"input_std", input_std}, {"action_offset", action_offset}, {"action_scale", action_scale}};
+}
+
+Normalization Normalization::from_json(const nlohmann::json& j) {
+  Normalization n;
+  n.input_mean = j.at("input_mean").get<std::vector<double>>();
+  n.input_std = j.at("input_std").get<std::vector<double>>();
+  n.action_offset = j.at("action_offset").get<std::vector<double>>();
+  n.action_scale = j.at("action_scale").get<std::vector<double>>();
+  if (n.input_mean.size() != n.input_std.size() || n.action_offset.size() != kActionWidth || n.action_scale.size() != kActionWidth)
+    throw std::runtime_error("normalization sizes do not match (input mean/std, 7 action offsets/scales)");
+  for (double s : n.input_std)
+    if (!(s > 0)) throw std::runtime_error("normalization has a non-positive input std");
+  for (double s : n.action_scale)
+    if (!(s > 0)) throw std::runtime_error("normalization has a non-positive action scale");
+  return n;
+}
+
+std::vector<double> stacked_input(const std::vector<const Observation*>& newest_first, const std::vector<std::string>& fields,
+                                  int horizon) {
+  if (newest_first.empty()) throw std::invalid_argument("no observation to stack");
+  std::vector<double> out;
+  for (int h = 0; h < horizon; ++h) {
+    const Observation& o = *newest_first[std::min<size_t>(h, newest_first.size() - 1)];
+    const auto v = feature_vector(o, fields);
+    out.insert(out.end(), v.begin(), v.end());
+  }
+  return out;
+}
+
+CheckpointInfo read_checkpoint_info(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error(path + ": cannot read the checkpoint");
+  const auto j = nlohmann::json::parse(f, nullptr, false);
+  if (j.is_discarded()) throw std::runtime_error(path + ": not JSON");
+  try {
+    CheckpointInfo c;
+    c.backend = j.at("backend");
+    if (c.backend != "opencv_ann_mlp" && c.backend != "onnx")
+      throw std::runtime_error("unknown backend '" + c.backend + "' (opencv_ann_mlp, onnx)");
+    c.model_file = j.at("model_file");
+    c.card = ExperimentCard::from_json(j.at("card"));
+    c.input_fields = j.at("input_fields").get<std::vector<std::string>>();
+    c.input_horizon = j.at("input_horizon");
+    c.num_joints = j.at("num_joints");
+    c.input_dim = j.at("input_dim");
+    c.norm = Normalization::from_json(j.at("normalization"));
+    c.extra = j.value("extra", nlohmann::json::object());
+    int per_frame = 0;
+    for (const auto& name : c.input_fields) per_frame += field_width(name, c.num_joints);
+    if (per_frame * c.input_horizon != c.input_dim || static_cast<int>(c.norm.input_mean.size()) != c.input_dim)
+      throw std::runtime_error("input_dim " + std::to_string(c.input_dim) + " does not match the fields x horizon (" +
+                               std::to_string(per_frame * c.input_horizon) + ") or the normalization");
+    return c;
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(path + ": " + e.what());
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(path + ": " + e.what());
+  }
+}
+
+void write_checkpoint_info(const CheckpointInfo& c, const std::string& path) {
+  nlohmann::json j = {{"format", "tether-policy-checkpoint-v1"},
+                      {"backend", c.backend},
+                      {"model_file", c.model_file},
+                      {"card", c.card.to_json()},
+                      {"input_fields", c.input_fields},
+                      {"input_horizon", c.input_horizon},
+                      {"num_joints", c.num_joints},
+                      {"input_dim", c.input_dim},
+                      {"normalization", c.norm.to_json()},
+                      {"action_names", std::vector<std::string>(kActionNames, kActionNames + kActionWidth)},
+                      {"extra", c.extra}};
+  std::ofstream(path) << j.dump(2) << "\n";
+}
+
+std::string file_hash(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(path + ": cannot read to hash");
+  uint64_t h = 1469598103934665603ull;
+  char buf[1 << 16];
+  while (f.read(buf, sizeof buf) || f.gcount() > 0) {
+    for (std::streamsize i = 0; i < f.gcount(); ++i) {
+      h ^= static_cast<unsigned char>(buf[i]);
+      h *= 1099511628211ull;
+    }
+  }
+  char out[17];
+  std::snprintf(out, sizeof out, "%016llx", static_cast<unsigned long long>(h));
+  return out;
+}
+
+Action PolicyModel::act(const std::vector<double>& raw_input) const {
+  return info_.norm.denormalize_action(forward(info_.norm.normalize_input(raw_input)));
+}
+
+namespace {
+
+class AnnMlpModel final : public PolicyModel {
+ public:
+  AnnMlpModel(CheckpointInfo info, const std::string& file) {
+    info_ = std::move(info);
+    mlp_ = cv::ml::ANN_MLP::load(file);
+    if (mlp_.empty() || !mlp_->isTrained()) throw std::runtime_error(file + ": not a trained OpenCV ANN_MLP");
+    const cv::Mat sizes = mlp_->getLayerSizes();
+    if (sizes.at<int>(0) != info_.input_dim || sizes.at<int>(static_cast<int>(sizes.total()) - 1) != kActionWidth)
+      throw std::runtime_error(file + ": layer sizes do not match the checkpoint (input " + std::to_string(info_.input_dim) + ", 7 out)");
+  }
+  std::vector<double> forward(const std::vector<double>& x) const override {
+    cv::Mat in(1, static_cast<int>(x.size()), CV_32F), out;
+    for (size_t i = 0; i < x.size(); ++i) in.at<float>(0, static_cast<int>(i)) = static_cast<float>(x[i]);
+    mlp_->predict(in, out);
+    std::vector<double> y(kActionWidth);
+    for (int i = 0; i < kActionWidth; ++i) y[i] = out.at<float>(0, i);
+    return y;
+  }
+
+ private:
+  cv::Ptr<cv::ml::ANN_MLP> mlp_;
+};
+
+class OnnxModel final : public PolicyModel {
+ public:
+  OnnxModel(CheckpointInfo info, const std::string& file) {
+    info_ = std::move(info);
+    try {
+      net_ = cv::dnn::readNetFromONNX(file);
+    } catch (const cv::Exception& e) {
+      throw std::runtime_error(file + ": OpenCV dnn cannot read it: " + e.what());
+    }
+    if (net_.empty()) throw std::runtime_error(file + ": empty ONNX network");
+    net_.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    net_.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+  }
+  std::vector<double> forward(const std::vector<double>& x) const override {
+    cv::Mat in(1, static_cast<int>(x.size()), CV_32F);
+    for (size_t i = 0; i < x.size(); ++i) in.at<float>(0, static_cast<int>(i)) = static_cast<float>(x[i]);
+    net_.setInput(in);
+    const cv::Mat out = net_.forward();
+    if (out.total() != kActionWidth) throw std::runtime_error("ONNX model gave " + std::to_string(out.total()) + " outputs, not 7");
+    const cv::Mat flat = out.reshape(1, 1);
+    std::vector<double> y(kActionWidth);
+    for (int i = 0; i < kActionWidth; ++i) y[i] = flat.at<float>(0, i);
+    return y;
+  }
+
+ private:
+  mutable cv::dnn::Net net_;  // forward() is not const in OpenCV
+};
+
+}  // namespace
+
+std::unique_ptr<PolicyModel> PolicyModel::load(const std::string& checkpoint) {
+  std::filesystem::path p(checkpoint);
+  if (std::filesystem::is_directory(p)) p /= "checkpoint.json";
+  CheckpointInfo info = read_checkpoint_info(p.string());
+  const std::string file = (p.parent_path() / info.model_file).string();
+  if (!std::filesystem::exists(file)) throw std::runtime_error(file + ": model file named by the checkpoint is missing");
+  if (info.backend == "onnx") return std::make_unique<OnnxModel>(std::move(info), file);
+  return std::make_unique<AnnMlpModel>(std::move(info), file);
+}
+
+}  // namespace tether

@@ -1,0 +1,105 @@
+// The whole learned-policy cycle, small: record episodes in lockstep (one labelled failure),
+// build the dataset (audit, splits, HDF5 read back by h5py), train a tiny MLP, evaluate on the
+// held-out seeds. Checks the contract, not the success rate: eval seeds never reach training,
+// the checkpoint carries its hashes and card, the plan is written before the attempts, replay of
+// a recorded success reproduces it, and no motion command leaves while REVOKED.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "tools/dataset/dataset.hpp"
+#include "tools/eval/evaluator.hpp"
+#include "tools/lockstep/session.hpp"
+#include "tools/train/train.hpp"
+
+namespace tether {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(PolicyCycle, CollectDatasetTrainEvaluate) {
+  const fs::path root = fs::temp_directory_path() / ("tether-cycle-" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  {
+    Config empty;
+    SessionOptions o = SessionOptions::from(empty, ".", "arm7");
+    o.log_dir = (root / "episodes").string();
+    o.session_id = "cycle";
+    LockstepSession s(o);
+    for (int64_t seed = 1; seed <= 14; ++seed) s.run_episode(seed, seed == 6 ? "miss_grasp" : "none");
+  }
+  const std::string episodes = (root / "episodes").string();
+
+  ExperimentCard card;
+  card.eval_episodes = 4;
+  card.valid_fraction = 0.2;
+  card.hidden = {16};
+  card.epochs = 2;
+  card.batch_epochs = 1;
+  card.episode_timeout_s = 25;
+  const DatasetBuild b = build_dataset(episodes, (root / "dataset").string(), card, AuditRules{}, {});
+  ASSERT_FALSE(b.splits.at("eval").empty());
+  std::set<int64_t> trained;
+  for (const auto& e : b.entries)
+    if (e.split == "train" || e.split == "valid") trained.insert(e.seed);
+  for (const auto& e : b.entries) {
+    if (e.outcome != "success") {
+      EXPECT_TRUE(e.split == "eval" || e.split == "failures") << e.id;
+    }
+    if (e.split == "eval") {
+      EXPECT_EQ(trained.count(e.seed), 0u);
+    }
+  }
+  // An independent reader (h5py) checks robomimic's schema and the values.
+  const std::string check = "/usr/bin/python3 " + std::string(TETHER_SOURCE_DIR) + "/tests/policy/check_robomimic_hdf5.py " +
+                            (root / "dataset").string();
+  EXPECT_EQ(std::system(check.c_str()), 0) << check;
+  // The audit accepts the split file (no leakage).
+  const AuditResult audit = audit_folder(episodes, b.split_path, AuditRules{});
+  EXPECT_TRUE(audit.dataset_blockers.empty());
+
+  TrainOptions to;
+  to.dataset_dir = (root / "dataset").string();
+  to.out_dir = (root / "ckpt").string();
+  to.card = card;
+  int epochs_seen = 0;
+  const TrainResult tr = train_policy(to, [&](const EpochStats&, bool) { ++epochs_seen; });
+  EXPECT_EQ(epochs_seen, 2);
+  const CheckpointInfo info = read_checkpoint_info(tr.checkpoint_json);
+  EXPECT_EQ(info.extra.at("data_hash").get<std::string>(), b.data_hash);
+  EXPECT_EQ(info.extra.at("split_hash").get<std::string>(), file_hash(b.split_path));
+  EXPECT_EQ(info.card.observations, card.observations);
+  EXPECT_GE(info.extra.at("best_epoch").get<int>(), 1);
+
+  EvalPlan plan = make_plan(to.out_dir, to.dataset_dir, 2);
+  ASSERT_EQ(plan.seeds.size(), 2u);
+  for (const auto& s : plan.seeds) EXPECT_EQ(trained.count(s.seed), 0u) << "an eval seed was trained on";
+  const EvalResult r = run_evaluation(plan, {});
+  write_eval_report(r, (root / "eval").string());
+  int replays = 0;
+  for (const auto& a : r.attempts) {
+    EXPECT_EQ(a.motion_commands_while_revoked, 0) << a.mode << " seed " << a.seed;
+    if (a.mode != "replay") continue;
+    ++replays;
+    for (const auto& s : plan.seeds) {
+      if (s.seed != a.seed || s.recorded_outcome != "success") continue;
+      EXPECT_TRUE(a.success) << "replaying a recorded success in the same reset failed (seed " << a.seed << ": " << a.category << ")";
+    }
+  }
+  EXPECT_EQ(replays, 2);
+  EXPECT_EQ(r.shadow.size(), 2u);
+  for (const auto& s : r.shadow) EXPECT_GT(s.predictions, 100);
+  std::ifstream f(root / "eval" / "report.json");
+  const auto j = nlohmann::json::parse(f);
+  EXPECT_EQ(j["baselines"]["closed_loop"]["attempts"], 2);
+  EXPECT_EQ(j["baselines"]["closed_loop"]["wilson95"].size(), 2u);
+  EXPECT_TRUE(fs::exists(root / "eval" / "report.md"));
+  EXPECT_TRUE(fs::exists(root / "eval" / "success_by_placement.png"));
+  fs::remove_all(root);
+}
+
+}  // namespace
+}  // namespace tether

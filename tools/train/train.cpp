@@ -1,0 +1,165 @@
+#include "tools/train/train.hpp"
+
+#include <opencv2/ml.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <random>
+#include <stdexcept>
+
+#include "common/cli.hpp"
+#include "common/random.hpp"
+#include "services/policy/policy_model.hpp"
+#include "tools/dataset/dataset.hpp"
+#include "tools/plot/plot.hpp"
+
+namespace fs = std::filesystem;
+
+namespace tether {
+
+namespace {
+
+cv::Mat to_mat(const std::vector<std::vector<double>>& rows, const std::vector<size_t>& order, const Normalization* norm) {
+  if (order.empty()) return {};
+  cv::Mat m(static_cast<int>(order.size()), static_cast<int>(rows[order[0]].size()), CV_32F);
+  for (size_t r = 0; r < order.size(); ++r) {
+    const auto x = norm ? norm->normalize_input(rows[order[r]]) : rows[order[r]];
+    for (size_t c = 0; c < x.size(); ++c) m.at<float>(static_cast<int>(r), static_cast<int>(c)) = static_cast<float>(x[c]);
+  }
+  return m;
+}
+
+double mse(const cv::Ptr<cv::ml::ANN_MLP>& mlp, const cv::Mat& x, const cv::Mat& y) {
+  if (x.empty()) return 0;
+  cv::Mat out;
+  mlp->predict(x, out);
+  cv::Mat d = cv::min(cv::max(out, -1.0), 1.0) - y;  // the policy clamps, so the loss does too
+  return cv::sum(d.mul(d))[0] / static_cast<double>(d.total());
+}
+
+}  // namespace
+
+TrainResult train_policy(const TrainOptions& o, const std::function<void(const EpochStats&, bool)>& progress) {
+  const ExperimentCard& card = o.card;
+  const fs::path dir(o.dataset_dir);
+  std::ifstream mf(dir / "dataset.json");
+  if (!mf) throw std::runtime_error((dir / "dataset.json").string() + ": no dataset manifest (run tether-dataset first)");
+  const auto manifest = nlohmann::json::parse(mf);
+  const int num_joints = manifest.at("num_joints");
+  const std::string hdf5 = (dir / "dataset.hdf5").string();
+  const std::string data_hash = file_hash(hdf5);
+  if (data_hash != manifest.at("data_hash").get<std::string>())
+    throw std::runtime_error(hdf5 + ": its hash " + data_hash + " is not the manifest's: the dataset changed after it was built");
+  std::ifstream nf(dir / "normalization.json");
+  if (!nf) throw std::runtime_error((dir / "normalization.json").string() + ": missing");
+  const Normalization norm = Normalization::from_json(nlohmann::json::parse(nf));
+
+  auto sets = read_training_sets(hdf5, card, num_joints);
+  const TrainingSet& train = sets.at("train");
+  const TrainingSet& valid = sets.at("valid");
+  if (train.inputs.empty() || valid.inputs.empty()) throw std::runtime_error(hdf5 + ": the train or valid mask has no engaged frames");
+  const int input_dim = static_cast<int>(train.inputs.front().size());
+  if (input_dim != static_cast<int>(norm.input_mean.size()))
+    throw std::runtime_error("the card's inputs (" + std::to_string(input_dim) + " values) do not match the dataset's normalization (" +
+                             std::to_string(norm.input_mean.size()) + "): rebuild the dataset with this card");
+
+  std::vector<size_t> order(train.inputs.size());
+  std::iota(order.begin(), order.end(), 0);
+  uint64_t rng = card.train_seed;
+  for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[splitmix64(rng) % i]);
+  const cv::Mat x_train = to_mat(train.inputs, order, &norm), y_train = to_mat(train.actions, order, nullptr);
+  std::vector<size_t> sub(order.begin(), order.begin() + std::min<size_t>(order.size(), o.max_train_rows_for_loss));
+  const cv::Mat x_sub = to_mat(train.inputs, sub, &norm), y_sub = to_mat(train.actions, sub, nullptr);
+  std::vector<size_t> vorder(valid.inputs.size());
+  std::iota(vorder.begin(), vorder.end(), 0);
+  const cv::Mat x_valid = to_mat(valid.inputs, vorder, &norm), y_valid = to_mat(valid.actions, vorder, nullptr);
+
+  cv::theRNG().state = card.train_seed + 1;
+  auto mlp = cv::ml::ANN_MLP::create();
+  std::vector<int> layers = {input_dim};
+  layers.insert(layers.end(), card.hidden.begin(), card.hidden.end());
+  layers.push_back(kActionWidth);
+  mlp->setLayerSizes(layers);
+  mlp->setActivationFunction(cv::ml::ANN_MLP::SIGMOID_SYM, 0, 0);
+  if (card.train_method == "rprop")
+    mlp->setTrainMethod(cv::ml::ANN_MLP::RPROP);  // OpenCV's defaults: dw0 0.1, dw+ 1.2, dw- 0.5
+  else
+    mlp->setTrainMethod(cv::ml::ANN_MLP::BACKPROP, card.learning_rate, card.momentum);
+  mlp->setTermCriteria(cv::TermCriteria(cv::TermCriteria::MAX_ITER, card.batch_epochs, 0));
+  const auto data = cv::ml::TrainData::create(x_train, cv::ml::ROW_SAMPLE, y_train);
+
+  fs::create_directories(o.out_dir);
+  const std::string model_file = "model.yml.gz";
+  TrainResult r;
+  r.train_rows = x_train.rows;
+  r.valid_rows = x_valid.rows;
+  r.best_valid_mse = std::numeric_limits<double>::infinity();
+  for (int epoch = card.batch_epochs; epoch <= card.epochs; epoch += card.batch_epochs) {
+    const auto t0 = std::chrono::steady_clock::now();
+    int flags = cv::ml::ANN_MLP::NO_INPUT_SCALE | cv::ml::ANN_MLP::NO_OUTPUT_SCALE;
+    if (epoch > card.batch_epochs) flags |= cv::ml::ANN_MLP::UPDATE_WEIGHTS;
+    if (card.train_method == "backprop")
+      mlp->setBackpropWeightScale(card.learning_rate * std::pow(card.learning_rate_decay, epoch - card.batch_epochs));
+    if (!mlp->train(data, flags)) throw std::runtime_error("ANN_MLP training failed at epoch " + std::to_string(epoch));
+    EpochStats s{epoch, mse(mlp, x_sub, y_sub), mse(mlp, x_valid, y_valid),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
+    const bool best = s.valid_mse < r.best_valid_mse;
+    if (best) {
+      r.best_valid_mse = s.valid_mse;
+      r.best_epoch = epoch;
+      mlp->save((fs::path(o.out_dir) / model_file).string());
+    }
+    r.history.push_back(s);
+    if (progress) progress(s, best);
+  }
+
+  CheckpointInfo info;
+  info.backend = "opencv_ann_mlp";
+  info.model_file = model_file;
+  info.card = card;
+  info.input_fields = card.observations;
+  info.input_horizon = card.input_horizon;
+  info.num_joints = num_joints;
+  info.input_dim = input_dim;
+  info.norm = norm;
+  nlohmann::json history = nlohmann::json::array();
+  for (const auto& h : r.history)
+    history.push_back({{"epoch", h.epoch}, {"train_mse", h.train_mse}, {"valid_mse", h.valid_mse}, {"seconds", h.seconds}});
+  std::string card_hash;
+  if (!o.card_path.empty()) {
+    fs::copy_file(o.card_path, fs::path(o.out_dir) / "card.toml", fs::copy_options::overwrite_existing);
+    card_hash = file_hash(o.card_path);
+  }
+  info.extra = {{"chosen_by", "lowest validation MSE"},
+                {"best_epoch", r.best_epoch},
+                {"best_valid_mse", r.best_valid_mse},
+                {"train_rows", r.train_rows},
+                {"valid_rows", r.valid_rows},
+                {"history", history},
+                {"data_hash", data_hash},
+                {"dataset", fs::absolute(dir).string()},
+                {"split_hash", file_hash((dir / "split.json").string())},
+                {"card_hash", card_hash},
+                {"model_hash", file_hash((fs::path(o.out_dir) / model_file).string())},
+                {"code_version", software_version()},
+                {"library", std::string("OpenCV ") + CV_VERSION + " ml::ANN_MLP (" + card.train_method + ", SIGMOID_SYM)"}};
+  r.checkpoint_json = (fs::path(o.out_dir) / "checkpoint.json").string();
+  write_checkpoint_info(info, r.checkpoint_json);
+
+  plot::Series tr{"train MSE", {}, {}}, va{"validation MSE", {}, {}};
+  for (const auto& h : r.history) {
+    tr.x.push_back(h.epoch);
+    tr.y.push_back(h.train_mse);
+    va.x.push_back(h.epoch);
+    va.y.push_back(h.valid_mse);
+  }
+  plot::timeline_png((fs::path(o.out_dir) / "loss.png").string(), "behavior cloning loss (normalized actions)", "epoch", "MSE",
+                     {tr, va});
+  return r;
+}
+
+}  // namespace tether
