@@ -61,9 +61,9 @@ struct ExperimentCard {
   // [train]
   uint64_t train_seed = 1;
   std::string train_method = "backprop";                // backprop (per sample, with learning_rate) | rprop (full batch)
-  int epochs = 60;
+  int epochs = 100;
   double learning_rate = 0.01;                          // backprop step (OpenCV's dw scale)
-  double learning_rate_decay = 0.95;                    // backprop step x this per epoch (1 = constant)
+  double learning_rate_decay = 0.97;                    // backprop step x this per epoch (1 = constant)
   double momentum = 0.5;
   int batch_epochs = 1;                                 // epochs per progress line / validation
 

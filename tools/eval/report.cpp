@@ -150,7 +150,7 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
     bars.push_back(b);
   }
   plot::bars_png((fs::path(dir) / "success_by_placement.png").string(), "success by cube placement (Wilson 95% intervals)",
-                 "success rate", cats, bars, 1.0);
+                 "success rate", cats, bars, 1.2);  // headroom: the legend sits above a 100 % bar
 
   const Tally cl = by_mode.count("closed_loop") ? by_mode["closed_loop"] : Tally{};
   const Tally rp = by_mode.count("replay") ? by_mode["replay"] : Tally{};
