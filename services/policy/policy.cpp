@@ -38,6 +38,23 @@ device_sample_t leader_sample(const std::string& device_id, int64_t seq, Micros 
   return s;
 }
 
+target_t leader_target(const device_sample_t& sample, Micros now_us, const Eigen::Isometry3d& target,
+                       const Eigen::Isometry3d& raw, double gripper_opening, bool engaged, const std::string& base_frame) {
+  target_t t{};
+  t.seq = sample.seq;
+  t.trace = sample.trace;
+  t.trace.utime_mapped = now_us;
+  t.base_frame = base_frame;
+  t.tcp_target = to_pose(target);
+  t.tcp_target_raw = to_pose(raw);
+  t.gripper_opening = std::clamp(gripper_opening, 0.0, 1.0);
+  t.clutch_engaged = engaged;
+  t.scale_translation = 1;
+  t.scale_rotation = 1;
+  t.zone = target_t::ZONE_OPERATING;
+  return t;
+}
+
 PolicyCore::PolicyCore(const PolicyModel& model, PolicyConfig config) : model_(model), cfg_(std::move(config)) {}
 
 void PolicyCore::on_state(const follower_state_t& s) { state_ = s; }
@@ -134,20 +151,12 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
   out.sample = leader_sample(cfg_.device_id, seq_, stamp, now_us, target, out.action.gripper, authority_);
   const device_sample_t& s = out.sample;
 
+  ++seq_;
+  out.target = leader_target(s, now_us, target, raw, out.action.gripper, leading || cfg_.shadow, cfg_.base_frame);
   target_t& t = out.target;
-  t.seq = seq_++;
-  t.trace = s.trace;
-  t.trace.utime_mapped = now_us;
-  t.base_frame = cfg_.base_frame;
-  t.tcp_target = to_pose(target);
-  t.tcp_target_raw = to_pose(raw);
-  t.gripper_opening = std::clamp(out.action.gripper, 0.0, 1.0);
-  t.clutch_engaged = leading || cfg_.shadow;
   t.mapping_epoch = static_cast<int32_t>(std::max<int64_t>(grant_epoch_, 0));
   t.calibration_epoch = cfg_.calibration_epoch;
-  t.scale_translation = 1;
-  t.scale_rotation = 1;
-  t.zone = saturation > 0 ? target_t::ZONE_FORBIDDEN : target_t::ZONE_OPERATING;
+  if (saturation > 0) t.zone = target_t::ZONE_FORBIDDEN;
   t.saturated = saturation > 0;
   t.saturation_distance_m = saturation;
   last_obs_state_us_ = stamp;

@@ -50,6 +50,11 @@ struct PolicyOutput {
 device_sample_t leader_sample(const std::string& device_id, int64_t seq, Micros observation_us, Micros now_us,
                               const Eigen::Isometry3d& target, double gripper_opening, int8_t authority_state);
 
+// The target that goes with a leader sample: its trace plus utime_mapped = now, clutch_engaged
+// only while leading, unit scales, operating zone (the caller marks saturation).
+target_t leader_target(const device_sample_t& sample, Micros now_us, const Eigen::Isometry3d& target,
+                       const Eigen::Isometry3d& raw, double gripper_opening, bool engaged, const std::string& base_frame);
+
 class PolicyCore {
  public:
   PolicyCore(const PolicyModel& model, PolicyConfig config);

@@ -136,19 +136,9 @@ class ReplayLeader final : public Node {
       target = target_from_action(f.action, f.obs.tcp);  // the recorded absolute target
       gripper = f.action.gripper;
     }
-    const device_sample_t s = leader_sample("replay", seq_, state_.trace.utime_state, now, target, gripper, authority_);
-    target_t t{};
-    t.seq = seq_++;
-    t.trace = s.trace;
-    t.trace.utime_mapped = now;
-    t.base_frame = "base_link";
-    t.tcp_target = to_pose(target);
-    t.tcp_target_raw = t.tcp_target;
-    t.gripper_opening = std::clamp(gripper, 0.0, 1.0);
-    t.clutch_engaged = leading;
-    t.scale_translation = t.scale_rotation = 1;
+    const device_sample_t s = leader_sample("replay", seq_++, state_.trace.utime_state, now, target, gripper, authority_);
     ctx.publish(channel::kDevice, s);
-    ctx.publish(channel::kTarget, t);
+    ctx.publish(channel::kTarget, leader_target(s, now, target, target, gripper, leading, "base_link"));
   }
   double rate_hz_;
   const RecordedEpisode* ep_ = nullptr;
