@@ -71,7 +71,6 @@ void PolicyCore::on_reset() {
   last_target_.reset();
   state_.reset();
   task_.reset();
-  last_obs_state_us_ = -1;
 }
 
 std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
@@ -159,7 +158,6 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
   if (saturation > 0) t.zone = target_t::ZONE_FORBIDDEN;
   t.saturated = saturation > 0;
   t.saturation_distance_m = saturation;
-  last_obs_state_us_ = stamp;
   return out;
 }
 

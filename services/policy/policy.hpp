@@ -82,7 +82,6 @@ class PolicyCore {
   int8_t authority_ = authority_t::STATE_REVOKED;
   int64_t grant_epoch_ = -1;
   std::deque<Observation> history_;  // newest first, at the control rate
-  Micros last_obs_state_us_ = -1;
   std::optional<Eigen::Isometry3d> last_target_, leader_target_;
   int64_t seq_ = 0;
   std::string skip_reason_, skip_code_;

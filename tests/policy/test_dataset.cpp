@@ -176,7 +176,6 @@ TEST(DatasetSplits, ByEpisodeAndConditionWithEvalBlindToOutcome) {
   card.valid_fraction = 0.25;
   assign_splits(entries, card);
   std::map<std::string, std::map<std::string, int>> count;  // split -> condition -> n
-  bool failure_in_eval = false;
   for (const auto& e : entries) {
     ++count[e.split][e.condition];
     if (e.id == "ep5") {
@@ -184,7 +183,6 @@ TEST(DatasetSplits, ByEpisodeAndConditionWithEvalBlindToOutcome) {
     }
     if (e.outcome == "failure") {
       EXPECT_TRUE(e.split == "eval" || e.split == "failures") << e.id << " (a failure) went to " << e.split;
-      failure_in_eval |= e.split == "eval";
     }
   }
   for (const char* c : conditions) {
@@ -201,7 +199,6 @@ TEST(DatasetSplits, ByEpisodeAndConditionWithEvalBlindToOutcome) {
       if (e.id == f.id) {
         EXPECT_EQ(e.split, f.split) << e.id;
       }
-  (void)failure_in_eval;  // may or may not happen for this seed; what matters is it is allowed
 }
 
 }  // namespace

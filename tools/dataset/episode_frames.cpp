@@ -92,8 +92,6 @@ RecordedEpisode read_episode(const std::string& path, double rate_hz, double gri
   ep.num_joints = states.front().msg.num_joints;
   ep.joint_names = states.front().msg.joint_names;
   ep.cube_start = to_isometry(tasks.front().msg.object_pose);
-  for (const auto& t : targets)
-    ep.targets.push_back({t.t, to_isometry(t.msg.tcp_target), t.msg.gripper_opening, t.msg.clutch_engaged != 0});
 
   for (const auto& a : authority)
     if (a.msg.state == authority_t::STATE_ACTIVE) {

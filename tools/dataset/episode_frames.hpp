@@ -33,14 +33,6 @@ struct RecordedEpisode {
   std::vector<std::string> joint_names;
   Eigen::Isometry3d cube_start = Eigen::Isometry3d::Identity();  // object pose at the first task message
   std::vector<EpisodeFrame> frames;
-  // The recorded target stream itself (stamp, pose, gripper), for action replay.
-  struct TimedTarget {
-    Micros utime_mapped;
-    Eigen::Isometry3d pose;
-    double gripper;
-    bool clutch_engaged;
-  };
-  std::vector<TimedTarget> targets;
   Micros first_active_us = 0;  // first ACTIVE authority stamp (0 = never armed)
 };
 

@@ -54,20 +54,6 @@ Handle create_group(hid_t parent, const std::string& name) {
 Handle open_group(hid_t parent, const std::string& name) {
   return Handle(H5Gopen2(parent, name.c_str(), H5P_DEFAULT), H5Gclose, "open group " + name);
 }
-bool exists(hid_t parent, const std::string& name) { return H5Lexists(parent, name.c_str(), H5P_DEFAULT) > 0; }
-
-std::vector<std::string> children(hid_t group) {
-  std::vector<std::string> out;
-  H5Literate(
-      group, H5_INDEX_NAME, H5_ITER_INC, nullptr,
-      [](hid_t, const char* name, const H5L_info_t*, void* data) -> herr_t {
-        static_cast<std::vector<std::string>*>(data)->push_back(name);
-        return 0;
-      },
-      &out);
-  return out;
-}
-
 void write_doubles(hid_t parent, const std::string& name, const std::vector<double>& v, size_t rows, size_t cols) {
   if (v.size() != rows * std::max<size_t>(cols, 1)) throw std::runtime_error("HDF5: " + name + ": size does not match its shape");
   Handle space = dataspace(rows, cols);
@@ -153,30 +139,6 @@ void set_attr(hid_t obj, const std::string& name, const std::vector<double>& val
   Handle space = dataspace(value.size(), 0);
   Handle a(H5Acreate2(obj, name.c_str(), H5T_IEEE_F64LE, space.id(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, "attribute " + name);
   check(H5Awrite(a.id(), H5T_NATIVE_DOUBLE, value.data()), "write attribute " + name, 0);
-}
-
-std::string get_attr_string(hid_t obj, const std::string& name) {
-  Handle a(H5Aopen(obj, name.c_str(), H5P_DEFAULT), H5Aclose, "open attribute " + name);
-  Handle type(H5Aget_type(a.id()), H5Tclose, "type of attribute " + name);
-  if (H5Tis_variable_str(type.id()) > 0) {
-    char* p = nullptr;
-    Handle mem(H5Tcopy(H5T_C_S1), H5Tclose, "string type");
-    H5Tset_size(mem.id(), H5T_VARIABLE);
-    check(H5Aread(a.id(), mem.id(), &p), "read attribute " + name, 0);
-    std::string s = p ? p : "";
-    H5free_memory(p);
-    return s;
-  }
-  std::vector<char> buf(H5Tget_size(type.id()) + 1, '\0');
-  check(H5Aread(a.id(), type.id(), buf.data()), "read attribute " + name, 0);
-  return buf.data();
-}
-
-int64_t get_attr_int(hid_t obj, const std::string& name) {
-  Handle a(H5Aopen(obj, name.c_str(), H5P_DEFAULT), H5Aclose, "open attribute " + name);
-  int64_t v = 0;
-  check(H5Aread(a.id(), H5T_NATIVE_INT64, &v), "read attribute " + name, 0);
-  return v;
 }
 
 }  // namespace tether::h5

@@ -28,8 +28,6 @@ Handle create_file(const std::string& path);  // truncates
 Handle open_file(const std::string& path);    // read-only
 Handle create_group(hid_t parent, const std::string& name);
 Handle open_group(hid_t parent, const std::string& name);
-bool exists(hid_t parent, const std::string& name);
-std::vector<std::string> children(hid_t group);  // names, in HDF5's order
 
 // rows x cols (cols = 0: a 1-D dataset of rows values).
 void write_doubles(hid_t parent, const std::string& name, const std::vector<double>& v, size_t rows, size_t cols);
@@ -43,7 +41,5 @@ void set_attr(hid_t obj, const std::string& name, const std::string& value);  //
 void set_attr(hid_t obj, const std::string& name, int64_t value);
 void set_attr(hid_t obj, const std::string& name, double value);
 void set_attr(hid_t obj, const std::string& name, const std::vector<double>& value);
-std::string get_attr_string(hid_t obj, const std::string& name);
-int64_t get_attr_int(hid_t obj, const std::string& name);
 
 }  // namespace tether::h5

@@ -1,6 +1,7 @@
 #include "tools/eval/evaluator.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -165,10 +166,13 @@ class EvalObserver final : public Node {
     authority_ = authority_t::STATE_REVOKED;
     was_active_ = false;
     pending_.clear();
+    limit_counts_.fill(0);
     sq_pos_ = sq_rot_ = 0;
     agree_ = 0;
   }
   void end() {
+    for (size_t b = 0; b < std::size(kLimitBits); ++b)
+      if (limit_counts_[b]) r_->limit_events[kLimitBits[b].second] = limit_counts_[b];
     if (shadow_ && shadow_->predictions > 0) {
       const double n = static_cast<double>(shadow_->predictions);
       shadow_->position_rmse_mm = 1000 * std::sqrt(sq_pos_ / n);
@@ -187,7 +191,7 @@ class EvalObserver final : public Node {
   }
 
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) {
+    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo&) {
       if (!r_) return;
       const bool active = a.state == authority_t::STATE_ACTIVE || a.state == authority_t::STATE_DEGRADED;
       if (a.state == authority_t::STATE_REVOKED && authority_ != authority_t::STATE_REVOKED && was_active_) ++r_->revokes;
@@ -196,7 +200,6 @@ class EvalObserver final : public Node {
         h_.ever_active = true;
       }
       authority_ = a.state;
-      (void)i;
     });
     ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t&, const ReceiveInfo& i) {
       if (r_ && leader_seen_since_ < 0) leader_seen_since_ = i.now_us;
@@ -219,14 +222,8 @@ class EvalObserver final : public Node {
       if (c.mode != joint_command_t::MODE_POSITION) return;
       ++r_->motion_commands;
       if (authority_ == authority_t::STATE_REVOKED) ++r_->motion_commands_while_revoked;
-      static const std::pair<int32_t, const char*> kBits[] = {
-          {joint_command_t::LIMIT_JOINT_POSITION, "joint_position"},   {joint_command_t::LIMIT_JOINT_VELOCITY, "joint_velocity"},
-          {joint_command_t::LIMIT_JOINT_ACCELERATION, "joint_acceleration"}, {joint_command_t::LIMIT_SINGULARITY_SLOW, "singularity_slow"},
-          {joint_command_t::LIMIT_SINGULARITY_HALT, "singularity_halt"}, {joint_command_t::LIMIT_COLLISION_SLOW, "collision_slow"},
-          {joint_command_t::LIMIT_COLLISION_HALT, "collision_halt"},   {joint_command_t::LIMIT_WORKSPACE, "workspace"},
-          {joint_command_t::LIMIT_IK_INFEASIBLE, "ik_infeasible"}};
-      for (const auto& [bit, name] : kBits)
-        if (c.limiting & bit) ++r_->limit_events[name];
+      for (size_t b = 0; b < std::size(kLimitBits); ++b)
+        if (c.limiting & kLimitBits[b].first) ++limit_counts_[b];
       if (c.trace.utime_device > 0 && (r_->motion_commands % 10) == 0)
         r_->obs_to_command_ms.push_back(1e-3 * static_cast<double>(c.trace.utime_command - c.trace.utime_device));
     });
@@ -284,6 +281,13 @@ class EvalObserver final : public Node {
   int8_t authority_ = authority_t::STATE_REVOKED;
   bool was_active_ = false;
   std::vector<target_t> pending_;  // shadow predictions waiting for the replayed target they predict
+  static constexpr std::pair<int32_t, const char*> kLimitBits[] = {
+      {joint_command_t::LIMIT_JOINT_POSITION, "joint_position"},     {joint_command_t::LIMIT_JOINT_VELOCITY, "joint_velocity"},
+      {joint_command_t::LIMIT_JOINT_ACCELERATION, "joint_acceleration"}, {joint_command_t::LIMIT_SINGULARITY_SLOW, "singularity_slow"},
+      {joint_command_t::LIMIT_SINGULARITY_HALT, "singularity_halt"}, {joint_command_t::LIMIT_COLLISION_SLOW, "collision_slow"},
+      {joint_command_t::LIMIT_COLLISION_HALT, "collision_halt"},     {joint_command_t::LIMIT_WORKSPACE, "workspace"},
+      {joint_command_t::LIMIT_IK_INFEASIBLE, "ik_infeasible"}};
+  std::array<int64_t, std::size(kLimitBits)> limit_counts_{};  // per command at 500 Hz: no map, no strings
   double sq_pos_ = 0, sq_rot_ = 0, agree_ = 0;
 };
 

@@ -58,7 +58,7 @@ struct AttemptResult {
   int revokes = 0, interventions = 0;
   bool aborted = false;
   int64_t commands = 0, motion_commands = 0, motion_commands_while_revoked = 0;
-  std::map<std::string, int64_t> limit_events;  // commands with each LIMIT_* bit set
+  std::map<std::string, int64_t> limit_events;  // commands with each LIMIT_* bit set (filled at the end)
   std::vector<double> obs_to_command_ms;        // observation stamp -> servo command, sim clock
 };
 

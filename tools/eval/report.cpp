@@ -7,6 +7,8 @@
 #include <sstream>
 
 #include <cmath>
+
+#include "common/stats.hpp"
 #include "tools/eval/evaluator.hpp"
 #include "tools/plot/plot.hpp"
 
@@ -16,12 +18,11 @@ namespace tether {
 
 namespace {
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const double i = p / 100 * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(i), hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (v[hi] - v[lo]) * (i - static_cast<double>(lo));
+// The project's quantile sketch (1 % relative error): the same figures the latency tools give.
+double percentile(const std::vector<double>& v, double p) {
+  StreamingStats s;
+  for (double x : v) s.add(x);
+  return s.quantile(p / 100);
 }
 
 struct Tally {
