@@ -5,6 +5,7 @@ add_library(tether_common
   clock.cpp
   config.cpp
   fingerprint_lock.cpp
+  calibration_record.cpp
   frames.cpp
   node.cpp
   runtime.cpp

@@ -72,6 +72,21 @@ pose_t identity_pose() {
   return p;
 }
 
+Eigen::Isometry3d device_pose_as_read(const pose_t& pose, bool xyzw, bool left_handed) {
+  const double* o = pose.orientation;
+  const double wxyz[4] = {xyzw ? o[3] : o[0], xyzw ? o[0] : o[1], xyzw ? o[1] : o[2], xyzw ? o[2] : o[3]};
+  Eigen::Vector3d p(pose.position[0], pose.position[1], pose.position[2]);
+  Eigen::Quaterniond q = quaternion_from_wxyz(wxyz);
+  if (left_handed) {
+    p.y() = -p.y();
+    q = Eigen::Quaterniond(q.w(), -q.x(), q.y(), -q.z());
+  }
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = q.toRotationMatrix();
+  T.translation() = p;
+  return T;
+}
+
 double translation_distance_m(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
   return (a.translation() - b.translation()).norm();
 }

@@ -33,6 +33,12 @@ Eigen::Isometry3d to_isometry(const pose_t& pose);
 pose_t to_pose(const Eigen::Isometry3d& T);
 pose_t identity_pose();
 
+// A device pose as a consumer reads it: pose.orientation in the given order ("wxyz" or "xyzw"),
+// and a left-handed device frame mirrored in its y axis (M R M, M = diag(1, -1, 1)). The mapper
+// and tether-calibrate both read samples through this, so a calibration is fitted to exactly
+// what the mapper will see.
+Eigen::Isometry3d device_pose_as_read(const pose_t& pose, bool xyzw, bool left_handed);
+
 // Distances between poses: translation [m] and rotation angle [rad] in [0, pi].
 double translation_distance_m(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
 double rotation_distance_rad(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b);

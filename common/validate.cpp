@@ -167,6 +167,7 @@ Check validate(const episode_event_t& m) {
 
 Check validate(const calibration_t& m) {
   TETHER_TRY(seq_ok(m.seq));
+  if (m.epoch < 1) return bad("bad_epoch", "calibration epoch " + std::to_string(m.epoch) + " is not >= 1");
   TETHER_TRY(check_pose(m.base_from_device, "base_from_device"));
   TETHER_TRY(enum_ok(m.handedness, calibration_t::HANDED_RIGHT, calibration_t::HANDED_LEFT, "handedness"));
   TETHER_TRY(nonnegative_finite(m.residual_rms_m, "residual_rms_m"));

@@ -111,3 +111,7 @@ set_tests_properties(policy.onnx_fixture_script_reproduces_the_fixture PROPERTIE
 add_test(NAME policy.live_evaluate_deploy
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_policy.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7714)
 set_tests_properties(policy.live_evaluate_deploy PROPERTIES TIMEOUT 90 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live policy: PASS")
+
+# Calibration rehearsal (issue 6): synthetic devices with each classic mistake, the fit's accuracy.
+tether_gtest(test_calibrate calibrate/test_calibration_fit.cpp)
+target_link_libraries(test_calibrate PRIVATE tether_calibrate tether_operator)

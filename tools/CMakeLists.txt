@@ -14,6 +14,11 @@ target_compile_definitions(tether-bench-follower PRIVATE TETHER_SOURCE_DIR="${PR
   TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(tether-bench-follower tether-follower-sim)
 
+# Calibration rehearsal (issue 6): the plan, the capture core and the fit (pure); the node and
+# tether-calibrate below, after the session.
+add_library(tether_calibrate calibrate/rehearsal_plan.cpp calibrate/rehearsal.cpp calibrate/calibration_fit.cpp)
+target_link_libraries(tether_calibrate PUBLIC tether_common)
+
 # The whole loop in one process (lockstep).
 add_library(tether_session lockstep/session.cpp)
 target_link_libraries(tether_session PUBLIC tether_follower_sim_node tether_authority_node tether_mapper_node

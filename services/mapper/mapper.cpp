@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 #include "common/frames.hpp"
 
@@ -29,6 +30,24 @@ MapperConfig MapperConfig::from(Config& cfg) {
   c.calibration_epoch = cfg.get_int("mapper.calibration.epoch", 0, 0);
   c.quaternion_order = cfg.get_choice("mapper.quaternion_order", c.quaternion_order, {"wxyz", "xyzw"});
   c.handedness = cfg.get_choice("mapper.handedness", c.handedness, {"right", "left"});
+  // A record (tether-calibrate's output) replaces the transform above. It was fitted to samples
+  // read in its own quaternion order and handedness: the mapper must read them the same way.
+  std::string record = cfg.get_string("mapper.calibration.record", "");
+  if (!record.empty()) {
+    if (!std::filesystem::path(record).is_absolute() && std::filesystem::path(cfg.source()).has_parent_path())
+      record = (std::filesystem::path(cfg.source()).parent_path() / record).string();
+    CalibrationRecord r = CalibrationRecord::load(record);
+    for (const auto& [key, mine, theirs] : {std::tuple{"mapper.quaternion_order", &c.quaternion_order, r.quaternion_order},
+                                            std::tuple{"mapper.handedness", &c.handedness, r.handedness}}) {
+      if (cfg.has(key) && *mine != theirs)
+        throw ConfigError(cfg.source() + ": " + key + " is \"" + *mine + "\" but the calibration record " + record + " was fitted with \"" +
+                          theirs + "\"");
+      *mine = theirs;
+    }
+    c.base_from_device = r.base_from_device;
+    c.calibration_epoch = r.epoch;
+    c.record = std::move(r);
+  }
   c.base_frame = cfg.get_string("mapper.base_frame", c.base_frame);
   c.scale_translation = cfg.get_double("mapper.scale_translation", c.scale_translation, 0.01, 10);
   c.scale_rotation = cfg.get_double("mapper.scale_rotation", c.scale_rotation, 0.0, 10);
@@ -77,29 +96,13 @@ void Mapper::on_authority(int8_t state, double scale, int64_t grant_epoch) {
 void Mapper::set_calibration(const Eigen::Isometry3d& base_from_device, int64_t epoch) {
   cfg_.base_from_device = base_from_device;
   cfg_.calibration_epoch = epoch;
-  engaged_ = false;  // a new calibration needs a new origin
+  // A new calibration starts a new mapping epoch: the next engaged sample takes a new relative
+  // origin (the target does not jump, and no increment mixes the old and new transforms).
+  engaged_ = false;
 }
 
 Eigen::Isometry3d Mapper::device_in_base(const device_sample_t& s) const {
-  double wxyz[4];
-  if (cfg_.quaternion_order == "xyzw") {
-    wxyz[0] = s.pose.orientation[3];
-    wxyz[1] = s.pose.orientation[0];
-    wxyz[2] = s.pose.orientation[1];
-    wxyz[3] = s.pose.orientation[2];
-  } else {
-    std::copy(s.pose.orientation, s.pose.orientation + 4, wxyz);
-  }
-  Eigen::Vector3d p(s.pose.position[0], s.pose.position[1], s.pose.position[2]);
-  Eigen::Quaterniond q = quaternion_from_wxyz(wxyz);
-  if (cfg_.handedness == "left") {  // mirror in y: M R M with M = diag(1, -1, 1)
-    p.y() = -p.y();
-    q = Eigen::Quaterniond(q.w(), -q.x(), q.y(), -q.z());
-  }
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = q.toRotationMatrix();
-  T.translation() = p;
-  return cfg_.base_from_device * T;
+  return cfg_.base_from_device * device_pose_as_read(s.pose, cfg_.quaternion_order == "xyzw", cfg_.handedness == "left");
 }
 
 int8_t Mapper::zone_of(const Eigen::Vector3d& p) const {

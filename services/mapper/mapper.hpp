@@ -12,6 +12,7 @@
 
 #include <tether/all_types.hpp>
 
+#include "common/calibration_record.hpp"
 #include "common/clock.hpp"
 #include "common/config.hpp"
 #include "common/one_euro.hpp"
@@ -25,6 +26,9 @@ struct WorkspaceBox {
 struct MapperConfig {
   Eigen::Isometry3d base_from_device = Eigen::Isometry3d::Identity();  // calibration
   int64_t calibration_epoch = 0;
+  // The record file the calibration came from (mapper.calibration.record), if any: the node
+  // republishes it on TETHER_CALIBRATION so every log says which transform was in use.
+  std::optional<CalibrationRecord> record;
   std::string quaternion_order = "wxyz";  // how the device writes pose.orientation: wxyz or xyzw
   std::string handedness = "right";       // left: the device frame is mirrored in its y axis
   std::string base_frame = "base_link";

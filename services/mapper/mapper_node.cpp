@@ -13,11 +13,27 @@ void MapperNode::setup(NodeContext& ctx) {
     core_.on_authority(a.state, a.scale, a.grant_epoch);
   });
   ctx.subscribe<calibration_t>(channel::kCalibration, [this, &ctx](const calibration_t& c, const ReceiveInfo&) {
-    if (c.epoch == calibration_epoch_) return;
+    if (c.epoch <= calibration_epoch_) return;
+    const std::string theirs = c.handedness == calibration_t::HANDED_LEFT ? "left" : "right";
+    if (theirs != handedness_) {
+      ctx.counters().add("calibration.rejected_handedness");
+      if (ctx.counters().get("calibration.rejected_handedness") == 1)
+        ctx.log("ignored calibration epoch " + std::to_string(c.epoch) + ": its device frame is " + theirs +
+                "-handed, the mapper reads " + handedness_ + "-handed");
+      return;
+    }
     calibration_epoch_ = c.epoch;
     core_.set_calibration(to_isometry(c.base_from_device), c.epoch);
-    ctx.log("calibration epoch " + std::to_string(c.epoch) + " (" + c.method + ") in use");
+    ctx.counters().add("calibration.adopted");
+    if (record_) record_ = CalibrationRecord::from_message(c);  // republish what is in use now
+    ctx.log("calibration epoch " + std::to_string(c.epoch) + " (" + c.method + ", " + c.device_id + ") in use: new mapping epoch");
   });
+  if (record_) {
+    ctx.log("calibration epoch " + std::to_string(record_->epoch) + " (" + record_->method + ", " + record_->device_id +
+            ") loaded from the record file");
+    ctx.add_timer("calibration", kMicrosPerSecond,
+                  [this, &ctx](Micros now) { ctx.publish(channel::kCalibration, record_->to_message(calibration_seq_++, now)); });
+  }
   ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
     if (auto t = core_.on_device(s, i.now_us)) {
       t->seq = seq_++;

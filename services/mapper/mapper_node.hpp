@@ -1,6 +1,9 @@
 #pragma once
 // tether-mapper on the bus: TETHER_DEVICE, TETHER_STATE (measured TCP), TETHER_AUTHORITY and
-// TETHER_CALIBRATION in; one TETHER_TARGET per device sample out.
+// TETHER_CALIBRATION in; one TETHER_TARGET per device sample out. A calibration record is
+// adopted only when its epoch is newer than the one in use (an older or equal epoch is a
+// republish, or a stale publisher) and its handedness is the one the mapper reads with. A record
+// loaded from a file is republished on TETHER_CALIBRATION at 1 Hz.
 #include "common/node.hpp"
 #include "services/mapper/mapper.hpp"
 
@@ -8,13 +11,16 @@ namespace tether {
 
 class MapperNode final : public Node {
  public:
-  explicit MapperNode(MapperConfig cfg) : core_(std::move(cfg)) {}
+  explicit MapperNode(MapperConfig cfg)
+      : core_(cfg), record_(cfg.record), calibration_epoch_(cfg.calibration_epoch), handedness_(cfg.handedness) {}
   std::string service_name() const override { return "mapper"; }
   void setup(NodeContext& ctx) override;
 
  private:
   Mapper core_;
-  int64_t seq_ = 0, calibration_epoch_ = -1;
+  std::optional<CalibrationRecord> record_;  // republished while in use
+  int64_t seq_ = 0, calibration_seq_ = 0, calibration_epoch_ = 0;
+  std::string handedness_;
 };
 
 }  // namespace tether
