@@ -122,10 +122,10 @@ void CalibrationRecord::save(const std::string& path) const {
   std::filesystem::rename(tmp, path);
 }
 
-calibration_t CalibrationRecord::to_message(int64_t seq, Micros utime_us) const {
+calibration_t CalibrationRecord::to_message(int64_t seq) const {
   calibration_t m{};
   m.seq = seq;
-  m.utime = utime_us;
+  m.utime = utime;
   m.epoch = epoch;
   m.device_id = device_id;
   m.device_frame = device_frame;

@@ -43,7 +43,8 @@ struct CalibrationRecord {
   nlohmann::json to_json() const;
   static CalibrationRecord from_json(const nlohmann::json& j);  // throws std::runtime_error
 
-  calibration_t to_message(int64_t seq, Micros utime_us) const;
+  // utime is the record's: when it was made (republishing does not make it newer).
+  calibration_t to_message(int64_t seq) const;
   static CalibrationRecord from_message(const calibration_t& m);
 };
 

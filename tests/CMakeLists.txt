@@ -113,5 +113,7 @@ add_test(NAME policy.live_evaluate_deploy
 set_tests_properties(policy.live_evaluate_deploy PROPERTIES TIMEOUT 90 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live policy: PASS")
 
 # Calibration rehearsal (issue 6): synthetic devices with each classic mistake, the fit's accuracy.
-tether_gtest(test_calibrate calibrate/test_calibration_fit.cpp)
-target_link_libraries(test_calibrate PRIVATE tether_calibrate tether_operator)
+tether_gtest(test_calibrate calibrate/test_calibration_fit.cpp calibrate/test_mapper_calibration.cpp)
+target_link_libraries(test_calibrate PRIVATE tether_calibrate tether_operator tether_mapper_node)
+tether_gtest(test_calibrate_lockstep calibrate/test_calibrate_lockstep.cpp)
+target_link_libraries(test_calibrate_lockstep PRIVATE tether_calibrate_node tether_session)

@@ -59,6 +59,12 @@ target_link_libraries(tether_replay PUBLIC tether_common)
 add_executable(tether-replay replay/main.cpp)
 target_link_libraries(tether-replay PRIVATE tether_replay tether_session)
 
+# tether-calibrate: the rehearsal on the bus, from a log, or in lockstep with the simulated rig.
+add_library(tether_calibrate_node calibrate/calibrate_node.cpp calibrate/step_test.cpp)
+target_link_libraries(tether_calibrate_node PUBLIC tether_calibrate tether_latency)
+add_executable(tether-calibrate calibrate/main.cpp)
+target_link_libraries(tether-calibrate PRIVATE tether_calibrate_node tether_session)
+
 # Benchmarks of issue 8 (tools/bench/run-all runs them all and writes bench-results.json).
 add_executable(tether-bench-pipeline bench/pipeline_bench.cpp)
 target_link_libraries(tether-bench-pipeline PRIVATE tether_common tether_plot)

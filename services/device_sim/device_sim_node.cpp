@@ -13,31 +13,50 @@
 #include "common/channels.hpp"
 #include "common/decode.hpp"
 #include "common/frames.hpp"
+#include "sim/operator/device_conventions.hpp"
 
 namespace tether {
 
 DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir) {
   DeviceSimOptions o;
   o.rate_hz = cfg.get_double("device_sim.rate_hz", o.rate_hz, 1, 2000);
-  o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay"});
+  o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay", "rehearsal"});
+  o.scene_calibration = cfg.get_bool("device_sim.scene_calibration", o.source == "scripted");
   o.path = cfg.get_string("device_sim.path", "");
   if (!o.path.empty() && !std::filesystem::path(o.path).is_absolute()) o.path = (std::filesystem::path(base_dir) / o.path).string();
   o.channel = cfg.get_string("device_sim.channel", o.channel);
   if (!find_channel(o.channel)) throw ConfigError(cfg.source() + ": device_sim.channel \"" + o.channel + "\" is not in the channel table");
   o.op = OperatorConfig::from(cfg);
+  if (o.source == "rehearsal") {
+    auto& r = o.rehearsal;
+    r.base_from_device = o.op.base_from_device;
+    r.plan = RehearsalPlan::from(cfg);
+    r.convention = cfg.get_choice("device_sim.rehearsal.convention", r.convention, kDeviceConventions);
+    r.runs = static_cast<int>(cfg.get_int("device_sim.rehearsal.runs", r.runs, 0, 10));
+    r.move_s = cfg.get_double("device_sim.rehearsal.move_s", r.move_s, 0.1, 10);
+    r.hold_s = cfg.get_double("device_sim.rehearsal.hold_s", r.hold_s, 0.6, 10);
+    r.position_noise_m = cfg.get_double("device_sim.rehearsal.position_noise_m", r.position_noise_m, 0, 0.01);
+    r.orientation_noise_rad = cfg.get_double("device_sim.rehearsal.orientation_noise_deg", r.orientation_noise_rad * 180 / M_PI, 0, 1) * M_PI / 180;
+    r.recenter_yaw_rad = cfg.get_double("device_sim.rehearsal.recenter_yaw_deg", 0, -180, 180) * M_PI / 180;
+    r.recenter_shift_m = cfg.get_double("device_sim.rehearsal.recenter_shift_m", 0, -1, 1);
+    r.step_m = cfg.get_double("device_sim.rehearsal.step_m", r.step_m, 0.005, 0.2);
+    r.seed = o.op.seed;
+  }
   std::vector<std::string> kinds = kDeviceFaultKinds;
   kinds.insert(kinds.begin(), "none");
   o.fault.kind = cfg.get_choice("device_sim.fault.kind", o.fault.kind, kinds);
   o.fault.start_s = cfg.get_double("device_sim.fault.start_s", o.fault.start_s, 0, 1e6);
   o.fault.duration_s = cfg.get_double("device_sim.fault.duration_s", o.fault.duration_s, 0, 1e6);
   o.fault.value = cfg.get_double("device_sim.fault.value", o.fault.value, 0, 1e6);
-  if (o.source != "scripted" && o.path.empty()) throw ConfigError(cfg.source() + ": device_sim.path is needed for source " + o.source);
+  if ((o.source == "trajectory" || o.source == "replay") && o.path.empty()) throw ConfigError(cfg.source() + ": device_sim.path is needed for source " + o.source);
   return o;
 }
 
 DeviceSimNode::DeviceSimNode(DeviceSimOptions options) : options_(std::move(options)) {
   if (options_.source == "scripted") {
     op_ = std::make_unique<ScriptedOperator>(options_.op);
+  } else if (options_.source == "rehearsal") {
+    // made in setup(): it starts at the node's start time
   } else if (options_.source == "trajectory") {
     std::ifstream in(options_.path);
     if (!in) throw std::runtime_error(options_.path + ": cannot read the trajectory file");
@@ -95,9 +114,15 @@ void DeviceSimNode::setup(NodeContext& ctx) {
       op_->reset(static_cast<uint64_t>(e.seed), failure, i.now_us);
     });
   }
+  if (options_.source == "rehearsal") {
+    rehearsal_ = std::make_unique<RehearsalOperator>(options_.rehearsal, start_us_);
+    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { rehearsal_->observe_authority(a, i.now_us); });
+    ctx.subscribe<calibration_t>(channel::kCalibration,
+                                 [this](const calibration_t& c, const ReceiveInfo& i) { rehearsal_->observe_calibration(c, i.now_us); });
+  }
   ctx.subscribe<fault_event_t>(channel::kFault, [this, &ctx](const fault_event_t& e, const ReceiveInfo& i) { on_fault_event(ctx, e, i.now_us); });
   ctx.add_timer("device", period_from_rate_hz(options_.rate_hz), [this, &ctx](Micros now) { tick(ctx, now); });
-  ctx.add_timer("calibration", kMicrosPerSecond, [this, &ctx](Micros now) {
+  if (options_.scene_calibration) ctx.add_timer("calibration", kMicrosPerSecond, [this, &ctx](Micros now) {
     calibration_t c{};
     c.utime = now;
     c.epoch = 1;
@@ -203,6 +228,9 @@ void DeviceSimNode::tick(NodeContext& ctx, Micros now) {
   if (op_) {
     s = op_->sample(now);
     for (auto& e : op_->take_events()) ctx.publish(channel::kOperator, e);
+  } else if (rehearsal_) {
+    s = rehearsal_->sample(now);
+    for (auto& e : rehearsal_->take_events()) ctx.publish(channel::kOperator, e);
   } else {
     const Micros t = now - start_us_;
     while (next_frame_ + 1 < frames_.size() && frames_[next_frame_ + 1].t <= t) ++next_frame_;

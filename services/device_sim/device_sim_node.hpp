@@ -3,6 +3,8 @@
 //   - the scripted operator (sim/operator), which watches TETHER_STATE/TASK/AUTHORITY,
 //   - a trajectory file (CSV: t_s, x, y, z, qw, qx, qy, qz, buttons, trigger),
 //   - a recorded LCM log (its TETHER_DEVICE events, replayed at their recorded pace),
+//   - the calibration rehearsal (sim/operator/rehearsal_operator: a person following
+//     tether-calibrate's prompts, optionally with a device-convention mistake),
 // with device faults as first-class options (for the authority drills). Also publishes the
 // scripted operator's events on TETHER_OPERATOR, the sim's calibration record on
 // TETHER_CALIBRATION (1 Hz), and every injected fault on TETHER_FAULT. It also takes device
@@ -13,6 +15,7 @@
 #include <vector>
 
 #include "common/node.hpp"
+#include "sim/operator/rehearsal_operator.hpp"
 #include "sim/operator/scripted_operator.hpp"
 
 namespace tether {
@@ -30,7 +33,12 @@ struct DeviceFault {
 
 struct DeviceSimOptions {
   double rate_hz = 90;               // [Hz]
-  std::string source = "scripted";   // scripted | trajectory | replay
+  std::string source = "scripted";   // scripted | trajectory | replay | rehearsal
+  // Publish the simulated scene's own calibration (the stance the scripted operator stands in)
+  // as a "scene_default" record: the simulator knows the truth. Off by default for the
+  // rehearsal source and in the deploy sessions, which load a rehearsal record instead.
+  bool scene_calibration = true;
+  RehearsalOperatorConfig rehearsal;
   std::string path;                  // trajectory CSV or LCM log
   std::string channel = "TETHER_DEVICE";  // TETHER_DEVICE_UPSTREAM when a fault relay sits between
   OperatorConfig op;
@@ -44,6 +52,7 @@ class DeviceSimNode final : public Node {
   std::string service_name() const override { return "device-sim"; }
   void setup(NodeContext& ctx) override;
   ScriptedOperator* scripted_operator() { return op_.get(); }
+  RehearsalOperator* rehearsal_operator() { return rehearsal_.get(); }
   int64_t published() const { return seq_; }
 
  private:
@@ -64,6 +73,7 @@ class DeviceSimNode final : public Node {
 
   DeviceSimOptions options_;
   std::unique_ptr<ScriptedOperator> op_;
+  std::unique_ptr<RehearsalOperator> rehearsal_;
   std::vector<Frame> frames_;  // trajectory or replay
   size_t next_frame_ = 0;
   Micros start_us_ = 0;

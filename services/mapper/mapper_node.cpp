@@ -32,7 +32,7 @@ void MapperNode::setup(NodeContext& ctx) {
     ctx.log("calibration epoch " + std::to_string(record_->epoch) + " (" + record_->method + ", " + record_->device_id +
             ") loaded from the record file");
     ctx.add_timer("calibration", kMicrosPerSecond,
-                  [this, &ctx](Micros now) { ctx.publish(channel::kCalibration, record_->to_message(calibration_seq_++, now)); });
+                  [this, &ctx](Micros) { ctx.publish(channel::kCalibration, record_->to_message(calibration_seq_++)); });
   }
   ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
     if (auto t = core_.on_device(s, i.now_us)) {

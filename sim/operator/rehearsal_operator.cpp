@@ -21,7 +21,8 @@ constexpr double kRecenterPress_s = 0.3;
 RehearsalOperator::RehearsalOperator(RehearsalOperatorConfig config, Micros now)
     : cfg_(std::move(config)), base_from_device_(cfg_.base_from_device), rng_(cfg_.seed * 0x9E3779B97F4A7C15ull + 11) {
   from_ = to_ = step_pose(0);
-  move_start_ = move_end_ = phase_since_ = now;
+  move_start_ = move_end_ = phase_since_ = started_us_ = now;
+  if (cfg_.runs == 0) phase_ = Phase::kWait;
 }
 
 double RehearsalOperator::normal() {
@@ -64,10 +65,11 @@ RehearsalOperator::Pose RehearsalOperator::current(Micros now) const {
 void RehearsalOperator::observe_authority(const authority_t& a, Micros) { authority_ = a; }
 
 void RehearsalOperator::observe_calibration(const calibration_t& c, Micros) {
-  if (start_epoch_ < 0) start_epoch_ = c.epoch;
-  // A new rehearsal record: the calibration is done, so test it.
-  if (c.method == "rehearsal" && c.epoch > std::max<int64_t>(start_epoch_, seen_epoch_)) test_pending_ = true;
-  seen_epoch_ = std::max(seen_epoch_, c.epoch);
+  // A rehearsal record made after this person started: the calibration is done, so test it.
+  if (c.method == "rehearsal" && (c.utime > started_us_ || cfg_.runs == 0) && c.epoch > tested_epoch_) {
+    test_pending_ = true;
+    tested_epoch_ = c.epoch;
+  }
 }
 
 std::vector<operator_event_t> RehearsalOperator::take_events() {

@@ -28,7 +28,8 @@ struct RehearsalOperatorConfig {
   double hold_s = 0.9;                  // [s] still before the trigger is pulled
   double position_noise_m = 0.0003;     // [m] tracker noise per sample (std)
   double orientation_noise_rad = 0.001; // [rad] tracker noise per sample (std)
-  int runs = 2;                         // rehearsals per start, RECENTER between
+  int runs = 2;                         // rehearsals per start, RECENTER between; 0 = only the step
+                                        // test, against the first rehearsal record heard (verify)
   // What RECENTER does to the tracking frame (VR runtimes re-origin it): yaw [rad] and shift [m]
   // of the device frame. 0 = a stable frame.
   double recenter_yaw_rad = 0, recenter_shift_m = 0;
@@ -73,7 +74,8 @@ class RehearsalOperator {
   Micros move_start_ = 0, move_end_ = 0, phase_since_ = 0, last_ack_ = -1;
   double move_s_ = 0;
   bool captured_ = false;
-  int64_t start_epoch_ = -1, seen_epoch_ = -1;
+  Micros started_us_ = 0;
+  int64_t tested_epoch_ = -1;
   bool test_pending_ = false;
   authority_t authority_{};
   uint64_t rng_;

@@ -30,6 +30,11 @@ Eigen::Isometry3d OperatorConfig::default_base_from_device() {
 
 OperatorConfig OperatorConfig::from(Config& cfg) {
   OperatorConfig c;
+  // Where the person really stands, off the default stance: what a calibration must find.
+  const double yaw = cfg.get_double("operator.stance_yaw_deg", 0, -180, 180) * M_PI / 180;
+  const auto off = cfg.get_doubles("operator.stance_offset_m", {0, 0, 0}, 3);
+  c.base_from_device.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() * c.base_from_device.linear();
+  c.base_from_device.translation() += Eigen::Vector3d(off[0], off[1], off[2]);
   c.reaction_delay_s = cfg.get_double("operator.reaction_delay_s", c.reaction_delay_s, 0, 2);
   c.gain = cfg.get_double("operator.gain", c.gain, 0.1, 50);
   c.max_hand_speed_m_s = cfg.get_double("operator.max_hand_speed_m_s", c.max_hand_speed_m_s, 0.01, 5);
