@@ -117,3 +117,7 @@ tether_gtest(test_calibrate calibrate/test_calibration_fit.cpp calibrate/test_ma
 target_link_libraries(test_calibrate PRIVATE tether_calibrate tether_operator tether_mapper_node)
 tether_gtest(test_calibrate_lockstep calibrate/test_calibrate_lockstep.cpp)
 target_link_libraries(test_calibrate_lockstep PRIVATE tether_calibrate_node tether_session)
+# The rehearsal as processes under the supervisor (device-sim restarted through its socket).
+add_test(NAME calibrate.live_rehearsal_deploy
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_calibrate_live.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7715)
+set_tests_properties(calibrate.live_rehearsal_deploy PROPERTIES TIMEOUT 180 PASS_REGULAR_EXPRESSION "live calibration: PASS")

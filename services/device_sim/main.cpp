@@ -19,7 +19,7 @@ int main(int argc, char** argv) {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base = flags.config_path.empty() ? "." : std::filesystem::path(flags.config_path).parent_path().string();
     tether::DeviceSimOptions o = tether::DeviceSimOptions::from(cfg, base);
-    tether::accept_other_service_sections(cfg, {"device_sim", "operator", "calibration"});
+    tether::accept_other_service_sections(cfg, {"device_sim", "operator"});
     cfg.finish();
     if (!fault.empty()) {
       o.fault.kind = fault;

@@ -11,7 +11,7 @@ int main(int argc, char** argv) {
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     tether::MapperConfig m = tether::MapperConfig::from(cfg);
-    tether::accept_other_service_sections(cfg, {"mapper", "calibration"});
+    tether::accept_other_service_sections(cfg, {"mapper"});
     cfg.finish();
     tether::MapperNode node(m);
     tether::RealtimeOptions rt;

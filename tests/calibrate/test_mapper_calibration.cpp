@@ -11,6 +11,7 @@
 #include "common/frames.hpp"
 #include "common/runtime.hpp"
 #include "services/mapper/mapper_node.hpp"
+#include "sim/operator/scripted_operator.hpp"
 
 namespace tether {
 namespace {
@@ -150,6 +151,26 @@ TEST(MapperCalibration, OnlyANewerEpochOfTheRightHandednessIsAdopted) {
   EXPECT_EQ(heard.back().epoch, 3);
   ls.shutdown();
   std::filesystem::remove_all(dir);
+}
+
+TEST(MapperCalibration, TheShippedRecordIsTheScriptedStanceAndTheSessionLoadsIt) {
+  // deploy/calibration/scripted_vr_right.json came from tether-calibrate --lockstep on
+  // deploy/calibrate.toml; the process sessions use it instead of the simulator's truth.
+  const std::string root = TETHER_SOURCE_DIR;
+  const CalibrationRecord r = CalibrationRecord::load(root + "/deploy/calibration/scripted_vr_right.json");
+  const Eigen::Isometry3d truth = OperatorConfig::default_base_from_device();
+  EXPECT_EQ(r.epoch, 1);  // the policy card's calibration epoch
+  EXPECT_EQ(r.method, "rehearsal");
+  EXPECT_LT((r.base_from_device.translation() - truth.translation()).norm(), 0.001);
+  EXPECT_LT(Eigen::AngleAxisd(r.base_from_device.linear() * truth.linear().transpose()).angle() * 180 / M_PI, 0.1);
+  EXPECT_EQ(r.evidence["repeats"].size(), 2u);
+  for (const char* session : {"/deploy/session.toml", "/deploy/drill-session.toml"}) {
+    Config cfg = Config::load_file(root + session);
+    const MapperConfig m = MapperConfig::from(cfg);
+    EXPECT_EQ(m.calibration_epoch, 1) << session;
+    EXPECT_TRUE(m.record.has_value()) << session;
+    EXPECT_FALSE(cfg.get_bool("device_sim.scene_calibration", true)) << session << ": the simulator must not also publish the truth";
+  }
 }
 
 }  // namespace

@@ -57,13 +57,13 @@ int main(int argc, char** argv) {
     const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
     o.created_utc = tether::iso8601_utc(wall);
     if (!log.empty()) {
-      tether::accept_other_service_sections(cfg, {"calibration", "mapper"});
+      tether::accept_other_service_sections(cfg, {"calibration"});
       cfg.finish();
       tether::CalibrateNode node(std::move(o));
       return node.run_from_log(log);
     }
     if (!lockstep) {
-      tether::accept_other_service_sections(cfg, {"calibration", "mapper"});
+      tether::accept_other_service_sections(cfg, {"calibration"});
       cfg.finish();
       tether::CalibrateNode node(std::move(o));
       if (!restart_command.empty())

@@ -50,7 +50,7 @@ int main(int argc, char** argv) {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base = flags.config_path.empty() ? "." : std::filesystem::path(flags.config_path).parent_path().string();
     tether::SessionOptions o = tether::SessionOptions::from(cfg, base, robot);
-    tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "calibration", "servo", "authority",
+    tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "servo", "authority",
                                                  "device_sim", "operator", "session", "logger"});
     cfg.finish();
     o.first_episode_index = first_episode;
