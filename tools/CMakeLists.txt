@@ -61,9 +61,11 @@ target_link_libraries(tether-replay PRIVATE tether_replay tether_session)
 
 # tether-calibrate: the rehearsal on the bus, from a log, or in lockstep with the simulated rig.
 add_library(tether_calibrate_node calibrate/calibrate_node.cpp calibrate/step_test.cpp)
-target_link_libraries(tether_calibrate_node PUBLIC tether_calibrate tether_latency)
+target_link_libraries(tether_calibrate_node PUBLIC tether_calibrate tether_latency tether_plot)
 add_executable(tether-calibrate calibrate/main.cpp)
 target_link_libraries(tether-calibrate PRIVATE tether_calibrate_node tether_session)
+add_executable(tether-bench-calibrate bench/calibrate_bench.cpp)
+target_link_libraries(tether-bench-calibrate PRIVATE tether_calibrate tether_operator)
 
 # Benchmarks of issue 8 (tools/bench/run-all runs them all and writes bench-results.json).
 add_executable(tether-bench-pipeline bench/pipeline_bench.cpp)

@@ -25,7 +25,7 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
-results = {name: load(name) for name in ("pipeline", "servo", "logger", "lockstep", "cpu")}
+results = {name: load(name) for name in ("pipeline", "servo", "logger", "lockstep", "cpu", "calibrate")}
 mem_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
 machine = {"cpu": cpu_model(), "cores": os.cpu_count(), "memory_gib": round(mem_gib, 1), "kernel": platform.release(),
            "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "software": version, "elapsed_s": elapsed}
@@ -79,6 +79,17 @@ cpu = results["cpu"]
 per = ", ".join(f'{k} {v["cpu_percent_mean"]:.1f}' for k, v in sorted(cpu["services"].items()))
 rows.append(("CPU whole stack, cameras off (% of one core)", f'{cpu["stack_cpu_percent"]:.1f} %', "< 50 %", cpu["stack_cpu_percent"] < 50))
 rows.append(("CPU per service (%)", per, "-", None))
+
+cal = results["calibrate"]
+shipped = next(a for a in cal["accuracy"] if a["noise_mm"] == 0.3 and a["capture_window_s"] == 0.5)
+rows.append(("calibration at 0.3 mm tracker noise: translation / rotation error, max over stances",
+             f'{shipped["translation_max_mm"]:.2f} mm / {shipped["rotation_max_deg"]:.3f} deg', "<= 1 mm / 0.1 deg",
+             shipped["translation_max_mm"] <= 1.0 and shipped["rotation_max_deg"] <= 0.1))
+named = all(cal["mistakes"][c].get(c if c != "correct" else "accepted", 0) == sum(cal["mistakes"][c].values()) for c in cal["mistakes"])
+rows.append(("calibration: every synthetic convention mistake named as itself (and the correct device accepted)",
+             "yes" if named else "no", "all", named))
+rows.append(("calibration: fit of a two-run rehearsal (median) / capture core per sample",
+             f'{cal["cost"]["fit_two_runs_median_us"]:.1f} us / {cal["cost"]["capture_core_ns_per_sample"]:.0f} ns', "-", None))
 
 results["machine"] = machine
 results["summary"] = [{"figure": r[0], "value": r[1], "target": r[2], "met": r[3]} for r in rows]

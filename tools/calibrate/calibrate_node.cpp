@@ -7,6 +7,7 @@
 #include "common/cli.hpp"
 #include "common/decode.hpp"
 #include "tools/latency/latency.hpp"
+#include "tools/plot/plot.hpp"
 
 namespace tether {
 
@@ -201,6 +202,20 @@ void CalibrateNode::finish_step_test(NodeContext& ctx) {
     say(a.report().to_text());
   }
   say(step_result_->to_text());
+  if (!options_.report_dir.empty() && !step_result_->steps.empty()) {
+    // All steps on one time base: two clouds, the mapped target and the follower's TCP.
+    std::vector<plot::Series> series{{"mapped target (" + std::to_string(step_result_->steps.size()) + " steps)", {}, {}},
+                                     {"follower TCP", {}, {}}};
+    for (const auto& s : step_result_->steps) {
+      series[0].x.insert(series[0].x.end(), s.target_t_ms.begin(), s.target_t_ms.end());
+      series[0].y.insert(series[0].y.end(), s.target_progress.begin(), s.target_progress.end());
+      series[1].x.insert(series[1].x.end(), s.state_t_ms.begin(), s.state_t_ms.end());
+      series[1].y.insert(series[1].y.end(), s.state_progress.begin(), s.state_progress.end());
+    }
+    plot::timeline_png(options_.report_dir + "/step_response.png", "Step test: mapped target and follower TCP after a device step",
+                       "time since the device step began [ms]", "fraction of the expected base step", series);
+    say("wrote " + options_.report_dir + "/step_response.png");
+  }
   write_report();
   ctx.request_stop(step_result_->known_axis_ok ? 0 : 4, step_result_->known_axis_ok ? "step test passed" : "known-axis test failed");
 }

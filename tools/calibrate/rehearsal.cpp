@@ -5,6 +5,8 @@
 
 #include "common/frames.hpp"
 
+#include <Eigen/SVD>
+
 namespace tether {
 
 RehearsalCore::RehearsalCore(RehearsalPlan plan, RehearsalOptions options) : plan_(std::move(plan)), options_(std::move(options)) {
@@ -78,18 +80,35 @@ std::vector<std::string> RehearsalCore::capture(Micros now) {
   const double n = std::sqrt(c.raw_mean.orientation[0] * c.raw_mean.orientation[0] + c.raw_mean.orientation[1] * c.raw_mean.orientation[1] +
                              c.raw_mean.orientation[2] * c.raw_mean.orientation[2] + c.raw_mean.orientation[3] * c.raw_mean.orientation[3]);
   for (double& v : c.raw_mean.orientation) v /= n;
+  // Still = the first and second halves of the window agree (their means), which tells motion
+  // from tracker noise: a noisy tracker averages out, a drifting hand does not.
   const Eigen::Isometry3d mean = device_pose_as_read(c.raw_mean, options_.xyzw, options_.left_handed);
-  for (const auto& [t, p] : window_) {
-    const Eigen::Isometry3d T = device_pose_as_read(p, options_.xyzw, options_.left_handed);
-    c.spread_m = std::max(c.spread_m, (T.translation() - mean.translation()).norm());
-    c.spread_rad = std::max(c.spread_rad, Eigen::AngleAxisd(T.linear() * mean.linear().transpose()).angle());
+  Eigen::Vector3d half_p[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  Eigen::Matrix3d half_R[2] = {Eigen::Matrix3d::Zero(), Eigen::Matrix3d::Zero()};
+  const size_t mid = window_.size() / 2;
+  for (size_t i = 0; i < window_.size(); ++i) {
+    const Eigen::Isometry3d T = device_pose_as_read(window_[i].second, options_.xyzw, options_.left_handed);
+    half_p[i >= mid] += T.translation();
+    half_R[i >= mid] += T.linear();
   }
+  auto project = [](const Eigen::Matrix3d& M) {  // the nearest rotation to a sum of rotations
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    return Eigen::Matrix3d(svd.matrixU() * svd.matrixV().transpose());
+  };
+  c.spread_m = (half_p[0] / static_cast<double>(mid) - half_p[1] / static_cast<double>(window_.size() - mid)).norm();
+  double scatter2 = 0;  // the tracker's noise, for the refusal text
+  for (const auto& [t, p] : window_)
+    scatter2 += (device_pose_as_read(p, options_.xyzw, options_.left_handed).translation() - mean.translation()).squaredNorm();
+  const double scatter_m = std::sqrt(scatter2 / static_cast<double>(window_.size()));
+  c.spread_rad = Eigen::AngleAxisd(project(half_R[0]) * project(half_R[1]).transpose()).angle();
   window_.clear();
   if (c.spread_m > options_.still_position_m || c.spread_rad > options_.still_rotation_rad) {
     ++refused_;
     char buf[160];
-    std::snprintf(buf, sizeof buf, "  capture refused: the device moved %.1f mm / %.2f deg in the last %.1f s; hold still, pull again",
-                  c.spread_m * 1e3, c.spread_rad * 180 / M_PI, options_.capture_window_s);
+    std::snprintf(buf, sizeof buf,
+                  "  capture refused: the device drifted %.1f mm / %.2f deg within the last %.1f s (tracker scatter %.1f mm rms); hold still, "
+                  "pull again",
+                  c.spread_m * 1e3, c.spread_rad * 180 / M_PI, options_.capture_window_s, scatter_m * 1e3);
     out.push_back(buf);
     return out;
   }
@@ -109,7 +128,7 @@ std::string RehearsalCore::describe(const Capture& c) const {
   for (const auto& k : runs_[run_].captures)
     if (plan_.steps[k.step].kind == RehearsalStep::Kind::kNeutral && k.step < c.step) neutral = &k;
   if (s.kind == RehearsalStep::Kind::kNeutral || !neutral) {
-    std::snprintf(buf, sizeof buf, "device at (%.3f, %.3f, %.3f) m, %d samples, still to %.1f mm", T.translation().x(), T.translation().y(),
+    std::snprintf(buf, sizeof buf, "device at (%.3f, %.3f, %.3f) m, %d samples, drift %.2f mm", T.translation().x(), T.translation().y(),
                   T.translation().z(), c.samples, c.spread_m * 1e3);
     return buf;
   }

@@ -19,7 +19,7 @@ struct Capture {
   size_t step = 0;         // index into plan.steps
   pose_t raw_mean{};       // componentwise mean of the raw samples (quaternion signs aligned)
   int samples = 0;
-  double spread_m = 0;     // largest distance of a window sample from the window mean (as read)
+  double spread_m = 0;     // drift: the window's first-half mean against its second-half mean (as read)
   double spread_rad = 0;
   Micros utime = 0;
 };
@@ -32,7 +32,7 @@ struct RehearsalRun {
 
 struct RehearsalOptions {
   double capture_window_s = 0.5;       // [s] samples before the trigger pull that make a capture
-  double still_position_m = 0.002;     // [m] a capture whose window moved more is refused
+  double still_position_m = 0.002;     // [m] a capture whose window drifted more is refused
   double still_rotation_rad = 0.0087;  // [rad] (0.5 deg)
   float trigger_threshold = 0.5f;      // a pull is the trigger rising through this
   std::vector<std::string> repeats = {"initial", "recenter", "restart"};

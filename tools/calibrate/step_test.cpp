@@ -126,6 +126,17 @@ StepTestResult StepTestAnalyzer::result() const {
         st.state_50_ms = reach_ms(states_, s.onset, x0->p, dir, dist, 0.5, until);
         st.state_90_ms = reach_ms(states_, s.onset, x0->p, dir, dist, 0.9, until);
       }
+      const Micros window = std::min<Micros>(until - s.onset, 1'000'000);
+      for (const auto& x : targets_)
+        if (x.t >= s.onset && x.t <= s.onset + window) {
+          st.target_t_ms.push_back(to_seconds(x.t - s.onset) * 1e3);
+          st.target_progress.push_back((x.p - q0->p).dot(dir) / dist);
+        }
+      for (size_t k = 0; x0 && k < states_.size(); k += 5)  // 500 Hz: every 5th is plenty for a plot
+        if (states_[k].t >= s.onset && states_[k].t <= s.onset + window) {
+          st.state_t_ms.push_back(to_seconds(states_[k].t - s.onset) * 1e3);
+          st.state_progress.push_back((states_[k].p - x0->p).dot(dir) / dist);
+        }
     } else {
       st.angle_error_deg = 180;
     }

@@ -23,6 +23,9 @@ struct StepTestStep {
   Eigen::Vector3d target_m = Eigen::Vector3d::Zero();    // base: what the mapped target did
   double angle_error_deg = 0, magnitude_ratio = 0;
   double target_50_ms = -1, target_90_ms = -1, state_50_ms = -1, state_90_ms = -1;  // -1: never got there
+  // Progress along the expected direction (0 = start, 1 = the expected step) against time since
+  // the step began [ms], for the step-response plot (not in the JSON).
+  std::vector<double> target_t_ms, target_progress, state_t_ms, state_progress;
 };
 
 struct StepTestResult {
