@@ -10,6 +10,7 @@
 
 #include "common/calibration_record.hpp"
 #include "common/channels.hpp"
+#include "common/log_writer.hpp"
 #include "sim/operator/scripted_operator.hpp"
 #include "tools/calibrate/calibrate_node.hpp"
 #include "tools/lockstep/session.hpp"
@@ -51,29 +52,16 @@ std::string temp_dir(const std::string& name) {
   return d.string();
 }
 
-// Records every TETHER_DEVICE and TETHER_CALIBRATION event, and counts motion commands.
+// Records every TETHER_DEVICE and TETHER_CALIBRATION event, and the highest authority state.
 struct Tap final : Node {
-  explicit Tap(const std::string& path) : log(path, "w") {}
+  explicit Tap(const std::string& path) : log(path) {}
   std::string service_name() const override { return "tap"; }
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo& i) { write(channel::kDevice, s, i.now_us); });
-    ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo& i) { write(channel::kCalibration, c, i.now_us); });
+    ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo& i) { log.write(channel::kDevice, s, i.now_us); });
+    ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo& i) { log.write(channel::kCalibration, c, i.now_us); });
     ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo&) { max_state = std::max<int>(max_state, a.state); });
   }
-  template <class M>
-  void write(const std::string& ch, const M& m, Micros now) {
-    std::vector<uint8_t> b;
-    encode_into(m, b);
-    lcm::LogEvent e{};
-    e.eventnum = n++;
-    e.timestamp = now;
-    e.channel = ch;
-    e.datalen = static_cast<int32_t>(b.size());
-    e.data = b.data();
-    log.writeEvent(&e);
-  }
-  lcm::LogFile log;
-  int64_t n = 0;
+  TypedLogWriter log;
   int max_state = +authority_t::STATE_REVOKED;
 };
 

@@ -7,6 +7,7 @@
 
 #include "common/channels.hpp"
 #include "common/decode.hpp"
+#include "common/log_writer.hpp"
 #include "tools/latency/latency.hpp"
 #include "tools/plot/plot.hpp"
 
@@ -14,29 +15,11 @@ using namespace tether;
 
 namespace {
 
-struct Writer {
-  explicit Writer(const std::string& path) : log(path, "w") {}
-  template <class Msg>
-  void put(const std::string& channel, const Msg& m, int64_t t) {
-    std::vector<uint8_t> buf;
-    encode_into(m, buf);
-    lcm::LogEvent e{};
-    e.eventnum = n++;
-    e.timestamp = t;
-    e.channel = channel;
-    e.datalen = static_cast<int32_t>(buf.size());
-    e.data = buf.data();
-    log.writeEvent(&e);
-  }
-  lcm::LogFile log;
-  int64_t n = 0;
-};
-
 // 2 s at 100 Hz: targets 1 ms after acquisition, commands 2 ms after mapping, states 0.5 ms
 // after the command; the arm moves in the second second. Target seq skips 3 numbers once.
 std::string crafted(const std::string& name) {
   const std::string path = "/tmp/tether_latency_" + name + "_" + std::to_string(getpid()) + ".lcmlog";
-  Writer w(path);
+  TypedLogWriter w(path);
   for (int k = 0; k < 200; ++k) {
     const int64_t t = 1'000'000 + k * 10'000;
     target_t tg{};
@@ -45,14 +28,14 @@ std::string crafted(const std::string& name) {
     tg.trace.utime_mapped = t + 1000;
     tg.clutch_engaged = true;
     tg.tcp_target = tg.tcp_target_raw = pose_t{{0, 0, 0}, {1, 0, 0, 0}};
-    w.put(channel::kTarget, tg, t + 1000);
+    w.write(channel::kTarget, tg, t + 1000);
     joint_command_t c{};
     c.seq = k;
     c.trace = tg.trace;
     c.trace.utime_command = t + 3000;
     c.owner = "servo";
     c.mode = joint_command_t::MODE_POSITION;
-    w.put(channel::kCommand, c, t + 3000);
+    w.write(channel::kCommand, c, t + 3000);
     follower_state_t s{};
     s.seq = k;
     s.trace = c.trace;
@@ -64,7 +47,7 @@ std::string crafted(const std::string& name) {
     s.velocity = {k < 100 ? 0.0 : 0.5};
     s.effort = {0};
     s.tcp_pose = pose_t{{0, 0, 0}, {1, 0, 0, 0}};
-    w.put(channel::kState, s, t + 3500);
+    w.write(channel::kState, s, t + 3500);
   }
   return path;
 }

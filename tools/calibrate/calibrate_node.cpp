@@ -91,16 +91,7 @@ void CalibrateNode::setup(NodeContext& ctx) {
 
 template <class Msg>
 void CalibrateNode::record_event(const std::string& channel, const Msg& m, Micros now) {
-  if (!step_log_) return;
-  std::vector<uint8_t> buf;
-  encode_into(m, buf);
-  lcm::LogEvent e{};
-  e.eventnum = step_log_events_++;
-  e.timestamp = now;
-  e.channel = channel;
-  e.datalen = static_cast<int32_t>(buf.size());
-  e.data = buf.data();
-  step_log_->writeEvent(&e);
+  if (step_log_) step_log_->write(channel, m, now);
 }
 
 void CalibrateNode::on_device(NodeContext* ctx, const device_sample_t& s, Micros now) {
@@ -186,7 +177,7 @@ void CalibrateNode::start_step_test(const CalibrationRecord& r) {
   step_ = std::make_unique<StepTestAnalyzer>(r.base_from_device.linear(), options_.rehearsal.xyzw, options_.rehearsal.left_handed, r.epoch);
   if (!options_.report_dir.empty()) {
     std::filesystem::create_directories(options_.report_dir);
-    step_log_ = std::make_unique<lcm::LogFile>(options_.report_dir + "/step_test.lcmlog", "w");
+    step_log_ = std::make_unique<TypedLogWriter>(options_.report_dir + "/step_test.lcmlog");
   }
   say("step test: engage the clutch (ACK first if asked) and make a step along each device axis, then let go");
 }

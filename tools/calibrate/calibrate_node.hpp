@@ -13,6 +13,7 @@
 #include <string>
 
 #include "common/calibration_record.hpp"
+#include "common/log_writer.hpp"
 #include "common/node.hpp"
 #include "tools/calibrate/calibration_fit.hpp"
 #include "tools/calibrate/rehearsal.hpp"
@@ -74,8 +75,8 @@ class CalibrateNode final : public Node {
   std::optional<CalibrationRecord> record_;
   std::optional<StepTestResult> step_result_;
   std::unique_ptr<StepTestAnalyzer> step_;
-  std::unique_ptr<lcm::LogFile> step_log_;
-  int64_t heard_epoch_ = 0, calibration_seq_ = 0, step_log_events_ = 0;
+  std::unique_ptr<TypedLogWriter> step_log_;
+  int64_t heard_epoch_ = 0, calibration_seq_ = 0;
   Micros published_at_ = 0;
   bool said_first_prompt_ = false, publish_record_ = false;
   std::function<void()> restart_needed_;
