@@ -121,3 +121,7 @@ target_link_libraries(test_calibrate_lockstep PRIVATE tether_calibrate_node teth
 add_test(NAME calibrate.live_rehearsal_deploy
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_calibrate_live.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7715)
 set_tests_properties(calibrate.live_rehearsal_deploy PROPERTIES TIMEOUT 180 PASS_REGULAR_EXPRESSION "live calibration: PASS")
+
+# Input devices (issue 11): evdev streams through files and pipes, and the gamepad in the loop.
+tether_gtest(test_devices devices/test_evdev.cpp)
+target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session)

@@ -70,6 +70,7 @@ MapperConfig MapperConfig::from(Config& cfg) {
     throw ConfigError(cfg.source() + ": mapper.gripper.trigger_closed must exceed trigger_open");
   c.gripper_deadband = cfg.get_double("mapper.gripper.deadband", c.gripper_deadband, 0, 0.5);
   c.gripper_rate_per_s = cfg.get_double("mapper.gripper.rate_per_s", c.gripper_rate_per_s, 0.01, 100);
+  c.rate_max_dt_s = cfg.get_double("mapper.rate.max_dt_s", c.rate_max_dt_s, 0.001, 1);
   return c;
 }
 
@@ -132,7 +133,10 @@ void Mapper::project(Eigen::Vector3d& p, const Eigen::Vector3d& step, bool& satu
 }
 
 std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) {
-  if (!have_state_ || !s.pose_valid) return std::nullopt;
+  // A rate device (SpaceMouse, joystick) has a twist and no pose: the same clutch, scaling,
+  // envelopes and limits, but the increments are the twist integrated over the sample interval.
+  const bool rate = !s.pose_valid && s.twist_valid;
+  if (!have_state_ || (!s.pose_valid && !rate)) return std::nullopt;
   // The filter runs on the device's clock: the sample interval is what the device measured, not
   // when the bus delivered it (arrival jitter is not motion; and a replayed log filters the same).
   // A stamp that did not advance falls back to the arrival interval.
@@ -142,14 +146,16 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
                                                                     : 0.0;
   last_device_us_ = stamp;
   last_us_ = now;
-  const Eigen::Isometry3d raw = device_in_base(s);
-  if (cfg_.filter)
-    filter_.filter(raw.translation(), Eigen::Quaterniond(raw.linear()), dt);
-  else
-    filter_.reset(raw.translation(), Eigen::Quaterniond(raw.linear()));
-  Eigen::Isometry3d filtered = Eigen::Isometry3d::Identity();
-  filtered.linear() = filter_.orientation().toRotationMatrix();
-  filtered.translation() = filter_.position();
+  Eigen::Isometry3d raw = Eigen::Isometry3d::Identity(), filtered = Eigen::Isometry3d::Identity();
+  if (!rate) {
+    raw = device_in_base(s);
+    if (cfg_.filter)
+      filter_.filter(raw.translation(), Eigen::Quaterniond(raw.linear()), dt);
+    else
+      filter_.reset(raw.translation(), Eigen::Quaterniond(raw.linear()));
+    filtered.linear() = filter_.orientation().toRotationMatrix();
+    filtered.translation() = filter_.position();
+  }
 
   const bool moving = authority_ == authority_t::STATE_ACTIVE || authority_ == authority_t::STATE_DEGRADED;
   const bool clutch = s.buttons & device_sample_t::BUTTON_CLUTCH;
@@ -170,8 +176,10 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
     if (revoked_since_origin_) target_ = measured_tcp_;
     raw_target_ = target_;
     intent_ = target_.translation();
-    filter_.reset(raw.translation(), Eigen::Quaterniond(raw.linear()));
-    filtered = raw;
+    if (!rate) {
+      filter_.reset(raw.translation(), Eigen::Quaterniond(raw.linear()));
+      filtered = raw;
+    }
     ++epoch_;
     origin_grant_epoch_ = grant_epoch_;
     revoked_since_origin_ = false;
@@ -180,15 +188,33 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
   } else if (engaged) {
     const double st = cfg_.scale_translation * authority_scale_;
     const double sr = cfg_.scale_rotation * authority_scale_;
-    const Eigen::Vector3d step = st * (filtered.translation() - prev_filtered_.translation());
+    Eigen::Vector3d step, raw_step;  // base frame, scaled
+    Eigen::Matrix3d turn, raw_turn;  // base frame, unscaled
+    if (rate) {
+      const double h = std::min(dt, cfg_.rate_max_dt_s);
+      Eigen::Vector3d v(s.twist[0], s.twist[1], s.twist[2]), w(s.twist[3], s.twist[4], s.twist[5]);
+      if (cfg_.handedness == "left") {  // mirror in y: a velocity as a point, an angular velocity as an axial vector
+        v.y() = -v.y();
+        w = Eigen::Vector3d(-w.x(), w.y(), -w.z());
+      }
+      const Eigen::Matrix3d& R = cfg_.base_from_device.linear();
+      raw_step = step = st * (R * v) * h;
+      const Eigen::Vector3d wb = R * w * h;
+      raw_turn = turn = wb.norm() > 0 ? Eigen::AngleAxisd(wb.norm(), wb.normalized()).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    } else {
+      step = st * (filtered.translation() - prev_filtered_.translation());
+      turn = filtered.linear() * prev_filtered_.linear().transpose();
+      raw_step = st * (raw.translation() - prev_raw_.translation());
+      raw_turn = raw.linear() * prev_raw_.linear().transpose();
+    }
     Eigen::Vector3d p = target_.translation();
     bool sat = false;
     project(p, step, sat);
     target_.translation() = p;
     intent_ += step;
-    target_.linear() = rotate_scaled(filtered.linear() * prev_filtered_.linear().transpose(), sr, target_.linear());
-    raw_target_.translation() += st * (raw.translation() - prev_raw_.translation());
-    raw_target_.linear() = rotate_scaled(raw.linear() * prev_raw_.linear().transpose(), sr, raw_target_.linear());
+    target_.linear() = rotate_scaled(turn, sr, target_.linear());
+    raw_target_.translation() += raw_step;
+    raw_target_.linear() = rotate_scaled(raw_turn, sr, raw_target_.linear());
     // Orthonormalize against drift from many small rotations.
     target_.linear() = Eigen::Quaterniond(target_.linear()).normalized().toRotationMatrix();
     raw_target_.linear() = Eigen::Quaterniond(raw_target_.linear()).normalized().toRotationMatrix();
@@ -196,8 +222,10 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
     saturated_ = sat || zone_of(intent_) != target_t::ZONE_OPERATING;
   }
   engaged_ = engaged;
-  prev_filtered_ = filtered;
-  prev_raw_ = raw;
+  if (!rate) {
+    prev_filtered_ = filtered;
+    prev_raw_ = raw;
+  }
 
   // Gripper: follows the trigger only while engaged; otherwise it holds (never keeps closing on
   // an old trigger).

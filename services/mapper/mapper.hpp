@@ -5,6 +5,9 @@
 //   mapping epoch; the target never jumps at an edge) -> incremental scaling (translation and
 //   rotation separately, times the authority scale, so a scale change cannot jump the target)
 //   -> workspace projection (operating / soft / forbidden envelopes) -> gripper.
+// Rate devices (SpaceMouse, joystick: a twist, no pose) take the velocity path: the twist,
+// rotated into the base by the calibration, integrated into the target under the same clutch,
+// scaling, envelopes and gripper.
 // Pure: inputs in, time passed in.
 #include <Eigen/Geometry>
 #include <optional>
@@ -43,6 +46,9 @@ struct MapperConfig {
   double trigger_closed = 0.95;           // trigger value that means fully closed
   double gripper_deadband = 0.02;         // [0..1] changes smaller than this are ignored
   double gripper_rate_per_s = 2.0;        // [1/s] full range in 0.5 s
+  // Rate devices (a twist, no pose): the longest sample interval a twist is integrated over, so
+  // a late sample never integrates into a jump.
+  double rate_max_dt_s = 0.05;            // [s]
 
   static MapperConfig from(Config& cfg);
 };
@@ -56,8 +62,8 @@ class Mapper {
   void on_authority(int8_t state, double scale, int64_t grant_epoch);
   void set_calibration(const Eigen::Isometry3d& base_from_device, int64_t epoch);
 
-  // One target per device sample with a valid pose; nullopt before the first follower state or
-  // for a sample without a pose.
+  // One target per device sample with a valid pose or a valid twist; nullopt before the first
+  // follower state or for a sample with neither.
   std::optional<target_t> on_device(const device_sample_t& s, Micros now_us);
 
   // The device pose in the base frame (calibration, order and handedness applied).

@@ -253,3 +253,44 @@ TEST(Mapper, SaturationIsTheProjectionOnlyNotFilterLag) {
   EXPECT_LT(r.last.saturation_distance_m, 1e-12);
   EXPECT_GT(r.last.tcp_target_raw.position[0] - r.last.tcp_target.position[0], 1e-4);  // the lag is there, and is not saturation
 }
+
+TEST(Mapper, ARateDeviceIntegratesItsTwistThroughTheCalibrationAndTheEnvelope) {
+  MapperConfig cfg = Rig::unfiltered();
+  cfg.base_from_device.linear() = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();  // device x = base +y
+  Rig r(cfg);
+  device_sample_t s{};
+  s.twist_valid = true;  // a joystick: no pose
+  s.confidence = 1;
+  auto send = [&](double vx, double wz, bool clutch, Micros dt = kPeriod) {
+    r.now += dt;
+    s.seq = r.seq++;
+    s.trace.utime_device = s.trace.utime_acquire = r.now;
+    s.twist[0] = vx;
+    s.twist[5] = wz;
+    s.buttons = clutch ? int{device_sample_t::BUTTON_CLUTCH} : 0;
+    return *r.mapper.on_device(s, r.now);
+  };
+  send(0, 0, true);  // engage: a new origin, no motion
+  const target_t start = send(0, 0, true);
+  target_t t{};
+  for (int k = 0; k < 90; ++k) t = send(0.1, 0.5, true);  // 1 s at 0.1 m/s along device x, 0.5 rad/s about z
+  const Eigen::Vector3d moved = Rig::pos(t) - Rig::pos(start);
+  EXPECT_NEAR(moved.y(), 0.1, 1e-3) << "device x is base +y";
+  EXPECT_NEAR(moved.x(), 0.0, 1e-9);
+  const double turned = Eigen::AngleAxisd(to_isometry(t.tcp_target).linear() * to_isometry(start.tcp_target).linear().transpose()).angle();
+  EXPECT_NEAR(turned, 0.5, 1e-3);
+  // A late sample (0.5 s) integrates at most rate.max_dt_s (0.05 s): no jump.
+  const target_t late = send(0.1, 0, true, 500'000);
+  EXPECT_NEAR(Rig::pos(late).y() - Rig::pos(t).y(), 0.1 * 0.05, 1e-6);
+  // Clutch released: the twist moves nothing.
+  const target_t released = send(0.1, 0, false);
+  EXPECT_NEAR((Rig::pos(released) - Rig::pos(late)).norm(), 0, 1e-12);
+  // The hard envelope holds for a twist as for a pose: push along base +y for 10 s.
+  send(0, 0, true);
+  for (int k = 0; k < 900; ++k) t = send(0.2, 0, true);
+  EXPECT_LE(Rig::pos(t).y(), cfg.workspace.max.y() + 1e-9);
+  EXPECT_TRUE(t.saturated);
+  // A sample with neither a pose nor a twist gives no target.
+  s.twist_valid = false;
+  EXPECT_FALSE(r.mapper.on_device(s, r.now + kPeriod).has_value());
+}
