@@ -123,5 +123,9 @@ add_test(NAME calibrate.live_rehearsal_deploy
 set_tests_properties(calibrate.live_rehearsal_deploy PROPERTIES TIMEOUT 180 PASS_REGULAR_EXPRESSION "live calibration: PASS")
 
 # Input devices (issue 11): evdev streams through files and pipes, and the gamepad in the loop.
-tether_gtest(test_devices devices/test_evdev.cpp)
-target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session)
+tether_gtest(test_devices devices/test_evdev.cpp devices/test_keyboard_device.cpp)
+target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer)
+# tether-viewer under Xvfb: playback of the replay fixture, and live driven by a synthetic script.
+add_test(NAME viewer.xvfb_playback_and_live_drive
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_viewer.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7716)
+set_tests_properties(viewer.xvfb_playback_and_live_drive PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77 PASS_REGULAR_EXPRESSION "viewer: PASS")

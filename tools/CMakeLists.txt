@@ -104,3 +104,13 @@ target_link_libraries(tether-eval PRIVATE tether_eval)
 add_executable(tether-bench-policy bench/policy_gbench.cpp)
 target_link_libraries(tether-bench-policy PRIVATE tether_policy benchmark::benchmark)
 target_compile_definitions(tether-bench-policy PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# tether-viewer (issue 11): a GLFW window with MuJoCo's renderer; the keyboard and mouse as a device.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(GLFW3 REQUIRED IMPORTED_TARGET glfw3)
+add_library(tether_viewer viewer/viewer_world.cpp viewer/keyboard_device.cpp)
+target_link_libraries(tether_viewer PUBLIC tether_mapper mujoco::mujoco)
+add_executable(tether-viewer viewer/main.cpp)
+target_link_libraries(tether-viewer PRIVATE tether_viewer PkgConfig::GLFW3 ${OpenCV_LIBS})
+target_include_directories(tether-viewer SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_compile_definitions(tether-viewer PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
