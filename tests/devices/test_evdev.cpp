@@ -13,8 +13,13 @@
 #include <filesystem>
 #include <fstream>
 
+#include <chrono>
+#include <csignal>
+
 #include "common/channels.hpp"
 #include "common/frames.hpp"
+#include "tests/support/process.hpp"
+#include "tests/support/test_bus.hpp"
 #include "services/device_evdev/evdev_node.hpp"
 #include "services/mapper/mapper_node.hpp"
 #include "tools/lockstep/session.hpp"
@@ -327,6 +332,54 @@ TEST(EvdevLoop, ADeviceThatFreezesWhileDeflectedIsRevokedAndNothingMovesAfter) {
   EXPECT_EQ(loop.tap.motion_while_revoked, 0);
   ::close(wr);
   std::filesystem::remove(fifo);
+}
+
+}  // namespace
+}  // namespace tether
+
+namespace tether {
+namespace {
+
+// The real binary: tether-device-evdev --stream on a private bus; a subscriber sees the pad's
+// samples (deadman and twist), then LOST when the stream ends; a bad map exits 2 with one line.
+struct Heard {
+  std::vector<device_sample_t> samples;
+  void on(const lcm::ReceiveBuffer* rb, const std::string&) {
+    device_sample_t s;
+    if (!decode_only(rb->data, rb->data_size, s)) samples.push_back(s);
+  }
+};
+
+TEST(EvdevProcess, TheBinaryPublishesTheStreamThenLostWhenItEnds) {
+  Stream st;
+  st.ev(0.0, EV_SYN, SYN_REPORT, 0);
+  st.frame(0.3, EV_KEY, BTN_TL, 1);
+  for (int k = 0; k <= 10; ++k) st.frame(0.4 + 0.05 * k, EV_ABS, ABS_Y, k % 2 ? -32700 : -32767);
+  st.frame(1.0, EV_ABS, ABS_Y, 0);
+  const std::string path = st.write("process");
+  const std::string url = testing::unique_test_lcm_url();
+  lcm::LCM lcm(url);
+  Heard heard;
+  lcm.subscribe(channel::kDevice, &Heard::on, &heard)->setQueueCapacity(10000);
+  const pid_t pid = testing::spawn({TETHER_DEVICE_EVDEV_BIN, "--map", std::string(TETHER_SOURCE_DIR) + "/deploy/devices/gamepad.toml",
+                                    "--stream", path, "--lcm-url", url});
+  ASSERT_GT(pid, 0);
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(3);
+  while (std::chrono::steady_clock::now() < until) lcm.handleTimeout(50);
+  kill(pid, SIGTERM);
+  EXPECT_EQ(testing::wait_exit(pid, 3000), 0);
+  ASSERT_GT(heard.samples.size(), 150u) << "100 Hz for about 2 s";
+  bool moved = false, lost_at_end = heard.samples.back().tracking == device_sample_t::TRACKING_LOST;
+  for (const auto& s : heard.samples) moved |= (s.buttons & device_sample_t::BUTTON_CLUTCH) && std::abs(s.twist[0] - 0.15) < 1e-3;
+  EXPECT_TRUE(moved) << "deadman held and the stick forward: 0.15 m/s along x";
+  EXPECT_TRUE(lost_at_end) << "the stream ended: unplugged";
+  for (size_t i = 1; i < heard.samples.size(); ++i) ASSERT_EQ(heard.samples[i].seq, heard.samples[i - 1].seq + 1);
+  std::filesystem::remove(path);
+  // A map that names no deadman: exit 2 and the reason.
+  const std::string bad = std::filesystem::temp_directory_path() / ("tether-evdev-bad-" + std::to_string(::getpid()) + ".toml");
+  std::ofstream(bad) << "[[axis]]\ncode = \"ABS_X\"\n";
+  EXPECT_EQ(testing::wait_exit(testing::spawn({TETHER_DEVICE_EVDEV_BIN, "--map", bad, "--stream", path, "--lcm-url", url}), 3000), 2);
+  std::filesystem::remove(bad);
 }
 
 }  // namespace
