@@ -42,6 +42,8 @@ const std::vector<ChannelSpec>& channel_table() {
        "every injected fault"},
       {channel::kPolicyShadow, "tether.target_t", &target_t::getHash, 20, 0.2, true, false,
        "what tether-policy would command in shadow mode (no authority, never TETHER_TARGET)"},
+      {channel::kJointTarget, "tether.joint_target_t", &joint_target_t::getHash, 100, 0.05, true, false,
+       "joint-space target from a leader arm (tether-leader: calibration, start gate, ramp-in)"},
   };
   return table;
 }

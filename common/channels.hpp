@@ -45,6 +45,7 @@ inline constexpr const char* kProcess = "TETHER_PROCESS";
 inline constexpr const char* kProcessV2 = "TETHER_PROCESS_V2";
 inline constexpr const char* kFault = "TETHER_FAULT";
 inline constexpr const char* kPolicyShadow = "TETHER_POLICY_SHADOW";
+inline constexpr const char* kJointTarget = "TETHER_JOINT_TARGET";
 }  // namespace channel
 
 }  // namespace tether

@@ -98,6 +98,17 @@ Check validate(const joint_command_t& m) {
   return std::nullopt;
 }
 
+Check validate(const joint_target_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  TETHER_TRY(validate(m.trace));
+  if (m.num_joints <= 0) return bad("bad_size", "num_joints must be positive");
+  TETHER_TRY(finite_vector(m.position, "position"));
+  TETHER_TRY(in_unit_interval(m.gripper_opening, "gripper_opening"));
+  TETHER_TRY(enum_ok(m.gate, joint_target_t::GATE_RELEASED, joint_target_t::GATE_TRACKING, "gate"));
+  TETHER_TRY(nonnegative_finite(m.max_gap_rad, "max_gap_rad"));
+  return std::nullopt;
+}
+
 Check validate(const follower_state_t& m) {
   TETHER_TRY(seq_ok(m.seq));
   TETHER_TRY(validate(m.trace));

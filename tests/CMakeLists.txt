@@ -123,8 +123,8 @@ add_test(NAME calibrate.live_rehearsal_deploy
 set_tests_properties(calibrate.live_rehearsal_deploy PROPERTIES TIMEOUT 180 PASS_REGULAR_EXPRESSION "live calibration: PASS")
 
 # Input devices (issue 11): evdev streams through files and pipes, and the gamepad in the loop.
-tether_gtest(test_devices devices/test_evdev.cpp devices/test_keyboard_device.cpp)
-target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer)
+tether_gtest(test_devices devices/test_evdev.cpp devices/test_keyboard_device.cpp devices/test_leader.cpp)
+target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer tether_leader)
 target_compile_definitions(test_devices PRIVATE TETHER_DEVICE_EVDEV_BIN="$<TARGET_FILE:tether-device-evdev>")
 add_dependencies(test_devices tether-device-evdev)
 # tether-viewer under Xvfb: playback of the replay fixture, and live driven by a synthetic script.

@@ -15,6 +15,7 @@ ServoConfig ServoConfig::from(Config& cfg) {
   c.rate_hz = cfg.get_double("servo.rate_hz", c.rate_hz, 10, 5000);
   c.linear_gain = cfg.get_double("servo.linear_gain", c.linear_gain, 0.1, 1000);
   c.angular_gain = cfg.get_double("servo.angular_gain", c.angular_gain, 0.1, 1000);
+  c.joint_gain = cfg.get_double("servo.joint_gain", c.joint_gain, 0.1, 1000);
   c.max_linear_m_s = cfg.get_double("servo.max_linear_m_s", c.max_linear_m_s, 0.001, 10);
   c.max_angular_rad_s = cfg.get_double("servo.max_angular_rad_s", c.max_angular_rad_s, 0.001, 50);
   c.damping_min = cfg.get_double("servo.damping_min", c.damping_min, 0, 1);
@@ -68,6 +69,19 @@ void Servo::on_target(const target_t& t, Micros now) {
   have_target_ = true;
 }
 
+void Servo::on_joint_target(const joint_target_t& t, Micros now) {
+  if (joint_target_index_.empty() || joint_target_.joint_names != t.joint_names) {
+    joint_target_index_.assign(static_cast<size_t>(n_), -1);
+    const std::vector<std::string> names = model_.joint_names();
+    for (int i = 0; i < n_; ++i)
+      for (int k = 0; k < t.num_joints; ++k)
+        if (t.joint_names[static_cast<size_t>(k)] == names[static_cast<size_t>(i)]) joint_target_index_[static_cast<size_t>(i)] = k;
+  }
+  joint_target_ = t;
+  joint_target_rx_ = now;
+  have_joint_target_ = true;
+}
+
 void Servo::on_authority(const authority_t& a, Micros now) {
   const bool moving = a.state == authority_t::STATE_ACTIVE || a.state == authority_t::STATE_DEGRADED;
   if (moving && a.grant_epoch != ramp_epoch_) {
@@ -115,8 +129,9 @@ double Servo::condition_number(const Eigen::VectorXd& q) const {
 joint_command_t Servo::base_command(Micros now, int8_t mode, int8_t authority) {
   joint_command_t c{};
   c.seq = seq_++;
-  c.trace = have_target_ ? target_.trace : trace_t{};
-  if (!have_target_) c.trace.device_seq = -1;
+  const bool joint = have_joint_target_ && (!have_target_ || joint_target_rx_ >= target_rx_);
+  c.trace = joint ? joint_target_.trace : have_target_ ? target_.trace : trace_t{};
+  if (!have_target_ && !joint) c.trace.device_seq = -1;
   c.trace.utime_command = now;
   c.owner = owner_;
   c.lease_id = lease_id_;
@@ -127,43 +142,16 @@ joint_command_t Servo::base_command(Micros now, int8_t mode, int8_t authority) {
   c.joint_names = joint_names_;
   c.position.assign(q_cmd_.data(), q_cmd_.data() + n_);
   c.velocity.assign(n_, 0.0);
-  c.gripper_opening = have_target_ ? target_.gripper_opening : 1.0;
+  c.gripper_opening = joint ? joint_target_.gripper_opening : have_target_ ? target_.gripper_opening : 1.0;
   c.scale_authority = authority_.scale;
   c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1.0;
   c.min_distance_m = -1;
   return c;
 }
 
-std::optional<joint_command_t> Servo::step(Micros now) {
-  if (!have_state_) return std::nullopt;
-  if (conflict_) {
-    if (now - conflict_seen_ <= static_cast<Micros>(cfg_.lease_periods * static_cast<double>(cfg_.period_us())))
-      return std::nullopt;
-    conflict_ = false;  // the other servo's lease lapsed
-  }
-  const int8_t auth = effective_authority(now);
-  if (auth == authority_t::STATE_REVOKED) {
-    q_cmd_ = q_meas_;
-    v_prev_.setZero();
-    joint_command_t c = base_command(now, joint_command_t::MODE_HOLD_MEASURED, auth);
-    c.scale_authority = 0;
-    c.limiting = joint_command_t::LIMIT_AUTHORITY;
-    return c;
-  }
-  const Micros max_age = from_seconds(cfg_.target_max_age_s);
-  const bool target_ok = have_target_ && now - target_rx_ <= max_age && target_.trace.utime_mapped >= grant_time_;
-  if (auth == authority_t::STATE_HOLD || !target_ok) {
-    v_prev_.setZero();
-    joint_command_t c = base_command(now, joint_command_t::MODE_HOLD, auth);
-    c.limiting = joint_command_t::LIMIT_AUTHORITY;
-    return c;
-  }
-
-  const double dt = to_seconds(cfg_.period_us());
-  const double ramp = cfg_.ramp_time_s > 0 ? std::clamp(to_seconds(now - ramp_start_) / cfg_.ramp_time_s, 0.0, 1.0) : 1.0;
-  joint_command_t c = base_command(now, joint_command_t::MODE_POSITION, auth);
-  int32_t limiting = 0;
-
+// The TCP target's step: pose error -> twist -> damped least squares, velocity limit and the
+// singularity handling (slow what raises the condition number; probe out when blocked).
+Eigen::VectorXd Servo::cartesian_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel) {
   // Pose error at the commanded state -> twist.
   const Eigen::Isometry3d T_cmd = model_.forward_kinematics(q_cmd_);
   const Eigen::Isometry3d T_tgt = to_isometry(target_.tcp_target);
@@ -199,7 +187,7 @@ std::optional<joint_command_t> Servo::step(Micros now) {
 
   // Velocity limit (uniform: keeps the direction).
   Eigen::VectorXd vq = dq / dt;
-  double s_vel = 1.0;
+  s_vel = 1.0;
   for (int i = 0; i < n_; ++i) {
     const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
     if (std::abs(vq[i]) > vmax) s_vel = std::min(s_vel, vmax / std::abs(vq[i]));
@@ -266,6 +254,66 @@ std::optional<joint_command_t> Servo::step(Micros now) {
       }
     }
   }
+
+  return dq;
+}
+
+// The joint target's step (a leader arm): the joint error at a gain, no IK and no singularity
+// stage (a joint-space motion has none); the common limits follow in step().
+Eigen::VectorXd Servo::joint_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel) {
+  Eigen::VectorXd goal = q_cmd_;
+  for (int i = 0; i < n_; ++i)
+    if (joint_target_index_[static_cast<size_t>(i)] >= 0) goal[i] = joint_target_.position[static_cast<size_t>(joint_target_index_[static_cast<size_t>(i)])];
+  Eigen::VectorXd vq = cfg_.joint_gain * (goal - q_cmd_) * ramp * authority_.scale;
+  if (authority_.scale < 1.0) limiting |= joint_command_t::LIMIT_AUTHORITY;
+  s_vel = 1.0;
+  for (int i = 0; i < n_; ++i) {
+    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
+    if (std::abs(vq[i]) > vmax) s_vel = std::min(s_vel, vmax / std::abs(vq[i]));
+  }
+  vq *= s_vel;
+  if (s_vel < 1.0) limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
+  c.condition_number = condition_number(q_cmd_);
+  c.scale_singularity = 1.0;
+  return vq * dt;
+}
+
+std::optional<joint_command_t> Servo::step(Micros now) {
+  if (!have_state_) return std::nullopt;
+  if (conflict_) {
+    if (now - conflict_seen_ <= static_cast<Micros>(cfg_.lease_periods * static_cast<double>(cfg_.period_us())))
+      return std::nullopt;
+    conflict_ = false;  // the other servo's lease lapsed
+  }
+  const int8_t auth = effective_authority(now);
+  if (auth == authority_t::STATE_REVOKED) {
+    q_cmd_ = q_meas_;
+    v_prev_.setZero();
+    joint_command_t c = base_command(now, joint_command_t::MODE_HOLD_MEASURED, auth);
+    c.scale_authority = 0;
+    c.limiting = joint_command_t::LIMIT_AUTHORITY;
+    return c;
+  }
+  const Micros max_age = from_seconds(cfg_.target_max_age_s);
+  const bool target_ok = have_target_ && now - target_rx_ <= max_age && target_.trace.utime_mapped >= grant_time_;
+  // A leader arm's joint target, when it is the fresher input and its gate lets it move.
+  const bool joint_ok = have_joint_target_ && joint_target_.engaged && now - joint_target_rx_ <= max_age &&
+                        joint_target_.trace.utime_mapped >= grant_time_ && (!target_ok || joint_target_rx_ >= target_rx_);
+  const bool joint_mode = joint_ok;
+  if (auth == authority_t::STATE_HOLD || (!target_ok && !joint_ok)) {
+    v_prev_.setZero();
+    joint_command_t c = base_command(now, joint_command_t::MODE_HOLD, auth);
+    c.limiting = joint_command_t::LIMIT_AUTHORITY;
+    return c;
+  }
+
+  const double dt = to_seconds(cfg_.period_us());
+  const double ramp = cfg_.ramp_time_s > 0 ? std::clamp(to_seconds(now - ramp_start_) / cfg_.ramp_time_s, 0.0, 1.0) : 1.0;
+  joint_command_t c = base_command(now, joint_command_t::MODE_POSITION, auth);
+  int32_t limiting = 0;
+
+  double s_vel = 1.0;
+  Eigen::VectorXd dq = joint_mode ? joint_step(dt, ramp, c, limiting, s_vel) : cartesian_step(dt, ramp, c, limiting, s_vel);
 
   // Collision: direction-aware, per pair.
   double s_col = 1.0;

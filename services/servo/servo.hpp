@@ -30,6 +30,8 @@ struct ServoConfig {
   double rate_hz = 500;                // [Hz] command rate
   double linear_gain = 8.0;            // [1/s] position error -> linear velocity
   double angular_gain = 8.0;           // [1/s] rotation error -> angular velocity
+  double joint_gain = 25.0;            // [1/s] joint error -> joint velocity (joint targets: a leader's
+                                       // posture; lag = joint speed / gain, 0.03 rad at 0.8 rad/s)
   double max_linear_m_s = 0.5;         // [m/s] TCP speed cap
   double max_angular_rad_s = 2.0;      // [rad/s]
   double damping_min = 0.005;          // DLS damping away from singularities
@@ -62,6 +64,9 @@ class Servo {
 
   void on_state(const follower_state_t& s, Micros now_us);
   void on_target(const target_t& t, Micros now_us);
+  // A leader arm's joint target (TETHER_JOINT_TARGET): tracked in joint space when it is the
+  // fresher input and engaged; joints matched by name.
+  void on_joint_target(const joint_target_t& t, Micros now_us);
   void on_authority(const authority_t& a, Micros now_us);
   // Every TETHER_COMMAND heard, including our own (ignored).
   void on_command_heard(const joint_command_t& c, Micros now_us);
@@ -85,6 +90,8 @@ class Servo {
  private:
   joint_command_t base_command(Micros now, int8_t mode, int8_t authority);
   double condition_number(const Eigen::VectorXd& q) const;
+  Eigen::VectorXd cartesian_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel);
+  Eigen::VectorXd joint_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel);
 
   const RobotModel& model_;
   const CollisionChecker* collision_;
@@ -100,6 +107,10 @@ class Servo {
   bool have_target_ = false;
   target_t target_{};
   Micros target_rx_ = 0;
+  bool have_joint_target_ = false;
+  joint_target_t joint_target_{};
+  Micros joint_target_rx_ = 0;
+  std::vector<int> joint_target_index_;  // per model joint: its index in the joint target, or -1
   authority_t authority_{};
   Micros authority_rx_ = -1;
   int64_t ramp_epoch_ = -1;

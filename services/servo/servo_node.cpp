@@ -43,6 +43,7 @@ void ServoNode::setup(NodeContext& ctx) {
   servo_ = std::make_unique<Servo>(*model_, collision_.get(), options_.servo, ctx.instance(), ctx.now_us());
   ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { servo_->on_state(s, i.now_us); });
   ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) { servo_->on_target(t, i.now_us); });
+  ctx.subscribe<joint_target_t>(channel::kJointTarget, [this](const joint_target_t& t, const ReceiveInfo& i) { servo_->on_joint_target(t, i.now_us); });
   ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { servo_->on_authority(a, i.now_us); });
   ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& i) {
     const bool was = servo_->in_conflict();
