@@ -149,6 +149,19 @@ joint_command_t Servo::base_command(Micros now, int8_t mode, int8_t authority) {
   return c;
 }
 
+// Scales v down uniformly (its direction kept) until every joint is within its velocity limit;
+// returns the scale and flags the limit.
+double Servo::limit_velocity_uniformly(Eigen::VectorXd& v, int32_t& limiting) const {
+  double s = 1.0;
+  for (int i = 0; i < n_; ++i) {
+    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
+    if (std::abs(v[i]) > vmax) s = std::min(s, vmax / std::abs(v[i]));
+  }
+  v *= s;
+  if (s < 1.0) limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
+  return s;
+}
+
 // The TCP target's step: pose error -> twist -> damped least squares, velocity limit and the
 // singularity handling (slow what raises the condition number; probe out when blocked).
 Eigen::VectorXd Servo::cartesian_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel) {
@@ -187,13 +200,7 @@ Eigen::VectorXd Servo::cartesian_step(double dt, double ramp, joint_command_t& c
 
   // Velocity limit (uniform: keeps the direction).
   Eigen::VectorXd vq = dq / dt;
-  s_vel = 1.0;
-  for (int i = 0; i < n_; ++i) {
-    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
-    if (std::abs(vq[i]) > vmax) s_vel = std::min(s_vel, vmax / std::abs(vq[i]));
-  }
-  vq *= s_vel;
-  if (s_vel < 1.0) limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
+  s_vel = limit_velocity_uniformly(vq, limiting);
   dq = vq * dt;
 
   // Singularity: only the part of the motion that raises the condition number is slowed (to
@@ -266,13 +273,7 @@ Eigen::VectorXd Servo::joint_step(double dt, double ramp, joint_command_t& c, in
     if (joint_target_index_[static_cast<size_t>(i)] >= 0) goal[i] = joint_target_.position[static_cast<size_t>(joint_target_index_[static_cast<size_t>(i)])];
   Eigen::VectorXd vq = cfg_.joint_gain * (goal - q_cmd_) * ramp * authority_.scale;
   if (authority_.scale < 1.0) limiting |= joint_command_t::LIMIT_AUTHORITY;
-  s_vel = 1.0;
-  for (int i = 0; i < n_; ++i) {
-    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
-    if (std::abs(vq[i]) > vmax) s_vel = std::min(s_vel, vmax / std::abs(vq[i]));
-  }
-  vq *= s_vel;
-  if (s_vel < 1.0) limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
+  s_vel = limit_velocity_uniformly(vq, limiting);
   c.condition_number = condition_number(q_cmd_);
   c.scale_singularity = 1.0;
   return vq * dt;

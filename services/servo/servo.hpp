@@ -90,6 +90,7 @@ class Servo {
  private:
   joint_command_t base_command(Micros now, int8_t mode, int8_t authority);
   double condition_number(const Eigen::VectorXd& q) const;
+  double limit_velocity_uniformly(Eigen::VectorXd& v, int32_t& limiting) const;
   Eigen::VectorXd cartesian_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel);
   Eigen::VectorXd joint_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel);
 

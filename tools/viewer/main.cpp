@@ -258,7 +258,9 @@ int main(int argc, char** argv) {
     mjrRect vp{0, 0, width, height};
     std::vector<uint8_t> seq_buf;
     int64_t device_seq = 0, op_seq = 0;
+    int64_t frames = 0;
     while (!glfwWindowShouldClose(win)) {
+      ++frames;
       const tether::Micros now = wall_us();
       const double t_s = tether::to_seconds(now - start);
       if (exit_after > 0 && t_s >= exit_after) break;
@@ -326,8 +328,9 @@ int main(int argc, char** argv) {
       robot = robot_pixels(app, vp);
     }
     const double moved = have_first_tcp ? (app.world->tcp() - first_tcp).norm() : 0.0;
-    std::printf("tether-viewer: %s; tcp moved %.3f m; authority %d; robot pixels %ld\n", screenshot.empty() ? "closed" : screenshot.c_str(), moved,
-                app.world->authority_state(), robot);
+    const double fps = static_cast<double>(frames) / std::max(tether::to_seconds(wall_us() - start), 1e-3);
+    std::printf("tether-viewer: %s; tcp moved %.3f m; authority %d; robot pixels %ld; %.0f fps\n", screenshot.empty() ? "closed" : screenshot.c_str(),
+                moved, app.world->authority_state(), robot, fps);
     mjr_freeContext(&app.con);
     mjv_freeScene(&app.scn);
     glfwDestroyWindow(win);
