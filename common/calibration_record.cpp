@@ -1,6 +1,5 @@
 #include "common/calibration_record.hpp"
 
-#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -25,15 +24,6 @@ std::vector<double> need_doubles(const nlohmann::json& j, const char* key, size_
 }
 
 }  // namespace
-
-std::string iso8601_utc(Micros utime_us) {
-  const std::time_t t = static_cast<std::time_t>(utime_us / kMicrosPerSecond);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 
 nlohmann::json CalibrationRecord::to_json() const {
   const Eigen::Quaterniond q(base_from_device.rotation());

@@ -48,7 +48,4 @@ struct CalibrationRecord {
   static CalibrationRecord from_message(const calibration_t& m);
 };
 
-// "2026-12-13T15:04:05Z" for a wall-clock utime.
-std::string iso8601_utc(Micros utime_us);
-
 }  // namespace tether

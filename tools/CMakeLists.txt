@@ -109,7 +109,7 @@ target_compile_definitions(tether-bench-policy PRIVATE TETHER_SOURCE_DIR="${PROJ
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(GLFW3 REQUIRED IMPORTED_TARGET glfw3)
 add_library(tether_viewer viewer/viewer_world.cpp viewer/keyboard_device.cpp)
-target_link_libraries(tether_viewer PUBLIC tether_mapper mujoco::mujoco)
+target_link_libraries(tether_viewer PUBLIC tether_mapper tether_authority mujoco::mujoco)
 add_executable(tether-viewer viewer/main.cpp)
 target_link_libraries(tether-viewer PRIVATE tether_viewer PkgConfig::GLFW3 ${OpenCV_LIBS})
 target_include_directories(tether-viewer SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

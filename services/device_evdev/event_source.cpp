@@ -47,14 +47,17 @@ std::vector<InputEvent> StreamSource::poll(Micros now) {
                        raw.value});
   }
   buffer_.erase(buffer_.begin(), buffer_.begin() + static_cast<std::ptrdiff_t>(used));
+  // A whole recording may be queued: keep an index into it rather than erasing its front each poll.
   std::vector<InputEvent> due;
-  size_t k = 0;
-  for (; k < queued_.size(); ++k) {
-    if (first_event_us_ < 0) first_event_us_ = queued_[k].utime;
-    if (queued_[k].utime - first_event_us_ > now - start_us_) break;
-    due.push_back(queued_[k]);
+  for (; next_ < queued_.size(); ++next_) {
+    if (first_event_us_ < 0) first_event_us_ = queued_[next_].utime;
+    if (queued_[next_].utime - first_event_us_ > now - start_us_) break;
+    due.push_back(queued_[next_]);
   }
-  queued_.erase(queued_.begin(), queued_.begin() + static_cast<std::ptrdiff_t>(k));
+  if (next_ == queued_.size()) {
+    queued_.clear();
+    next_ = 0;
+  }
   // The end comes after the last event, not with it: a file's last frame is still delivered.
   if (eof_ && queued_.empty() && due.empty() && state_ == SourceState::kOk) {
     state_ = SourceState::kEnded;

@@ -41,6 +41,7 @@ class StreamSource final : public EventSource {
   std::string path_;
   std::vector<uint8_t> buffer_;
   std::vector<InputEvent> queued_;
+  size_t next_ = 0;  // the first queued event not yet due
   Micros first_event_us_ = -1, start_us_ = -1;
   SourceState state_ = SourceState::kOk;
   std::string reason_;

@@ -300,7 +300,6 @@ std::optional<joint_command_t> Servo::step(Micros now) {
   // A leader arm's joint target, when it is the fresher input and its gate lets it move.
   const bool joint_ok = have_joint_target_ && joint_target_.engaged && now - joint_target_rx_ <= max_age &&
                         joint_target_.trace.utime_mapped >= grant_time_ && (!target_ok || joint_target_rx_ >= target_rx_);
-  const bool joint_mode = joint_ok;
   if (auth == authority_t::STATE_HOLD || (!target_ok && !joint_ok)) {
     v_prev_.setZero();
     joint_command_t c = base_command(now, joint_command_t::MODE_HOLD, auth);
@@ -314,7 +313,7 @@ std::optional<joint_command_t> Servo::step(Micros now) {
   int32_t limiting = 0;
 
   double s_vel = 1.0;
-  Eigen::VectorXd dq = joint_mode ? joint_step(dt, ramp, c, limiting, s_vel) : cartesian_step(dt, ramp, c, limiting, s_vel);
+  Eigen::VectorXd dq = joint_ok ? joint_step(dt, ramp, c, limiting, s_vel) : cartesian_step(dt, ramp, c, limiting, s_vel);
 
   // Collision: direction-aware, per pair.
   double s_col = 1.0;

@@ -145,15 +145,10 @@ TEST(CalibrateLockstep, TheRehearsalWritesARecordTheMapperUsesAndTheKnownAxisTes
   EXPECT_TRUE(std::filesystem::exists(dir + "/report/report.json"));
 
   // The same rehearsal from its recorded log: the same transform (the same samples, the same code).
-  CalibrateOptions co;
+  Config log_cfg = Config::from_string(rig("correct", 2, "\"initial\", \"recenter\", \"restart\""), dir + "/rig.toml");
+  CalibrateOptions co = CalibrateOptions::from(log_cfg);
   co.record_path = dir + "/from_log.json";
-  co.plan.mount_revision = "scripted-stance-A";
-  {
-    Config cfg = Config::from_string(rig("correct", 2, "\"initial\", \"recenter\", \"restart\""), dir + "/rig.toml");
-    co = CalibrateOptions::from(cfg);
-    co.record_path = dir + "/from_log.json";
-    co.step_test = false;
-  }
+  co.step_test = false;
   std::vector<std::string> lines;
   CalibrateNode offline(co, [&lines](const std::string& l) { lines.push_back(l); });
   // A device restart in a log is the seq starting again, as it is live.

@@ -291,6 +291,7 @@ TEST(EvdevLoop, AGamepadArmsMovesAlongBaseXHoldsAndIsRevokedWhenUnplugged) {
   ASSERT_EQ(tr, want);
   const Eigen::Vector3d start = loop.tap.tcp_at(t0 + 1'400'000), stopped = loop.tap.tcp_at(t0 + 3'200'000);
   const Eigen::Vector3d d = stopped - start;
+  std::printf("figures: the gamepad moved the TCP (%.4f, %.4f, %.4f) m in 1 s at full stick (0.15 m/s)\n", d.x(), d.y(), d.z());
   EXPECT_GT(d.x(), 0.10) << "1 s at 0.15 m/s forward";
   EXPECT_LT(d.x(), 0.16);
   EXPECT_LT(std::abs(d.y()), 0.005);

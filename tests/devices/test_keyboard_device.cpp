@@ -33,7 +33,7 @@ TEST(KeyboardDevice, ADragMovesTheTargetAsItMovesOnScreenWhateverTheCalibration)
   dev.drag(100, 0, 500, 0, 0, 2.0);
   now += 11'111;
   const target_t t = *mapper.on_device(dev.sample(now), now);
-  EXPECT_NEAR(t.tcp_target.position[1], -0.4 + 0.0, 1e-9);
+  EXPECT_NEAR(t.tcp_target.position[1], -0.4, 1e-9);
   EXPECT_NEAR(t.tcp_target.position[0], 0.5, 1e-9);
   // Dragging up moves up.
   dev.drag(0, -50, 500, 0, 0, 2.0);
@@ -72,7 +72,7 @@ TEST(KeyboardDevice, KeysAreTheClutchAnAckEdgeTheGripperAndEpisodeLabels) {
   const device_sample_t s = dev.sample(now);
   EXPECT_TRUE(s.pose_valid);
   EXPECT_EQ(s.tracking, +device_sample_t::TRACKING_OK);
-  EXPECT_GT(dev.sample(now + 1).seq, s.seq);
+  EXPECT_EQ(dev.sample(now + 1).seq, s.seq + 1);  // the authority revokes on a repeated or backward seq
 }
 
 }  // namespace

@@ -164,7 +164,11 @@ TEST(LeaderLoop, ALeaderDrivesTheFollowerThroughTheGateTheRampAndTheServosLimits
                                     joint_target_t::GATE_TRACKING, joint_target_t::GATE_RELEASED};
   EXPECT_EQ(watch.gates, want);
   // At the gate (1.0 to 2.5 s: the gap is over 0.3 rad until 2.75 s) the follower does not move.
-  EXPECT_NEAR(at(2.5)[0], kHome[0], 0.003);
+  double gate_motion = 0;
+  for (const auto& [u, x] : watch.q)
+    if (u >= t0 + from_seconds(1.0) && u <= t0 + from_seconds(2.5))
+      for (size_t j = 0; j < x.size(); ++j) gate_motion = std::max(gate_motion, std::abs(x[j] - kHome[j]));
+  EXPECT_LT(gate_motion, 0.003);
   // The ramp keeps the follower's base joint at or under the ramp speed (0.5 rad/s) plus the
   // leader's own motion; it then reaches the leader.
   double vmax = 0;
@@ -185,6 +189,9 @@ TEST(LeaderLoop, ALeaderDrivesTheFollowerThroughTheGateTheRampAndTheServosLimits
   EXPECT_GT(q4max, 2.0);
   // Let go at 8 s: it holds.
   EXPECT_LT(std::abs(at(9.0)[3] - at(8.2)[3]), 0.003);
+  std::printf("figures: gate motion %.4f rad; ramp peak %.3f rad/s; elbow error %.4f (4.5 s, 0.79 rad/s), %.4f (5.0 s, turn), "
+              "%.4f rad (5.5 s); joint4 peak %.4f rad (limit 2.094)\n",
+              gate_motion, vmax, std::abs(at(4.5)[3] - q_of(4.5)[3]), std::abs(at(5.0)[3] - q_of(5.0)[3]), std::abs(at(5.5)[3] - q_of(5.5)[3]), q4max);
 }
 
 }  // namespace

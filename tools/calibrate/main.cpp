@@ -1,5 +1,4 @@
 // tether-calibrate: the calibration rehearsal -> a calibration record the mapper uses.
-#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
@@ -54,8 +53,7 @@ int main(int argc, char** argv) {
     if (no_step_test || !log.empty()) o.step_test = false;
     o.verify_only = verify;
     if (verify && no_step_test) throw tether::ConfigError("--verify is the step test: it cannot go with --no-step-test");
-    const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
-    o.created_utc = tether::iso8601_utc(wall);
+    o.created_utc = tether::wall_clock_iso8601();
     if (!log.empty()) {
       tether::accept_other_service_sections(cfg, {"calibration"});
       cfg.finish();

@@ -29,7 +29,6 @@ class KeyboardDevice {
   void set_calibration(const Eigen::Isometry3d& base_from_device) { base_from_device_ = base_from_device; }
   device_sample_t sample(Micros now_us);
   std::vector<operator_event_t> take_events();
-  const Eigen::Vector3d& hand_in_base() const { return hand_; }
   bool clutch() const { return held_[static_cast<int>(ViewerKey::kClutch)]; }
 
  private:

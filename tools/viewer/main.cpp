@@ -5,7 +5,6 @@
 #include <lcm/lcm-cpp.hpp>
 #include <mujoco/mujoco.h>
 
-#include <chrono>
 #include <cstring>
 #include <fstream>
 #include <iostream>
@@ -17,6 +16,7 @@
 
 #include "common/channels.hpp"
 #include "common/cli.hpp"
+#include "common/clock.hpp"
 #include "common/decode.hpp"
 #include "common/frames.hpp"
 #include "common/runtime.hpp"
@@ -27,9 +27,8 @@ namespace {
 
 using namespace tether;
 
-Micros wall_us() {
-  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
+// The viewer is an operator program at the UI edge: its loop runs on the host clock.
+Micros wall_us() { return SystemClock().now_us(); }
 
 struct ScriptStep {
   double t_s;
@@ -144,9 +143,9 @@ bool decode_as(const void* data, size_t n, F&& f) {
 // Feeds one bus or log message to the world (and the device's calibration).
 void dispatch(App& a, const std::string& ch, const void* data, size_t n, Micros now) {
   ViewerWorld& w = *a.world;
-  if (ch == channel::kState) decode_as<follower_state_t>(data, n, [&](const follower_state_t& s) { w.on_state(s, now); });
+  if (ch == channel::kState) decode_as<follower_state_t>(data, n, [&](const follower_state_t& s) { w.on_state(s); });
   else if (ch == channel::kTask) decode_as<task_state_t>(data, n, [&](const task_state_t& t) { w.on_task(t); });
-  else if (ch == channel::kTarget) decode_as<target_t>(data, n, [&](const target_t& t) { w.on_target(t, now); });
+  else if (ch == channel::kTarget) decode_as<target_t>(data, n, [&](const target_t& t) { w.on_target(t); });
   else if (ch == channel::kAuthority) decode_as<authority_t>(data, n, [&](const authority_t& x) { w.on_authority(x); });
   else if (ch == channel::kDevice) decode_as<device_sample_t>(data, n, [&](const device_sample_t& s) { w.on_device(s, now); });
   else if (ch == channel::kCalibration)
@@ -256,8 +255,7 @@ int main(int argc, char** argv) {
     Eigen::Vector3d first_tcp = Eigen::Vector3d::Zero();
     bool have_first_tcp = false;
     mjrRect vp{0, 0, width, height};
-    std::vector<uint8_t> seq_buf;
-    int64_t device_seq = 0, op_seq = 0;
+    std::vector<uint8_t> tx;
     int64_t frames = 0;
     while (!glfwWindowShouldClose(win)) {
       ++frames;
@@ -286,15 +284,11 @@ int main(int argc, char** argv) {
       last_frame = now;
       if (publish && now >= next_sample) {  // the keyboard device at 90 Hz
         next_sample = std::max(next_sample + 11'111, now - 11'111);
-        tether::device_sample_t s = app.device.sample(now);
-        s.seq = device_seq++;
-        s.trace.device_seq = s.seq;
-        tether::encode_into(s, seq_buf);
-        lcm->publish(tether::channel::kDevice, seq_buf.data(), static_cast<unsigned>(seq_buf.size()));
-        for (auto& e : app.device.take_events()) {
-          e.seq = op_seq++;
-          tether::encode_into(e, seq_buf);
-          lcm->publish(tether::channel::kOperator, seq_buf.data(), static_cast<unsigned>(seq_buf.size()));
+        tether::encode_into(app.device.sample(now), tx);
+        lcm->publish(tether::channel::kDevice, tx.data(), static_cast<unsigned>(tx.size()));
+        for (const auto& e : app.device.take_events()) {
+          tether::encode_into(e, tx);
+          lcm->publish(tether::channel::kOperator, tx.data(), static_cast<unsigned>(tx.size()));
         }
       }
       if (app.world->have_state() && !have_first_tcp) {

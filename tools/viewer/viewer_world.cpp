@@ -5,19 +5,10 @@
 #include <stdexcept>
 
 #include "common/frames.hpp"
+#include "services/authority/authority.hpp"
 
 namespace tether {
 namespace {
-
-const char* state_name(int8_t s) {
-  switch (s) {
-    case authority_t::STATE_REVOKED: return "REVOKED";
-    case authority_t::STATE_HOLD: return "HOLD";
-    case authority_t::STATE_ACTIVE: return "ACTIVE";
-    case authority_t::STATE_DEGRADED: return "DEGRADED";
-  }
-  return "?";
-}
 
 // One extra geom in the scene (ghosts and envelopes are decoration: no physics, no picking).
 mjvGeom* add_geom(mjvScene& scn, int type, const double size[3], const double pos[3], const float rgba[4]) {
@@ -43,6 +34,11 @@ ViewerWorld::ViewerWorld(const std::string& scene_xml, WorkspaceBox workspace, d
       cube_body_ = m_->jnt_bodyid[j];
       break;
     }
+  // The fingers: slide joints named *finger* (opening 1 = the top of their range).
+  for (int j = 0; j < m_->njnt; ++j) {
+    const char* name = mj_id2name(m_, mjOBJ_JOINT, j);
+    if (name && std::strstr(name, "finger") && m_->jnt_type[j] == mjJNT_SLIDE) finger_joints_.push_back(j);
+  }
   mj_forward(m_, d_);
 }
 
@@ -51,20 +47,17 @@ ViewerWorld::~ViewerWorld() {
   if (m_) mj_deleteModel(m_);
 }
 
-void ViewerWorld::on_state(const follower_state_t& s, Micros now) {
-  for (int i = 0; i < s.num_joints; ++i) {
-    const int j = mj_name2id(m_, mjOBJ_JOINT, s.joint_names[i].c_str());
-    if (j >= 0) d_->qpos[m_->jnt_qposadr[j]] = s.position[i];
+void ViewerWorld::on_state(const follower_state_t& s) {
+  // Name lookups once per joint layout, not per 500 Hz state.
+  if (state_joint_ids_.size() != s.joint_names.size()) {
+    state_joint_ids_.clear();
+    for (const auto& n : s.joint_names) state_joint_ids_.push_back(mj_name2id(m_, mjOBJ_JOINT, n.c_str()));
   }
-  // The fingers (slide joints named *finger*): opening 1 = the top of their range.
-  for (int j = 0; j < m_->njnt; ++j) {
-    const char* name = mj_id2name(m_, mjOBJ_JOINT, j);
-    if (name && std::strstr(name, "finger") && m_->jnt_type[j] == mjJNT_SLIDE)
-      d_->qpos[m_->jnt_qposadr[j]] = s.gripper_opening * m_->jnt_range[2 * j + 1];
-  }
+  for (size_t i = 0; i < state_joint_ids_.size(); ++i)
+    if (state_joint_ids_[i] >= 0) d_->qpos[m_->jnt_qposadr[state_joint_ids_[i]]] = s.position[i];
+  for (int j : finger_joints_) d_->qpos[m_->jnt_qposadr[j]] = s.gripper_opening * m_->jnt_range[2 * j + 1];
   tcp_ = Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2]);
   have_state_ = true;
-  last_state_rx_us_ = now;
   mj_kinematics(m_, d_);
 }
 
@@ -75,7 +68,7 @@ void ViewerWorld::on_task(const task_state_t& t) {
   mj_kinematics(m_, d_);
 }
 
-void ViewerWorld::on_target(const target_t& t, Micros) {
+void ViewerWorld::on_target(const target_t& t) {
   target_ = t;
   have_target_ = true;
 }
@@ -136,7 +129,7 @@ void ViewerWorld::status_text(Micros now, std::string& labels, std::string& valu
   char b[512];
   const double age_ms = last_device_rx_us_ > 0 ? to_seconds(now - last_device_acquire_us_) * 1e3 : -1;
   std::snprintf(b, sizeof b, "%s (scale %.2f)\n%s\n%s\n%s\n%s\n%s\n%lld",
-                have_authority_ ? state_name(authority_.state) : "no authority heard", authority_.scale,
+                have_authority_ ? authority_state_name(authority_.state) : "no authority heard", authority_.scale,
                 have_authority_ ? authority_.reason_text.c_str() : "-",
                 age_ms < 0 ? "no device sample" : (std::to_string(static_cast<int>(age_ms)) + " ms").c_str(),
                 !have_target_ ? "-" : target_.saturated ? ("SATURATED " + std::to_string(static_cast<int>(target_.saturation_distance_m * 1000)) + " mm").c_str() : "no",

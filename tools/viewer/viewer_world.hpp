@@ -8,6 +8,7 @@
 
 #include <Eigen/Geometry>
 #include <string>
+#include <vector>
 
 #include <tether/all_types.hpp>
 
@@ -24,9 +25,9 @@ class ViewerWorld {
   ViewerWorld(const ViewerWorld&) = delete;
   ViewerWorld& operator=(const ViewerWorld&) = delete;
 
-  void on_state(const follower_state_t& s, Micros now_us);
+  void on_state(const follower_state_t& s);
   void on_task(const task_state_t& t);
-  void on_target(const target_t& t, Micros now_us);
+  void on_target(const target_t& t);
   void on_authority(const authority_t& a);
   void on_device(const device_sample_t& s, Micros now_us);
   void on_calibration(const calibration_t& c) { calibration_epoch_ = c.epoch; }
@@ -54,7 +55,9 @@ class ViewerWorld {
   Eigen::Vector3d tcp_ = Eigen::Vector3d::Zero();
   target_t target_{};
   authority_t authority_{};
-  Micros last_device_acquire_us_ = 0, last_device_rx_us_ = 0, last_state_rx_us_ = 0;
+  Micros last_device_acquire_us_ = 0, last_device_rx_us_ = 0;
+  std::vector<int> state_joint_ids_;  // per TETHER_STATE joint: the model joint, or -1
+  std::vector<int> finger_joints_;
   int64_t calibration_epoch_ = -1;
 };
 
