@@ -36,6 +36,9 @@ find_package(mujoco REQUIRED)    # needs libqhull-dev for its include path
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs ml dnn)
 find_package(HDF5 REQUIRED COMPONENTS C)  # libhdf5-dev: tether-dataset writes robomimic-compatible HDF5
 find_package(OpenGL REQUIRED COMPONENTS EGL)
+find_package(NLopt REQUIRED)    # libnlopt-cxx-dev: the hand retargeter's SLSQP (nlopt.hpp wraps the C API)
+add_library(tether_nlopt INTERFACE)
+target_link_libraries(tether_nlopt INTERFACE $<IF:$<TARGET_EXISTS:NLopt::nlopt_cxx>,NLopt::nlopt_cxx,NLopt::nlopt>)
 find_package(benchmark REQUIRED)  # Google Benchmark (libbenchmark-dev), for tools/bench
 
 include(cmake/TetherLcmTypes.cmake)

@@ -114,3 +114,8 @@ add_executable(tether-viewer viewer/main.cpp)
 target_link_libraries(tether-viewer PRIVATE tether_viewer PkgConfig::GLFW3 ${OpenCV_LIBS})
 target_include_directories(tether-viewer SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(tether-viewer PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Issue 9: the hand retargeter vs joint copy (pose suite x hand sizes, jerk, solve time).
+add_executable(tether-bench-retarget bench/retarget_bench.cpp)
+target_link_libraries(tether-bench-retarget PRIVATE tether_retarget tether_operator)
+target_compile_definitions(tether-bench-retarget PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
