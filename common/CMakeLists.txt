@@ -19,7 +19,7 @@ target_compile_definitions(tether_common PRIVATE TETHER_GIT_DESCRIBE="${TETHER_G
 
 # libtether_robot: URDF -> KDL chain, limits, FK, FCL collision shapes (common/robot_model);
 # the dexterous hand (common/hand_model) and the human hand model it is driven by (common/human_hand).
-add_library(tether_robot robot_model.cpp collision_checker.cpp hand_model.cpp human_hand.cpp)
+add_library(tether_robot robot_model.cpp collision_checker.cpp hand_model.cpp human_hand.cpp glove_calibration.cpp)
 target_include_directories(tether_robot PUBLIC ${PROJECT_SOURCE_DIR} ${orocos_kdl_INCLUDE_DIRS})
 target_include_directories(tether_robot SYSTEM PUBLIC ${urdfdom_INCLUDE_DIRS})
 target_link_libraries(tether_robot PUBLIC tether_common ${orocos_kdl_LIBRARIES} ${urdfdom_LIBRARIES} fcl)

@@ -44,6 +44,10 @@ const std::vector<ChannelSpec>& channel_table() {
        "what tether-policy would command in shadow mode (no authority, never TETHER_TARGET)"},
       {channel::kJointTarget, "tether.joint_target_t", &joint_target_t::getHash, 100, 0.05, true, false,
        "joint-space target from a leader arm (tether-leader: calibration, start gate, ramp-in)"},
+      {channel::kHand, "tether.hand_sample_t", &hand_sample_t::getHash, 90, 0.05, true, false,
+       "a tracked human hand: 21 keypoints with per-point confidence, or a glove's sensors (beside its TETHER_DEVICE sample)"},
+      {channel::kHandTarget, "tether.hand_target_t", &hand_target_t::getHash, 90, 0.05, true, false,
+       "a dexterous hand's joint target from tether-retarget, with its hold state and per-feature retargeting error"},
   };
   return table;
 }

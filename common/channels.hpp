@@ -46,6 +46,8 @@ inline constexpr const char* kProcessV2 = "TETHER_PROCESS_V2";
 inline constexpr const char* kFault = "TETHER_FAULT";
 inline constexpr const char* kPolicyShadow = "TETHER_POLICY_SHADOW";
 inline constexpr const char* kJointTarget = "TETHER_JOINT_TARGET";
+inline constexpr const char* kHand = "TETHER_HAND";
+inline constexpr const char* kHandTarget = "TETHER_HAND_TARGET";
 }  // namespace channel
 
 }  // namespace tether

@@ -109,6 +109,36 @@ Check validate(const joint_target_t& m) {
   return std::nullopt;
 }
 
+Check validate(const hand_sample_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  TETHER_TRY(validate(m.trace));
+  TETHER_TRY(enum_ok(m.source, hand_sample_t::SOURCE_OPTICAL, hand_sample_t::SOURCE_GLOVE, "source"));
+  if (m.source == hand_sample_t::SOURCE_OPTICAL && m.num_keypoints != 21)
+    return bad("bad_size", "an optical hand has 21 keypoints, not " + std::to_string(m.num_keypoints));
+  if (m.source == hand_sample_t::SOURCE_GLOVE && m.num_sensors <= 0) return bad("bad_size", "a glove sample has no sensors");
+  if (m.num_keypoints != 0 && m.num_keypoints != 21) return bad("bad_size", "num_keypoints must be 0 or 21");
+  for (const auto& k : m.keypoints) TETHER_TRY(check_position(k.data(), "keypoint"));
+  for (float c : m.keypoint_confidence) TETHER_TRY(in_unit_interval(c, "keypoint_confidence"));
+  if (m.num_sensors < 0) return bad("bad_size", "num_sensors is negative");
+  TETHER_TRY(finite_vector(m.sensor_raw, "sensor_raw"));
+  TETHER_TRY(enum_ok(m.tracking, device_sample_t::TRACKING_OK, device_sample_t::TRACKING_LOST, "tracking"));
+  TETHER_TRY(in_unit_interval(m.confidence, "confidence"));
+  return std::nullopt;
+}
+
+Check validate(const hand_target_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  TETHER_TRY(validate(m.trace));
+  if (m.num_joints <= 0) return bad("bad_size", "num_joints must be positive");
+  TETHER_TRY(finite_vector(m.position, "position"));
+  TETHER_TRY(enum_ok(m.method, hand_target_t::METHOD_OPTIMIZER, hand_target_t::METHOD_JOINT_COPY, "method"));
+  TETHER_TRY(enum_ok(m.hold, hand_target_t::HOLD_NONE, hand_target_t::HOLD_AUTHORITY, "hold"));
+  if (m.num_features < 0) return bad("bad_size", "num_features is negative");
+  TETHER_TRY(finite_vector(m.feature_error, "feature_error"));
+  if (!std::isfinite(m.min_self_distance_m)) return bad("non_finite", "min_self_distance_m is not finite");
+  return std::nullopt;
+}
+
 Check validate(const follower_state_t& m) {
   TETHER_TRY(seq_ok(m.seq));
   TETHER_TRY(validate(m.trace));

@@ -14,6 +14,8 @@ Check validate(const device_sample_t& m);
 Check validate(const target_t& m);
 Check validate(const joint_command_t& m);
 Check validate(const joint_target_t& m);
+Check validate(const hand_sample_t& m);
+Check validate(const hand_target_t& m);
 Check validate(const follower_state_t& m);
 Check validate(const task_state_t& m);
 Check validate(const image_t& m);

@@ -20,13 +20,14 @@ namespace tether {
 DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir) {
   DeviceSimOptions o;
   o.rate_hz = cfg.get_double("device_sim.rate_hz", o.rate_hz, 1, 2000);
-  o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay", "rehearsal"});
+  o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay", "rehearsal", "hand"});
   o.scene_calibration = cfg.get_bool("device_sim.scene_calibration", o.source == "scripted");
   o.path = cfg.get_string("device_sim.path", "");
   if (!o.path.empty() && !std::filesystem::path(o.path).is_absolute()) o.path = (std::filesystem::path(base_dir) / o.path).string();
   o.channel = cfg.get_string("device_sim.channel", o.channel);
   if (!find_channel(o.channel)) throw ConfigError(cfg.source() + ": device_sim.channel \"" + o.channel + "\" is not in the channel table");
   o.op = OperatorConfig::from(cfg);
+  if (o.source == "hand") o.hand = HandOperatorConfig::from(cfg, base_dir);
   if (o.source == "rehearsal") {
     auto& r = o.rehearsal;
     r.base_from_device = o.op.base_from_device;
@@ -55,7 +56,7 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
 DeviceSimNode::DeviceSimNode(DeviceSimOptions options) : options_(std::move(options)) {
   if (options_.source == "scripted") {
     op_ = std::make_unique<ScriptedOperator>(options_.op);
-  } else if (options_.source == "rehearsal") {
+  } else if (options_.source == "rehearsal" || options_.source == "hand") {
     // made in setup(): it starts at the node's start time
   } else if (options_.source == "trajectory") {
     std::ifstream in(options_.path);
@@ -119,6 +120,10 @@ void DeviceSimNode::setup(NodeContext& ctx) {
     ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { rehearsal_->observe_authority(a, i.now_us); });
     ctx.subscribe<calibration_t>(channel::kCalibration,
                                  [this](const calibration_t& c, const ReceiveInfo& i) { rehearsal_->observe_calibration(c, i.now_us); });
+  }
+  if (options_.source == "hand") {
+    hand_ = std::make_unique<HandOperator>(options_.hand, start_us_);
+    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { hand_->observe_authority(a, i.now_us); });
   }
   ctx.subscribe<fault_event_t>(channel::kFault, [this, &ctx](const fault_event_t& e, const ReceiveInfo& i) { on_fault_event(ctx, e, i.now_us); });
   ctx.add_timer("device", period_from_rate_hz(options_.rate_hz), [this, &ctx](Micros now) { tick(ctx, now); });
@@ -231,6 +236,9 @@ void DeviceSimNode::tick(NodeContext& ctx, Micros now) {
   } else if (rehearsal_) {
     s = rehearsal_->sample(now);
     for (auto& e : rehearsal_->take_events()) ctx.publish(channel::kOperator, e);
+  } else if (hand_) {
+    hand_->sample(now, s, hand_sample_);
+    for (auto& e : hand_->take_events()) ctx.publish(channel::kOperator, e);
   } else {
     const Micros t = now - start_us_;
     while (next_frame_ + 1 < frames_.size() && frames_[next_frame_ + 1].t <= t) ++next_frame_;
@@ -249,6 +257,15 @@ void DeviceSimNode::tick(NodeContext& ctx, Micros now) {
   if (active_.kind != "repeated_packet") ++seq_;
   last_ = s;
   ctx.publish(options_.channel, s);
+  if (hand_) {
+    // The hand's detail: the same frame's seq and trace (a repeated packet repeats it too).
+    if (active_.kind != "repeated_packet") {
+      hand_sample_.seq = s.seq;
+      hand_sample_.trace = s.trace;
+      last_hand_ = hand_sample_;
+    }
+    ctx.publish(channel::kHand, last_hand_);
+  }
 }
 
 }  // namespace tether

@@ -5,6 +5,8 @@
 //   - a recorded LCM log (its TETHER_DEVICE events, replayed at their recorded pace),
 //   - the calibration rehearsal (sim/operator/rehearsal_operator: a person following
 //     tether-calibrate's prompts, optionally with a device-convention mistake),
+//   - a tracked human hand (sim/operator/hand_operator: keypoints or a glove, through the pose
+//     suite, with occlusion and loss), which also publishes TETHER_HAND beside TETHER_DEVICE,
 // with device faults as first-class options (for the authority drills). Also publishes the
 // scripted operator's events on TETHER_OPERATOR, the sim's calibration record on
 // TETHER_CALIBRATION (1 Hz), and every injected fault on TETHER_FAULT. It also takes device
@@ -15,6 +17,7 @@
 #include <vector>
 
 #include "common/node.hpp"
+#include "sim/operator/hand_operator.hpp"
 #include "sim/operator/rehearsal_operator.hpp"
 #include "sim/operator/scripted_operator.hpp"
 
@@ -33,12 +36,13 @@ struct DeviceFault {
 
 struct DeviceSimOptions {
   double rate_hz = 90;               // [Hz]
-  std::string source = "scripted";   // scripted | trajectory | replay | rehearsal
+  std::string source = "scripted";   // scripted | trajectory | replay | rehearsal | hand
   // Publish the simulated scene's own calibration (the stance the scripted operator stands in)
   // as a "scene_default" record: the simulator knows the truth. Off by default for the
   // rehearsal source and in the deploy sessions, which load a rehearsal record instead.
   bool scene_calibration = true;
   RehearsalOperatorConfig rehearsal;
+  HandOperatorConfig hand;           // source = hand ([device_sim.hand])
   std::string path;                  // trajectory CSV or LCM log
   std::string channel = "TETHER_DEVICE";  // TETHER_DEVICE_UPSTREAM when a fault relay sits between
   OperatorConfig op;
@@ -53,6 +57,7 @@ class DeviceSimNode final : public Node {
   void setup(NodeContext& ctx) override;
   ScriptedOperator* scripted_operator() { return op_.get(); }
   RehearsalOperator* rehearsal_operator() { return rehearsal_.get(); }
+  HandOperator* hand_operator() { return hand_.get(); }
   int64_t published() const { return seq_; }
 
  private:
@@ -74,6 +79,8 @@ class DeviceSimNode final : public Node {
   DeviceSimOptions options_;
   std::unique_ptr<ScriptedOperator> op_;
   std::unique_ptr<RehearsalOperator> rehearsal_;
+  std::unique_ptr<HandOperator> hand_;
+  hand_sample_t hand_sample_{}, last_hand_{};
   std::vector<Frame> frames_;  // trajectory or replay
   size_t next_frame_ = 0;
   Micros start_us_ = 0;

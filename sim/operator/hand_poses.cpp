@@ -148,8 +148,10 @@ TrackedHand track_hand(const HumanHand& hand, const HumanHandAngles& a, const Ei
   const HandKeypoints kp = hand.keypoints(a);
   TrackedHand out;
   for (int i = 0; i < hand_keypoint::kCount; ++i) {
+    // A finger's knuckle (its first point) is on the palm and stays in view; the rest hides.
     const int finger = i == 0 ? -1 : (i - 1) / 4;
-    const bool occluded = finger >= 0 && (occluded_fingers_mask >> finger & 1u);
+    const bool knuckle = i > 0 && (i - 1) % 4 == 0;
+    const bool occluded = finger >= 0 && !knuckle && (occluded_fingers_mask >> finger & 1u);
     Eigen::Vector3d p = kp[i];
     if (model.noise_m > 0) p += model.noise_m * Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
     // An occluded point is the tracker's guess: it wanders (here: 2 cm toward the palm).
