@@ -136,3 +136,6 @@ tether_gtest(test_retarget retarget/test_hand_model.cpp retarget/test_retargeter
 target_link_libraries(test_retarget PRIVATE tether_retarget tether_operator tether_device_sim_node tether_authority_node tether_logger mujoco::mujoco)
 add_test(NAME sim.hand_files_are_generated_and_current
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/sim/models/generate_hand.py --check)
+add_test(NAME deploy.hand_retarget_processes
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_hand_deploy.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7717)
+set_tests_properties(deploy.hand_retarget_processes PROPERTIES TIMEOUT 90 PASS_REGULAR_EXPRESSION "hand deploy: ok")

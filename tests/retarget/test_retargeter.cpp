@@ -4,6 +4,9 @@
 // is refused with a reason.
 #include <gtest/gtest.h>
 
+#include <mujoco/mujoco.h>
+
+#include <memory>
 #include <random>
 
 #include "common/validate.hpp"
@@ -289,4 +292,36 @@ TEST(RetargetConfigFile, BadValuesAreOneLineErrors) {
   Config m = Config::from_string("[retarget]\nmethod = \"copy\"\n", "bad.toml");
   EXPECT_THROW(RetargetNodeConfig::from(m, "."), ConfigError);
   EXPECT_THROW(GloveCalibration::load("/nonexistent.toml"), std::runtime_error);
+}
+
+namespace {
+struct MjDel {
+  void operator()(mjModel* m) const { mj_deleteModel(m); }
+  void operator()(mjData* d) const { mj_deleteData(d); }
+};
+// Hand-to-hand contacts MuJoCo finds at a configuration (its own geometry, its own exclusions).
+int mujoco_contacts(const mjModel* m, mjData* d, const Eigen::VectorXd& joints) {
+  for (int j = 0; j < hand16().num_joints(); ++j) d->qpos[m->jnt_qposadr[mj_name2id(m, mjOBJ_JOINT, hand16().joint_limits()[j].name.c_str())]] = joints[j];
+  mj_forward(m, d);
+  int n = 0;
+  for (int i = 0; i < d->ncon; ++i) n += d->contact[i].dist < 0;
+  return n;
+}
+}  // namespace
+
+TEST(Retargeter, MujocoAgreesTheTargetsAreCollisionFreeAndTheFistCopyIsNot) {
+  char err[1000] = "";
+  std::unique_ptr<mjModel, MjDel> m(mj_loadXML(src("sim/models/hand16/hand16.xml").c_str(), nullptr, err, sizeof err));
+  ASSERT_TRUE(m) << err;
+  std::unique_ptr<mjData, MjDel> d(mj_makeData(m.get()));
+  const HumanHand human;
+  const auto suite = hand_pose_suite(human);
+  for (const auto& pose : suite) {
+    Retargeter rt(hand16(), RetargetConfig{});
+    RetargetResult r;
+    for (int i = 0; i <= 100; ++i) r = rt.solve(targets_for(human, blend_angles(suite[0].angles, pose.angles, i / 72.0)), {});
+    EXPECT_EQ(mujoco_contacts(m.get(), d.get(), r.joints), 0) << pose.name;
+  }
+  const HumanHandAngles fist = find_pose(suite, "fist").angles;
+  EXPECT_GT(mujoco_contacts(m.get(), d.get(), joint_copy(hand16(), fist, true)), 0) << "the clamped copy's fist penetrates in MuJoCo too";
 }
