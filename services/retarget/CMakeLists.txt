@@ -2,7 +2,7 @@
 # (TETHER_HAND_TARGET), by task-space optimization (NLopt SLSQP, FCL self-collision).
 add_library(tether_retarget hand_features.cpp retargeter.cpp)
 target_link_libraries(tether_retarget PUBLIC tether_common tether_robot tether_nlopt)
-target_sources(tether_retarget PRIVATE retarget_core.cpp retarget_node.cpp retarget_report.cpp)
+target_sources(tether_retarget PRIVATE retarget_core.cpp retarget_node.cpp)
 add_executable(tether-retarget main.cpp)
 target_link_libraries(tether-retarget PRIVATE tether_retarget)
 target_compile_definitions(tether_retarget PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

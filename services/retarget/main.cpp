@@ -1,11 +1,9 @@
 // tether-retarget: a tracked human hand -> a dexterous robot hand's joint target, in task space.
-#include <cstdio>
 #include <filesystem>
 
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "services/retarget/retarget_node.hpp"
-#include "services/retarget/retarget_report.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app("Retargets a tracked human hand (TETHER_HAND: 21 keypoints with confidence, or a calibrated glove) onto a dexterous "
@@ -15,17 +13,9 @@ int main(int argc, char** argv) {
                "tether-retarget");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags);
-  std::string method, report;
+  std::string method;
   app.add_option("--method", method, "optimizer | joint_copy (overrides retarget.method)")->check(CLI::IsMember({"optimizer", "joint_copy"}));
-  app.add_option("--report", report, "print the retargeting error recorded in an LCM log (TETHER_HAND_TARGET) and exit");
   return tether::run_main(app, argc, argv, [&] {
-    if (!report.empty()) {
-      tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
-      const std::string base = flags.config_path.empty() ? std::string(TETHER_SOURCE_DIR) : std::filesystem::path(flags.config_path).parent_path().string();
-      const tether::RetargetNodeConfig rc = tether::RetargetNodeConfig::from(cfg, base);
-      std::fputs(tether::format_report(tether::retarget_report(report, rc.hand)).c_str(), stdout);
-      return 0;
-    }
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base = flags.config_path.empty() ? std::string(TETHER_SOURCE_DIR) : std::filesystem::path(flags.config_path).parent_path().string();
     tether::RetargetNodeConfig rc = tether::RetargetNodeConfig::from(cfg, base);

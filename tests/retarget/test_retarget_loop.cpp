@@ -15,7 +15,7 @@
 #include "services/device_sim/device_sim_node.hpp"
 #include "services/logger/logger_node.hpp"
 #include "services/retarget/retarget_node.hpp"
-#include "services/retarget/retarget_report.hpp"
+#include "tools/hand_report/hand_report.hpp"
 
 using namespace tether;
 namespace fs = std::filesystem;

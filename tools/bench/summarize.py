@@ -25,7 +25,7 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
-results = {name: load(name) for name in ("pipeline", "servo", "logger", "lockstep", "cpu", "calibrate")}
+results = {name: load(name) for name in ("pipeline", "servo", "logger", "lockstep", "cpu", "calibrate", "retarget")}
 mem_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
 machine = {"cpu": cpu_model(), "cores": os.cpu_count(), "memory_gib": round(mem_gib, 1), "kernel": platform.release(),
            "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "software": version, "elapsed_s": elapsed}
@@ -90,6 +90,17 @@ rows.append(("calibration: every synthetic convention mistake named as itself (a
              "yes" if named else "no", "all", named))
 rows.append(("calibration: fit of a two-run rehearsal (median) / capture core per sample",
              f'{cal["cost"]["fit_two_runs_median_us"]:.1f} us / {cal["cost"]["capture_core_ns_per_sample"]:.0f} ns', "-", None))
+
+rt = results["retarget"]
+rows.append((f'hand retargeting ({rt["hand"]}, {rt["variables"]} variables): solve time per frame p50 / p99',
+             f'{rt["solve_time"]["p50_us"]:.0f} / {rt["solve_time"]["p99_us"]:.0f} us', "p50 <= 1 ms", rt["solve_time"]["p50_us"] <= 1000))
+rows.append(("hand retargeting: optimizer joint-limit violations / self-collisions (pose suite x 3 sizes + transitions)",
+             f'{rt["optimizer_limit_violations"]} / {rt["optimizer_self_collisions"]}', "0 / 0",
+             rt["optimizer_limit_violations"] == 0 and rt["optimizer_self_collisions"] == 0))
+pinch = [p for p in rt["poses"] if p["pinch_pose"]]
+rows.append(("hand retargeting: pinch error on the pinch poses, optimizer / joint copy (mean)",
+             f'{sum(p["optimizer"]["pinch_mm"] for p in pinch) / len(pinch):.1f} / {sum(p["joint_copy"]["pinch_mm"] for p in pinch) / len(pinch):.1f} mm',
+             "lower on every pinch pose", rt["pinch_better_on_every_pinch_pose"]))
 
 results["machine"] = machine
 results["summary"] = [{"figure": r[0], "value": r[1], "target": r[2], "met": r[3]} for r in rows]

@@ -1,4 +1,4 @@
-#include "services/retarget/retarget_report.hpp"
+#include "tools/hand_report/hand_report.hpp"
 
 #include <lcm/lcm-cpp.hpp>
 
@@ -11,6 +11,9 @@
 #include "common/channels.hpp"
 #include "common/decode.hpp"
 #include "common/hand_model.hpp"
+#include "tools/plot/plot.hpp"
+
+#include <opencv2/imgcodecs.hpp>
 #include <tether/hand_target_t.hpp>
 
 namespace tether {
@@ -45,12 +48,19 @@ RetargetReport retarget_report(const std::string& log_path, const std::string& h
   std::vector<std::vector<double>> values;
   std::vector<double> solve;
   hand_target_t t;
+  int64_t first_us = 0;
   while (const lcm::LogEvent* e = log.readNextEvent()) {
     if (e->channel == channel::kHand) ++r.hand_samples;
     if (e->channel != channel::kHandTarget) continue;
     if (decode_and_validate(e->data, e->datalen, t)) continue;  // counted nowhere else: skipped
     ++r.targets;
     if (t.hand_seq >= 0) ++r.answered;
+    if (r.t_s.empty()) first_us = t.trace.utime_mapped;
+    r.t_s.push_back(1e-6 * static_cast<double>(t.trace.utime_mapped - first_us));
+    r.hold.push_back(t.hold);
+    r.errors.push_back(t.feature_error);
+    r.positions.push_back(t.position);
+    if (r.joint_names.empty()) r.joint_names = t.joint_names;
     ++r.holds[hold_name(t.hold)];
     if (names.empty()) {
       names = t.feature_names;
@@ -98,6 +108,43 @@ std::string format_report(const RetargetReport& r) {
                 1e3 * r.min_self_distance_m, r.solve_p50_us, r.solve_p99_us);
   o << b;
   return o.str();
+}
+
+void plot_report(const RetargetReport& r, const std::string& png_path) {
+  std::vector<plot::Series> err, joints;
+  for (size_t k = 0; k < r.features.size(); ++k) {
+    const std::string& n = r.features[k].name;
+    if (n.rfind("tip_", 0) != 0 && n != "pinch_index") continue;
+    plot::Series s{n, {}, {}};
+    for (size_t i = 0; i < r.t_s.size(); ++i)
+      if (k < r.errors[i].size() && r.errors[i][k] >= 0) {
+        s.x.push_back(r.t_s[i]);
+        s.y.push_back(1e3 * r.errors[i][k]);
+      }
+    err.push_back(s);
+  }
+  for (const char* name : {"index_pip", "middle_pip", "thumb_cmc"})
+    for (size_t j = 0; j < r.joint_names.size(); ++j)
+      if (r.joint_names[j] == name) {
+        plot::Series s{name, {}, {}};
+        for (size_t i = 0; i < r.t_s.size(); ++i) {
+          s.x.push_back(r.t_s[i]);
+          s.y.push_back(r.positions[i][j]);
+        }
+        joints.push_back(s);
+      }
+  plot::Series held{"hold: 0.5 fingers, 1 whole hand", {}, {}};
+  for (size_t i = 0; i < r.t_s.size(); ++i) {
+    held.x.push_back(r.t_s[i]);
+    held.y.push_back(r.hold[i] == 0 ? 0.0 : r.hold[i] == 1 ? 0.5 : 1.0);
+  }
+  joints.push_back(held);
+  const double t_max = r.t_s.empty() ? 1 : r.t_s.back();
+  cv::Mat a = plot::timeline_image("retargeting error per feature", "time [s]", "error [mm]", err, 1000, 360, false, 0, t_max);
+  cv::Mat b = plot::timeline_image("hand targets and holds", "time [s]", "[rad] / hold", joints, 1000, 360, true, 0, t_max);
+  cv::Mat page;
+  cv::vconcat(a, b, page);
+  if (!cv::imwrite(png_path, page)) throw std::runtime_error(png_path + ": cannot write the plot");
 }
 
 }  // namespace tether
