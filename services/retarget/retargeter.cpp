@@ -100,7 +100,8 @@ double Retargeter::objective(const Eigen::VectorXd& v, const HandModel::Kinemati
     cost += cfg_.w_tip * e.squaredNorm();
     g += 2 * cfg_.w_tip * k.tip_jacobians[f].transpose() * e;
     if (static_cast<int>(f) == th || !t.visible[th]) continue;
-    const double closeness = std::clamp(1.0 - t.pinch_m[f] / cfg_.pinch_close_m, 0.0, 1.0);
+    const double x = std::clamp(1.0 - t.pinch_m[f] / cfg_.pinch_close_m, 0.0, 1.0);
+    const double closeness = x * x * (3 - 2 * x);  // smoothstep: no kink in the weight as a pinch starts
     const double w = cfg_.w_pinch * (1.0 + cfg_.pinch_close_gain * closeness);
     const Eigen::Vector3d target_vec = t.tips[f] - t.tips[th];
     const Eigen::Vector3d ep = (k.tips[f] - k.tips[th]) - target_vec;

@@ -6,7 +6,7 @@
 //   + w_pinch * sum c_f |(tip_f - tip_thumb) - target vector|^2 thumb-to-finger vectors
 //   + w_aperture * (aperture - target)^2                        grasp aperture
 //   + w_smooth * |v - v_last|^2                                 temporal smoothness
-// with c_f ramping from 1 to 1 + pinch_close_gain as the human's pinch closes (DexPilot's
+// with c_f ramping (smoothstep) from 1 to 1 + pinch_close_gain as the human's pinch closes (DexPilot's
 // observation: a near pinch matters more than an open hand's shape; an open hand is matched
 // by its fingertips, so a thumb the robot cannot place does not drag the fingers after it), subject to the joint
 // limits (mimic couplings folded into the bounds) and one inequality per pair of parts (palm,
