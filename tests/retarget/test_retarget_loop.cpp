@@ -290,3 +290,23 @@ TEST(RetargetLoop, TheLoggedEpisodeCarriesTheHumanInputTheTargetAndItsError) {
   EXPECT_EQ(keypoint_samples, r.hand_samples);
   fs::remove_all(dir);
 }
+
+TEST(RetargetLoop, AGloveDrivesTheHandThroughItsUsersCalibration) {
+  Rig rig;
+  rig.dev.hand.form = "glove";
+  rig.dev.hand.glove_calibration = src("deploy/hand/glove-operator-a.toml");
+  rig.dev.hand.motion.hold_s = 0.4;
+  rig.rc.glove_calibration = rig.dev.hand.glove_calibration;
+  rig.run(5.0);
+  int tracking = 0;
+  double pinch_at_pinch = -1;
+  for (const auto& s : rig.watch.targets) {
+    if (s.target.hold != hand_target_t::HOLD_NONE) continue;
+    ++tracking;
+    const double t = rig.since(s.t);
+    if (t > 3.9 && t < 4.0) pinch_at_pinch = feature(s.target, "pinch_index");
+  }
+  EXPECT_GT(tracking, 350);
+  EXPECT_GE(pinch_at_pinch, 0.0);
+  EXPECT_LT(pinch_at_pinch, 0.008) << "the glove's pinch (its user's hand, its DIP from the PIP) is the robot's pinch";
+}
