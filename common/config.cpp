@@ -57,19 +57,23 @@ Config::~Config() = default;
 Config::Config(Config&&) noexcept = default;
 Config& Config::operator=(Config&&) noexcept = default;
 
-Config Config::load_file(const std::string& path) {
+toml::table Config::read_table(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec))
     throw ConfigError(path + ": cannot read config: " +
                       (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file"));
   try {
-    Config c;
-    c.source_ = path;
-    c.table_ = std::make_unique<toml::table>(toml::parse_file(path));
-    return c;
+    return toml::parse_file(path);
   } catch (const toml::parse_error& e) {
     throw parse_failure(path, e);
   }
+}
+
+Config Config::load_file(const std::string& path) {
+  Config c;
+  c.source_ = path;
+  c.table_ = std::make_unique<toml::table>(read_table(path));
+  return c;
 }
 
 Config Config::from_string(std::string_view text, std::string source_name) {

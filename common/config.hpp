@@ -39,6 +39,9 @@ class Config {
 
   // Throws ConfigError("<path>: cannot read ..." or "<path>:<line>:<col>: <parse error>").
   static Config load_file(const std::string& path);
+  // The whole file as a table, for files with their own schema (hand models, glove
+  // calibrations); the same one-line errors as load_file.
+  static toml::table read_table(const std::string& path);
   static Config from_string(std::string_view text, std::string source_name = "<string>");
 
   const std::string& source() const { return source_; }

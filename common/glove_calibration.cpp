@@ -2,6 +2,8 @@
 
 #include <toml++/toml.h>
 
+#include "common/config.hpp"
+
 #include <stdexcept>
 
 namespace tether {
@@ -13,14 +15,7 @@ std::string glove_sensor_name(int finger, int joint) {
 }
 
 GloveCalibration GloveCalibration::load(const std::string& path) {
-  toml::table t;
-  try {
-    t = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    throw std::runtime_error(path + ": " + std::string(e.description()));
-  } catch (const std::exception& e) {
-    throw std::runtime_error(path + ": cannot read (" + e.what() + ")");
-  }
+  const toml::table t = Config::read_table(path);
   GloveCalibration c;
   c.path = path;
   c.user = t["glove"]["user"].value_or(std::string());

@@ -6,6 +6,8 @@
 #include <fcl/narrowphase/detail/primitive_shape_algorithm/capsule_capsule.h>
 #include <fcl/narrowphase/distance.h>
 #include <toml++/toml.h>
+
+#include "common/config.hpp"
 #include <urdf_parser/urdf_parser.h>
 
 #include <algorithm>
@@ -87,14 +89,7 @@ std::vector<HandModel::Body> link_bodies(const urdf::Link& link, const std::stri
 }  // namespace
 
 HandModel HandModel::load(const std::string& toml_path) {
-  toml::table t;
-  try {
-    t = toml::parse_file(toml_path);
-  } catch (const toml::parse_error& e) {
-    throw std::runtime_error(toml_path + ": " + std::string(e.description()));
-  } catch (const std::exception& e) {
-    throw std::runtime_error(toml_path + ": cannot read (" + e.what() + ")");
-  }
+  const toml::table t = Config::read_table(toml_path);
   HandModel m;
   m.name_ = t["hand"]["name"].value_or(std::string());
   m.palm_link_ = t["hand"]["palm_link"].value_or(std::string());

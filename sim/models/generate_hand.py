@@ -280,27 +280,7 @@ def outputs():
 
 
 def main():
-    check = "--check" in sys.argv[1:]
-    stale = []
-    for path, text in outputs():
-        if check:
-            try:
-                with open(path) as f:
-                    if f.read() != text:
-                        stale.append(path)
-            except FileNotFoundError:
-                stale.append(path)
-        else:
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            with open(path, "w") as f:
-                f.write(text)
-            print("wrote", path)
-    if stale:
-        print("generate_hand: out of date (run sim/models/generate_hand.py):", " ".join(stale), file=sys.stderr)
-        return 1
-    if check:
-        print("generate_hand: all hand files are current")
-    return 0
+    return gr.write_or_check(outputs(), "generate_hand", "--check" in sys.argv[1:])
 
 
 if __name__ == "__main__":

@@ -287,10 +287,10 @@ def outputs():
         yield os.path.normpath(os.path.join(here, "..", "scenes", "pick_place_%s.xml" % name)), scene(name)
 
 
-def main():
-    check = "--check" in sys.argv[1:]
+def write_or_check(files, name, check):
+    """Writes every (path, text), or with check only reports the ones that differ (the test)."""
     stale = []
-    for path, text in outputs():
+    for path, text in files:
         if check:
             try:
                 with open(path) as f:
@@ -304,11 +304,15 @@ def main():
                 f.write(text)
             print("wrote", path)
     if stale:
-        print("generate_robots: out of date (run sim/models/generate_robots.py):", " ".join(stale), file=sys.stderr)
+        print("%s: out of date (run sim/models/%s.py):" % (name, name), " ".join(stale), file=sys.stderr)
         return 1
     if check:
-        print("generate_robots: all robot files are current")
+        print("%s: all files are current" % name)
     return 0
+
+
+def main():
+    return write_or_check(outputs(), "generate_robots", "--check" in sys.argv[1:])
 
 
 if __name__ == "__main__":
