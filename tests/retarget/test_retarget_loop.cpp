@@ -310,3 +310,25 @@ TEST(RetargetLoop, AGloveDrivesTheHandThroughItsUsersCalibration) {
   EXPECT_GE(pinch_at_pinch, 0.0);
   EXPECT_LT(pinch_at_pinch, 0.008) << "the glove's pinch (its user's hand, its DIP from the PIP) is the robot's pinch";
 }
+
+TEST(RetargetLoop, FourHiddenFingersDegradeAuthorityThroughTheWatchdogAndAreHeld) {
+  Rig rig;
+  // Index to little hidden from 1.2 s to 1.6 s: 12 of 21 points at confidence 0.1, the mean
+  // (0.46) under the soft floor (0.6) and over the hard one (0.3).
+  rig.dev.hand.occluded_fingers = {1, 2, 3, 4};
+  rig.dev.hand.occlude_start_s = 1.2;
+  rig.dev.hand.occlude_duration_s = 0.4;
+  rig.run(2.6);
+  const std::vector<int8_t> want = {authority_t::STATE_REVOKED, authority_t::STATE_HOLD, authority_t::STATE_ACTIVE,
+                                    authority_t::STATE_DEGRADED, authority_t::STATE_ACTIVE};
+  EXPECT_EQ(rig.watch.states, want);
+  const HandModel hand = HandModel::load(rig.rc.hand);
+  const int thumb = hand.finger_index("thumb");
+  int held = 0;
+  for (const auto& s : rig.watch.targets)
+    if (s.target.hold == hand_target_t::HOLD_FINGERS) {
+      ++held;
+      EXPECT_EQ(s.target.fingers_held, ((1 << hand.fingers().size()) - 1) & ~(1 << thumb)) << "every finger but the thumb";
+    }
+  EXPECT_GT(held, 30);
+}
