@@ -108,7 +108,10 @@ double Retargeter::objective(const Eigen::VectorXd& v, const HandModel::Kinemati
     cost += w * ep.squaredNorm();
     g += 2 * w * (k.tip_jacobians[f] - k.tip_jacobians[th]).transpose() * ep;
   }
-  if (cfg_.w_aperture > 0) {
+  // The aperture is over every finger: with one occluded (its human tip is the tracker's guess)
+  // it is not a target.
+  const bool all_visible = std::all_of(t.visible.begin(), t.visible.end(), [](bool b) { return b; });
+  if (cfg_.w_aperture > 0 && all_visible) {
     const Eigen::Vector3d c = robot_palm_centre(hand_);
     double ap = 0;
     Eigen::VectorXd dap = Eigen::VectorXd::Zero(v.size());

@@ -325,3 +325,25 @@ TEST(Retargeter, MujocoAgreesTheTargetsAreCollisionFreeAndTheFistCopyIsNot) {
   const HumanHandAngles fist = find_pose(suite, "fist").angles;
   EXPECT_GT(mujoco_contacts(m.get(), d.get(), joint_copy(hand16(), fist, true)), 0) << "the clamped copy's fist penetrates in MuJoCo too";
 }
+
+TEST(Retargeter, AnOccludedFingersGuessedPointsDoNotPullTheOthers) {
+  // The tracker's guess for a hidden finger can be anywhere: the visible fingers' solution must
+  // not depend on it (no tip, pinch or aperture term uses it).
+  const HumanHand human;
+  const auto suite = hand_pose_suite(human);
+  HandTargets t = targets_for(human, find_pose(suite, "tripod").angles);
+  const int ring = hand16().finger_index("ring");
+  t.visible[ring] = false;
+  HandTargets wild = t;
+  wild.tips[ring] += Eigen::Vector3d(0.05, -0.04, 0.03);
+  wild.pinch_m[ring] += 0.05;
+  wild.aperture_m += 0.01;  // the aperture target includes the guessed tip
+  std::vector<bool> held(hand16().fingers().size(), false);
+  held[ring] = true;
+  Retargeter a(hand16(), RetargetConfig{}), b(hand16(), RetargetConfig{});
+  for (int i = 0; i < 40; ++i) {
+    a.solve(t, held);
+    b.solve(wild, held);
+  }
+  EXPECT_LT((a.last() - b.last()).cwiseAbs().maxCoeff(), 1e-12);
+}
