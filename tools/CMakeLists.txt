@@ -117,7 +117,7 @@ target_compile_definitions(tether-viewer PRIVATE TETHER_SOURCE_DIR="${PROJECT_SO
 
 # Issue 9: the hand retargeter vs joint copy (pose suite x hand sizes, jerk, solve time).
 add_executable(tether-bench-retarget bench/retarget_bench.cpp)
-target_link_libraries(tether-bench-retarget PRIVATE tether_retarget tether_operator)
+target_link_libraries(tether-bench-retarget PRIVATE tether_retarget tether_operator tether_render)
 target_compile_definitions(tether-bench-retarget PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # tether-hand-report: the retargeting error recorded in a log (issue 9).
 add_library(tether_hand_report hand_report/hand_report.cpp)

@@ -14,12 +14,18 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <tuple>
 
 #include "common/hand_model.hpp"
 #include "common/stats.hpp"
 #include "services/retarget/hand_features.hpp"
 #include "services/retarget/retargeter.hpp"
 #include "sim/operator/hand_poses.hpp"
+#include "sim/render/offscreen_renderer.hpp"
+
+#include <mujoco/mujoco.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 using namespace tether;
 
@@ -90,7 +96,8 @@ int main(int argc, char** argv) {
   double noise_mm = 1.0;
   app.add_option("--hand", hand_path, "the robot hand's TOML");
   app.add_option("--noise-mm", noise_mm, "tracker keypoint noise for the jerk and timing runs [mm, 1 sigma]");
-  std::string config_path;
+  std::string config_path, render_path;
+  app.add_option("--render", render_path, "draw the medium hand's poses, optimizer beside joint copy (clamped), into this PNG");
   app.add_option("--json", json_path, "write the figures here");
   app.add_option("--config", config_path, "a TOML whose [retarget] weights to measure (default: the built-in defaults)");
   CLI11_PARSE(app, argc, argv);
@@ -116,6 +123,7 @@ int main(int argc, char** argv) {
   std::printf("%-7s %-8s | %-34s | %-34s | %-34s\n", "size", "pose", "optimizer  tip/pinch mm  lim  col", "joint copy  tip/pinch mm  lim  col",
               "copy+clamp  tip/pinch mm  lim  col");
 
+  std::vector<std::tuple<std::string, Eigen::VectorXd, Eigen::VectorXd>> medium_poses;  // for --render
   StreamingStats solve_us;
   std::vector<double> evals;
   bool pinch_better_everywhere = true;
@@ -143,6 +151,7 @@ int main(int argc, char** argv) {
                   rc.collisions, rk.tip_mm, rk.pinch_mm, rk.limits, rk.collisions);
       opt_limits += ro.limits;
       opt_collisions += ro.collisions;
+      if (size.name == "medium") medium_poses.emplace_back(pose.name, res.joints, joint_copy(hand, obs.estimated, true));
       if (!pose.pinch_fingers.empty() && !(ro.pinch_mm < rc.pinch_mm && ro.pinch_mm < rk.pinch_mm)) pinch_better_everywhere = false;
       auto cell = [](const Row& r) {
         return nlohmann::json{{"tip_mm", r.tip_mm}, {"pinch_mm", r.pinch_mm}, {"limit_violations", r.limits}, {"self_collisions", r.collisions}};
@@ -206,5 +215,44 @@ int main(int argc, char** argv) {
   out["optimizer_self_collisions"] = opt_collisions;
   out["pinch_better_on_every_pinch_pose"] = pinch_better_everywhere;
   if (!json_path.empty()) std::ofstream(json_path) << out.dump(2) << "\n";
+  if (!render_path.empty()) {
+    // Each pose twice, from the palm side: the optimizer's target, then the clamped joint copy.
+    char err[1000] = "";
+    const std::string xml = std::string(TETHER_SOURCE_DIR) + "/sim/models/hand16/hand16.xml";
+    mjModel* m = mj_loadXML(xml.c_str(), nullptr, err, sizeof err);
+    if (!m) {
+      std::fprintf(stderr, "tether-bench-retarget: %s: %s\n", xml.c_str(), err);
+      return 2;
+    }
+    mjData* d = mj_makeData(m);
+    OffscreenRenderer renderer(m, 320, 240);
+    cv::Mat page(240 * static_cast<int>(medium_poses.size()), 640, CV_8UC3);
+    int row = 0;
+    for (const auto& [name, q_opt, q_copy] : medium_poses) {
+      int col = 0;
+      for (const Eigen::VectorXd* q : {&q_opt, &q_copy}) {
+        for (int j = 0; j < hand.num_joints(); ++j)
+          d->qpos[m->jnt_qposadr[mj_name2id(m, mjOBJ_JOINT, hand.joint_limits()[j].name.c_str())]] = (*q)[j];
+        mj_forward(m, d);
+        RenderedImage img;
+        renderer.render(m, d, "front", img);
+        cv::Mat tile(img.height, img.width, CV_8UC3, img.rgb.data());
+        cv::Mat bgr;
+        cv::cvtColor(tile, bgr, cv::COLOR_RGB2BGR);
+        const std::string label = name + (col == 0 ? ": optimizer" : ": joint copy (clamped)");
+        cv::putText(bgr, label, {8, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.55, {255, 255, 255}, 1, cv::LINE_AA);
+        bgr.copyTo(page(cv::Rect(320 * col, 240 * row, 320, 240)));
+        ++col;
+      }
+      ++row;
+    }
+    mj_deleteData(d);
+    mj_deleteModel(m);
+    if (!cv::imwrite(render_path, page)) {
+      std::fprintf(stderr, "tether-bench-retarget: cannot write %s\n", render_path.c_str());
+      return 2;
+    }
+    std::printf("wrote %s\n", render_path.c_str());
+  }
   return 0;
 }

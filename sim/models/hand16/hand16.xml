@@ -3,6 +3,7 @@
 <mujoco model="hand16">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" gravity="0 0 0"/>
+  <visual><global offwidth="640" offheight="480"/></visual>
   <default>
     <default class="hand">
       <joint damping="0.05" armature="0.001"/>
@@ -12,6 +13,7 @@
   </default>
   <worldbody>
     <light name="top" pos="0.3 0 0.5" dir="-0.5 0 -1" directional="true"/>
+    <camera name="front" pos="0.26 0.18 0.17" xyaxes="-0.52999894 0.847998304 0 -0.203602713 -0.127251696 0.97074865" fovy="42"/>
     <body name="hand16_palm" pos="0 0 0" quat="1 0 0 0">
       <inertial pos="0 0 0.05" mass="0.35" diaginertia="0.000527917 0.000317917 0.0002625"/>
       <geom name="palm_geom" class="hand" type="box" size="0.015 0.045 0.05" pos="0 0 0.05" rgba="0.25 0.25 0.3 1"/>
