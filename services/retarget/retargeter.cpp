@@ -30,6 +30,7 @@ RetargetConfig RetargetConfig::from(Config& cfg) {
   c.collision_activation_m = cfg.get_double("retarget.collision_activation_m", c.collision_activation_m, 0, 1);
   c.max_evaluations = static_cast<int>(cfg.get_int("retarget.max_evaluations", c.max_evaluations, 1, 10000));
   c.xtol_rad = cfg.get_double("retarget.xtol_rad", c.xtol_rad, 1e-9, 0.1);
+  c.max_step_rad = cfg.get_double("retarget.max_step_rad", c.max_step_rad, 1e-3, 10);
   if (c.collision_activation_m < c.collision_margin_m)
     throw ConfigError(cfg.source() + ": retarget.collision_activation_m must be at least collision_margin_m");
   return c;
@@ -205,19 +206,21 @@ RetargetResult Retargeter::solve(const HandTargets& targets, const std::vector<b
     if (!opt_ || free != cached_free_) {
       // One optimizer per set of free variables (it only changes when a finger is occluded).
       opt_ = std::make_unique<nlopt::opt>(nlopt::LD_SLSQP, static_cast<unsigned>(free.size()));
-      std::vector<double> lo, hi;
-      for (int v : free) {
-        lo.push_back(hand_.variable_lower()[v]);
-        hi.push_back(hand_.variable_upper()[v]);
-      }
-      opt_->set_lower_bounds(lo);
-      opt_->set_upper_bounds(hi);
       opt_->set_min_objective(nlopt_objective, problem_.get());
       opt_->add_inequality_mconstraint(nlopt_collision, problem_.get(), std::vector<double>(problem_->groups, 1e-6));
       opt_->set_xtol_abs(cfg_.xtol_rad);
       opt_->set_maxeval(cfg_.max_evaluations);
       cached_free_ = free;
     }
+    // Bounds: the joint limits, and at most max_step_rad from the last target: a solve cannot
+    // jump to another basin (the far side of a finger) in one frame.
+    std::vector<double> lo, hi;
+    for (int v : free) {
+      lo.push_back(std::max(hand_.variable_lower()[v], last_[v] - cfg_.max_step_rad));
+      hi.push_back(std::min(hand_.variable_upper()[v], last_[v] + cfg_.max_step_rad));
+    }
+    opt_->set_lower_bounds(lo);
+    opt_->set_upper_bounds(hi);
     problem_->targets = &targets;
     problem_->free = free;
     problem_->base = last_;

@@ -11,8 +11,9 @@
 // by its fingertips, so a thumb the robot cannot place does not drag the fingers after it), subject to the joint
 // limits (mimic couplings folded into the bounds) and one inequality per pair of parts (palm,
 // fingers): the nearest checked link pair's FCL distance >= collision_margin_m, with analytic gradients from the nearest points. It is
-// warm-started from the last solution. A result that still penetrates (SLSQP can stop early)
-// is not published: the last solution is kept and counted.
+// warm-started from the last solution, and each joint moves at most max_step_rad per frame (a
+// solve cannot jump to another basin, such as the far side of a finger). A result that still
+// penetrates (SLSQP can stop early) is not published: the last solution is kept and counted.
 //
 // Holding: an occluded finger's joints stay where they are (its variables are not optimized),
 // and its features drop out of the cost; without a palm nothing is solved.
@@ -45,6 +46,7 @@ struct RetargetConfig {
   double collision_activation_m = 0.02;  // [m] pairs farther apart than this get no FCL call
   int max_evaluations = 60;              // SLSQP evaluations per frame
   double xtol_rad = 1e-4;                // [rad] SLSQP stops when no variable moves more than this
+  double max_step_rad = 0.08;            // [rad] per joint and frame (7 rad/s at 90 Hz): no jump to another basin
   static RetargetConfig from(Config& cfg);  // [retarget] keys of the same names
 };
 
