@@ -48,6 +48,8 @@ const std::vector<ChannelSpec>& channel_table() {
        "a tracked human hand: 21 keypoints with per-point confidence, or a glove's sensors (beside its TETHER_DEVICE sample)"},
       {channel::kHandTarget, "tether.hand_target_t", &hand_target_t::getHash, 90, 0.05, true, false,
        "a dexterous hand's joint target from tether-retarget, with its hold state and per-feature retargeting error"},
+      {channel::kHandState, "tether.follower_state_t", &follower_state_t::getHash, 100, 0.05, true, false,
+       "the dexterous hand's measured joints (tether-hand-sim, or a real hand's driver)"},
   };
   return table;
 }

@@ -48,6 +48,7 @@ inline constexpr const char* kPolicyShadow = "TETHER_POLICY_SHADOW";
 inline constexpr const char* kJointTarget = "TETHER_JOINT_TARGET";
 inline constexpr const char* kHand = "TETHER_HAND";
 inline constexpr const char* kHandTarget = "TETHER_HAND_TARGET";
+inline constexpr const char* kHandState = "TETHER_HAND_STATE";
 }  // namespace channel
 
 }  // namespace tether

@@ -3,3 +3,4 @@
 add_subdirectory(follower)
 add_subdirectory(render)
 add_subdirectory(operator)
+add_subdirectory(hand)

@@ -133,7 +133,7 @@ add_test(NAME viewer.xvfb_playback_and_live_drive
 set_tests_properties(viewer.xvfb_playback_and_live_drive PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77 PASS_REGULAR_EXPRESSION "viewer: PASS")
 # Issue 9: the dexterous hand, the human hand model, the retargeter and its node.
 tether_gtest(test_retarget retarget/test_hand_model.cpp retarget/test_retargeter.cpp retarget/test_retarget_loop.cpp)
-target_link_libraries(test_retarget PRIVATE tether_retarget tether_operator tether_device_sim_node tether_authority_node tether_logger tether_hand_report mujoco::mujoco)
+target_link_libraries(test_retarget PRIVATE tether_retarget tether_operator tether_device_sim_node tether_authority_node tether_logger tether_hand_report tether_hand_sim_node mujoco::mujoco)
 add_test(NAME sim.hand_files_are_generated_and_current
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/sim/models/generate_hand.py --check)
 add_test(NAME deploy.hand_retarget_processes

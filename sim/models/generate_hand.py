@@ -47,7 +47,7 @@ DIP_FROM_PIP = 0.8  # dip = 0.8 * pip (the coupling)
 THUMB_BASE = (0.012, 0.032, 0.030)
 THUMB_LENGTHS = (0.045, 0.036, 0.030)  # metacarpal, proximal, distal
 THUMB_JOINTS = [("rot", 0.0, 1.75), ("cmc", -0.25, 1.20), ("mcp", -0.20, 1.30), ("ip", -0.10, 1.50)]
-VELOCITY, EFFORT = 6.0, 1.5
+VELOCITY, EFFORT = 6.0, 3.0
 
 # Link pairs that touch by construction (a phalanx root sits in the palm's edge): never checked.
 # Pairs within one finger are serial neighbours and are never checked either (the hand model's
@@ -162,7 +162,7 @@ def mjcf_hand(indent, pos, quat):
 
 def mjcf_hand_defaults():
     return ['    <default class="hand">',
-            '      <joint damping="0.05" armature="0.001"/>',
+            '      <joint damping="0.15" armature="0.001"/>',  # damping ratio about 0.5 at kp 20
             '      <geom contype="2" conaffinity="2" group="1" rgba="0.8 0.8 0.85 1" condim="3"/>',
             '      <position kp="20" forcerange="-%s %s"/>' % (fmt(EFFORT), fmt(EFFORT)),
             '    </default>']

@@ -14,6 +14,7 @@
 #include "services/authority/authority_node.hpp"
 #include "services/device_sim/device_sim_node.hpp"
 #include "services/logger/logger_node.hpp"
+#include "services/hand_sim/hand_sim_node.hpp"
 #include "services/retarget/retarget_node.hpp"
 #include "tools/hand_report/hand_report.hpp"
 
@@ -331,4 +332,71 @@ TEST(RetargetLoop, FourHiddenFingersDegradeAuthorityThroughTheWatchdogAndAreHeld
       EXPECT_EQ(s.target.fingers_held, ((1 << hand.fingers().size()) - 1) & ~(1 << thumb)) << "every finger but the thumb";
     }
   EXPECT_GT(held, 30);
+}
+
+TEST(RetargetLoop, TheSimulatedHandFollowsTheTargetsAndNeverPenetratesItself) {
+  DeviceSimOptions dev;
+  dev.source = "hand";
+  dev.scene_calibration = false;
+  dev.hand.noise_m = 0;  // a still target at the held pinch (with noise it jitters frame to frame)
+  RetargetNodeConfig rc;
+  rc.hand = src("sim/models/hand16/hand16.toml");
+  HandSimNodeConfig hc;
+  hc.sim.mjcf = src("sim/models/hand16/hand16.xml");
+  DeviceSimNode device(dev);
+  AuthorityNode authority(AuthorityConfig{});
+  RetargetNode retarget(rc);
+  HandSimNode hand_sim(hc);
+  struct States final : Node {
+    std::string service_name() const override { return "states"; }
+    void setup(NodeContext& ctx) override {
+      ctx.subscribe<follower_state_t>(channel::kHandState, [this](const follower_state_t& s, const ReceiveInfo& i) { seen.push_back({i.now_us, s}); });
+      ctx.subscribe<hand_target_t>(channel::kHandTarget, [this](const hand_target_t& t, const ReceiveInfo&) { last_target = t; });
+    }
+    std::vector<std::pair<Micros, follower_state_t>> seen;
+    hand_target_t last_target{};
+  } states;
+  Lockstep ls;
+  ls.add(device);
+  ls.add(authority);
+  ls.add(retarget);
+  ls.add(hand_sim);
+  NodeContext& sim_ctx = ls.add(states);
+  (void)sim_ctx;
+  const Micros t0 = ls.now_us();
+  // Through open, fist, open and into the pinch (held 3.6-4.0 s), then the device goes silent.
+  ls.run_until(t0 + from_seconds(3.95));
+  const hand_target_t at_pinch = states.last_target;
+  ASSERT_EQ(at_pinch.hold, +hand_target_t::HOLD_NONE);
+  const follower_state_t& s = states.seen.back().second;
+  EXPECT_EQ(s.mode, +follower_state_t::MODE_FOLLOWING);
+  double worst = 0;
+  for (size_t j = 0; j < s.position.size(); ++j)
+    for (size_t k = 0; k < at_pinch.joint_names.size(); ++k)
+      if (at_pinch.joint_names[k] == s.joint_names[j]) {
+        worst = std::max(worst, std::abs(s.position[j] - at_pinch.position[k]));
+      }
+  std::printf("hand sim: worst joint error against the held pinch target %.4f rad; %lld physics steps with a penetration, deepest %.2f mm (%s)\n", worst,
+              static_cast<long long>(hand_sim.sim().penetration_steps()), 1e3 * hand_sim.sim().deepest_penetration_m(), hand_sim.sim().deepest_pair().c_str());
+  EXPECT_LT(worst, 0.01) << "the simulated hand reaches the target (dips included, through the model's couplings)";
+  // The device goes silent: the retargeter holds (its stale targets keep the same joints), and
+  // the simulated hand stays where it was.
+  const follower_state_t before = s;
+  ls.suspend(device);
+  ls.run_until(t0 + from_seconds(5.0));
+  EXPECT_EQ(states.last_target.hold, +hand_target_t::HOLD_STALE);
+  EXPECT_EQ(states.last_target.position, at_pinch.position);
+  const follower_state_t& held = states.seen.back().second;
+  double drift = 0;
+  for (size_t j = 0; j < held.position.size(); ++j) drift = std::max(drift, std::abs(held.position[j] - before.position[j]));
+  EXPECT_LT(drift, 0.005) << "a silent input leaves the simulated hand where it was";
+  // And with no target at all (the retargeter gone too) the simulator says it is holding.
+  ls.suspend(retarget);
+  ls.run_until(t0 + from_seconds(5.5));
+  EXPECT_EQ(states.seen.back().second.mode, +follower_state_t::MODE_HOLD_STALE);
+  // Every target keeps 1 mm between links; the simulated hand lags its targets by a few ms and
+  // may brush two fingertips in a fast transition, never deeper than that margin.
+  EXPECT_LT(hand_sim.sim().deepest_penetration_m(), 0.001) << hand_sim.sim().deepest_pair();
+  EXPECT_LT(hand_sim.sim().penetration_steps(), 100) << "physics steps (1 ms) with fingers in each other";
+  EXPECT_EQ(hand_sim.sim().unknown_joints(), 0);
 }

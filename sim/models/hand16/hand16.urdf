@@ -8,14 +8,14 @@
   </link>
   <joint name="thumb_rot" type="revolute"><parent link="hand16_palm"/><child link="thumb_base"/>
     <origin xyz="0.012 0.032 0.03" rpy="0 0 0"/><axis xyz="0 0 -1"/>
-    <limit lower="0" upper="1.75" velocity="6" effort="1.5"/>
+    <limit lower="0" upper="1.75" velocity="6" effort="3"/>
   </joint>
   <link name="thumb_base">
     <inertial><mass value="0.005"/><inertia ixx="1e-7" ixy="0" ixz="0" iyy="1e-7" iyz="0" izz="1e-7"/></inertial>
   </link>
   <joint name="thumb_cmc" type="revolute"><parent link="thumb_base"/><child link="thumb_metacarpal"/>
     <origin xyz="0 0 0" rpy="-0.785398163 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-0.25" upper="1.2" velocity="6" effort="1.5"/>
+    <limit lower="-0.25" upper="1.2" velocity="6" effort="3"/>
   </joint>
   <link name="thumb_metacarpal">
     <inertial><origin xyz="0 0 0.0225"/><mass value="0.017985173"/><inertia ixx="0.000003847" ixy="0" ixz="0" iyy="0.000003847" iyz="0" izz="0.000000812"/></inertial>
@@ -26,7 +26,7 @@
   </link>
   <joint name="thumb_mcp" type="revolute"><parent link="thumb_metacarpal"/><child link="thumb_proximal"/>
     <origin xyz="0 0 0.045" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-0.2" upper="1.3" velocity="6" effort="1.5"/>
+    <limit lower="-0.2" upper="1.3" velocity="6" effort="3"/>
   </joint>
   <link name="thumb_proximal">
     <inertial><origin xyz="0 0 0.018"/><mass value="0.015178238"/><inertia ixx="0.000002324" ixy="0" ixz="0" iyy="0.000002324" iyz="0" izz="0.000000685"/></inertial>
@@ -37,7 +37,7 @@
   </link>
   <joint name="thumb_ip" type="revolute"><parent link="thumb_proximal"/><child link="thumb_distal"/>
     <origin xyz="0 0 0.036" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-0.1" upper="1.5" velocity="6" effort="1.5"/>
+    <limit lower="-0.1" upper="1.5" velocity="6" effort="3"/>
   </joint>
   <link name="thumb_distal">
     <inertial><origin xyz="0 0 0.015"/><mass value="0.013306949"/><inertia ixx="0.000001598" ixy="0" ixz="0" iyy="0.000001598" iyz="0" izz="0.0000006"/></inertial>
@@ -51,14 +51,14 @@
   <link name="thumb_tip"/>
   <joint name="index_abd" type="revolute"><parent link="hand16_palm"/><child link="index_knuckle"/>
     <origin xyz="0 0.03 0.105" rpy="0 0 0"/><axis xyz="-1 0 0"/>
-    <limit lower="-0.35" upper="0.35" velocity="6" effort="1.5"/>
+    <limit lower="-0.35" upper="0.35" velocity="6" effort="3"/>
   </joint>
   <link name="index_knuckle">
     <inertial><mass value="0.005"/><inertia ixx="1e-7" ixy="0" ixz="0" iyy="1e-7" iyz="0" izz="1e-7"/></inertial>
   </link>
   <joint name="index_mcp" type="revolute"><parent link="index_knuckle"/><child link="index_proximal"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-0.15" upper="1.6" velocity="6" effort="1.5"/>
+    <limit lower="-0.15" upper="1.6" velocity="6" effort="3"/>
   </joint>
   <link name="index_proximal">
     <inertial><origin xyz="0 0 0.025"/><mass value="0.017354786"/><inertia ixx="0.000004318" ixy="0" ixz="0" iyy="0.000004318" iyz="0" izz="0.000000703"/></inertial>
@@ -69,7 +69,7 @@
   </link>
   <joint name="index_pip" type="revolute"><parent link="index_proximal"/><child link="index_middle"/>
     <origin xyz="0 0 0.05" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="0" upper="1.75" velocity="6" effort="1.5"/>
+    <limit lower="0" upper="1.75" velocity="6" effort="3"/>
   </joint>
   <link name="index_middle">
     <inertial><origin xyz="0 0 0.0175"/><mass value="0.013156048"/><inertia ixx="0.000001876" ixy="0" ixz="0" iyy="0.000001876" iyz="0" izz="0.000000533"/></inertial>
@@ -80,7 +80,7 @@
   </link>
   <joint name="index_dip" type="revolute"><parent link="index_middle"/><child link="index_distal"/>
     <origin xyz="0 0 0.035" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="0" upper="1.4" velocity="6" effort="1.5"/>
+    <limit lower="0" upper="1.4" velocity="6" effort="3"/>
     <mimic joint="index_pip" multiplier="0.8" offset="0"/>
   </joint>
   <link name="index_distal">
@@ -95,14 +95,14 @@
   <link name="index_tip"/>
   <joint name="middle_abd" type="revolute"><parent link="hand16_palm"/><child link="middle_knuckle"/>
     <origin xyz="0 0 0.11" rpy="0 0 0"/><axis xyz="-1 0 0"/>
-    <limit lower="-0.35" upper="0.35" velocity="6" effort="1.5"/>
+    <limit lower="-0.35" upper="0.35" velocity="6" effort="3"/>
   </joint>
   <link name="middle_knuckle">
     <inertial><mass value="0.005"/><inertia ixx="1e-7" ixy="0" ixz="0" iyy="1e-7" iyz="0" izz="1e-7"/></inertial>
   </link>
   <joint name="middle_mcp" type="revolute"><parent link="middle_knuckle"/><child link="middle_proximal"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-0.15" upper="1.6" velocity="6" effort="1.5"/>
+    <limit lower="-0.15" upper="1.6" velocity="6" effort="3"/>
   </joint>
   <link name="middle_proximal">
     <inertial><origin xyz="0 0 0.026"/><mass value="0.017914618"/><inertia ixx="0.000004762" ixy="0" ixz="0" iyy="0.000004762" iyz="0" izz="0.000000726"/></inertial>
@@ -113,7 +113,7 @@
   </link>
   <joint name="middle_pip" type="revolute"><parent link="middle_proximal"/><child link="middle_middle"/>
     <origin xyz="0 0 0.052" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="0" upper="1.75" velocity="6" effort="1.5"/>
+    <limit lower="0" upper="1.75" velocity="6" effort="3"/>
   </joint>
   <link name="middle_middle">
     <inertial><origin xyz="0 0 0.018"/><mass value="0.013435963"/><inertia ixx="0.000001995" ixy="0" ixz="0" iyy="0.000001995" iyz="0" izz="0.000000544"/></inertial>
@@ -124,7 +124,7 @@
   </link>
   <joint name="middle_dip" type="revolute"><parent link="middle_middle"/><child link="middle_distal"/>
     <origin xyz="0 0 0.036" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="0" upper="1.4" velocity="6" effort="1.5"/>
+    <limit lower="0" upper="1.4" velocity="6" effort="3"/>
     <mimic joint="middle_pip" multiplier="0.8" offset="0"/>
   </joint>
   <link name="middle_distal">
@@ -139,14 +139,14 @@
   <link name="middle_tip"/>
   <joint name="ring_abd" type="revolute"><parent link="hand16_palm"/><child link="ring_knuckle"/>
     <origin xyz="0 -0.03 0.105" rpy="0 0 0"/><axis xyz="-1 0 0"/>
-    <limit lower="-0.35" upper="0.35" velocity="6" effort="1.5"/>
+    <limit lower="-0.35" upper="0.35" velocity="6" effort="3"/>
   </joint>
   <link name="ring_knuckle">
     <inertial><mass value="0.005"/><inertia ixx="1e-7" ixy="0" ixz="0" iyy="1e-7" iyz="0" izz="1e-7"/></inertial>
   </link>
   <joint name="ring_mcp" type="revolute"><parent link="ring_knuckle"/><child link="ring_proximal"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-0.15" upper="1.6" velocity="6" effort="1.5"/>
+    <limit lower="-0.15" upper="1.6" velocity="6" effort="3"/>
   </joint>
   <link name="ring_proximal">
     <inertial><origin xyz="0 0 0.025"/><mass value="0.017354786"/><inertia ixx="0.000004318" ixy="0" ixz="0" iyy="0.000004318" iyz="0" izz="0.000000703"/></inertial>
@@ -157,7 +157,7 @@
   </link>
   <joint name="ring_pip" type="revolute"><parent link="ring_proximal"/><child link="ring_middle"/>
     <origin xyz="0 0 0.05" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="0" upper="1.75" velocity="6" effort="1.5"/>
+    <limit lower="0" upper="1.75" velocity="6" effort="3"/>
   </joint>
   <link name="ring_middle">
     <inertial><origin xyz="0 0 0.0175"/><mass value="0.013156048"/><inertia ixx="0.000001876" ixy="0" ixz="0" iyy="0.000001876" iyz="0" izz="0.000000533"/></inertial>
@@ -168,7 +168,7 @@
   </link>
   <joint name="ring_dip" type="revolute"><parent link="ring_middle"/><child link="ring_distal"/>
     <origin xyz="0 0 0.035" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="0" upper="1.4" velocity="6" effort="1.5"/>
+    <limit lower="0" upper="1.4" velocity="6" effort="3"/>
     <mimic joint="ring_pip" multiplier="0.8" offset="0"/>
   </joint>
   <link name="ring_distal">

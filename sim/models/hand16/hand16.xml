@@ -6,9 +6,9 @@
   <visual><global offwidth="640" offheight="480"/></visual>
   <default>
     <default class="hand">
-      <joint damping="0.05" armature="0.001"/>
+      <joint damping="0.15" armature="0.001"/>
       <geom contype="2" conaffinity="2" group="1" rgba="0.8 0.8 0.85 1" condim="3"/>
-      <position kp="20" forcerange="-1.5 1.5"/>
+      <position kp="20" forcerange="-3 3"/>
     </default>
   </default>
   <worldbody>
