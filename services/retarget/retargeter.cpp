@@ -71,6 +71,7 @@ Retargeter::Retargeter(const HandModel& hand, RetargetConfig config)
   problem_->hand = &hand_;
   problem_->cfg = &cfg_;
   problem_->owner = this;
+  palm_centre_ = robot_palm_centre(hand);  // looked up by name once, not per evaluation
   // Parts: the palm (-1) and each finger; one constraint per pair of parts that has checked pairs.
   std::map<std::pair<int, int>, int> index;
   for (const auto& p : hand.self_pairs()) {
@@ -84,10 +85,6 @@ Retargeter::Retargeter(const HandModel& hand, RetargetConfig config)
 }
 
 Retargeter::~Retargeter() = default;
-
-void Retargeter::reset(const Eigen::VectorXd& variables) {
-  last_ = variables.cwiseMax(hand_.variable_lower()).cwiseMin(hand_.variable_upper());
-}
 
 double Retargeter::objective(const Eigen::VectorXd& v, const HandModel::Kinematics& k, const HandTargets& t,
                              Eigen::VectorXd* gradient) const {
@@ -113,7 +110,7 @@ double Retargeter::objective(const Eigen::VectorXd& v, const HandModel::Kinemati
   // it is not a target.
   const bool all_visible = std::all_of(t.visible.begin(), t.visible.end(), [](bool b) { return b; });
   if (cfg_.w_aperture > 0 && all_visible) {
-    const Eigen::Vector3d c = robot_palm_centre(hand_);
+    const Eigen::Vector3d& c = palm_centre_;
     double ap = 0;
     Eigen::VectorXd dap = Eigen::VectorXd::Zero(v.size());
     for (size_t f = 0; f < nf; ++f) {

@@ -67,7 +67,6 @@ class Retargeter {
   RetargetResult solve(const HandTargets& targets, const std::vector<bool>& held_fingers);
   // The warm start / held configuration (variables). Starts at the hand's rest (zeros clamped).
   const Eigen::VectorXd& last() const { return last_; }
-  void reset(const Eigen::VectorXd& variables);
   const RetargetConfig& config() const { return cfg_; }
   int rejected() const { return rejected_; }
 
@@ -83,6 +82,7 @@ class Retargeter {
   const HandModel& hand_;
   RetargetConfig cfg_;
   Eigen::VectorXd last_;
+  Eigen::Vector3d palm_centre_;  // the aperture's reference
   int rejected_ = 0;
   std::vector<int> cached_free_;
   std::unique_ptr<nlopt::opt> opt_;

@@ -215,7 +215,6 @@ TEST(HumanHand, PinchPosesReallyPinchForEveryHandSize) {
     EXPECT_NEAR((pinch[hand_keypoint::kThumbTip] - pinch[hand_keypoint::kIndexTip]).norm(), 0.012, 1e-3) << s.name;
     const HandKeypoints open = hand.keypoints(find_pose(suite, "open").angles);
     EXPECT_GT((open[hand_keypoint::kThumbTip] - open[hand_keypoint::kIndexTip]).norm(), 0.06) << s.name;
-    // Sizes differ: the large hand's open span is longer than the small one's.
   }
   const HumanHand small(HumanHandSize::small()), large(HumanHandSize::large());
   EXPECT_GT(large.palm_length_m() / small.palm_length_m(), 1.2);

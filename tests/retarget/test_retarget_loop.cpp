@@ -361,8 +361,7 @@ TEST(RetargetLoop, TheSimulatedHandFollowsTheTargetsAndNeverPenetratesItself) {
   ls.add(authority);
   ls.add(retarget);
   ls.add(hand_sim);
-  NodeContext& sim_ctx = ls.add(states);
-  (void)sim_ctx;
+  ls.add(states);
   const Micros t0 = ls.now_us();
   // Through open, fist, open and into the pinch (held 3.6-4.0 s), then the device goes silent.
   ls.run_until(t0 + from_seconds(3.95));
