@@ -15,6 +15,13 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+# ccache (deploy/packages.txt) when present: rebuilds and CI runs on the same machine reuse objects.
+find_program(TETHER_CCACHE ccache)
+if(TETHER_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_C_COMPILER_LAUNCHER ${TETHER_CCACHE})
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${TETHER_CCACHE})
+endif()
+
 # Warnings apply to our code only (add_compile_options before any target).
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(TETHER_WERROR)
