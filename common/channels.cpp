@@ -1,5 +1,7 @@
 #include "common/channels.hpp"
 
+#include <algorithm>
+
 #include <tether/all_types.hpp>
 
 namespace tether {
@@ -21,9 +23,12 @@ const std::vector<ChannelSpec>& channel_table() {
       {channel::kTask, "tether.task_state_t", &task_state_t::getHash, 50, 0.1, true, false,
        "object and task state, success predicate"},
       {channel::kCameraPrefix, "tether.image_t", &image_t::getHash, 15, 0.2, true, true,
-       "camera images, one channel per camera (TETHER_CAMERA_FRONT, TETHER_CAMERA_WRIST)"},
+       "camera images, one channel per camera (TETHER_CAMERA_FRONT, TETHER_CAMERA_WRIST)",
+       4u << 20 /* 4 MiB: a 1280x1024 rgb8 frame */},
       {channel::kAuthority, "tether.authority_t", &authority_t::getHash, 100, 0.05, true, false,
        "motion authority; also a heartbeat (silence means REVOKED)"},
+      {channel::kLease, "tether.command_lease_t", &command_lease_t::getHash, 100, 0.1, true, false,
+       "which servo instance may command the follower (the authority's announcement; the follower grants only to it)"},
       {channel::kWatchdog, "tether.watchdog_event_t", &watchdog_event_t::getHash, 0, 0, true, false,
        "authority transitions with their reason"},
       {channel::kOperator, "tether.operator_event_t", &operator_event_t::getHash, 0, 0, true, false,
@@ -52,6 +57,16 @@ const std::vector<ChannelSpec>& channel_table() {
        "the dexterous hand's measured joints (tether-hand-sim, or a real hand's driver)"},
   };
   return table;
+}
+
+size_t max_payload_bytes(std::string_view channel) {
+  const ChannelSpec* c = find_channel(channel);
+  return c ? c->max_bytes : ChannelSpec{}.max_bytes;
+}
+
+int queue_capacity_for(std::string_view channel, int requested) {
+  const size_t by_bytes = std::max<size_t>(1, kMaxQueueBytes / max_payload_bytes(channel));
+  return static_cast<int>(std::min<size_t>(static_cast<size_t>(std::max(requested, 1)), by_bytes));
 }
 
 const ChannelSpec* find_channel(std::string_view channel) {

@@ -17,7 +17,18 @@ struct ChannelSpec {
   bool logged;                   // recorded by the episode logger
   bool is_prefix;                // TETHER_CAMERA_<name>
   std::string_view description;
+  size_t max_bytes = 64 * 1024;  // [bytes] a payload larger than this is refused before decoding
 };
+
+// Subscription queues are bounded by bytes as well as by count: at most this much payload may
+// wait in one queue (LCM bounds its queues by count only).
+inline constexpr size_t kMaxQueueBytes = 64u << 20;  // 64 MiB
+
+// The largest payload a channel may carry (its table entry, else the 64 KiB default).
+size_t max_payload_bytes(std::string_view channel);
+// The queue capacity for a subscription: the requested count, but no more than kMaxQueueBytes
+// of the channel's largest payloads (a camera channel holds 16 frames, not 1000).
+int queue_capacity_for(std::string_view channel, int requested);
 
 const std::vector<ChannelSpec>& channel_table();
 
@@ -36,6 +47,7 @@ inline constexpr const char* kCameraPrefix = "TETHER_CAMERA_";
 inline constexpr const char* kCameraFront = "TETHER_CAMERA_FRONT";
 inline constexpr const char* kCameraWrist = "TETHER_CAMERA_WRIST";
 inline constexpr const char* kAuthority = "TETHER_AUTHORITY";
+inline constexpr const char* kLease = "TETHER_LEASE";
 inline constexpr const char* kWatchdog = "TETHER_WATCHDOG";
 inline constexpr const char* kOperator = "TETHER_OPERATOR";
 inline constexpr const char* kEpisode = "TETHER_EPISODE";

@@ -31,6 +31,21 @@ template <class V>
 Check finite_vector(const V& v, const char* what) {
   return check_finite(v.data(), static_cast<int>(v.size()), what);
 }
+#define TETHER_TRY_INNER(expr) \
+  if (auto _r = (expr)) return _r
+
+// Joint positions beyond any real joint's travel (|q| > 100 rad or m): a finite number this large
+// is corruption or an attack, and integrating it would turn a servo's state into inf/NaN.
+constexpr double kMaxJointMagnitude = 100.0;
+template <class V>
+Check joint_positions_ok(const V& v, const char* what) {
+  TETHER_TRY_INNER(finite_vector(v, what));
+  for (size_t i = 0; i < v.size(); ++i)
+    if (std::abs(v[i]) > kMaxJointMagnitude)
+      return bad("out_of_range", std::string(what) + "[" + std::to_string(i) + "] = " + std::to_string(v[i]) +
+                                     " is beyond any joint's travel (|q| <= 100)");
+  return std::nullopt;
+}
 
 Check nonnegative_finite(double v, const char* what) {
   if (!std::isfinite(v)) return bad("non_finite", std::string(what) + " is not finite");
@@ -89,7 +104,7 @@ Check validate(const joint_command_t& m) {
   if (m.num_joints <= 0) return bad("bad_size", "num_joints must be positive");
   TETHER_TRY(enum_ok(m.mode, joint_command_t::MODE_POSITION, joint_command_t::MODE_HOLD_MEASURED, "mode"));
   TETHER_TRY(enum_ok(m.authority_state, authority_t::STATE_REVOKED, authority_t::STATE_DEGRADED, "authority_state"));
-  TETHER_TRY(finite_vector(m.position, "position"));
+  TETHER_TRY(joint_positions_ok(m.position, "position"));
   TETHER_TRY(finite_vector(m.velocity, "velocity"));
   TETHER_TRY(in_unit_interval(m.gripper_opening, "gripper_opening"));
   const double scales[] = {m.scale_authority, m.scale_joint_limit, m.scale_velocity,
@@ -102,7 +117,7 @@ Check validate(const joint_target_t& m) {
   TETHER_TRY(seq_ok(m.seq));
   TETHER_TRY(validate(m.trace));
   if (m.num_joints <= 0) return bad("bad_size", "num_joints must be positive");
-  TETHER_TRY(finite_vector(m.position, "position"));
+  TETHER_TRY(joint_positions_ok(m.position, "position"));
   TETHER_TRY(in_unit_interval(m.gripper_opening, "gripper_opening"));
   TETHER_TRY(enum_ok(m.gate, joint_target_t::GATE_RELEASED, joint_target_t::GATE_TRACKING, "gate"));
   TETHER_TRY(nonnegative_finite(m.max_gap_rad, "max_gap_rad"));
@@ -148,7 +163,7 @@ Check validate(const follower_state_t& m) {
   TETHER_TRY(finite_vector(m.effort, "effort"));
   TETHER_TRY(in_unit_interval(m.gripper_opening, "gripper_opening"));
   TETHER_TRY(check_pose(m.tcp_pose, "tcp_pose"));
-  TETHER_TRY(enum_ok(m.mode, follower_state_t::MODE_IDLE, follower_state_t::MODE_FAULT, "mode"));
+  TETHER_TRY(enum_ok(m.mode, follower_state_t::MODE_IDLE, follower_state_t::MODE_HOLD_NO_AUTHORITY, "mode"));
   return std::nullopt;
 }
 
@@ -181,6 +196,14 @@ Check validate(const authority_t& m) {
   if (m.state == authority_t::STATE_REVOKED && m.scale != 0.0)
     return bad("out_of_range", "REVOKED authority with a non-zero scale");
   if (std::isnan(m.sample_age_s)) return bad("non_finite", "sample_age_s is NaN");
+  return std::nullopt;
+}
+
+Check validate(const command_lease_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  TETHER_TRY(enum_ok(m.authority_state, authority_t::STATE_REVOKED, authority_t::STATE_DEGRADED, "authority_state"));
+  if (m.num_instances < 0) return bad("out_of_range", "negative num_instances");
+  if (m.num_instances != 1 && !m.holder.empty()) return bad("out_of_range", "a holder named while " + std::to_string(m.num_instances) + " instances are live");
   return std::nullopt;
 }
 

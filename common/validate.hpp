@@ -20,6 +20,7 @@ Check validate(const follower_state_t& m);
 Check validate(const task_state_t& m);
 Check validate(const image_t& m);
 Check validate(const authority_t& m);
+Check validate(const command_lease_t& m);
 Check validate(const watchdog_event_t& m);
 Check validate(const operator_event_t& m);
 Check validate(const episode_event_t& m);
