@@ -10,7 +10,8 @@ add_library(tether_common
   node.cpp
   runtime.cpp
   stats.cpp
-  validate.cpp)
+  validate.cpp
+  decode.cpp)
 target_include_directories(tether_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tether_common PUBLIC
   tether_lcmtypes PkgConfig::LCM Eigen3::Eigen tomlplusplus::tomlplusplus CLI11::CLI11

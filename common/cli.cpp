@@ -1,5 +1,7 @@
 #include "common/cli.hpp"
 
+#include "common/node.hpp"
+
 #include <algorithm>
 #include <iostream>
 
@@ -35,8 +37,13 @@ int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& b
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
+  // Exit codes: 2 = bad input (config, flags, files: nothing started), 3 = a running node failed
+  // (a handler or timer threw; its on_shutdown ran), as the supervisor and scripts read them.
   try {
     return body();
+  } catch (const NodeFailure& e) {
+    std::cerr << app.get_name() << ": crashed: " << e.what() << std::endl;
+    return 3;
   } catch (const std::exception& e) {
     std::cerr << app.get_name() << ": error: " << e.what() << std::endl;
     return 2;

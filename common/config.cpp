@@ -1,5 +1,7 @@
 #include "common/config.hpp"
 
+#include <cmath>
+
 #include <filesystem>
 #include <sstream>
 #include <toml++/toml.h>
@@ -108,6 +110,7 @@ double Config::get_double(std::string_view key, double default_value, double min
     v = static_cast<double>(*i);
   else
     fail(n, key, std::string("must be a number, got ") + type_name(*n));
+  if (!std::isfinite(v)) fail(n, key, "must be a finite number (inf and nan are not settings)");
   if (!(v >= min && v <= max)) {
     std::ostringstream s;
     s << "= " << v << " is outside [" << min << ", " << max << "]";
@@ -171,6 +174,8 @@ std::vector<double> Config::get_doubles(std::string_view key, const std::vector<
       out.push_back(static_cast<double>(*i));
     else
       fail(n, key, std::string("must be an array of numbers, has a ") + type_name(e));
+    if (!std::isfinite(out.back()))
+      fail(n, key, "element " + std::to_string(out.size() - 1) + " must be a finite number (inf and nan are not settings)");
   }
   if (required_size && out.size() != *required_size)
     fail(n, key, "must have " + std::to_string(*required_size) + " numbers, has " +

@@ -21,12 +21,23 @@ inline int64_t wire_fingerprint(const void* data) {
   return static_cast<int64_t>(v);
 }
 
+// Length fields checked against the payload before the generated decoder runs: LCM's decoder
+// resizes an array to its declared length before it checks that the bytes are there, so a
+// crafted image_t.size of 2^31-1 in a 100-byte packet would allocate 2 GiB. Only int32-length
+// arrays can do that (int16 lengths bound an array to 32767 elements); image_t has the one.
+template <class Msg>
+Check lengths_fit(const Msg*, const uint8_t*, size_t) {
+  return std::nullopt;
+}
+Check lengths_fit(const image_t*, const uint8_t* data, size_t size);
+
 // Decodes without validation. Returns nullopt on success.
 template <class Msg>
 Check decode_only(const void* data, size_t size, Msg& out) {
   if (size < 8) return Reason{"truncated", "payload of " + std::to_string(size) + " bytes has no fingerprint"};
   if (wire_fingerprint(data) != Msg::getHash())
     return Reason{"wrong_fingerprint", "fingerprint does not match " + std::string(Msg::getTypeName())};
+  if (auto r = lengths_fit(static_cast<const Msg*>(nullptr), static_cast<const uint8_t*>(data), size)) return r;
   int n;
   try {
     n = out.decode(data, 0, static_cast<int>(size));

@@ -9,11 +9,15 @@
 
 #include <cstdint>
 #include <cstdio>
+#include <exception>
 #include <functional>
+#include <stdexcept>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
+#include "common/channels.hpp"
 #include "common/clock.hpp"
 #include "common/counters.hpp"
 #include "common/decode.hpp"
@@ -23,6 +27,12 @@ namespace tether {
 // Capacity for subscription queues (LCM's default of 30 silently drops under load).
 inline constexpr int kDefaultQueueCapacity = 1000;
 inline constexpr Micros kDefaultHeartbeatPeriod_us = 200'000;  // 5 Hz (channel table)
+
+// A handler or timer of a node threw: the runtime stopped it (after on_shutdown). Tools map it to
+// a different exit code from a bad config.
+struct NodeFailure : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 struct ReceiveInfo {
   const std::string& channel;
@@ -82,7 +92,12 @@ class NodeContext {
                  Micros phase_us = 0);
 
   // Subscribes to an exact channel name (or an LCM regex). fn only ever sees messages that
-  // decoded and validated; everything else is counted as rx.<channel>.<reason>.
+  // decoded and validated; everything else is counted as rx.<channel>.<reason>. A payload over
+  // the channel table's max_bytes is refused undecoded (too_large), and the queue holds at most
+  // kMaxQueueBytes of such payloads.
+  // fn runs on the runtime's thread, inside LCM's dispatch. If it throws, the exception never
+  // unwinds through LCM's C frames: it is counted (rx.<channel>.handler_error) and held, and the
+  // runtime rethrows it once dispatch has returned (take_pending_error).
   template <class Msg>
   void subscribe(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn,
                  int queue_capacity = kDefaultQueueCapacity);
@@ -109,6 +124,12 @@ class NodeContext {
   void log(const std::string& line) const;
 
   // Runtime side.
+  // Holds the first exception a handler or timer threw; the runtime takes and rethrows it.
+  void hold_error(std::exception_ptr e) {
+    if (!pending_error_) pending_error_ = std::move(e);
+  }
+  std::exception_ptr take_pending_error() { return std::exchange(pending_error_, nullptr); }
+  bool has_pending_error() const { return static_cast<bool>(pending_error_); }
   // Lockstep's SIGSTOP: messages for a suspended node are dropped (counted rx.<channel>.suspended).
   void set_suspended(bool s) { suspended_ = s; }
   bool suspended() const { return suspended_; }
@@ -140,6 +161,7 @@ class NodeContext {
   std::string tx_key_;  // reused for "tx.<channel>": no allocation per publish
   int64_t heartbeat_seq_ = 0;
   const Node* node_ = nullptr;
+  std::exception_ptr pending_error_;
   bool stop_requested_ = false, suspended_ = false;
   int exit_code_ = 0;
   std::string stop_reason_;
@@ -151,9 +173,15 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
   std::function<void(const Msg&, const ReceiveInfo&)> fn;
   Msg msg;  // reused: no allocation per message once arrays have grown
   std::string ok_key;
+  size_t max_bytes = 0;  // the channel table's bound
   void handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) override {
     if (ctx->suspended_) {
       ctx->counters_.add("rx." + channel + ".suspended");
+      return;
+    }
+    if (rbuf->data_size > max_bytes) {  // refused before the decoder sees it
+      ctx->count_reject(channel, Reason{"too_large", std::to_string(rbuf->data_size) + " bytes is over the channel's " +
+                                                         std::to_string(max_bytes) + "-byte bound"});
       return;
     }
     if (auto r = decode_and_validate(rbuf->data, rbuf->data_size, msg)) {
@@ -162,7 +190,12 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
     }
     if (ok_key.empty()) ok_key = "rx." + channel + ".ok";  // built once: no allocation per message
     ctx->counters_.add(ok_key);
-    fn(msg, ReceiveInfo{channel, ctx->now_us(), rbuf->recv_utime, rbuf->data_size});
+    try {
+      fn(msg, ReceiveInfo{channel, ctx->now_us(), rbuf->recv_utime, rbuf->data_size});
+    } catch (...) {  // never unwind through LCM's C dispatch
+      ctx->counters_.add("rx." + channel + ".handler_error");
+      ctx->hold_error(std::current_exception());
+    }
   }
 };
 
@@ -173,9 +206,10 @@ void NodeContext::subscribe(const std::string& channel,
   auto h = std::make_unique<TypedHandler<Msg>>();
   h->ctx = this;
   h->fn = std::move(fn);
+  h->max_bytes = max_payload_bytes(channel);
   lcm::Subscription* s = lcm_.subscribe(channel, &RawHandler::handle, static_cast<RawHandler*>(h.get()));
   if (!s) throw std::runtime_error("cannot subscribe to " + channel);
-  s->setQueueCapacity(queue_capacity);
+  s->setQueueCapacity(queue_capacity_for(channel, queue_capacity));
   subscriptions_.push_back(s);
   handlers_.push_back(std::move(h));
 }

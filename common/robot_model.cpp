@@ -1,5 +1,7 @@
 #include "common/robot_model.hpp"
 
+#include <cmath>
+
 #include <fcl/geometry/shape/box.h>
 #include <fcl/geometry/shape/cylinder.h>
 #include <fcl/geometry/shape/sphere.h>
@@ -108,8 +110,11 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
                       j.limits ? j.limits->velocity : 0.0,
                       j.limits ? j.limits->effort : 0.0,
                       continuous};
-      if (lim.velocity <= 0)
-        throw std::runtime_error(source + ": joint '" + j.name + "' needs a positive velocity limit");
+      if (!(lim.velocity > 0) || !std::isfinite(lim.velocity))
+        throw std::runtime_error(source + ": joint '" + j.name + "' needs a positive, finite velocity limit");
+      if (!continuous && !(lim.lower <= lim.upper && std::isfinite(lim.lower) && std::isfinite(lim.upper)))
+        throw std::runtime_error(source + ": joint '" + j.name + "' has lower limit " + std::to_string(lim.lower) +
+                                 " above its upper limit " + std::to_string(lim.upper) + " (or one is not finite)");
       m.limits_.push_back(lim);
     }
     add_shapes(link, m.shapes_);

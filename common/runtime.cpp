@@ -60,6 +60,18 @@ Timer* earliest(std::vector<Timer>& timers) {
 }
 }  // namespace
 
+namespace {
+std::string what_of(const std::exception_ptr& e) {
+  try {
+    std::rethrow_exception(e);
+  } catch (const std::exception& x) {
+    return x.what();
+  } catch (...) {
+    return "an exception that is not a std::exception";
+  }
+}
+}  // namespace
+
 int run_realtime(Node& node, const RealtimeOptions& options) {
   install_stop_handlers();
   SystemClock clock;
@@ -71,11 +83,18 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
   ctx.start(start, node);
   const int lcm_fd = lcm->getFileno();
 
-  while (g_stop_signal.load() == 0 && !ctx.stop_requested()) {
+  // Every way out of the loop (a signal, a stop request, a handler or timer that threw) goes
+  // through on_shutdown, so the servo always sends its HOLD.
+  while (g_stop_signal.load() == 0 && !ctx.stop_requested() && !ctx.has_pending_error()) {
     Timer* next = earliest(ctx.timers());
     const Micros now = clock.now_us();
     if (next && now >= next->next_us) {
-      next->fire(now);
+      try {
+        next->fire(now);
+      } catch (...) {
+        ctx.counters().add("timer." + next->name + ".error");
+        ctx.hold_error(std::current_exception());
+      }
       next->next_us += next->period_us;
       if (next->next_us <= now) {  // overran by a whole period: skip the missed ticks
         const Micros missed = (now - next->next_us) / next->period_us + 1;
@@ -94,15 +113,25 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
       timeout_ptr = &timeout;
     }
     const int n = ppoll(fds, 2, timeout_ptr, nullptr);
-    if (n < 0 && errno != EINTR) throw std::runtime_error(std::string("ppoll: ") + std::strerror(errno));
+    if (n < 0 && errno != EINTR) {
+      ctx.hold_error(std::make_exception_ptr(std::runtime_error(std::string("ppoll: ") + std::strerror(errno))));
+      break;
+    }
     if (n > 0 && (fds[0].revents & POLLIN)) lcm->handle();
   }
 
-  node.on_shutdown(ctx);
+  std::exception_ptr failed = ctx.take_pending_error();
+  try {
+    node.on_shutdown(ctx);
+  } catch (...) {
+    if (!failed) failed = std::current_exception();
+  }
   const int sig = g_stop_signal.load();
-  std::string why = ctx.stop_requested() ? ctx.stop_reason()
-                                         : (sig ? std::string("signal ") + strsignal(sig) : "stopped");
+  std::string why = failed ? "failed: " + what_of(failed)
+                    : ctx.stop_requested() ? ctx.stop_reason()
+                                           : (sig ? std::string("signal ") + strsignal(sig) : "stopped");
   ctx.publish_heartbeat(clock.now_us(), heartbeat_t::STATUS_STOPPING, why);
+  if (failed) throw NodeFailure(node.service_name() + " failed: " + what_of(failed));
   return ctx.stop_requested() ? ctx.exit_code() : 0;
 }
 
@@ -116,8 +145,13 @@ Lockstep::~Lockstep() = default;
 
 NodeContext& Lockstep::add(Node& node) {
   if (started_) throw std::logic_error("Lockstep::add after the first run");
-  auto ctx = std::make_unique<NodeContext>(*lcm_, clock_, node.service_name(),
-                                           node.service_name() + "@lockstep", 0, options_.node);
+  // Two nodes of one service (a drill's second servo) get distinct instance names, as two
+  // processes would.
+  int same = 0;
+  for (const auto& e : entries_) same += e.node->service_name() == node.service_name();
+  std::string instance = node.service_name() + "@lockstep";
+  if (same) instance.append("+").append(std::to_string(same));
+  auto ctx = std::make_unique<NodeContext>(*lcm_, clock_, node.service_name(), instance, 0, options_.node);
   entries_.push_back(Entry{&node, std::move(ctx)});
   return *entries_.back().ctx;
 }
@@ -137,6 +171,9 @@ size_t Lockstep::drain() {
       throw std::runtime_error("lockstep: more than " + std::to_string(options_.max_messages_per_drain) +
                                " messages in one drain: nodes are echoing each other");
   }
+  // A handler that threw was held by its context (never unwound through LCM): rethrow it here.
+  for (auto& e : entries_)
+    if (auto err = e.ctx->take_pending_error()) std::rethrow_exception(err);
   return delivered;
 }
 

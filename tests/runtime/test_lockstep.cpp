@@ -5,6 +5,7 @@
 #include "common/runtime.hpp"
 #include "tests/runtime/recorder.hpp"
 #include "tests/support/pingpong.hpp"
+#include "tests/support/test_bus.hpp"
 
 using namespace tether;
 using namespace tether::testing;
@@ -100,4 +101,51 @@ TEST(Lockstep, EchoingNodesAreStoppedWithAClearError) {
   Lockstep ls(opt);
   ls.add(echo);
   EXPECT_THROW(ls.run_for(1), std::runtime_error);
+}
+
+namespace {
+// A node whose handler throws on the first message it hears on "T_THROW", published by its own
+// timer; it records whether its on_shutdown ran.
+class ThrowingNode final : public Node {
+ public:
+  std::string service_name() const override { return "thrower"; }
+  void setup(NodeContext& ctx) override {
+    ctx.subscribe<heartbeat_t>("T_THROW", [](const heartbeat_t&, const ReceiveInfo&) { throw std::runtime_error("boom in a handler"); });
+    ctx.add_timer("send", 10'000, [&ctx](Micros now) {
+      heartbeat_t hb{};
+      hb.utime = now;
+      hb.service = "thrower";
+      hb.instance = "x";
+      hb.status_text = "t";
+      ctx.publish("T_THROW", hb);
+    });
+  }
+  void on_shutdown(NodeContext&) override { shutdown_ran = true; }
+  bool shutdown_ran = false;
+};
+}  // namespace
+
+// A throwing handler never unwinds through LCM's C dispatch: it is counted and rethrown by the
+// runtime once dispatch has returned.
+TEST(Runtime, AHandlerThatThrowsIsCountedAndRethrownAfterDispatchInLockstep) {
+  Lockstep ls;
+  ThrowingNode n;
+  NodeContext& ctx = ls.add(n);
+  EXPECT_THROW(ls.run_for(50'000), std::runtime_error);
+  EXPECT_EQ(ctx.counters().get("rx.T_THROW.handler_error"), 1);
+}
+
+// Real time: the loop stops, on_shutdown still runs (the servo's HOLD), and the failure comes out
+// as a NodeFailure (exit code 3 in run_main, not the 2 of a bad config).
+TEST(Runtime, RunRealtimeRunsOnShutdownWhenAHandlerThrowsAndReportsANodeFailure) {
+  ThrowingNode n;
+  RealtimeOptions o;
+  o.lcm_url = unique_test_lcm_url();
+  try {
+    run_realtime(n, o);
+    FAIL() << "run_realtime returned normally";
+  } catch (const NodeFailure& e) {
+    EXPECT_NE(std::string(e.what()).find("boom in a handler"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(n.shutdown_ran);
 }

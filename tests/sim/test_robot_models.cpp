@@ -120,6 +120,19 @@ TEST(RobotModel, LoadErrorsAreOneLineReasons) {
       "<joint name='j' type='revolute'><parent link='base_link'/><child link='tcp'/><axis xyz='0 0 1'/></joint></robot>";
   // urdfdom itself rejects a revolute joint without limits; either way the reason names it.
   EXPECT_NE(error([&] { RobotModel::load_urdf_string(no_limit, {}); }), "");
+  // Limits that cannot be right are refused with the joint named, not turned into a servo that
+  // clamps every joint to nothing or divides by a zero velocity.
+  auto urdf_with = [](const std::string& limit) {
+    return "<robot name='r'><link name='base_link'/><link name='tcp'/>"
+           "<joint name='elbow' type='revolute'><parent link='base_link'/><child link='tcp'/><axis xyz='0 0 1'/>" +
+           limit + "</joint></robot>";
+  };
+  const std::string inverted = error([&] { RobotModel::load_urdf_string(urdf_with("<limit lower='1' upper='-1' velocity='1' effort='1'/>"), {}); });
+  EXPECT_NE(inverted.find("joint 'elbow'"), std::string::npos) << inverted;
+  EXPECT_NE(inverted.find("lower limit"), std::string::npos) << inverted;
+  const std::string no_speed = error([&] { RobotModel::load_urdf_string(urdf_with("<limit lower='-1' upper='1' velocity='0' effort='1'/>"), {}); });
+  EXPECT_NE(no_speed.find("joint 'elbow'"), std::string::npos) << no_speed;
+  EXPECT_NE(no_speed.find("velocity limit"), std::string::npos) << no_speed;
 }
 
 TEST(RobotModel, TipOffsetMovesTheTcp) {

@@ -98,3 +98,16 @@ TEST(Config, StringArrays) {
   EXPECT_NE(error_of([&] { c.get_strings("bad", {}); }).find("array of strings"), std::string::npos);
   EXPECT_EQ(c.get_strings("none", {"x"}), (std::vector<std::string>{"x"}));
 }
+
+// inf and nan are TOML numbers but never settings: a workspace of [inf, inf, inf] would disable
+// the envelope it configures. The error names file, line and key.
+TEST(Config, InfAndNanAreRefusedInNumbersAndArrays) {
+  Config c = Config::from_string("[mapper.workspace]\nmax_m = [inf, inf, inf]\n\ngain = nan\n", "mapper.toml");
+  const std::string e = error_of([&] { c.get_doubles("mapper.workspace.max_m", {0.7, 0.4, 0.6}, 3); });
+  EXPECT_NE(e.find("mapper.toml:2"), std::string::npos) << e;
+  EXPECT_NE(e.find("mapper.workspace.max_m"), std::string::npos) << e;
+  EXPECT_NE(e.find("finite"), std::string::npos) << e;
+  const std::string g = error_of([&] { c.get_double("mapper.workspace.gain", 1.0); });
+  EXPECT_NE(g.find("mapper.toml:4"), std::string::npos) << g;
+  EXPECT_NE(g.find("finite"), std::string::npos) << g;
+}

@@ -2,6 +2,8 @@
 // reason, reported in the heartbeat and never reach the handler.
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+
 #include <cmath>
 #include <limits>
 
@@ -74,6 +76,48 @@ TEST(DecodeOnly, CorruptArrayLengthDoesNotCrash) {
   EXPECT_EQ(r->code, "truncated");
 }
 
+namespace {
+// Peak resident memory of this process so far [KiB]: a decoder that sizes an array from an
+// unchecked length field (and zero-fills it) grows it by the array's size.
+long peak_rss_kib() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_maxrss;
+}
+}  // namespace
+
+namespace {
+
+// A crafted image_t.size cannot make a decode allocate more than the payload holds: the length
+// is checked against the bytes that follow before the generated decoder runs.
+TEST(DecodeOnly, ACraftedImageSizeIsRefusedWithoutAllocatingIt) {
+  image_t img{};
+  img.camera = "front";
+  img.width = 2;
+  img.height = 2;
+  img.encoding = "jpeg";
+  img.data = {0xFF, 0xD8, 1, 2};
+  img.size = 4;
+  std::vector<uint8_t> b;
+  encode_into(img, b);
+  // size sits right before the 4 data bytes at the end.
+  const size_t size_at = b.size() - 4 - 4;
+  b[size_at] = 0x7f;
+  b[size_at + 1] = b[size_at + 2] = b[size_at + 3] = 0xff;  // INT32_MAX
+  image_t out;
+  const long before = peak_rss_kib();
+  const auto r = decode_only(b.data(), b.size(), out);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->code, "bad_size") << r->text;
+  EXPECT_LT(peak_rss_kib() - before, 64 * 1024) << "the decode grew the process by " << (peak_rss_kib() - before) << " KiB";
+  // The honest image still decodes.
+  encode_into(img, b);
+  EXPECT_FALSE(decode_only(b.data(), b.size(), out));
+  EXPECT_EQ(out.data.size(), 4u);
+}
+
+}  // namespace
+
 TEST(Validate, DeviceSampleReasons) {
   auto s = good_sample(0);
   EXPECT_FALSE(validate(s));
@@ -109,6 +153,15 @@ TEST(Validate, CommandAndAuthorityReasons) {
   EXPECT_FALSE(validate(c));
   c.position[0] = std::nan("");
   EXPECT_EQ(validate(c)->code, "non_finite");
+  c.position[0] = 1e300;  // finite, but no joint travels that far: rejected on receipt
+  EXPECT_EQ(validate(c)->code, "out_of_range");
+  joint_target_t jt{};
+  jt.num_joints = 1;
+  jt.joint_names = {"j1"};
+  jt.position = {1e12};
+  EXPECT_EQ(validate(jt)->code, "out_of_range");
+  jt.position = {0.5};
+  EXPECT_FALSE(validate(jt)) << validate(jt)->text;
   c.position[0] = 0;
   c.owner = "";
   EXPECT_EQ(validate(c)->code, "empty");
@@ -179,4 +232,28 @@ TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
   EXPECT_EQ(hb["rx.TETHER_DEVICE.non_unit_quaternion"], 2);
   EXPECT_EQ(hb["rx.TETHER_DEVICE.wrong_fingerprint"], 1);
   EXPECT_EQ(hb["rx.TETHER_DEVICE.ok"], 2);
+}
+
+// Queues are bounded by bytes as well as by count, and a payload over its channel's bound is
+// refused before the decoder sees it.
+TEST(Subscription, AnOversizedPayloadIsRefusedUndecodedAndQueuesAreBoundedByBytes) {
+  EXPECT_EQ(queue_capacity_for(channel::kDevice, kDefaultQueueCapacity), kDefaultQueueCapacity);
+  EXPECT_EQ(queue_capacity_for(channel::kCameraFront, kDefaultQueueCapacity), 16);  // 64 MiB of 4 MiB frames
+  EXPECT_LE(static_cast<size_t>(queue_capacity_for(channel::kCameraFront, 1000)) * max_payload_bytes(channel::kCameraFront),
+            kMaxQueueBytes);
+  LockstepOptions opt;
+  opt.node.log_rejects = false;
+  Lockstep ls(opt);
+  DeviceSink sink;
+  NodeContext& ctx = ls.add(sink);
+  ls.run_for(0);
+  auto b = encoded(good_sample(0));
+  b.resize(200 * 1024, 0);  // a valid sample followed by 200 KiB
+  ls.lcm().publish(channel::kDevice, b.data(), static_cast<unsigned>(b.size()));
+  auto ok = encoded(good_sample(1));
+  ls.lcm().publish(channel::kDevice, ok.data(), static_cast<unsigned>(ok.size()));
+  ls.run_for(1000);
+  EXPECT_EQ(ctx.counters().get("rx.TETHER_DEVICE.too_large"), 1);
+  EXPECT_EQ(ctx.counters().get("rx.TETHER_DEVICE.trailing_bytes"), 0) << "it was decoded";
+  EXPECT_EQ(sink.seen, std::vector<int64_t>{1});
 }
