@@ -34,21 +34,32 @@ FollowerSimNode::FollowerSimNode(FollowerSimOptions options)
 }
 
 FollowerSimNode::~FollowerSimNode() {
-  if (worker_.joinable()) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stop_worker_ = true;
-    }
-    wake_.notify_one();
-    worker_.join();
-  }
+  stop_worker();
   if (snapshot_) mj_deleteData(snapshot_);
 }
+
+void FollowerSimNode::stop_worker() {
+  if (!worker_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_worker_ = true;
+  }
+  wake_.notify_one();
+  worker_.join();
+}
+
+void FollowerSimNode::on_shutdown(NodeContext&) { stop_worker(); }
 
 void FollowerSimNode::setup(NodeContext& ctx) {
   core_->reset(0, "", ctx.now_us());
   ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& info) {
     on_command(ctx, c, info.now_us);
+  });
+  ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& info) {
+    core_->on_authority(a.state, a.utime, info.now_us);
+  });
+  ctx.subscribe<command_lease_t>(channel::kLease, [this](const command_lease_t& l, const ReceiveInfo& info) {
+    core_->on_lease(l.holder, l.utime, info.now_us);
   });
   ctx.subscribe<episode_event_t>(channel::kEpisode, [this](const episode_event_t& e, const ReceiveInfo& info) {
     on_episode(e, info.now_us);
@@ -65,6 +76,8 @@ void FollowerSimNode::setup(NodeContext& ctx) {
     c.add("camera.frames_published", frames_published_.load() - c.get("camera.frames_published"));
     c.add("camera.frames_skipped", frames_skipped_.load() - c.get("camera.frames_skipped"));
     c.add("camera.render_errors", render_errors_.load() - c.get("camera.render_errors"));
+    c.add("command.step_clamped", core_->clamped_steps() - c.get("command.step_clamped"));
+    c.add("authority.stale_ignored", core_->stale_authority() - c.get("authority.stale_ignored"));
   });
   ctx.add_timer("task", period_from_rate_hz(options_.task_rate_hz), [this, &ctx](Micros now) {
     core_->advance_to(now);
@@ -174,6 +187,7 @@ Health FollowerSimNode::health() const {
     case follower_state_t::MODE_FOLLOWING: return {heartbeat_t::STATUS_OK, "following " + core_->state(0).accepted_owner};
     case follower_state_t::MODE_HOLD_STALE: return {heartbeat_t::STATUS_WARN, "holding: commands went stale"};
     case follower_state_t::MODE_HOLD_COMMANDED: return {heartbeat_t::STATUS_OK, "holding as commanded"};
+    case follower_state_t::MODE_HOLD_NO_AUTHORITY: return {heartbeat_t::STATUS_OK, "holding: no motion authority heard"};
     default: return {heartbeat_t::STATUS_OK, "idle at home, no commands yet"};
   }
 }

@@ -1,6 +1,8 @@
 #pragma once
-// Binds the MuJoCo follower core to the bus: TETHER_COMMAND in (only the owner's are applied),
-// TETHER_EPISODE resets, TETHER_STATE / TETHER_TASK / TETHER_CAMERA_<NAME> out. Physics advances
+// Binds the MuJoCo follower core to the bus: TETHER_COMMAND in (only the announced owner's are
+// applied, position only under ACTIVE/DEGRADED authority), TETHER_AUTHORITY and TETHER_LEASE (the
+// follower's own authority check), TETHER_EPISODE resets; TETHER_STATE / TETHER_TASK /
+// TETHER_CAMERA_<NAME> out. Physics advances
 // to the runtime's time at every callback, so in lockstep it runs exactly to each tick.
 #include <atomic>
 #include <condition_variable>
@@ -40,6 +42,9 @@ class FollowerSimNode final : public Node {
   ~FollowerSimNode() override;
   std::string service_name() const override { return "follower-sim"; }
   void setup(NodeContext& ctx) override;
+  // Joins the render worker before the runtime's LCM instance goes away (the worker publishes
+  // on it: stopping it later crashed the process on exit).
+  void on_shutdown(NodeContext& ctx) override;
   Health health() const override;
   MujocoFollower& core() { return *core_; }
 
@@ -49,6 +54,7 @@ class FollowerSimNode final : public Node {
   void publish_cameras(NodeContext& ctx, Micros now);
   void render_and_publish(lcm::LCM& lcm, mjData* snapshot, Micros now);
   void render_worker(lcm::LCM* lcm);
+  void stop_worker();
 
   FollowerSimOptions options_;
   std::unique_ptr<MujocoFollower> core_;

@@ -1,7 +1,14 @@
 #pragma once
-// Who may command the follower (DESIGN §5, defense in depth): one owner and lease at a time.
-// A different owner or lease is rejected while the current one is alive (not expired, not
-// stale); once it has lapsed, the next valid command takes the lease. Pure logic, no I/O.
+// Who may command the follower (docs/design.md, "Authority"; defense in depth): one owner and
+// lease at a time, and only the holder the authority announces (TETHER_LEASE).
+//   - A command from anyone but the announced holder is refused (not_announced): a second servo,
+//     a replayed log or a stale instance cannot take the lease, however it numbers its commands.
+//   - A different owner or lease is refused while the current one is alive (not_owner); once it
+//     has lapsed, or the authority announces a new holder, the holder's next command takes it.
+//   - The owner's seq must rise, and by no more than it could have in the time since its last
+//     accepted command (seq_jump): a copy of the live lease with seq = INT64_MAX is refused and
+//     does not lock the real servo out.
+// Pure logic, no I/O.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -14,12 +21,21 @@ namespace tether {
 
 class CommandGate {
  public:
-  enum class Verdict { kAccepted, kTakeover, kNotOwner, kExpired, kSeqNotIncreasing, kJointMismatch };
+  enum class Verdict {
+    kAccepted, kTakeover, kNotOwner, kExpired, kSeqNotIncreasing, kJointMismatch, kNotAnnounced, kSeqJump,
+    kNoAuthority  // passed the gate, but the follower refused the motion (decided by the caller)
+  };
+  // The fastest a real owner numbers its commands: seq may rise by at most
+  // kSeqSlack + elapsed / kMinCommandPeriod_us since the last accepted command.
+  static constexpr int64_t kSeqSlack = 16;
+  static constexpr Micros kMinCommandPeriod_us = 100;  // 10 kHz
 
   explicit CommandGate(std::vector<std::string> joint_names) : joint_names_(std::move(joint_names)) {}
 
   // stale_timeout_us: how long after its last accepted command a lease counts as lapsed.
-  Verdict check(const joint_command_t& c, Micros now_us, Micros stale_timeout_us);
+  // announced_holder: the instance the authority currently names ("" = none heard: nobody may
+  // take the lease, and the current owner keeps it only while it is alive).
+  Verdict check(const joint_command_t& c, Micros now_us, Micros stale_timeout_us, const std::string& announced_holder);
 
   bool has_owner() const { return !owner_.empty(); }
   const std::string& owner() const { return owner_; }

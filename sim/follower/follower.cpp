@@ -8,6 +8,7 @@
 #include "common/frames.hpp"
 #include "common/random.hpp"
 #include "common/robot_model.hpp"
+#include <tether/authority_t.hpp>
 
 namespace tether {
 namespace {
@@ -37,6 +38,8 @@ FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
   c.physics_rate_hz = cfg.get_double("follower.physics_rate_hz", c.physics_rate_hz, 100, 20000);
   c.command_rate_hz = cfg.get_double("follower.command_rate_hz", c.command_rate_hz, 1, 10000);
   c.stale_timeout_s = cfg.get_double("follower.stale_timeout_s", c.stale_timeout_s, 0, 10);
+  c.authority_timeout_s = cfg.get_double("follower.authority_timeout_s", c.authority_timeout_s, 0.005, 10);
+  c.max_speed_factor = cfg.get_double("follower.max_speed_factor", c.max_speed_factor, 0.1, 10);
   c.gravity_compensation = cfg.get_bool("follower.gravity_compensation", c.gravity_compensation);
   c.cube_x_min_m = cfg.get_double("follower.cube_x_min_m", c.cube_x_min_m);
   c.cube_x_max_m = cfg.get_double("follower.cube_x_max_m", c.cube_x_max_m);
@@ -80,6 +83,11 @@ MujocoFollower::MujocoFollower(const FollowerConfig& config)
     throw std::runtime_error(config.robot_config + ": robot.home has " + std::to_string(robot_.home.size()) +
                              " values for " + std::to_string(joint_names_.size()) + " joints");
   gate_ = CommandGate(joint_names_);
+  for (const auto& lim : model.joint_limits()) {
+    lower_.push_back(lim.continuous ? -1e9 : lim.lower);
+    upper_.push_back(lim.continuous ? 1e9 : lim.upper);
+    max_step_.push_back(cfg_.max_speed_factor * lim.velocity / cfg_.physics_rate_hz);
+  }
 
   char err[1000] = "";
   if (!std::filesystem::is_regular_file(cfg_.scene)) throw std::runtime_error(cfg_.scene + ": no such scene file");
@@ -126,6 +134,7 @@ void MujocoFollower::reset(int64_t seed, const std::string& episode_id, Micros n
     d_->qpos[qpos_adr_[i]] = robot_.home[i];
     d_->ctrl[actuator_[i]] = robot_.home[i];
   }
+  goal_ = robot_.home;
   // Gripper open; a joint coupled to it by an equality (the mimic finger) opens with it.
   const int gj = mj_name2id(m_, mjOBJ_JOINT, robot_.gripper_joint.c_str());
   d_->qpos[gripper_qpos_] = robot_.gripper_travel_m;
@@ -171,12 +180,15 @@ void MujocoFollower::advance_to(Micros now_us) {
 void MujocoFollower::step_once() {
   const Micros t = t0_us_ + steps_ * dt_us_;
   const bool commanded = mode_ == follower_state_t::MODE_FOLLOWING || mode_ == follower_state_t::MODE_HOLD_COMMANDED;
-  if (commanded && t - gate_.last_accept_us() > stale_timeout_us_) {
+  if (mode_ == follower_state_t::MODE_FOLLOWING && !motion_authorized(t)) {
+    refuse_motion();  // the authority went silent: a consumer that stops hearing it treats it as REVOKED
+  } else if (commanded && t - gate_.last_accept_us() > stale_timeout_us_) {
     hold_measured();  // defense in depth: stale commands never keep the arm moving
     mode_ = follower_state_t::MODE_HOLD_STALE;
     measured_hold_latched_ = true;
     ++stale_holds_;
   }
+  slew_control();
   if (cfg_.gravity_compensation)  // bias forces of the current state (computed by the last step)
     for (int dof : dof_adr_) d_->qfrc_applied[dof] = d_->qfrc_bias[dof];
   mj_step(m_, d_);
@@ -187,25 +199,84 @@ void MujocoFollower::step_once() {
 // The arm holds where it is; the gripper keeps its last command. Latching the gripper's measured
 // opening would take the squeeze off a held object and drop it on every fault.
 void MujocoFollower::hold_measured() {
-  for (size_t i = 0; i < qpos_adr_.size(); ++i) d_->ctrl[actuator_[i]] = d_->qpos[qpos_adr_[i]];
+  for (size_t i = 0; i < qpos_adr_.size(); ++i) goal_[i] = d_->ctrl[actuator_[i]] = d_->qpos[qpos_adr_[i]];
+}
+
+// The follower's own step bound: whatever it was told, the control target moves at most
+// max_speed_factor x the joint's velocity limit per physics step, inside the joint limits.
+void MujocoFollower::slew_control() {
+  bool clamped = false;
+  for (size_t i = 0; i < actuator_.size(); ++i) {
+    double& ctrl = d_->ctrl[actuator_[i]];
+    const double goal = std::clamp(goal_[i], lower_[i], upper_[i]);
+    const double step = std::clamp(goal - ctrl, -max_step_[i], max_step_[i]);
+    clamped = clamped || step != goal - ctrl;
+    ctrl += step;
+  }
+  if (clamped) ++clamped_steps_;
+}
+
+void MujocoFollower::on_authority(int8_t state, Micros stamp_us, Micros now_us) {
+  advance_to(now_us);
+  if (std::abs(now_us - stamp_us) > cfg_.authority_timeout_us()) {
+    ++stale_authority_;
+    return;
+  }
+  authority_state_ = state;
+  authority_rx_ = now_us;
+  if (!motion_authorized(now_us)) refuse_motion();
+}
+
+void MujocoFollower::on_lease(const std::string& holder, Micros stamp_us, Micros now_us) {
+  if (std::abs(now_us - stamp_us) > cfg_.authority_timeout_us()) {
+    ++stale_authority_;
+    return;
+  }
+  lease_holder_ = holder;
+  lease_rx_ = now_us;
+}
+
+bool MujocoFollower::motion_authorized(Micros now_us) const {
+  const bool fresh = authority_rx_ >= 0 && now_us - authority_rx_ <= cfg_.authority_timeout_us();
+  return fresh && (authority_state_ == authority_t::STATE_ACTIVE || authority_state_ == authority_t::STATE_DEGRADED);
+}
+
+// Without authority the arm stops where it is (REVOKED holds the measured position); a hold the
+// owner already commanded stays as it is.
+void MujocoFollower::refuse_motion() {
+  if (mode_ != follower_state_t::MODE_FOLLOWING) return;
+  hold_measured();
+  mode_ = follower_state_t::MODE_HOLD_NO_AUTHORITY;
+  measured_hold_latched_ = true;
 }
 
 CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Micros now_us) {
-  const auto v = gate_.check(c, now_us, stale_timeout_us_);
+  const bool lease_fresh = lease_rx_ >= 0 && now_us - lease_rx_ <= cfg_.authority_timeout_us();
+  const auto v = gate_.check(c, now_us, stale_timeout_us_, lease_fresh ? lease_holder_ : std::string());
   if (v != CommandGate::Verdict::kAccepted && v != CommandGate::Verdict::kTakeover) {
     ++rejected_;
     return v;
   }
+  if (c.mode == joint_command_t::MODE_POSITION && !motion_authorized(now_us)) {
+    // The owner is who it says, but the follower has not heard that motion is allowed.
+    ++rejected_;
+    ++refused_no_authority_;
+    refuse_motion();
+    last_trace_ = c.trace;
+    return CommandGate::Verdict::kNoAuthority;
+  }
   switch (c.mode) {
     case joint_command_t::MODE_POSITION:
-      for (size_t i = 0; i < actuator_.size(); ++i) d_->ctrl[actuator_[i]] = c.position[i];
+      for (size_t i = 0; i < actuator_.size(); ++i) goal_[i] = c.position[i];
       gripper_cmd_ = std::clamp(c.gripper_opening, 0.0, 1.0);
       d_->ctrl[gripper_actuator_] = gripper_cmd_ * robot_.gripper_travel_m;
       mode_ = follower_state_t::MODE_FOLLOWING;
       measured_hold_latched_ = false;
       break;
     case joint_command_t::MODE_HOLD:  // keep the last approved command
-      if (mode_ == follower_state_t::MODE_HOLD_STALE || mode_ == follower_state_t::MODE_IDLE) hold_measured();
+      if (mode_ == follower_state_t::MODE_HOLD_STALE || mode_ == follower_state_t::MODE_IDLE ||
+          mode_ == follower_state_t::MODE_HOLD_NO_AUTHORITY)
+        hold_measured();
       mode_ = follower_state_t::MODE_HOLD_COMMANDED;
       measured_hold_latched_ = false;
       break;

@@ -24,6 +24,9 @@ struct FollowerConfig {
   double physics_rate_hz = 1000;         // [Hz] MuJoCo steps (timestep = 1 / rate)
   double command_rate_hz = 500;          // [Hz] nominal command rate (sets the stale default)
   double stale_timeout_s = 0;            // [s] 0 = 3 command periods
+  double authority_timeout_s = 0.1;      // [s] position commands need ACTIVE/DEGRADED heard this recently
+  double max_speed_factor = 1.5;         // [-] the control target moves at most this x the URDF
+                                         //     velocity limit per physics step (a far command is slewed)
   bool gravity_compensation = true;      // arm joints get qfrc_bias, as a real arm's controller does
   // Cube start region in the base frame (uniform), yaw uniform in [-yaw, yaw].
   double cube_x_min_m = 0.42, cube_x_max_m = 0.58;
@@ -38,6 +41,7 @@ struct FollowerConfig {
   // Reads [follower] keys; relative paths resolve against the config file's folder.
   static FollowerConfig from(Config& cfg, const std::string& base_dir);
   Micros stale_timeout_us() const;
+  Micros authority_timeout_us() const { return from_seconds(authority_timeout_s); }
 };
 
 struct RobotDescription {
@@ -60,8 +64,19 @@ class MujocoFollower {
   void reset(int64_t seed, const std::string& episode_id, Micros now_us);
   // Steps physics until sim time reaches now (steps of the physics period).
   void advance_to(Micros now_us);
-  // Gate + apply. Returns the verdict; rejected commands change nothing.
+  // Gate + apply. Returns the verdict; rejected commands change nothing. A position command
+  // also needs ACTIVE/DEGRADED authority heard within authority_timeout (else kNoAuthority and
+  // the follower holds its last approved target).
   CommandGate::Verdict apply_command(const joint_command_t& cmd, Micros now_us);
+  // The authority's state (TETHER_AUTHORITY) and its lease announcement (TETHER_LEASE): the
+  // follower's own check, whatever the servo does. REVOKED holds the measured position at once.
+  // stamp_us is the message's own utime (the authority's clock): one older than the authority
+  // timeout (a replayed log) is ignored and counted, never taken as permission.
+  void on_authority(int8_t state, Micros stamp_us, Micros now_us);
+  void on_lease(const std::string& holder, Micros stamp_us, Micros now_us);
+  int64_t stale_authority() const { return stale_authority_; }
+  // Whether position commands are allowed now (ACTIVE/DEGRADED heard within the timeout).
+  bool motion_authorized(Micros now_us) const;
 
   follower_state_t state(Micros now_us) const;
   task_state_t task(Micros now_us) const;
@@ -74,12 +89,19 @@ class MujocoFollower {
   int64_t steps() const { return steps_; }
   int64_t rejected() const { return rejected_; }
   int64_t stale_holds() const { return stale_holds_; }
+  // Physics steps on which the control target was slewed (the command was farther than one
+  // step's travel at max_speed_factor x the velocity limit), and position commands refused for
+  // lack of authority.
+  int64_t clamped_steps() const { return clamped_steps_; }
+  int64_t refused_no_authority() const { return refused_no_authority_; }
   Micros physics_period_us() const { return dt_us_; }
   std::vector<double> measured_positions() const;
 
  private:
   void step_once();
   void hold_measured();
+  void slew_control();
+  void refuse_motion();
   void update_task();
   bool cube_touches(int geom) const;
 
@@ -91,6 +113,8 @@ class MujocoFollower {
   Micros stale_timeout_us_;
   std::vector<std::string> joint_names_;
   std::vector<int> qpos_adr_, dof_adr_, actuator_;
+  std::vector<double> goal_;             // approved joint target; ctrl slews towards it
+  std::vector<double> max_step_, lower_, upper_;  // per physics step [rad]; joint limits
   int gripper_qpos_ = -1, gripper_dof_ = -1, gripper_actuator_ = -1;
   int cube_body_ = -1, cube_qpos_ = -1, goal_geom_ = -1, cube_geom_ = -1;
   std::vector<int> finger_geoms_;
@@ -101,7 +125,10 @@ class MujocoFollower {
   int8_t mode_ = follower_state_t::MODE_IDLE;
   bool measured_hold_latched_ = false;  // MODE_HOLD_MEASURED latched its pose already
   trace_t last_trace_{};
-  int64_t rejected_ = 0, stale_holds_ = 0;
+  int64_t rejected_ = 0, stale_holds_ = 0, clamped_steps_ = 0, refused_no_authority_ = 0, stale_authority_ = 0;
+  int8_t authority_state_ = 0;            // authority_t::STATE_REVOKED until heard
+  Micros authority_rx_ = -1, lease_rx_ = -1;
+  std::string lease_holder_;
   double gripper_cmd_ = 1.0;
 
   // Task

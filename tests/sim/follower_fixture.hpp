@@ -37,6 +37,13 @@ inline joint_command_t position_command(const MujocoFollower& f, const std::stri
   return c;
 }
 
+// What the authority tells the follower: motion allowed (ACTIVE) and `owner` holds the lease.
+// The follower forgets both after its authority timeout, so loops call this every command.
+inline void authorize(MujocoFollower& f, const std::string& owner, Micros now, int8_t state = 2 /* ACTIVE */) {
+  f.on_authority(state, now, now);
+  f.on_lease(owner, now, now);
+}
+
 // Drives the follower through waypoints of the TCP (straight lines, IK at every command) at
 // 500 Hz, from its current pose. Each waypoint: position, yaw about the vertical of a
 // pointing-down TCP, gripper opening, seconds to get there.
@@ -67,6 +74,7 @@ class ScriptedArm {
         grip_ = from_grip + s * (w.gripper - from_grip);
         solve(p, yaw);
         now += 2000;
+        authorize(f_, "script", now);
         f_.apply_command(position_command(f_, "script", 1, seq_++, q_, grip_, now), now);
         f_.advance_to(now);
         if (on_tick) on_tick();

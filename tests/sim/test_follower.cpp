@@ -25,26 +25,55 @@ using V = CommandGate::Verdict;
 TEST(CommandGate, OneOwnerAtATimeUntilItsLeaseLapses) {
   CommandGate g({"a", "b"});
   const Micros stale = 6000;
-  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 0), 1000, stale), V::kTakeover);
-  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 1), 2000, stale), V::kAccepted);
-  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 0), 3000, stale), V::kNotOwner);
-  EXPECT_EQ(g.check(gate_cmd("servo1", 8, 0), 3000, stale), V::kNotOwner);  // same name, new lease
-  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 1), 3000, stale), V::kSeqNotIncreasing);
-  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 1), 2000 + stale, stale), V::kNotOwner);  // still alive at the edge
-  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 2), 2001 + stale, stale), V::kTakeover);  // lapsed: take over
-  EXPECT_EQ(g.owner(), "servo2");
-  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 5), 9000, stale), V::kNotOwner);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 0), 1000, stale, "servo1"), V::kTakeover);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 1), 2000, stale, "servo1"), V::kAccepted);
+  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 0), 3000, stale, "servo1"), V::kNotAnnounced);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 8, 0), 3000, stale, "servo1"), V::kNotOwner);  // same name, new lease
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 1), 3000, stale, "servo1"), V::kSeqNotIncreasing);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 8, 1), 2000 + stale, stale, "servo1"), V::kNotOwner);  // still alive at the edge
+  EXPECT_EQ(g.check(gate_cmd("servo1", 8, 2), 2001 + stale, stale, "servo1"), V::kTakeover);  // lapsed: take over
+  EXPECT_EQ(g.lease_id(), 8);
+}
+
+TEST(CommandGate, OnlyTheAnnouncedHolderTakesTheLeaseAndANewAnnouncementMovesItAtOnce) {
+  CommandGate g({"a", "b"});
+  const Micros stale = 6000;
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 0), 1000, stale, ""), V::kNotAnnounced);  // nothing announced
+  EXPECT_FALSE(g.has_owner());
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 0), 1000, stale, "servo1"), V::kTakeover);
+  // A lapse does not hand the arm to whoever publishes next: servo2 is not announced.
+  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 0), 1000 + 10 * stale, stale, "servo1"), V::kNotAnnounced);
+  EXPECT_EQ(g.owner(), "servo1");
+  // The authority names servo2 (servo1 restarted as servo2): servo1's commands stop counting,
+  // servo2's first command takes the lease without waiting for servo1's to go stale.
+  EXPECT_EQ(g.check(gate_cmd("servo2", 9, 0), 1000 + 10 * stale + 1, stale, "servo2"), V::kTakeover);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 1), 1000 + 10 * stale + 2, stale, "servo2"), V::kNotAnnounced);
+}
+
+TEST(CommandGate, ACopiedLeaseWithAHugeSeqIsRefusedAndDoesNotLockTheServoOut) {
+  CommandGate g({"a", "b"});
+  const Micros stale = 6000;
+  Micros t = 1000;
+  for (int64_t k = 0; k < 10; ++k, t += 2000) ASSERT_NE(g.check(gate_cmd("servo1", 7, k), t, stale, "servo1"), V::kNotAnnounced);
+  // A forger copies owner and lease from the bus and numbers its command past everything.
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, INT64_MAX), t, stale, "servo1"), V::kSeqJump);
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 10 + 1000), t + 1, stale, "servo1"), V::kSeqJump);
+  EXPECT_EQ(g.last_seq(), 9);
+  // The real servo goes on as before.
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 10), t + 2000, stale, "servo1"), V::kAccepted);
+  // A real gap (lost packets over 40 ms at 500 Hz) is within what the owner could have sent.
+  EXPECT_EQ(g.check(gate_cmd("servo1", 7, 30), t + 42000, stale, "servo1"), V::kAccepted);
 }
 
 TEST(CommandGate, ExpiredLeasesAndWrongJointsAreRejected) {
   CommandGate g({"a", "b"});
-  EXPECT_EQ(g.check(gate_cmd("s", 1, 0, 500), 1000, 6000), V::kExpired);
+  EXPECT_EQ(g.check(gate_cmd("s", 1, 0, 500), 1000, 6000, "s"), V::kExpired);
   auto c = gate_cmd("s", 1, 0);
   c.joint_names = {"b", "a"};
-  EXPECT_EQ(g.check(c, 1000, 6000), V::kJointMismatch);
+  EXPECT_EQ(g.check(c, 1000, 6000, "s"), V::kJointMismatch);
   EXPECT_FALSE(g.has_owner());
-  EXPECT_EQ(g.check(gate_cmd("s", 1, 0, 5000), 1000, 6000), V::kTakeover);
-  EXPECT_EQ(g.check(gate_cmd("t", 2, 0), 5001, 60000), V::kTakeover);  // s's lease expired at 5000
+  EXPECT_EQ(g.check(gate_cmd("s", 1, 0, 5000), 1000, 6000, "s"), V::kTakeover);
+  EXPECT_EQ(g.check(gate_cmd("t", 2, 0), 5001, 60000, "t"), V::kTakeover);  // s's lease expired at 5000
 }
 
 TEST(Follower, HoldsHomeWithoutCommands) {
@@ -68,13 +97,14 @@ TEST(Follower, RejectsASecondOwnerAndCountsIt) {
   for (int k = 0; k < 50; ++k) {
     t += 2000;
     q[0] += 0.002;
+    authorize(f, "servoA", t);
     EXPECT_EQ(f.apply_command(position_command(f, "servoA", 1, k, q, 1.0, t), t), k ? V::kAccepted : V::kTakeover);
     f.advance_to(t);
   }
   auto intruder = q;
   intruder[0] = -1.0;  // would swing joint1 the other way
   t += 1000;
-  EXPECT_EQ(f.apply_command(position_command(f, "servoB", 2, 0, intruder, 0.0, t), t), V::kNotOwner);
+  EXPECT_EQ(f.apply_command(position_command(f, "servoB", 2, 0, intruder, 0.0, t), t), V::kNotAnnounced);
   EXPECT_EQ(f.rejected(), 1);
   f.advance_to(t + 1000);
   EXPECT_EQ(f.state(t).accepted_owner, "servoA");
@@ -92,6 +122,7 @@ TEST(Follower, StaleCommandsHoldTheMeasuredPositionWithinOnePeriodAndDoNotDrift)
   for (int k = 0; k < 500; ++k) {  // joint1 at 0.5 rad/s for 1 s
     t += period;
     q[0] += 0.5 * 2e-3;
+    authorize(f, "servo", t);
     f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t);
     f.advance_to(t);
   }
@@ -126,6 +157,7 @@ TEST(Follower, SameSeedAndCommandsGiveABitwiseIdenticalStateStream) {
       const Micros t = 2000 * (k + 1);
       q[1] += 0.0005;
       q[3] -= 0.0005;
+      authorize(f, "servo", t);
       f.apply_command(position_command(f, "servo", 1, k, q, k < 200 ? 1.0 : 0.3, t), t);
       f.advance_to(t);
       encode_into(f.state(t), buf);
@@ -220,4 +252,113 @@ TEST(Follower, BadConfigsFailWithOneLineReasons) {
   c = shipped_follower_config();
   c.robot_config = "/nonexistent/robot.toml";
   EXPECT_NE(error(c).find("cannot read config"), std::string::npos);
+}
+
+// The follower checks authority itself: a position command from the right owner moves nothing
+// unless ACTIVE/DEGRADED was heard within the authority timeout, and REVOKED stops the arm.
+TEST(FollowerAuthority, PositionCommandsWithoutRecentActiveAuthorityAreRefusedAndHeld) {
+  FollowerConfig cfg = shipped_follower_config();
+  MujocoFollower f(cfg);
+  const auto home = f.measured_positions();
+  auto q = home;
+  q[0] += 0.004;
+  Micros t = 2000;
+  f.on_lease("servo", t, t);  // the lease is announced, but no authority heard
+  EXPECT_EQ(f.apply_command(position_command(f, "servo", 1, 0, q, 1.0, t), t), V::kNoAuthority);
+  f.on_authority(authority_t::STATE_HOLD, t, t);
+  EXPECT_EQ(f.apply_command(position_command(f, "servo", 1, 1, q, 1.0, t), t), V::kNoAuthority);
+  f.advance_to(t + 100'000);
+  EXPECT_NEAR(f.measured_positions()[0], home[0], 1e-3);
+  EXPECT_EQ(f.refused_no_authority(), 2);
+
+  // ACTIVE, then silence: once the authority has not been heard for the timeout, the arm holds
+  // where it is by itself, and later position commands are refused.
+  t += 100'000;
+  for (int k = 2; k < 100; ++k, t += 2000) {
+    q[0] += 0.001;
+    authorize(f, "servo", t);
+    ASSERT_NE(f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t), V::kNoAuthority);
+    f.advance_to(t);
+  }
+  ASSERT_EQ(f.mode(), +follower_state_t::MODE_FOLLOWING);
+  const Micros last_heard = t - 2000;
+  for (int k = 100; k < 200; ++k, t += 2000) {  // the servo goes on, the authority is silent
+    q[0] += 0.001;
+    f.on_lease("servo", t, t);
+    f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t);
+    f.advance_to(t);
+  }
+  EXPECT_EQ(f.mode(), +follower_state_t::MODE_HOLD_NO_AUTHORITY);
+  EXPECT_EQ(f.state(t).mode, +follower_state_t::MODE_HOLD_NO_AUTHORITY);
+  const double held = f.measured_positions()[0];
+  // Joint 1 stopped near where it was at the timeout, not 0.1 rad on where the commands went.
+  EXPECT_LT(q[0] - held, 0.08);
+  EXPECT_GE(f.refused_no_authority(), 40);
+  (void)last_heard;
+  // A replayed ACTIVE (its own stamp a second old) is not permission.
+  f.on_authority(authority_t::STATE_ACTIVE, t - 1'000'000, t);
+  EXPECT_FALSE(f.motion_authorized(t));
+  EXPECT_EQ(f.stale_authority(), 1);
+}
+
+TEST(FollowerAuthority, RevokedStopsTheArmAtOnceEvenIfTheOwnerKeepsCommanding) {
+  MujocoFollower f(shipped_follower_config());
+  auto q = f.measured_positions();
+  Micros t = 2000;
+  for (int k = 0; k < 200; ++k, t += 2000) {  // joint1 at 0.5 rad/s
+    q[0] += 0.001;
+    authorize(f, "servo", t);
+    f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t);
+    f.advance_to(t);
+  }
+  authorize(f, "servo", t, authority_t::STATE_REVOKED);
+  const double at_revoke = f.measured_positions()[0];
+  for (int k = 200; k < 400; ++k, t += 2000) {  // a servo that ignores the revoke
+    q[0] += 0.001;
+    authorize(f, "servo", t, authority_t::STATE_REVOKED);
+    EXPECT_EQ(f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t), V::kNoAuthority);
+    f.advance_to(t);
+  }
+  // Braking from 0.5 rad/s moves on by millimetres of joint angle, not the 0.2 rad commanded.
+  EXPECT_LT(std::abs(f.measured_positions()[0] - at_revoke), 0.02);
+  EXPECT_EQ(f.mode(), +follower_state_t::MODE_HOLD_NO_AUTHORITY);
+}
+
+// A legal command far from the current posture is not applied in one step: the control target
+// moves at max_speed_factor x the URDF velocity limit, and the clamp is counted.
+TEST(FollowerStepBound, AFarCommandIsSlewedAtTheVelocityBoundAndCounted) {
+  FollowerConfig cfg = shipped_follower_config();
+  MujocoFollower f(cfg);
+  auto q = f.measured_positions();
+  const double start = q[0];
+  q[0] += 1.0;  // 1 rad away, inside the joint limits
+  Micros t = 2000;
+  authorize(f, "servo", t);
+  ASSERT_EQ(f.apply_command(position_command(f, "servo", 1, 0, q, 1.0, t), t), V::kTakeover);
+  for (int k = 1; k <= 50; ++k) {  // the same far command at 500 Hz for 0.1 s
+    t += 2000;
+    authorize(f, "servo", t);
+    ASSERT_EQ(f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t), V::kAccepted);
+    f.advance_to(t);
+  }
+  // joint1's velocity limit is 1.483 rad/s: in 0.1 s the target moved at most 0.22 rad.
+  const double bound = cfg.max_speed_factor * 1.483 * 0.1 + 0.01;
+  EXPECT_LT(f.data()->ctrl[0] - start, bound);
+  EXPECT_LT(f.measured_positions()[0] - start, bound);
+  EXPECT_GT(f.measured_positions()[0] - start, 0.05);  // it does move towards the command
+  EXPECT_GE(f.clamped_steps(), 99);
+}
+
+TEST(FollowerStepBound, ACommandPastTheJointLimitStopsAtTheLimit) {
+  MujocoFollower f(shipped_follower_config());
+  auto q = f.measured_positions();
+  q[1] = 50.0;  // finite, far past joint2's 2.094 rad limit
+  Micros t = 2000;
+  for (int k = 0; k < 1000; ++k, t += 2000) {
+    authorize(f, "servo", t);
+    f.apply_command(position_command(f, "servo", 1, k, q, 1.0, t), t);
+    f.advance_to(t);
+  }
+  EXPECT_LE(f.data()->ctrl[1], 2.094 + 1e-9);
+  EXPECT_LT(f.measured_positions()[1], 2.094 + 0.02);
 }

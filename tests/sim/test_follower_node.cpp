@@ -58,6 +58,67 @@ class Commander final : public Node {
   int64_t seq_ = 0;
 };
 
+// The authority's side as the follower hears it: TETHER_AUTHORITY in `state` and TETHER_LEASE
+// naming `holder`, both at 100 Hz.
+authority_t authority_msg(int64_t seq, Micros now, int8_t state) {
+  authority_t a{};
+  a.seq = seq;
+  a.utime = now;
+  a.state = state;
+  a.scale = state == authority_t::STATE_ACTIVE ? 1.0 : 0.0;
+  a.sample_age_s = 0;
+  return a;
+}
+command_lease_t lease_msg(int64_t seq, Micros now, const std::string& holder, int8_t state) {
+  command_lease_t l{};
+  l.seq = seq;
+  l.utime = now;
+  l.service = "servo";
+  l.holder = holder;
+  l.num_instances = holder.empty() ? 0 : 1;
+  l.authority_state = state;
+  return l;
+}
+class Grant final : public Node {
+ public:
+  explicit Grant(std::string holder, int8_t state = authority_t::STATE_ACTIVE) : holder_(std::move(holder)), state_(state) {}
+  std::string service_name() const override { return "grant"; }
+  void setup(NodeContext& ctx) override {
+    ctx.add_timer("authority", 10'000, [this, &ctx](Micros now) {
+      ctx.publish(channel::kAuthority, authority_msg(seq_, now, state_));
+      ctx.publish(channel::kLease, lease_msg(seq_++, now, holder_, state_));
+    });
+  }
+  std::string holder_;
+  int8_t state_;
+
+ private:
+  int64_t seq_ = 0;
+};
+
+// A forger: copies the owner and lease of every command it hears and sends its own, 0.3 rad
+// away from it, numbered far ahead (INT64_MAX, then counting down).
+class LeaseCopier final : public Node {
+ public:
+  std::string service_name() const override { return "forger"; }
+  void setup(NodeContext& ctx) override {
+    ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo&) {
+      if (c.owner == "" || forging_ || c.seq > (int64_t{1} << 40)) return;  // not its own forgeries
+      forging_ = true;
+      joint_command_t f = c;
+      f.seq = INT64_MAX - sent_;  // past anything the servo will send
+      for (auto& q : f.position) q -= 0.3;
+      ++sent_;
+      ctx.publish(channel::kCommand, f);
+      forging_ = false;
+    });
+  }
+  int sent_ = 0;
+
+ private:
+  bool forging_ = false;
+};
+
 FollowerSimOptions options(bool cameras) {
   FollowerSimOptions o;
   o.follower = shipped_follower_config("arm7");
@@ -77,6 +138,8 @@ TEST(FollowerSimNode, LockstepPublishesAtItsRatesAndFollowsTheOwner) {
   Lockstep ls;
   FollowerSimNode follower(options(true));
   Commander cmd("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.3);
+  Grant grant("servoA");
+  ls.add(grant);
   ls.add(follower);
   ls.add(cmd);
   BusRecorder rec(ls.lcm());
@@ -109,6 +172,8 @@ TEST(FollowerSimNode, ASecondServoOnTheBusIsRejectedAndCounted) {
   FollowerSimNode follower(options(false));
   Commander a("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.3);
   Commander b("servoB", 2, follower.core().joint_names(), follower.core().robot().home, -0.3);
+  Grant grant("servoA");
+  ls.add(grant);
   NodeContext& fctx = ls.add(follower);
   ls.add(a);
   ls.add(b);
@@ -119,8 +184,54 @@ TEST(FollowerSimNode, ASecondServoOnTheBusIsRejectedAndCounted) {
   EXPECT_GT(states.back().position[0], 0.1);  // moved A's way, not B's
   // Ticks at 0, 2, ..., 500 ms: 251 commands each. The follower was added first, so its state at
   // 500 ms went out before that tick's rejection.
-  EXPECT_EQ(fctx.counters().get("command.not_owner"), 251);
+  EXPECT_EQ(fctx.counters().get("command.not_announced"), 251);
   EXPECT_EQ(states.back().rejected_commands, 250);
+}
+
+// The owner/lease gate is not a secret: a process that copies the live owner and lease from the
+// bus, with a seq far ahead, neither moves the arm its way nor locks the real servo out.
+TEST(FollowerSimNode, ACopyOfTheLiveLeaseWithAHugeSeqNeitherMovesTheArmNorLocksTheServoOut) {
+  Lockstep ls;
+  FollowerSimNode follower(options(false));
+  Commander a("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.3);
+  Grant grant("servoA");
+  LeaseCopier forger;
+  ls.add(grant);
+  NodeContext& fctx = ls.add(follower);
+  ls.add(a);
+  ls.add(forger);
+  BusRecorder rec(ls.lcm(), "TETHER_STATE");
+  ls.run_for(500'000);
+  ASSERT_GT(forger.sent_, 200);
+  const auto states = rec.decoded<follower_state_t>(channel::kState);
+  EXPECT_EQ(states.back().accepted_owner, "servoA");
+  EXPECT_NEAR(states.back().position[0], a.commanded(), 0.02);  // A's way, never 0.3 rad back
+  for (const auto& s : states) EXPECT_GT(s.position[0], -0.02) << "the forged commands moved joint1";
+  EXPECT_GE(fctx.counters().get("command.seq_jump"), forger.sent_ - 1);
+  EXPECT_GE(fctx.counters().get("command.accepted"), 240);  // the real servo was never locked out
+}
+
+// The follower's own authority check, through its node: commands of the announced owner move
+// nothing while the authority says HOLD, and the arm holds when the authority goes silent.
+TEST(FollowerSimNode, WithoutActiveAuthorityTheOwnersPositionCommandsAreRefused) {
+  Lockstep ls;
+  FollowerSimNode follower(options(false));
+  Commander a("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.3);
+  Grant grant("servoA", authority_t::STATE_HOLD);
+  ls.add(grant);
+  NodeContext& fctx = ls.add(follower);
+  ls.add(a);
+  BusRecorder rec(ls.lcm(), "TETHER_STATE");
+  ls.run_for(300'000);
+  const double home = follower.core().robot().home[0];
+  auto states = rec.decoded<follower_state_t>(channel::kState);
+  EXPECT_NEAR(states.back().position[0], home, 2e-3);
+  EXPECT_GE(fctx.counters().get("command.no_authority"), 140);
+  grant.state_ = authority_t::STATE_ACTIVE;
+  ls.run_for(300'000);
+  states = rec.decoded<follower_state_t>(channel::kState);
+  EXPECT_EQ(states.back().mode, +follower_state_t::MODE_FOLLOWING);
+  EXPECT_GT(states.back().position[0], home + 0.05);
 }
 
 TEST(FollowerSimNode, LockstepIsDeterministicAndResetsBySeed) {
@@ -165,13 +276,20 @@ TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
   auto states = rec.decoded<follower_state_t>(channel::kState);
   ASSERT_FALSE(states.empty()) << "no TETHER_STATE from tether-follower-sim on " << url;
 
-  // 1 s of commands at 500 Hz moving joint1 at 0.3 rad/s, from this process.
+  // 1 s of commands at 500 Hz moving joint1 at 0.3 rad/s, from this process, with the
+  // authority's ACTIVE and lease messages beside them (the follower needs both).
   std::vector<double> q = states.back().position;
   const double start = q[0];
   std::vector<uint8_t> buf;
   SystemClock clock;
   auto next = std::chrono::steady_clock::now();
   for (int k = 0; k < 500; ++k) {
+    if (k % 5 == 0) {  // the authority's side at 100 Hz
+      encode_into(authority_msg(k, clock.now_us(), authority_t::STATE_ACTIVE), buf);
+      lcm->publish(channel::kAuthority, buf.data(), static_cast<unsigned>(buf.size()));
+      encode_into(lease_msg(k, clock.now_us(), "test", authority_t::STATE_ACTIVE), buf);
+      lcm->publish(channel::kLease, buf.data(), static_cast<unsigned>(buf.size()));
+    }
     q[0] += 0.3 * 0.002;
     joint_command_t c{};
     c.seq = k;
@@ -212,4 +330,38 @@ TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
   EXPECT_NEAR(max_q - start, 0.3, 0.05);
   EXPECT_EQ(states.back().mode, +follower_state_t::MODE_HOLD_STALE);
   EXPECT_GT(states.size(), 600u);  // ~1.5 s at 500 Hz, allowing for start-up and a busy machine
+  // Once the authority went silent the follower would refuse motion too: the hold after the
+  // commands stopped is one of the two.
+}
+
+// Stopping the follower with its render worker running must exit cleanly: the worker publishes
+// on the runtime's LCM instance, which used to be destroyed while the worker was still in it
+// (SIGSEGV on exit, 1 in 4 supervised session stops).
+TEST(FollowerSimProcess, StopsCleanlyWithCamerasOnManyTimes) {
+  const std::string url = unique_test_lcm_url();
+  auto lcm = open_lcm(url);
+  BusRecorder rec(*lcm, "TETHER_HEARTBEAT");
+  int clean = 0;
+  const int runs = 8;
+  for (int k = 0; k < runs; ++k) {
+    const pid_t pid = spawn({TETHER_FOLLOWER_SIM_BIN, "--lcm-url", url});
+    ASSERT_GT(pid, 0);
+    // Up (its first heartbeat: signal handlers installed, the render worker started) ...
+    auto up = [&] {
+      for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat))
+        if (h.pid == pid) return true;
+      return false;
+    };
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (!up() && std::chrono::steady_clock::now() < deadline) lcm->handleTimeout(10);
+    ASSERT_TRUE(up()) << "run " << k << ": no heartbeat from tether-follower-sim";
+    // ... then stopped at a different point of its frame cycle each time (15 Hz, ~13 ms a frame).
+    const auto stop_at = std::chrono::steady_clock::now() + std::chrono::milliseconds(300 + 37 * k);
+    while (std::chrono::steady_clock::now() < stop_at) lcm->handleTimeout(5);
+    kill(pid, SIGTERM);
+    const int rc = wait_exit(pid, 10'000);
+    EXPECT_EQ(rc, 0) << "run " << k << ": exit " << rc << " (negative: killed by that signal)";
+    clean += rc == 0;
+  }
+  EXPECT_EQ(clean, runs);
 }
