@@ -11,6 +11,10 @@ namespace tether {
 using W = watchdog_event_t;
 using A = authority_t;
 
+namespace {
+constexpr Micros kAckMaxAge_us = 1'000'000;  // an operator event older than this is not an ACK now
+}  // namespace
+
 AuthorityConfig AuthorityConfig::from(Config& cfg) {
   AuthorityConfig c;
   c.device_rate_hz = cfg.get_double("authority.device_rate_hz", c.device_rate_hz, 1, 2000);
@@ -27,6 +31,7 @@ AuthorityConfig AuthorityConfig::from(Config& cfg) {
   c.heartbeat_timeout_s = cfg.get_double("authority.heartbeat_timeout_s", c.heartbeat_timeout_s, 0.05, 60);
   c.required_services = cfg.get_strings("authority.required_services", c.required_services);
   c.publish_rate_hz = cfg.get_double("authority.publish_rate_hz", c.publish_rate_hz, 1, 2000);
+  c.command_service = cfg.get_string("authority.command_service", c.command_service);
   if (c.hard_confidence > c.soft_confidence)
     throw ConfigError(cfg.source() + ": authority.hard_confidence must not exceed soft_confidence");
   if (c.soft_age_s > 0 && c.hard_age_s > 0 && c.soft_age_s >= c.hard_age_s)
@@ -56,7 +61,8 @@ constexpr ReasonName kReasonNames[] = {
     {W::REASON_TRACKING_LOST, "tracking_lost"}, {W::REASON_NON_FINITE, "non_finite"},
     {W::REASON_CONFIDENCE_HARD, "confidence_hard"}, {W::REASON_HEARTBEAT_LOST, "heartbeat_lost"},
     {W::REASON_OPERATOR_STOP, "operator_stop"}, {W::REASON_INVALID_SAMPLE, "invalid_sample"},
-    {W::REASON_REQUESTED, "requested"},
+    {W::REASON_REQUESTED, "requested"},      {W::REASON_TRACKING_LIMITED, "tracking_limited"},
+    {W::REASON_DUPLICATE_SERVICE, "duplicate_service"},
 };
 }  // namespace
 
@@ -105,8 +111,14 @@ watchdog_event_t to_watchdog_event(const AuthorityTransition& t, int64_t seq) {
 AuthorityMonitor::AuthorityMonitor(AuthorityConfig config, Micros now_us)
     : cfg_(std::move(config)), since_(now_us), revoked_at_(now_us), start_us_(now_us) {}
 
+// The larger of the time since the newest sample arrived and the time since it was acquired.
+Micros AuthorityMonitor::newest_sample_age(Micros now) const {
+  const Micros since_arrival = now - last_sample_rx_;
+  return last_acquire_ > 0 ? std::max(since_arrival, now - last_acquire_) : since_arrival;
+}
+
 double AuthorityMonitor::sample_age_s(Micros now) const {
-  return have_sample_ ? to_seconds(now - last_sample_rx_) : std::numeric_limits<double>::infinity();
+  return have_sample_ ? to_seconds(newest_sample_age(now)) : std::numeric_limits<double>::infinity();
 }
 
 double AuthorityMonitor::scale() const {
@@ -186,6 +198,7 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
   have_sample_ = true;
   last_sample_rx_ = now;
   last_buttons_ = s.buttons;
+  last_acquire_ = s.trace.utime_acquire;
 
   // Operator stop and ack buttons (edges).
   const bool stop_button = s.buttons & device_sample_t::BUTTON_STOP;
@@ -197,7 +210,16 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
 
   // Hard faults.
   bool hard = false;
-  if (same_stamp_ + 1 >= cfg_.frozen_samples) {
+  // Age from the acquire stamp: a sample that arrives on time but was taken long ago (a relay
+  // delaying everything by a constant) is stale; so is one stamped in the future.
+  const Micros acquired_age = s.trace.utime_acquire > 0 ? now - s.trace.utime_acquire : 0;
+  if (acquired_age > cfg_.hard_age_us() || acquired_age < -cfg_.hard_age_us()) {
+    char b[112];
+    std::snprintf(b, sizeof b, "sample acquired %.0f ms before it arrived (hard budget %.0f ms)", acquired_age / 1e3,
+                  cfg_.hard_age_us() / 1e3);
+    revoke(W::REASON_AGE_HARD, b, now);
+    hard = true;
+  } else if (same_stamp_ + 1 >= cfg_.frozen_samples) {
     revoke(W::REASON_FROZEN_DEVICE_STAMP, "device stamp frozen for " + std::to_string(same_stamp_ + 1) + " samples", now);
     hard = true;
   } else if (s.tracking == device_sample_t::TRACKING_LOST) {
@@ -217,7 +239,10 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
     return;
   }
 
-  const bool soft_bad = s.confidence < cfg_.soft_confidence || missed_in_window(now) >= cfg_.missed_samples_soft;
+  const bool limited = s.tracking == device_sample_t::TRACKING_LIMITED;
+  const bool stamp_late = acquired_age > cfg_.soft_age_us();
+  const bool soft_bad = s.confidence < cfg_.soft_confidence || limited || stamp_late ||
+                        missed_in_window(now) >= cfg_.missed_samples_soft;
   ++fresh_valid_;
   good_run_ = soft_bad ? 0 : good_run_ + 1;
 
@@ -235,9 +260,14 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
       if (!clutch()) {
         go(A::STATE_HOLD, W::REASON_CLUTCH_RELEASED, "clutch released", now);
       } else if (soft_bad) {
-        const bool conf = s.confidence < cfg_.soft_confidence;
-        go(A::STATE_DEGRADED, conf ? W::REASON_CONFIDENCE_SOFT : W::REASON_MISSED_SAMPLES,
-           conf ? "confidence under the soft floor" : std::to_string(missed_in_window(now)) + " samples missed", now);
+        if (limited)
+          go(A::STATE_DEGRADED, W::REASON_TRACKING_LIMITED, "tracking limited", now);
+        else if (s.confidence < cfg_.soft_confidence)
+          go(A::STATE_DEGRADED, W::REASON_CONFIDENCE_SOFT, "confidence under the soft floor", now);
+        else if (stamp_late)
+          go(A::STATE_DEGRADED, W::REASON_AGE_SOFT, "sample acquired " + std::to_string(acquired_age / 1000) + " ms before it arrived", now);
+        else
+          go(A::STATE_DEGRADED, W::REASON_MISSED_SAMPLES, std::to_string(missed_in_window(now)) + " samples missed", now);
       }
       break;
     case A::STATE_DEGRADED:
@@ -251,19 +281,27 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
 
 void AuthorityMonitor::on_operator(const operator_event_t& e, Micros now) {
   if (e.kind == operator_event_t::KIND_STOP) revoke(W::REASON_OPERATOR_STOP, "operator stop (" + e.source + ")", now);
-  if (e.kind == operator_event_t::KIND_ACK && state_ == A::STATE_REVOKED && now > revoked_at_) acked_ = true;
+  // An ACK stamped long ago (a log replayed onto the bus) is not the operator acknowledging now.
+  const bool fresh = e.utime <= 0 || std::abs(now - e.utime) <= kAckMaxAge_us;
+  if (e.kind == operator_event_t::KIND_ACK && fresh && state_ == A::STATE_REVOKED && now > revoked_at_) acked_ = true;
 }
 
 void AuthorityMonitor::on_heartbeat(const heartbeat_t& h, Micros now) {
   if (h.status == heartbeat_t::STATUS_STOPPING) {
     heartbeats_[h.service] = -1;  // said goodbye: treated as lost at once
+    seen_[h.service].erase(h.instance);
     return;
   }
+  auto& inst = seen_[h.service][h.instance];
+  if (inst.first < 0) inst.first = now;
+  inst.last = now;
+  check_duplicates(h.service, now);
   const bool required = std::find(cfg_.required_services.begin(), cfg_.required_services.end(), h.service) != cfg_.required_services.end() ||
                         process_down_.count(h.service) || motion_processes_.count(h.service);
   auto& seen = instances_[h.service];
   if (required && !seen.empty() && seen != h.instance)
-    revoke(W::REASON_HEARTBEAT_LOST, "required service '" + h.service + "' restarted (new instance " + h.instance + ")", now);
+    revoke(W::REASON_HEARTBEAT_LOST,
+           "required service '" + h.service + "' restarted or duplicated (new instance " + h.instance + ")", now);
   seen = h.instance;
   heartbeats_[h.service] = now;
 }
@@ -285,12 +323,53 @@ void AuthorityMonitor::on_process(const process_status_v2_t& p, Micros now) {
   const bool news = it == process_down_.end() || it->second != what;
   process_down_[p.service] = what;
   heartbeats_[p.service] = -1;
-  if (news || state_ != A::STATE_REVOKED)
+  // Every report of the outage is fault evidence: an ACK given while the service is down does not
+  // carry over to when it is back (the reason text only changes on news).
+  if (news || state_ != A::STATE_REVOKED) {
     revoke(W::REASON_HEARTBEAT_LOST, "required service '" + p.service + "' is " + what, now);
+  } else {
+    acked_ = false;
+    revoked_at_ = now;
+  }
+}
+
+std::vector<std::string> AuthorityMonitor::live_instances(const std::string& service, Micros now) const {
+  std::vector<std::string> out;
+  auto it = seen_.find(service);
+  if (it == seen_.end()) return out;
+  for (const auto& [name, t] : it->second)
+    if (now - t.last <= from_seconds(cfg_.heartbeat_timeout_s)) out.push_back(name);
+  return out;
+}
+
+// A restart is one instance ending before the next begins; a duplicate is two that heartbeat
+// after each other's start (a second servo, a second authority, a log replayed onto the bus).
+void AuthorityMonitor::check_duplicates(const std::string& service, Micros now) {
+  const auto live = live_instances(service, now);
+  const auto& seen = seen_[service];
+  std::string a, b;
+  for (size_t i = 0; i < live.size() && a.empty(); ++i)
+    for (size_t j = i + 1; j < live.size(); ++j) {
+      const InstanceSeen& x = seen.at(live[i]);
+      const InstanceSeen& y = seen.at(live[j]);
+      if (x.last > y.first && y.last > x.first) {
+        a = live[i];
+        b = live[j];
+        break;
+      }
+    }
+  if (a.empty()) {
+    duplicates_.erase(service);
+    return;
+  }
+  const bool news = duplicates_.insert(service).second;
+  if (news) ++duplicates_detected_;
+  if (news || state_ != A::STATE_REVOKED)
+    revoke(W::REASON_DUPLICATE_SERVICE, "two instances of '" + service + "' on the bus: " + a + " and " + b, now);
 }
 
 bool AuthorityMonitor::required_alive(Micros now) const {
-  if (!process_down_.empty()) return false;
+  if (!process_down_.empty() || !duplicates_.empty()) return false;
   for (const auto& svc : cfg_.required_services) {
     auto it = heartbeats_.find(svc);
     if (it == heartbeats_.end() || it->second < 0 || now - it->second > from_seconds(cfg_.heartbeat_timeout_s)) return false;
@@ -308,18 +387,24 @@ void AuthorityMonitor::evaluate(Micros now) {
     const bool never = it == heartbeats_.end();
     const Micros last = never ? start_us_ : it->second;
     if (last < 0 || now - last > from_seconds(cfg_.heartbeat_timeout_s)) {
-      if (state_ != A::STATE_REVOKED || reason_ != W::REASON_HEARTBEAT_LOST)
-        revoke(W::REASON_HEARTBEAT_LOST, "no heartbeat from required service '" + svc + "'", now);
+      // Every evaluation of the outage voids an ACK given during it (revoke() while REVOKED).
+      revoke(W::REASON_HEARTBEAT_LOST, "no heartbeat from required service '" + svc + "'", now);
       fresh_valid_ = 0;
       return;
     }
   }
+  for (auto it = duplicates_.begin(); it != duplicates_.end();) {  // a duplicate clears once one instance is gone
+    const std::string svc = *it++;
+    check_duplicates(svc, now);
+  }
   if (!have_sample_) return;
-  const Micros age = now - last_sample_rx_;
+  const Micros age = newest_sample_age(now);
   if (age > cfg_.hard_age_us()) {
     char b[96];
     std::snprintf(b, sizeof b, "newest sample %.0f ms old (hard budget %.0f ms)", age / 1e3, cfg_.hard_age_us() / 1e3);
-    if (state_ != A::STATE_REVOKED) revoke(W::REASON_AGE_HARD, b, now);
+    // While the device is silent every evaluation is fault evidence: an ACK given during the
+    // silence does not re-arm a device that comes back (it needs one after it is back).
+    revoke(W::REASON_AGE_HARD, b, now);
     fresh_valid_ = 0;
   } else if (age > cfg_.soft_age_us() && state_ == A::STATE_ACTIVE) {
     char b[96];
@@ -340,6 +425,28 @@ authority_t AuthorityMonitor::message(Micros now) const {
   a.grant_epoch = grant_epoch_;
   a.since_utime = since_;
   return a;
+}
+
+command_lease_t AuthorityMonitor::lease(Micros now) const {
+  command_lease_t l{};
+  l.utime = now;
+  l.service = cfg_.command_service;
+  const auto live = live_instances(cfg_.command_service, now);
+  l.num_instances = static_cast<int32_t>(live.size());
+  // Exactly one live instance holds the lease. While a restart overlaps (the old instance not yet
+  // timed out), the newest one: the old one is gone or about to be.
+  if (live.size() == 1 && !duplicates_.count(cfg_.command_service)) {
+    l.holder = live.front();
+  } else if (live.size() > 1 && !duplicates_.count(cfg_.command_service)) {
+    const auto& seen = seen_.at(cfg_.command_service);
+    std::string newest = live.front();
+    for (const auto& n : live)
+      if (seen.at(n).first > seen.at(newest).first) newest = n;
+    l.holder = newest;
+    l.num_instances = 1;
+  }
+  l.authority_state = state_;
+  return l;
 }
 
 std::vector<AuthorityTransition> AuthorityMonitor::take_transitions() {

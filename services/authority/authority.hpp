@@ -4,10 +4,16 @@
 //
 //   REVOKED --(K fresh valid samples, clutch released, ACK after the fault)--> HOLD
 //   HOLD --(clutch engaged, samples good)--> ACTIVE        ACTIVE/DEGRADED --(clutch released)--> HOLD
-//   ACTIVE --(age > soft, confidence < soft floor, missed samples)--> DEGRADED
+//   ACTIVE --(age > soft, confidence < soft floor, tracking limited, missed samples)--> DEGRADED
 //   DEGRADED --(N good samples in a row)--> ACTIVE
 //   any --(age > hard, frozen device stamp, repeated/backwards seq, tracking lost, NaN/invalid,
-//          confidence < hard floor, required heartbeat lost, operator stop)--> REVOKED
+//          confidence < hard floor, required heartbeat lost, two live instances of one service,
+//          operator stop)--> REVOKED
+// Sample age is now - utime_acquire (the device's acquire stamp on this host's clock) as well as
+// the time since the last arrival: a relay that delivers every sample late by a constant delay
+// is as stale as a silent device.
+// It also names the one live instance of the command service (the servo) that may hold the
+// follower's lease (TETHER_LEASE): none while two are heard.
 #include <cstdint>
 #include <map>
 #include <optional>
@@ -36,7 +42,8 @@ struct AuthorityConfig {
   double degraded_scale = 0.5;       // [0..1] motion scale while DEGRADED
   double heartbeat_timeout_s = 0.6;  // [s] a required service silent this long: REVOKED
   std::vector<std::string> required_services;  // e.g. {"servo", "follower-sim"}
-  double publish_rate_hz = 100;      // [Hz] TETHER_AUTHORITY
+  double publish_rate_hz = 100;      // [Hz] TETHER_AUTHORITY and TETHER_LEASE
+  std::string command_service = "servo";  // the service whose live instance holds the command lease
 
   static AuthorityConfig from(Config& cfg);
   Micros soft_age_us() const;
@@ -78,9 +85,14 @@ class AuthorityMonitor {
   int8_t state() const { return state_; }
   double scale() const;
   authority_t message(Micros now_us) const;  // seq left 0 for the node
+  command_lease_t lease(Micros now_us) const;  // seq left 0 for the node
+  // Live instances of a service (heard within heartbeat_timeout, not said goodbye).
+  std::vector<std::string> live_instances(const std::string& service, Micros now_us) const;
   std::vector<AuthorityTransition> take_transitions();
   const AuthorityConfig& config() const { return cfg_; }
   double sample_age_s(Micros now_us) const;
+  // Times two live instances of one service were found (each episode of it counts once).
+  int64_t duplicates_detected() const { return duplicates_detected_; }
 
  private:
   void go(int8_t to, int16_t reason, const std::string& text, Micros now);
@@ -89,6 +101,9 @@ class AuthorityMonitor {
   // Every required service heard within its timeout (a service never heard is not alive).
   bool required_alive(Micros now) const;
   bool clutch() const { return (last_buttons_ & device_sample_t::BUTTON_CLUTCH) != 0; }
+  // Two instances of one service both heartbeating after the other started: revoke.
+  void check_duplicates(const std::string& service, Micros now);
+  Micros newest_sample_age(Micros now) const;
 
   AuthorityConfig cfg_;
   int8_t state_ = authority_t::STATE_REVOKED;
@@ -99,6 +114,7 @@ class AuthorityMonitor {
 
   bool have_sample_ = false;
   Micros last_sample_rx_ = 0;
+  Micros last_acquire_ = 0;  // utime_acquire of the newest sample (0 = the device gave none)
   int64_t last_seq_ = -1, last_device_stamp_ = 0, last_device_seq_ = -1;
   int same_stamp_ = 0;
   int32_t last_buttons_ = 0;
@@ -108,6 +124,12 @@ class AuthorityMonitor {
   std::vector<std::pair<Micros, int64_t>> gaps_;  // (when, how many missed)
   std::map<std::string, Micros> heartbeats_;
   std::map<std::string, std::string> instances_;      // last heartbeat instance per service
+  struct InstanceSeen {
+    Micros first = -1, last = -1;  // -1: not heard yet
+  };
+  std::map<std::string, std::map<std::string, InstanceSeen>> seen_;  // service -> instance -> when
+  std::set<std::string> duplicates_;  // services with two live instances right now
+  int64_t duplicates_detected_ = 0;
   std::map<std::string, std::string> process_down_;   // required processes not RUNNING, why
   std::set<std::string> motion_processes_;           // flagged required_for_motion by the supervisor
   std::vector<AuthorityTransition> transitions_;

@@ -34,9 +34,8 @@ void AuthorityNode::setup(NodeContext& ctx) {
   ctx.add_timer("authority", period_from_rate_hz(cfg_.publish_rate_hz), [this, &ctx](Micros now) {
     core_.evaluate(now);
     publish_transitions(ctx);
-    authority_t a = core_.message(now);
-    a.seq = seq_++;
-    ctx.publish(channel::kAuthority, a);
+    publish_state(ctx, now);
+    ctx.counters().add("duplicate_service", core_.duplicates_detected() - ctx.counters().get("duplicate_service"));
   });
 }
 
@@ -45,10 +44,17 @@ void AuthorityNode::publish_transitions(NodeContext& ctx) {
     ctx.publish(channel::kWatchdog, to_watchdog_event(t, event_seq_++));
     ctx.counters().add(std::string("transition.to_") + authority_state_name(t.to));
     // A transition is news: publish the new state now, not at the next tick.
-    authority_t a = core_.message(t.utime);
-    a.seq = seq_++;
-    ctx.publish(channel::kAuthority, a);
+    publish_state(ctx, t.utime);
   }
+}
+
+void AuthorityNode::publish_state(NodeContext& ctx, Micros now) {
+  authority_t a = core_.message(now);
+  a.seq = seq_++;
+  ctx.publish(channel::kAuthority, a);
+  command_lease_t l = core_.lease(now);
+  l.seq = lease_seq_++;
+  ctx.publish(channel::kLease, l);
 }
 
 Health AuthorityNode::health() const {

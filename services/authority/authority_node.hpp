@@ -1,6 +1,7 @@
 #pragma once
 // tether-authority on the bus: TETHER_DEVICE (and its rejects), TETHER_OPERATOR, TETHER_HEARTBEAT,
-// TETHER_EPISODE in; TETHER_AUTHORITY at its rate and every transition on TETHER_WATCHDOG out.
+// TETHER_EPISODE in; TETHER_AUTHORITY and TETHER_LEASE at its rate and every transition on
+// TETHER_WATCHDOG out.
 #include "common/node.hpp"
 #include "services/authority/authority.hpp"
 
@@ -16,9 +17,10 @@ class AuthorityNode final : public Node {
 
  private:
   void publish_transitions(NodeContext& ctx);
+  void publish_state(NodeContext& ctx, Micros now);  // TETHER_AUTHORITY and TETHER_LEASE
   AuthorityConfig cfg_;
   AuthorityMonitor core_;
-  int64_t seq_ = 0, event_seq_ = 0;
+  int64_t seq_ = 0, event_seq_ = 0, lease_seq_ = 0;
 };
 
 }  // namespace tether

@@ -395,3 +395,193 @@ TEST(Authority, ARestartedDeviceStreamRevokesAndCanReArmAfterAnAck) {
   d.sample();
   EXPECT_EQ(d.mon.state(), +A::STATE_HOLD) << "the new stream is accepted once acknowledged";
 }
+
+// Ages come from stamps, not only arrival gaps: a relay that delivers every sample on time but
+// 200 ms after it was acquired revokes at the first such sample, and keeps it revoked.
+TEST(AuthorityStamps, SamplesDelayedByAConstantRevokeNotPassAsFresh) {
+  Driver d;
+  d.now = 10'000'000;
+  d.activate();
+  d.mon.take_transitions();
+  for (int i = 0; i < 20; ++i) {  // arrival gaps stay 11 ms: only the stamp tells
+    d.now += kPeriod;
+    device_sample_t s = d.last;
+    s.seq = d.seq++;
+    s.trace.utime_device = d.device_clock += kPeriod;
+    s.trace.utime_acquire = d.now - 200'000;
+    s.buttons = device_sample_t::BUTTON_CLUTCH;
+    d.mon.on_device(s, d.now);
+    d.mon.evaluate(d.now);
+    ASSERT_EQ(d.mon.state(), +A::STATE_REVOKED) << "sample " << i;
+  }
+  const auto t = d.mon.take_transitions();
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].reason, +W::REASON_AGE_HARD);
+  EXPECT_GT(d.mon.message(d.now).sample_age_s, 0.19);  // the age it reports is the stamp's
+  // Even acknowledged, the delayed stream cannot re-arm.
+  d.ack();
+  for (int i = 0; i < 15; ++i) {
+    d.now += kPeriod;
+    device_sample_t s = d.last;
+    s.seq = d.seq++;
+    s.trace.utime_device = d.device_clock += kPeriod;
+    s.trace.utime_acquire = d.now - 200'000;
+    s.buttons = 0;
+    d.mon.on_device(s, d.now);
+  }
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+}
+
+TEST(AuthorityStamps, ASampleAcquiredPastTheSoftBudgetDegrades) {
+  Driver d;
+  d.now = 10'000'000;
+  d.activate();
+  d.mon.take_transitions();
+  d.now += kPeriod;
+  device_sample_t s = d.last;
+  s.seq = d.seq++;
+  s.trace.utime_device = d.device_clock += kPeriod;
+  s.trace.utime_acquire = d.now - 60'000;  // soft 33 ms < 60 ms < hard 100 ms
+  d.mon.on_device(s, d.now);
+  EXPECT_EQ(d.mon.state(), +A::STATE_DEGRADED);
+  EXPECT_EQ(d.last_transition().reason, +W::REASON_AGE_SOFT);
+}
+
+TEST(AuthorityStamps, TrackingLimitedDegradesWithItsReasonAndAReducedScale) {
+  Driver d;
+  d.activate();
+  d.mon.take_transitions();
+  d.sample(device_sample_t::BUTTON_CLUTCH, 1.0f, device_sample_t::TRACKING_LIMITED);
+  EXPECT_EQ(d.mon.state(), +A::STATE_DEGRADED);
+  EXPECT_EQ(d.last_transition().reason, +W::REASON_TRACKING_LIMITED);
+  EXPECT_LT(d.mon.scale(), 1.0);
+  for (int i = 0; i < 12; ++i) d.sample(device_sample_t::BUTTON_CLUTCH);
+  EXPECT_EQ(d.mon.state(), +A::STATE_ACTIVE);
+}
+
+namespace {
+heartbeat_t hb_of(const std::string& service, const std::string& instance) {
+  heartbeat_t hb{};
+  hb.service = service;
+  hb.instance = instance;
+  return hb;
+}
+}  // namespace
+
+// Two servos (or two authorities, two devices) on one bus fail closed with a named reason, and
+// the lease names nobody while both are heard.
+TEST(AuthorityInstances, TwoLiveServosRevokeWithTheirNamesAndTheLeaseNamesNobody) {
+  Driver d;
+  d.mon.on_heartbeat(hb_of("servo", "servo@h:1:1"), d.now);
+  d.activate();
+  EXPECT_EQ(d.mon.lease(d.now).holder, "servo@h:1:1");
+  d.mon.take_transitions();
+  d.mon.on_heartbeat(hb_of("servo", "servo@h:2:2"), d.now);  // a second one starts
+  d.sample(device_sample_t::BUTTON_CLUTCH);
+  EXPECT_EQ(d.mon.state(), +A::STATE_ACTIVE) << "one heartbeat of a newcomer may be a restart";
+  d.mon.on_heartbeat(hb_of("servo", "servo@h:1:1"), d.now + 1);  // the first is still alive
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  const auto t = d.last_transition();
+  EXPECT_EQ(t.reason, +W::REASON_DUPLICATE_SERVICE);
+  EXPECT_NE(t.text.find("servo@h:1:1"), std::string::npos);
+  EXPECT_NE(t.text.find("servo@h:2:2"), std::string::npos);
+  EXPECT_EQ(d.mon.lease(d.now).holder, "");
+  EXPECT_EQ(d.mon.lease(d.now).num_instances, 2);
+  // The second goes away: after the heartbeat timeout one servo is left; an ACK re-arms.
+  for (int i = 0; i < 80; ++i) {
+    if (i % 18 == 0) d.mon.on_heartbeat(hb_of("servo", "servo@h:1:1"), d.now);
+    d.sample();
+  }
+  EXPECT_EQ(d.mon.lease(d.now).holder, "servo@h:1:1");
+  d.ack();
+  d.mon.on_heartbeat(hb_of("servo", "servo@h:1:1"), d.now);
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD);
+}
+
+TEST(AuthorityInstances, ARestartIsNotADuplicateAndTheLeaseMovesToTheNewInstance) {
+  Driver d;
+  d.mon.on_heartbeat(hb_of("servo", "servo@h:1:1"), d.now);
+  d.samples(3);
+  d.mon.on_heartbeat(hb_of("servo", "servo@h:2:2"), d.now);  // the old one never heard again
+  d.samples(3);
+  d.mon.on_heartbeat(hb_of("servo", "servo@h:2:2"), d.now);
+  EXPECT_EQ(d.mon.lease(d.now).holder, "servo@h:2:2");
+  for (const auto& t : d.mon.take_transitions()) EXPECT_NE(t.reason, +W::REASON_DUPLICATE_SERVICE);
+}
+
+TEST(AuthorityInstances, ASecondAuthorityOnTheBusRevokes) {
+  Driver d;
+  d.mon.on_heartbeat(hb_of("authority", "authority@h:1:1"), d.now);  // ourselves
+  d.activate();
+  d.mon.take_transitions();
+  d.mon.on_heartbeat(hb_of("authority", "authority@h:9:9"), d.now);
+  d.mon.on_heartbeat(hb_of("authority", "authority@h:1:1"), d.now + 1);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  EXPECT_EQ(d.last_transition().reason, +W::REASON_DUPLICATE_SERVICE);
+}
+
+// An ACK is voided by every outage evaluation, not only by bad samples: a device that comes back
+// after silence needs an ACK given after it is back.
+TEST(AuthorityAck, AnAckDuringADeviceSilenceDoesNotReArmTheDeviceWhenItReturns) {
+  Driver d;
+  d.activate();
+  d.mon.take_transitions();
+  for (int i = 0; i < 30; ++i) {  // 300 ms of silence, evaluated at 100 Hz
+    d.now += 10'000;
+    if (i == 20) d.ack();        // the operator acknowledges while the device is still silent
+    d.mon.evaluate(d.now);
+  }
+  ASSERT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  d.samples(15);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED) << "the ACK given during the silence re-armed";
+  d.ack();
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD);
+}
+
+TEST(AuthorityAck, AnAckWhileARequiredServiceIsStalledDoesNotCarryOver) {
+  AuthorityConfig cfg;
+  cfg.required_services = {"servo"};
+  Driver d(cfg);
+  heartbeat_t hb{};
+  hb.service = "servo";
+  hb.instance = "servo@h:1:1";
+  for (int i = 0; i < 12; ++i) {
+    d.mon.on_heartbeat(hb, d.now);
+    d.sample();
+  }
+  d.ack();
+  d.sample();
+  ASSERT_EQ(d.mon.state(), +A::STATE_HOLD);
+  for (int i = 0; i < 80; ++i) {  // the servo stalls (SIGSTOP): no heartbeat for 0.9 s
+    if (i == 70) d.ack();
+    d.sample();
+  }
+  ASSERT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  d.mon.on_heartbeat(hb, d.now);  // it resumes
+  d.samples(12);
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED) << "the ACK given during the stall re-armed";
+  d.ack();
+  d.mon.on_heartbeat(hb, d.now);
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD);
+}
+
+// A replayed ACK (its own stamp seconds old) is not the operator acknowledging now.
+TEST(AuthorityAck, AnAckStampedLongAgoIsIgnored) {
+  Driver d;
+  d.now = 10'000'000;
+  d.samples(12);
+  operator_event_t e{};
+  e.kind = operator_event_t::KIND_ACK;
+  e.source = "replayed";
+  e.utime = d.now - 5'000'000;
+  d.mon.on_operator(e, d.now);
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_REVOKED);
+  e.utime = d.now;
+  d.mon.on_operator(e, d.now);
+  d.sample();
+  EXPECT_EQ(d.mon.state(), +A::STATE_HOLD);
+}
