@@ -35,6 +35,8 @@ ServoConfig ServoConfig::from(Config& cfg) {
   c.ramp_time_s = cfg.get_double("servo.ramp_time_s", c.ramp_time_s, 0, 10);
   c.drift_bound_rad = cfg.get_double("servo.drift_bound_rad", c.drift_bound_rad, 0.001, 1);
   c.lease_periods = cfg.get_double("servo.lease_periods", c.lease_periods, 1, 1000);
+  c.state_max_age_s = cfg.get_double("servo.state_max_age_s", c.state_max_age_s, 0.001, 10);
+  c.state_rebind_s = cfg.get_double("servo.state_rebind_s", c.state_rebind_s, 0.01, 10);
   if (c.singularity_halt <= c.singularity_slow)
     throw ConfigError(cfg.source() + ": servo.singularity_halt must exceed singularity_slow");
   return c;
@@ -53,14 +55,42 @@ Servo::Servo(const RobotModel& model, const CollisionChecker* collision, ServoCo
   joint_names_ = model.joint_names();
 }
 
-void Servo::on_state(const follower_state_t& s, Micros) {
+namespace {
+// How far a follower's seq may move on between two states we hear (lost packets).
+constexpr int64_t kStateSeqWindow = 100;
+// A stamp older than max_age, or further in the future than it, is not fresh.
+bool stamp_fresh(Micros stamp, Micros now, Micros max_age) { return stamp > 0 && std::abs(now - stamp) <= max_age; }
+}  // namespace
+
+void Servo::on_state(const follower_state_t& s, Micros now) {
   if (s.joint_names != joint_names_) return;  // not our robot
-  for (int i = 0; i < n_; ++i) q_meas_[i] = s.position[i];
-  accepted_owner_ = s.accepted_owner;
-  if (!have_state_) {
-    have_state_ = true;
-    q_cmd_ = q_meas_;  // start from the measured state, never from a remembered one
+  if (!stamp_fresh(s.trace.utime_state, now, from_seconds(cfg_.state_max_age_s))) {
+    ++stale_states_;  // a replayed log's states, or a follower whose stamps are off
+    return;
   }
+  const bool followed_alive = have_state_ && now - state_rx_ <= from_seconds(cfg_.state_rebind_s);
+  if (followed_alive && (s.seq <= state_seq_ || s.seq > state_seq_ + kStateSeqWindow)) {
+    ++foreign_states_;  // not the stream we follow: a second follower, or a forged state
+    return;
+  }
+  if (!followed_alive) {
+    // A new stream (start-up, or the followed one went silent): start again from what it
+    // measures, never from a remembered state.
+    for (int i = 0; i < n_; ++i) q_meas_[i] = s.position[i];
+    q_cmd_ = q_meas_;
+    v_prev_.setZero();
+  }
+  for (int i = 0; i < n_; ++i) q_meas_[i] = s.position[i];
+  state_seq_ = s.seq;
+  state_rx_ = now;
+  accepted_owner_ = s.accepted_owner;
+  have_state_ = true;
+}
+
+void Servo::on_lease(const command_lease_t& l, Micros now) {
+  if (!stamp_fresh(l.utime, now, from_seconds(cfg_.authority_timeout_s))) return;
+  lease_holder_ = l.holder;
+  lease_rx_ = now;
 }
 
 void Servo::on_target(const target_t& t, Micros now) {
@@ -83,6 +113,11 @@ void Servo::on_joint_target(const joint_target_t& t, Micros now) {
 }
 
 void Servo::on_authority(const authority_t& a, Micros now) {
+  // A state evaluated long ago (a replayed log's ACTIVE) is not permission now.
+  if (!stamp_fresh(a.utime, now, from_seconds(cfg_.authority_timeout_s))) {
+    ++stale_authority_;
+    return;
+  }
   const bool moving = a.state == authority_t::STATE_ACTIVE || a.state == authority_t::STATE_DEGRADED;
   if (moving && a.grant_epoch != ramp_epoch_) {
     ramp_epoch_ = a.grant_epoch;
@@ -95,20 +130,20 @@ void Servo::on_authority(const authority_t& a, Micros now) {
 
 void Servo::on_command_heard(const joint_command_t& c, Micros now) {
   if (c.owner == owner_ && c.lease_id == lease_id_) return;
-  // While the follower executes our commands, anyone else on the channel is an intruder: keep
-  // the lease alive (the follower rejects the intruder) and say so. Standing by here would let
-  // the lease lapse and hand the arm to whoever is publishing (the rogue-command drill did).
-  if (accepted_owner_ == owner_) {
+  // Anyone else on the channel is an intruder unless the authority announced it: keep
+  // commanding (the follower refuses it) and say so. Standing by for an unknown owner would let
+  // the lease lapse and hand the arm to whoever is publishing.
+  const bool announced = lease_rx_ >= 0 && now - lease_rx_ <= from_seconds(cfg_.authority_timeout_s) &&
+                         !lease_holder_.empty() && c.owner == lease_holder_;
+  if (!announced) {
     ++intruder_commands_;
     intruder_owner_ = c.owner;
     intruder_seen_ = now;
     return;
   }
-  if (c.lease_id < lease_id_) {  // an older servo holds the channel: stand by and say so
-    conflict_ = true;
-    conflict_owner_ = c.owner;
-    conflict_seen_ = now;
-  }
+  conflict_ = true;  // the authority named the other servo: stand by and say so
+  conflict_owner_ = c.owner;
+  conflict_seen_ = now;
 }
 
 int8_t Servo::effective_authority(Micros now) const {
@@ -296,9 +331,14 @@ std::optional<joint_command_t> Servo::step(Micros now) {
     return c;
   }
   const Micros max_age = from_seconds(cfg_.target_max_age_s);
-  const bool target_ok = have_target_ && now - target_rx_ <= max_age && target_.trace.utime_mapped >= grant_time_;
+  // Age is since arrival and since acquisition (the device's stamp, carried by the trace): a
+  // target that arrives on time but was sampled long ago is as stale as a missing one.
+  auto fresh = [&](Micros rx, const trace_t& tr) {
+    return now - rx <= max_age && (tr.utime_acquire <= 0 || std::abs(now - tr.utime_acquire) <= max_age);
+  };
+  const bool target_ok = have_target_ && fresh(target_rx_, target_.trace) && target_.trace.utime_mapped >= grant_time_;
   // A leader arm's joint target, when it is the fresher input and its gate lets it move.
-  const bool joint_ok = have_joint_target_ && joint_target_.engaged && now - joint_target_rx_ <= max_age &&
+  const bool joint_ok = have_joint_target_ && joint_target_.engaged && fresh(joint_target_rx_, joint_target_.trace) &&
                         joint_target_.trace.utime_mapped >= grant_time_ && (!target_ok || joint_target_rx_ >= target_rx_);
   if (auth == authority_t::STATE_HOLD || (!target_ok && !joint_ok)) {
     v_prev_.setZero();
@@ -392,9 +432,14 @@ std::optional<joint_command_t> Servo::step(Micros now) {
   c.scale_velocity = s_vel * s_acc;
   v_prev_ = v_out;
 
-  q_cmd_ += dq;
-  // Never run ahead of the real arm by more than the drift bound (contact, saturation).
-  for (int i = 0; i < n_; ++i) q_cmd_[i] = std::clamp(q_cmd_[i], q_meas_[i] - cfg_.drift_bound_rad, q_meas_[i] + cfg_.drift_bound_rad);
+  // Never run ahead of the real arm by more than the drift bound (contact, saturation), and let
+  // the correction move no joint faster than its velocity limit: a jump in the measured state
+  // (a forged or replayed state) cannot make the command jump.
+  for (int i = 0; i < n_; ++i) {
+    const double vmax_step = model_.joint_limits()[i].velocity * cfg_.velocity_scale * dt;
+    const double next = std::clamp(q_cmd_[i] + dq[i], q_meas_[i] - cfg_.drift_bound_rad, q_meas_[i] + cfg_.drift_bound_rad);
+    q_cmd_[i] += std::clamp(next - q_cmd_[i], -vmax_step, vmax_step);
+  }
 
   c.position.assign(q_cmd_.data(), q_cmd_.data() + n_);
   c.velocity.assign(v_out.data(), v_out.data() + n_);

@@ -9,8 +9,12 @@
 //      joint position margins (a joint slows in its margin and stops at its limit; motion out of
 //      the limit is free).
 // It integrates its own commanded state (never stale feedback) and keeps it within a drift bound
-// of the measured state. Without ACTIVE/DEGRADED authority it commands HOLD (REVOKED: hold the
-// measured position). Exactly one servo commands: one that hears an older lease goes standby.
+// of the measured state; the drift correction is itself rate-limited, so a jump in the measured
+// state cannot make the command jump. It follows one follower's state stream (seq continuous,
+// stamp fresh); another stream (a second follower, a replayed log) is ignored and counted.
+// Without ACTIVE/DEGRADED authority it commands HOLD (REVOKED: hold the measured position).
+// Exactly one servo commands: the one the authority announces on TETHER_LEASE; a servo stands
+// by only for another announced holder, never for an unknown owner on the bus.
 #include <Eigen/Dense>
 #include <kdl/chainjnttojacsolver.hpp>
 #include <memory>
@@ -51,6 +55,8 @@ struct ServoConfig {
   double ramp_time_s = 0.3;            // [s] twist ramps from 0 to 1 after every grant
   double drift_bound_rad = 0.05;       // [rad] commanded state stays this close to measured
   double lease_periods = 5;            // lease expiry = now + this many periods
+  double state_max_age_s = 0.05;       // [s] a follower state stamped longer ago is ignored
+  double state_rebind_s = 0.2;         // [s] the followed state stream silent this long: follow a new one
 
   static ServoConfig from(Config& cfg);
   Micros period_us() const { return period_from_rate_hz(rate_hz); }
@@ -68,6 +74,8 @@ class Servo {
   // fresher input and engaged; joints matched by name.
   void on_joint_target(const joint_target_t& t, Micros now_us);
   void on_authority(const authority_t& a, Micros now_us);
+  // The authority's announcement of who holds the command lease (TETHER_LEASE).
+  void on_lease(const command_lease_t& l, Micros now_us);
   // Every TETHER_COMMAND heard, including our own (ignored).
   void on_command_heard(const joint_command_t& c, Micros now_us);
 
@@ -78,6 +86,10 @@ class Servo {
   std::optional<joint_command_t> shutdown_command(Micros now_us);
 
   bool in_conflict() const { return conflict_; }
+  // Follower states ignored: from another stream than the one followed, or stamped too long ago.
+  int64_t foreign_states() const { return foreign_states_; }
+  int64_t stale_states() const { return stale_states_; }
+  int64_t stale_authority() const { return stale_authority_; }
   // Commands from another owner heard while the follower executes ours.
   int64_t intruder_commands() const { return intruder_commands_; }
   const std::string& intruder_owner() const { return intruder_owner_; }
@@ -103,6 +115,11 @@ class Servo {
   int n_;
 
   bool have_state_ = false;
+  int64_t state_seq_ = -1;     // seq of the last state of the followed stream
+  Micros state_rx_ = -1;
+  int64_t foreign_states_ = 0, stale_states_ = 0, stale_authority_ = 0;
+  std::string lease_holder_;
+  Micros lease_rx_ = -1;
   Eigen::VectorXd q_meas_, q_cmd_, v_prev_;
   std::vector<std::string> joint_names_;
   bool have_target_ = false;

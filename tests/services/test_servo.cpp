@@ -27,6 +27,30 @@ std::vector<Obstacle> table() {
   return {t};
 }
 
+// A follower state as the follower sends it: the next seq of one stream, stamped now.
+follower_state_t stamped(follower_state_t s, Micros now) {
+  static int64_t seq = 0;
+  s.seq = ++seq;
+  s.trace.utime_state = now;
+  return s;
+}
+
+// An authority message as the authority sends it: evaluated now.
+authority_t stamped(authority_t a, Micros now) {
+  a.utime = now;
+  return a;
+}
+
+// The authority's announcement that `holder` holds the command lease.
+command_lease_t lease_for(const std::string& holder, Micros now) {
+  command_lease_t l{};
+  l.utime = now;
+  l.service = "servo";
+  l.holder = holder;
+  l.num_instances = 1;
+  return l;
+}
+
 // An ideal follower (optionally late by `delay` cycles) around one servo.
 struct Loop {
   Loop(const std::string& robot, bool with_table = false, ServoConfig cfg = {})
@@ -42,7 +66,7 @@ struct Loop {
     s.num_joints = static_cast<int16_t>(q.size());
     s.joint_names = model.joint_names();
     s.position.assign(q.data(), q.data() + q.size());
-    servo.on_state(s, now);
+    servo.on_state(stamped(s, now), now);
   }
   void grant(int64_t epoch, int8_t state = authority_t::STATE_ACTIVE, double scale = 1.0) {
     authority_t a{};
@@ -50,7 +74,7 @@ struct Loop {
     a.scale = scale;
     a.grant_epoch = epoch;
     a.since_utime = now;
-    servo.on_authority(a, now);
+    servo.on_authority(stamped(a, now), now);
     auth = a;
   }
   void target(const Eigen::Isometry3d& T, double gripper = 1.0) {
@@ -69,7 +93,7 @@ struct Loop {
     if (refresh) {
       last_target.trace.utime_mapped = now;
       servo.on_target(last_target, now);
-      servo.on_authority(auth, now);
+      servo.on_authority(stamped(auth, now), now);
     }
     auto c = servo.step(now);
     EXPECT_TRUE(c.has_value());
@@ -140,10 +164,10 @@ TEST(Servo, HoldsWithoutAuthorityAndRevokedHoldsTheMeasuredPosition) {
   Eigen::VectorXd moved = l.q;
   moved[0] += 0.01;
   s.position.assign(moved.data(), moved.data() + 7);
-  l.servo.on_state(s, l.now);
+  l.servo.on_state(stamped(s, l.now), l.now);
   l.grant(1, authority_t::STATE_REVOKED, 0.0);
   l.now += 2000;
-  l.servo.on_authority(l.auth, l.now);
+  l.servo.on_authority(stamped(l.auth, l.now), l.now);
   const auto r = *l.servo.step(l.now);
   EXPECT_EQ(r.mode, +joint_command_t::MODE_HOLD_MEASURED);
   EXPECT_DOUBLE_EQ(r.position[0], moved[0]);
@@ -160,7 +184,7 @@ TEST(Servo, StaleOrPreGrantTargetsAreNotFollowed) {
   goal.translation().x() += 0.1;
   l.target(goal);
   l.now += 150'000;  // the target is 150 ms old
-  l.servo.on_authority(l.auth, l.now);
+  l.servo.on_authority(stamped(l.auth, l.now), l.now);
   EXPECT_EQ(l.servo.step(l.now)->mode, +joint_command_t::MODE_HOLD);
   // A fresh grant: a target computed before it must not be followed.
   l.grant(2);
@@ -207,13 +231,13 @@ TEST_P(ServoSingularity, StartingAtASingularPoseMotionThatLowersTheConditionNumb
   s.num_joints = static_cast<int16_t>(l.q.size());
   s.joint_names = l.model.joint_names();
   s.position.assign(l.q.data(), l.q.data() + l.q.size());
-  fresh.on_state(s, l.now);
+  fresh.on_state(stamped(s, l.now), l.now);
   authority_t a{};
   a.state = authority_t::STATE_ACTIVE;
   a.scale = 1;
   a.grant_epoch = 1;
   a.since_utime = l.now;
-  fresh.on_authority(a, l.now);
+  fresh.on_authority(stamped(a, l.now), l.now);
   Eigen::Isometry3d goal = l.model.forward_kinematics(l.q);
   goal.translation() += Eigen::Vector3d(0.15, 0.05, -0.25);
   target_t t{};
@@ -225,13 +249,13 @@ TEST_P(ServoSingularity, StartingAtASingularPoseMotionThatLowersTheConditionNumb
     l.now += 2000;
     t.trace.utime_mapped = l.now;
     fresh.on_target(t, l.now);
-    fresh.on_authority(a, l.now);
+    fresh.on_authority(stamped(a, l.now), l.now);
     const auto c = *fresh.step(l.now);
     if (first_cond < 0) first_cond = c.condition_number;
     last_cond = c.condition_number;
     q = Eigen::Map<const Eigen::VectorXd>(c.position.data(), c.position.size());
     s.position = c.position;
-    fresh.on_state(s, l.now);
+    fresh.on_state(stamped(s, l.now), l.now);
   }
   EXPECT_GT(first_cond, 30);
   EXPECT_LT(last_cond, 17);
@@ -334,44 +358,158 @@ TEST(Servo, ApproachIntoTheTableStopsAtTheHardDistanceAndRetreatIsFree) {
   EXPECT_GT(l.tcp().translation().z(), z0 + 0.03);
 }
 
-TEST(Servo, TwoServosAtOnceOnlyTheOlderCommands) {
+TEST(Servo, TwoServosAtOnceOnlyTheAnnouncedOneCommands) {
   const RobotModel model = RobotModel::load_urdf_file(urdf("arm7"));
-  Servo older(model, nullptr, {}, "servo@a", 100), newer(model, nullptr, {}, "servo@b", 200);
+  Servo a(model, nullptr, {}, "servo@a", 200), b(model, nullptr, {}, "servo@b", 100);
   follower_state_t s{};
   s.num_joints = 7;
   s.joint_names = model.joint_names();
   const Eigen::VectorXd q = home("arm7");
   s.position.assign(q.data(), q.data() + 7);
   Micros now = 1'000'000;
-  older.on_state(s, now);
-  newer.on_state(s, now);
-  int older_sent = 0, newer_sent = 0;
+  int a_sent = 0, b_sent = 0;
   for (int k = 0; k < 100; ++k) {
     now += 2000;
-    auto a = older.step(now), b = newer.step(now);
-    if (a) {
-      ++older_sent;
-      newer.on_command_heard(*a, now);
-      older.on_command_heard(*a, now);
+    a.on_state(stamped(s, now), now);
+    b.on_state(stamped(s, now), now);
+    a.on_lease(lease_for("servo@a", now), now);  // the authority names a (b's smaller lease id does not matter)
+    b.on_lease(lease_for("servo@a", now), now);
+    auto ca = a.step(now), cb = b.step(now);
+    if (ca) {
+      ++a_sent;
+      b.on_command_heard(*ca, now);
     }
-    if (b) {
-      ++newer_sent;
-      older.on_command_heard(*b, now);
+    if (cb) {
+      ++b_sent;
+      a.on_command_heard(*cb, now);
     }
   }
-  EXPECT_EQ(older_sent, 100);
-  EXPECT_LE(newer_sent, 1) << "the newer servo kept commanding";
-  EXPECT_TRUE(newer.in_conflict());
-  EXPECT_EQ(newer.conflict_owner(), "servo@a");
-  EXPECT_FALSE(older.in_conflict());
-  // The older one goes away: after its lease lapses the newer one takes over.
+  EXPECT_EQ(a_sent, 100);
+  EXPECT_LE(b_sent, 1) << "the servo the authority did not name kept commanding";
+  EXPECT_TRUE(b.in_conflict());
+  EXPECT_EQ(b.conflict_owner(), "servo@a");
+  EXPECT_FALSE(a.in_conflict());
+  // a goes away and the authority names b: once a's lease has lapsed b commands.
   int took_over_at = -1;
   for (int k = 0; k < 20 && took_over_at < 0; ++k) {
     now += 2000;
-    if (newer.step(now)) took_over_at = k;
+    b.on_state(stamped(s, now), now);
+    b.on_lease(lease_for("servo@b", now), now);
+    if (b.step(now)) took_over_at = k;
   }
   EXPECT_GE(took_over_at, 3);
   EXPECT_LE(took_over_at, 6);
+}
+
+// After a lapse the real servo never stands by for an owner the authority did not announce,
+// whatever lease id it shows (an older-looking lease id used to win).
+TEST(Servo, AnUnannouncedOwnerNeverMakesTheServoStandBy) {
+  const RobotModel model = RobotModel::load_urdf_file(urdf("arm7"));
+  Servo servo(model, nullptr, {}, "servo@a", 100);
+  follower_state_t s{};
+  s.num_joints = 7;
+  s.joint_names = model.joint_names();
+  const Eigen::VectorXd q = home("arm7");
+  s.position.assign(q.data(), q.data() + 7);
+  s.accepted_owner = "";  // the follower's lease lapsed: nobody holds it
+  Micros now = 2'000'000;
+  joint_command_t other{};
+  other.owner = "servo@old";
+  other.lease_id = 1;
+  int sent = 0;
+  for (int k = 0; k < 50; ++k) {
+    now += 2000;
+    servo.on_state(stamped(s, now), now);
+    servo.on_lease(lease_for("servo@a", now), now);
+    servo.on_command_heard(other, now);
+    if (servo.step(now)) ++sent;
+  }
+  EXPECT_EQ(sent, 50);
+  EXPECT_FALSE(servo.in_conflict());
+}
+
+// A jump in the measured state (a second follower, a replayed log, a forged state) cannot make
+// the command jump: the drift correction moves no joint faster than its velocity limit.
+TEST(Servo, AJumpInTheMeasuredStateMovesTheCommandNoFasterThanTheVelocityLimit) {
+  Loop l("arm7");
+  Eigen::Isometry3d goal = l.tcp();
+  goal.translation().x() += 0.05;
+  l.target(goal);
+  for (int k = 0; k < 50; ++k) l.cycle();
+  const auto before = l.cycle();
+  Eigen::VectorXd jumped = l.q;
+  jumped[0] += 0.5;  // the measured state says joint1 is 0.5 rad elsewhere
+  follower_state_t s{};
+  s.num_joints = 7;
+  s.joint_names = l.model.joint_names();
+  s.position.assign(jumped.data(), jumped.data() + 7);
+  l.servo.on_state(stamped(s, l.now), l.now);
+  l.now += 2000;
+  l.servo.on_target(l.last_target, l.now);
+  l.servo.on_authority(stamped(l.auth, l.now), l.now);
+  const auto after = *l.servo.step(l.now);
+  const double vmax_step = l.model.joint_limits()[0].velocity * 0.002;
+  EXPECT_LE(std::abs(after.position[0] - before.position[0]), vmax_step + 1e-9);
+}
+
+// The servo follows one state stream: another one (its own numbering, 0.3 rad elsewhere) is
+// ignored and counted, and so is a state stamped long ago (a replayed log).
+TEST(Servo, AStateStreamThatIsNotTheFollowersOrIsStaleIsIgnoredAndCounted) {
+  Loop l("arm7");
+  for (int k = 0; k < 20; ++k) l.cycle();
+  follower_state_t other{};
+  other.num_joints = 7;
+  other.joint_names = l.model.joint_names();
+  Eigen::VectorXd elsewhere = l.q;
+  elsewhere[0] -= 0.3;
+  other.position.assign(elsewhere.data(), elsewhere.data() + 7);
+  other.seq = 1'000'000;  // a second follower's numbering
+  other.trace.utime_state = l.now;
+  l.servo.on_state(other, l.now);
+  EXPECT_EQ(l.servo.foreign_states(), 1);
+  follower_state_t replayed = other;
+  replayed.seq = 0;
+  replayed.trace.utime_state = l.now - 5'000'000;
+  l.servo.on_state(replayed, l.now);
+  EXPECT_EQ(l.servo.stale_states(), 1);
+  l.grant(1, authority_t::STATE_REVOKED, 0.0);
+  l.now += 2000;
+  l.servo.on_authority(stamped(l.auth, l.now), l.now);
+  // REVOKED holds the measured position: the followed stream's, not the other one's.
+  EXPECT_NEAR(l.servo.step(l.now)->position[0], l.q[0], 1e-9);
+}
+
+// Age from the acquire stamp: a target that arrives on time but was sampled 200 ms ago (a relay
+// that delays every sample by a constant) is not followed.
+// A replayed ACTIVE (its own stamp seconds old) is not permission: the servo holds the measured
+// position as it does without authority.
+TEST(Servo, AnAuthorityMessageStampedLongAgoIsIgnored) {
+  Loop l("arm7");
+  l.grant(1, authority_t::STATE_REVOKED, 0.0);
+  for (int k = 0; k < 5; ++k) l.cycle();
+  authority_t replayed{};
+  replayed.state = authority_t::STATE_ACTIVE;
+  replayed.scale = 1;
+  replayed.grant_epoch = 7;
+  replayed.utime = l.now - 3'000'000;
+  l.now += 2000;
+  l.servo.on_authority(replayed, l.now);
+  EXPECT_EQ(l.servo.step(l.now)->mode, +joint_command_t::MODE_HOLD_MEASURED);
+  EXPECT_EQ(l.servo.stale_authority(), 1);
+}
+
+TEST(Servo, ATargetSampledLongAgoIsNotFollowedEvenIfItArrivesNow) {
+  Loop l("arm7");
+  Eigen::Isometry3d goal = l.tcp();
+  goal.translation().x() += 0.1;
+  l.target(goal);
+  for (int k = 0; k < 5; ++k) l.cycle();
+  l.now += 2000;
+  l.last_target.trace.utime_mapped = l.now;
+  l.last_target.trace.utime_acquire = l.now - 200'000;
+  l.servo.on_target(l.last_target, l.now);
+  l.servo.on_authority(stamped(l.auth, l.now), l.now);
+  EXPECT_EQ(l.servo.step(l.now)->mode, +joint_command_t::MODE_HOLD);
 }
 
 TEST(Servo, StableWithDelayedFeedback) {
@@ -406,13 +544,13 @@ TEST(Servo, AnIntruderOnTheCommandChannelDoesNotMakeTheOwningServoStandBy) {
   s.position.assign(q.data(), q.data() + 7);
   s.accepted_owner = "servo@a";  // the follower executes our commands
   Micros now = 2'000'000;
-  servo.on_state(s, now);
   joint_command_t rogue{};
   rogue.owner = "rogue";
   rogue.lease_id = 1;  // "older" than ours: an older servo would win, a rogue must not
   int sent = 0;
   for (int k = 0; k < 50; ++k) {
     now += 2000;
+    servo.on_state(stamped(s, now), now);
     servo.on_command_heard(rogue, now);
     if (servo.step(now)) ++sent;
   }

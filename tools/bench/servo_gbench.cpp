@@ -59,6 +59,7 @@ void servo_cycle(benchmark::State& state, const std::string& name, bool collisio
   s.joint_names = a.model->joint_names();
   s.position.assign(a.home.data(), a.home.data() + a.home.size());
   Micros now = 1'000'000;
+  s.trace.utime_state = now;  // the servo follows one stream of freshly stamped states
   servo.on_state(s, now);
   authority_t au{};
   au.state = authority_t::STATE_ACTIVE;
@@ -69,6 +70,7 @@ void servo_cycle(benchmark::State& state, const std::string& name, bool collisio
   target_t t{};
   for (int i = 0; i < 500; ++i) {  // past the ramp-in
     now += 2000;
+    au.utime = now;
     servo.on_authority(au, now);
     t.trace.utime_mapped = now;
     t.tcp_target = to_pose(home);
@@ -84,9 +86,12 @@ void servo_cycle(benchmark::State& state, const std::string& name, bool collisio
     t.trace.utime_mapped = now;
     t.tcp_target = to_pose(T);
     servo.on_target(t, now);
+    au.utime = now;
     servo.on_authority(au, now);
     const auto c = servo.step(now);
     s.position = c->position;
+    ++s.seq;
+    s.trace.utime_state = now;
     servo.on_state(s, now);
     benchmark::DoNotOptimize(c);
   }
