@@ -91,6 +91,13 @@ std::string default_control_socket(const std::string& deploy_name) {
   return dir + "/tether-supervisor-" + deploy_name + "-" + std::to_string(getuid()) + ".sock";
 }
 
+bool is_motion_path_binary(const std::string& command) {
+  static const std::set<std::string> kMotionPath = {
+      "tether-authority", "tether-mapper", "tether-leader", "tether-policy",    "tether-retarget",
+      "tether-servo",     "tether-follower-sim", "tether-hand-sim"};
+  return kMotionPath.count(std::filesystem::path(command).filename().string()) > 0;
+}
+
 DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) {
   Config cfg = Config::load_file(path);
   DeployFile d;
@@ -181,6 +188,10 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
     if (s.job && s.restart != RestartPolicy::kNever) throw ConfigError(where + ": a job cannot restart (restart = \"never\")");
     for (const auto& dep : s.depends_on)
       if (!names.count(dep)) throw ConfigError(where + ": depends_on \"" + dep + "\" is not a service listed before it");
+    if (is_motion_path_binary(s.command) && !s.required_for_motion)
+      throw ConfigError(where + ": " + std::filesystem::path(s.command).filename().string() +
+                        " is on the motion path: set required_for_motion = true (a restart of it must revoke "
+                        "and need a new ACK)");
     d.services.push_back(std::move(s));
   }
   cfg.finish();

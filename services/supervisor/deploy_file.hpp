@@ -53,8 +53,14 @@ struct DeployOverrides {
 };
 
 // Throws ConfigError with file:line and key on anything wrong: unknown keys, a missing command,
-// an unknown dependency or a dependency cycle, duplicate names, an unknown ${var}.
+// an unknown dependency or a dependency cycle, duplicate names, an unknown ${var}, a motion-path
+// stage that is not required_for_motion.
 DeployFile load_deploy_file(const std::string& path, const DeployOverrides& overrides);
+
+// Whether a command runs a stage between the device and the follower (or the authority): such a
+// service must be required_for_motion, so its restart revokes and needs a new ACK. A deploy file
+// that lists one without it is refused.
+bool is_motion_path_binary(const std::string& command);
 
 // "SIGINT" / "INT" / "2" -> the number; throws std::invalid_argument.
 int parse_signal(const std::string& s);

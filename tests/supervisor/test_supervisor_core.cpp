@@ -313,12 +313,31 @@ TEST(DeployFile, RejectsMistakesWithTheReason) {
   EXPECT_NE(error("[supervisor]\nname = \"x\"\n").find("no [[service]] entries"), std::string::npos);
 }
 
+// Nothing restarts into motion: a stage between the device and the follower that is not
+// required_for_motion could restart without a revoke. Such a deploy file cannot be loaded.
+TEST(DeployFile, AMotionPathStageThatIsNotRequiredForMotionIsRefused) {
+  DeployOverrides ov;
+  ov.log_dir = "/tmp/unused";
+  for (const char* bin : {"tether-mapper", "tether-servo", "tether-policy", "tether-leader", "tether-retarget"}) {
+    std::string why = "no error";
+    try {
+      load_deploy_file(write_deploy(std::string("[[service]]\nname = \"stage\"\ncommand = \"/opt/x/") + bin + "\"\n"), ov);
+    } catch (const ConfigError& e) {
+      why = e.what();
+    }
+    EXPECT_NE(why.find("is on the motion path: set required_for_motion = true"), std::string::npos) << bin << ": " << why;
+  }
+  EXPECT_NO_THROW(load_deploy_file(write_deploy("[[service]]\nname = \"m\"\ncommand = \"/opt/x/tether-mapper\"\nrequired_for_motion = true\n"), ov));
+  EXPECT_NO_THROW(load_deploy_file(write_deploy("[[service]]\nname = \"l\"\ncommand = \"/opt/x/tether-logger\"\n"), ov));
+}
+
 TEST(DeployFile, TheShippedDeployFilesLoad) {
   DeployOverrides ov;
   ov.log_dir = "/tmp/unused";
-  for (const char* f : {"sim-teleop.toml", "collect.toml", "drill.toml", "evaluate.toml"}) {
+  for (const char* f : {"sim-teleop.toml", "collect.toml", "drill.toml", "evaluate.toml", "calibrate-live.toml", "gamepad.toml",
+                        "viewer.toml", "hand.toml"}) {
     const DeployFile d = load_deploy_file(std::string(TETHER_SOURCE_DIR) + "/deploy/" + f, ov);
-    EXPECT_GE(d.services.size(), 7u) << f;
+    EXPECT_GE(d.services.size(), 6u) << f;
     for (const auto& s : d.services) EXPECT_TRUE(std::filesystem::exists(s.command)) << f << ": " << s.command;
   }
 }

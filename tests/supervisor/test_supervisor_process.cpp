@@ -149,6 +149,7 @@ required_for_motion = true
 name = "mapper"
 command = "${build}/services/mapper/tether-mapper"
 args = ["--config", "${config}"]
+required_for_motion = true
 [[service]]
 name = "servo"
 command = "${build}/services/servo/tether-servo"

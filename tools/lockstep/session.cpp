@@ -1,5 +1,7 @@
 #include "tools/lockstep/session.hpp"
 
+#include <algorithm>
+
 #include "common/channels.hpp"
 #include "common/frames.hpp"
 
@@ -76,6 +78,7 @@ struct LockstepSession::Observer {
 LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extra_nodes) : options_(std::move(options)) {
   LockstepOptions lo;
   lo.node.log_rejects = false;
+  lo.start_us = options_.start_us;
   ls_ = std::make_unique<Lockstep>(lo);
   follower_ = std::make_unique<FollowerSimNode>(options_.follower);
   if (options_.teleop) {
@@ -83,6 +86,10 @@ LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extr
     device_ = std::make_unique<DeviceSimNode>(options_.device);
   }
   servo_ = std::make_unique<ServoNode>(options_.servo);
+  // Every stage between the device and the servo is required for motion: a restarted mapper
+  // revokes and needs a new ACK, as the deploy files have it live.
+  auto& required = options_.authority.required_services;
+  if (mapper_ && std::find(required.begin(), required.end(), "mapper") == required.end()) required.push_back("mapper");
   if (!options_.log_dir.empty()) {
     LoggerOptions lo = options_.logger;
     lo.out_dir = options_.log_dir;

@@ -31,6 +31,8 @@ struct SessionOptions {
   // false: no device-sim and no mapper; a leader among extra_nodes (tether-policy, a replay)
   // drives the loop, and run_episode() is not available (use start_episode/finish_episode).
   bool teleop = true;
+  Micros start_us = 1'000'000;  // the lockstep clock's start (tether-replay's fixture starts later:
+                                // replayed processes run on its clock, which must not go negative)
   // Episode ids start here (ep000125 ...): shards of one collection run side by side without
   // two episodes sharing an id.
   int first_episode_index = 0;
