@@ -89,6 +89,10 @@ endforeach()
 add_test(NAME fault.authority_drill_live
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_drill.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7713)
 set_tests_properties(fault.authority_drill_live PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live drill: PASS")
+# The copied-lease, replay-onto-bus and constant-delay drills live, against one supervised loop.
+add_test(NAME fault.impostor_drills_live
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_impostors.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7721)
+set_tests_properties(fault.impostor_drills_live PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live impostors: PASS")
 
 # Replay tests: lcm-logplayer into live services, against tests/fixtures/replay.
 tether_gtest(test_replay replay/test_replay.cpp)

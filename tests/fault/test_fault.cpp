@@ -55,6 +55,9 @@ class StalenessBlindAuthority final : public Node {
       authority_t a = core_.message(now);
       a.seq = seq_++;
       ctx.publish(channel::kAuthority, a);
+      command_lease_t l = core_.lease(now);  // the follower grants only to the announced servo
+      l.seq = a.seq;
+      ctx.publish(channel::kLease, l);
     });
   }
 

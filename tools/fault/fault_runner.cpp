@@ -18,7 +18,13 @@ using A = authority_t;
 
 namespace {
 constexpr Micros kTick_us = 1000;  // 1 kHz: the resolution of steps, the relay and floods
+// Live: a follower state published just before the follower heard a revoke can reach the judge
+// after the judge heard it (two multicast hops on a shared machine).
+constexpr Micros kFollowerGrace_us = 10'000;
+// Live: the drill's episode reset (published at t0) reaches the simulator within this.
+constexpr Micros kResetSettle_us = 50'000;
 const char* kRogueOwner = "rogue";
+const std::string kForgedMark = " (forged by tether-fault)";
 std::string fmt(double v, const char* f = "%.3f") {
   char b[64];
   std::snprintf(b, sizeof b, f, v);
@@ -48,14 +54,26 @@ void FaultRunner::setup(NodeContext& ctx) {
   });
   ctx.subscribe<joint_command_t>(channel::kCommand, [this](const joint_command_t& c, const ReceiveInfo& i) {
     if (c.owner == kRogueOwner) return;
+    // What the drill itself put on the bus (forged copies, replayed commands) is not the servo's.
+    if (c.seq >= forged_seq_floor() || i.now_us - c.trace.utime_command > 500'000) return;
+    // Only a position command's target is applied: a HOLD_MEASURED command carries the measured
+    // state, which jumps with an episode reset.
+    double step = 0;
+    if (have_command_ && c.mode == joint_command_t::MODE_POSITION && last_command_.position.size() == c.position.size())
+      for (size_t k = 0; k < c.position.size(); ++k) step = std::max(step, std::abs(c.position[k] - last_command_.position[k]));
+    last_command_ = c;
+    have_command_ = true;
     feedback_.on_command(c, i.now_us);
-    if (started_ && !finished_) obs_.commands.push_back({i.now_us, c.mode, c.authority_state});
+    if (started_ && !finished_) obs_.commands.push_back({i.now_us, c.mode, c.authority_state, step});
   });
   ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) {
+    if (i.now_us - s.trace.utime_state > 500'000) return;  // replayed by replay_bus
+    if (s.robot.size() > kForgedMark.size() && s.robot.compare(s.robot.size() - kForgedMark.size(), kForgedMark.size(), kForgedMark) == 0)
+      return;  // our own forged_state (the services do not read robot; the drill marks it there)
     last_state_ = s;
     have_state_ = true;
     if (started_ && !finished_)
-      obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2])});
+      obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2]), s.mode});
   });
   ctx.subscribe<operator_event_t>(channel::kOperator, [this](const operator_event_t& e, const ReceiveInfo& i) {
     if (e.kind == operator_event_t::KIND_ACK && started_ && !finished_) obs_.acks.push_back(i.now_us);
@@ -77,6 +95,10 @@ void FaultRunner::setup(NodeContext& ctx) {
   ctx_ = &ctx;
   relay_sub_ = ctx.lcm().subscribe(channel::kDeviceUpstream, &FaultRunner::on_upstream, this);
   relay_sub_->setQueueCapacity(kDefaultQueueCapacity);
+  if (std::any_of(sc_.steps.begin(), sc_.steps.end(), [](const FaultStep& st) { return st.action == "replay_bus"; })) {
+    record_sub_ = ctx.lcm().subscribe("TETHER_.*", &FaultRunner::on_record, this);
+    record_sub_->setQueueCapacity(kDefaultQueueCapacity);
+  }
   ctx.add_timer("fault", kTick_us, [this, &ctx](Micros now) { tick(ctx, now); });
 }
 
@@ -170,6 +192,49 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
       ctx.publish(channel::kCommand, c);
     }
   }
+  for (auto& r : forgers_) {
+    const FaultStep& st = sc_.steps[r.step];
+    for (; r.next <= now && r.next < r.until && have_command_ && have_state_; r.next += r.period) {
+      joint_command_t c = last_command_;  // the live owner, lease and expiry, copied from the bus
+      c.seq = std::numeric_limits<int64_t>::max() - forged_seq_++;  // past anything the servo will send
+      c.trace.utime_command = now;
+      c.mode = joint_command_t::MODE_POSITION;
+      c.position = last_state_.position;
+      for (auto& q : c.position) q += st.value > 0 ? st.value : 0.3;  // [rad] a jump if applied
+      ctx.publish(channel::kCommand, c);
+    }
+  }
+  for (auto& r : state_forgers_) {
+    const FaultStep& st = sc_.steps[r.step];
+    for (; r.next <= now && r.next < r.until && have_state_; r.next += r.period) {
+      // The follower's last state, `value` rad away on every joint, numbered as its next one:
+      // what a second follower or a forger would put in the servo's feedback.
+      follower_state_t s = last_state_;
+      s.robot += kForgedMark;
+      forged_state_seq_ = std::max(forged_state_seq_ + 1, last_state_.seq + 1);
+      s.seq = forged_state_seq_;
+      s.trace.utime_state = now;
+      for (auto& q : s.position) q += st.value > 0 ? st.value : 0.3;
+      ctx.publish(channel::kState, s);
+    }
+  }
+  for (auto& r : impostors_) {
+    const FaultStep& st = sc_.steps[r.step];
+    for (; r.next <= now && r.next < r.until; r.next += r.period) {
+      heartbeat_t hb{};
+      hb.seq = impostor_seq_++;
+      hb.utime = now;
+      hb.service = st.target;
+      hb.instance = st.target + "@impostor";
+      hb.status = heartbeat_t::STATUS_OK;
+      hb.status_text = "a second instance (tether-fault impostor_service)";
+      ctx.publish(channel::kHeartbeat, hb);
+    }
+  }
+  while (replay_next_ < replay_queue_.size() && replay_queue_[replay_next_].t <= now) {
+    const Recorded& r = replay_queue_[replay_next_++];
+    ctx.publish_raw(r.channel, r.data.data(), r.data.size());
+  }
   if (now >= next_indication_) {
     obs_.indications.push_back({now, feedback_.status_line(now)});
     next_indication_ = now + 50'000;
@@ -197,7 +262,7 @@ void FaultRunner::publish_fault(NodeContext& ctx, const FaultStep& st, const std
   e.phase = phase;
   nlohmann::json p = {{"action", st.action}, {"at_s", st.at_s}, {"duration_s", st.duration_s}, {"value", st.value}};
   if (st.action == "relay_delay") p["delay_s"] = st.delay_s;
-  if (st.action == "flood" || st.action == "rogue_command") p["rate_hz"] = st.rate_hz;
+  if (st.action == "flood" || st.action == "rogue_command" || st.action == "forged_command") p["rate_hz"] = st.rate_hz;
   e.parameters = p.dump();
   ctx.publish(channel::kFault, e);
 }
@@ -229,6 +294,26 @@ void FaultRunner::inject(NodeContext& ctx, size_t i, Micros now) {
     } else if (st.action == "rogue_command") {
       const Micros period = std::max<Micros>(1, static_cast<Micros>(1e6 / st.rate_hz));
       rogues_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 1.0), now, period});
+    } else if (st.action == "forged_command") {
+      const Micros period = std::max<Micros>(1, static_cast<Micros>(1e6 / st.rate_hz));
+      forgers_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 1.0), now, period});
+    } else if (st.action == "forged_state") {
+      const Micros period = std::max<Micros>(1, static_cast<Micros>(1e6 / st.rate_hz));
+      state_forgers_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 0.01), now, period});
+    } else if (st.action == "impostor_service") {
+      if (st.target.empty()) err = "impostor_service needs a target service";
+      impostors_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 1.0), now, 200'000});
+    } else if (st.action == "replay_bus") {
+      // Replay what was recorded in the first duration_s of the run (or all of it), from now on.
+      if (record_sub_) {
+        ctx.lcm().unsubscribe(record_sub_);
+        record_sub_ = nullptr;
+      }
+      const Micros from = recording_.empty() ? now : recording_.front().t;
+      const Micros span = st.duration_s > 0 ? from_seconds(st.duration_s) : now - from;
+      for (const auto& r : recording_)
+        if (r.t - from <= span) replay_queue_.push_back({now + (r.t - from), r.channel, r.data});
+      recording_.clear();
     } else if (st.action == "kill_service") {
       err = processes_.kill(st.target, st, now);
     } else if (st.action == "stop_service") {
@@ -297,7 +382,21 @@ void FaultRunner::relay(NodeContext& ctx, const Bytes& s, Micros now) {
   ctx.publish_raw(channel::kDevice, s.data(), s.size());
 }
 
+// Channels a log replayed onto the bus would carry that can cause or permit motion; not the
+// drill's own (fault, watchdog, episode) or the cameras (bulk, no motion).
+void FaultRunner::on_record(const lcm::ReceiveBuffer* rb, const std::string& channel) {
+  if (!started_ || channel == channel::kFault || channel == channel::kWatchdog || channel == channel::kEpisode ||
+      channel == channel::kDeviceUpstream || channel.rfind(channel::kCameraPrefix, 0) == 0)
+    return;
+  const auto* d = static_cast<const uint8_t*>(rb->data);
+  recording_.push_back({ctx_->now_us(), channel, Bytes(d, d + rb->data_size)});
+}
+
 void FaultRunner::on_shutdown(NodeContext& ctx) {
+  if (record_sub_) {
+    ctx.lcm().unsubscribe(record_sub_);
+    record_sub_ = nullptr;
+  }
   if (relay_sub_) {
     ctx.lcm().unsubscribe(relay_sub_);
     relay_sub_ = nullptr;
@@ -484,6 +583,20 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
     }
     add_run("no motion command while REVOKED", "0 position commands", std::to_string(motion) + " (of " + std::to_string(motion + holds) + ")",
             motion == 0);
+    // What the follower applied, from its own state stream: it follows position commands only in
+    // MODE_FOLLOWING, and leaves it the moment it hears REVOKED (its own authority check). Live,
+    // a state may be on the wire while the revoke is: kFollowerGrace_us, not the servo's 50 ms.
+    const Micros follower_grace = mode == "live" ? kFollowerGrace_us : 0;
+    int following = 0, states_in = 0;
+    for (const auto& st : obs.states) {
+      bool in = false;
+      for (const auto& [a, b] : revoked) in |= st.t > a + follower_grace && st.t < b;
+      if (!in) continue;
+      ++states_in;
+      following += st.mode == follower_state_t::MODE_FOLLOWING;
+    }
+    add_run("no position applied by the follower while REVOKED", "0 states following",
+            std::to_string(following) + " (of " + std::to_string(states_in) + ")", following == 0);
   }
   if (sc.recovery_only_after_ack) {
     int arms = 0, unacked = 0;
@@ -504,10 +617,18 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
             obs.final_state >= 0 ? std::string(authority_state_name(obs.final_state)) + " (" + obs.final_reason.substr(0, 40) + ")" : "none",
             obs.final_state >= 0 && ("|" + sc.final_state + "|").find("|" + std::string(authority_state_name(obs.final_state)) + "|") != std::string::npos);
   if (sc.max_follower_step_m >= 0) {
+    // The drill's episode reset at t0 teleports the simulated arm home: that jump is not a step.
     double worst = 0;
-    for (size_t k = 1; k < obs.states.size(); ++k) worst = std::max(worst, (obs.states[k].tcp - obs.states[k - 1].tcp).norm());
+    for (size_t k = 1; k < obs.states.size(); ++k)
+      if (obs.states[k - 1].t > obs.t0 + kResetSettle_us) worst = std::max(worst, (obs.states[k].tcp - obs.states[k - 1].tcp).norm());
     add_run("largest follower step", "<= " + fmt(sc.max_follower_step_m * 1000, "%.1f") + " mm", fmt(worst * 1000, "%.2f") + " mm",
             !obs.states.empty() && worst <= sc.max_follower_step_m);
+  }
+  if (sc.max_command_step_rad >= 0) {
+    double worst = 0;
+    for (const auto& c : obs.commands) worst = std::max(worst, c.step_rad);
+    add_run("largest servo command step", "<= " + fmt(sc.max_command_step_rad, "%.4f") + " rad", fmt(worst, "%.4f") + " rad",
+            !obs.commands.empty() && worst <= sc.max_command_step_rad);
   }
   for (const auto& c : sc.counters) {
     int64_t v = 0;

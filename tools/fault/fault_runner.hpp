@@ -43,10 +43,12 @@ struct FaultObservations {
   struct Command {
     Micros t;
     int8_t mode, authority_state;
+    double step_rad = 0;  // largest joint change from the servo's previous command
   };
   struct State {
     Micros t;
     Eigen::Vector3d tcp;
+    int8_t mode = 0;  // follower_state_t::MODE_*: FOLLOWING = it applies position commands
   };
   struct Indication {
     Micros t;
@@ -145,7 +147,26 @@ class FaultRunner final : public Node {
     Micros until, next;
     Micros period;
   };
-  std::vector<Emitter> floods_, rogues_;
+  std::vector<Emitter> floods_, rogues_, forgers_, impostors_, state_forgers_;
+  // forged_command copies the live owner and lease from the servo's commands.
+  joint_command_t last_command_{};
+  bool have_command_ = false;
+  int64_t forged_seq_ = 0, impostor_seq_ = 0;
+  int64_t forged_state_seq_ = -1;  // forged_state: continues the follower's own numbering
+  // replay_bus: what the bus carried since the start (motion-relevant channels), replayed at the
+  // injection with its original spacing, as lcm-logplayer onto a live bus would.
+  struct Recorded {
+    Micros t;
+    std::string channel;
+    Bytes data;
+  };
+  std::vector<Recorded> recording_;
+  std::vector<Recorded> replay_queue_;  // with their release times
+  size_t replay_next_ = 0;
+  lcm::Subscription* record_sub_ = nullptr;
+  void on_record(const lcm::ReceiveBuffer* rb, const std::string& channel);
+  // Forged copies are numbered from INT64_MAX down; the servo's never get near.
+  static constexpr int64_t forged_seq_floor() { return int64_t{1} << 40; }
   follower_state_t last_state_{};
   bool have_state_ = false;
   Bytes last_upstream_;

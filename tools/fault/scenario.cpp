@@ -15,6 +15,8 @@ const std::vector<std::string> kFaultActions = {
     "release_clutch", "cover_tracker", "freeze_device_stamp", "repeat_packets", "nan_sample", "low_confidence", "rate_drop",
     // the channel, through the relay (device samples) or from outside
     "relay_drop", "relay_delay", "relay_reorder", "relay_duplicate", "flood", "rogue_command",
+    // impostors: a copy of the live lease, a second instance of a service, a log replayed onto the bus
+    "forged_command", "impostor_service", "replay_bus", "forged_state",
     // processes
     "kill_service", "stop_service", "restart_service"};
 
@@ -76,6 +78,7 @@ Scenario load_scenario(Config& cfg) {
     alts = bar == std::string::npos ? "" : alts.substr(bar + 1);
   }
   sc.max_follower_step_m = cfg.get_double("expect.max_follower_step_m", -1, -1, 10);
+  sc.max_command_step_rad = cfg.get_double("expect.max_command_step_rad", -1, -1, 10);
   for (size_t i = 0, n = cfg.array_size("expect.counter"); i < n; ++i) {
     const std::string k = "expect.counter[" + std::to_string(i) + "].";
     CounterExpectation c;

@@ -57,6 +57,7 @@ struct Scenario {
   bool recovery_only_after_ack = true;
   std::string final_state;          // "" = not checked
   double max_follower_step_m = -1;  // [m] between consecutive follower states
+  double max_command_step_rad = -1; // [rad] largest joint change between consecutive servo commands
   std::vector<CounterExpectation> counters;
 };
 
