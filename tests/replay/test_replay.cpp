@@ -4,10 +4,18 @@
 //   2. process replay: the recorded inputs into live tether-mapper and tether-servo; their
 //      outputs equal the recorded ones field by field within the stated tolerances.
 // The reference log: tests/fixtures/replay (regenerate with the command in its README).
+// The services run on the log's clock: ages are measured from stamps (now - utime_acquire), so a
+// replay is only a replay if the replayed processes' CLOCK_MONOTONIC reads what the recording's
+// did. Each service starts in its own time namespace (unshare --time), offset so that its clock
+// reads the log's first stamp at the moment lcm-logplayer starts (openpilot's process replay
+// runs its processes on the log's time in the same way).
 #include <gtest/gtest.h>
 #include <lcm/lcm-cpp.hpp>
 
+#include <unistd.h>
+
 #include <chrono>
+#include <cmath>
 #include <iostream>
 #include <set>
 
@@ -62,8 +70,39 @@ struct Bus {
   std::map<std::string, heartbeat_t> heartbeats;
 };
 
-// Runs lcm-logplayer to completion while the bus is pumped.
-void play(Bus& bus, const std::string& url, const std::string& regex) {
+// The log's clock for the services: an integer-second CLOCK_MONOTONIC offset (what unshare
+// takes) and the moment, on this process's clock, at which the services' clocks read the log's
+// first stamp: lcm-logplayer starts then.
+struct LogClock {
+  int64_t offset_s;
+  Micros play_at_us;  // on this process's CLOCK_MONOTONIC
+  static LogClock plan(double lead_s) {
+    lcm::LogFile log(kFixture, "r");
+    const lcm::LogEvent* first = log.readNextEvent();
+    const Micros log0 = first ? first->timestamp : 0;  // the fixture's events carry the lockstep clock
+    const Micros now = SystemClock().now_us();
+    LogClock c;
+    c.offset_s = static_cast<int64_t>(std::floor((static_cast<double>(log0 - now) / 1e6) - lead_s));
+    c.play_at_us = log0 - c.offset_s * kMicrosPerSecond;
+    return c;
+  }
+  // argv run in a time namespace whose monotonic clock is ours + offset.
+  std::vector<std::string> wrap(std::vector<std::string> argv) const {
+    std::vector<std::string> w = {"/usr/bin/unshare"};
+    if (geteuid() != 0) w.insert(w.end(), {"--user", "--map-root-user"});
+    w.insert(w.end(), {"--time", "--monotonic=" + std::to_string(offset_s), "--"});
+    w.insert(w.end(), argv.begin(), argv.end());
+    return w;
+  }
+};
+
+// Runs lcm-logplayer to completion while the bus is pumped, starting it when the services'
+// clocks read the log's first stamp (10 ms early: the player takes a few ms to start, and a
+// stamp slightly ahead of now is no fault, one behind by the soft budget would be).
+void play(Bus& bus, const std::string& url, const std::string& regex, const LogClock& clock) {
+  SystemClock now;
+  bus.pump_until([&] { return now.now_us() >= clock.play_at_us - 10'000; }, 30);
+  ASSERT_GE(now.now_us(), clock.play_at_us - 10'000) << "the services were not up before the log's start";
   const pid_t p = tether::testing::spawn({"/usr/bin/lcm-logplayer", "--lcm-url=" + url, "--regexp=" + regex, kFixture});
   ASSERT_GT(p, 0);
   int status = 0;
@@ -90,12 +129,14 @@ struct Service {
 TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
   const std::string url = tether::testing::unique_test_lcm_url();
   Bus bus(url);
-  Service authority{tether::testing::spawn({TETHER_AUTHORITY_BIN, "--lcm-url", url, "--config", kConfig})};
-  Service mapper{tether::testing::spawn({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig})};
+  const LogClock clock = LogClock::plan(5.0);
+  Service authority{tether::testing::spawn(clock.wrap({TETHER_AUTHORITY_BIN, "--lcm-url", url, "--config", kConfig}))};
+  Service mapper{tether::testing::spawn(clock.wrap({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig}))};
   bus.pump_until([&] { return bus.heartbeats.count("authority") && bus.heartbeats.count("mapper"); }, 10);
   ASSERT_TRUE(bus.heartbeats.count("authority") && bus.heartbeats.count("mapper"));
+  bus.pump_until([&] { return SystemClock().now_us() >= clock.play_at_us - 200'000; }, 30);
   bus.events.clear();
-  play(bus, url, "^TETHER_(DEVICE|OPERATOR|EPISODE)$");
+  play(bus, url, "^TETHER_(DEVICE|OPERATOR|EPISODE)$", clock);
 
   // Stamps intact: the replayed device samples are the recorded ones, byte for byte, in order.
   const Recorded rec = read_log(kFixture, {channel::kDevice, channel::kWatchdog});
@@ -143,12 +184,14 @@ TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
 TEST(Replay, LiveMapperAndServoReproduceTheRecordedOutputsFieldByField) {
   const std::string url = tether::testing::unique_test_lcm_url();
   Bus bus(url);
-  Service mapper{tether::testing::spawn({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig})};
-  Service servo{tether::testing::spawn({TETHER_SERVO_BIN, "--lcm-url", url, "--config", kConfig})};
+  const LogClock clock = LogClock::plan(5.0);
+  Service mapper{tether::testing::spawn(clock.wrap({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig}))};
+  Service servo{tether::testing::spawn(clock.wrap({TETHER_SERVO_BIN, "--lcm-url", url, "--config", kConfig}))};
   bus.pump_until([&] { return bus.heartbeats.count("servo") && bus.heartbeats.count("mapper"); }, 10);
   ASSERT_TRUE(bus.heartbeats.count("servo") && bus.heartbeats.count("mapper"));
+  bus.pump_until([&] { return SystemClock().now_us() >= clock.play_at_us - 200'000; }, 30);
   bus.events.clear();
-  play(bus, url, "^TETHER_(DEVICE|OPERATOR|STATE|AUTHORITY|CALIBRATION|EPISODE)$");
+  play(bus, url, "^TETHER_(DEVICE|OPERATOR|STATE|AUTHORITY|CALIBRATION|EPISODE)$", clock);
   ReplayOutputs replayed;
   for (const auto& [c, b] : bus.events) replayed.add(c, b.data(), b.size());
   const ReplayOutputs recorded = ReplayOutputs::from_log(kFixture);

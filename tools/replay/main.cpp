@@ -71,6 +71,9 @@ int main(int argc, char** argv) {
     const std::string path = out + "/replay-" + robot + ".lcmlog";
     tether::Config cfg = tether::load_config_or_defaults(config_path);
     tether::SessionOptions so = tether::SessionOptions::from(cfg, ".", robot);
+    // The replay tests run the replayed services in a time namespace whose clock reads the log's
+    // stamps; starting at 30 s leaves them room to start before the log's first stamp.
+    so.start_us = 30'000'000;
     tether::accept_other_service_sections(cfg, {});
     cfg.finish();
     lcm::LogFile log(path, "w");
