@@ -27,8 +27,9 @@ const std::vector<ChannelSpec>& channel_table() {
        4u << 20 /* 4 MiB: a 1280x1024 rgb8 frame */},
       {channel::kAuthority, "tether.authority_t", &authority_t::getHash, 100, 0.05, true, false,
        "motion authority; also a heartbeat (silence means REVOKED)"},
-      {channel::kLease, "tether.command_lease_t", &command_lease_t::getHash, 100, 0.1, true, false,
-       "which servo instance may command the follower (the authority's announcement; the follower grants only to it)"},
+      {channel::kLease, "tether.command_lease_t", &command_lease_t::getHash, 10, 0.35, true, false,
+       "which servo instance may command the follower (the authority's announcement at 10 Hz and on change; the "
+       "follower grants only to it)"},
       {channel::kWatchdog, "tether.watchdog_event_t", &watchdog_event_t::getHash, 0, 0, true, false,
        "authority transitions with their reason"},
       {channel::kOperator, "tether.operator_event_t", &operator_event_t::getHash, 0, 0, true, false,
@@ -58,6 +59,8 @@ const std::vector<ChannelSpec>& channel_table() {
   };
   return table;
 }
+
+Micros lease_max_age_us() { return from_seconds(find_channel(channel::kLease)->max_age_s); }
 
 size_t max_payload_bytes(std::string_view channel) {
   const ChannelSpec* c = find_channel(channel);

@@ -6,6 +6,8 @@
 #include <string_view>
 #include <vector>
 
+#include "common/clock.hpp"
+
 namespace tether {
 
 struct ChannelSpec {
@@ -23,6 +25,9 @@ struct ChannelSpec {
 // Subscription queues are bounded by bytes as well as by count: at most this much payload may
 // wait in one queue (LCM bounds its queues by count only).
 inline constexpr size_t kMaxQueueBytes = 64u << 20;  // 64 MiB
+
+// How long a TETHER_LEASE announcement stays valid (its max age in the table): 3.5 periods.
+Micros lease_max_age_us();
 
 // The largest payload a channel may carry (its table entry, else the 64 KiB default).
 size_t max_payload_bytes(std::string_view channel);

@@ -32,6 +32,7 @@ AuthorityConfig AuthorityConfig::from(Config& cfg) {
   c.required_services = cfg.get_strings("authority.required_services", c.required_services);
   c.publish_rate_hz = cfg.get_double("authority.publish_rate_hz", c.publish_rate_hz, 1, 2000);
   c.command_service = cfg.get_string("authority.command_service", c.command_service);
+  c.lease_rate_hz = cfg.get_double("authority.lease_rate_hz", c.lease_rate_hz, 3, 1000);  // >= 3: its max age is 0.35 s
   if (c.hard_confidence > c.soft_confidence)
     throw ConfigError(cfg.source() + ": authority.hard_confidence must not exceed soft_confidence");
   if (c.soft_age_s > 0 && c.hard_age_s > 0 && c.soft_age_s >= c.hard_age_s)

@@ -34,9 +34,15 @@ void AuthorityNode::setup(NodeContext& ctx) {
   ctx.add_timer("authority", period_from_rate_hz(cfg_.publish_rate_hz), [this, &ctx](Micros now) {
     core_.evaluate(now);
     publish_transitions(ctx);
-    publish_state(ctx, now);
+    authority_t a = core_.message(now);
+    a.seq = seq_++;
+    ctx.publish(channel::kAuthority, a);
+    if (core_.lease(now).holder != last_holder_) publish_lease(ctx, now);  // news goes out at once
     ctx.counters().add("duplicate_service", core_.duplicates_detected() - ctx.counters().get("duplicate_service"));
   });
+  // Every message on the bus wakes every process on it: the lease, which rarely changes, goes
+  // at 10 Hz (and on change), not with every 100 Hz authority message.
+  ctx.add_timer("lease", period_from_rate_hz(cfg_.lease_rate_hz), [this, &ctx](Micros now) { publish_lease(ctx, now); });
 }
 
 void AuthorityNode::publish_transitions(NodeContext& ctx) {
@@ -52,8 +58,13 @@ void AuthorityNode::publish_state(NodeContext& ctx, Micros now) {
   authority_t a = core_.message(now);
   a.seq = seq_++;
   ctx.publish(channel::kAuthority, a);
+  publish_lease(ctx, now);
+}
+
+void AuthorityNode::publish_lease(NodeContext& ctx, Micros now) {
   command_lease_t l = core_.lease(now);
   l.seq = lease_seq_++;
+  last_holder_ = l.holder;
   ctx.publish(channel::kLease, l);
 }
 

@@ -18,9 +18,11 @@ class AuthorityNode final : public Node {
  private:
   void publish_transitions(NodeContext& ctx);
   void publish_state(NodeContext& ctx, Micros now);  // TETHER_AUTHORITY and TETHER_LEASE
+  void publish_lease(NodeContext& ctx, Micros now);
   AuthorityConfig cfg_;
   AuthorityMonitor core_;
   int64_t seq_ = 0, event_seq_ = 0, lease_seq_ = 0;
+  std::string last_holder_;
 };
 
 }  // namespace tether

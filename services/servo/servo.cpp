@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "common/channels.hpp"
 #include "common/frames.hpp"
 
 namespace tether {
@@ -133,7 +134,7 @@ void Servo::on_command_heard(const joint_command_t& c, Micros now) {
   // Anyone else on the channel is an intruder unless the authority announced it: keep
   // commanding (the follower refuses it) and say so. Standing by for an unknown owner would let
   // the lease lapse and hand the arm to whoever is publishing.
-  const bool announced = lease_rx_ >= 0 && now - lease_rx_ <= from_seconds(cfg_.authority_timeout_s) &&
+  const bool announced = lease_rx_ >= 0 && now - lease_rx_ <= lease_max_age_us() &&
                          !lease_holder_.empty() && c.owner == lease_holder_;
   if (!announced) {
     ++intruder_commands_;

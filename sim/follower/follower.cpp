@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "common/channels.hpp"
 #include "common/frames.hpp"
 #include "common/random.hpp"
 #include "common/robot_model.hpp"
@@ -251,7 +252,7 @@ void MujocoFollower::refuse_motion() {
 }
 
 CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Micros now_us) {
-  const bool lease_fresh = lease_rx_ >= 0 && now_us - lease_rx_ <= cfg_.authority_timeout_us();
+  const bool lease_fresh = lease_rx_ >= 0 && now_us - lease_rx_ <= lease_max_age_us();
   const auto v = gate_.check(c, now_us, stale_timeout_us_, lease_fresh ? lease_holder_ : std::string());
   if (v != CommandGate::Verdict::kAccepted && v != CommandGate::Verdict::kTakeover) {
     ++rejected_;
