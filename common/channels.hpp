@@ -1,5 +1,5 @@
 #pragma once
-// The one channel table (DESIGN §4). The logger, the audit, health checks and the lcm-spy
+// The one channel table (docs/design.md §4). The logger, the audit, health checks and the lcm-spy
 // launcher all read it; a channel that is not here is not part of Tether.
 #include <cstdint>
 #include <string>

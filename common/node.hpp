@@ -1,5 +1,5 @@
 #pragma once
-// The node runtime (DESIGN §3). A Node binds a pure core to the bus: in setup() it subscribes
+// The node runtime (docs/design.md §3). A Node binds a pure core to the bus: in setup() it subscribes
 // (decode-and-validate included) and adds periodic timers; the runtime owns the LCM instance,
 // the clock and the schedule. The same node runs
 //   - in real time: one process, UDP multicast, SystemClock (run_realtime), or

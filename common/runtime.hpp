@@ -1,5 +1,5 @@
 #pragma once
-// The two runtimes that drive nodes (DESIGN §3): real time (one process, UDP multicast, host
+// The two runtimes that drive nodes (docs/design.md §3): real time (one process, UDP multicast, host
 // clock, sleeps until the next timer or message) and lockstep (many nodes, one memq:// bus, manual
 // clock, timers in deadline order, the bus drained between ticks: deterministic and faster than
 // real time). The node code is the same in both.

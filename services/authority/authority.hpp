@@ -1,5 +1,5 @@
 #pragma once
-// The authority monitor (DESIGN §5): who may move the follower, decided from the device stream,
+// The authority monitor (docs/design.md §5): who may move the follower, decided from the device stream,
 // the operator's events and the required services' heartbeats. Pure: inputs in, time passed in.
 //
 //   REVOKED --(K fresh valid samples, clutch released, ACK after the fault)--> HOLD

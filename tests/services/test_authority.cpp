@@ -1,4 +1,4 @@
-// Every row of the DESIGN §5 authority table, driven and asserted: state, reason, transition.
+// Every row of the docs/design.md §5 authority table, driven and asserted: state, reason, transition.
 #include <gtest/gtest.h>
 
 #include "services/authority/authority.hpp"
