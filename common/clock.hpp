@@ -15,6 +15,12 @@ constexpr Micros from_seconds(double s) { return static_cast<Micros>(s * 1e6 + (
 // Period of a rate; throws std::invalid_argument for a rate that is not positive and finite.
 Micros period_from_rate_hz(double rate_hz);
 
+// A message's own stamp is fresh when it is known (> 0) and within max_age of now either way: a
+// replayed log's stamps are old, a clock that is off puts them in the future.
+inline bool stamp_fresh(Micros stamp_us, Micros now_us, Micros max_age_us) {
+  return stamp_us > 0 && now_us - stamp_us <= max_age_us && stamp_us - now_us <= max_age_us;
+}
+
 class Clock {
  public:
   virtual ~Clock() = default;

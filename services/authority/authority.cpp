@@ -283,7 +283,7 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
 void AuthorityMonitor::on_operator(const operator_event_t& e, Micros now) {
   if (e.kind == operator_event_t::KIND_STOP) revoke(W::REASON_OPERATOR_STOP, "operator stop (" + e.source + ")", now);
   // An ACK stamped long ago (a log replayed onto the bus) is not the operator acknowledging now.
-  const bool fresh = e.utime <= 0 || std::abs(now - e.utime) <= kAckMaxAge_us;
+  const bool fresh = e.utime <= 0 || stamp_fresh(e.utime, now, kAckMaxAge_us);  // 0: a tool that stamps nothing
   if (e.kind == operator_event_t::KIND_ACK && fresh && state_ == A::STATE_REVOKED && now > revoked_at_) acked_ = true;
 }
 
@@ -428,24 +428,33 @@ authority_t AuthorityMonitor::message(Micros now) const {
   return a;
 }
 
+// The one live instance of the command service; while a restart overlaps (the old instance not
+// yet timed out) the newest one, since the old one is gone or about to be. "" while none is
+// heard or two are (a duplicate). No allocation: the node asks at every tick.
+const std::string& AuthorityMonitor::lease_holder(Micros now, int32_t* live_count) const {
+  static const std::string kNone;
+  const std::string* newest = &kNone;
+  Micros newest_first = -1;
+  int32_t live = 0;
+  if (auto it = seen_.find(cfg_.command_service); it != seen_.end())
+    for (const auto& [name, t] : it->second)
+      if (now - t.last <= from_seconds(cfg_.heartbeat_timeout_s)) {
+        ++live;
+        if (t.first > newest_first) {
+          newest_first = t.first;
+          newest = &name;
+        }
+      }
+  const bool duplicate = duplicates_.count(cfg_.command_service) > 0;
+  if (live_count) *live_count = duplicate ? live : std::min(live, 1);
+  return duplicate ? kNone : *newest;
+}
+
 command_lease_t AuthorityMonitor::lease(Micros now) const {
   command_lease_t l{};
   l.utime = now;
   l.service = cfg_.command_service;
-  const auto live = live_instances(cfg_.command_service, now);
-  l.num_instances = static_cast<int32_t>(live.size());
-  // Exactly one live instance holds the lease. While a restart overlaps (the old instance not yet
-  // timed out), the newest one: the old one is gone or about to be.
-  if (live.size() == 1 && !duplicates_.count(cfg_.command_service)) {
-    l.holder = live.front();
-  } else if (live.size() > 1 && !duplicates_.count(cfg_.command_service)) {
-    const auto& seen = seen_.at(cfg_.command_service);
-    std::string newest = live.front();
-    for (const auto& n : live)
-      if (seen.at(n).first > seen.at(newest).first) newest = n;
-    l.holder = newest;
-    l.num_instances = 1;
-  }
+  l.holder = lease_holder(now, &l.num_instances);
   l.authority_state = state_;
   return l;
 }

@@ -87,6 +87,8 @@ class AuthorityMonitor {
   double scale() const;
   authority_t message(Micros now_us) const;  // seq left 0 for the node
   command_lease_t lease(Micros now_us) const;  // seq left 0 for the node
+  // Who the lease names now, and how many live instances count (1, or 2+ for a duplicate).
+  const std::string& lease_holder(Micros now_us, int32_t* live_count = nullptr) const;
   // Live instances of a service (heard within heartbeat_timeout, not said goodbye).
   std::vector<std::string> live_instances(const std::string& service, Micros now_us) const;
   std::vector<AuthorityTransition> take_transitions();

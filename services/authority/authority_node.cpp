@@ -37,7 +37,7 @@ void AuthorityNode::setup(NodeContext& ctx) {
     authority_t a = core_.message(now);
     a.seq = seq_++;
     ctx.publish(channel::kAuthority, a);
-    if (core_.lease(now).holder != last_holder_) publish_lease(ctx, now);  // news goes out at once
+    if (core_.lease_holder(now) != last_holder_) publish_lease(ctx, now);  // news goes out at once
     ctx.counters().add("duplicate_service", core_.duplicates_detected() - ctx.counters().get("duplicate_service"));
   });
   // Every message on the bus wakes every process on it: the lease, which rarely changes, goes

@@ -59,8 +59,6 @@ Servo::Servo(const RobotModel& model, const CollisionChecker* collision, ServoCo
 namespace {
 // How far a follower's seq may move on between two states we hear (lost packets).
 constexpr int64_t kStateSeqWindow = 100;
-// A stamp older than max_age, or further in the future than it, is not fresh.
-bool stamp_fresh(Micros stamp, Micros now, Micros max_age) { return stamp > 0 && std::abs(now - stamp) <= max_age; }
 }  // namespace
 
 void Servo::on_state(const follower_state_t& s, Micros now) {

@@ -5,11 +5,12 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include <tether/authority_t.hpp>
+
 #include "common/channels.hpp"
 #include "common/frames.hpp"
 #include "common/random.hpp"
 #include "common/robot_model.hpp"
-#include <tether/authority_t.hpp>
 
 namespace tether {
 namespace {
@@ -219,7 +220,7 @@ void MujocoFollower::slew_control() {
 
 void MujocoFollower::on_authority(int8_t state, Micros stamp_us, Micros now_us) {
   advance_to(now_us);
-  if (std::abs(now_us - stamp_us) > cfg_.authority_timeout_us()) {
+  if (!stamp_fresh(stamp_us, now_us, cfg_.authority_timeout_us())) {
     ++stale_authority_;
     return;
   }
@@ -229,7 +230,7 @@ void MujocoFollower::on_authority(int8_t state, Micros stamp_us, Micros now_us) 
 }
 
 void MujocoFollower::on_lease(const std::string& holder, Micros stamp_us, Micros now_us) {
-  if (std::abs(now_us - stamp_us) > cfg_.authority_timeout_us()) {
+  if (!stamp_fresh(stamp_us, now_us, cfg_.authority_timeout_us())) {
     ++stale_authority_;
     return;
   }

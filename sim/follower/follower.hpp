@@ -65,8 +65,8 @@ class MujocoFollower {
   // Steps physics until sim time reaches now (steps of the physics period).
   void advance_to(Micros now_us);
   // Gate + apply. Returns the verdict; rejected commands change nothing. A position command
-  // also needs ACTIVE/DEGRADED authority heard within authority_timeout (else kNoAuthority and
-  // the follower holds its last approved target).
+  // also needs ACTIVE/DEGRADED authority heard within authority_timeout (else kNoAuthority, and
+  // a following arm holds its measured position).
   CommandGate::Verdict apply_command(const joint_command_t& cmd, Micros now_us);
   // The authority's state (TETHER_AUTHORITY) and its lease announcement (TETHER_LEASE): the
   // follower's own check, whatever the servo does. REVOKED holds the measured position at once.

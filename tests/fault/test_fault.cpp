@@ -180,6 +180,37 @@ TEST(FaultJudge, FailsMotionWhileRevokedAndRecoveryWithoutAck) {
   EXPECT_TRUE(find_check(judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), acked, 0, "test"), "recovery only after an ACK")->pass);
 }
 
+// What the follower applied is judged from its own state stream: a state in MODE_FOLLOWING while
+// REVOKED fails, live after its 10 ms grace, in lockstep at once.
+TEST(FaultJudge, FailsAFollowerThatFollowsWhileRevoked) {
+  auto o = base_obs();
+  o.transitions.push_back({1'010'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_TRACKING_LOST, ""});
+  o.states.push_back({1'015'000, Eigen::Vector3d::Zero(), follower_state_t::MODE_FOLLOWING});  // 5 ms after the revoke
+  const auto sc = one_step("\"ACTIVE->REVOKED:tracking_lost\"");
+  EXPECT_FALSE(find_check(judge(sc, o, 0, "lockstep"), "no position applied by the follower while REVOKED")->pass);
+  EXPECT_TRUE(find_check(judge(sc, o, 0, "live"), "no position applied by the follower while REVOKED")->pass)
+      << "within the live grace: it may have been on the wire with the revoke";
+  o.states.push_back({1'030'000, Eigen::Vector3d::Zero(), follower_state_t::MODE_FOLLOWING});  // 20 ms after
+  EXPECT_FALSE(find_check(judge(sc, o, 0, "live"), "no position applied by the follower while REVOKED")->pass);
+  auto held = base_obs();
+  held.transitions = o.transitions;
+  held.states.push_back({1'030'000, Eigen::Vector3d::Zero(), follower_state_t::MODE_HOLD_NO_AUTHORITY});
+  EXPECT_TRUE(find_check(judge(sc, held, 0, "lockstep"), "no position applied by the follower while REVOKED")->pass);
+}
+
+TEST(FaultJudge, FailsAServoCommandThatJumps) {
+  Config cfg = Config::from_string("[scenario]\nduration_s = 5\n[expect]\nmax_command_step_rad = 0.01\n"
+                                   "[[step]]\nat_s = 1.0\naction = \"operator_ack\"\n");
+  Scenario sc = load_scenario(cfg);
+  cfg.finish();
+  auto o = base_obs();
+  o.final_state = A::STATE_ACTIVE;
+  o.commands.push_back({1'000'000, joint_command_t::MODE_POSITION, A::STATE_ACTIVE, 0.004});
+  EXPECT_TRUE(find_check(judge(sc, o, 0, "test"), "largest servo command step")->pass);
+  o.commands.push_back({1'002'000, joint_command_t::MODE_POSITION, A::STATE_ACTIVE, 0.25});
+  EXPECT_FALSE(find_check(judge(sc, o, 0, "test"), "largest servo command step")->pass);
+}
+
 TEST(FaultScenario, MistakesAreRefusedWithTheReason) {
   auto error = [](const std::string& text) {
     try {

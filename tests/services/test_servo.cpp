@@ -27,6 +27,15 @@ std::vector<Obstacle> table() {
   return {t};
 }
 
+// A follower state of `model` at joint positions q (seq and stamp left to stamped()).
+follower_state_t state_at(const RobotModel& model, const Eigen::VectorXd& q) {
+  follower_state_t s{};
+  s.num_joints = static_cast<int16_t>(q.size());
+  s.joint_names = model.joint_names();
+  s.position.assign(q.data(), q.data() + q.size());
+  return s;
+}
+
 // A follower state as the follower sends it: the next seq of one stream, stamped now.
 follower_state_t stamped(follower_state_t s, Micros now) {
   static int64_t seq = 0;
@@ -361,11 +370,7 @@ TEST(Servo, ApproachIntoTheTableStopsAtTheHardDistanceAndRetreatIsFree) {
 TEST(Servo, TwoServosAtOnceOnlyTheAnnouncedOneCommands) {
   const RobotModel model = RobotModel::load_urdf_file(urdf("arm7"));
   Servo a(model, nullptr, {}, "servo@a", 200), b(model, nullptr, {}, "servo@b", 100);
-  follower_state_t s{};
-  s.num_joints = 7;
-  s.joint_names = model.joint_names();
-  const Eigen::VectorXd q = home("arm7");
-  s.position.assign(q.data(), q.data() + 7);
+  follower_state_t s = state_at(model, home("arm7"));
   Micros now = 1'000'000;
   int a_sent = 0, b_sent = 0;
   for (int k = 0; k < 100; ++k) {
@@ -406,11 +411,7 @@ TEST(Servo, TwoServosAtOnceOnlyTheAnnouncedOneCommands) {
 TEST(Servo, AnUnannouncedOwnerNeverMakesTheServoStandBy) {
   const RobotModel model = RobotModel::load_urdf_file(urdf("arm7"));
   Servo servo(model, nullptr, {}, "servo@a", 100);
-  follower_state_t s{};
-  s.num_joints = 7;
-  s.joint_names = model.joint_names();
-  const Eigen::VectorXd q = home("arm7");
-  s.position.assign(q.data(), q.data() + 7);
+  follower_state_t s = state_at(model, home("arm7"));
   s.accepted_owner = "";  // the follower's lease lapsed: nobody holds it
   Micros now = 2'000'000;
   joint_command_t other{};
@@ -439,11 +440,7 @@ TEST(Servo, AJumpInTheMeasuredStateMovesTheCommandNoFasterThanTheVelocityLimit) 
   const auto before = l.cycle();
   Eigen::VectorXd jumped = l.q;
   jumped[0] += 0.5;  // the measured state says joint1 is 0.5 rad elsewhere
-  follower_state_t s{};
-  s.num_joints = 7;
-  s.joint_names = l.model.joint_names();
-  s.position.assign(jumped.data(), jumped.data() + 7);
-  l.servo.on_state(stamped(s, l.now), l.now);
+  l.servo.on_state(stamped(state_at(l.model, jumped), l.now), l.now);
   l.now += 2000;
   l.servo.on_target(l.last_target, l.now);
   l.servo.on_authority(stamped(l.auth, l.now), l.now);
@@ -457,12 +454,9 @@ TEST(Servo, AJumpInTheMeasuredStateMovesTheCommandNoFasterThanTheVelocityLimit) 
 TEST(Servo, AStateStreamThatIsNotTheFollowersOrIsStaleIsIgnoredAndCounted) {
   Loop l("arm7");
   for (int k = 0; k < 20; ++k) l.cycle();
-  follower_state_t other{};
-  other.num_joints = 7;
-  other.joint_names = l.model.joint_names();
   Eigen::VectorXd elsewhere = l.q;
   elsewhere[0] -= 0.3;
-  other.position.assign(elsewhere.data(), elsewhere.data() + 7);
+  follower_state_t other = state_at(l.model, elsewhere);
   other.seq = 1'000'000;  // a second follower's numbering
   other.trace.utime_state = l.now;
   l.servo.on_state(other, l.now);
@@ -537,11 +531,7 @@ TEST(Servo, ShutdownCommandsHold) {
 TEST(Servo, AnIntruderOnTheCommandChannelDoesNotMakeTheOwningServoStandBy) {
   const RobotModel model = RobotModel::load_urdf_file(urdf("arm7"));
   Servo servo(model, nullptr, {}, "servo@a", 100);
-  follower_state_t s{};
-  s.num_joints = 7;
-  s.joint_names = model.joint_names();
-  const Eigen::VectorXd q = home("arm7");
-  s.position.assign(q.data(), q.data() + 7);
+  follower_state_t s = state_at(model, home("arm7"));
   s.accepted_owner = "servo@a";  // the follower executes our commands
   Micros now = 2'000'000;
   joint_command_t rogue{};
