@@ -24,7 +24,7 @@ const std::vector<ChannelSpec>& channel_table() {
        "object and task state, success predicate"},
       {channel::kCameraPrefix, "tether.image_t", &image_t::getHash, 15, 0.2, true, true,
        "camera images, one channel per camera (TETHER_CAMERA_FRONT, TETHER_CAMERA_WRIST)",
-       4u << 20 /* 4 MiB: a 1280x1024 rgb8 frame */},
+       4u << 20 /* 4 MiB: a 1280x1024 rgb8 frame */, /*sealed=*/false},
       {channel::kAuthority, "tether.authority_t", &authority_t::getHash, 100, 0.05, true, false,
        "motion authority; also a heartbeat (silence means REVOKED)"},
       {channel::kLease, "tether.command_lease_t", &command_lease_t::getHash, 10, 0.35, true, false,
@@ -70,6 +70,11 @@ size_t max_payload_bytes(std::string_view channel) {
 int queue_capacity_for(std::string_view channel, int requested) {
   const size_t by_bytes = std::max<size_t>(1, kMaxQueueBytes / max_payload_bytes(channel));
   return static_cast<int>(std::min<size_t>(static_cast<size_t>(std::max(requested, 1)), by_bytes));
+}
+
+bool is_sealed_channel(std::string_view channel) {
+  const ChannelSpec* c = find_channel(channel);
+  return c && c->sealed;
 }
 
 const ChannelSpec* find_channel(std::string_view channel) {

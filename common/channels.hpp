@@ -20,6 +20,10 @@ struct ChannelSpec {
   bool is_prefix;                // TETHER_CAMERA_<name>
   std::string_view description;
   size_t max_bytes = 64 * 1024;  // [bytes] a payload larger than this is refused before decoding
+  // Carried in a tether.sealed_t envelope (common/seal.hpp): a MAC with the bus key, checked
+  // before decoding. Every channel that can cause or permit motion, or feeds the supervisor or
+  // the authority, is sealed; camera frames are not (nothing in the motion path reads them).
+  bool sealed = true;
 };
 
 // Subscription queues are bounded by bytes as well as by count: at most this much payload may
@@ -36,6 +40,12 @@ size_t max_payload_bytes(std::string_view channel);
 int queue_capacity_for(std::string_view channel, int requested);
 
 const std::vector<ChannelSpec>& channel_table();
+
+// tether-logger files a message that failed its seal under <CHANNEL> + this (recorded, never read as the channel).
+inline constexpr const char* kRejectedSuffix = "/REJECTED";
+
+// Whether messages on this channel must be sealed (a channel outside the table is not).
+bool is_sealed_channel(std::string_view channel);
 
 // Exact match first, then prefix entries (TETHER_CAMERA_FRONT -> TETHER_CAMERA_). nullptr if none.
 const ChannelSpec* find_channel(std::string_view channel);

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "common/frames.hpp"
+#include "common/seal.hpp"
 #include "common/validate.hpp"
 
 namespace tether {
@@ -31,9 +32,10 @@ Check lengths_fit(const Msg*, const uint8_t*, size_t) {
 }
 Check lengths_fit(const image_t*, const uint8_t* data, size_t size);
 
-// Decodes without validation. Returns nullopt on success.
+// Decodes a plain message (no envelope) without validation. Returns nullopt on success. The
+// runtime decodes what it has verified with this; a nested envelope is a wrong_fingerprint.
 template <class Msg>
-Check decode_only(const void* data, size_t size, Msg& out) {
+Check decode_plain(const void* data, size_t size, Msg& out) {
   if (size < 8) return Reason{"truncated", "payload of " + std::to_string(size) + " bytes has no fingerprint"};
   if (wire_fingerprint(data) != Msg::getHash())
     return Reason{"wrong_fingerprint", "fingerprint does not match " + std::string(Msg::getTypeName())};
@@ -50,9 +52,30 @@ Check decode_only(const void* data, size_t size, Msg& out) {
   return std::nullopt;
 }
 
+// For offline readers: a log holds the wire, sealed envelopes and plain messages alike. A
+// sealed_t envelope is unwrapped WITHOUT checking its MAC (tether-logger verified it when it
+// recorded, and files what failed under <CHANNEL>/REJECTED), then the inner message decoded.
+// Live code verifies first: NodeContext::subscribe, BusClient::receive.
+template <class Msg>
+Check decode_only(const void* data, size_t size, Msg& out) {
+  if (looks_sealed(data, size)) {
+    SealedView v;
+    if (auto r = parse_sealed(static_cast<const uint8_t*>(data), size, v)) return r;
+    return decode_plain(v.payload, v.payload_size, out);
+  }
+  return decode_plain(data, size, out);
+}
+
 template <class Msg>
 Check decode_and_validate(const void* data, size_t size, Msg& out) {
   if (auto r = decode_only(data, size, out)) return r;
+  return validate(out);
+}
+
+// What the runtime decodes after it has opened the seal: plain only.
+template <class Msg>
+Check decode_plain_and_validate(const void* data, size_t size, Msg& out) {
+  if (auto r = decode_plain(data, size, out)) return r;
   return validate(out);
 }
 

@@ -15,7 +15,8 @@ NodeContext::NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service,
       service_(std::move(service)),
       instance_(std::move(instance)),
       pid_(pid),
-      options_(options) {}
+      options_(options),
+      seal_(options_.keys, instance_, options_.seal_epoch, options_.seal_max_age_us, options_.sealing) {}
 
 NodeContext::~NodeContext() {
   for (auto* s : subscriptions_) lcm_.unsubscribe(s);
@@ -36,13 +37,37 @@ void NodeContext::start(Micros start_us, Node& node) {
       publish_heartbeat(now, h.status, h.text);
     });
   }
+  if (options_.keys && !options_.keys->path().empty()) {
+    // Rotation without a restart: tether-keys rotate rewrites the file; everyone follows within
+    // a second (and a receiver that meets an unknown key id looks at once).
+    add_timer("keys", kMicrosPerSecond, [this](Micros) {
+      bool changed = false;
+      if (auto err = options_.keys->reload_if_changed(&changed)) {
+        counters_.add("keys.reload_refused");
+        log(*err);
+      } else if (changed) {
+        counters_.add("keys.reloaded");
+        log("bus keys reloaded: sealing with key id " + std::to_string(options_.keys->current().id));
+      }
+    });
+  }
   for (auto& t : timers_) t.next_us = start_us + t.next_us;
 }
 
 void NodeContext::publish_raw(const std::string& channel, const void* data, size_t size) {
+  const auto [wire, wire_size] = seal_.wire(channel, static_cast<const uint8_t*>(data), size, clock_.now_us());
+  publish_wire(channel, wire, wire_size);
+}
+
+void NodeContext::publish_wire(const std::string& channel, const void* data, size_t size) {
   tx_key_.assign("tx.").append(channel);
   if (lcm_.publish(channel, data, static_cast<unsigned>(size)) != 0) tx_key_.append(".failed");
   counters_.add(tx_key_);
+}
+
+Check NodeContext::open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload,
+                        size_t& payload_size, std::string_view* sender) {
+  return seal_.open(channel, static_cast<const uint8_t*>(data), size, clock_.now_us(), payload, payload_size, sender);
 }
 
 void NodeContext::publish_heartbeat(Micros now_us, int8_t status, const std::string& text) {

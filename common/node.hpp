@@ -21,6 +21,7 @@
 #include "common/clock.hpp"
 #include "common/counters.hpp"
 #include "common/decode.hpp"
+#include "common/seal.hpp"
 
 namespace tether {
 
@@ -38,7 +39,8 @@ struct ReceiveInfo {
   const std::string& channel;
   Micros now_us;         // runtime clock at dispatch
   int64_t lcm_recv_utime;// LCM's receive stamp (wall clock): never use it for latency
-  size_t bytes;
+  size_t bytes;          // on the wire (the envelope included)
+  std::string_view sender = {};  // the sealing instance; empty on an unsealed channel
 };
 
 struct Health {
@@ -70,6 +72,15 @@ struct Timer {
 struct NodeOptions {
   Micros heartbeat_period_us = kDefaultHeartbeatPeriod_us;  // 0 = no heartbeat
   bool log_rejects = true;                                 // one stderr line per new reason
+  // The bus keyring (common/seal.hpp). Without one the node can neither publish nor subscribe
+  // to a sealed channel (subscribe throws at setup; publish throws). A file-backed keyring is
+  // re-read once a second (rotation without a restart).
+  std::shared_ptr<Keyring> keys;
+  int64_t seal_epoch = 1;                  // the sender's boot epoch (run_realtime: wall clock)
+  // Lockstep tests only (run_realtime forces it on): false treats every channel as unsealed, the
+  // bus as it was before sealing, to show what the forgery drills catch without it.
+  bool sealing = true;
+  Micros seal_max_age_us = kSealMaxAge_us;  // freshness bound on a sealed message's stamp
 };
 
 class NodeContext {
@@ -106,13 +117,25 @@ class NodeContext {
   // and the reason: for nodes that must act on bad input (the authority revokes on a NaN pose).
   void on_reject(std::function<void(const std::string& channel, const Reason& reason)> fn) { reject_hook_ = std::move(fn); }
 
-  // Publishes and counts tx.<channel>. Throws on a message that cannot be encoded.
+  // Publishes and counts tx.<channel>; a sealed channel's message goes out in its envelope.
+  // Throws on a message that cannot be encoded, or on a sealed channel without a bus key.
   template <class Msg>
   void publish(const std::string& channel, const Msg& msg) {
     encode_into(msg, tx_buffer_);
     publish_raw(channel, tx_buffer_.data(), tx_buffer_.size());
   }
+  // An encoded inner message: sealed when the channel is.
   void publish_raw(const std::string& channel, const void* data, size_t size);
+  // Bytes exactly as given, never sealed: what a forger without the key can send (the fault
+  // tool's drills), or recorded wire traffic replayed as it was.
+  void publish_wire(const std::string& channel, const void* data, size_t size);
+
+  // For raw subscribers (the logger, the fault relay): checks a received message as a typed
+  // subscription would (the seal on a sealed channel) and points payload at the inner message.
+  // Does not count; the caller decides. nullopt when the message may be used.
+  Check open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload,
+             size_t& payload_size, std::string_view* sender = nullptr);
+  bool has_bus_key() const { return seal_.has_key(); }
 
   // Ask the runtime to stop after the current callback, with an exit code and a reason.
   void request_stop(int exit_code, std::string reason);
@@ -145,7 +168,10 @@ class NodeContext {
   };
   template <class Msg>
   struct TypedHandler;
+ public:
+  // Counts rx.<channel>.<reason.code>, logs the first and every power of ten, calls on_reject.
   void count_reject(const std::string& channel, const Reason& reason);
+ private:
 
   lcm::LCM& lcm_;
   const Clock& clock_;
@@ -158,6 +184,7 @@ class NodeContext {
   std::vector<lcm::Subscription*> subscriptions_;
   std::function<void(const std::string&, const Reason&)> reject_hook_;
   std::vector<uint8_t> tx_buffer_;
+  BusSeal seal_;
   std::string tx_key_;  // reused for "tx.<channel>": no allocation per publish
   int64_t heartbeat_seq_ = 0;
   const Node* node_ = nullptr;
@@ -184,14 +211,22 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
                                                          std::to_string(max_bytes) + "-byte bound"});
       return;
     }
-    if (auto r = decode_and_validate(rbuf->data, rbuf->data_size, msg)) {
+    // The seal is checked before any decoder runs; the inner message is decoded in place.
+    const uint8_t* data = nullptr;
+    size_t size = 0;
+    std::string_view sender;
+    if (auto r = ctx->open(channel, rbuf->data, rbuf->data_size, data, size, &sender)) {
+      ctx->count_reject(channel, *r);
+      return;
+    }
+    if (auto r = decode_plain_and_validate(data, size, msg)) {
       ctx->count_reject(channel, *r);
       return;
     }
     if (ok_key.empty()) ok_key = "rx." + channel + ".ok";  // built once: no allocation per message
     ctx->counters_.add(ok_key);
     try {
-      fn(msg, ReceiveInfo{channel, ctx->now_us(), rbuf->recv_utime, rbuf->data_size});
+      fn(msg, ReceiveInfo{channel, ctx->now_us(), rbuf->recv_utime, rbuf->data_size, sender});
     } catch (...) {  // never unwind through LCM's C dispatch
       ctx->counters_.add("rx." + channel + ".handler_error");
       ctx->hold_error(std::current_exception());
@@ -203,6 +238,7 @@ template <class Msg>
 void NodeContext::subscribe(const std::string& channel,
                             std::function<void(const Msg&, const ReceiveInfo&)> fn,
                             int queue_capacity) {
+  seal_.require_key_for(channel, "subscribe to");
   auto h = std::make_unique<TypedHandler<Msg>>();
   h->ctx = this;
   h->fn = std::move(fn);

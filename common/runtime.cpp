@@ -72,13 +72,30 @@ std::string what_of(const std::exception_ptr& e) {
 }
 }  // namespace
 
+int64_t wall_epoch_us() {
+  timespec wall{};
+  clock_gettime(CLOCK_REALTIME, &wall);
+  return static_cast<int64_t>(wall.tv_sec) * kMicrosPerSecond + wall.tv_nsec / 1000;
+}
+
+std::shared_ptr<Keyring> load_bus_keys(const std::string& key_file) {
+  if (key_file.empty())
+    throw std::runtime_error(std::string("no bus key: set ") + kBusKeyEnv +
+                             " to a key file (tether-keys generate <file>; deploy/run-session makes one)");
+  return Keyring::load(key_file);
+}
+
 int run_realtime(Node& node, const RealtimeOptions& options) {
   install_stop_handlers();
   SystemClock clock;
+  NodeOptions node_options = options.node;
+  node_options.sealing = true;  // a process always seals: the switch is for lockstep tests
+  if (!node_options.keys) node_options.keys = load_bus_keys(options.key_file);
+  node_options.seal_epoch = wall_epoch_us();
   auto lcm = open_lcm(options.lcm_url);
   const Micros start = clock.now_us();
   NodeContext ctx(*lcm, clock, node.service_name(), process_instance_name(node.service_name(), start),
-                  static_cast<int32_t>(getpid()), options.node);
+                  static_cast<int32_t>(getpid()), node_options);
   node.setup(ctx);
   ctx.start(start, node);
   const int lcm_fd = lcm->getFileno();
@@ -139,7 +156,10 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
 // Lockstep
 
 Lockstep::Lockstep(LockstepOptions options)
-    : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")) {}
+    : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")) {
+  // Lockstep seals too, with a fixed key and epoch: determinism tests cover the sealed path.
+  if (!options_.node.keys) options_.node.keys = Keyring::lockstep();
+}
 
 Lockstep::~Lockstep() = default;
 

@@ -21,8 +21,14 @@ std::unique_ptr<lcm::LCM> open_lcm(const std::string& url);
 
 struct RealtimeOptions {
   std::string lcm_url = default_lcm_url();
+  // The bus key file (tether-keys). Required: every node publishes a sealed heartbeat. Ignored
+  // when node.keys is already set.
+  std::string key_file = bus_key_path_from_env();
   NodeOptions node;
 };
+
+// Loads the key file for a real-time process; throws one line when there is none or it is refused.
+std::shared_ptr<Keyring> load_bus_keys(const std::string& key_file);
 
 // Runs one node until SIGINT/SIGTERM or until it requests a stop; returns its exit code.
 // On the way out the node's on_shutdown runs and a STOPPING heartbeat is sent.
@@ -32,6 +38,43 @@ struct LockstepOptions {
   Micros start_us = 1'000'000;  // not 0: "0 = unknown" in trace stamps
   NodeOptions node;
   size_t max_messages_per_drain = 1'000'000;  // guards against two nodes echoing forever
+};
+
+// The boot epoch of a sender: wall-clock microseconds (a restart is always later).
+int64_t wall_epoch_us();
+
+// Code outside a node that talks on the bus (the supervisor's loop, the viewer, the episode
+// tool, tests): publishes and receives by the channel table's seal, as NodeContext does.
+class BusClient {
+ public:
+  BusClient(lcm::LCM& lcm, const Clock& clock, std::shared_ptr<Keyring> keys, std::string sender,
+            int64_t epoch = wall_epoch_us())
+      : lcm_(lcm), clock_(clock), seal_(std::move(keys), std::move(sender), epoch) {}
+  // 0 on success (lcm's return). Throws on a sealed channel without a key.
+  template <class Msg>
+  int publish(const std::string& channel, const Msg& msg) {
+    encode_into(msg, buffer_);
+    return publish_raw(channel, buffer_.data(), buffer_.size());
+  }
+  int publish_raw(const std::string& channel, const void* data, size_t size) {
+    const auto [wire, n] = seal_.wire(channel, static_cast<const uint8_t*>(data), size, clock_.now_us());
+    return lcm_.publish(channel, wire, static_cast<unsigned>(n));
+  }
+  // Opens the seal (on a sealed channel), then decodes and validates the inner message.
+  template <class Msg>
+  Check receive(const std::string& channel, const void* data, size_t size, Msg& out) {
+    const uint8_t* payload = nullptr;
+    size_t n = 0;
+    if (auto r = seal_.open(channel, static_cast<const uint8_t*>(data), size, clock_.now_us(), payload, n)) return r;
+    return decode_plain_and_validate(payload, n, out);
+  }
+  BusSeal& seal() { return seal_; }
+
+ private:
+  lcm::LCM& lcm_;
+  const Clock& clock_;
+  BusSeal seal_;
+  std::vector<uint8_t> buffer_;
 };
 
 class Lockstep {
@@ -65,6 +108,7 @@ class Lockstep {
 
   lcm::LCM& lcm() { return *lcm_; }
   ManualClock& clock() { return clock_; }
+  const std::shared_ptr<Keyring>& keys() const { return options_.node.keys; }  // what the nodes seal with
   Micros now_us() const { return clock_.now_us(); }
   uint64_t ticks() const { return ticks_; }
   // The first node stop request, if any.

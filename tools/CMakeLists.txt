@@ -6,6 +6,8 @@ endfunction()
 
 tether_tool(fingerprints fingerprints/main.cpp)
 tether_tool(bus-check bus_check/main.cpp)
+tether_tool(keys keys/main.cpp)
+tether_tool(spy-tap spy_tap/main.cpp)
 
 # Benchmarks: programs that print figures (and JSON), never timed tests.
 add_executable(tether-bench-follower bench/follower_bench.cpp)
