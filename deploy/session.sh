@@ -22,5 +22,6 @@ while [ $# -gt 0 ]; do
   shift
 done
 config=${TETHER_SESSION_CONFIG:-$here/session.toml}
+. "$here/bus-key.sh"
 exec "$build/services/supervisor/tether-supervisor" run "$here/sim-teleop.toml" --lcm-url "$url" --build-dir "$build" \
-  --var "config=$config" "${logdir[@]}" "${args[@]}"
+  --key-file "$TETHER_BUS_KEY" --var "config=$config" "${logdir[@]}" "${args[@]}"

@@ -7,17 +7,26 @@ include(GoogleTest)
 add_executable(tether-test-pingpong support/pingpong_main.cpp)
 target_link_libraries(tether-test-pingpong PRIVATE tether_common)
 
+# The suite's bus key: every service a test starts seals with it (TETHER_BUS_KEY, set on every
+# test below). Made once per build tree, mode 0600 as the services demand; not a secret.
+set(TETHER_TEST_BUS_KEY ${PROJECT_BINARY_DIR}/test-bus.key)
+if(NOT EXISTS ${TETHER_TEST_BUS_KEY})
+  string(RANDOM LENGTH 64 ALPHABET 0123456789abcdef test_key_hex)
+  file(WRITE ${TETHER_TEST_BUS_KEY} "# the test suite's bus key (tests/CMakeLists.txt)\n1 ${test_key_hex}\n")
+endif()
+file(CHMOD ${TETHER_TEST_BUS_KEY} PERMISSIONS OWNER_READ OWNER_WRITE)
+
 function(tether_gtest name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE tether_common GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TETHER_PINGPONG_BIN="$<TARGET_FILE:tether-test-pingpong>")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120 ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
 endfunction()
 
 tether_gtest(test_common unit/test_frames.cpp unit/test_config.cpp unit/test_stats.cpp
-             unit/test_decode.cpp unit/test_schema.cpp)
+             unit/test_decode.cpp unit/test_schema.cpp unit/test_seal.cpp)
 tether_gtest(test_runtime runtime/test_lockstep.cpp runtime/test_processes.cpp)
 add_dependencies(test_runtime tether-test-pingpong)
 
@@ -143,3 +152,9 @@ add_test(NAME sim.hand_files_are_generated_and_current
 add_test(NAME deploy.hand_retarget_processes
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_hand_deploy.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7717)
 set_tests_properties(deploy.hand_retarget_processes PROPERTIES TIMEOUT 90 PASS_REGULAR_EXPRESSION "hand deploy: ok")
+
+# Every other test (scripts, tools) gets the suite's bus key too.
+get_property(tether_script_tests DIRECTORY PROPERTY TESTS)
+foreach(t IN LISTS tether_script_tests)
+  set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
+endforeach()

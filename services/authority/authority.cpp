@@ -33,6 +33,8 @@ AuthorityConfig AuthorityConfig::from(Config& cfg) {
   c.publish_rate_hz = cfg.get_double("authority.publish_rate_hz", c.publish_rate_hz, 1, 2000);
   c.command_service = cfg.get_string("authority.command_service", c.command_service);
   c.lease_rate_hz = cfg.get_double("authority.lease_rate_hz", c.lease_rate_hz, 3, 1000);  // >= 3: its max age is 0.35 s
+  c.forgery_burst = static_cast<int>(cfg.get_int("authority.forgery_burst", c.forgery_burst, 1, 100000));
+  c.forgery_window_s = cfg.get_double("authority.forgery_window_s", c.forgery_window_s, 0.01, 60);
   if (c.hard_confidence > c.soft_confidence)
     throw ConfigError(cfg.source() + ": authority.hard_confidence must not exceed soft_confidence");
   if (c.soft_age_s > 0 && c.hard_age_s > 0 && c.soft_age_s >= c.hard_age_s)
@@ -63,7 +65,7 @@ constexpr ReasonName kReasonNames[] = {
     {W::REASON_CONFIDENCE_HARD, "confidence_hard"}, {W::REASON_HEARTBEAT_LOST, "heartbeat_lost"},
     {W::REASON_OPERATOR_STOP, "operator_stop"}, {W::REASON_INVALID_SAMPLE, "invalid_sample"},
     {W::REASON_REQUESTED, "requested"},      {W::REASON_TRACKING_LIMITED, "tracking_limited"},
-    {W::REASON_DUPLICATE_SERVICE, "duplicate_service"},
+    {W::REASON_DUPLICATE_SERVICE, "duplicate_service"}, {W::REASON_BUS_FORGERY, "bus_forgery"},
 };
 }  // namespace
 
@@ -169,6 +171,17 @@ void AuthorityMonitor::on_invalid_device(const std::string& code, Micros now) {
   good_run_ = 0;
   const int16_t reason = code == "non_finite" ? W::REASON_NON_FINITE : W::REASON_INVALID_SAMPLE;
   revoke(reason, "device sample rejected: " + code, now);
+}
+
+void AuthorityMonitor::on_seal_failure(const std::string& channel, const std::string& code, Micros now) {
+  const Micros window = from_seconds(cfg_.forgery_window_s);
+  std::erase_if(forgeries_, [&](Micros t) { return now - t > window; });
+  if (forgeries_.size() < static_cast<size_t>(cfg_.forgery_burst)) forgeries_.push_back(now);  // bounded
+  if (forgeries_.size() < static_cast<size_t>(cfg_.forgery_burst) || state_ == authority_t::STATE_REVOKED) return;
+  revoke(W::REASON_BUS_FORGERY,
+         std::to_string(forgeries_.size()) + " messages failed their seal within " +
+             std::to_string(static_cast<int>(cfg_.forgery_window_s * 1000)) + " ms, the last on " + channel + " (" + code + ")",
+         now);
 }
 
 void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {

@@ -45,6 +45,10 @@ struct AuthorityConfig {
   double publish_rate_hz = 100;      // [Hz] TETHER_AUTHORITY
   double lease_rate_hz = 10;         // [Hz] TETHER_LEASE (also at once on a transition or a new holder)
   std::string command_service = "servo";  // the service whose live instance holds the command lease
+  // A burst of sealed-channel forgeries on the authority's own inputs (bad MAC, unsealed,
+  // replayed, stale, unknown key) revokes: someone without the key is acting on the control bus.
+  int forgery_burst = 10;            // this many within the window: REVOKED (bus_forgery)
+  double forgery_window_s = 1.0;     // [s]
 
   static AuthorityConfig from(Config& cfg);
   Micros soft_age_us() const;
@@ -71,6 +75,9 @@ class AuthorityMonitor {
   void on_device(const device_sample_t& s, Micros now_us);
   // A device message that failed decode or validation (its reason code, e.g. "non_finite").
   void on_invalid_device(const std::string& code, Micros now_us);
+  // A message on an authority input that failed its seal (code: bad_mac, unsealed, replayed,
+  // stale, unknown_sender, malformed_seal). Never decoded; a burst revokes.
+  void on_seal_failure(const std::string& channel, const std::string& code, Micros now_us);
   void on_operator(const operator_event_t& e, Micros now_us);
   void on_heartbeat(const heartbeat_t& h, Micros now_us);
   // The supervisor's view (TETHER_PROCESS_V2): a required service (in required_services, or
@@ -125,6 +132,7 @@ class AuthorityMonitor {
   int fresh_valid_ = 0, good_run_ = 0;
   bool acked_ = false;
   std::vector<std::pair<Micros, int64_t>> gaps_;  // (when, how many missed)
+  std::vector<Micros> forgeries_;                  // seal failures inside forgery_window_s
   std::map<std::string, Micros> heartbeats_;
   std::map<std::string, std::string> instances_;      // last heartbeat instance per service
   struct InstanceSeen {

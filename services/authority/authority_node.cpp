@@ -11,8 +11,11 @@ void AuthorityNode::setup(NodeContext& ctx) {
     publish_transitions(ctx);
   });
   ctx.on_reject([this, &ctx](const std::string& channel, const Reason& r) {
-    if (channel != channel::kDevice) return;
-    core_.on_invalid_device(r.code, ctx.now_us());
+    if (is_seal_failure(r.code)) {  // never decoded: not the device's fault, but someone is forging
+      core_.on_seal_failure(channel, r.code, ctx.now_us());
+    } else if (channel == channel::kDevice) {
+      core_.on_invalid_device(r.code, ctx.now_us());
+    }
     publish_transitions(ctx);
   });
   ctx.subscribe<operator_event_t>(channel::kOperator, [this, &ctx](const operator_event_t& e, const ReceiveInfo& i) {

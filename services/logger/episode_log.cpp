@@ -11,12 +11,14 @@ namespace tether {
 EpisodeLog::EpisodeLog(std::string kind, std::string id, std::string session_id, std::string file)
     : kind_(std::move(kind)), id_(std::move(id)), session_id_(std::move(session_id)), file_(std::move(file)) {}
 
-void EpisodeLog::add(const std::string& channel, const uint8_t* data, size_t size, int64_t utime) {
+void EpisodeLog::add(const std::string& channel, const uint8_t* wire, size_t wire_size, int64_t utime) {
+  // The manifest describes the inner messages (their schema and seq); the bytes are the wire's.
+  const auto [data, size] = inner_message(wire, wire_size);
   ChannelLog& c = channels_[channel];
   if (c.events == 0) c.first_utime = utime;
   c.last_utime = utime;
   ++c.events;
-  c.bytes += size;
+  c.bytes += wire_size;
   ++events_;
   if (size >= 16) {
     const uint64_t fp = static_cast<uint64_t>(wire_fingerprint(data));

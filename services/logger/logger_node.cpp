@@ -55,6 +55,7 @@ LoggerNode::~LoggerNode() {
 }
 
 void LoggerNode::setup(NodeContext& ctx) {
+  ctx_ = &ctx;
   sub_ = ctx.lcm().subscribe(options_.include, &LoggerNode::on_event, this);
   sub_->setQueueCapacity(static_cast<int>(std::min<int64_t>(options_.queue_events, 1'000'000)));
   last_flush_ = std::chrono::steady_clock::now();
@@ -83,12 +84,22 @@ void LoggerNode::setup(NodeContext& ctx) {
 void LoggerNode::on_event(const lcm::ReceiveBuffer* rb, const std::string& channel) {
   if (has_exclude_ && std::regex_match(channel, exclude_)) return;
   const auto* d = static_cast<const uint8_t*>(rb->data);
+  // What was on the wire is recorded as it was. A message that fails its seal (a forgery, a
+  // replay) is recorded too, but under <CHANNEL>/REJECTED, so the evidence stays and no offline
+  // reader (dataset, latency, review) mistakes it for the session's own traffic.
+  std::string filed = channel;
+  const uint8_t* inner = nullptr;
+  size_t inner_size = 0;
+  if (auto r = ctx_->open(channel, d, rb->data_size, inner, inner_size)) {
+    ctx_->count_reject(channel, *r);
+    filed.append(kRejectedSuffix);
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   if (static_cast<int64_t>(queue_.size()) >= options_.queue_events) {
     ++dropped_;  // the writer cannot keep up: count, never block the bus
     return;
   }
-  queue_.push_back({channel, std::vector<uint8_t>(d, d + rb->data_size), rb->recv_utime});
+  queue_.push_back({std::move(filed), std::vector<uint8_t>(d, d + rb->data_size), rb->recv_utime});
   if (queue_.size() > max_queue_.load()) max_queue_ = queue_.size();
   wake_.notify_one();
 }

@@ -66,6 +66,7 @@ class LoggerNode final : public Node {
   bool has_exclude_ = false;
   std::string session_dir_;
   lcm::Subscription* sub_ = nullptr;
+  NodeContext* ctx_ = nullptr;  // the seal is checked on the runtime's thread, before queueing
 
   // Shared between the bus thread and the writer.
   mutable std::mutex mutex_;

@@ -25,15 +25,23 @@ namespace {
 volatile sig_atomic_t g_stop_signal = 0;
 void on_signal(int sig) { g_stop_signal = sig; }
 
+// Heartbeats decide liveness (and hang detection), so they are opened like any sealed input: a
+// forged or replayed heartbeat never keeps a dead service "alive".
 struct HeartbeatInbox {
   struct Seen {
     std::string service, instance;
     int32_t pid;
   };
+  tether::BusClient* bus = nullptr;
   std::vector<Seen> seen;
-  void on_heartbeat(const lcm::ReceiveBuffer* rb, const std::string&) {
+  std::map<std::string, int64_t> refused;  // by reason
+  void on_heartbeat(const lcm::ReceiveBuffer* rb, const std::string& channel) {
     tether::heartbeat_t h;
-    if (tether::decode_and_validate(rb->data, rb->data_size, h)) return;
+    if (auto r = bus->receive(channel, rb->data, rb->data_size, h)) {
+      if (refused[r->code]++ == 0)
+        std::cerr << "supervisor: refused a heartbeat (" << r->code << "): " << r->text << "\n";
+      return;
+    }
     if (h.status == tether::heartbeat_t::STATUS_STOPPING) return;
     seen.push_back({h.service, h.instance, h.pid});
   }
@@ -55,14 +63,18 @@ struct CpuSample {
   double percent = 0;
 };
 
-int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet) {
+int run(const tether::DeployFile& deploy, const std::string& lcm_url, const std::string& key_file, bool quiet) {
   namespace fs = std::filesystem;
+  auto keys = tether::load_bus_keys(key_file);  // refused at start, one line, before any child runs
+  const std::string key_path = fs::absolute(key_file).string();
   fs::create_directories(deploy.log_dir);
   auto lcm = tether::open_lcm(lcm_url);
+  tether::SystemClock clock;
+  tether::BusClient bus(*lcm, clock, keys, tether::process_instance_name("supervisor", clock.now_us()));
   HeartbeatInbox inbox;
+  inbox.bus = &bus;
   lcm->subscribe(tether::channel::kHeartbeat, &HeartbeatInbox::on_heartbeat, &inbox)->setQueueCapacity(10000);
   tether::ControlServer control(deploy.control_socket);
-  tether::SystemClock clock;
   tether::Supervisor sup(deploy);
   tether::ProcessHost host;
 
@@ -75,7 +87,8 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet
 
   std::cout << "supervisor: " << deploy.name << " (" << deploy.path << "), " << deploy.services.size() << " services\n"
             << "supervisor: logs in " << deploy.log_dir << "\n"
-            << "supervisor: bus " << lcm_url << "; control: tether-supervisor ctl --socket " << deploy.control_socket << " list\n"
+            << "supervisor: bus " << lcm_url << ", sealed with key id " << keys->current().id << " from " << key_path
+            << "; control: tether-supervisor ctl --socket " << deploy.control_socket << " list\n"
             << std::flush;
   int64_t seq = 0;
   std::map<std::string, CpuSample> cpu;
@@ -94,12 +107,8 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet
     } else {
       cpu.erase(s.spec->name);
     }
-    const tether::process_status_t v1 = tether::status_v1(v2);
-    std::vector<uint8_t> buf;
-    tether::encode_into(v1, buf);
-    lcm->publish(tether::channel::kProcess, buf.data(), static_cast<unsigned>(buf.size()));
-    tether::encode_into(v2, buf);
-    lcm->publish(tether::channel::kProcessV2, buf.data(), static_cast<unsigned>(buf.size()));
+    bus.publish(tether::channel::kProcess, tether::status_v1(v2));
+    bus.publish(tether::channel::kProcessV2, v2);
   };
 
   sup.start_all(clock.now_us());
@@ -123,7 +132,7 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet
       const tether::ServiceSpec* spec = deploy.find(a.service);
       if (a.kind == tether::SupervisorAction::Kind::kStart) {
         try {
-          const pid_t pid = host.spawn(*spec, deploy.log_dir + "/" + spec->name + ".log", lcm_url);
+          const pid_t pid = host.spawn(*spec, deploy.log_dir + "/" + spec->name + ".log", lcm_url, key_path);
           sup.on_spawned(spec->name, pid, now);
         } catch (const std::exception& e) {
           sup.on_spawn_failed(spec->name, e.what(), now);
@@ -166,7 +175,7 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, bool quiet
 int main(int argc, char** argv) {
   CLI::App app("Runs the services of a deploy file as supervised processes.", "tether-supervisor");
   app.require_subcommand(1);
-  std::string file, socket, build_dir, log_dir, lcm_url;
+  std::string file, socket, build_dir, log_dir, lcm_url, key_file = tether::bus_key_path_from_env();
   std::vector<std::string> vars, words;
   bool quiet = false;
   auto* run_cmd = app.add_subcommand("run", "start the services and keep them running until SIGINT/SIGTERM (or the jobs finish)");
@@ -176,6 +185,7 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--build-dir", build_dir, "where the binaries are (default: $TETHER_BUILD_DIR or this build)");
   run_cmd->add_option("--lcm-url", lcm_url, "bus for the services and the status (default: $TETHER_LCM_URL or the Tether bus)");
   run_cmd->add_option("--socket", socket, "control socket path (default: per deploy name and user)");
+  run_cmd->add_option("--key-file", key_file, "bus key file handed to every service (default: $TETHER_BUS_KEY; tether-keys generate)");
   run_cmd->add_flag("--quiet", quiet, "no event lines or tables on stdout");
   auto* ctl_cmd = app.add_subcommand("ctl", "talk to a running supervisor: list | start S | stop S | restart S | stop-all");
   ctl_cmd->add_option("--socket", socket, "control socket path (default: from the deploy file)");
@@ -222,6 +232,6 @@ int main(int argc, char** argv) {
       }
       return 0;
     }
-    return run(deploy, ov.lcm_url, quiet);
+    return run(deploy, ov.lcm_url, key_file, quiet);
   });
 }

@@ -19,16 +19,20 @@ extern char** environ;
 
 namespace tether {
 
-pid_t ProcessHost::spawn(const ServiceSpec& spec, const std::string& log_path, const std::string& lcm_url) {
+pid_t ProcessHost::spawn(const ServiceSpec& spec, const std::string& log_path, const std::string& lcm_url,
+                         const std::string& key_file) {
   std::vector<std::string> env_strings;
   for (char** e = environ; *e; ++e) {
     const std::string kv = *e;
     const std::string key = kv.substr(0, kv.find('='));
-    if (spec.env.count(key) || (!lcm_url.empty() && key == "TETHER_LCM_URL")) continue;
+    if (spec.env.count(key) || (!lcm_url.empty() && key == "TETHER_LCM_URL") ||
+        (!key_file.empty() && key == "TETHER_BUS_KEY"))
+      continue;
     env_strings.push_back(kv);
   }
   for (const auto& [k, v] : spec.env) env_strings.push_back(k + "=" + v);
   if (!lcm_url.empty()) env_strings.push_back("TETHER_LCM_URL=" + lcm_url);
+  if (!key_file.empty()) env_strings.push_back("TETHER_BUS_KEY=" + key_file);
   std::vector<char*> envp, argv;
   for (auto& s : env_strings) envp.push_back(s.data());
   envp.push_back(nullptr);

@@ -20,7 +20,10 @@ class ProcessHost {
   // Starts spec.command with spec.args; stdout and stderr appended to log_path; stdin /dev/null;
   // its own process group (a terminal's Ctrl-C reaches only the supervisor, which stops the
   // services in order); TETHER_LCM_URL set when lcm_url is not empty. Throws std::runtime_error.
-  pid_t spawn(const ServiceSpec& spec, const std::string& log_path, const std::string& lcm_url);
+  // TETHER_BUS_KEY is set to key_file when it is not empty (the supervisor hands every service
+  // the bus key path; a service's own env entry still wins).
+  pid_t spawn(const ServiceSpec& spec, const std::string& log_path, const std::string& lcm_url,
+              const std::string& key_file = {});
   // Signals the service's whole process group (a shell wrapper and its child alike).
   void signal(pid_t pid, int sig);
   // Every child that exited since the last call: (pid, code or -signal).

@@ -12,6 +12,7 @@
 #include "common/runtime.hpp"
 #include "services/mapper/mapper_node.hpp"
 #include "sim/operator/scripted_operator.hpp"
+#include "tests/support/sealed_publisher.hpp"
 
 namespace tether {
 namespace {
@@ -129,10 +130,9 @@ TEST(MapperCalibration, OnlyANewerEpochOfTheRightHandednessIsAdopted) {
   ASSERT_GE(heard.size(), 1u);
   EXPECT_EQ(heard[0].epoch, 2);
   EXPECT_EQ(heard[0].method, "rehearsal");
+  tether::testing::SealedPublisher sealed(ls);
   auto send = [&](const CalibrationRecord& r) {
-    std::vector<uint8_t> buf;
-    encode_into(r.to_message(0), buf);
-    ls.lcm().publish(channel::kCalibration, buf.data(), static_cast<unsigned>(buf.size()));
+    sealed.publish(channel::kCalibration, r.to_message(0));
     ls.drain();
   };
   send(yawed_record(90, 1));  // older: ignored

@@ -2,6 +2,8 @@
 # deploy/lcm-spy loads Tether's types: under Xvfb, with a Tether publisher running on a private
 # bus, lcm-spy must report exactly as many LCM types as lcmtypes/tether/ defines (without our jar
 # it finds none), and show its window. Leaves a screenshot in $BUILD/test-artifacts/lcm-spy.png.
+# The bus is sealed: lcm-spy watches the mirror tether-spy-tap fills with the opened messages,
+# which must carry the inner types (no tether.sealed_t envelope), while the wire carries envelopes.
 #   test_lcm_spy.sh <source dir> <build dir>
 set -uo pipefail
 src=$1 build=$2
@@ -53,6 +55,18 @@ sleep 2
 kill -0 "$spy" 2>/dev/null || { echo "FAIL: lcm-spy exited"; cat "$work/spy.log"; exit 1; }
 mkdir -p "$build/test-artifacts"
 DISPLAY=":$display" import -window root "$build/test-artifacts/lcm-spy.png" 2>/dev/null || true
+
+# What lcm-spy sees (the mirror, control port + 1) is opened; the wire is sealed.
+sealed_fp=$(awk '$1 == "tether.sealed_t" {print substr($2, 3)}' "$src/lcmtypes/fingerprints.lock")
+timeout -s INT 3 lcm-logger -f --lcm-url="udpm://239.255.76.67:$((port + 1))?ttl=0" "$work/mirror.lcmlog" >/dev/null 2>&1
+timeout -s INT 3 lcm-logger -f --lcm-url="$url" "$work/wire.lcmlog" >/dev/null 2>&1
+hexof() { od -An -v -tx1 "$1" | tr -d ' \n'; }
+mirror_hex=$(hexof "$work/mirror.lcmlog") wire_hex=$(hexof "$work/wire.lcmlog")
+hb=$(printf 'TETHER_HEARTBEAT' | od -An -v -tx1 | tr -d ' \n')
+case "$mirror_hex" in *"$hb"*) ;; *) echo "FAIL: no TETHER_HEARTBEAT on the mirror (tether-spy-tap did not open the bus)"; cat "$work/spy.log"; exit 1 ;; esac
+case "$mirror_hex" in *"$sealed_fp"*) echo "FAIL: the mirror carries sealed envelopes"; exit 1 ;; esac
+case "$wire_hex" in *"$sealed_fp"*) ;; *) echo "FAIL: the wire carries no sealed_t envelope"; exit 1 ;; esac
+echo "lcm-spy: the mirror carries opened messages, the wire sealed_t envelopes"
 
 # Control: the stock classpath (no Tether jar) finds no types, so the count above came from ours.
 DISPLAY=":$display" timeout 15 java -Djava.net.preferIPv4Stack=true -cp /usr/share/java/lcm.jar:/usr/share/java/jchart2d.jar \

@@ -6,6 +6,7 @@
 #include "common/channels.hpp"
 #include "tests/runtime/recorder.hpp"
 #include "tools/lockstep/session.hpp"
+#include "tests/support/sealed_publisher.hpp"
 
 using namespace tether;
 using namespace tether::testing;
@@ -155,9 +156,7 @@ TEST(Session, AnOperatorStopRevokesAndNoMotionCommandLeavesUntilReArmed) {
       e.utime = session.lockstep().now_us();
       e.source = "test";
       e.kind = operator_event_t::KIND_STOP;
-      std::vector<uint8_t> buf;
-      encode_into(e, buf);
-      session.lockstep().lcm().publish(channel::kOperator, buf.data(), static_cast<unsigned>(buf.size()));
+      tether::testing::SealedPublisher(session.lockstep()).publish(channel::kOperator, e);
       stop_at = e.utime;
     }
   });

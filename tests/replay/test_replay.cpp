@@ -35,6 +35,18 @@ const std::string kFixtureDir = std::string(TETHER_SOURCE_DIR) + "/tests/fixture
 const std::string kFixture = kFixtureDir + "/replay-arm7.lcmlog";
 const std::string kConfig = kFixtureDir + "/replay.toml";
 
+// The fixture was recorded in lockstep and sealed with lockstep's fixed key: the replayed
+// services hold that key to open it (under any other key the same log is a forgery).
+void use_fixture_key() {
+  static const std::string path = [] {
+    const std::string p = "/tmp/tether-replay-key-" + std::to_string(getpid());
+    std::remove(p.c_str());
+    write_keyring(p, Keyring::lockstep()->keys());
+    return p;
+  }();
+  setenv(kBusKeyEnv, path.c_str(), 1);
+}
+
 struct Recorded {
   std::vector<std::pair<std::string, std::vector<uint8_t>>> events;
 };
@@ -127,6 +139,7 @@ struct Service {
 }  // namespace
 
 TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
+  use_fixture_key();
   const std::string url = tether::testing::unique_test_lcm_url();
   Bus bus(url);
   const LogClock clock = LogClock::plan(5.0);
@@ -182,6 +195,7 @@ TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
 }
 
 TEST(Replay, LiveMapperAndServoReproduceTheRecordedOutputsFieldByField) {
+  use_fixture_key();
   const std::string url = tether::testing::unique_test_lcm_url();
   Bus bus(url);
   const LogClock clock = LogClock::plan(5.0);

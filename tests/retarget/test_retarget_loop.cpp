@@ -285,7 +285,7 @@ TEST(RetargetLoop, TheLoggedEpisodeCarriesTheHumanInputTheTargetAndItsError) {
   while (const lcm::LogEvent* e = lf.readNextEvent()) {
     if (e->channel != channel::kHand) continue;
     hand_sample_t s;
-    ASSERT_GE(s.decode(e->data, 0, e->datalen), 0);
+    ASSERT_FALSE(decode_only(e->data, static_cast<size_t>(e->datalen), s));  // a sealed log: the inner sample
     keypoint_samples += s.num_keypoints == 21 && s.keypoint_confidence.size() == 21;
   }
   EXPECT_EQ(keypoint_samples, r.hand_samples);

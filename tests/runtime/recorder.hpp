@@ -67,7 +67,7 @@ std::vector<Msg> decode_channel(const std::vector<RecordedMessage>& messages, co
   for (const auto& m : messages)
     if (m.channel == channel) {
       Msg msg;
-      if (msg.decode(m.bytes.data(), 0, static_cast<int>(m.bytes.size())) > 0) out.push_back(msg);
+      if (!decode_only(m.bytes.data(), m.bytes.size(), msg)) out.push_back(msg);  // sealed or plain
     }
   return out;
 }

@@ -11,6 +11,7 @@
 #include "common/channels.hpp"
 #include "common/runtime.hpp"
 #include "services/logger/logger_node.hpp"
+#include "tests/support/sealed_publisher.hpp"
 
 using namespace tether;
 namespace fs = std::filesystem;
@@ -33,11 +34,10 @@ nlohmann::json manifest_of(const std::string& log_path) {
 
 struct Bus {
   Lockstep ls;
-  std::vector<uint8_t> buf;
+  tether::testing::SealedPublisher sealed{ls};
   template <class Msg>
   void publish(const std::string& channel, const Msg& m) {
-    encode_into(m, buf);
-    ls.lcm().publish(channel, buf.data(), static_cast<unsigned>(buf.size()));
+    sealed.publish(channel, m);
     ls.drain();
   }
   void episode(int8_t kind, const std::string& id, int8_t outcome = 0, const std::string& reason = "") {

@@ -47,8 +47,9 @@ std::map<std::string, int> count_dir(const std::string& dir, std::vector<int64_t
   return n;
 }
 
+// Sealed with the suite's key (TETHER_BUS_KEY), as tether-logger's own check demands.
 struct Publisher {
-  explicit Publisher(lcm::LCM& l) : lcm(l) {}
+  explicit Publisher(lcm::LCM& l) : lcm(l), bus(l, clock, load_bus_keys(bus_key_path_from_env()), "test@process") {}
   void device() {
     device_sample_t s{};
     s.seq = seq++;
@@ -56,16 +57,14 @@ struct Publisher {
     s.pose.orientation[0] = 1;
     s.pose_valid = true;
     s.confidence = 1;
-    encode_into(s, buf);
-    lcm.publish(channel::kDevice, buf.data(), static_cast<unsigned>(buf.size()));
+    bus.publish(channel::kDevice, s);
   }
   void episode(int8_t kind) {
     episode_event_t e{};
     e.kind = kind;
     e.episode_id = "ep000000";
     e.outcome = kind == episode_event_t::KIND_STOP ? episode_event_t::OUTCOME_SUCCESS : 0;
-    encode_into(e, buf);
-    lcm.publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+    bus.publish(channel::kEpisode, e);
   }
   // n device samples at `rate` Hz (paced in bursts so the loop stays cheap).
   void devices(int n, double rate, const std::function<bool()>& keep_going = {}) {
@@ -76,8 +75,9 @@ struct Publisher {
     }
   }
   lcm::LCM& lcm;
+  SystemClock clock;
+  BusClient bus;
   int64_t seq = 0;
-  std::vector<uint8_t> buf;
 };
 
 bool wait_heartbeat(lcm::LCM& lcm, BusRecorder& rec, const std::string& service, int ms) {

@@ -15,6 +15,7 @@
 #include "tests/sim/follower_fixture.hpp"
 #include "tests/support/process.hpp"
 #include "tests/support/test_bus.hpp"
+#include "tests/support/sealed_publisher.hpp"
 
 using namespace tether;
 using namespace tether::testing;
@@ -247,9 +248,7 @@ TEST(FollowerSimNode, LockstepIsDeterministicAndResetsBySeed) {
     e.kind = episode_event_t::KIND_RESET;
     e.episode_id = "ep1";
     e.seed = seed;
-    std::vector<uint8_t> buf;
-    encode_into(e, buf);
-    ls.lcm().publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+    tether::testing::SealedPublisher(ls).publish(channel::kEpisode, e);
     ls.run_for(400'000);
     return rec.messages();
   };
@@ -280,15 +279,14 @@ TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
   // authority's ACTIVE and lease messages beside them (the follower needs both).
   std::vector<double> q = states.back().position;
   const double start = q[0];
-  std::vector<uint8_t> buf;
   SystemClock clock;
+  // Sealed with the suite's key (TETHER_BUS_KEY), as the follower process demands.
+  BusClient bus(*lcm, clock, load_bus_keys(bus_key_path_from_env()), "test@process");
   auto next = std::chrono::steady_clock::now();
   for (int k = 0; k < 500; ++k) {
     if (k % 5 == 0) {  // the authority's side at 100 Hz
-      encode_into(authority_msg(k, clock.now_us(), authority_t::STATE_ACTIVE), buf);
-      lcm->publish(channel::kAuthority, buf.data(), static_cast<unsigned>(buf.size()));
-      encode_into(lease_msg(k, clock.now_us(), "test", authority_t::STATE_ACTIVE), buf);
-      lcm->publish(channel::kLease, buf.data(), static_cast<unsigned>(buf.size()));
+      bus.publish(channel::kAuthority, authority_msg(k, clock.now_us(), authority_t::STATE_ACTIVE));
+      bus.publish(channel::kLease, lease_msg(k, clock.now_us(), "test", authority_t::STATE_ACTIVE));
     }
     q[0] += 0.3 * 0.002;
     joint_command_t c{};
@@ -305,8 +303,7 @@ TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
     c.velocity.assign(q.size(), 0);
     c.gripper_opening = 1;
     c.scale_authority = c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1;
-    encode_into(c, buf);
-    lcm->publish(channel::kCommand, buf.data(), static_cast<unsigned>(buf.size()));
+    bus.publish(channel::kCommand, c);
     next += std::chrono::microseconds(2000);
     while (std::chrono::steady_clock::now() < next) lcm->handleTimeout(1);
   }

@@ -9,6 +9,7 @@
 
 #include "common/channels.hpp"
 #include "common/runtime.hpp"
+#include "tests/support/sealed_publisher.hpp"
 
 using namespace tether;
 
@@ -182,7 +183,7 @@ TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
     std::vector<heartbeat_t>* out;
     void on(const lcm::ReceiveBuffer* rb, const std::string&) {
       heartbeat_t h;
-      if (h.decode(rb->data, 0, rb->data_size) > 0) out->push_back(h);
+      if (!decode_only(rb->data, rb->data_size, h)) out->push_back(h);
     }
   } hbrec{&heartbeats};
   ls.lcm().subscribe(channel::kHeartbeat, &HbRec::on, &hbrec);
@@ -190,9 +191,8 @@ TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
   ctx.on_reject([&](const std::string& channel, const Reason& r) { hooked.push_back(channel + ":" + r.code); });
   ls.run_for(0);  // setup
 
-  auto publish = [&](const std::vector<uint8_t>& b) {
-    ls.lcm().publish(channel::kDevice, b.data(), static_cast<unsigned>(b.size()));
-  };
+  tether::testing::SealedPublisher sealed(ls);  // bad payloads from a key holder: the decoder's job
+  auto publish = [&](const std::vector<uint8_t>& b) { sealed.publish_raw(channel::kDevice, b); };
   publish(encoded(good_sample(0)));
   auto b = encoded(good_sample(1));
   publish(std::vector<uint8_t>(b.begin(), b.end() - 10));  // truncated
@@ -247,11 +247,11 @@ TEST(Subscription, AnOversizedPayloadIsRefusedUndecodedAndQueuesAreBoundedByByte
   DeviceSink sink;
   NodeContext& ctx = ls.add(sink);
   ls.run_for(0);
+  tether::testing::SealedPublisher sealed(ls);
   auto b = encoded(good_sample(0));
   b.resize(200 * 1024, 0);  // a valid sample followed by 200 KiB
-  ls.lcm().publish(channel::kDevice, b.data(), static_cast<unsigned>(b.size()));
-  auto ok = encoded(good_sample(1));
-  ls.lcm().publish(channel::kDevice, ok.data(), static_cast<unsigned>(ok.size()));
+  sealed.publish_raw(channel::kDevice, b);
+  sealed.publish_raw(channel::kDevice, encoded(good_sample(1)));
   ls.run_for(1000);
   EXPECT_EQ(ctx.counters().get("rx.TETHER_DEVICE.too_large"), 1);
   EXPECT_EQ(ctx.counters().get("rx.TETHER_DEVICE.trailing_bytes"), 0) << "it was decoded";

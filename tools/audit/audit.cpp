@@ -84,8 +84,7 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
       return a;
     }
     while (const lcm::LogEvent* e = log.readNextEvent()) {
-      const auto* d = static_cast<const uint8_t*>(e->data);
-      const size_t n = static_cast<size_t>(e->datalen);
+      const auto [d, n] = inner_message(e->data, static_cast<size_t>(e->datalen));  // a sealed log's inner messages
       ChannelScan& c = ch[e->channel];
       const int64_t own = own_stamp(e->channel, d, n);
       const int64_t t = own > 0 ? own : e->timestamp;

@@ -11,26 +11,29 @@
 #include "common/runtime.hpp"
 
 namespace {
+// What the episode director acts on is opened like any sealed input: a forged success or
+// label does not end an episode.
 struct Watch {
+  tether::BusClient* bus = nullptr;
   tether::task_state_t task{};
   bool have_task = false;
   std::string label;
   int64_t label_utime = 0;
   int8_t authority = tether::authority_t::STATE_REVOKED;
-  void on_authority(const lcm::ReceiveBuffer* rb, const std::string&) {
+  void on_authority(const lcm::ReceiveBuffer* rb, const std::string& ch) {
     tether::authority_t a;
-    if (!tether::decode_and_validate(rb->data, rb->data_size, a)) authority = a.state;
+    if (!bus->receive(ch, rb->data, rb->data_size, a)) authority = a.state;
   }
-  void on_task(const lcm::ReceiveBuffer* rb, const std::string&) {
+  void on_task(const lcm::ReceiveBuffer* rb, const std::string& ch) {
     tether::task_state_t t;
-    if (!tether::decode_and_validate(rb->data, rb->data_size, t)) {
+    if (!bus->receive(ch, rb->data, rb->data_size, t)) {
       task = t;
       have_task = true;
     }
   }
-  void on_operator(const lcm::ReceiveBuffer* rb, const std::string&) {
+  void on_operator(const lcm::ReceiveBuffer* rb, const std::string& ch) {
     tether::operator_event_t e;
-    if (!tether::decode_and_validate(rb->data, rb->data_size, e) && e.kind == tether::operator_event_t::KIND_LABEL) {
+    if (!bus->receive(ch, rb->data, rb->data_size, e) && e.kind == tether::operator_event_t::KIND_LABEL) {
       label = e.label;
       label_utime = e.utime;
     }
@@ -60,8 +63,11 @@ int main(int argc, char** argv) {
   app.add_option("--count", count, "episodes to run, seeds seed, seed+1, ...; exit 0 only if all succeed")->check(CLI::Range(1, 100000));
   return tether::run_main(app, argc, argv, [&] {
     tether::SystemClock clock;
+    auto keys = tether::load_bus_keys(tether::bus_key_path_from_env());
     auto lcm = tether::open_lcm(flags.lcm_url.empty() ? tether::default_lcm_url() : flags.lcm_url);
+    tether::BusClient bus(*lcm, clock, keys, tether::process_instance_name("episode", clock.now_us()));
     Watch w;
+    w.bus = &bus;
     lcm->subscribe(tether::channel::kTask, &Watch::on_task, &w)->setQueueCapacity(1000);
     lcm->subscribe(tether::channel::kOperator, &Watch::on_operator, &w)->setQueueCapacity(1000);
     lcm->subscribe(tether::channel::kAuthority, &Watch::on_authority, &w)->setQueueCapacity(1000);
@@ -72,9 +78,7 @@ int main(int argc, char** argv) {
       e.utime = clock.now_us();
       e.source = "episode_supervisor";
       e.kind = tether::operator_event_t::KIND_ACK;
-      std::vector<uint8_t> buf;
-      tether::encode_into(e, buf);
-      lcm->publish(tether::channel::kOperator, buf.data(), static_cast<unsigned>(buf.size()));
+      bus.publish(tether::channel::kOperator, e);
     };
     int64_t seq = 0;
     auto publish = [&](int8_t kind, int8_t outcome, const std::string& reason, const std::string& label) {
@@ -89,9 +93,7 @@ int main(int argc, char** argv) {
       e.failure_reason = reason;
       e.failure_onset_utime = reason.empty() ? 0 : clock.now_us();
       e.label = label;
-      std::vector<uint8_t> buf;
-      tether::encode_into(e, buf);
-      lcm->publish(tether::channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+      bus.publish(tether::channel::kEpisode, e);
     };
     // Wait until the follower is there (its task state) before resetting it.
     const auto t0 = std::chrono::steady_clock::now();

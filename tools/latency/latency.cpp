@@ -63,8 +63,7 @@ void LatencyAnalyzer::add_log(const std::string& path) {
   follower_state_t s;
   while (const lcm::LogEvent* e = log.readNextEvent()) {
     ++report_.events;
-    const auto* d = static_cast<const uint8_t*>(e->data);
-    const size_t n = static_cast<size_t>(e->datalen);
+    const auto [d, n] = inner_message(e->data, static_cast<size_t>(e->datalen));  // a sealed log's inner messages
     ChannelRate& r = report_.channels[e->channel];
     ++r.events;
     if (!r.in_file) {

@@ -78,6 +78,7 @@ struct LockstepSession::Observer {
 LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extra_nodes) : options_(std::move(options)) {
   LockstepOptions lo;
   lo.node.log_rejects = false;
+  lo.node.sealing = options_.sealed_bus;
   lo.start_us = options_.start_us;
   ls_ = std::make_unique<Lockstep>(lo);
   follower_ = std::make_unique<FollowerSimNode>(options_.follower);
@@ -133,9 +134,8 @@ void LockstepSession::publish_episode(int8_t kind, const std::string& id, int64_
   e.failure_reason = reason;
   e.failure_onset_utime = onset;
   e.label = label;
-  std::vector<uint8_t> buf;
-  encode_into(e, buf);
-  ls_->lcm().publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+  if (!director_) director_ = std::make_unique<BusClient>(ls_->lcm(), ls_->clock(), ls_->keys(), "episode@lockstep", 1);
+  director_->publish(channel::kEpisode, e);
   ls_->drain();
 }
 

@@ -31,6 +31,9 @@ struct SessionOptions {
   // false: no device-sim and no mapper; a leader among extra_nodes (tether-policy, a replay)
   // drives the loop, and run_episode() is not available (use start_episode/finish_episode).
   bool teleop = true;
+  // Tests only: false runs the loop on an unsealed bus (what a Tether without sealing was), so a
+  // test can show that a forgery drill catches the forgery's effect when nothing stops it.
+  bool sealed_bus = true;
   Micros start_us = 1'000'000;  // the lockstep clock's start (tether-replay's fixture starts later:
                                 // replayed processes run on its clock, which must not go negative)
   // Episode ids start here (ep000125 ...): shards of one collection run side by side without
@@ -98,6 +101,7 @@ class LockstepSession {
                        const std::string& label, Micros onset);
   SessionOptions options_;
   std::unique_ptr<Lockstep> ls_;
+  std::unique_ptr<BusClient> director_;  // the episode events, sealed as a node's would be
   std::unique_ptr<FollowerSimNode> follower_;
   std::unique_ptr<Node> authority_;
   std::vector<std::unique_ptr<Node>> retired_;  // replaced nodes (kept until the session ends)

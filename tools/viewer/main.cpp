@@ -157,7 +157,14 @@ void dispatch(App& a, const std::string& ch, const void* data, size_t n, Micros 
 
 struct BusHandler {
   App* app;
-  void handle(const lcm::ReceiveBuffer* rb, const std::string& ch) { dispatch(*app, ch, rb->data, rb->data_size, wall_us()); }
+  tether::BusClient* bus = nullptr;  // live: every sealed message is opened before it is drawn
+  void handle(const lcm::ReceiveBuffer* rb, const std::string& ch) {
+    const uint8_t* payload = nullptr;
+    size_t n = 0;
+    if (bus->seal().open(ch, static_cast<const uint8_t*>(rb->data), rb->data_size, clock.now_us(), payload, n)) return;
+    dispatch(*app, ch, payload, n, wall_us());
+  }
+  tether::SystemClock clock;
 };
 
 // Counts the pixels where the robot is drawn (MuJoCo's segmentation render), for the test.
@@ -229,7 +236,9 @@ int main(int argc, char** argv) {
     glfwSetScrollCallback(win, on_scroll);
 
     std::unique_ptr<lcm::LCM> lcm;
-    BusHandler handler{&app};
+    std::unique_ptr<tether::BusClient> bus;
+    tether::SystemClock bus_clock;
+    BusHandler handler{&app, nullptr, {}};
     std::vector<std::pair<std::string, std::vector<uint8_t>>> events;  // playback
     std::vector<tether::Micros> event_t;
     if (app.playback) {
@@ -243,6 +252,9 @@ int main(int argc, char** argv) {
     } else {
       lcm = std::make_unique<lcm::LCM>(flags.lcm_url.empty() ? tether::default_lcm_url() : flags.lcm_url);
       if (!lcm->good()) throw std::runtime_error("cannot open the LCM bus");
+      bus = std::make_unique<tether::BusClient>(*lcm, bus_clock, tether::load_bus_keys(tether::bus_key_path_from_env()),
+                                                tether::process_instance_name("viewer", bus_clock.now_us()));
+      handler.bus = bus.get();
       for (const char* ch : {tether::channel::kState, tether::channel::kTask, tether::channel::kTarget, tether::channel::kAuthority,
                              tether::channel::kDevice, tether::channel::kCalibration})
         lcm->subscribe(ch, &BusHandler::handle, &handler)->setQueueCapacity(1000);
@@ -284,12 +296,8 @@ int main(int argc, char** argv) {
       last_frame = now;
       if (publish && now >= next_sample) {  // the keyboard device at 90 Hz
         next_sample = std::max(next_sample + 11'111, now - 11'111);
-        tether::encode_into(app.device.sample(now), tx);
-        lcm->publish(tether::channel::kDevice, tx.data(), static_cast<unsigned>(tx.size()));
-        for (const auto& e : app.device.take_events()) {
-          tether::encode_into(e, tx);
-          lcm->publish(tether::channel::kOperator, tx.data(), static_cast<unsigned>(tx.size()));
-        }
+        bus->publish(tether::channel::kDevice, app.device.sample(now));
+        for (const auto& e : app.device.take_events()) bus->publish(tether::channel::kOperator, e);
       }
       if (app.world->have_state() && !have_first_tcp) {
         first_tcp = app.world->tcp();
