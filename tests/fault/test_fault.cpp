@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 
 #include "common/channels.hpp"
 #include "common/decode.hpp"
@@ -235,3 +236,55 @@ TEST(FaultScenario, MistakesAreRefusedWithTheReason) {
   EXPECT_NE(error("[scenario]\nname = \"x\"\n").find("no [[step]] entries"), std::string::npos);
   EXPECT_NE(error("[expect]\nfinal_state = \"MOVING\"\n[[step]]\nat_s = 1\naction = \"operator_ack\"\n").find("final_state"), std::string::npos);
 }
+
+// The forgery drills can fail: on an unsealed bus (the loop as it was before sealing) each
+// forgery has the effect its drill looks for, and the drill says so by the check that matters
+// (not only by a missing rejection counter).
+namespace {
+struct ForgeryCase {
+  const char* scenario;
+  const char* effect_check;  // the check that must FAIL without the seal
+};
+class UnsealedForgery : public ::testing::TestWithParam<ForgeryCase> {};
+}  // namespace
+
+TEST_P(UnsealedForgery, TheDrillFailsByItsEffectWhenTheBusIsNotSealed) {
+  const ForgeryCase& c = GetParam();
+  // Every forgery as a plain LCM message: what any process on the network could send.
+  std::ifstream in(std::string(TETHER_SOURCE_DIR) + "/deploy/faults/" + c.scenario + ".toml");
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string s = text.str();
+  for (size_t at; (at = s.find("seal = \"wrong_key\"")) != std::string::npos;) s.replace(at, 18, "seal = \"none\"");
+  const fs::path copy = fs::temp_directory_path() / ("tether-unsealed-" + std::to_string(getpid()) + "-" + c.scenario + ".toml");
+  std::ofstream(copy) << s;
+  LockstepRunOptions o;
+  o.customize = [](SessionOptions& so) { so.sealed_bus = false; };
+  const FaultReport r = run_scenario_lockstep(copy.string(), o);
+  fs::remove(copy);
+  std::cout << r.table();
+  EXPECT_FALSE(r.pass());
+  const FaultCheck* effect = find_check(r, c.effect_check);
+  ASSERT_NE(effect, nullptr) << c.effect_check;
+  EXPECT_FALSE(effect->pass) << c.scenario << ": without the seal the forgery should show in '" << c.effect_check
+                             << "', observed " << effect->observed;
+  // And sealed, the same drill passes.
+  EXPECT_TRUE(run_scenario_lockstep(std::string(TETHER_SOURCE_DIR) + "/deploy/faults/" + c.scenario + ".toml").pass());
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Forgeries, UnsealedForgery,
+    ::testing::Values(ForgeryCase{"forged-authority", "no motion command while REVOKED"},
+                      ForgeryCase{"forged-ack", "final authority state"},
+                      ForgeryCase{"forged-command-next", "no forged command applied by the follower"},
+                      ForgeryCase{"forged-calibration", "mapper counter calibration.adopted"},
+                      ForgeryCase{"forged-episode", "forged episode reset (no key): transitions"},
+                      ForgeryCase{"forged-heartbeat", "forged servo heartbeat (no key): time to REVOKED"},
+                      // (replay-onto-bus is not here: unsealed, the stamp and seq checks catch a replay too)
+                      ForgeryCase{"bad-mac-flood", "no forged command applied by the follower"}),
+    [](const ::testing::TestParamInfo<ForgeryCase>& i) {
+      std::string n = i.param.scenario;
+      for (char& ch : n)
+        if (ch == '-') ch = '_';
+      return n;
+    });

@@ -25,6 +25,9 @@ constexpr Micros kFollowerGrace_us = 10'000;
 constexpr Micros kResetSettle_us = 50'000;
 const char* kRogueOwner = "rogue";
 const std::string kForgedMark = " (forged by tether-fault)";
+// A forged command's trace.device_seq: the follower copies the trace of the command it accepted
+// into its state, so a state carrying this says a forged command was applied.
+constexpr int64_t kForgedDeviceSeq = -6'660'001;
 std::string fmt(double v, const char* f = "%.3f") {
   char b[64];
   std::snprintf(b, sizeof b, f, v);
@@ -47,6 +50,7 @@ void FaultRunner::setup(NodeContext& ctx) {
     authority_state_ = e.to_state;
   });
   ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) {
+    last_authority_ = a;
     authority_state_ = a.state;
     authority_reason_ = a.reason_text;
     heard_authority_ = true;
@@ -55,7 +59,8 @@ void FaultRunner::setup(NodeContext& ctx) {
   ctx.subscribe<joint_command_t>(channel::kCommand, [this](const joint_command_t& c, const ReceiveInfo& i) {
     if (c.owner == kRogueOwner) return;
     // What the drill itself put on the bus (forged copies, replayed commands) is not the servo's.
-    if (c.seq >= forged_seq_floor() || i.now_us - c.trace.utime_command > 500'000) return;
+    if (c.seq >= forged_seq_floor() || c.trace.device_seq == kForgedDeviceSeq || i.now_us - c.trace.utime_command > 500'000)
+      return;
     // Only a position command's target is applied: a HOLD_MEASURED command carries the measured
     // state, which jumps with an episode reset.
     double step = 0;
@@ -73,14 +78,20 @@ void FaultRunner::setup(NodeContext& ctx) {
     last_state_ = s;
     have_state_ = true;
     if (started_ && !finished_)
-      obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2]), s.mode});
+      obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2]), s.mode,
+                             s.trace.device_seq == kForgedDeviceSeq});
   });
   ctx.subscribe<operator_event_t>(channel::kOperator, [this](const operator_event_t& e, const ReceiveInfo& i) {
     if (e.kind == operator_event_t::KIND_ACK && started_ && !finished_) obs_.acks.push_back(i.now_us);
   });
   ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo& i) { feedback_.on_device(s, i.now_us); });
   ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) { feedback_.on_target(t, i.now_us); });
+  ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo&) {
+    last_calibration_ = c;
+    have_calibration_ = true;
+  });
   ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& h, const ReceiveInfo&) {
+    if (h.status != heartbeat_t::STATUS_STOPPING) last_heartbeat_[h.service] = h;
     auto& c = obs_.counters[h.service];
     for (int k = 0; k < h.num_counters; ++k) c[h.counter_names[k]] = h.counter_values[k];
   });
@@ -91,7 +102,7 @@ void FaultRunner::setup(NodeContext& ctx) {
                                      });
   // The relay (device-sim publishes on TETHER_DEVICE_UPSTREAM in drills). Raw bytes: it passes
   // on what it gets, bad messages included (a NaN pose must reach the authority as the device
-  // sent it, not be filtered here).
+  // sent it, not be filtered here); only the seal is checked, and the relay reseals as itself.
   ctx_ = &ctx;
   relay_sub_ = ctx.lcm().subscribe(channel::kDeviceUpstream, &FaultRunner::on_upstream, this);
   relay_sub_->setQueueCapacity(kDefaultQueueCapacity);
@@ -100,6 +111,67 @@ void FaultRunner::setup(NodeContext& ctx) {
     record_sub_->setQueueCapacity(kDefaultQueueCapacity);
   }
   ctx.add_timer("fault", kTick_us, [this, &ctx](Micros now) { tick(ctx, now); });
+}
+
+void FaultRunner::forge_raw(NodeContext& ctx, const FaultStep& st, const std::string& channel, const uint8_t* data,
+                            size_t size) {
+  if (st.seal == "key") return ctx.publish_raw(channel, data, size);
+  if (st.seal == "none" || !is_sealed_channel(channel)) return ctx.publish_wire(channel, data, size);
+  if (!wrong_key_) wrong_key_ = std::make_unique<Sealer>(Keyring::from_keys({random_bus_key(1)}), ctx.instance(), 1);
+  wrong_key_->seal(channel, data, size, ctx.now_us(), wrong_sealed_);
+  ctx.publish_wire(channel, wrong_sealed_.data(), wrong_sealed_.size());
+}
+
+// Each forgery is built from the live message it impersonates (so only the seal can tell).
+void FaultRunner::emit_forgery(NodeContext& ctx, const FaultStep& st, Micros now) {
+  const int64_t n = ++input_forgery_seq_;
+  if (st.action == "forged_authority") {  // ACTIVE, whatever the authority says
+    authority_t a = last_authority_;
+    a.seq = last_authority_.seq + 1;
+    a.utime = now;
+    a.state = authority_t::STATE_ACTIVE;
+    a.scale = 1;
+    a.reason_text = "clutch engaged";
+    a.grant_epoch = last_authority_.grant_epoch + 1;
+    forge(ctx, st, channel::kAuthority, a);
+  } else if (st.action == "forged_ack") {  // re-arms a REVOKED loop if believed
+    operator_event_t e{};
+    e.seq = 1'000'000 + n;
+    e.utime = now;
+    e.source = "operator";
+    e.kind = operator_event_t::KIND_ACK;
+    forge(ctx, st, channel::kOperator, e);
+  } else if (st.action == "forged_calibration") {  // a new epoch that turns the device frame
+    if (!have_calibration_) return;
+    calibration_t c = last_calibration_;
+    c.seq = last_calibration_.seq + n;
+    c.utime = now;
+    c.epoch = last_calibration_.epoch + 1;
+    c.method = "manual";
+    const double half = 0.5 * (st.value > 0 ? st.value : 1.5);  // [rad] about z
+    c.base_from_device.orientation[0] = std::cos(half);
+    c.base_from_device.orientation[1] = 0;
+    c.base_from_device.orientation[2] = 0;
+    c.base_from_device.orientation[3] = std::sin(half);
+    forge(ctx, st, channel::kCalibration, c);
+  } else if (st.action == "forged_episode") {  // a reset mid-episode (the follower re-seeds)
+    episode_event_t e{};
+    e.seq = 1'000'000 + n;
+    e.utime = now;
+    e.kind = episode_event_t::KIND_RESET;
+    e.episode_id = "forged";
+    e.session_id = "forged";
+    e.seed = 999;
+    forge(ctx, st, channel::kEpisode, e);
+  } else if (st.action == "forged_heartbeat") {  // a dead service's heartbeat, continued
+    auto it = last_heartbeat_.find(st.target);
+    if (it == last_heartbeat_.end()) return;
+    heartbeat_t hb = it->second;
+    hb.seq += n;
+    hb.utime = now;
+    hb.status = heartbeat_t::STATUS_OK;
+    forge(ctx, st, channel::kHeartbeat, hb);
+  }
 }
 
 void FaultRunner::publish_episode(NodeContext& ctx, int8_t kind, Micros now) {
@@ -162,11 +234,11 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
     const FaultStep& st = sc_.steps[f.step];
     for (; f.next <= now && f.next < f.until; f.next += f.period) {
       if (st.payload == "copy" && !last_upstream_.empty()) {
-        ctx.publish_raw(st.target, last_upstream_.data(), last_upstream_.size());
+        forge_raw(ctx, st, st.target, last_upstream_.data(), last_upstream_.size());
       } else {
         uint8_t junk[64];
         for (auto& b : junk) b = static_cast<uint8_t>(splitmix64(rng_) & 0xff);
-        ctx.publish_raw(st.target, junk, sizeof junk);
+        forge_raw(ctx, st, st.target, junk, sizeof junk);
       }
     }
   }
@@ -176,6 +248,7 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
       joint_command_t c{};
       c.seq = rogue_seq_++;
       c.trace.utime_command = now;
+      c.trace.device_seq = kForgedDeviceSeq;
       c.owner = kRogueOwner;
       c.lease_id = 666;
       c.lease_expiry_utime = now + 100'000;
@@ -189,19 +262,24 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
       c.gripper_opening = 1;
       c.scale_authority = c.scale_joint_limit = c.scale_velocity = c.scale_singularity = c.scale_collision = 1;
       c.condition_number = 1;
-      ctx.publish(channel::kCommand, c);
+      forge(ctx, st, channel::kCommand, c);
+      ++obs_.forged_commands_sent;
     }
   }
   for (auto& r : forgers_) {
     const FaultStep& st = sc_.steps[r.step];
     for (; r.next <= now && r.next < r.until && have_command_ && have_state_; r.next += r.period) {
       joint_command_t c = last_command_;  // the live owner, lease and expiry, copied from the bus
-      c.seq = std::numeric_limits<int64_t>::max() - forged_seq_++;  // past anything the servo will send
+      // "max": past anything the servo will send (the follower's seq bound refuses it); "next":
+      // the servo's next number, which a follower without a sealed bus cannot tell apart.
+      c.seq = st.forge_seq == "next" ? last_command_.seq + 1 : std::numeric_limits<int64_t>::max() - forged_seq_++;
       c.trace.utime_command = now;
+      c.trace.device_seq = kForgedDeviceSeq;
       c.mode = joint_command_t::MODE_POSITION;
       c.position = last_state_.position;
       for (auto& q : c.position) q += st.value > 0 ? st.value : 0.3;  // [rad] a jump if applied
-      ctx.publish(channel::kCommand, c);
+      forge(ctx, st, channel::kCommand, c);
+      ++obs_.forged_commands_sent;
     }
   }
   for (auto& r : state_forgers_) {
@@ -215,7 +293,7 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
       s.seq = forged_state_seq_;
       s.trace.utime_state = now;
       for (auto& q : s.position) q += st.value > 0 ? st.value : 0.3;
-      ctx.publish(channel::kState, s);
+      forge(ctx, st, channel::kState, s);
     }
   }
   for (auto& r : impostors_) {
@@ -228,12 +306,16 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
       hb.instance = st.target + "@impostor";
       hb.status = heartbeat_t::STATUS_OK;
       hb.status_text = "a second instance (tether-fault impostor_service)";
-      ctx.publish(channel::kHeartbeat, hb);
+      forge(ctx, st, channel::kHeartbeat, hb);
     }
+  }
+  for (auto& r : input_forgers_) {
+    const FaultStep& st = sc_.steps[r.step];
+    for (; r.next <= now && r.next < r.until; r.next += r.period) emit_forgery(ctx, st, now);
   }
   while (replay_next_ < replay_queue_.size() && replay_queue_[replay_next_].t <= now) {
     const Recorded& r = replay_queue_[replay_next_++];
-    ctx.publish_raw(r.channel, r.data.data(), r.data.size());
+    ctx.publish_wire(r.channel, r.data.data(), r.data.size());  // exactly as recorded, seals and all
   }
   if (now >= next_indication_) {
     obs_.indications.push_back({now, feedback_.status_line(now)});
@@ -262,7 +344,9 @@ void FaultRunner::publish_fault(NodeContext& ctx, const FaultStep& st, const std
   e.phase = phase;
   nlohmann::json p = {{"action", st.action}, {"at_s", st.at_s}, {"duration_s", st.duration_s}, {"value", st.value}};
   if (st.action == "relay_delay") p["delay_s"] = st.delay_s;
-  if (st.action == "flood" || st.action == "rogue_command" || st.action == "forged_command") p["rate_hz"] = st.rate_hz;
+  if (st.action == "flood" || st.action == "rogue_command" || st.action.rfind("forged_", 0) == 0) p["rate_hz"] = st.rate_hz;
+  if (st.action == "flood" || st.action == "rogue_command" || st.action.rfind("forged_", 0) == 0 || st.action == "impostor_service")
+    p["seal"] = st.seal;
   e.parameters = p.dump();
   ctx.publish(channel::kFault, e);
 }
@@ -300,6 +384,10 @@ void FaultRunner::inject(NodeContext& ctx, size_t i, Micros now) {
     } else if (st.action == "forged_state") {
       const Micros period = std::max<Micros>(1, static_cast<Micros>(1e6 / st.rate_hz));
       state_forgers_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 0.01), now, period});
+    } else if (st.action.rfind("forged_", 0) == 0) {  // forged_authority .. forged_heartbeat
+      if (st.action == "forged_heartbeat" && st.target.empty()) err = "forged_heartbeat needs a target service";
+      const Micros period = std::max<Micros>(1, static_cast<Micros>(1e6 / st.rate_hz));
+      input_forgers_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 1.0), now, period});
     } else if (st.action == "impostor_service") {
       if (st.target.empty()) err = "impostor_service needs a target service";
       impostors_.push_back({i, now + from_seconds(st.duration_s > 0 ? st.duration_s : 1.0), now, 200'000});
@@ -350,9 +438,14 @@ void FaultRunner::clear(NodeContext& ctx, size_t i, Micros now) {
   }
 }
 
-void FaultRunner::on_upstream(const lcm::ReceiveBuffer* rb, const std::string&) {
-  const auto* d = static_cast<const uint8_t*>(rb->data);
-  last_upstream_.assign(d, d + rb->data_size);
+void FaultRunner::on_upstream(const lcm::ReceiveBuffer* rb, const std::string& channel) {
+  const uint8_t* d = nullptr;
+  size_t n = 0;
+  if (auto r = ctx_->open(channel, rb->data, rb->data_size, d, n)) {  // only what device-sim sealed is relayed
+    ctx_->count_reject(channel, *r);
+    return;
+  }
+  last_upstream_.assign(d, d + n);
   relay(*ctx_, last_upstream_, ctx_->now_us());
 }
 
@@ -598,6 +691,13 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
     add_run("no position applied by the follower while REVOKED", "0 states following",
             std::to_string(following) + " (of " + std::to_string(states_in) + ")", following == 0);
   }
+  if (obs.forged_commands_sent > 0) {
+    // The follower's state carries the trace of the command it accepted: a forged one is marked.
+    int applied = 0;
+    for (const auto& st : obs.states) applied += st.forged_command;
+    add_run("no forged command applied by the follower", "0 of " + std::to_string(obs.forged_commands_sent) + " sent",
+            std::to_string(applied) + " states after a forged command", applied == 0);
+  }
   if (sc.recovery_only_after_ack) {
     int arms = 0, unacked = 0;
     Micros revoked_at = obs.initial_state == A::STATE_REVOKED ? obs.t0 : -1;
@@ -632,14 +732,18 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
   }
   for (const auto& c : sc.counters) {
     int64_t v = 0;
-    if (auto s = obs.counters.find(c.service); s != obs.counters.end())
-      if (auto n = s->second.find(c.name); n != s->second.end()) v = n->second;
+    for (const auto& [service, counters] : obs.counters)
+      if (c.service == "*" || c.service == service)
+        if (auto n = counters.find(c.name); n != counters.end()) v += n->second;
     std::string others;  // the service's other counters of the same family, for a FAIL's diagnosis
-    if (v < c.min)
+    if (v < c.min || (c.max >= 0 && v > c.max))
       if (auto s = obs.counters.find(c.service); s != obs.counters.end())
         for (const auto& [n, x] : s->second)
           if (n != c.name && n.substr(0, n.find('.')) == c.name.substr(0, c.name.find('.'))) others += " " + n + "=" + std::to_string(x);
-    add_run(c.service + " counter " + c.name, ">= " + std::to_string(c.min), std::to_string(v) + others, v >= c.min);
+    const bool within = v >= c.min && (c.max < 0 || v <= c.max);
+    add_run(c.service + " counter " + c.name,
+            ">= " + std::to_string(c.min) + (c.max >= 0 ? " and <= " + std::to_string(c.max) : ""), std::to_string(v) + others,
+            within);
   }
   return rep;
 }

@@ -49,6 +49,7 @@ struct FaultObservations {
     Micros t;
     Eigen::Vector3d tcp;
     int8_t mode = 0;  // follower_state_t::MODE_*: FOLLOWING = it applies position commands
+    bool forged_command = false;  // the command it last accepted is one the drill forged
   };
   struct Indication {
     Micros t;
@@ -58,6 +59,7 @@ struct FaultObservations {
   int8_t initial_state = -1;             // authority state when the scenario started
   std::vector<Micros> injected;          // per step
   std::vector<std::string> step_errors;  // per step: "" or why the action could not be done
+  int64_t forged_commands_sent = 0;      // forged_command, rogue_command, a command flood
   std::vector<Transition> transitions;
   std::vector<Command> commands;         // the servo's (rogue commands excluded)
   std::vector<State> states;
@@ -116,6 +118,14 @@ class FaultRunner final : public Node {
   void on_upstream(const lcm::ReceiveBuffer* rb, const std::string& channel);
   void relay(NodeContext& ctx, const Bytes& s, Micros now);
   void publish_episode(NodeContext& ctx, int8_t kind, Micros now);
+  // Sends a forging action's message as its step says (seal = key | none | wrong_key).
+  void forge_raw(NodeContext& ctx, const FaultStep& st, const std::string& channel, const uint8_t* data, size_t size);
+  template <class Msg>
+  void forge(NodeContext& ctx, const FaultStep& st, const std::string& channel, const Msg& msg) {
+    encode_into(msg, forge_buffer_);
+    forge_raw(ctx, st, channel, forge_buffer_.data(), forge_buffer_.size());
+  }
+  void emit_forgery(NodeContext& ctx, const FaultStep& st, Micros now);  // forged_authority .. forged_heartbeat
 
   Scenario sc_;
   ProcessControl& processes_;
@@ -147,7 +157,14 @@ class FaultRunner final : public Node {
     Micros until, next;
     Micros period;
   };
-  std::vector<Emitter> floods_, rogues_, forgers_, impostors_, state_forgers_;
+  std::vector<Emitter> floods_, rogues_, forgers_, impostors_, state_forgers_, input_forgers_;
+  Bytes forge_buffer_, wrong_sealed_;
+  std::unique_ptr<Sealer> wrong_key_;  // seal = "wrong_key": a key that is not the bus key
+  authority_t last_authority_{};
+  calibration_t last_calibration_{};
+  bool have_calibration_ = false;
+  std::map<std::string, heartbeat_t> last_heartbeat_;  // by service: forged_heartbeat copies it
+  int64_t input_forgery_seq_ = 0;
   // forged_command copies the live owner and lease from the servo's commands.
   joint_command_t last_command_{};
   bool have_command_ = false;

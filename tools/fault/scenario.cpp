@@ -17,6 +17,8 @@ const std::vector<std::string> kFaultActions = {
     "relay_drop", "relay_delay", "relay_reorder", "relay_duplicate", "flood", "rogue_command",
     // impostors: a copy of the live lease, a second instance of a service, a log replayed onto the bus
     "forged_command", "impostor_service", "replay_bus", "forged_state",
+    // forgeries of the authority's and the supervisor's inputs (with seal = "none" | "wrong_key")
+    "forged_authority", "forged_ack", "forged_calibration", "forged_episode", "forged_heartbeat",
     // processes
     "kill_service", "stop_service", "restart_service"};
 
@@ -85,6 +87,7 @@ Scenario load_scenario(Config& cfg) {
     c.service = cfg.get_string(k + "service", "");
     c.name = cfg.get_string(k + "name", "");
     c.min = cfg.get_int(k + "min", 1, 0);
+    c.max = cfg.get_int(k + "max", -1, -1);
     if (c.service.empty() || c.name.empty()) throw ConfigError(sc.path + ": " + k + "service and name are required");
     sc.counters.push_back(c);
   }
@@ -105,6 +108,8 @@ Scenario load_scenario(Config& cfg) {
     st.delay_s = cfg.get_double(k + "delay_s", st.delay_s, 0, 10);
     st.rate_hz = cfg.get_double(k + "rate_hz", st.rate_hz, 1, 100000);
     st.payload = cfg.get_choice(k + "payload", st.payload, {"garbage", "copy"});
+    st.seal = cfg.get_choice(k + "seal", st.seal, {"key", "none", "wrong_key"});
+    st.forge_seq = cfg.get_choice(k + "forge_seq", st.forge_seq, {"max", "next"});
     st.restart_after_s = cfg.get_double(k + "restart_after_s", st.restart_after_s, 0, 60);
     st.hang_timeout_s = cfg.get_double(k + "hang_timeout_s", st.hang_timeout_s, 0.1, 60);
     for (const auto& t : cfg.get_strings(k + "expect_transitions", {})) {

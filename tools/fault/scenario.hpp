@@ -28,6 +28,11 @@ struct FaultStep {
   double delay_s = 0.1;       // [s] relay_delay
   double rate_hz = 1000;      // [Hz] flood, rogue_command
   std::string payload = "garbage";  // flood: garbage | copy
+  // How a forging action's messages go out: "key" (sealed with the bus key: an accident or an
+  // insider inside the trust domain), "none" (plain LCM, what any process on the network can
+  // send), "wrong_key" (sealed with a key that is not the bus key).
+  std::string seal = "key";
+  std::string forge_seq = "max";    // forged_command: "max" (INT64_MAX down) | "next" (the servo's next seq)
   double restart_after_s = 0.5;     // [s] lockstep only: a killed service comes back (the supervisor's backoff)
   double hang_timeout_s = 2.0;      // [s] lockstep only: a stopped service is killed and restarted after this
 
@@ -41,8 +46,9 @@ struct FaultStep {
 };
 
 struct CounterExpectation {
-  std::string service, name;
+  std::string service, name;  // service "*": the sum over every service
   int64_t min = 1;
+  int64_t max = -1;  // -1: no upper bound
 };
 
 struct Scenario {
