@@ -40,16 +40,21 @@ void NodeContext::start(Micros start_us, Node& node) {
   if (options_.keys && !options_.keys->path().empty()) {
     // Rotation without a restart: tether-keys rotate rewrites the file; everyone follows within
     // a second (and a receiver that meets an unknown key id looks at once).
-    add_timer("keys", kMicrosPerSecond, [this](Micros) {
-      bool changed = false;
-      if (auto err = options_.keys->reload_if_changed(&changed)) {
-        counters_.add("keys.reload_refused");
-        log(*err);
-      } else if (changed) {
-        counters_.add("keys.reloaded");
-        log("bus keys reloaded: sealing with key id " + std::to_string(options_.keys->current().id));
-      }
-    });
+    // (A receiver that met the new id first has re-read the file already: compare what is in use.)
+    add_timer("keys", kMicrosPerSecond,
+              [this, sealing = options_.keys->current().id, held = options_.keys->keys().size()](Micros) mutable {
+                if (auto err = options_.keys->reload_if_changed()) {
+                  counters_.add("keys.reload_refused");
+                  log(*err);
+                }
+                const Keyring& k = *options_.keys;
+                if (k.current().id == sealing && k.keys().size() == held) return;
+                sealing = k.current().id;
+                held = k.keys().size();
+                counters_.add("keys.reloaded");
+                log("bus keys reloaded: sealing with key id " + std::to_string(sealing) + ", accepting " +
+                    std::to_string(held) + " key" + (held == 1 ? "" : "s"));
+              });
   }
   for (auto& t : timers_) t.next_us = start_us + t.next_us;
 }

@@ -47,19 +47,19 @@ void ensure_sodium() {
 
 // The MAC input: the channel (length-prefixed, so "AB"+"C..." differs from "A"+"BC...") then
 // every byte of the envelope before the MAC.
-void mac_into(const crypto_auth_hmacsha512256_state& keyed, std::string_view channel, const uint8_t* data,
+void mac_into(const crypto_generichash_state& keyed, std::string_view channel, const uint8_t* data,
               size_t size_before_mac, uint8_t* mac_out) {
-  crypto_auth_hmacsha512256_state st = keyed;
+  crypto_generichash_state st = keyed;
   uint8_t len[4];
   const auto n = static_cast<uint32_t>(channel.size());
   len[0] = static_cast<uint8_t>(n >> 24);
   len[1] = static_cast<uint8_t>(n >> 16);
   len[2] = static_cast<uint8_t>(n >> 8);
   len[3] = static_cast<uint8_t>(n);
-  crypto_auth_hmacsha512256_update(&st, len, 4);
-  crypto_auth_hmacsha512256_update(&st, reinterpret_cast<const uint8_t*>(channel.data()), channel.size());
-  crypto_auth_hmacsha512256_update(&st, data, size_before_mac);
-  crypto_auth_hmacsha512256_final(&st, mac_out);
+  crypto_generichash_update(&st, len, 4);
+  crypto_generichash_update(&st, reinterpret_cast<const uint8_t*>(channel.data()), channel.size());
+  crypto_generichash_update(&st, data, size_before_mac);
+  crypto_generichash_final(&st, mac_out, kBusMacBytes);
 }
 
 int hex_value(char c) {
@@ -149,7 +149,7 @@ BusKey random_bus_key(int32_t id) {
   ensure_sodium();
   BusKey k;
   k.id = id;
-  crypto_auth_hmacsha512256_keygen(k.bytes.data());
+  crypto_generichash_keygen(k.bytes.data());
   return k;
 }
 
@@ -198,7 +198,7 @@ void Keyring::set_keys(std::vector<BusKey> keys) {
   ensure_sodium();
   states_.resize(keys.size());
   for (size_t i = 0; i < keys.size(); ++i)
-    crypto_auth_hmacsha512256_init(&states_[i], keys[i].bytes.data(), keys[i].bytes.size());
+    crypto_generichash_init(&states_[i], keys[i].bytes.data(), keys[i].bytes.size(), kBusMacBytes);
   keys_ = std::move(keys);
 }
 
@@ -208,7 +208,7 @@ const BusKey* Keyring::find(int32_t id) const {
   return nullptr;
 }
 
-const crypto_auth_hmacsha512256_state* Keyring::state_for(int32_t id) const {
+const crypto_generichash_state* Keyring::state_for(int32_t id) const {
   for (size_t i = 0; i < keys_.size(); ++i)
     if (keys_[i].id == id) return &states_[i];
   return nullptr;

@@ -3,11 +3,13 @@
 // send stamp around every message of a channel the table declares sealed, so a process without
 // the bus key can neither forge nor alter nor replay what causes or permits motion.
 //
-// The MAC is libsodium's crypto_auth (HMAC-SHA-512-256) with one shared bus key, not a
-// signature per sender: every service runs as the same user on one host and can read the same
-// key file, so per-sender keys would add no identity, and an Ed25519 verify (~50 us here) at
-// 500 Hz on every receiver would cost more than the servo cycle. The sender name feeds the
-// replay window; it is not an identity against a key holder.
+// The MAC is keyed BLAKE2b-256 (libsodium crypto_generichash with a 32-byte key, BLAKE2's own
+// MAC mode, RFC 7693) with one shared bus key. Not HMAC-SHA-512-256 (crypto_auth): 20-30 % more
+// per message here (tether-bench-seal: 1.3-1.6 vs 1.1 us over a command). Not a signature per
+// sender: every service runs as the same user on one host and can read the same key file, so
+// per-sender keys would add no identity, and an Ed25519 verify (~50 us here) at 500 Hz on every
+// receiver would cost more than the servo cycle. The sender name feeds the replay window; it is
+// not an identity against a key holder.
 //
 // The wire layout is tether.sealed_t (lcmtypes/tether/sealed_t.lcm), written and parsed here by
 // hand so that a receiver checks the key id and the MAC before any decoder touches the bytes.
@@ -29,8 +31,8 @@
 
 namespace tether {
 
-inline constexpr size_t kBusKeyBytes = crypto_auth_hmacsha512256_KEYBYTES;  // 32
-inline constexpr size_t kBusMacBytes = crypto_auth_hmacsha512256_BYTES;     // 32
+inline constexpr size_t kBusKeyBytes = crypto_generichash_KEYBYTES;  // 32
+inline constexpr size_t kBusMacBytes = crypto_generichash_BYTES;     // 32
 // A sealed message whose send stamp is further than this from the receiver's clock is stale.
 // Replays inside it are caught by the sender's window; older ones by this bound.
 inline constexpr Micros kSealMaxAge_us = 1'000'000;
@@ -63,13 +65,13 @@ class Keyring {
   // Re-reads the file when its inode, size or mtime changed. Returns an error line when the new
   // file is refused (the old keys stay), nullopt otherwise; *changed says whether keys changed.
   std::optional<std::string> reload_if_changed(bool* changed = nullptr);
-  // A precomputed HMAC state per key (init hashes the key pads once, not per message).
-  const crypto_auth_hmacsha512256_state* state_for(int32_t id) const;
+  // A precomputed MAC state per key (init hashes the key block once, not per message).
+  const crypto_generichash_state* state_for(int32_t id) const;
 
  private:
   void set_keys(std::vector<BusKey> keys);
   std::vector<BusKey> keys_;
-  std::vector<crypto_auth_hmacsha512256_state> states_;
+  std::vector<crypto_generichash_state> states_;
   std::string path_;
   struct FileId {
     ino_t ino = 0;

@@ -98,6 +98,14 @@ endforeach()
 add_test(NAME fault.authority_drill_live
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_drill.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7713)
 set_tests_properties(fault.authority_drill_live PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live drill: PASS")
+# tether-keys, and what a service and the supervisor do with a bad key file.
+add_test(NAME deploy.bus_keys COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_keys.sh ${PROJECT_BINARY_DIR})
+set_tests_properties(deploy.bus_keys PROPERTIES TIMEOUT 60 PASS_REGULAR_EXPRESSION "keys: PASS")
+# The forgery drills live (plain and wrong-key commands, a 20k msg/s bad-MAC flood, a recording
+# replayed with lcm-logplayer), against one supervised loop sealed with the suite's key.
+add_test(NAME fault.forgery_drills_live
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_forgeries.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7723)
+set_tests_properties(fault.forgery_drills_live PROPERTIES TIMEOUT 150 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live forgeries: PASS")
 # The copied-lease, replay-onto-bus and constant-delay drills live, against one supervised loop.
 add_test(NAME fault.impostor_drills_live
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_live_impostors.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7721)

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
+#include <cstdlib>
 #include <vector>
 
 #include "common/stats.hpp"
@@ -20,7 +21,12 @@ extern char** environ;
 
 namespace tether::bench {
 
-inline std::string build_dir() { return TETHER_BUILD_DIR; }
+// Where the services a bench starts come from: this build, or TETHER_BENCH_SERVICES_DIR (another
+// build tree, e.g. the commit before a change, so both run in one session on one machine).
+inline std::string build_dir() {
+  const char* other = std::getenv("TETHER_BENCH_SERVICES_DIR");
+  return other && *other ? other : TETHER_BUILD_DIR;
+}
 inline std::string source_dir() { return TETHER_SOURCE_DIR; }
 
 // posix_spawn with stdout/stderr to log_path ("" = inherit); throws on failure.

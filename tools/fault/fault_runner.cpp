@@ -117,6 +117,7 @@ void FaultRunner::forge_raw(NodeContext& ctx, const FaultStep& st, const std::st
                             size_t size) {
   if (st.seal == "key") return ctx.publish_raw(channel, data, size);
   if (st.seal == "none" || !is_sealed_channel(channel)) return ctx.publish_wire(channel, data, size);
+  // Key id 1 (the first a keyring gets) with other bytes: a MAC that does not match (bad_mac).
   if (!wrong_key_) wrong_key_ = std::make_unique<Sealer>(Keyring::from_keys({random_bus_key(1)}), ctx.instance(), 1);
   wrong_key_->seal(channel, data, size, ctx.now_us(), wrong_sealed_);
   ctx.publish_wire(channel, wrong_sealed_.data(), wrong_sealed_.size());

@@ -1,0 +1,164 @@
+// tether-bench-seal: what sealing costs per message (common/seal.hpp), with Google Benchmark:
+// sealing and opening (verify + replay window) a follower command, a follower state and a
+// heartbeat as the loop sends them, beside encoding and decoding the same message unsealed in
+// the same run, and refusing a forgery (bad MAC) and a plain message. Standard Google Benchmark
+// flags apply (--benchmark_format=json, --benchmark_out=FILE, --benchmark_repetitions=N).
+#include <benchmark/benchmark.h>
+
+#include "common/channels.hpp"
+#include "common/decode.hpp"
+#include "common/seal.hpp"
+
+namespace {
+
+using namespace tether;
+
+joint_command_t command7() {
+  joint_command_t c{};
+  c.seq = 1;
+  c.owner = "servo@bench-host:12345:1000000";
+  c.num_joints = 7;
+  for (int i = 0; i < 7; ++i) c.joint_names.push_back("joint" + std::to_string(i + 1));
+  c.position.assign(7, 0.1);
+  c.velocity.assign(7, 0.0);
+  c.nearest_pair = "link4:table";
+  return c;
+}
+
+follower_state_t state7() {
+  follower_state_t s{};
+  s.robot = "arm7";
+  s.num_joints = 7;
+  for (int i = 0; i < 7; ++i) s.joint_names.push_back("joint" + std::to_string(i + 1));
+  s.position.assign(7, 0.1);
+  s.velocity.assign(7, 0.0);
+  s.effort.assign(7, 0.0);
+  s.tcp_pose = identity_pose();
+  s.accepted_owner = "servo@bench-host:12345:1000000";
+  return s;
+}
+
+heartbeat_t heartbeat40() {
+  heartbeat_t h{};
+  h.service = "follower-sim";
+  h.instance = "follower-sim@bench-host:12345:1000000";
+  h.status_text = "ok";
+  for (int i = 0; i < 40; ++i) {
+    h.counter_names.push_back("rx.TETHER_COUNTER_" + std::to_string(i) + ".ok");
+    h.counter_values.push_back(i * 1000);
+  }
+  h.num_counters = 40;
+  return h;
+}
+
+template <class Msg>
+std::vector<uint8_t> encoded(const Msg& m) {
+  std::vector<uint8_t> b;
+  encode_into(m, b);
+  return b;
+}
+
+constexpr Micros kNow = 10'000'000;
+[[maybe_unused]] const int kSodiumReady = sodium_init();  // every benchmark with the implementations libsodium picks
+
+// Plain: encode (the sender) and decode (the receiver), the work that exists without sealing.
+template <class Msg>
+void plain(benchmark::State& st, Msg m) {
+  std::vector<uint8_t> buf;
+  Msg out;
+  for (auto _ : st) {
+    encode_into(m, buf);
+    benchmark::DoNotOptimize(decode_plain(buf.data(), buf.size(), out));
+  }
+  st.counters["bytes"] = static_cast<double>(buf.size());
+}
+
+// Sealed: encode, seal, open (key id, MAC, freshness, replay window), decode the inner message.
+template <class Msg>
+void sealed(benchmark::State& st, Msg m, const char* channel) {
+  auto ring = Keyring::from_keys({random_bus_key(1)});
+  Sealer sealer(ring, "servo@bench-host:12345:1000000", 1);
+  Verifier verifier(ring);
+  std::vector<uint8_t> buf, wire;
+  Msg out;
+  SealedView v;
+  for (auto _ : st) {
+    encode_into(m, buf);
+    sealer.seal(channel, buf.data(), buf.size(), kNow, wire);
+    if (verifier.open(channel, wire.data(), wire.size(), kNow, v)) st.SkipWithError("a sealed message did not open");
+    benchmark::DoNotOptimize(decode_plain(v.payload, v.payload_size, out));
+  }
+  st.counters["bytes"] = static_cast<double>(wire.size());
+}
+
+// The sender's half alone: seal an encoded command (the receiver's half is sealed - seal - plain).
+void seal_only(benchmark::State& st) {
+  auto ring = Keyring::from_keys({random_bus_key(1)});
+  Sealer sealer(ring, "servo@bench-host:12345:1000000", 1);
+  const auto inner = encoded(command7());
+  std::vector<uint8_t> wire;
+  for (auto _ : st) {
+    sealer.seal(channel::kCommand, inner.data(), inner.size(), kNow, wire);
+    benchmark::DoNotOptimize(wire.data());
+  }
+}
+
+// A forgery: the receiver's cost to refuse it (the MAC is computed; nothing is decoded).
+void refuse_bad_mac(benchmark::State& st) {
+  Sealer forger(Keyring::from_keys({random_bus_key(1)}), "servo@bench-host:12345:1000000", 1);
+  Verifier verifier(Keyring::from_keys({random_bus_key(1)}));
+  const auto inner = encoded(command7());
+  std::vector<uint8_t> wire;
+  forger.seal(channel::kCommand, inner.data(), inner.size(), kNow, wire);
+  SealedView v;
+  for (auto _ : st) benchmark::DoNotOptimize(verifier.open(channel::kCommand, wire.data(), wire.size(), kNow, v));
+}
+
+void refuse_unsealed(benchmark::State& st) {
+  Verifier verifier(Keyring::from_keys({random_bus_key(1)}));
+  const auto inner = encoded(command7());
+  SealedView v;
+  for (auto _ : st) benchmark::DoNotOptimize(verifier.open(channel::kCommand, inner.data(), inner.size(), kNow, v));
+}
+
+// The MAC primitive alone over a sealed command's bytes: HMAC-SHA-512-256 (what seals) beside a
+// keyed BLAKE2b-256, the alternative libsodium offers (chosen against in docs/design.md §4).
+void mac_hmac_sha512_256(benchmark::State& st) {
+  const auto bytes = encoded(command7());
+  uint8_t key[32] = {1}, mac[32];
+  crypto_auth_hmacsha512256_state keyed;
+  crypto_auth_hmacsha512256_init(&keyed, key, sizeof key);
+  for (auto _ : st) {
+    crypto_auth_hmacsha512256_state s = keyed;
+    crypto_auth_hmacsha512256_update(&s, bytes.data(), bytes.size());
+    crypto_auth_hmacsha512256_final(&s, mac);
+    benchmark::DoNotOptimize(mac);
+  }
+}
+void mac_blake2b_256(benchmark::State& st) {
+  const auto bytes = encoded(command7());
+  uint8_t key[32] = {1}, mac[32];
+  crypto_generichash_state keyed;
+  crypto_generichash_init(&keyed, key, sizeof key, sizeof mac);
+  for (auto _ : st) {
+    crypto_generichash_state s = keyed;
+    crypto_generichash_update(&s, bytes.data(), bytes.size());
+    crypto_generichash_final(&s, mac, sizeof mac);
+    benchmark::DoNotOptimize(mac);
+  }
+}
+
+}  // namespace
+
+BENCHMARK(mac_hmac_sha512_256);
+BENCHMARK(mac_blake2b_256);
+BENCHMARK_CAPTURE(plain, command, command7());
+BENCHMARK_CAPTURE(sealed, command, command7(), channel::kCommand);
+BENCHMARK_CAPTURE(plain, state, state7());
+BENCHMARK_CAPTURE(sealed, state, state7(), channel::kState);
+BENCHMARK_CAPTURE(plain, heartbeat, heartbeat40());
+BENCHMARK_CAPTURE(sealed, heartbeat, heartbeat40(), channel::kHeartbeat);
+BENCHMARK(seal_only);
+BENCHMARK(refuse_bad_mac);
+BENCHMARK(refuse_unsealed);
+BENCHMARK_MAIN();
