@@ -46,6 +46,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 999999));
   app.add_option("--session-id", session_id, "session id (the episodes' subfolder; default: session.id or 'lockstep')");
   app.add_flag("--no-log", no_log, "do not record the episodes (summary.json only)");
+  bool unsealed = false;
+  app.add_flag("--unsealed-bus", unsealed,
+               "measurement only: run the loop without sealing (to count what sealing costs, e.g. under callgrind)")
+      ->group("Measurement");
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base = flags.config_path.empty() ? "." : std::filesystem::path(flags.config_path).parent_path().string();
@@ -54,6 +58,7 @@ int main(int argc, char** argv) {
                                                  "device_sim", "operator", "session", "logger"});
     cfg.finish();
     o.first_episode_index = first_episode;
+    o.sealed_bus = !unsealed;
     if (!session_id.empty()) o.session_id = session_id;
     std::filesystem::create_directories(out);
     if (!no_log) o.log_dir = out + "/episodes";
