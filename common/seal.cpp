@@ -330,7 +330,7 @@ Check Verifier::open(std::string_view channel, const uint8_t* data, size_t size,
     return Reason{"stale", "sealed at " + std::to_string(v.utime) + " us, " + std::to_string(now_us - v.utime) +
                                " us from now (bound " + std::to_string(max_age_us_) + ")"};
   // Only authentic, fresh messages reach the window: a forger cannot fill the table.
-  auto it = windows_.find(std::string(v.sender));
+  auto it = windows_.find(v.sender);
   if (it == windows_.end()) {
     if (windows_.size() >= kMaxSenders) {
       auto oldest = std::min_element(windows_.begin(), windows_.end(), [](const auto& a, const auto& b) {

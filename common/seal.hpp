@@ -7,7 +7,7 @@
 // MAC mode, RFC 7693) with one shared bus key. Not HMAC-SHA-512-256 (crypto_auth): 20-30 % more
 // per message here (tether-bench-seal: 1.3-1.6 vs 1.1 us over a command). Not a signature per
 // sender: every service runs as the same user on one host and can read the same key file, so
-// per-sender keys would add no identity, and an Ed25519 verify (~50 us here) at 500 Hz on every
+// per-sender keys would add no identity, and an Ed25519 verify (48 us here, tether-bench-seal) at 500 Hz on every
 // receiver would cost more than the servo cycle. The sender name feeds the replay window; it is
 // not an identity against a key holder.
 //
@@ -98,9 +98,6 @@ class Sealer {
   // Writes the sealed_t envelope of payload into out (resized). now_us stamps it.
   void seal(std::string_view channel, const uint8_t* payload, size_t size, Micros now_us,
             std::vector<uint8_t>& out);
-  const std::string& sender() const { return sender_; }
-  int64_t epoch() const { return epoch_; }
-  int64_t last_seq() const { return seq_; }
 
  private:
   std::shared_ptr<Keyring> keys_;
@@ -146,8 +143,6 @@ class Verifier {
   explicit Verifier(std::shared_ptr<Keyring> keys, Micros max_age_us = kSealMaxAge_us);
   // On success view.payload/payload_size is the inner message (inside data).
   Check open(std::string_view channel, const uint8_t* data, size_t size, Micros now_us, SealedView& view);
-  const Keyring& keys() const { return *keys_; }
-  size_t senders() const { return windows_.size(); }
 
  private:
   struct Window {
@@ -160,7 +155,12 @@ class Verifier {
   std::shared_ptr<Keyring> keys_;
   Micros max_age_us_;
   Micros last_reload_us_ = 0;
-  std::unordered_map<std::string, Window> windows_;
+  // Looked up by the envelope's string_view: no allocation per message for a known sender.
+  struct SenderHash {
+    using is_transparent = void;
+    size_t operator()(std::string_view s) const noexcept { return std::hash<std::string_view>{}(s); }
+  };
+  std::unordered_map<std::string, Window, SenderHash, std::equal_to<>> windows_;
 };
 
 // Sealing by the channel table, for one sender: what NodeContext uses, and what code outside

@@ -148,8 +148,18 @@ void mac_blake2b_256(benchmark::State& st) {
   }
 }
 
+// What per-sender identity would cost the receiver: an Ed25519 signature check over a command.
+void verify_ed25519(benchmark::State& st) {
+  const auto bytes = encoded(command7());
+  unsigned char pk[crypto_sign_PUBLICKEYBYTES], sk[crypto_sign_SECRETKEYBYTES], sig[crypto_sign_BYTES];
+  crypto_sign_keypair(pk, sk);
+  crypto_sign_detached(sig, nullptr, bytes.data(), bytes.size(), sk);
+  for (auto _ : st) benchmark::DoNotOptimize(crypto_sign_verify_detached(sig, bytes.data(), bytes.size(), pk));
+}
+
 }  // namespace
 
+BENCHMARK(verify_ed25519);
 BENCHMARK(mac_hmac_sha512_256);
 BENCHMARK(mac_blake2b_256);
 BENCHMARK_CAPTURE(plain, command, command7());
