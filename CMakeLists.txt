@@ -30,7 +30,8 @@ endif()
 
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LCM REQUIRED IMPORTED_TARGET lcm)   # LCM 1.3.1 ships no CMake config
-pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)  # libsodium-dev: the sealed bus's MAC
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)  # libsodium-dev: bus key generation, constant-time compare
+pkg_check_modules(LIBCRYPTO REQUIRED IMPORTED_TARGET libcrypto)  # libssl-dev: the sealed bus's HMAC-SHA-256 (SHA-NI)
 find_program(LCM_GEN lcm-gen REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)

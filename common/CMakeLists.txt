@@ -12,11 +12,12 @@ add_library(tether_common
   stats.cpp
   validate.cpp
   decode.cpp
+  hmac_sha256.cpp
   seal.cpp)
 target_include_directories(tether_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tether_common PUBLIC
   tether_lcmtypes PkgConfig::LCM Eigen3::Eigen tomlplusplus::tomlplusplus CLI11::CLI11
-  nlohmann_json::nlohmann_json Threads::Threads PkgConfig::SODIUM)
+  nlohmann_json::nlohmann_json Threads::Threads PkgConfig::SODIUM PkgConfig::LIBCRYPTO)
 target_compile_definitions(tether_common PRIVATE TETHER_GIT_DESCRIBE="${TETHER_GIT_DESCRIBE}")
 
 # libtether_robot: URDF -> KDL chain, limits, FK, FCL collision shapes (common/robot_model);

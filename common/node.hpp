@@ -135,7 +135,6 @@ class NodeContext {
   // Does not count; the caller decides. nullopt when the message may be used.
   Check open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload,
              size_t& payload_size, std::string_view* sender = nullptr);
-  bool has_bus_key() const { return seal_.has_key(); }
 
   // Ask the runtime to stop after the current callback, with an exit code and a reason.
   void request_stop(int exit_code, std::string reason);

@@ -13,6 +13,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include <sodium.h>
+
 #include <tether/sealed_t.hpp>
 
 #include "common/channels.hpp"
@@ -47,19 +49,15 @@ void ensure_sodium() {
 
 // The MAC input: the channel (length-prefixed, so "AB"+"C..." differs from "A"+"BC...") then
 // every byte of the envelope before the MAC.
-void mac_into(const crypto_generichash_state& keyed, std::string_view channel, const uint8_t* data,
-              size_t size_before_mac, uint8_t* mac_out) {
-  crypto_generichash_state st = keyed;
+void mac_into(const HmacSha256& key, std::string_view channel, const uint8_t* data, size_t size_before_mac,
+              uint8_t* mac_out) {
   uint8_t len[4];
   const auto n = static_cast<uint32_t>(channel.size());
   len[0] = static_cast<uint8_t>(n >> 24);
   len[1] = static_cast<uint8_t>(n >> 16);
   len[2] = static_cast<uint8_t>(n >> 8);
   len[3] = static_cast<uint8_t>(n);
-  crypto_generichash_update(&st, len, 4);
-  crypto_generichash_update(&st, reinterpret_cast<const uint8_t*>(channel.data()), channel.size());
-  crypto_generichash_update(&st, data, size_before_mac);
-  crypto_generichash_final(&st, mac_out, kBusMacBytes);
+  key.mac(len, 4, reinterpret_cast<const uint8_t*>(channel.data()), channel.size(), data, size_before_mac, mac_out);
 }
 
 int hex_value(char c) {
@@ -149,7 +147,7 @@ BusKey random_bus_key(int32_t id) {
   ensure_sodium();
   BusKey k;
   k.id = id;
-  crypto_generichash_keygen(k.bytes.data());
+  randombytes_buf(k.bytes.data(), k.bytes.size());
   return k;
 }
 
@@ -196,9 +194,10 @@ std::shared_ptr<Keyring> Keyring::from_keys(std::vector<BusKey> keys) {
 
 void Keyring::set_keys(std::vector<BusKey> keys) {
   ensure_sodium();
-  states_.resize(keys.size());
-  for (size_t i = 0; i < keys.size(); ++i)
-    crypto_generichash_init(&states_[i], keys[i].bytes.data(), keys[i].bytes.size(), kBusMacBytes);
+  std::vector<HmacSha256> macs;
+  macs.reserve(keys.size());
+  for (const auto& k : keys) macs.emplace_back(k.bytes);
+  macs_ = std::move(macs);
   keys_ = std::move(keys);
 }
 
@@ -208,9 +207,9 @@ const BusKey* Keyring::find(int32_t id) const {
   return nullptr;
 }
 
-const crypto_generichash_state* Keyring::state_for(int32_t id) const {
+const HmacSha256* Keyring::mac_for(int32_t id) const {
   for (size_t i = 0; i < keys_.size(); ++i)
-    if (keys_[i].id == id) return &states_[i];
+    if (keys_[i].id == id) return &macs_[i];
   return nullptr;
 }
 
@@ -266,7 +265,7 @@ void Sealer::seal(std::string_view channel, const uint8_t* payload, size_t size,
   at += 4;
   if (size) std::memcpy(out.data() + at, payload, size);
   at += size;
-  mac_into(*keys_->state_for(key.id), channel, out.data(), at, out.data() + at);
+  mac_into(*keys_->mac_for(key.id), channel, out.data(), at, out.data() + at);
 }
 
 bool looks_sealed(const void* data, size_t size) {
@@ -307,10 +306,10 @@ Check parse_sealed(const uint8_t* data, size_t size, SealedView& v) {
 
 Check check_mac(const Keyring& keys, std::string_view channel, const uint8_t* data, size_t size,
                 const SealedView& v) {
-  const auto* state = keys.state_for(v.key_id);
-  if (!state) return Reason{"unknown_sender", "sealed with key id " + std::to_string(v.key_id) + ", which this keyring does not hold"};
+  const auto* key = keys.mac_for(v.key_id);
+  if (!key) return Reason{"unknown_sender", "sealed with key id " + std::to_string(v.key_id) + ", which this keyring does not hold"};
   uint8_t mac[kBusMacBytes];
-  mac_into(*state, channel, data, size - kBusMacBytes, mac);
+  mac_into(*key, channel, data, size - kBusMacBytes, mac);
   if (crypto_verify_32(mac, v.mac) != 0) return Reason{"bad_mac", "the MAC does not match (forged or altered)"};
   return std::nullopt;
 }

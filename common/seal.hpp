@@ -3,18 +3,17 @@
 // send stamp around every message of a channel the table declares sealed, so a process without
 // the bus key can neither forge nor alter nor replay what causes or permits motion.
 //
-// The MAC is keyed BLAKE2b-256 (libsodium crypto_generichash with a 32-byte key, BLAKE2's own
-// MAC mode, RFC 7693) with one shared bus key. Not HMAC-SHA-512-256 (crypto_auth): 20-30 % more
-// per message here (tether-bench-seal: 1.3-1.6 vs 1.1 us over a command). Not a signature per
-// sender: every service runs as the same user on one host and can read the same key file, so
-// per-sender keys would add no identity, and an Ed25519 verify (48 us here, tether-bench-seal) at 500 Hz on every
+// The MAC is HMAC-SHA-256 (RFC 2104, common/hmac_sha256.hpp) with one shared 32-byte bus key,
+// computed by OpenSSL's SHA-256, which uses the CPU's SHA extensions: ~0.35 us over a command
+// here, against ~1.1 us for libsodium's keyed BLAKE2b or HMAC-SHA-256 and ~1.2 us for its
+// HMAC-SHA-512-256 (tether-bench-seal prints each). Not a signature per sender: every service
+// runs as the same user on one host and can read the same key file, so per-sender keys would
+// add no identity, and an Ed25519 verify (48 us here, tether-bench-seal) at 500 Hz on every
 // receiver would cost more than the servo cycle. The sender name feeds the replay window; it is
 // not an identity against a key holder.
 //
 // The wire layout is tether.sealed_t (lcmtypes/tether/sealed_t.lcm), written and parsed here by
 // hand so that a receiver checks the key id and the MAC before any decoder touches the bytes.
-#include <sodium.h>
-
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -27,12 +26,13 @@
 #include <sys/types.h>
 
 #include "common/clock.hpp"
+#include "common/hmac_sha256.hpp"
 #include "common/validate.hpp"
 
 namespace tether {
 
-inline constexpr size_t kBusKeyBytes = crypto_generichash_KEYBYTES;  // 32
-inline constexpr size_t kBusMacBytes = crypto_generichash_BYTES;     // 32
+inline constexpr size_t kBusKeyBytes = kHmacSha256KeyBytes;  // 32
+inline constexpr size_t kBusMacBytes = kHmacSha256Bytes;     // 32
 // A sealed message whose send stamp is further than this from the receiver's clock is stale.
 // Replays inside it are caught by the sender's window; older ones by this bound.
 inline constexpr Micros kSealMaxAge_us = 1'000'000;
@@ -65,13 +65,13 @@ class Keyring {
   // Re-reads the file when its inode, size or mtime changed. Returns an error line when the new
   // file is refused (the old keys stay), nullopt otherwise; *changed says whether keys changed.
   std::optional<std::string> reload_if_changed(bool* changed = nullptr);
-  // A precomputed MAC state per key (init hashes the key block once, not per message).
-  const crypto_generichash_state* state_for(int32_t id) const;
+  // The MAC of a key id, its pad blocks hashed once at load (nullptr: no such key).
+  const HmacSha256* mac_for(int32_t id) const;
 
  private:
   void set_keys(std::vector<BusKey> keys);
   std::vector<BusKey> keys_;
-  std::vector<crypto_generichash_state> states_;
+  std::vector<HmacSha256> macs_;
   std::string path_;
   struct FileId {
     ino_t ino = 0;
@@ -130,7 +130,7 @@ bool looks_sealed(const void* data, size_t size);
 std::pair<const uint8_t*, size_t> inner_message(const void* data, size_t size);
 // Parses the layout only (no MAC): for offline readers of a log. Reason "malformed_seal".
 Check parse_sealed(const uint8_t* data, size_t size, SealedView& out);
-// The MAC check alone, in constant time (crypto_verify_32). Reason "unknown_sender" (no such
+// The MAC check alone, in constant time (libsodium's crypto_verify_32). Reason "unknown_sender" (no such
 // key id) or "bad_mac".
 Check check_mac(const Keyring& keys, std::string_view channel, const uint8_t* data, size_t size,
                 const SealedView& view);

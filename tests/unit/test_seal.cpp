@@ -2,14 +2,18 @@
 // before decoding, replays and stale stamps are refused, keys load strictly and rotate by id.
 #include <gtest/gtest.h>
 
+#include <sodium.h>
 #include <sys/stat.h>
 
 #include <filesystem>
 #include <fstream>
+#include <random>
+#include <thread>
 
 #include <tether/sealed_t.hpp>
 
 #include "common/channels.hpp"
+#include "common/hmac_sha256.hpp"
 #include "common/runtime.hpp"
 #include "common/seal.hpp"
 
@@ -55,6 +59,62 @@ struct TempDir {
 };
 
 }  // namespace
+
+// The MAC is plain HMAC-SHA-256: libsodium's independent implementation (portable C, no SHA
+// extensions) agrees on random keys, lengths across the 64-byte block edges, and splits.
+TEST(HmacSha256, AgreesWithAnIndependentImplementation) {
+  ASSERT_GE(sodium_init(), 0);
+  std::mt19937 rng(19);
+  for (int trial = 0; trial < 400; ++trial) {
+    std::array<uint8_t, kHmacSha256KeyBytes> key;
+    for (auto& b : key) b = static_cast<uint8_t>(rng());
+    const size_t n = static_cast<size_t>(trial % 200);
+    std::vector<uint8_t> msg(n);
+    for (auto& b : msg) b = static_cast<uint8_t>(rng());
+    const size_t cut1 = n ? rng() % (n + 1) : 0, cut2 = cut1 + (n - cut1 ? rng() % (n - cut1 + 1) : 0);
+    uint8_t ours[kHmacSha256Bytes], theirs[crypto_auth_hmacsha256_BYTES];
+    HmacSha256(key).mac(msg.data(), cut1, msg.data() + cut1, cut2 - cut1, msg.data() + cut2, n - cut2, ours);
+    crypto_auth_hmacsha256(theirs, msg.data(), n, key.data());
+    ASSERT_EQ(0, std::memcmp(ours, theirs, sizeof ours)) << "length " << n << " split " << cut1 << "/" << cut2;
+  }
+}
+
+TEST(HmacSha256, ThreadsComputingAtOnceGetTheSameMacs) {
+  std::array<uint8_t, kHmacSha256KeyBytes> key{};
+  key.fill(0x42);
+  const HmacSha256 shared(key);
+  std::vector<uint8_t> msg(300, 0x17);
+  uint8_t expected[kHmacSha256Bytes];
+  shared.mac(msg.data(), msg.size(), nullptr, 0, nullptr, 0, expected);
+  std::atomic<int> wrong{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t)
+    threads.emplace_back([&] {
+      uint8_t out[kHmacSha256Bytes];
+      for (int i = 0; i < 5000; ++i) {
+        shared.mac(msg.data(), 100, msg.data() + 100, 100, msg.data() + 200, 100, out);
+        if (std::memcmp(out, expected, sizeof out) != 0) ++wrong;
+      }
+    });
+  for (auto& th : threads) th.join();
+  EXPECT_EQ(wrong.load(), 0);
+}
+
+// The wire definition a third-party verifier can rebuild: the last 32 bytes of the envelope are
+// HMAC-SHA-256(key, u32 big-endian channel length | channel | every envelope byte before them).
+TEST(Seal, TheMacIsHmacSha256OverTheChannelAndTheEnvelope) {
+  ASSERT_GE(sodium_init(), 0);
+  auto ring = Keyring::lockstep();
+  Sealer s(ring, "servo@h:1:2", 5);
+  const auto wire = sealed_bytes(s, channel::kCommand, command_payload());
+  const std::string ch = channel::kCommand;
+  std::vector<uint8_t> input = {0, 0, 0, static_cast<uint8_t>(ch.size())};
+  input.insert(input.end(), ch.begin(), ch.end());
+  input.insert(input.end(), wire.begin(), wire.end() - kBusMacBytes);
+  uint8_t expected[crypto_auth_hmacsha256_BYTES];
+  crypto_auth_hmacsha256(expected, input.data(), input.size(), ring->current().bytes.data());
+  EXPECT_EQ(0, std::memcmp(expected, wire.data() + wire.size() - kBusMacBytes, kBusMacBytes));
+}
 
 TEST(Seal, TheEnvelopeIsSealedTWithThePayloadInside) {
   Sealer s(Keyring::lockstep(), "servo@h:1:2", 123);

@@ -4,9 +4,11 @@
 // the same run, and refusing a forgery (bad MAC) and a plain message. Standard Google Benchmark
 // flags apply (--benchmark_format=json, --benchmark_out=FILE, --benchmark_repetitions=N).
 #include <benchmark/benchmark.h>
+#include <sodium.h>
 
 #include "common/channels.hpp"
 #include "common/decode.hpp"
+#include "common/hmac_sha256.hpp"
 #include "common/seal.hpp"
 
 namespace {
@@ -121,8 +123,31 @@ void refuse_unsealed(benchmark::State& st) {
   for (auto _ : st) benchmark::DoNotOptimize(verifier.open(channel::kCommand, inner.data(), inner.size(), kNow, v));
 }
 
-// The MAC primitive alone over a sealed command's bytes: HMAC-SHA-512-256 (what seals) beside a
-// keyed BLAKE2b-256, the alternative libsodium offers (chosen against in docs/design.md §4).
+// The MAC primitive alone over a sealed command's bytes: HMAC-SHA-256 by OpenSSL (what seals,
+// common/hmac_sha256.hpp) beside what libsodium offers: its portable HMAC-SHA-256, its
+// HMAC-SHA-512-256 (crypto_auth) and keyed BLAKE2b-256. Each with its key hashed once.
+void mac_hmac_sha256_openssl(benchmark::State& st) {
+  const auto bytes = encoded(command7());
+  std::array<uint8_t, kHmacSha256KeyBytes> key{1};
+  uint8_t mac[32];
+  const HmacSha256 keyed(key);
+  for (auto _ : st) {
+    keyed.mac(bytes.data(), bytes.size(), nullptr, 0, nullptr, 0, mac);
+    benchmark::DoNotOptimize(mac);
+  }
+}
+void mac_hmac_sha256_sodium(benchmark::State& st) {
+  const auto bytes = encoded(command7());
+  uint8_t key[32] = {1}, mac[32];
+  crypto_auth_hmacsha256_state keyed;
+  crypto_auth_hmacsha256_init(&keyed, key, sizeof key);
+  for (auto _ : st) {
+    crypto_auth_hmacsha256_state s = keyed;
+    crypto_auth_hmacsha256_update(&s, bytes.data(), bytes.size());
+    crypto_auth_hmacsha256_final(&s, mac);
+    benchmark::DoNotOptimize(mac);
+  }
+}
 void mac_hmac_sha512_256(benchmark::State& st) {
   const auto bytes = encoded(command7());
   uint8_t key[32] = {1}, mac[32];
@@ -160,6 +185,8 @@ void verify_ed25519(benchmark::State& st) {
 }  // namespace
 
 BENCHMARK(verify_ed25519);
+BENCHMARK(mac_hmac_sha256_openssl);
+BENCHMARK(mac_hmac_sha256_sodium);
 BENCHMARK(mac_hmac_sha512_256);
 BENCHMARK(mac_blake2b_256);
 BENCHMARK_CAPTURE(plain, command, command7());

@@ -39,8 +39,10 @@ rows.append(("seal + open one command (sealed minus plain encode/decode, median)
 for kind in ("state", "heartbeat"):
     rows.append((f"seal + open one {kind}", f'{seal.get(f"sealed/{kind}", 0) - seal.get(f"plain/{kind}", 0):.2f} us', "-", None))
 rows.append(("refuse a forgery (bad MAC) / a plain message", f'{seal.get("refuse_bad_mac", 0):.2f} / {seal.get("refuse_unsealed", 0):.3f} us', "-", None))
-rows.append(("MAC alone over a command: keyed BLAKE2b-256 / HMAC-SHA-512-256",
-             f'{seal.get("mac_blake2b_256", 0):.2f} / {seal.get("mac_hmac_sha512_256", 0):.2f} us', "-", None))
+rows.append(("MAC alone over a command: HMAC-SHA-256 by OpenSSL (what seals) / by libsodium / "
+             "libsodium HMAC-SHA-512-256 / keyed BLAKE2b-256",
+             " / ".join(f'{seal.get(k, 0):.2f}' for k in ("mac_hmac_sha256_openssl", "mac_hmac_sha256_sodium",
+                                                          "mac_hmac_sha512_256", "mac_blake2b_256")) + " us", "-", None))
 
 
 def met(v):

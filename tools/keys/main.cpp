@@ -1,6 +1,7 @@
 // tether-keys: makes and rotates the bus key file (common/seal.hpp). The file is a keyring:
 // receivers accept every key in it, senders seal with the newest. It is written mode 0600,
 // atomically; every running service re-reads it within a second.
+#include <sodium.h>
 #include <sys/stat.h>
 
 #include <filesystem>
