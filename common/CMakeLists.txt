@@ -12,6 +12,7 @@ add_library(tether_common
   stats.cpp
   validate.cpp
   decode.cpp
+  bus_filter.cpp
   hmac_sha256.cpp
   seal.cpp)
 target_include_directories(tether_common PUBLIC ${PROJECT_SOURCE_DIR})

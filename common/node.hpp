@@ -13,6 +13,7 @@
 #include <functional>
 #include <stdexcept>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -158,7 +159,22 @@ class NodeContext {
   std::vector<Timer>& timers() { return timers_; }
   void start(Micros start_us, Node& node);  // sets the first deadlines, adds the heartbeat
   void publish_heartbeat(Micros now_us, int8_t status, const std::string& text);
-  lcm::LCM& lcm() { return lcm_; }
+  // The raw LCM handle (the logger, the fault relay, camera frames). Taking it means this
+  // process may read any channel, so the kernel's channel filter comes off (common/bus_filter.hpp).
+  lcm::LCM& lcm() {
+    if (!raw_lcm_) {
+      raw_lcm_ = true;
+      if (subscriptions_changed_) subscriptions_changed_();
+    }
+    return lcm_;
+  }
+  // The channels the typed subscriptions name, or nullopt once lcm() was taken.
+  std::optional<std::vector<std::string>> subscribed_channels() const {
+    if (raw_lcm_) return std::nullopt;
+    return subscribed_;
+  }
+  // Called after every change of subscribed_channels() (run_realtime re-applies the filter).
+  void on_subscriptions_changed(std::function<void()> fn) { subscriptions_changed_ = std::move(fn); }
 
  private:
   struct RawHandler {
@@ -181,6 +197,9 @@ class NodeContext {
   std::vector<Timer> timers_;
   std::vector<std::unique_ptr<RawHandler>> handlers_;
   std::vector<lcm::Subscription*> subscriptions_;
+  std::vector<std::string> subscribed_;
+  bool raw_lcm_ = false;
+  std::function<void()> subscriptions_changed_;
   std::function<void(const std::string&, const Reason&)> reject_hook_;
   std::vector<uint8_t> tx_buffer_;
   BusSeal seal_;
@@ -247,6 +266,8 @@ void NodeContext::subscribe(const std::string& channel,
   s->setQueueCapacity(queue_capacity_for(channel, queue_capacity));
   subscriptions_.push_back(s);
   handlers_.push_back(std::move(h));
+  subscribed_.push_back(channel);
+  if (subscriptions_changed_) subscriptions_changed_();
 }
 
 // Identity of a process-hosted node for heartbeats: "service@host:pid:start_us".

@@ -1,5 +1,7 @@
 #include "common/runtime.hpp"
 
+#include "common/bus_filter.hpp"
+
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -85,6 +87,8 @@ std::shared_ptr<Keyring> load_bus_keys(const std::string& key_file) {
   return Keyring::load(key_file);
 }
 
+constexpr int kNodeRecvBufBytes = 2 << 20;
+
 int run_realtime(Node& node, const RealtimeOptions& options) {
   install_stop_handlers();
   SystemClock clock;
@@ -92,13 +96,30 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
   node_options.sealing = true;  // a process always seals: the switch is for lockstep tests
   if (!node_options.keys) node_options.keys = load_bus_keys(options.key_file);
   node_options.seal_epoch = wall_epoch_us();
-  auto lcm = open_lcm(options.lcm_url);
+  const std::set<ino_t> inherited = bus_sockets(options.lcm_url);  // not ours to filter
+  // A receive buffer of kNodeRecvBufBytes unless the URL names one: the kernel's default 208 KB
+  // is ~10 ms of a 20k msg/s flood on a channel this node reads, and a node that misses that
+  // much of its own inputs degrades (capped by net.core.rmem_max; the logger asks for more).
+  std::string url = options.lcm_url;
+  if (url.rfind("udpm://", 0) == 0 && url.find("recv_buf_size") == std::string::npos)
+    url += std::string(url.find('?') == std::string::npos ? "?" : "&") + "recv_buf_size=" + std::to_string(kNodeRecvBufBytes);
+  auto lcm = open_lcm(url);
   const Micros start = clock.now_us();
   NodeContext ctx(*lcm, clock, node.service_name(), process_instance_name(node.service_name(), start),
                   static_cast<int32_t>(getpid()), node_options);
   node.setup(ctx);
   ctx.start(start, node);
-  const int lcm_fd = lcm->getFileno();
+  const int lcm_fd = lcm->getFileno();  // LCM's receive socket exists from here on
+  // The kernel drops the channels this node does not read (common/bus_filter.hpp); again on
+  // every change of its subscriptions.
+  auto filter = [&ctx, &inherited, url, said = std::string()]() mutable {
+    std::string why;
+    apply_bus_filter(url, ctx.subscribed_channels(), &why, inherited);
+    if (why != said) std::fprintf(stderr, "%s: %s\n", ctx.service().c_str(), why.c_str());
+    said = why;
+  };
+  filter();
+  ctx.on_subscriptions_changed(filter);
 
   // Every way out of the loop (a signal, a stop request, a handler or timer that threw) goes
   // through on_shutdown, so the servo always sends its HOLD.

@@ -46,6 +46,9 @@ pid_t ProcessHost::spawn(const ServiceSpec& spec, const std::string& log_path, c
   posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
   posix_spawn_file_actions_addopen(&fa, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   posix_spawn_file_actions_adddup2(&fa, 1, 2);
+  // Nothing else of the supervisor's: LCM opens its sockets without CLOEXEC, and a child holding
+  // the supervisor's receive socket would share its queue and any socket filter it sets.
+  posix_spawn_file_actions_addclosefrom_np(&fa, 3);
   posix_spawnattr_t attr;
   posix_spawnattr_init(&attr);
   sigset_t none, defaults;

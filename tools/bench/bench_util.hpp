@@ -28,6 +28,12 @@ inline std::string build_dir() {
   return other && *other ? other : TETHER_BUILD_DIR;
 }
 inline std::string source_dir() { return TETHER_SOURCE_DIR; }
+// The deploy files for the services of build_dir(): TETHER_BENCH_SERVICES_SOURCE (that build's
+// source tree) when set, so an older supervisor reads the deploy files it understands.
+inline std::string services_source_dir() {
+  const char* other = std::getenv("TETHER_BENCH_SERVICES_SOURCE");
+  return other && *other ? other : TETHER_SOURCE_DIR;
+}
 
 // posix_spawn with stdout/stderr to log_path ("" = inherit); throws on failure.
 inline pid_t spawn(const std::vector<std::string>& args, const std::string& log_path = "") {

@@ -3,7 +3,9 @@
 // follower state all at that rate), for --seconds each: per-stage and end-to-end p50/p95/p99/max
 // from the trace stamps. In the same run, on the same bus, a bare LCM hop between two trivial
 // processes at the same rate: the ratio end-to-end / (3 hops x bare hop) at p50 says what the
-// stack adds beyond the transport.
+// stack adds beyond the transport. Beside it, the same hop sealed (common/seal.hpp: seal before
+// send, MAC, freshness and replay window before the stamp is read), alternating with the bare
+// one every period, so the difference is what sealing adds to one hop under the same load.
 #include <fcntl.h>
 
 #include <filesystem>
@@ -14,18 +16,35 @@
 #include "common/cli.hpp"
 #include "common/decode.hpp"
 #include "common/runtime.hpp"
+#include "common/seal.hpp"
 #include "tools/bench/bench_util.hpp"
 #include "tools/plot/plot.hpp"
 
 namespace {
 
 constexpr const char* kHopChannel = "BENCH_HOP";
+constexpr const char* kSealedHopChannel = "BENCH_HOP_SEALED";
 volatile sig_atomic_t g_stop = 0;
 
-// --role hop: publish a stamped sample at the rate (the bare hop's sender).
+// The bus key the services use ($TETHER_BUS_KEY or the default file), or null: no sealed hop.
+std::shared_ptr<tether::Keyring> bench_keys() {
+  try {
+    return tether::Keyring::load(tether::bus_key_path_from_env());
+  } catch (const std::exception& e) {
+    std::cerr << "tether-bench-pipeline: no sealed hop (" << e.what() << ")\n";
+    return nullptr;
+  }
+}
+
+// --role hop: publish a stamped sample at the rate (the bare hop's sender), and the same sample
+// sealed on a second channel, the two in alternating order.
 int run_hop_sender(const std::string& url, double rate_hz, double seconds) {
   auto lcm = tether::open_lcm(url);
   tether::SystemClock clock;
+  auto keys = bench_keys();
+  std::unique_ptr<tether::Sealer> sealer;
+  if (keys) sealer = std::make_unique<tether::Sealer>(keys, "bench-hop@" + std::to_string(getpid()), clock.now_us());
+  std::vector<uint8_t> sealed;
   const tether::Micros period = tether::period_from_rate_hz(rate_hz);
   tether::Micros next = clock.now_us();
   const tether::Micros end = next + tether::from_seconds(seconds);
@@ -35,12 +54,27 @@ int run_hop_sender(const std::string& url, double rate_hz, double seconds) {
   while (!g_stop && clock.now_us() < end) {
     tether::device_sample_t s{};
     s.seq = seq++;
-    s.trace.utime_acquire = s.trace.utime_device = clock.now_us();
-    s.trace.device_seq = s.seq;
     s.pose.orientation[0] = 1;
     s.device_id = "hop";
-    tether::encode_into(s, buf);
-    lcm->publish(kHopChannel, buf.data(), static_cast<unsigned>(buf.size()));
+    auto bare = [&] {
+      s.trace.utime_acquire = s.trace.utime_device = clock.now_us();
+      tether::encode_into(s, buf);
+      lcm->publish(kHopChannel, buf.data(), static_cast<unsigned>(buf.size()));
+    };
+    auto seal = [&] {
+      if (!sealer) return;
+      s.trace.utime_acquire = s.trace.utime_device = clock.now_us();
+      tether::encode_into(s, buf);
+      sealer->seal(kSealedHopChannel, buf.data(), buf.size(), clock.now_us(), sealed);
+      lcm->publish(kSealedHopChannel, sealed.data(), static_cast<unsigned>(sealed.size()));
+    };
+    if (s.seq % 2) {
+      bare();
+      seal();
+    } else {
+      seal();
+      bare();
+    }
     next += period;
     const tether::Micros wait = next - clock.now_us();
     if (wait > 0) std::this_thread::sleep_for(std::chrono::microseconds(wait));
@@ -51,15 +85,17 @@ int run_hop_sender(const std::string& url, double rate_hz, double seconds) {
 struct Collector {
   tether::SystemClock clock;
   bool measuring = false;
-  tether::StreamingStats acquire_mapped, mapped_command, command_state, acquire_state, hop;
+  tether::StreamingStats acquire_mapped, mapped_command, command_state, acquire_state, hop, sealed_hop;
+  std::unique_ptr<tether::Verifier> verifier;  // opens the sealed hop (null without a key)
+  int64_t sealed_hop_refused = 0;
   tether::StreamingStats acquire_state_moving;
   int64_t last_state_command_us = 0;
   int8_t authority = -1;
   bool task_success = false;
   std::string episode;
-  int64_t targets = 0, commands = 0, states = 0, hops = 0;
+  int64_t targets = 0, commands = 0, states = 0, hops = 0, sealed_hops = 0;
   // Raw samples [ms] for the histogram (capped: the stats above see everything).
-  std::vector<double> e2e_ms, mapped_command_ms, command_state_ms, hop_ms;
+  std::vector<double> e2e_ms, mapped_command_ms, command_state_ms, hop_ms, sealed_hop_ms;
   static void keep(std::vector<double>& v, double us) {
     if (v.size() < 500000) v.push_back(us / 1e3);
   }
@@ -102,6 +138,22 @@ struct Collector {
     hop.add(us);
     keep(hop_ms, us);
   }
+  void on_sealed_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
+    if (!verifier) return;
+    tether::SealedView v;
+    tether::device_sample_t s;
+    const auto* data = static_cast<const uint8_t*>(rb->data);
+    if (verifier->open(kSealedHopChannel, data, rb->data_size, clock.now_us(), v) ||
+        tether::decode_plain(v.payload, v.payload_size, s)) {
+      ++sealed_hop_refused;
+      return;
+    }
+    if (!measuring) return;
+    ++sealed_hops;
+    const double us = static_cast<double>(clock.now_us() - s.trace.utime_acquire);
+    sealed_hop.add(us);
+    keep(sealed_hop_ms, us);
+  }
   void on_authority(const lcm::ReceiveBuffer* rb, const std::string&) {
     tether::authority_t a;
     if (!tether::decode_only(rb->data, rb->data_size, a)) authority = a.state;
@@ -140,12 +192,15 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
 
   auto lcm = open_lcm(url);
   Collector c;
-  for (const char* ch : {channel::kTarget, channel::kCommand, channel::kState, kHopChannel, channel::kAuthority, channel::kTask}) {
+  if (auto keys = bench_keys()) c.verifier = std::make_unique<Verifier>(keys);
+  for (const char* ch : {channel::kTarget, channel::kCommand, channel::kState, kHopChannel, kSealedHopChannel, channel::kAuthority,
+                         channel::kTask}) {
     lcm::Subscription* s = nullptr;
     if (std::string(ch) == channel::kTarget) s = lcm->subscribe(ch, &Collector::on_target, &c);
     if (std::string(ch) == channel::kCommand) s = lcm->subscribe(ch, &Collector::on_command, &c);
     if (std::string(ch) == channel::kState) s = lcm->subscribe(ch, &Collector::on_state, &c);
     if (std::string(ch) == kHopChannel) s = lcm->subscribe(ch, &Collector::on_hop, &c);
+    if (std::string(ch) == kSealedHopChannel) s = lcm->subscribe(ch, &Collector::on_sealed_hop, &c);
     if (std::string(ch) == channel::kAuthority) s = lcm->subscribe(ch, &Collector::on_authority, &c);
     if (std::string(ch) == channel::kTask) s = lcm->subscribe(ch, &Collector::on_task, &c);
     s->setQueueCapacity(100000);
@@ -198,7 +253,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
                         {{"acquire->state (end to end)", {}, c.e2e_ms},
                          {"mapped->command", {}, c.mapped_command_ms},
                          {"command->state", {}, c.command_state_ms},
-                         {"bare LCM hop", {}, c.hop_ms}},
+                         {"bare LCM hop", {}, c.hop_ms},
+                         {"sealed LCM hop", {}, c.sealed_hop_ms}},
                         80, std::max(1.0, 1.5 * c.acquire_state.quantile(0.99) / 1e3));
     std::cerr << "wrote " << path << "\n";
   }
@@ -209,7 +265,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   table += head + bench::stats_header();
   table += bench::stats_row("acquire->mapped", c.acquire_mapped) + bench::stats_row("mapped->command", c.mapped_command) +
            bench::stats_row("command->state", c.command_state) + bench::stats_row("acquire->state (e2e)", c.acquire_state) +
-           bench::stats_row("  e2e while moving", c.acquire_state_moving) + bench::stats_row("bare LCM hop", c.hop);
+           bench::stats_row("  e2e while moving", c.acquire_state_moving) + bench::stats_row("bare LCM hop", c.hop) +
+           bench::stats_row("sealed LCM hop", c.sealed_hop);
   char r[200];
   std::snprintf(r, sizeof r, "ratio e2e p50 / (3 x bare hop p50) = %.2f   (target <= 1.5); e2e p99 %.3f ms (target <= 1 ms at 1 kHz)\n", ratio,
                 c.acquire_state.quantile(0.99) / 1e3);
@@ -223,9 +280,11 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
             {"command_state", bench::stats_json(c.command_state)},
             {"acquire_state", bench::stats_json(c.acquire_state)},
             {"acquire_state_moving", bench::stats_json(c.acquire_state_moving)},
-            {"bare_hop", bench::stats_json(c.hop)}}},
+            {"bare_hop", bench::stats_json(c.hop)},
+            {"sealed_hop", bench::stats_json(c.sealed_hop)}}},
           {"ratio_e2e_p50_to_3_hops", ratio},
-          {"messages", {{"targets", c.targets}, {"commands", c.commands}, {"states", c.states}, {"hops", c.hops}}}};
+          {"messages", {{"targets", c.targets}, {"commands", c.commands}, {"states", c.states}, {"hops", c.hops}, {"sealed_hops", c.sealed_hops},
+            {"sealed_hops_refused", c.sealed_hop_refused}}}};
 }
 
 }  // namespace

@@ -1,0 +1,121 @@
+#include "common/bus_filter.hpp"
+
+#include <arpa/inet.h>
+#include <dirent.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <stdexcept>
+
+namespace tether {
+
+namespace {
+
+constexpr uint32_t kLcmShort = 0x4c433032;     // "LC02": magic, seq, channel NUL, payload
+constexpr uint32_t kLcmFragment = 0x4c433033;  // "LC03": magic, seq, sizes, fragment numbers, ...
+constexpr uint32_t kUdpHeader = 8;
+constexpr uint32_t kChannelAt = kUdpHeader + 8;  // after the LC02 magic and seq
+constexpr uint32_t kAccept = 0xffffffffu;        // keep the whole packet
+
+int port_of(const std::string& url) {
+  if (url.rfind("udpm://", 0) != 0) return -1;
+  const auto end = url.find('?');
+  const std::string hostport = url.substr(7, end == std::string::npos ? std::string::npos : end - 7);
+  const auto colon = hostport.rfind(':');
+  if (colon == std::string::npos) return 7667;  // LCM's default port
+  char* tail = nullptr;
+  const long port = std::strtol(hostport.c_str() + colon + 1, &tail, 10);
+  return (*tail == '\0' && port > 0 && port < 65536) ? static_cast<int>(port) : -1;
+}
+
+// This process's UDP sockets bound to port (LCM's receive socket; its send socket has its own).
+std::vector<std::pair<int, ino_t>> sockets_on_port(int port) {
+  std::vector<std::pair<int, ino_t>> fds;
+  DIR* dir = opendir("/proc/self/fd");
+  if (!dir) return fds;
+  while (dirent* e = readdir(dir)) {
+    char* tail = nullptr;
+    const long fd = std::strtol(e->d_name, &tail, 10);
+    if (*tail != '\0' || fd < 0 || fd == dirfd(dir)) continue;
+    struct stat st {};
+    if (fstat(static_cast<int>(fd), &st) != 0 || !S_ISSOCK(st.st_mode)) continue;
+    int type = 0;
+    socklen_t len = sizeof type;
+    if (getsockopt(static_cast<int>(fd), SOL_SOCKET, SO_TYPE, &type, &len) != 0 || type != SOCK_DGRAM) continue;
+    sockaddr_in addr{};
+    len = sizeof addr;
+    if (getsockname(static_cast<int>(fd), reinterpret_cast<sockaddr*>(&addr), &len) != 0 || addr.sin_family != AF_INET) continue;
+    if (ntohs(addr.sin_port) == port) fds.emplace_back(static_cast<int>(fd), st.st_ino);
+  }
+  closedir(dir);
+  return fds;
+}
+
+}  // namespace
+
+bool is_channel_pattern(const std::string& name) { return name.find_first_of(".*+?[](){}|^$\\") != std::string::npos; }
+
+std::vector<sock_filter> lcm_channel_filter(const std::vector<std::string>& channels) {
+  std::vector<sock_filter> p;
+  p.push_back(BPF_STMT(BPF_LD | BPF_W | BPF_ABS, kUdpHeader));         // A = magic
+  p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmFragment, 0, 1));  // fragment: accept
+  p.push_back(BPF_STMT(BPF_RET | BPF_K, kAccept));
+  p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmShort, 1, 0));     // not LCM: drop
+  p.push_back(BPF_STMT(BPF_RET | BPF_K, 0));
+  for (const auto& ch : channels) {
+    if (ch.size() > 120) throw std::invalid_argument("channel name too long for the bus filter: " + ch);
+    // One block per channel: compare each byte and the NUL; a mismatch jumps to the next block.
+    const size_t n = ch.size() + 1;
+    for (size_t j = 0; j < n; ++j) {
+      const auto byte = static_cast<uint8_t>(j < ch.size() ? ch[j] : '\0');
+      const auto to_next_block = static_cast<uint8_t>(2 * (n - 1 - j) + 1);
+      p.push_back(BPF_STMT(BPF_LD | BPF_B | BPF_ABS, static_cast<uint32_t>(kChannelAt + j)));
+      p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, byte, 0, to_next_block));
+    }
+    p.push_back(BPF_STMT(BPF_RET | BPF_K, kAccept));
+  }
+  p.push_back(BPF_STMT(BPF_RET | BPF_K, 0));
+  if (p.size() > BPF_MAXINSNS) throw std::invalid_argument("too many channels for one bus filter");
+  return p;
+}
+
+std::set<ino_t> bus_sockets(const std::string& lcm_url) {
+  std::set<ino_t> out;
+  const int port = port_of(lcm_url);
+  if (port > 0)
+    for (const auto& [fd, ino] : sockets_on_port(port)) out.insert(ino);
+  return out;
+}
+
+int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector<std::string>>& channels, std::string* why,
+                     const std::set<ino_t>& others) {
+  const int port = port_of(lcm_url);
+  if (port < 0) {
+    if (why) *why = "no kernel channel filter (" + lcm_url + " is not udpm://)";
+    return 0;
+  }
+  bool filter = channels.has_value();
+  if (filter)
+    for (const auto& c : *channels) filter = filter && !is_channel_pattern(c);
+  std::vector<sock_filter> program;
+  if (filter) program = lcm_channel_filter(*channels);
+  sock_fprog prog{static_cast<unsigned short>(program.size()), program.data()};
+  int changed = 0;
+  for (const auto& [fd, ino] : sockets_on_port(port)) {
+    if (others.count(ino)) continue;
+    const int unused = 0;  // SO_DETACH_FILTER takes no value, but the kernel wants an int's length
+    const int rc = filter ? setsockopt(fd, SOL_SOCKET, SO_ATTACH_FILTER, &prog, sizeof prog)
+                          : setsockopt(fd, SOL_SOCKET, SO_DETACH_FILTER, &unused, sizeof unused);
+    if (rc == 0 || (!filter && errno == ENOENT)) ++changed;  // ENOENT: there was no filter to detach
+  }
+  if (why)
+    *why = filter ? "kernel channel filter: " + std::to_string(channels->size()) + " channels on port " + std::to_string(port) +
+                        " (" + std::to_string(changed) + " socket" + (changed == 1 ? "" : "s") + ")"
+                  : "no kernel channel filter (this process may read any channel)";
+  return changed;
+}
+
+}  // namespace tether

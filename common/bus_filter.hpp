@@ -1,0 +1,41 @@
+#pragma once
+// The kernel drops what a process does not subscribe to (docs/design.md §3). LCM's UDP multicast
+// puts every channel in one group, so every process's socket receives every message on the bus,
+// and its receive thread wakes, copies and parses each one only to drop most. A classic BPF
+// socket filter on LCM's receive socket accepts only LCM packets for the channels the process
+// subscribes to (and every fragment of a large message, whose later fragments carry no channel
+// name), so the kernel drops the rest before any process work. What it buys: a flood on one
+// channel costs only that channel's subscribers (the 20k msg/s bad-MAC drill live), and every
+// service stops waking for traffic it never reads.
+#include <linux/filter.h>
+#include <sys/types.h>
+
+#include <set>
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace tether {
+
+// The filter program: accepts LC03 (fragment) packets and LC02 packets whose NUL-terminated
+// channel is one of channels (exact names); drops everything else. Offsets are from the UDP
+// header, as a UDP socket's filter sees the packet. Throws std::invalid_argument for a channel
+// too long for the program's jumps (over 120 bytes) or more than 4096 instructions.
+std::vector<sock_filter> lcm_channel_filter(const std::vector<std::string>& channels);
+
+// True when a subscription name is an LCM regular expression rather than one channel.
+bool is_channel_pattern(const std::string& name);
+
+// Attaches lcm_channel_filter(channels) to this process's LCM receive sockets for the udpm URL's
+// port (found among the process's open sockets: UDP, bound to that port), or detaches any filter
+// when channels is nullopt or names a pattern. Returns the number of sockets changed; *why gets
+// a line for the log. Not an error when there is nothing to filter (memq://, no socket yet).
+// Sockets in `others` (inode numbers, from bus_sockets() before this process opened LCM) are
+// left alone: a socket inherited from a parent is the parent's too, and so would be its filter.
+int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector<std::string>>& channels,
+                     std::string* why = nullptr, const std::set<ino_t>& others = {});
+// The inode numbers of the process's UDP sockets on the URL's port now.
+std::set<ino_t> bus_sockets(const std::string& lcm_url);
+
+}  // namespace tether
