@@ -16,6 +16,7 @@
 #include "common/channels.hpp"
 #include "common/cli.hpp"
 #include "common/decode.hpp"
+#include "common/bus_filter.hpp"
 #include "common/runtime.hpp"
 #include "services/supervisor/process_host.hpp"
 #include "services/supervisor/supervisor.hpp"
@@ -68,12 +69,18 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, const std:
   auto keys = tether::load_bus_keys(key_file);  // refused at start, one line, before any child runs
   const std::string key_path = fs::absolute(key_file).string();
   fs::create_directories(deploy.log_dir);
+  const auto inherited = tether::bus_sockets(lcm_url);  // a parent's sockets are not ours to filter
   auto lcm = tether::open_lcm(lcm_url);
   tether::SystemClock clock;
   tether::BusClient bus(*lcm, clock, keys, tether::process_instance_name("supervisor", clock.now_us()));
   HeartbeatInbox inbox;
   inbox.bus = &bus;
   lcm->subscribe(tether::channel::kHeartbeat, &HeartbeatInbox::on_heartbeat, &inbox)->setQueueCapacity(10000);
+  // The supervisor reads heartbeats only: the kernel drops the rest of the bus for it
+  // (common/bus_filter.hpp), so a flood on another channel does not reach its loop.
+  lcm->getFileno();
+  std::string filter_note;
+  tether::apply_bus_filter(lcm_url, std::vector<std::string>{tether::channel::kHeartbeat}, &filter_note, inherited);
   tether::ControlServer control(deploy.control_socket);
   tether::Supervisor sup(deploy);
   tether::ProcessHost host;
@@ -89,6 +96,7 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, const std:
             << "supervisor: logs in " << deploy.log_dir << "\n"
             << "supervisor: bus " << lcm_url << ", sealed with key id " << keys->current().id << " from " << key_path
             << "; control: tether-supervisor ctl --socket " << deploy.control_socket << " list\n"
+            << "supervisor: " << filter_note << "\n"
             << std::flush;
   int64_t seq = 0;
   std::map<std::string, CpuSample> cpu;

@@ -72,7 +72,7 @@ rows.append((f"sealing's CPU on the loop (tether-bench-seal-loop, {loop['pairs']
              max(pts) <= 3.0))
 for r in range(rounds):
     uc, sc = runs["unsealed"]["cpu_percent"][r], runs["sealed"]["cpu_percent"][r]
-    rows.append((f"round {r + 1}: live whole-stack CPU, before sealing vs sealed", f"{uc:.1f} % vs {sc:.1f} %", "-", None))
+    rows.append((f"round {r + 1}: live whole-stack CPU, before sealing vs this build", f"{uc:.1f} % vs {sc:.1f} %", "-", None))
 cmd = seal.get("sealed/command", 0) - seal.get("plain/command", 0)
 rows.append(("seal + open one command (sealed minus plain encode/decode, median)", f"{cmd:.2f} us", "<= 2 us", cmd <= 2.0))
 for kind in ("state", "heartbeat"):
