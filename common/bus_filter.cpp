@@ -101,7 +101,15 @@ int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector
   if (filter)
     for (const auto& c : *channels) filter = filter && !is_channel_pattern(c);
   std::vector<sock_filter> program;
-  if (filter) program = lcm_channel_filter(*channels);
+  std::string refused;
+  if (filter) {
+    try {
+      program = lcm_channel_filter(*channels);
+    } catch (const std::invalid_argument& e) {  // a name the program cannot hold: read everything
+      filter = false;
+      refused = std::string(" (") + e.what() + ")";
+    }
+  }
   sock_fprog prog{static_cast<unsigned short>(program.size()), program.data()};
   int changed = 0;
   for (const auto& [fd, ino] : sockets_on_port(port)) {
@@ -114,7 +122,7 @@ int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector
   if (why)
     *why = filter ? "kernel channel filter: " + std::to_string(channels->size()) + " channels on port " + std::to_string(port) +
                         " (" + std::to_string(changed) + " socket" + (changed == 1 ? "" : "s") + ")"
-                  : "no kernel channel filter (this process may read any channel)";
+                  : "no kernel channel filter (this process may read any channel)" + refused;
   return changed;
 }
 

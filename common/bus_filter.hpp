@@ -29,8 +29,9 @@ bool is_channel_pattern(const std::string& name);
 
 // Attaches lcm_channel_filter(channels) to this process's LCM receive sockets for the udpm URL's
 // port (found among the process's open sockets: UDP, bound to that port), or detaches any filter
-// when channels is nullopt or names a pattern. Returns the number of sockets changed; *why gets
-// a line for the log. Not an error when there is nothing to filter (memq://, no socket yet).
+// when channels is nullopt, names a pattern, or cannot be held by the program (then *why says
+// so). Returns the number of sockets changed; *why gets a line for the log. Never throws for a
+// channel list, and it is not an error when there is nothing to filter (memq://, no socket yet).
 // Sockets in `others` (inode numbers, from bus_sockets() before this process opened LCM) are
 // left alone: a socket inherited from a parent is the parent's too, and so would be its filter.
 int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector<std::string>>& channels,

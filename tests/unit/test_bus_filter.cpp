@@ -98,6 +98,18 @@ TEST(BusFilter, NonMulticastUrlsAndOverlongNamesAreRefusedCleanly) {
   EXPECT_EQ(apply_bus_filter("memq://", std::vector<std::string>{"A"}, &why), 0);
   EXPECT_NE(why.find("not udpm"), std::string::npos);
   EXPECT_THROW(lcm_channel_filter({std::string(200, 'x')}), std::invalid_argument);
+  // Applied, such a name takes the filter off instead of failing the node.
+  const std::string kUrl = url(7738);
+  auto rx = open_lcm(kUrl);
+  Counts c;
+  rx->subscribe("B", &Counts::on, &c)->setQueueCapacity(100);
+  rx->getFileno();
+  ASSERT_GE(apply_bus_filter(kUrl, std::vector<std::string>{"A"}), 1);
+  ASSERT_GE(apply_bus_filter(kUrl, std::vector<std::string>{"A", std::string(200, 'x')}, &why), 1);
+  EXPECT_NE(why.find("too long"), std::string::npos) << why;
+  auto tx = open_lcm(kUrl);
+  exchange(*rx, *tx, {"B"}, 5);
+  EXPECT_EQ(c.n["B"], 5);
   EXPECT_TRUE(is_channel_pattern("TETHER_.*"));
   EXPECT_FALSE(is_channel_pattern("TETHER_COMMAND"));
 }
