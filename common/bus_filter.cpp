@@ -90,6 +90,11 @@ std::set<ino_t> bus_sockets(const std::string& lcm_url) {
   return out;
 }
 
+std::string with_recv_buf_size(const std::string& lcm_url, int64_t bytes) {
+  if (bytes <= 0 || lcm_url.rfind("udpm://", 0) != 0 || lcm_url.find("recv_buf_size") != std::string::npos) return lcm_url;
+  return lcm_url + (lcm_url.find('?') == std::string::npos ? "?" : "&") + "recv_buf_size=" + std::to_string(bytes);
+}
+
 int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector<std::string>>& channels, std::string* why,
                      const std::set<ino_t>& others) {
   const int port = port_of(lcm_url);

@@ -10,6 +10,7 @@
 #include <linux/filter.h>
 #include <sys/types.h>
 
+#include <cstdint>
 #include <set>
 
 #include <optional>
@@ -38,5 +39,10 @@ int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector
                      std::string* why = nullptr, const std::set<ino_t>& others = {});
 // The inode numbers of the process's UDP sockets on the URL's port now.
 std::set<ino_t> bus_sockets(const std::string& lcm_url);
+
+// How much the kernel holds for the same socket: the URL with LCM's recv_buf_size=bytes added,
+// when it is udpm:// and names none already (the caller's choice wins). The kernel caps it at
+// net.core.rmem_max.
+std::string with_recv_buf_size(const std::string& lcm_url, int64_t bytes);
 
 }  // namespace tether

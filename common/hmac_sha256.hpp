@@ -1,8 +1,8 @@
 #pragma once
 // HMAC-SHA-256 (RFC 2104) for the sealed bus (common/seal.hpp), computed by OpenSSL's SHA-256,
-// which uses the CPU's SHA extensions where it has them (SHA-NI here: ~0.35 us over a sealed
-// command, against ~1.1 us for libsodium's portable HMAC-SHA-256 or its keyed BLAKE2b;
-// tether-bench-seal prints all three). The key's inner and outer pad blocks are hashed once,
+// which uses the CPU's SHA extensions where it has them (SHA-NI here: ~0.4 us over a sealed
+// command, against ~1.4-1.8 us for libsodium's portable HMAC-SHA-256 and ~1.1 us for its keyed
+// BLAKE2b; without the extensions ~1.0 us; tether-bench-seal prints them). The key's inner and outer pad blocks are hashed once,
 // when the key is loaded, so a message costs its own blocks plus one outer block.
 #include <array>
 #include <cstddef>

@@ -100,9 +100,7 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
   // A receive buffer of kNodeRecvBufBytes unless the URL names one: the kernel's default 208 KB
   // is ~10 ms of a 20k msg/s flood on a channel this node reads, and a node that misses that
   // much of its own inputs degrades (capped by net.core.rmem_max; the logger asks for more).
-  std::string url = options.lcm_url;
-  if (url.rfind("udpm://", 0) == 0 && url.find("recv_buf_size") == std::string::npos)
-    url += std::string(url.find('?') == std::string::npos ? "?" : "&") + "recv_buf_size=" + std::to_string(kNodeRecvBufBytes);
+  const std::string url = with_recv_buf_size(options.lcm_url, kNodeRecvBufBytes);
   auto lcm = open_lcm(url);
   const Micros start = clock.now_us();
   NodeContext ctx(*lcm, clock, node.service_name(), process_instance_name(node.service_name(), start),

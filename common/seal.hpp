@@ -4,9 +4,9 @@
 // the bus key can neither forge nor alter nor replay what causes or permits motion.
 //
 // The MAC is HMAC-SHA-256 (RFC 2104, common/hmac_sha256.hpp) with one shared 32-byte bus key,
-// computed by OpenSSL's SHA-256, which uses the CPU's SHA extensions: ~0.35 us over a command
-// here, against ~1.1 us for libsodium's keyed BLAKE2b or HMAC-SHA-256 and ~1.2 us for its
-// HMAC-SHA-512-256 (tether-bench-seal prints each). Not a signature per sender: every service
+// computed by OpenSSL's SHA-256, which uses the CPU's SHA extensions: ~0.4 us over a command
+// here, against ~1.1 us for libsodium's keyed BLAKE2b, ~1.2-1.5 us for its HMAC-SHA-512-256 and
+// ~1.4-1.8 us for its HMAC-SHA-256 (tether-bench-seal prints each). Not a signature per sender: every service
 // runs as the same user on one host and can read the same key file, so per-sender keys would
 // add no identity, and an Ed25519 verify (48 us here, tether-bench-seal) at 500 Hz on every
 // receiver would cost more than the servo cycle. The sender name feeds the replay window; it is

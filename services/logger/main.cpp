@@ -1,5 +1,6 @@
 // tether-logger: every channel into LCM event logs, one file per episode, with manifests.
 #include "common/cli.hpp"
+#include "common/bus_filter.hpp"
 #include "common/runtime.hpp"
 #include "services/logger/logger_node.hpp"
 
@@ -23,8 +24,7 @@ int main(int argc, char** argv) {
     if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;
     // The logger hears everything: a bigger socket buffer rides out scheduling stalls that the
     // kernel default (net.core.rmem_default, often 208 KB = 50 ms at 4 MB/s) turns into loss.
-    if (o.recv_buf_bytes > 0 && rt.lcm_url.rfind("udpm://", 0) == 0 && rt.lcm_url.find("recv_buf_size") == std::string::npos)
-      rt.lcm_url += std::string(rt.lcm_url.find('?') == std::string::npos ? "?" : "&") + "recv_buf_size=" + std::to_string(o.recv_buf_bytes);
+    rt.lcm_url = tether::with_recv_buf_size(rt.lcm_url, o.recv_buf_bytes);
     std::fprintf(stderr, "tether-logger: recording to %s\n", node.session_dir().c_str());
     return tether::run_realtime(node, rt);
   });

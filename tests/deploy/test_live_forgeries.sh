@@ -21,19 +21,8 @@ export TETHER_BUS_KEY=$dir/bus.key  # this test's own key file: it rotates it
   --key-file "$TETHER_BUS_KEY" --log-dir "$dir/logs" --socket "$dir/ctl.sock" --quiet >"$dir/supervisor.out" 2>&1 &
 sup=$!
 failed=0
-run() {  # scenario file, name
-  echo "live forgeries: $2 ..."
-  if ! "$build/tools/tether-fault" run "$1" --live --socket "$dir/ctl.sock" --lcm-url "$url" \
-       --json "$dir/$2.json" >"$dir/$2.out" 2>"$dir/$2.err" ||
-     ! grep -q '"pass": true' "$dir/$2.json"; then
-    echo "live forgeries: $2 FAILED" >&2
-    cat "$dir/$2.out" >&2
-    tail -5 "$dir/$2.err" >&2
-    failed=1
-  else
-    grep -E "counter|forged command|final" "$dir/$2.out" | sed 's/^/  /'
-  fi
-}
+source "$src/tests/deploy/live_drill.sh"
+run() { live_drill "live forgeries" "$1" "$2"; }  # scenario file, name
 ( sleep 3; "$build/tools/tether-keys" rotate "$TETHER_BUS_KEY" >/dev/null ) &
 rotation=$!
 run "$src/deploy/faults/forged-command-next.toml" forged-command-next

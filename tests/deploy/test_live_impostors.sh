@@ -13,16 +13,9 @@ dir=$(mktemp -d /tmp/tether-live-impostors.XXXXXX)
   --log-dir "$dir/logs" --socket "$dir/ctl.sock" --quiet >"$dir/supervisor.out" 2>&1 &
 sup=$!
 failed=0
+source "$src/tests/deploy/live_drill.sh"
 for scenario in forged-lease replay-onto-bus relay-constant-delay; do
-  echo "live impostors: $scenario ..."
-  if ! "$build/tools/tether-fault" run "$src/deploy/faults/$scenario.toml" --live --socket "$dir/ctl.sock" --lcm-url "$url" \
-       --json "$dir/$scenario.json" >"$dir/$scenario.out" 2>"$dir/$scenario.err" ||
-     ! grep -q '"pass": true' "$dir/$scenario.json"; then
-    echo "live impostors: $scenario FAILED" >&2
-    cat "$dir/$scenario.out" >&2
-    tail -5 "$dir/$scenario.err" >&2
-    failed=1
-  fi
+  live_drill "live impostors" "$src/deploy/faults/$scenario.toml" "$scenario"
 done
 kill -INT $sup
 wait $sup

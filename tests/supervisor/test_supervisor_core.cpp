@@ -2,10 +2,17 @@
 // with backoff and its limit, hang detection, the ordered stop and its escalation, commands.
 #include <gtest/gtest.h>
 
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+
 #include <filesystem>
 #include <fstream>
 
 #include "common/config.hpp"
+#include "services/supervisor/process_host.hpp"
 #include "services/supervisor/supervisor.hpp"
 
 using namespace tether;
@@ -340,4 +347,38 @@ TEST(DeployFile, TheShippedDeployFilesLoad) {
     EXPECT_GE(d.services.size(), 6u) << f;
     for (const auto& s : d.services) EXPECT_TRUE(std::filesystem::exists(s.command)) << f << ": " << s.command;
   }
+}
+
+// A service must not inherit the supervisor's sockets: LCM opens its receive socket without
+// close-on-exec, and a child holding it shares its queue and any socket filter the child sets
+// (a child's kernel channel filter on it would cut the supervisor off from the heartbeats).
+TEST(ProcessHostFds, AChildInheritsNoDescriptorOfTheSupervisorBeyondStdio) {
+  namespace fs = std::filesystem;
+  const int sock = ::socket(AF_INET, SOCK_DGRAM, 0);  // like LCM's: no SOCK_CLOEXEC
+  ASSERT_GE(sock, 0);
+  const int high = ::dup2(sock, 57);
+  ASSERT_EQ(high, 57);
+  const fs::path log = fs::temp_directory_path() / ("tether-fds-" + std::to_string(getpid()) + ".log");
+  fs::remove(log);
+  tether::ServiceSpec spec;
+  spec.name = "fd-probe";
+  spec.command = "/bin/sh";
+  spec.args = {"-c", "if [ -e /proc/self/fd/57 ]; then echo inherited; else echo clean; fi"};
+  tether::ProcessHost host;
+  const pid_t pid = host.spawn(spec, log.string(), "");
+  ASSERT_GT(pid, 0);
+  int code = -1000;
+  for (int i = 0; i < 200 && code == -1000; ++i) {
+    for (auto [p, c] : host.reap())
+      if (p == pid) code = c;
+    if (code == -1000) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ::close(high);
+  ::close(sock);
+  ASSERT_EQ(code, 0);
+  std::ifstream in(log);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "clean");
+  fs::remove(log);
 }

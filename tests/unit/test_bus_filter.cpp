@@ -133,3 +133,11 @@ TEST(BusFilter, SocketsThatWereThereBeforeAreLeftAlone) {
   exchange(*parent, *tx, {"A", "B"}, 10);
   EXPECT_EQ(c.n["B"], 10);  // the earlier socket still hears B
 }
+
+TEST(BusFilter, TheReceiveBufferIsAddedOnlyWhereTheUrlHasNone) {
+  EXPECT_EQ(with_recv_buf_size("udpm://239.255.76.67:7667", 4096), "udpm://239.255.76.67:7667?recv_buf_size=4096");
+  EXPECT_EQ(with_recv_buf_size("udpm://239.255.76.67:7667?ttl=0", 4096), "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4096");
+  EXPECT_EQ(with_recv_buf_size("udpm://g:1?recv_buf_size=9", 4096), "udpm://g:1?recv_buf_size=9");
+  EXPECT_EQ(with_recv_buf_size("memq://", 4096), "memq://");
+  EXPECT_EQ(with_recv_buf_size("udpm://g:1", 0), "udpm://g:1");
+}

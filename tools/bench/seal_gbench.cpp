@@ -136,41 +136,35 @@ void mac_hmac_sha256_openssl(benchmark::State& st) {
     benchmark::DoNotOptimize(mac);
   }
 }
-void mac_hmac_sha256_sodium(benchmark::State& st) {
+// libsodium's MACs, each keyed once and copied per message: init(state, key), then per message
+// update(state, bytes, n) and final(state, mac).
+template <class State, class Init, class Update, class Final>
+void mac_sodium(benchmark::State& st, Init init, Update update, Final final) {
   const auto bytes = encoded(command7());
   uint8_t key[32] = {1}, mac[32];
-  crypto_auth_hmacsha256_state keyed;
-  crypto_auth_hmacsha256_init(&keyed, key, sizeof key);
+  State keyed;
+  init(&keyed, key);
   for (auto _ : st) {
-    crypto_auth_hmacsha256_state s = keyed;
-    crypto_auth_hmacsha256_update(&s, bytes.data(), bytes.size());
-    crypto_auth_hmacsha256_final(&s, mac);
+    State s = keyed;
+    update(&s, bytes.data(), bytes.size());
+    final(&s, mac);
     benchmark::DoNotOptimize(mac);
   }
+}
+void mac_hmac_sha256_sodium(benchmark::State& st) {
+  mac_sodium<crypto_auth_hmacsha256_state>(
+      st, [](auto* s, const uint8_t* k) { crypto_auth_hmacsha256_init(s, k, 32); }, crypto_auth_hmacsha256_update,
+      crypto_auth_hmacsha256_final);
 }
 void mac_hmac_sha512_256(benchmark::State& st) {
-  const auto bytes = encoded(command7());
-  uint8_t key[32] = {1}, mac[32];
-  crypto_auth_hmacsha512256_state keyed;
-  crypto_auth_hmacsha512256_init(&keyed, key, sizeof key);
-  for (auto _ : st) {
-    crypto_auth_hmacsha512256_state s = keyed;
-    crypto_auth_hmacsha512256_update(&s, bytes.data(), bytes.size());
-    crypto_auth_hmacsha512256_final(&s, mac);
-    benchmark::DoNotOptimize(mac);
-  }
+  mac_sodium<crypto_auth_hmacsha512256_state>(
+      st, [](auto* s, const uint8_t* k) { crypto_auth_hmacsha512256_init(s, k, 32); }, crypto_auth_hmacsha512256_update,
+      crypto_auth_hmacsha512256_final);
 }
 void mac_blake2b_256(benchmark::State& st) {
-  const auto bytes = encoded(command7());
-  uint8_t key[32] = {1}, mac[32];
-  crypto_generichash_state keyed;
-  crypto_generichash_init(&keyed, key, sizeof key, sizeof mac);
-  for (auto _ : st) {
-    crypto_generichash_state s = keyed;
-    crypto_generichash_update(&s, bytes.data(), bytes.size());
-    crypto_generichash_final(&s, mac, sizeof mac);
-    benchmark::DoNotOptimize(mac);
-  }
+  mac_sodium<crypto_generichash_state>(
+      st, [](auto* s, const uint8_t* k) { crypto_generichash_init(s, k, 32, 32); }, crypto_generichash_update,
+      [](auto* s, uint8_t* mac) { crypto_generichash_final(s, mac, 32); });
 }
 
 // What per-sender identity would cost the receiver: an Ed25519 signature check over a command.
