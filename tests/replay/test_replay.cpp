@@ -225,3 +225,38 @@ TEST(Replay, TheComparisonCatchesAChangedOutput) {
   for (auto c = lost.commands.begin(); c != lost.commands.end();) c = lost.commands.size() > recorded.commands.size() / 2 ? lost.commands.erase(c) : std::next(c);
   EXPECT_FALSE(compare_replay(recorded, lost).pass()) << "half the commands missing";
 }
+
+// tether-replay digest: what the before/after hashes of a refactoring rest on.
+TEST(LogDigest, IgnoresStampsAndSkippedChannelsAndCatchesOneChangedByte) {
+  const std::string dir = ::testing::TempDir();
+  auto write = [&](const std::string& name, int64_t stamp0, const std::vector<std::pair<std::string, std::string>>& events) {
+    const std::string path = dir + "/" + name;
+    lcm::LogFile log(path, "w");
+    int64_t n = 0;
+    for (const auto& [channel, payload] : events) {
+      lcm::LogEvent e{};
+      e.eventnum = n;
+      e.timestamp = stamp0 + 1000 * n++;
+      e.channel = channel;
+      e.datalen = static_cast<int32_t>(payload.size());
+      e.data = const_cast<char*>(payload.data());
+      log.writeEvent(&e);
+    }
+    return path;
+  };
+  const auto a = digest_log(write("a.lcmlog", 1, {{"TETHER_COMMAND", "abc"}, {"TETHER_HEARTBEAT", "cpu 1"}, {"TETHER_STATE", "xyz"}}));
+  const auto later = digest_log(write("b.lcmlog", 9'000'000, {{"TETHER_COMMAND", "abc"}, {"TETHER_HEARTBEAT", "cpu 2"}, {"TETHER_STATE", "xyz"}}));
+  EXPECT_EQ(a.sha256, later.sha256) << "receive stamps and heartbeats are not behaviour";
+  EXPECT_EQ(a.events, 2);
+  EXPECT_EQ(a.skipped, 1);
+  EXPECT_EQ(a.sha256.size(), 64u);
+  const auto changed = digest_log(write("c.lcmlog", 1, {{"TETHER_COMMAND", "abd"}, {"TETHER_STATE", "xyz"}}));
+  EXPECT_NE(a.sha256, changed.sha256);
+  // The boundary between channel and payload is part of the hash: "AB"+"C" is not "A"+"BC".
+  const auto moved = digest_log(write("d.lcmlog", 1, {{"TETHER_COMMANDa", "bc"}, {"TETHER_STATE", "xyz"}}));
+  EXPECT_NE(a.sha256, moved.sha256);
+  const auto reordered = digest_log(write("e.lcmlog", 1, {{"TETHER_STATE", "xyz"}, {"TETHER_COMMAND", "abc"}}));
+  EXPECT_NE(a.sha256, reordered.sha256);
+  EXPECT_NE(digest_log(dir + "/a.lcmlog", "").sha256, a.sha256) << "an empty skip keeps the heartbeats";
+  EXPECT_THROW(digest_log(dir + "/none.lcmlog"), std::runtime_error);
+}

@@ -46,7 +46,7 @@ struct LogWriter final : tether::Node {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app("Replay fixtures (lockstep) and the comparison of replayed outputs with recorded ones.", "tether-replay");
+  CLI::App app("Replay fixtures (lockstep), the comparison of replayed outputs with recorded ones, and log digests.", "tether-replay");
   app.require_subcommand(1);
   std::string out, robot = "arm7", recorded, replayed;
   int64_t seed = 3;
@@ -61,7 +61,19 @@ int main(int argc, char** argv) {
   auto* compare = app.add_subcommand("compare", "compare replayed outputs with recorded ones; exit 1 on a difference over tolerance");
   compare->add_option("recorded", recorded, "the reference log")->required()->check(CLI::ExistingFile);
   compare->add_option("replayed", replayed, "the log of the replay")->required()->check(CLI::ExistingFile);
+  std::vector<std::string> digest_logs;
+  std::string digest_skip = "TETHER_HEARTBEAT";
+  auto* digest = app.add_subcommand("digest", "SHA-256 of each log's channels and payloads (not its stamps): equal for equal behaviour");
+  digest->add_option("logs", digest_logs, "lcm-log files")->required()->check(CLI::ExistingFile);
+  digest->add_option("--skip", digest_skip, "regex of channels left out (default: heartbeats, which carry CPU times); '' keeps all");
   return tether::run_main(app, argc, argv, [&]() -> int {
+    if (*digest) {
+      for (const auto& log : digest_logs) {
+        const auto d = tether::digest_log(log, digest_skip);
+        std::cout << d.sha256 << "  " << d.events << " events (" << d.skipped << " skipped)  " << log << "\n";
+      }
+      return 0;
+    }
     if (*compare) {
       const auto cmp = tether::compare_replay(tether::ReplayOutputs::from_log(recorded), tether::ReplayOutputs::from_log(replayed));
       std::cout << cmp.table();

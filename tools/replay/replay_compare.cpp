@@ -2,9 +2,13 @@
 
 #include <lcm/lcm-cpp.hpp>
 
+#include <openssl/evp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
+#include <regex>
 #include <sstream>
 #include <stdexcept>
 
@@ -13,6 +17,35 @@
 #include "common/frames.hpp"
 
 namespace tether {
+
+LogDigest digest_log(const std::string& path, const std::string& skip) {
+  lcm::LogFile log(path, "r");
+  if (!log.good()) throw std::runtime_error(path + ": cannot read the log");
+  const std::regex skipped(skip.empty() ? std::string("$^") : skip);
+  std::unique_ptr<EVP_MD_CTX, decltype(&EVP_MD_CTX_free)> ctx(EVP_MD_CTX_new(), &EVP_MD_CTX_free);
+  if (!ctx || EVP_DigestInit_ex(ctx.get(), EVP_sha256(), nullptr) != 1) throw std::runtime_error("SHA-256: cannot start");
+  LogDigest d;
+  while (const lcm::LogEvent* e = log.readNextEvent()) {
+    if (std::regex_match(e->channel, skipped)) {
+      ++d.skipped;
+      continue;
+    }
+    // channel, NUL, 4-byte big-endian length, payload: no two event streams hash alike.
+    const uint32_t n = static_cast<uint32_t>(e->datalen);
+    const unsigned char len[4] = {static_cast<unsigned char>(n >> 24), static_cast<unsigned char>(n >> 16),
+                                  static_cast<unsigned char>(n >> 8), static_cast<unsigned char>(n)};
+    EVP_DigestUpdate(ctx.get(), e->channel.c_str(), e->channel.size() + 1);
+    EVP_DigestUpdate(ctx.get(), len, sizeof len);
+    EVP_DigestUpdate(ctx.get(), e->data, n);
+    ++d.events;
+  }
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int md_len = 0;
+  EVP_DigestFinal_ex(ctx.get(), md, &md_len);
+  static const char* kHex = "0123456789abcdef";
+  for (unsigned i = 0; i < md_len; ++i) d.sha256 += {kHex[md[i] >> 4], kHex[md[i] & 15]};
+  return d;
+}
 
 void ReplayOutputs::add(const std::string& channel, const void* data, size_t size) {
   if (channel == channel::kTarget) {

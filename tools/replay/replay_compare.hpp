@@ -42,6 +42,16 @@ struct ReplayComparison {
   std::string table() const;
 };
 
+// What a log says, independent of when it was written: SHA-256 over every event's channel and
+// payload in order, skipping channels that match `skip` (by default the heartbeats, which carry
+// CPU times and wall stamps) and ignoring the log's receive stamps. Two lockstep runs of the same
+// seeds give the same digest; so must a refactoring that keeps behaviour (tether-replay digest).
+struct LogDigest {
+  std::string sha256;  // hex
+  int64_t events = 0, skipped = 0;
+};
+LogDigest digest_log(const std::string& path, const std::string& skip = "TETHER_HEARTBEAT");  // throws
+
 ReplayComparison compare_replay(const ReplayOutputs& recorded, const ReplayOutputs& replayed, const ReplayTolerances& tol = {});
 
 }  // namespace tether
