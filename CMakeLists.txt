@@ -62,10 +62,16 @@ if(NOT TETHER_GIT_DESCRIBE)
   set(TETHER_GIT_DESCRIBE "unknown")
 endif()
 
+# Binaries in bin/ and data in share/tether/, in the build tree as in an install (cmake/TetherInstall.cmake).
+include(cmake/TetherInstall.cmake)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+tether_link_build_data()
+
 add_subdirectory(common)
 add_subdirectory(sim)
 add_subdirectory(services)
 add_subdirectory(tools)
+tether_install()
 
 if(TETHER_BUILD_TESTS)
   enable_testing()

@@ -2,6 +2,7 @@
 add_library(tether_common
   channels.cpp
   cli.cpp
+  data_dir.cpp
   clock.cpp
   config.cpp
   fingerprint_lock.cpp

@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "common/config.hpp"
+#include "common/data_dir.hpp"
 #include "common/runtime.hpp"
 
 namespace tether {
@@ -32,6 +33,10 @@ void accept_other_service_sections(Config& cfg, const std::vector<std::string>& 
 Config load_config_or_defaults(const std::string& path) { return path.empty() ? Config() : Config::load_file(path); }
 
 int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
+  // Every binary takes --data-dir (common/data_dir.hpp): before a subcommand, if it has any.
+  std::string data_dir_flag;
+  if (!app.get_option_no_throw("--data-dir"))
+    app.add_option("--data-dir", data_dir_flag, "Tether's data folder (default $TETHER_DATA_DIR or <binary>/../share/tether)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -40,6 +45,7 @@ int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& b
   // Exit codes: 2 = bad input (config, flags, files: nothing started), 3 = a running node failed
   // (a handler or timer threw; its on_shutdown ran), as the supervisor and scripts read them.
   try {
+    if (!data_dir_flag.empty()) set_data_dir(data_dir_flag);
     return body();
   } catch (const NodeFailure& e) {
     std::cerr << app.get_name() << ": crashed: " << e.what() << std::endl;

@@ -23,5 +23,5 @@ while [ $# -gt 0 ]; do
 done
 config=${TETHER_SESSION_CONFIG:-$here/session.toml}
 . "$here/bus-key.sh"
-exec "$build/services/supervisor/tether-supervisor" run "$here/sim-teleop.toml" --lcm-url "$url" --build-dir "$build" \
+exec "$build/bin/tether-supervisor" run "$here/sim-teleop.toml" --lcm-url "$url" --build-dir "$build" \
   --key-file "$TETHER_BUS_KEY" --var "config=$config" "${logdir[@]}" "${args[@]}"

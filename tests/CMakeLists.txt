@@ -1,6 +1,8 @@
 # Tests: unit (cores and common/), runtime (lockstep and processes), deploy (lcm-spy, bus).
 # Every test that needs a bus uses its own UDP port with ttl=0 (tests/support/test_bus.hpp);
 # deploy/run-tests runs ctest inside a private network namespace with only loopback.
+# Test programs stay in build/tests (bin/ is what an install ships).
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
@@ -16,18 +18,21 @@ if(NOT EXISTS ${TETHER_TEST_BUS_KEY})
 endif()
 file(CHMOD ${TETHER_TEST_BUS_KEY} PERMISSIONS OWNER_READ OWNER_WRITE)
 
-function(tether_gtest name)
+# tether_gtest(NAME LABEL SOURCES...): LABEL is the ctest label of every test in it
+# (unit, lockstep, process, deploy: docs/testing.md says what each means and costs).
+function(tether_gtest name label)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE tether_common GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TETHER_PINGPONG_BIN="$<TARGET_FILE:tether-test-pingpong>")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120 ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120 LABELS ${label}
+                       ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
 endfunction()
 
-tether_gtest(test_common unit/test_frames.cpp unit/test_config.cpp unit/test_stats.cpp
+tether_gtest(test_common unit unit/test_frames.cpp unit/test_config.cpp unit/test_stats.cpp
              unit/test_decode.cpp unit/test_schema.cpp unit/test_seal.cpp unit/test_bus_filter.cpp)
-tether_gtest(test_runtime runtime/test_lockstep.cpp runtime/test_processes.cpp)
+tether_gtest(test_runtime process runtime/test_lockstep.cpp runtime/test_processes.cpp)
 add_dependencies(test_runtime tether-test-pingpong)
 
 # The lock as CI sees it: the shipped tool against the committed file.
@@ -42,24 +47,24 @@ set_tests_properties(deploy.bus_check PROPERTIES ENVIRONMENT "TETHER_BUILD_DIR=$
                      PASS_REGULAR_EXPRESSION "200/200 messages came back")
 
 # Robot models: one generator writes URDF and MJCF; KDL and MuJoCo must agree.
-tether_gtest(test_sim sim/test_robot_models.cpp sim/test_follower.cpp sim/test_collision.cpp)
+tether_gtest(test_sim unit sim/test_robot_models.cpp sim/test_follower.cpp sim/test_collision.cpp)
 target_link_libraries(test_sim PRIVATE tether_follower)
 add_test(NAME sim.robot_files_are_generated_and_current
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/sim/models/generate_robots.py --check)
-tether_gtest(test_render sim/test_render.cpp)
+tether_gtest(test_render unit sim/test_render.cpp)
 target_link_libraries(test_render PRIVATE tether_follower tether_render)
 target_compile_definitions(test_render PRIVATE TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
-tether_gtest(test_follower_node sim/test_follower_node.cpp)
+tether_gtest(test_follower_node process sim/test_follower_node.cpp)
 target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
 target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(test_follower_node tether-follower-sim)
-tether_gtest(test_services services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
+tether_gtest(test_services unit services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
              services/test_feedback.cpp services/test_device_sim.cpp services/test_logger.cpp)
 target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_feedback
                       tether_device_sim_node tether_logger)
 
 # End to end: the whole loop in lockstep.
-tether_gtest(test_e2e e2e/test_lockstep_session.cpp)
+tether_gtest(test_e2e lockstep e2e/test_lockstep_session.cpp)
 target_link_libraries(test_e2e PRIVATE tether_session)
 
 # The same session as separate processes over UDP: the follower moves and the cube is placed.
@@ -69,24 +74,24 @@ add_test(NAME e2e.process_session_places_the_cube
 set_tests_properties(e2e.process_session_places_the_cube PROPERTIES TIMEOUT 150
                      ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "episodes: 1/1 succeeded")
 
-tether_gtest(test_logger_process services/test_logger_process.cpp)
+tether_gtest(test_logger_process process services/test_logger_process.cpp)
 target_compile_definitions(test_logger_process PRIVATE TETHER_LOGGER_BIN="$<TARGET_FILE:tether-logger>")
 add_dependencies(test_logger_process tether-logger)
 
-tether_gtest(test_tools tools/test_latency.cpp tools/test_audit.cpp tools/test_review.cpp)
+tether_gtest(test_tools unit tools/test_latency.cpp tools/test_audit.cpp tools/test_review.cpp)
 target_link_libraries(test_tools PRIVATE tether_latency tether_plot tether_audit tether_session tether_review)
 
 # The supervisor: its core with events and time, and the real thing with real services.
-tether_gtest(test_supervisor supervisor/test_supervisor_core.cpp)
+tether_gtest(test_supervisor unit supervisor/test_supervisor_core.cpp)
 target_link_libraries(test_supervisor PRIVATE tether_supervisor)
-tether_gtest(test_supervisor_process supervisor/test_supervisor_process.cpp)
+tether_gtest(test_supervisor_process process supervisor/test_supervisor_process.cpp)
 target_compile_definitions(test_supervisor_process PRIVATE TETHER_SUPERVISOR_BIN="$<TARGET_FILE:tether-supervisor>"
                            TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(test_supervisor_process tether-supervisor tether-follower-sim tether-authority tether-mapper tether-servo
                  tether-device-sim)
 
 # Fault drills: the runner and judge, and every shipped scenario in lockstep (one test each).
-tether_gtest(test_fault fault/test_fault.cpp)
+tether_gtest(test_fault lockstep fault/test_fault.cpp)
 target_link_libraries(test_fault PRIVATE tether_fault)
 file(GLOB TETHER_FAULT_SCENARIOS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/deploy/faults/*.toml)
 foreach(scenario ${TETHER_FAULT_SCENARIOS})
@@ -112,7 +117,7 @@ add_test(NAME fault.impostor_drills_live
 set_tests_properties(fault.impostor_drills_live PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live impostors: PASS")
 
 # Replay tests: lcm-logplayer into live services, against tests/fixtures/replay.
-tether_gtest(test_replay replay/test_replay.cpp)
+tether_gtest(test_replay process replay/test_replay.cpp)
 target_link_libraries(test_replay PRIVATE tether_replay)
 target_compile_definitions(test_replay PRIVATE TETHER_AUTHORITY_BIN="$<TARGET_FILE:tether-authority>"
                            TETHER_MAPPER_BIN="$<TARGET_FILE:tether-mapper>" TETHER_SERVO_BIN="$<TARGET_FILE:tether-servo>")
@@ -120,9 +125,9 @@ add_dependencies(test_replay tether-authority tether-mapper tether-servo)
 
 # The learned-policy cycle (issue 7): features, checkpoints (incl. the ONNX fixture), the policy
 # core, datasets (HDF5 read back by h5py), the policy node in lockstep, and the whole cycle small.
-tether_gtest(test_policy policy/test_policy_core.cpp policy/test_dataset.cpp)
+tether_gtest(test_policy unit policy/test_policy_core.cpp policy/test_dataset.cpp)
 target_link_libraries(test_policy PRIVATE tether_policy tether_dataset tether_eval)
-tether_gtest(test_policy_loop policy/test_policy_lockstep.cpp policy/test_cycle.cpp)
+tether_gtest(test_policy_loop lockstep policy/test_policy_lockstep.cpp policy/test_cycle.cpp)
 target_link_libraries(test_policy_loop PRIVATE tether_eval tether_train)
 # The ONNX fixture's script still produces the committed fixture (same seed, same outputs).
 add_test(NAME policy.onnx_fixture_script_reproduces_the_fixture
@@ -134,9 +139,9 @@ add_test(NAME policy.live_evaluate_deploy
 set_tests_properties(policy.live_evaluate_deploy PROPERTIES TIMEOUT 90 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "live policy: PASS")
 
 # Calibration rehearsal (issue 6): synthetic devices with each classic mistake, the fit's accuracy.
-tether_gtest(test_calibrate calibrate/test_calibration_fit.cpp calibrate/test_mapper_calibration.cpp)
+tether_gtest(test_calibrate unit calibrate/test_calibration_fit.cpp calibrate/test_mapper_calibration.cpp)
 target_link_libraries(test_calibrate PRIVATE tether_calibrate tether_operator tether_mapper_node)
-tether_gtest(test_calibrate_lockstep calibrate/test_calibrate_lockstep.cpp)
+tether_gtest(test_calibrate_lockstep lockstep calibrate/test_calibrate_lockstep.cpp)
 target_link_libraries(test_calibrate_lockstep PRIVATE tether_calibrate_node tether_session)
 # The rehearsal as processes under the supervisor (device-sim restarted through its socket).
 add_test(NAME calibrate.live_rehearsal_deploy
@@ -144,7 +149,7 @@ add_test(NAME calibrate.live_rehearsal_deploy
 set_tests_properties(calibrate.live_rehearsal_deploy PROPERTIES TIMEOUT 180 PASS_REGULAR_EXPRESSION "live calibration: PASS")
 
 # Input devices (issue 11): evdev streams through files and pipes, and the gamepad in the loop.
-tether_gtest(test_devices devices/test_evdev.cpp devices/test_keyboard_device.cpp devices/test_leader.cpp)
+tether_gtest(test_devices process devices/test_evdev.cpp devices/test_keyboard_device.cpp devices/test_leader.cpp)
 target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer tether_leader)
 target_compile_definitions(test_devices PRIVATE TETHER_DEVICE_EVDEV_BIN="$<TARGET_FILE:tether-device-evdev>")
 add_dependencies(test_devices tether-device-evdev)
@@ -153,7 +158,7 @@ add_test(NAME viewer.xvfb_playback_and_live_drive
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_viewer.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7716)
 set_tests_properties(viewer.xvfb_playback_and_live_drive PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77 PASS_REGULAR_EXPRESSION "viewer: PASS")
 # Issue 9: the dexterous hand, the human hand model, the retargeter and its node.
-tether_gtest(test_retarget retarget/test_hand_model.cpp retarget/test_retargeter.cpp retarget/test_retarget_loop.cpp)
+tether_gtest(test_retarget lockstep retarget/test_hand_model.cpp retarget/test_retargeter.cpp retarget/test_retarget_loop.cpp)
 target_link_libraries(test_retarget PRIVATE tether_retarget tether_operator tether_device_sim_node tether_authority_node tether_logger tether_hand_report tether_hand_sim_node mujoco::mujoco)
 add_test(NAME sim.hand_files_are_generated_and_current
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/sim/models/generate_hand.py --check)
@@ -161,8 +166,22 @@ add_test(NAME deploy.hand_retarget_processes
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_hand_deploy.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7717)
 set_tests_properties(deploy.hand_retarget_processes PROPERTIES TIMEOUT 90 PASS_REGULAR_EXPRESSION "hand deploy: ok")
 
-# Every other test (scripts, tools) gets the suite's bus key too.
+# An installed tree runs with its sources and build tree hidden (cmake --install, then lockstep).
+add_test(NAME deploy.installed_tree_runs_without_sources
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(deploy.installed_tree_runs_without_sources PROPERTIES TIMEOUT 120 PASS_REGULAR_EXPRESSION "install: PASS")
+
+# Every other test (scripts, tools) gets the suite's bus key too, and a label by what it runs:
+# the shipped drills in lockstep; *_live, *deploy* and deploy.* run real processes under the
+# supervisor or scripts; the generator and schema checks are unit.
 get_property(tether_script_tests DIRECTORY PROPERTY TESTS)
 foreach(t IN LISTS tether_script_tests)
   set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
+  if(t MATCHES "_live|deploy|^viewer\\.|^e2e\\.")
+    set_property(TEST ${t} PROPERTY LABELS deploy)
+  elseif(t MATCHES "^fault\\.")
+    set_property(TEST ${t} PROPERTY LABELS lockstep)
+  else()
+    set_property(TEST ${t} PROPERTY LABELS unit)
+  endif()
 endforeach()

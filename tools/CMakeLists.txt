@@ -12,7 +12,7 @@ tether_tool(spy-tap spy_tap/main.cpp)
 # Benchmarks: programs that print figures (and JSON), never timed tests.
 add_executable(tether-bench-follower bench/follower_bench.cpp)
 target_link_libraries(tether-bench-follower PRIVATE tether_follower tether_render)
-target_compile_definitions(tether-bench-follower PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+target_compile_definitions(tether-bench-follower PRIVATE
   TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(tether-bench-follower tether-follower-sim)
 
@@ -25,7 +25,6 @@ target_link_libraries(tether_calibrate PUBLIC tether_common)
 add_library(tether_session lockstep/session.cpp)
 target_link_libraries(tether_session PUBLIC tether_follower_sim_node tether_authority_node tether_mapper_node
                       tether_servo_node tether_device_sim_node tether_logger)
-target_compile_definitions(tether_session PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(tether-lockstep lockstep/main.cpp)
 target_link_libraries(tether-lockstep PRIVATE tether_session)
 tether_tool(episode episode/main.cpp)
@@ -53,7 +52,6 @@ add_library(tether_fault fault/scenario.cpp fault/fault_runner.cpp fault/process
 target_link_libraries(tether_fault PUBLIC tether_session tether_feedback tether_supervisor)
 add_executable(tether-fault fault/main.cpp)
 target_link_libraries(tether-fault PRIVATE tether_fault)
-target_compile_definitions(tether-fault PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # Replay tests: reference logs and the field-by-field comparison.
 add_library(tether_replay replay/replay_compare.cpp)
@@ -72,26 +70,20 @@ target_link_libraries(tether-bench-calibrate PRIVATE tether_calibrate tether_ope
 # Benchmarks of issue 8 (tools/bench/run-all runs them all and writes bench-results.json).
 add_executable(tether-bench-pipeline bench/pipeline_bench.cpp)
 target_link_libraries(tether-bench-pipeline PRIVATE tether_common tether_plot)
-target_compile_definitions(tether-bench-pipeline PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(tether-bench-pipeline tether-follower-sim tether-authority tether-mapper tether-servo tether-device-sim)
 add_executable(tether-bench-seal bench/seal_gbench.cpp)
 target_link_libraries(tether-bench-seal PRIVATE tether_common benchmark::benchmark)
 add_executable(tether-bench-servo-cycle bench/servo_gbench.cpp)
 target_link_libraries(tether-bench-servo-cycle PRIVATE tether_servo tether_follower benchmark::benchmark)
-target_compile_definitions(tether-bench-servo-cycle PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(tether-bench-logger bench/logger_bench.cpp)
 target_link_libraries(tether-bench-logger PRIVATE tether_common)
-target_compile_definitions(tether-bench-logger PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(tether-bench-logger tether-logger)
 add_executable(tether-bench-lockstep bench/lockstep_bench.cpp)
 target_link_libraries(tether-bench-lockstep PRIVATE tether_session)
-target_compile_definitions(tether-bench-lockstep PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_executable(tether-bench-seal-loop bench/seal_loop_bench.cpp)
 target_link_libraries(tether-bench-seal-loop PRIVATE tether_session)
-target_compile_definitions(tether-bench-seal-loop PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_executable(tether-bench-cpu bench/cpu_bench.cpp)
 target_link_libraries(tether-bench-cpu PRIVATE tether_common)
-target_compile_definitions(tether-bench-cpu PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(tether-bench-cpu tether-supervisor tether-episode tether-logger tether-follower-sim tether-authority tether-mapper
                  tether-servo tether-device-sim tether-feedback)
 
@@ -120,15 +112,12 @@ target_link_libraries(tether_viewer PUBLIC tether_mapper tether_authority mujoco
 add_executable(tether-viewer viewer/main.cpp)
 target_link_libraries(tether-viewer PRIVATE tether_viewer PkgConfig::GLFW3 ${OpenCV_LIBS})
 target_include_directories(tether-viewer SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_compile_definitions(tether-viewer PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # Issue 9: the hand retargeter vs joint copy (pose suite x hand sizes, jerk, solve time).
 add_executable(tether-bench-retarget bench/retarget_bench.cpp)
 target_link_libraries(tether-bench-retarget PRIVATE tether_retarget tether_operator tether_render)
-target_compile_definitions(tether-bench-retarget PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # tether-hand-report: the retargeting error recorded in a log (issue 9).
 add_library(tether_hand_report hand_report/hand_report.cpp)
 target_link_libraries(tether_hand_report PUBLIC tether_robot tether_plot)
 add_executable(tether-hand-report hand_report/main.cpp)
 target_link_libraries(tether-hand-report PRIVATE tether_hand_report)
-target_compile_definitions(tether-hand-report PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

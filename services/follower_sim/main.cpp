@@ -4,6 +4,7 @@
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "services/follower_sim/follower_sim_node.hpp"
+#include "common/data_dir.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app(
@@ -19,15 +20,15 @@ int main(int argc, char** argv) {
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = flags.config_path.empty() ? tether::Config() : tether::Config::load_file(flags.config_path);
     const std::string base = flags.config_path.empty()
-                                 ? std::string(TETHER_SOURCE_DIR)
+                                 ? tether::data_dir()
                                  : std::filesystem::path(flags.config_path).parent_path().string();
     tether::FollowerSimOptions o = tether::FollowerSimOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"follower", "follower_sim"});
     cfg.finish();
     if (o.follower.robot_config.empty())
-      o.follower.robot_config = std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ".toml";
+      o.follower.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
     if (o.follower.scene.empty())
-      o.follower.scene = std::string(TETHER_SOURCE_DIR) + "/sim/scenes/pick_place_" + robot + ".xml";
+      o.follower.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
     if (no_cameras) o.cameras.clear();
     o.render_in_thread = true;  // real time: cameras must never stall the state loop
     tether::FollowerSimNode node(std::move(o));

@@ -4,6 +4,7 @@
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "services/hand_sim/hand_sim_node.hpp"
+#include "common/data_dir.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app("Simulates the dexterous hand (hand16, MuJoCo, palm fixed) following TETHER_HAND_TARGET and publishes its measured "
@@ -13,9 +14,9 @@ int main(int argc, char** argv) {
   tether::add_common_flags(app, flags);
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
-    const std::string base = flags.config_path.empty() ? std::string(TETHER_SOURCE_DIR) : std::filesystem::path(flags.config_path).parent_path().string();
+    const std::string base = flags.config_path.empty() ? tether::data_dir() : std::filesystem::path(flags.config_path).parent_path().string();
     const tether::HandSimNodeConfig hc =
-        tether::HandSimNodeConfig::from(cfg, base, std::string(TETHER_SOURCE_DIR) + "/sim/models/hand16/hand16.xml");
+        tether::HandSimNodeConfig::from(cfg, base, tether::data_dir() + "/sim/models/hand16/hand16.xml");
     tether::accept_other_service_sections(cfg, {"hand_sim"});
     cfg.finish();
     tether::HandSimNode node(hc);

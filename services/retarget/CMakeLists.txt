@@ -5,5 +5,3 @@ target_link_libraries(tether_retarget PUBLIC tether_common tether_robot tether_n
 target_sources(tether_retarget PRIVATE retarget_core.cpp retarget_node.cpp)
 add_executable(tether-retarget main.cpp)
 target_link_libraries(tether-retarget PRIVATE tether_retarget)
-target_compile_definitions(tether_retarget PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_compile_definitions(tether-retarget PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -4,6 +4,7 @@
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "services/retarget/retarget_node.hpp"
+#include "common/data_dir.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app("Retargets a tracked human hand (TETHER_HAND: 21 keypoints with confidence, or a calibrated glove) onto a dexterous "
@@ -17,7 +18,7 @@ int main(int argc, char** argv) {
   app.add_option("--method", method, "optimizer | joint_copy (overrides retarget.method)")->check(CLI::IsMember({"optimizer", "joint_copy"}));
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
-    const std::string base = flags.config_path.empty() ? std::string(TETHER_SOURCE_DIR) : std::filesystem::path(flags.config_path).parent_path().string();
+    const std::string base = flags.config_path.empty() ? tether::data_dir() : std::filesystem::path(flags.config_path).parent_path().string();
     tether::RetargetNodeConfig rc = tether::RetargetNodeConfig::from(cfg, base);
     if (!method.empty()) rc.method = method;
     tether::accept_other_service_sections(cfg, {"retarget"});

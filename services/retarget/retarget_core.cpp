@@ -1,4 +1,5 @@
 #include "services/retarget/retarget_core.hpp"
+#include "common/data_dir.hpp"
 
 #include <tether/authority_t.hpp>
 #include <tether/device_sample_t.hpp>
@@ -9,7 +10,7 @@ RetargetNodeConfig RetargetNodeConfig::from(Config& cfg, const std::string& base
   RetargetNodeConfig c;
   // The shipped hand by default; a configured path is relative to the config's folder.
   c.hand = cfg.has("retarget.hand") ? resolve_path(cfg.get_string("retarget.hand", ""), base_dir)
-                                    : std::string(TETHER_SOURCE_DIR) + "/" + c.hand;
+                                    : data_path(c.hand);
   c.method = cfg.get_choice("retarget.method", c.method, {"optimizer", "joint_copy"});
   c.keypoint_confidence_floor = cfg.get_double("retarget.keypoint_confidence_floor", c.keypoint_confidence_floor, 0, 1);
   c.max_sample_age_s = cfg.get_double("retarget.max_sample_age_s", c.max_sample_age_s, 0.001, 10);

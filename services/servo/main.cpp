@@ -4,6 +4,7 @@
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "services/servo/servo_node.hpp"
+#include "common/data_dir.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app("Differential IK servo on the URDF's KDL chain; owns TETHER_COMMAND.", "tether-servo");
@@ -13,13 +14,13 @@ int main(int argc, char** argv) {
   app.add_option("--robot", robot, "shipped robot when the config names none")->check(CLI::IsMember({"arm7", "arm6"}));
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
-    const std::string base = flags.config_path.empty() ? std::string(TETHER_SOURCE_DIR)
+    const std::string base = flags.config_path.empty() ? tether::data_dir()
                                                         : std::filesystem::path(flags.config_path).parent_path().string();
     tether::ServoNodeOptions o = tether::ServoNodeOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"servo"});
     cfg.finish();
-    if (o.robot_config.empty()) o.robot_config = std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ".toml";
-    if (o.scene.empty()) o.scene = std::string(TETHER_SOURCE_DIR) + "/sim/scenes/pick_place_" + robot + ".xml";
+    if (o.robot_config.empty()) o.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
+    if (o.scene.empty()) o.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
     tether::ServoNode node(std::move(o));
     tether::RealtimeOptions rt;
     if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;

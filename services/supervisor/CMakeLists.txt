@@ -1,5 +1,4 @@
 add_library(tether_supervisor deploy_file.cpp supervisor.cpp process_host.cpp)
 target_link_libraries(tether_supervisor PUBLIC tether_common)
-target_compile_definitions(tether_supervisor PRIVATE TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_executable(tether-supervisor main.cpp)
 target_link_libraries(tether-supervisor PRIVATE tether_supervisor)

@@ -11,6 +11,7 @@
 
 #include "common/clock.hpp"
 #include "common/config.hpp"
+#include "common/data_dir.hpp"
 
 namespace tether {
 
@@ -108,9 +109,14 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
 
   // Variables: built-ins, then [vars], then --var (the command line wins).
   std::map<std::string, std::string> vars;
+  // ${build}: the Tether tree whose bin/ holds the services (a build tree or an install prefix;
+  // by default the one this supervisor runs from); ${bin} its bin/; ${data} its data folder.
   const char* env_build = std::getenv("TETHER_BUILD_DIR");
-  vars["build"] = !ov.build_dir.empty() ? ov.build_dir : env_build && *env_build ? env_build : TETHER_BUILD_DIR;
-  vars["source"] = TETHER_SOURCE_DIR;
+  vars["build"] = !ov.build_dir.empty() ? ov.build_dir
+                  : env_build && *env_build ? env_build
+                                            : std::filesystem::path(executable_dir()).parent_path().string();
+  vars["bin"] = vars["build"] + "/bin";
+  vars["data"] = data_dir();
   vars["deploy_dir"] = d.dir;
   vars["lcm_url"] = ov.lcm_url;
   for (const auto& k : cfg.table_keys("vars")) vars[k] = cfg.get_string("vars." + k, "");
@@ -169,7 +175,9 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
     const std::string prefix = "service[" + std::to_string(i) + "].";
     ServiceSpec s = defaults;
     s.name = cfg.get_string(prefix + "name", "");
-    const std::string where = path + ": service " + (s.name.empty() ? "#" + std::to_string(i + 1) : "\"" + s.name + "\"");
+    // append(), not "#" + std::string&&: GCC 12 flags that with a false -Wrestrict once inlined.
+    const std::string label = s.name.empty() ? std::string("#").append(std::to_string(i + 1)) : std::string("\"").append(s.name).append("\"");
+    const std::string where = path + ": service " + label;
     if (s.name.empty()) throw ConfigError(where + ": name is missing");
     if (!names.insert(s.name).second) throw ConfigError(where + ": a second service with this name");
     s.command = expand(cfg.get_string(prefix + "command", ""), vars, where + ": command");

@@ -190,7 +190,7 @@ int main(int argc, char** argv) {
   run_cmd->add_option("deploy_file", file, "deploy/*.toml")->required()->check(CLI::ExistingFile);
   run_cmd->add_option("--var", vars, "name=value: override a [vars] entry (repeatable)");
   run_cmd->add_option("--log-dir", log_dir, "service logs and episodes (default: supervisor.log_dir or /tmp/tether-<name>-<time>-<pid>)");
-  run_cmd->add_option("--build-dir", build_dir, "where the binaries are (default: $TETHER_BUILD_DIR or this build)");
+  run_cmd->add_option("--build-dir", build_dir, "the Tether tree whose bin/ holds the services, a build tree or an install prefix (default: $TETHER_BUILD_DIR or the tree this supervisor runs from)");
   run_cmd->add_option("--lcm-url", lcm_url, "bus for the services and the status (default: $TETHER_LCM_URL or the Tether bus)");
   run_cmd->add_option("--socket", socket, "control socket path (default: per deploy name and user)");
   run_cmd->add_option("--key-file", key_file, "bus key file handed to every service (default: $TETHER_BUS_KEY; tether-keys generate)");

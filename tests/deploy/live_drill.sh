@@ -6,7 +6,7 @@
 live_drill() {
   local label=$1 file=$2 name=$3
   echo "$label: $name ..."
-  if ! "$build/tools/tether-fault" run "$file" --live --socket "$dir/ctl.sock" --lcm-url "$url" \
+  if ! "$build/bin/tether-fault" run "$file" --live --socket "$dir/ctl.sock" --lcm-url "$url" \
        --json "$dir/$name.json" >"$dir/$name.out" 2>"$dir/$name.err" ||
      ! grep -q '"pass": true' "$dir/$name.json"; then
     echo "$label: $name FAILED" >&2

@@ -11,7 +11,7 @@ dir=$(mktemp -d /tmp/tether-calibrate-live.XXXXXX)
 sed -e 's/^repeats = .*/repeats = ["initial", "restart"]/' \
     -e 's/^convention = "correct".*/convention = "correct"\nmove_s = 0.4\nhold_s = 0.7/' \
     "$src/deploy/calibrate.toml" >"$dir/calibrate.toml"
-"$build/services/supervisor/tether-supervisor" run "$src/deploy/calibrate-live.toml" --build-dir "$build" --lcm-url "$url" \
+"$build/bin/tether-supervisor" run "$src/deploy/calibrate-live.toml" --build-dir "$build" --lcm-url "$url" \
   --log-dir "$dir/logs" --quiet --var config="$dir/calibrate.toml" --var out="$dir/out" >"$dir/supervisor.out" 2>&1
 rc=$?
 fail() {

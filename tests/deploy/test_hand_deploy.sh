@@ -8,7 +8,7 @@ set -uo pipefail
 src=$1 build=$2 port=$3
 dir=$(mktemp -d /tmp/tether-hand.XXXXXX)
 fail() { echo "hand deploy: $1; files in $dir" >&2; exit 1; }
-"$build/services/supervisor/tether-supervisor" run "$src/deploy/hand.toml" --build-dir "$build" \
+"$build/bin/tether-supervisor" run "$src/deploy/hand.toml" --build-dir "$build" \
   --lcm-url "udpm://239.255.76.67:$port?ttl=0" --log-dir "$dir/logs" --quiet >"$dir/run.out" 2>&1 || fail "the run exited $?"
 report="$dir/logs/report.log"
 cat "$report"

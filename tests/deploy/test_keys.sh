@@ -8,7 +8,7 @@ build=$1
 dir=$(mktemp -d /tmp/tether-keys-test.XXXXXX)
 trap 'rm -rf "$dir"' EXIT
 fail() { echo "FAIL: $*"; exit 1; }
-keys=$build/tools/tether-keys
+keys=$build/bin/tether-keys
 key=$dir/conf/bus.key
 "$keys" generate "$key" | grep -q "wrote key id 1" || fail "generate"
 [ "$(stat -c %a "$key")" = 600 ] || fail "mode $(stat -c %a "$key"), not 600"
@@ -34,16 +34,16 @@ expect_refused() {  # what, expected text, command...
 }
 url="udpm://239.255.76.67:7729?ttl=0"
 chmod 644 "$key"
-expect_refused "servo, readable key" "chmod 600" env TETHER_BUS_KEY="$key" "$build/services/servo/tether-servo" --lcm-url "$url"
-expect_refused "supervisor, readable key" "chmod 600" "$build/services/supervisor/tether-supervisor" run \
+expect_refused "servo, readable key" "chmod 600" env TETHER_BUS_KEY="$key" "$build/bin/tether-servo" --lcm-url "$url"
+expect_refused "supervisor, readable key" "chmod 600" "$build/bin/tether-supervisor" run \
   "$(dirname "$0")/../../deploy/drill.toml" --build-dir "$build" --lcm-url "$url" --key-file "$key" --log-dir "$dir/logs" \
   --socket "$dir/ctl.sock" --quiet
 chmod 600 "$key"
 expect_refused "follower, missing key" "tether-keys generate" env TETHER_BUS_KEY="$dir/none.key" \
-  "$build/services/follower_sim/tether-follower-sim" --lcm-url "$url" --no-cameras
+  "$build/bin/tether-follower-sim" --lcm-url "$url" --no-cameras
 printf '1 not-a-key\n' > "$dir/bad.key"
 chmod 600 "$dir/bad.key"
 expect_refused "authority, malformed key" "bad.key:1" env TETHER_BUS_KEY="$dir/bad.key" \
-  "$build/services/authority/tether-authority" --lcm-url "$url"
+  "$build/bin/tether-authority" --lcm-url "$url"
 [ -d "$dir/logs" ] && [ -n "$(ls -A "$dir/logs" 2>/dev/null)" ] && fail "the supervisor started something before refusing"
 echo "keys: PASS"

@@ -16,19 +16,19 @@ src=$1 build=$2 port=$3
 url="udpm://239.255.76.67:$port?ttl=0"
 dir=$(mktemp -d /tmp/tether-live-forgeries.XXXXXX)
 export TETHER_BUS_KEY=$dir/bus.key  # this test's own key file: it rotates it
-"$build/tools/tether-keys" generate "$TETHER_BUS_KEY" >/dev/null
-"$build/services/supervisor/tether-supervisor" run "$src/deploy/drill.toml" --build-dir "$build" --lcm-url "$url" \
+"$build/bin/tether-keys" generate "$TETHER_BUS_KEY" >/dev/null
+"$build/bin/tether-supervisor" run "$src/deploy/drill.toml" --build-dir "$build" --lcm-url "$url" \
   --key-file "$TETHER_BUS_KEY" --log-dir "$dir/logs" --socket "$dir/ctl.sock" --quiet >"$dir/supervisor.out" 2>&1 &
 sup=$!
 failed=0
 source "$src/tests/deploy/live_drill.sh"
 run() { live_drill "live forgeries" "$1" "$2"; }  # scenario file, name
-( sleep 3; "$build/tools/tether-keys" rotate "$TETHER_BUS_KEY" >/dev/null ) &
+( sleep 3; "$build/bin/tether-keys" rotate "$TETHER_BUS_KEY" >/dev/null ) &
 rotation=$!
 run "$src/deploy/faults/forged-command-next.toml" forged-command-next
 wait $rotation
 # The flood from a process of its own, 2.5 s into a scenario that only watches.
-( sleep 3.5; "$build/tools/tether-fault" flood --lcm-url "$url" --rate 10000 --seconds 1 --seal wrong_key ) &
+( sleep 3.5; "$build/bin/tether-fault" flood --lcm-url "$url" --rate 10000 --seconds 1 --seal wrong_key ) &
 flooder=$!
 run "$src/tests/deploy/bad-mac-flood-live.toml" bad-mac-flood-live
 wait $flooder
@@ -47,7 +47,7 @@ if [ -z "$recording" ]; then
 else
   ( sleep 3; timeout -s INT 3 lcm-logplayer --lcm-url="$url" "$recording" >/dev/null 2>&1 ) &
   player=$!
-  ( sleep 1; "$build/tools/tether-keys" retire "$TETHER_BUS_KEY" 1 >/dev/null ) &
+  ( sleep 1; "$build/bin/tether-keys" retire "$TETHER_BUS_KEY" 1 >/dev/null ) &
   retirement=$!
   run "$src/tests/deploy/logplayer-replay.toml" logplayer-replay
   wait $player $retirement

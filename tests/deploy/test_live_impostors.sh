@@ -9,7 +9,7 @@ set -uo pipefail
 src=$1 build=$2 port=$3
 url="udpm://239.255.76.67:$port?ttl=0"
 dir=$(mktemp -d /tmp/tether-live-impostors.XXXXXX)
-"$build/services/supervisor/tether-supervisor" run "$src/deploy/drill.toml" --build-dir "$build" --lcm-url "$url" \
+"$build/bin/tether-supervisor" run "$src/deploy/drill.toml" --build-dir "$build" --lcm-url "$url" \
   --log-dir "$dir/logs" --socket "$dir/ctl.sock" --quiet >"$dir/supervisor.out" 2>&1 &
 sup=$!
 failed=0

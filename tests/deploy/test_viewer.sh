@@ -16,7 +16,7 @@ dir=$(mktemp -d /tmp/tether-viewer.XXXXXX)
 fail() { echo "viewer: $1; files in $dir" >&2; exit 1; }
 overlay() { convert "$1" -crop 380x230+0+0 -colorspace Gray -format "%[fx:mean]" info:; }
 
-xvfb-run -a -s "-screen 0 1280x1024x24" "$build/tools/tether-viewer" --log "$src/tests/fixtures/replay/replay-arm7.lcmlog" \
+xvfb-run -a -s "-screen 0 1280x1024x24" "$build/bin/tether-viewer" --log "$src/tests/fixtures/replay/replay-arm7.lcmlog" \
   --exit-after 3 --screenshot "$dir/playback.png" >"$dir/playback.out" 2>&1 || fail "playback exited $?: $(tail -2 "$dir/playback.out")"
 line=$(grep "tether-viewer:" "$dir/playback.out")
 pixels=$(sed -n 's/.*robot pixels \([0-9]*\).*/\1/p' <<<"$line")
@@ -33,7 +33,7 @@ cat >"$dir/drive.txt" <<'SCRIPT'
 4.8 up forward
 5.5 up clutch
 SCRIPT
-xvfb-run -a -s "-screen 0 1280x1024x24" "$build/services/supervisor/tether-supervisor" run "$src/deploy/viewer.toml" \
+xvfb-run -a -s "-screen 0 1280x1024x24" "$build/bin/tether-supervisor" run "$src/deploy/viewer.toml" \
   --build-dir "$build" --lcm-url "udpm://239.255.76.67:$port?ttl=0" --log-dir "$dir/logs" --quiet \
   --var "viewer_args=--script $dir/drive.txt --exit-after 7 --screenshot $dir/live.png" >"$dir/live.out" 2>&1 \
   || fail "the live run exited $?"
@@ -60,7 +60,7 @@ for k in range(21): f(3.5 + 0.05 * k, EV_ABS, ABS_Y, -32700 if k % 2 else -32767
 f(4.5, EV_ABS, ABS_Y, 0); f(5.0, EV_KEY, BTN_TL, 0); f(6.0, EV_ABS, ABS_X, 10)
 open(sys.argv[1], "wb").write(b"".join(ev))
 PY
-xvfb-run -a -s "-screen 0 1280x1024x24" "$build/services/supervisor/tether-supervisor" run "$src/deploy/gamepad.toml" \
+xvfb-run -a -s "-screen 0 1280x1024x24" "$build/bin/tether-supervisor" run "$src/deploy/gamepad.toml" \
   --build-dir "$build" --lcm-url "udpm://239.255.76.67:$port?ttl=0" --log-dir "$dir/pad-logs" --quiet \
   --var "evdev_source=--stream $dir/pad.bin" --var "viewer_args=--exit-after 7.5" >"$dir/pad.out" 2>&1 || fail "the gamepad run exited $?"
 line=$(grep -h "tether-viewer:" "$dir/pad-logs/viewer.log")

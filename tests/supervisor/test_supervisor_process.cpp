@@ -137,28 +137,28 @@ heartbeat_timeout_s = 1.0
 stop_timeout_s = 3
 [[service]]
 name = "follower-sim"
-command = "${build}/services/follower_sim/tether-follower-sim"
+command = "${bin}/tether-follower-sim"
 args = ["--config", "${config}", "--no-cameras"]
 required_for_motion = true
 [[service]]
 name = "authority"
-command = "${build}/services/authority/tether-authority"
+command = "${bin}/tether-authority"
 args = ["--config", "${config}"]
 required_for_motion = true
 [[service]]
 name = "mapper"
-command = "${build}/services/mapper/tether-mapper"
+command = "${bin}/tether-mapper"
 args = ["--config", "${config}"]
 required_for_motion = true
 [[service]]
 name = "servo"
-command = "${build}/services/servo/tether-servo"
+command = "${bin}/tether-servo"
 args = ["--config", "${config}"]
 depends_on = ["authority", "follower-sim"]
 required_for_motion = true
 [[service]]
 name = "device-sim"
-command = "${build}/services/device_sim/tether-device-sim"
+command = "${bin}/tether-device-sim"
 args = ["--config", "${config}"]
 depends_on = ["authority"]
 )";

@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -15,24 +16,37 @@
 #include <cstdlib>
 #include <vector>
 
+#include "common/data_dir.hpp"
 #include "common/stats.hpp"
 
 extern char** environ;
 
 namespace tether::bench {
 
-// Where the services a bench starts come from: this build, or TETHER_BENCH_SERVICES_DIR (another
-// build tree, e.g. the commit before a change, so both run in one session on one machine).
+// Where the services a bench starts come from: this tree (the folder above this binary's bin/),
+// or TETHER_BENCH_SERVICES_DIR (another build tree, e.g. the commit before a change, so both run
+// in one session on one machine).
 inline std::string build_dir() {
   const char* other = std::getenv("TETHER_BENCH_SERVICES_DIR");
-  return other && *other ? other : TETHER_BUILD_DIR;
+  return other && *other ? other : std::filesystem::path(executable_dir()).parent_path().string();
 }
-inline std::string source_dir() { return TETHER_SOURCE_DIR; }
+// A binary of build_dir(): bin/NAME, or where a tree from before the bin/ layout put it
+// (services/*/NAME, tools/NAME), so seal-compare can still run an older build beside this one.
+inline std::string binary(const std::string& name) {
+  namespace fs = std::filesystem;
+  const fs::path root = build_dir();
+  if (fs::exists(root / "bin" / name)) return (root / "bin" / name).string();
+  if (fs::exists(root / "tools" / name)) return (root / "tools" / name).string();
+  std::error_code ec;
+  for (const auto& dir : fs::directory_iterator(root / "services", ec))
+    if (fs::exists(dir.path() / name)) return (dir.path() / name).string();
+  return (root / "bin" / name).string();  // spawning it names what is missing
+}
 // The deploy files for the services of build_dir(): TETHER_BENCH_SERVICES_SOURCE (that build's
 // source tree) when set, so an older supervisor reads the deploy files it understands.
-inline std::string services_source_dir() {
+inline std::string services_data_dir() {
   const char* other = std::getenv("TETHER_BENCH_SERVICES_SOURCE");
-  return other && *other ? other : TETHER_SOURCE_DIR;
+  return other && *other ? other : data_dir();
 }
 
 // posix_spawn with stdout/stderr to log_path ("" = inherit); throws on failure.

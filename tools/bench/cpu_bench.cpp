@@ -40,8 +40,8 @@ int main(int argc, char** argv) {
     namespace fs = std::filesystem;
     const std::string url = "udpm://239.255.76.67:7750?ttl=0";
     const fs::path dir = fs::temp_directory_path() / ("tether-bench-cpu-" + std::to_string(getpid()));
-    std::vector<std::string> args = {bench::build_dir() + "/services/supervisor/tether-supervisor", "run",
-                                     bench::services_source_dir() + "/deploy/sim-teleop.toml", "--lcm-url", url, "--log-dir", dir.string(),
+    std::vector<std::string> args = {bench::binary("tether-supervisor"), "run",
+                                     bench::services_data_dir() + "/deploy/sim-teleop.toml", "--lcm-url", url, "--log-dir", dir.string(),
                                      "--socket", (dir.string() + ".sock"), "--quiet", "--var", "episodes=1000"};
     if (!cameras) args.insert(args.end(), {"--var", "cameras=--no-cameras"});
     const pid_t sup = bench::spawn(args, dir.string() + ".out");

@@ -20,6 +20,7 @@
 #include "common/cli.hpp"
 #include "sim/follower/follower.hpp"
 #include "sim/render/offscreen_renderer.hpp"
+#include "common/data_dir.hpp"
 
 extern char** environ;
 using Clock = std::chrono::steady_clock;
@@ -80,8 +81,8 @@ int main(int argc, char** argv) {
   return tether::run_main(app, argc, argv, [&] {
     if (follower_bin.empty()) follower_bin = TETHER_FOLLOWER_SIM_BIN;
     tether::FollowerConfig cfg;
-    cfg.robot_config = std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ".toml";
-    cfg.scene = std::string(TETHER_SOURCE_DIR) + "/sim/scenes/pick_place_" + robot + ".xml";
+    cfg.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
+    cfg.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
     nlohmann::json out;
     out["robot"] = robot;
     auto progress = [&](const std::string& what) { if (!json) std::cerr << "bench: " << what << "...\n"; };

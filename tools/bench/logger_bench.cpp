@@ -46,7 +46,7 @@ nlohmann::json trial(double rate, double seconds, int port, int image_bytes, std
   const fs::path dir = fs::temp_directory_path() / ("tether-bench-logger-" + std::to_string(getpid()) + "-" + std::to_string(port));
   fs::remove_all(dir);
   fs::create_directories(dir / "tether");
-  const pid_t ours = bench::spawn({bench::build_dir() + "/services/logger/tether-logger", "--lcm-url", url, "--out", (dir / "tether").string()},
+  const pid_t ours = bench::spawn({bench::binary("tether-logger"), "--lcm-url", url, "--out", (dir / "tether").string()},
                                   (dir / "tether-logger.out").string());
   const pid_t theirs = bench::spawn({"/usr/bin/lcm-logger", "--lcm-url=" + url, "-f", (dir / "lcm-logger.lcmlog").string()},
                                     (dir / "lcm-logger.out").string());

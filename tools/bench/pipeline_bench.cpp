@@ -178,16 +178,15 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
       << "[device_sim]\nrate_hz = " << rate << "\n[servo]\nrate_hz = " << rate << "\n[follower_sim]\nstate_rate_hz = " << rate
       << "\ncameras = []\n";
   }
-  const std::string b = bench::build_dir();
   std::vector<pid_t> pids;
   auto start = [&](const std::vector<std::string>& args, const std::string& name) {
     pids.push_back(bench::spawn(args, (dir / (name + ".log")).string()));
   };
-  start({b + "/services/follower_sim/tether-follower-sim", "--lcm-url", url, "--config", cfg, "--robot", robot}, "follower-sim");
-  start({b + "/services/authority/tether-authority", "--lcm-url", url, "--config", cfg}, "authority");
-  start({b + "/services/mapper/tether-mapper", "--lcm-url", url, "--config", cfg}, "mapper");
-  start({b + "/services/servo/tether-servo", "--lcm-url", url, "--config", cfg, "--robot", robot}, "servo");
-  start({b + "/services/device_sim/tether-device-sim", "--lcm-url", url, "--config", cfg}, "device-sim");
+  start({bench::binary("tether-follower-sim"), "--lcm-url", url, "--config", cfg, "--robot", robot}, "follower-sim");
+  start({bench::binary("tether-authority"), "--lcm-url", url, "--config", cfg}, "authority");
+  start({bench::binary("tether-mapper"), "--lcm-url", url, "--config", cfg}, "mapper");
+  start({bench::binary("tether-servo"), "--lcm-url", url, "--config", cfg, "--robot", robot}, "servo");
+  start({bench::binary("tether-device-sim"), "--lcm-url", url, "--config", cfg}, "device-sim");
   start({self, "--role", "hop", "--lcm-url", url, "--rate", std::to_string(rate), "--seconds", std::to_string(seconds + 5)}, "hop");
 
   auto lcm = open_lcm(url);

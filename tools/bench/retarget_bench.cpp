@@ -22,6 +22,7 @@
 #include "services/retarget/retargeter.hpp"
 #include "sim/operator/hand_poses.hpp"
 #include "sim/render/offscreen_renderer.hpp"
+#include "common/data_dir.hpp"
 
 #include <mujoco/mujoco.h>
 #include <opencv2/imgcodecs.hpp>
@@ -91,7 +92,7 @@ std::pair<double, double> jerk(const std::vector<Eigen::VectorXd>& q) {
 int main(int argc, char** argv) {
   CLI::App app("Hand retargeting: task-space optimizer vs joint copy on the pose suite, three hand sizes; jerk; solve time.",
                "tether-bench-retarget");
-  std::string hand_path = std::string(TETHER_SOURCE_DIR) + "/sim/models/hand16/hand16.toml";
+  std::string hand_path = tether::data_dir() + "/sim/models/hand16/hand16.toml";
   std::string json_path;
   double noise_mm = 1.0;
   app.add_option("--hand", hand_path, "the robot hand's TOML");
@@ -218,7 +219,7 @@ int main(int argc, char** argv) {
   if (!render_path.empty()) {
     // Each pose twice, from the palm side: the optimizer's target, then the clamped joint copy.
     char err[1000] = "";
-    const std::string xml = std::string(TETHER_SOURCE_DIR) + "/sim/models/hand16/hand16.xml";
+    const std::string xml = tether::data_dir() + "/sim/models/hand16/hand16.xml";
     mjModel* m = mj_loadXML(xml.c_str(), nullptr, err, sizeof err);
     if (!m) {
       std::fprintf(stderr, "tether-bench-retarget: %s: %s\n", xml.c_str(), err);

@@ -17,6 +17,7 @@
 #include "services/servo/servo.hpp"
 #include "sim/follower/follower.hpp"
 #include "sim/follower/scene_obstacles.hpp"
+#include "common/data_dir.hpp"
 
 namespace {
 
@@ -34,7 +35,7 @@ Arm& arm(const std::string& name) {
   auto& a = arms[name];
   if (a) return *a;
   a = std::make_unique<Arm>();
-  const std::string root = TETHER_SOURCE_DIR;
+  const std::string root = tether::data_dir();
   a->desc = RobotDescription::load(root + "/sim/models/" + name + "/" + name + ".toml");
   a->model = std::make_unique<RobotModel>(RobotModel::load_urdf_file(a->desc.urdf, {a->desc.base_link, a->desc.tip_link}));
   char err[1000] = "";

@@ -15,6 +15,7 @@
 #include "common/seal.hpp"
 #include "services/supervisor/deploy_file.hpp"
 #include "tools/fault/run.hpp"
+#include "common/data_dir.hpp"
 
 namespace fs = std::filesystem;
 
@@ -61,10 +62,10 @@ int flood(const std::string& url, const std::string& channel, double rate_hz, do
 int main(int argc, char** argv) {
   CLI::App app("Fault drills: timed faults against the running loop, with expected authority transitions.", "tether-fault");
   app.require_subcommand(1);
-  std::string scenario, json_out, deploy_file, socket, lcm_url, log_dir, dir = std::string(TETHER_SOURCE_DIR) + "/deploy/faults";
+  std::string scenario, json_out, deploy_file, socket, lcm_url, log_dir, dir;
   bool live = false;
   auto* run = app.add_subcommand("run", "run one scenario; exit 1 on any FAIL");
-  run->add_option("scenario", scenario, "deploy/faults/*.toml")->required()->check(CLI::ExistingFile);
+  run->add_option("scenario", scenario, "a scenario file, or the name of a shipped one (tether-fault list)")->required();
   run->add_flag("--live", live, "against a running supervised deploy over UDP (default: lockstep, in this process)");
   run->add_option("--deploy", deploy_file, "live: the supervisor's deploy file (for its control socket)");
   run->add_option("--socket", socket, "live: the supervisor's control socket");
@@ -81,9 +82,16 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"wrong_key", "none"}));
   fl->add_option("--lcm-url", lcm_url, "the bus (default: $TETHER_LCM_URL or the Tether bus)");
   auto* list = app.add_subcommand("list", "list the shipped scenarios");
-  list->add_option("dir", dir, "folder of scenarios");
+  list->add_option("dir", dir, "folder of scenarios (default: the shipped ones, <data>/deploy/faults)");
   return tether::run_main(app, argc, argv, [&]() -> int {
     if (*fl) return flood(lcm_url, flood_channel, rate_hz, seconds, seal);
+    if (dir.empty()) dir = tether::data_path("deploy/faults");
+    // A shipped scenario by name: "operator-stop" is <data>/deploy/faults/operator-stop.toml.
+    if (*run && !fs::exists(scenario) && scenario.find('/') == std::string::npos) {
+      const fs::path shipped = fs::path(dir) / (fs::path(scenario).extension() == ".toml" ? scenario : scenario + ".toml");
+      if (fs::exists(shipped)) scenario = shipped.string();
+    }
+    if (*run && !fs::exists(scenario)) throw std::runtime_error(scenario + ": no such scenario file or shipped scenario (tether-fault list)");
     if (*list) {
       std::vector<fs::path> files;
       for (const auto& e : fs::directory_iterator(dir))

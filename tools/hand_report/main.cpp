@@ -8,18 +8,20 @@
 
 #include "common/cli.hpp"
 #include "tools/hand_report/hand_report.hpp"
+#include "common/data_dir.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app("Summarizes the hand retargeting recorded in an LCM log: per-feature error (median, p95, max), holds and their "
                "reasons, joint-limit violations, self distance and solve time; --plot draws the timeline.",
                "tether-hand-report");
   std::string log, plot_path, json_path;
-  std::string hand = std::string(TETHER_SOURCE_DIR) + "/sim/models/hand16/hand16.toml";
+  std::string hand;  // default: the shipped hand16, found once --data-dir is known
   app.add_option("--log", log, "an episode or session log (tether-logger)")->required();
   app.add_option("--hand", hand, "the robot hand's TOML (default: the shipped hand16)");
   app.add_option("--plot", plot_path, "write the timeline here (PNG)");
   app.add_option("--json", json_path, "write the summary here");
   return tether::run_main(app, argc, argv, [&] {
+    if (hand.empty()) hand = tether::data_path("sim/models/hand16/hand16.toml");
     const tether::RetargetReport r = tether::retarget_report(log, hand);
     std::fputs(tether::format_report(r).c_str(), stdout);
     if (!plot_path.empty()) tether::plot_report(r, plot_path);

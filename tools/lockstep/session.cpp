@@ -4,11 +4,12 @@
 
 #include "common/channels.hpp"
 #include "common/frames.hpp"
+#include "common/data_dir.hpp"
 
 namespace tether {
 
 SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, const std::string& robot) {
-  const std::string root = TETHER_SOURCE_DIR;
+  const std::string root = data_dir();
   SessionOptions o;
   o.follower = FollowerSimOptions::from(cfg, base_dir);
   if (o.follower.follower.robot_config.empty()) o.follower.follower.robot_config = root + "/sim/models/" + robot + "/" + robot + ".toml";

@@ -22,6 +22,7 @@
 #include "common/runtime.hpp"
 #include "tools/viewer/keyboard_device.hpp"
 #include "tools/viewer/viewer_world.hpp"
+#include "common/data_dir.hpp"
 
 namespace {
 
@@ -212,7 +213,7 @@ int main(int argc, char** argv) {
     App app;
     g_app = &app;
     app.playback = !log.empty();
-    app.world = std::make_unique<tether::ViewerWorld>(std::string(TETHER_SOURCE_DIR) + "/sim/scenes/pick_place_" + robot + ".xml",
+    app.world = std::make_unique<tether::ViewerWorld>(tether::data_path("sim/scenes/pick_place_") + robot + ".xml",
                                                       mapper.workspace, mapper.soft_margin_m);
     if (!glfwInit()) throw std::runtime_error("GLFW could not start (no display? run under xvfb-run for headless)");
     GLFWwindow* win = glfwCreateWindow(width, height, "tether-viewer", nullptr, nullptr);
