@@ -56,14 +56,16 @@ std::vector<std::pair<int, ino_t>> sockets_on_port(int port) {
 
 }  // namespace
 
-bool is_channel_pattern(const std::string& name) { return name.find_first_of(".*+?[](){}|^$\\") != std::string::npos; }
+bool is_channel_pattern(const std::string& name) {
+  return name.find_first_of(".*+?[](){}|^$\\") != std::string::npos;
+}
 
 std::vector<sock_filter> lcm_channel_filter(const std::vector<std::string>& channels) {
   std::vector<sock_filter> p;
-  p.push_back(BPF_STMT(BPF_LD | BPF_W | BPF_ABS, kUdpHeader));         // A = magic
+  p.push_back(BPF_STMT(BPF_LD | BPF_W | BPF_ABS, kUdpHeader));           // A = magic
   p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmFragment, 0, 1));  // fragment: accept
   p.push_back(BPF_STMT(BPF_RET | BPF_K, kAccept));
-  p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmShort, 1, 0));     // not LCM: drop
+  p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmShort, 1, 0));  // not LCM: drop
   p.push_back(BPF_STMT(BPF_RET | BPF_K, 0));
   for (const auto& ch : channels) {
     if (ch.size() > 120) throw std::invalid_argument("channel name too long for the bus filter: " + ch);

@@ -74,7 +74,8 @@ CalibrationRecord CalibrationRecord::from_json(const nlohmann::json& j) {
   r.base_from_device.linear() = quaternion_from_wxyz(q.data()).toRotationMatrix();
   r.base_from_device.translation() = Eigen::Vector3d(p[0], p[1], p[2]);
   r.quaternion_order = j.value("quaternion_order", r.quaternion_order);
-  if (r.quaternion_order != "wxyz" && r.quaternion_order != "xyzw") throw std::runtime_error("\"quaternion_order\" must be wxyz or xyzw");
+  if (r.quaternion_order != "wxyz" && r.quaternion_order != "xyzw")
+    throw std::runtime_error("\"quaternion_order\" must be wxyz or xyzw");
   r.handedness = j.value("handedness", r.handedness);
   if (r.handedness != "right" && r.handedness != "left") throw std::runtime_error("\"handedness\" must be right or left");
   if (j.contains("fit")) {

@@ -18,22 +18,22 @@ namespace tether {
 inline constexpr const char* kCalibrationRecordFormat = "tether.calibration_record/1";
 
 struct CalibrationRecord {
-  int64_t epoch = 0;                 // +1 per new calibration; targets carry the one in use
-  std::string device_id;             // the device the record is for (TETHER_DEVICE device_id)
-  std::string device_serial;         // the physical unit (a replacement unit needs a new record)
+  int64_t epoch = 0;          // +1 per new calibration; targets carry the one in use
+  std::string device_id;      // the device the record is for (TETHER_DEVICE device_id)
+  std::string device_serial;  // the physical unit (a replacement unit needs a new record)
   std::string device_frame = "tracking";
   std::string base_frame = "base_link";
   std::string mount_revision;        // the rig's mount drawing the nominal transform came from
   std::string operator_profile;      // who rehearsed (hand, stance)
   std::string method = "rehearsal";  // rehearsal | manual | scene_default
   std::string software_version;
-  std::string created_utc;           // ISO 8601
-  Micros utime = 0;                  // [us, host clock] when it was made
+  std::string created_utc;  // ISO 8601
+  Micros utime = 0;         // [us, host clock] when it was made
   Eigen::Isometry3d base_from_device = Eigen::Isometry3d::Identity();
   std::string quaternion_order = "wxyz";  // how the device writes orientation (the mapper must agree)
   std::string handedness = "right";       // of the device frame
   int32_t num_samples = 0;
-  double residual_rms_m = 0, residual_max_m = 0;  // [m] position residuals of the fit
+  double residual_rms_m = 0, residual_max_m = 0;       // [m] position residuals of the fit
   nlohmann::json evidence = nlohmann::json::object();  // steps, repeats, mistakes checked
 
   // Throws std::runtime_error("<path>: <reason>") for a missing, unparsable or invalid file.

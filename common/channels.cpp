@@ -6,7 +6,7 @@
 
 namespace tether {
 
-// Rates follow the defaults of the services that publish them (README per service); max ages
+// Rates follow the defaults of the services that publish them (services/<name>/README.md); max ages
 // are a few nominal periods, the budget a consumer allows before it treats the stream as stale.
 const std::vector<ChannelSpec>& channel_table() {
   static const std::vector<ChannelSpec> table = {
@@ -18,8 +18,7 @@ const std::vector<ChannelSpec>& channel_table() {
        "mapped TCP target in the robot base frame, raw and filtered"},
       {channel::kCommand, "tether.joint_command_t", &joint_command_t::getHash, 500, 0.01, true, false,
        "follower joint command; one owner holds the lease"},
-      {channel::kState, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false,
-       "measured follower state"},
+      {channel::kState, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false, "measured follower state"},
       {channel::kTask, "tether.task_state_t", &task_state_t::getHash, 50, 0.1, true, false,
        "object and task state, success predicate"},
       {channel::kCameraPrefix, "tether.image_t", &image_t::getHash, 15, 0.2, true, true,
@@ -44,8 +43,7 @@ const std::vector<ChannelSpec>& channel_table() {
        "supervised process starts, exits and restarts (1 Hz and on change)"},
       {channel::kProcessV2, "tether.process_status_v2_t", &process_status_v2_t::getHash, 0, 0, true, false,
        "the same, plus readiness, CPU, RSS and heartbeat age (published beside TETHER_PROCESS)"},
-      {channel::kFault, "tether.fault_event_t", &fault_event_t::getHash, 0, 0, true, false,
-       "every injected fault"},
+      {channel::kFault, "tether.fault_event_t", &fault_event_t::getHash, 0, 0, true, false, "every injected fault"},
       {channel::kPolicyShadow, "tether.target_t", &target_t::getHash, 20, 0.2, true, false,
        "what tether-policy would command in shadow mode (no authority, never TETHER_TARGET)"},
       {channel::kJointTarget, "tether.joint_target_t", &joint_target_t::getHash, 100, 0.05, true, false,
@@ -60,7 +58,9 @@ const std::vector<ChannelSpec>& channel_table() {
   return table;
 }
 
-Micros lease_max_age_us() { return from_seconds(find_channel(channel::kLease)->max_age_s); }
+Micros lease_max_age_us() {
+  return from_seconds(find_channel(channel::kLease)->max_age_s);
+}
 
 size_t max_payload_bytes(std::string_view channel) {
   const ChannelSpec* c = find_channel(channel);
@@ -81,8 +81,7 @@ const ChannelSpec* find_channel(std::string_view channel) {
   for (const auto& c : channel_table())
     if (!c.is_prefix && c.name == channel) return &c;
   for (const auto& c : channel_table())
-    if (c.is_prefix && channel.size() > c.name.size() && channel.substr(0, c.name.size()) == c.name)
-      return &c;
+    if (c.is_prefix && channel.size() > c.name.size() && channel.substr(0, c.name.size()) == c.name) return &c;
   return nullptr;
 }
 

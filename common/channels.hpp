@@ -11,13 +11,13 @@
 namespace tether {
 
 struct ChannelSpec {
-  std::string_view name;         // exact channel name, or a prefix when is_prefix
-  std::string_view type;         // LCM type, "tether.device_sample_t"
-  int64_t (*fingerprint)();      // the generated type's getHash()
-  double nominal_rate_hz;        // 0 for event channels (published on change only)
-  double max_age_s;              // a consumer treats older data as stale; 0 = no bound (events)
-  bool logged;                   // recorded by the episode logger
-  bool is_prefix;                // TETHER_CAMERA_<name>
+  std::string_view name;     // exact channel name, or a prefix when is_prefix
+  std::string_view type;     // LCM type, "tether.device_sample_t"
+  int64_t (*fingerprint)();  // the generated type's getHash()
+  double nominal_rate_hz;    // 0 for event channels (published on change only)
+  double max_age_s;          // a consumer treats older data as stale; 0 = no bound (events)
+  bool logged;               // recorded by the episode logger
+  bool is_prefix;            // TETHER_CAMERA_<name>
   std::string_view description;
   size_t max_bytes = 64 * 1024;  // [bytes] a payload larger than this is refused before decoding
   // Carried in a tether.sealed_t envelope (common/seal.hpp): a MAC with the bus key, checked

@@ -11,11 +11,12 @@
 
 namespace tether {
 
-const char* software_version() { return TETHER_GIT_DESCRIBE; }
+const char* software_version() {
+  return TETHER_GIT_DESCRIBE;
+}
 
 void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm) {
-  app.add_option("-c,--config", flags.config_path, "TOML config file (unknown keys are errors)")
-      ->check(CLI::ExistingFile);
+  app.add_option("-c,--config", flags.config_path, "TOML config file (unknown keys are errors)")->check(CLI::ExistingFile);
   if (with_lcm)
     app.add_option("--lcm-url", flags.lcm_url,
                    std::string("LCM bus URL (default $TETHER_LCM_URL or ") + kTetherDefaultLcmUrl + ")");
@@ -23,14 +24,16 @@ void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm) {
 }
 
 void accept_other_service_sections(Config& cfg, const std::vector<std::string>& own) {
-  static const char* kSections[] = {"authority", "mapper", "servo", "follower", "follower_sim", "operator",
-                                    "device_sim", "calibration", "session", "feedback", "logger", "lockstep", "policy", "leader",
-                                    "retarget", "hand_sim"};
+  static const char* kSections[] = {"authority",  "mapper",      "servo",    "follower", "follower_sim", "operator",
+                                    "device_sim", "calibration", "session",  "feedback", "logger",       "lockstep",
+                                    "policy",     "leader",      "retarget", "hand_sim"};
   for (const char* s : kSections)
     if (std::find(own.begin(), own.end(), s) == own.end()) cfg.accept_subtree(s);
 }
 
-Config load_config_or_defaults(const std::string& path) { return path.empty() ? Config() : Config::load_file(path); }
+Config load_config_or_defaults(const std::string& path) {
+  return path.empty() ? Config() : Config::load_file(path);
+}
 
 int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
   // Every binary takes --data-dir (common/data_dir.hpp): before a subcommand, if it has any.

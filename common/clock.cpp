@@ -20,8 +20,7 @@ Micros SystemClock::now_us() const {
 
 void ManualClock::set_us(Micros t_us) {
   if (t_us < now_us_)
-    throw std::logic_error("ManualClock: time went backwards (" + std::to_string(t_us) + " < " +
-                           std::to_string(now_us_) + ")");
+    throw std::logic_error("ManualClock: time went backwards (" + std::to_string(t_us) + " < " + std::to_string(now_us_) + ")");
   now_us_ = t_us;
 }
 

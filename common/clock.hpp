@@ -10,8 +10,12 @@ namespace tether {
 using Micros = int64_t;
 
 constexpr Micros kMicrosPerSecond = 1'000'000;
-constexpr double to_seconds(Micros us) { return static_cast<double>(us) * 1e-6; }
-constexpr Micros from_seconds(double s) { return static_cast<Micros>(s * 1e6 + (s >= 0 ? 0.5 : -0.5)); }
+constexpr double to_seconds(Micros us) {
+  return static_cast<double>(us) * 1e-6;
+}
+constexpr Micros from_seconds(double s) {
+  return static_cast<Micros>(s * 1e6 + (s >= 0 ? 0.5 : -0.5));
+}
 // Period of a rate; throws std::invalid_argument for a rate that is not positive and finite.
 Micros period_from_rate_hz(double rate_hz);
 

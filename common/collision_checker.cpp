@@ -12,14 +12,17 @@
 
 namespace tether {
 namespace {
-fcl::Transform3d to_fcl(const Eigen::Isometry3d& T) { return fcl::Transform3d(T.matrix()); }
+fcl::Transform3d to_fcl(const Eigen::Isometry3d& T) {
+  return fcl::Transform3d(T.matrix());
+}
 }  // namespace
 
 namespace {
 
 // Smallest distance between segments [p0,p1] and [q0,q1] (Ericson, Real-Time Collision
 // Detection, 5.1.9).
-double segment_distance(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& q0, const Eigen::Vector3d& q1) {
+double segment_distance(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& q0,
+                        const Eigen::Vector3d& q1) {
   const Eigen::Vector3d d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
   const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
   double s = 0, t = 0;
@@ -53,8 +56,10 @@ double segment_distance(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, co
 // axis with its radius, a box's longest axis with its cross-section half-diagonal, a sphere's
 // centre; anything else its local AABB's bounding sphere.
 CollisionChecker::Sphere CollisionChecker::bounding_capsule(fcl::CollisionGeometry<double>& g) {
-  if (auto* c = dynamic_cast<const fcl::Cylinderd*>(&g)) return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
-  if (auto* c = dynamic_cast<const fcl::Capsuled*>(&g)) return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
+  if (auto* c = dynamic_cast<const fcl::Cylinderd*>(&g))
+    return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
+  if (auto* c = dynamic_cast<const fcl::Capsuled*>(&g))
+    return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
   if (auto* s = dynamic_cast<const fcl::Sphered*>(&g)) return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), s->radius};
   if (auto* b = dynamic_cast<const fcl::Boxd*>(&g)) {
     const Eigen::Vector3d h = b->side / 2;

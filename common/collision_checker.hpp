@@ -24,7 +24,7 @@ struct Obstacle {
 
 struct CollisionReport {
   double min_distance_m = std::numeric_limits<double>::infinity();  // over all checked pairs
-  std::string nearest_a, nearest_b;                                  // link / obstacle names
+  std::string nearest_a, nearest_b;                                 // link / obstacle names
   double min_self_m = std::numeric_limits<double>::infinity();
   double min_scene_m = std::numeric_limits<double>::infinity();
 };
@@ -32,13 +32,13 @@ struct CollisionReport {
 class CollisionChecker {
  public:
   struct Pair {
-    int a;       // robot shape index
-    int b;       // robot shape index (self) or obstacle index (scene)
+    int a;  // robot shape index
+    int b;  // robot shape index (self) or obstacle index (scene)
     bool scene;
   };
   struct Options {
-    int samples = 300;                 // random configurations for the always-touching test
-    double always_fraction = 0.99;     // touching in this share of samples -> never checked
+    int samples = 300;              // random configurations for the always-touching test
+    double always_fraction = 0.99;  // touching in this share of samples -> never checked
     uint64_t seed = 1;
   };
 
@@ -50,8 +50,7 @@ class CollisionChecker {
   // Signed distance of every checked pair at q, in pairs() order. With exact_below_m, a pair
   // whose bounding capsules are at least that far apart gets the sphere distance instead (a lower
   // bound >= exact_below_m, no FCL call): exact where it matters, cheap where it does not.
-  std::vector<double> distances(const Eigen::VectorXd& q,
-                                double exact_below_m = std::numeric_limits<double>::infinity()) const;
+  std::vector<double> distances(const Eigen::VectorXd& q, double exact_below_m = std::numeric_limits<double>::infinity()) const;
   // Signed distance of one pair at q.
   double pair_distance(const Pair& p, const Eigen::VectorXd& q) const;
 

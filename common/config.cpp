@@ -18,17 +18,25 @@ std::string where(const std::string& source, const toml::node* node) {
 
 const char* type_name(const toml::node& n) {
   switch (n.type()) {
-    case toml::node_type::string: return "string";
-    case toml::node_type::integer: return "integer";
-    case toml::node_type::floating_point: return "float";
-    case toml::node_type::boolean: return "boolean";
-    case toml::node_type::array: return "array";
-    case toml::node_type::table: return "table";
-    default: return "date/time";
+    case toml::node_type::string:
+      return "string";
+    case toml::node_type::integer:
+      return "integer";
+    case toml::node_type::floating_point:
+      return "float";
+    case toml::node_type::boolean:
+      return "boolean";
+    case toml::node_type::array:
+      return "array";
+    case toml::node_type::table:
+      return "table";
+    default:
+      return "date/time";
   }
 }
 
-void collect_leaves(const toml::table& t, const std::string& prefix, std::vector<std::pair<std::string, const toml::node*>>& out) {
+void collect_leaves(const toml::table& t, const std::string& prefix,
+                    std::vector<std::pair<std::string, const toml::node*>>& out) {
   for (auto&& [k, v] : t) {
     std::string key = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
     if (auto* sub = v.as_table()) {
@@ -62,8 +70,8 @@ Config& Config::operator=(Config&&) noexcept = default;
 toml::table Config::read_table(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec))
-    throw ConfigError(path + ": cannot read config: " +
-                      (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file"));
+    throw ConfigError(path +
+                      ": cannot read config: " + (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file"));
   try {
     return toml::parse_file(path);
   } catch (const toml::parse_error& e) {
@@ -93,7 +101,9 @@ const toml::node* Config::find(std::string_view key) const {
   return table_->at_path(key).node();
 }
 
-bool Config::has(std::string_view key) const { return find(key) != nullptr; }
+bool Config::has(std::string_view key) const {
+  return find(key) != nullptr;
+}
 
 void Config::fail(const toml::node* node, std::string_view key, const std::string& what) const {
   throw ConfigError(where(source_, node) + ": key '" + std::string(key) + "' " + what);
@@ -126,8 +136,7 @@ int64_t Config::get_int(std::string_view key, int64_t default_value, int64_t min
   auto i = n->value_exact<int64_t>();
   if (!i) fail(n, key, std::string("must be an integer, got ") + type_name(*n));
   if (*i < min || *i > max)
-    fail(n, key, "= " + std::to_string(*i) + " is outside [" + std::to_string(min) + ", " +
-                     std::to_string(max) + "]");
+    fail(n, key, "= " + std::to_string(*i) + " is outside [" + std::to_string(min) + ", " + std::to_string(max) + "]");
   return *i;
 }
 
@@ -149,8 +158,7 @@ std::string Config::get_string(std::string_view key, const std::string& default_
   return *s;
 }
 
-std::string Config::get_choice(std::string_view key, const std::string& default_value,
-                               const std::vector<std::string>& allowed) {
+std::string Config::get_choice(std::string_view key, const std::string& default_value, const std::vector<std::string>& allowed) {
   std::string v = get_string(key, default_value);
   for (const auto& a : allowed)
     if (a == v) return v;
@@ -178,8 +186,7 @@ std::vector<double> Config::get_doubles(std::string_view key, const std::vector<
       fail(n, key, "element " + std::to_string(out.size() - 1) + " must be a finite number (inf and nan are not settings)");
   }
   if (required_size && out.size() != *required_size)
-    fail(n, key, "must have " + std::to_string(*required_size) + " numbers, has " +
-                     std::to_string(out.size()));
+    fail(n, key, "must have " + std::to_string(*required_size) + " numbers, has " + std::to_string(out.size()));
   return out;
 }
 
@@ -198,7 +205,9 @@ std::vector<std::string> Config::get_strings(std::string_view key, const std::ve
   return out;
 }
 
-void Config::accept_subtree(std::string_view key) { consumed_.emplace(std::string(key) + ".*"); }
+void Config::accept_subtree(std::string_view key) {
+  consumed_.emplace(std::string(key) + ".*");
+}
 
 size_t Config::array_size(std::string_view key) const {
   const toml::node* n = find(key);

@@ -48,17 +48,14 @@ class Config {
   bool has(std::string_view dotted_key) const;
 
   // Typed reads of "section.key". Integers are accepted where a double is asked for.
-  double get_double(std::string_view key, double default_value,
-                    double min = -std::numeric_limits<double>::infinity(),
+  double get_double(std::string_view key, double default_value, double min = -std::numeric_limits<double>::infinity(),
                     double max = std::numeric_limits<double>::infinity());
-  int64_t get_int(std::string_view key, int64_t default_value,
-                  int64_t min = std::numeric_limits<int64_t>::min(),
+  int64_t get_int(std::string_view key, int64_t default_value, int64_t min = std::numeric_limits<int64_t>::min(),
                   int64_t max = std::numeric_limits<int64_t>::max());
   bool get_bool(std::string_view key, bool default_value);
   std::string get_string(std::string_view key, const std::string& default_value);
   // One of the allowed values.
-  std::string get_choice(std::string_view key, const std::string& default_value,
-                         const std::vector<std::string>& allowed);
+  std::string get_choice(std::string_view key, const std::string& default_value, const std::vector<std::string>& allowed);
   std::vector<double> get_doubles(std::string_view key, const std::vector<double>& default_value,
                                   std::optional<size_t> required_size = std::nullopt);
 

@@ -34,8 +34,7 @@ std::string find_data_dir() {
     tried += (tried.empty() ? "" : ", ") + candidate.string();
     if (prefix == prefix.root_path()) break;
   }
-  throw std::runtime_error("cannot find Tether's data (sim/models) in " + tried +
-                           ": pass --data-dir DIR or set TETHER_DATA_DIR");
+  throw std::runtime_error("cannot find Tether's data (sim/models) in " + tried + ": pass --data-dir DIR or set TETHER_DATA_DIR");
 }
 
 }  // namespace
@@ -52,7 +51,9 @@ const std::string& data_dir() {
   return *g_dir;
 }
 
-std::string data_path(const std::string& relative) { return data_dir() + "/" + relative; }
+std::string data_path(const std::string& relative) {
+  return data_dir() + "/" + relative;
+}
 
 void set_data_dir(const std::string& dir) {
   if (!holds_data(dir)) throw std::runtime_error("--data-dir " + dir + " holds no sim/models");

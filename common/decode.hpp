@@ -84,8 +84,7 @@ template <class Msg>
 void encode_into(const Msg& msg, std::vector<uint8_t>& buf) {
   const int n = msg.getEncodedSize();
   buf.resize(static_cast<size_t>(n));
-  if (msg.encode(buf.data(), 0, n) != n)
-    throw std::runtime_error(std::string("cannot encode ") + Msg::getTypeName());
+  if (msg.encode(buf.data(), 0, n) != n) throw std::runtime_error(std::string("cannot encode ") + Msg::getTypeName());
 }
 
 }  // namespace tether

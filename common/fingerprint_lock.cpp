@@ -36,9 +36,7 @@ std::map<std::string, uint64_t> parse_fingerprint_lock(const std::string& text, 
     std::istringstream fields(line);
     std::string type, hex, extra;
     fields >> type >> hex >> extra;
-    const auto bad = [&](const std::string& why) {
-      throw std::runtime_error(source + ":" + std::to_string(n) + ": " + why);
-    };
+    const auto bad = [&](const std::string& why) { throw std::runtime_error(source + ":" + std::to_string(n) + ": " + why); };
     if (hex.size() != 18 || hex.rfind("0x", 0) != 0 || !extra.empty())
       bad("expected '<package.type> 0x<16 hex digits>', got '" + line + "'");
     size_t used = 0;
@@ -77,14 +75,12 @@ std::vector<std::string> check_fingerprint_lock(const std::vector<TypeFingerprin
     if (locked == lock.end())
       errors.push_back(t.type + " is not in the lock: announce a new type with tether-fingerprints --write");
     else if (locked->second != t.fingerprint)
-      errors.push_back(t.type + " changed (" + hex_fingerprint(locked->second) + " -> " +
-                       hex_fingerprint(t.fingerprint) +
+      errors.push_back(t.type + " changed (" + hex_fingerprint(locked->second) + " -> " + hex_fingerprint(t.fingerprint) +
                        "): a released type is never edited; restore it and add a new type " +
                        t.type.substr(0, t.type.size() - 2) + "_v2_t");
   }
   for (const auto& [type, fp] : lock)
-    if (!gen.count(type))
-      errors.push_back(type + " is locked but no longer generated: keep its definition so old logs decode");
+    if (!gen.count(type)) errors.push_back(type + " is locked but no longer generated: keep its definition so old logs decode");
   return errors;
 }
 

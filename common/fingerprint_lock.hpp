@@ -18,8 +18,7 @@ struct TypeFingerprint {
 std::vector<TypeFingerprint> generated_fingerprints();
 
 // Throws std::runtime_error("<source>:<line>: ...") on a line that is not "type 0xHEX".
-std::map<std::string, uint64_t> parse_fingerprint_lock(const std::string& text,
-                                                       const std::string& source = "fingerprints.lock");
+std::map<std::string, uint64_t> parse_fingerprint_lock(const std::string& text, const std::string& source = "fingerprints.lock");
 std::string format_fingerprint_lock(const std::vector<TypeFingerprint>& types);
 std::string hex_fingerprint(uint64_t fp);
 

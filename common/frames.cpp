@@ -7,8 +7,7 @@ namespace tether {
 
 Check check_finite(const double* v, int n, const char* what) {
   for (int i = 0; i < n; ++i)
-    if (!std::isfinite(v[i]))
-      return Reason{"non_finite", std::string(what) + "[" + std::to_string(i) + "] is not finite"};
+    if (!std::isfinite(v[i])) return Reason{"non_finite", std::string(what) + "[" + std::to_string(i) + "] is not finite"};
   return std::nullopt;
 }
 
@@ -28,8 +27,7 @@ Check check_quaternion_wxyz(const double q[4], const char* what, double toleranc
   const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
   if (std::abs(norm - 1.0) > tolerance) {
     char buf[160];
-    std::snprintf(buf, sizeof buf, "%s quaternion norm %.6g is not 1 (tolerance %.1e)", what, norm,
-                  tolerance);
+    std::snprintf(buf, sizeof buf, "%s quaternion norm %.6g is not 1 (tolerance %.1e)", what, norm, tolerance);
     return Reason{"non_unit_quaternion", buf};
   }
   return std::nullopt;

@@ -20,10 +20,8 @@ inline constexpr double kUnitQuaternionTolerance = 1e-3;  // | |q| - 1 | allowed
 inline constexpr double kMaxAbsPosition_m = 100.0;        // anything farther is a unit/frame bug
 
 Check check_finite(const double* v, int n, const char* what);
-Check check_position(const double p[3], const char* what = "position",
-                     double max_abs_m = kMaxAbsPosition_m);
-Check check_quaternion_wxyz(const double q[4], const char* what = "orientation",
-                            double tolerance = kUnitQuaternionTolerance);
+Check check_position(const double p[3], const char* what = "position", double max_abs_m = kMaxAbsPosition_m);
+Check check_quaternion_wxyz(const double q[4], const char* what = "orientation", double tolerance = kUnitQuaternionTolerance);
 Check check_pose(const pose_t& pose, const char* what = "pose");
 
 // Conversions. to_isometry normalizes the quaternion: validate first.

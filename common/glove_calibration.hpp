@@ -14,10 +14,10 @@
 namespace tether {
 
 struct GloveSensor {
-  int finger = 0;    // 0 thumb .. 4 little
-  int joint = 0;     // thumb: rot cmc mcp ip; fingers: abd mcp pip dip
-  double offset = 0; // [raw] reading at 0 rad
-  double gain = 1;   // [rad per raw unit]
+  int finger = 0;     // 0 thumb .. 4 little
+  int joint = 0;      // thumb: rot cmc mcp ip; fingers: abd mcp pip dip
+  double offset = 0;  // [raw] reading at 0 rad
+  double gain = 1;    // [rad per raw unit]
 };
 
 struct GloveCalibration {

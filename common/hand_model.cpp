@@ -58,8 +58,11 @@ std::vector<HandModel::Body> link_bodies(const urdf::Link& link, const std::stri
         cyl = static_cast<urdf::Cylinder*>(c->geometry.get());
         cyl_origin = c->origin;
         break;
-      case urdf::Geometry::SPHERE: spheres.emplace_back(static_cast<urdf::Sphere*>(c->geometry.get()), c->origin); break;
-      default: throw std::runtime_error(source + ": link '" + link.name + "' has a collision shape that is not a box or a capsule");
+      case urdf::Geometry::SPHERE:
+        spheres.emplace_back(static_cast<urdf::Sphere*>(c->geometry.get()), c->origin);
+        break;
+      default:
+        throw std::runtime_error(source + ": link '" + link.name + "' has a collision shape that is not a box or a capsule");
     }
   }
   if (!cyl && spheres.empty()) return out;
@@ -111,7 +114,8 @@ HandModel HandModel::load(const std::string& toml_path) {
     if (k.rfind("knuckle_", 0) != 0) continue;
     const toml::array* a = value.as_array();
     if (!a || a->size() != 3) throw std::runtime_error(toml_path + ": " + k + " must be [x, y, z]");
-    m.knuckles_.emplace_back(k.substr(8), Eigen::Vector3d(a->get(0)->value_or(0.0), a->get(1)->value_or(0.0), a->get(2)->value_or(0.0)));
+    m.knuckles_.emplace_back(k.substr(8),
+                             Eigen::Vector3d(a->get(0)->value_or(0.0), a->get(1)->value_or(0.0), a->get(2)->value_or(0.0)));
   }
 
   // The palm's own collision bodies first.
@@ -126,7 +130,8 @@ HandModel HandModel::load(const std::string& toml_path) {
     f.name = ft ? (*ft)["name"].value_or(std::string()) : std::string();
     f.tip_link = ft ? (*ft)["tip_link"].value_or(std::string()) : std::string();
     urdf::LinkConstSharedPtr tip = urdf->getLink(f.tip_link);
-    if (f.name.empty() || !tip) throw std::runtime_error(toml_path + ": finger '" + f.name + "' has no tip link '" + f.tip_link + "' in the URDF");
+    if (f.name.empty() || !tip)
+      throw std::runtime_error(toml_path + ": finger '" + f.name + "' has no tip link '" + f.tip_link + "' in the URDF");
     std::vector<urdf::LinkConstSharedPtr> path;
     for (urdf::LinkConstSharedPtr l = tip; l && l->name != m.palm_link_; l = l->getParent()) path.push_back(l);
     if (path.empty() || !path.back()->getParent() || path.back()->getParent()->name != m.palm_link_)
@@ -138,7 +143,8 @@ HandModel HandModel::load(const std::string& toml_path) {
       const KDL::Joint kj = to_kdl_joint(j, urdf_path);
       f.chain.addSegment(KDL::Segment(l->name, kj, to_kdl(j.parent_to_joint_origin_transform)));
       if (kj.getType() != KDL::Joint::Fixed) {
-        if (kj.getType() != KDL::Joint::RotAxis) throw std::runtime_error(urdf_path + ": joint '" + j.name + "': hand joints must be revolute");
+        if (kj.getType() != KDL::Joint::RotAxis)
+          throw std::runtime_error(urdf_path + ": joint '" + j.name + "': hand joints must be revolute");
         if (!j.limits) throw std::runtime_error(urdf_path + ": joint '" + j.name + "' has no <limit>");
         const int idx = static_cast<int>(m.limits_.size());
         joint_index[j.name] = idx;
@@ -159,7 +165,8 @@ HandModel HandModel::load(const std::string& toml_path) {
       std::vector<std::string> listed, found;
       for (const auto& n : *names) listed.push_back(n.value_or(std::string()));
       for (int idx : f.joints) found.push_back(m.limits_[idx].name);
-      if (listed != found) throw std::runtime_error(toml_path + ": finger '" + f.name + "' lists joints that are not its URDF chain");
+      if (listed != found)
+        throw std::runtime_error(toml_path + ": finger '" + f.name + "' lists joints that are not its URDF chain");
     }
     m.fingers_.push_back(std::move(f));
   }
@@ -179,7 +186,8 @@ HandModel HandModel::load(const std::string& toml_path) {
   for (const auto& [idx, mim] : mimics) {
     auto it = joint_index.find(mim->joint_name);
     if (it == joint_index.end() || followers.count(it->second))
-      throw std::runtime_error(urdf_path + ": joint '" + m.limits_[idx].name + "' mimics '" + mim->joint_name + "', which is not an independent hand joint");
+      throw std::runtime_error(urdf_path + ": joint '" + m.limits_[idx].name + "' mimics '" + mim->joint_name +
+                               "', which is not an independent hand joint");
     m.joint_variable_[idx] = m.joint_variable_[it->second];
     m.joint_multiplier_[idx] = mim->multiplier;
     m.joint_offset_[idx] = mim->offset;
@@ -202,7 +210,8 @@ HandModel HandModel::load(const std::string& toml_path) {
   }
   for (int v = 0; v < nv; ++v)
     if (m.var_lower_[v] > m.var_upper_[v])
-      throw std::runtime_error(urdf_path + ": joint '" + m.limits_[m.variable_joint_[v]].name + "' and its mimics have no common range");
+      throw std::runtime_error(urdf_path + ": joint '" + m.limits_[m.variable_joint_[v]].name +
+                               "' and its mimics have no common range");
 
   // Self-collision pairs: bodies of different fingers, and the palm against every finger body,
   // except the pairs the TOML allows to touch.

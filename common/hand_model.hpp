@@ -24,20 +24,20 @@ namespace tether {
 class HandModel {
  public:
   struct Finger {
-    std::string name;              // thumb index middle ring (the human finger driving it)
+    std::string name;  // thumb index middle ring (the human finger driving it)
     std::string tip_link;
-    KDL::Chain chain;              // palm -> tip
-    std::vector<int> joints;       // joint index of each movable segment, chain order
-    std::vector<int> segment_body; // collision body index of each segment (-1: none)
+    KDL::Chain chain;               // palm -> tip
+    std::vector<int> joints;        // joint index of each movable segment, chain order
+    std::vector<int> segment_body;  // collision body index of each segment (-1: none)
   };
   // One collision body: a capsule (segment a-b, radius) or a box, fixed in a link.
   struct Body {
     std::string link;
-    int finger = -1;               // -1: the palm
-    int segment = -1;              // the finger chain segment whose frame it moves with
+    int finger = -1;   // -1: the palm
+    int segment = -1;  // the finger chain segment whose frame it moves with
     std::shared_ptr<fcl::CollisionGeometry<double>> geometry;
     Eigen::Isometry3d link_from_shape = Eigen::Isometry3d::Identity();
-    double bounding_radius = 0;    // of a sphere around the shape's origin
+    double bounding_radius = 0;  // of a sphere around the shape's origin
     std::string description;
   };
   struct Pair {
@@ -45,17 +45,17 @@ class HandModel {
   };
   // Fingertips (and the per-link frames collision needs) at one configuration.
   struct Kinematics {
-    std::vector<Eigen::Vector3d> tips;                       // per finger, palm frame
+    std::vector<Eigen::Vector3d> tips;                                    // per finger, palm frame
     std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> tip_jacobians;  // per finger, 3 x variables
     // per finger, per segment: frame, and per movable segment the joint axis and origin
     std::vector<std::vector<Eigen::Isometry3d>> segment_frames;
     std::vector<std::vector<Eigen::Vector3d>> joint_axes, joint_origins;
   };
   struct Distance {
-    double distance_m = std::numeric_limits<double>::infinity();  // signed: negative = penetration
+    double distance_m = std::numeric_limits<double>::infinity();                           // signed: negative = penetration
     Eigen::Vector3d point_a = Eigen::Vector3d::Zero(), point_b = Eigen::Vector3d::Zero();  // palm frame
     Eigen::Vector3d direction = Eigen::Vector3d::Zero();  // unit: moving a along it increases the distance
-    bool exact = false;  // false: a bounding-sphere lower bound (far apart), no points
+    bool exact = false;                                   // false: a bounding-sphere lower bound (far apart), no points
   };
 
   // Throws std::runtime_error with a one-line reason (missing file, a finger whose tip link is
@@ -74,7 +74,9 @@ class HandModel {
   // The variable a joint follows, and how (joint = multiplier * variable + offset).
   int joint_variable(int joint) const { return joint_variable_[joint]; }
   double joint_multiplier(int joint) const { return joint_multiplier_[joint]; }
-  bool is_mimic(int joint) const { return joint_multiplier_[joint] != 1.0 || joint_offset_[joint] != 0.0 || variable_joint_[joint_variable_[joint]] != joint; }
+  bool is_mimic(int joint) const {
+    return joint_multiplier_[joint] != 1.0 || joint_offset_[joint] != 0.0 || variable_joint_[joint_variable_[joint]] != joint;
+  }
   int variable_joint(int variable) const { return variable_joint_[variable]; }
   // Variable bounds: the leader joint's limits intersected with every follower's, mapped back.
   const Eigen::VectorXd& variable_lower() const { return var_lower_; }

@@ -30,8 +30,8 @@ MdCtx padded(const std::array<uint8_t, kHmacSha256KeyBytes>& key, uint8_t pad_by
   uint8_t block[kSha256Block];
   std::memset(block, pad_byte, sizeof block);
   for (size_t i = 0; i < key.size(); ++i) block[i] ^= key[i];
-  const bool ok = ctx && EVP_DigestInit_ex(ctx.get(), sha256(), nullptr) == 1 &&
-                  EVP_DigestUpdate(ctx.get(), block, sizeof block) == 1;
+  const bool ok =
+      ctx && EVP_DigestInit_ex(ctx.get(), sha256(), nullptr) == 1 && EVP_DigestUpdate(ctx.get(), block, sizeof block) == 1;
   OPENSSL_cleanse(block, sizeof block);
   if (!ok) throw std::runtime_error("OpenSSL could not start an HMAC-SHA-256 state");
   return ctx;
@@ -56,8 +56,8 @@ HmacSha256::~HmacSha256() = default;
 HmacSha256::HmacSha256(HmacSha256&&) noexcept = default;
 HmacSha256& HmacSha256::operator=(HmacSha256&&) noexcept = default;
 
-void HmacSha256::mac(const uint8_t* a, size_t a_size, const uint8_t* b, size_t b_size, const uint8_t* c,
-                     size_t c_size, uint8_t out[kHmacSha256Bytes]) const {
+void HmacSha256::mac(const uint8_t* a, size_t a_size, const uint8_t* b, size_t b_size, const uint8_t* c, size_t c_size,
+                     uint8_t out[kHmacSha256Bytes]) const {
   EVP_MD_CTX* w = working_state();
   uint8_t inner[kHmacSha256Bytes];
   unsigned int n = 0;

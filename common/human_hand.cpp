@@ -8,31 +8,32 @@ namespace {
 
 // A medium adult right hand [m] (palm frame). The middle knuckle is on z and the index and
 // little knuckles differ only in y and z, so these keypoints' own palm frame is this frame.
-const std::array<Eigen::Vector3d, kHumanFingers> kBase = {
-    Eigen::Vector3d(0.008, 0.020, 0.028),   // thumb CMC
-    Eigen::Vector3d(0.0, 0.022, 0.086),     // index MCP
-    Eigen::Vector3d(0.0, 0.0, 0.089),       // middle MCP
-    Eigen::Vector3d(0.0, -0.016, 0.085),    // ring MCP
-    Eigen::Vector3d(0.0, -0.032, 0.077)};   // little MCP
-const std::array<std::array<double, 3>, kHumanFingers> kLengths = {{
-    {0.044, 0.031, 0.026},   // thumb metacarpal, proximal, distal
-    {0.041, 0.024, 0.021},   // index proximal, middle, distal
-    {0.045, 0.028, 0.023},
-    {0.042, 0.027, 0.022},
-    {0.033, 0.019, 0.019}}};
+const std::array<Eigen::Vector3d, kHumanFingers> kBase = {Eigen::Vector3d(0.008, 0.020, 0.028),  // thumb CMC
+                                                          Eigen::Vector3d(0.0, 0.022, 0.086),    // index MCP
+                                                          Eigen::Vector3d(0.0, 0.0, 0.089),      // middle MCP
+                                                          Eigen::Vector3d(0.0, -0.016, 0.085),   // ring MCP
+                                                          Eigen::Vector3d(0.0, -0.032, 0.077)};  // little MCP
+const std::array<std::array<double, 3>, kHumanFingers> kLengths = {{{0.044, 0.031, 0.026},  // thumb metacarpal, proximal, distal
+                                                                    {0.041, 0.024, 0.021},  // index proximal, middle, distal
+                                                                    {0.045, 0.028, 0.023},
+                                                                    {0.042, 0.027, 0.022},
+                                                                    {0.033, 0.019, 0.019}}};
 // [finger][joint] ranges, rad. Thumb: rot cmc mcp ip; fingers: abd mcp pip dip. MCP flexion stays
 // under 90 deg so that abduction and flexion read back unambiguously.
-const double kLower[kHumanFingers][4] = {{-0.2, -0.5, -0.3, -0.3}, {-0.4, -0.5, 0, -0.1}, {-0.4, -0.5, 0, -0.1},
-                                         {-0.4, -0.5, 0, -0.1}, {-0.5, -0.5, 0, -0.1}};
-const double kUpper[kHumanFingers][4] = {{1.6, 1.1, 1.0, 1.4}, {0.4, 1.55, 1.9, 1.4}, {0.4, 1.55, 1.9, 1.4},
-                                         {0.4, 1.55, 1.9, 1.4}, {0.5, 1.55, 1.9, 1.4}};
+const double kLower[kHumanFingers][4] = {
+    {-0.2, -0.5, -0.3, -0.3}, {-0.4, -0.5, 0, -0.1}, {-0.4, -0.5, 0, -0.1}, {-0.4, -0.5, 0, -0.1}, {-0.5, -0.5, 0, -0.1}};
+const double kUpper[kHumanFingers][4] = {
+    {1.6, 1.1, 1.0, 1.4}, {0.4, 1.55, 1.9, 1.4}, {0.4, 1.55, 1.9, 1.4}, {0.4, 1.55, 1.9, 1.4}, {0.5, 1.55, 1.9, 1.4}};
 
-Eigen::Matrix3d rot(const Eigen::Vector3d& axis, double a) { return Eigen::AngleAxisd(a, axis).toRotationMatrix(); }
+Eigen::Matrix3d rot(const Eigen::Vector3d& axis, double a) {
+  return Eigen::AngleAxisd(a, axis).toRotationMatrix();
+}
 
 // Frame of the first segment (its z along the segment) at the base.
 Eigen::Matrix3d base_rotation(int finger, double j0, double j1) {
   if (finger == 0)
-    return rot(-Eigen::Vector3d::UnitZ(), j0) * rot(Eigen::Vector3d::UnitX(), -HumanHand::kThumbTiltRad) * rot(Eigen::Vector3d::UnitY(), j1);
+    return rot(-Eigen::Vector3d::UnitZ(), j0) * rot(Eigen::Vector3d::UnitX(), -HumanHand::kThumbTiltRad) *
+           rot(Eigen::Vector3d::UnitY(), j1);
   return rot(-Eigen::Vector3d::UnitX(), j0) * rot(Eigen::Vector3d::UnitY(), j1);
 }
 
@@ -49,9 +50,15 @@ HumanHand::HumanHand(HumanHandSize size) : size_(std::move(size)) {
   }
 }
 
-double HumanHand::lower(int finger, int joint) { return kLower[finger][joint]; }
-double HumanHand::upper(int finger, int joint) { return kUpper[finger][joint]; }
-double HumanHand::palm_length_m() const { return base_[2].norm(); }
+double HumanHand::lower(int finger, int joint) {
+  return kLower[finger][joint];
+}
+double HumanHand::upper(int finger, int joint) {
+  return kUpper[finger][joint];
+}
+double HumanHand::palm_length_m() const {
+  return base_[2].norm();
+}
 
 HandKeypoints HumanHand::keypoints(const HumanHandAngles& a) const {
   HandKeypoints kp;

@@ -21,10 +21,14 @@ inline constexpr int kCount = 21;
 inline constexpr int kWrist = 0;
 // Finger f (0 thumb .. 4 little) has keypoints base(f) .. base(f)+3: thumb CMC, MCP, IP, tip;
 // the others MCP, PIP, DIP, tip.
-constexpr int base(int finger) { return 1 + 4 * finger; }
-constexpr int tip(int finger) { return 4 + 4 * finger; }
-inline constexpr int kThumbTip = 4, kIndexMcp = 5, kIndexTip = 8, kMiddleMcp = 9, kMiddleTip = 12, kRingTip = 16,
-                     kLittleMcp = 17, kLittleTip = 20;
+constexpr int base(int finger) {
+  return 1 + 4 * finger;
+}
+constexpr int tip(int finger) {
+  return 4 + 4 * finger;
+}
+inline constexpr int kThumbTip = 4, kIndexMcp = 5, kIndexTip = 8, kMiddleMcp = 9, kMiddleTip = 12, kRingTip = 16, kLittleMcp = 17,
+                     kLittleTip = 20;
 }  // namespace hand_keypoint
 
 inline constexpr int kHumanFingers = 5;
@@ -62,8 +66,8 @@ class HumanHand {
 
  private:
   HumanHandSize size_;
-  std::array<Eigen::Vector3d, kHumanFingers> base_;                // CMC (thumb) or MCP, palm frame
-  std::array<std::array<double, 3>, kHumanFingers> lengths_{};     // phalanges from the base
+  std::array<Eigen::Vector3d, kHumanFingers> base_;             // CMC (thumb) or MCP, palm frame
+  std::array<std::array<double, 3>, kHumanFingers> lengths_{};  // phalanges from the base
 };
 
 // The palm frame from keypoints (in whatever frame they come in): nullopt when the wrist and

@@ -8,8 +8,8 @@
 
 namespace tether {
 
-NodeContext::NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service,
-                         std::string instance, int32_t pid, NodeOptions options)
+NodeContext::NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service, std::string instance, int32_t pid,
+                         NodeOptions options)
     : lcm_(lcm),
       clock_(clock),
       service_(std::move(service)),
@@ -22,8 +22,7 @@ NodeContext::~NodeContext() {
   for (auto* s : subscriptions_) lcm_.unsubscribe(s);
 }
 
-void NodeContext::add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn,
-                            Micros phase_us) {
+void NodeContext::add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn, Micros phase_us) {
   if (period_us <= 0) throw std::invalid_argument("timer '" + name + "' needs a positive period");
   // next_us holds the phase until start() turns it into an absolute deadline.
   timers_.push_back(Timer{std::move(name), period_us, phase_us, std::move(fn)});
@@ -52,8 +51,8 @@ void NodeContext::start(Micros start_us, Node& node) {
                 sealing = k.current().id;
                 held = k.keys().size();
                 counters_.add("keys.reloaded");
-                log("bus keys reloaded: sealing with key id " + std::to_string(sealing) + ", accepting " +
-                    std::to_string(held) + " key" + (held == 1 ? "" : "s"));
+                log("bus keys reloaded: sealing with key id " + std::to_string(sealing) + ", accepting " + std::to_string(held) +
+                    " key" + (held == 1 ? "" : "s"));
               });
   }
   for (auto& t : timers_) t.next_us = start_us + t.next_us;
@@ -70,8 +69,8 @@ void NodeContext::publish_wire(const std::string& channel, const void* data, siz
   counters_.add(tx_key_);
 }
 
-Check NodeContext::open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload,
-                        size_t& payload_size, std::string_view* sender) {
+Check NodeContext::open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload, size_t& payload_size,
+                        std::string_view* sender) {
   return seal_.open(channel, static_cast<const uint8_t*>(data), size, clock_.now_us(), payload, payload_size, sender);
 }
 

@@ -38,9 +38,9 @@ struct NodeFailure : std::runtime_error {
 
 struct ReceiveInfo {
   const std::string& channel;
-  Micros now_us;         // runtime clock at dispatch
-  int64_t lcm_recv_utime;// LCM's receive stamp (wall clock): never use it for latency
-  size_t bytes;          // on the wire (the envelope included)
+  Micros now_us;                 // runtime clock at dispatch
+  int64_t lcm_recv_utime;        // LCM's receive stamp (wall clock): never use it for latency
+  size_t bytes;                  // on the wire (the envelope included)
   std::string_view sender = {};  // the sealing instance; empty on an unsealed channel
 };
 
@@ -72,12 +72,12 @@ struct Timer {
 
 struct NodeOptions {
   Micros heartbeat_period_us = kDefaultHeartbeatPeriod_us;  // 0 = no heartbeat
-  bool log_rejects = true;                                 // one stderr line per new reason
+  bool log_rejects = true;                                  // one stderr line per new reason
   // The bus keyring (common/seal.hpp). Without one the node can neither publish nor subscribe
   // to a sealed channel (subscribe throws at setup; publish throws). A file-backed keyring is
   // re-read once a second (rotation without a restart).
   std::shared_ptr<Keyring> keys;
-  int64_t seal_epoch = 1;                  // the sender's boot epoch (run_realtime: wall clock)
+  int64_t seal_epoch = 1;  // the sender's boot epoch (run_realtime: wall clock)
   // Lockstep tests only (run_realtime forces it on): false treats every channel as unsealed, the
   // bus as it was before sealing, to show what the forgery drills catch without it.
   bool sealing = true;
@@ -86,8 +86,8 @@ struct NodeOptions {
 
 class NodeContext {
  public:
-  NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service, std::string instance,
-              int32_t pid, NodeOptions options = {});
+  NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service, std::string instance, int32_t pid,
+              NodeOptions options = {});
   NodeContext(const NodeContext&) = delete;
   NodeContext& operator=(const NodeContext&) = delete;
   ~NodeContext();
@@ -100,8 +100,7 @@ class NodeContext {
 
   // Calls fn(now) at start + phase + k * period. Timers fire in order of deadline; ties in the
   // order they were added. period must be positive.
-  void add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn,
-                 Micros phase_us = 0);
+  void add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn, Micros phase_us = 0);
 
   // Subscribes to an exact channel name (or an LCM regex). fn only ever sees messages that
   // decoded and validated; everything else is counted as rx.<channel>.<reason>. A payload over
@@ -134,8 +133,8 @@ class NodeContext {
   // For raw subscribers (the logger, the fault relay): checks a received message as a typed
   // subscription would (the seal on a sealed channel) and points payload at the inner message.
   // Does not count; the caller decides. nullopt when the message may be used.
-  Check open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload,
-             size_t& payload_size, std::string_view* sender = nullptr);
+  Check open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload, size_t& payload_size,
+             std::string_view* sender = nullptr);
 
   // Ask the runtime to stop after the current callback, with an exit code and a reason.
   void request_stop(int exit_code, std::string reason);
@@ -183,11 +182,12 @@ class NodeContext {
   };
   template <class Msg>
   struct TypedHandler;
+
  public:
   // Counts rx.<channel>.<reason.code>, logs the first and every power of ten, calls on_reject.
   void count_reject(const std::string& channel, const Reason& reason);
- private:
 
+ private:
   lcm::LCM& lcm_;
   const Clock& clock_;
   std::string service_, instance_;
@@ -253,8 +253,7 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
 };
 
 template <class Msg>
-void NodeContext::subscribe(const std::string& channel,
-                            std::function<void(const Msg&, const ReceiveInfo&)> fn,
+void NodeContext::subscribe(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn,
                             int queue_capacity) {
   seal_.require_key_for(channel, "subscribe to");
   auto h = std::make_unique<TypedHandler<Msg>>();

@@ -44,7 +44,8 @@ void add_shapes(const urdf::Link& link, std::vector<CollisionShape>& out) {
         d << "sphere r=" << sp->radius;
         break;
       }
-      default: continue;  // meshes are not used by the shipped robots
+      default:
+        continue;  // meshes are not used by the shipped robots
     }
     s.description = d.str();
     out.push_back(std::move(s));
@@ -70,15 +71,13 @@ RobotModel RobotModel::load_urdf_file(const std::string& path, const RobotModelO
   return load_urdf_string(text.str(), options, path);
 }
 
-RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModelOptions& options,
-                                        const std::string& source) {
+RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModelOptions& options, const std::string& source) {
   urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(xml);
   if (!urdf) throw std::runtime_error(source + ": URDF does not parse");
   RobotModel m;
   m.name_ = urdf->getName();
   m.options_ = options;
-  if (!urdf->getLink(options.base_link))
-    throw std::runtime_error(source + ": no base link '" + options.base_link + "'");
+  if (!urdf->getLink(options.base_link)) throw std::runtime_error(source + ": no base link '" + options.base_link + "'");
   urdf::LinkConstSharedPtr tip = urdf->getLink(options.tip_link);
   if (!tip) throw std::runtime_error(source + ": no tip link '" + options.tip_link + "'");
 
@@ -102,8 +101,7 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
     m.adjacent_.emplace_back(path[i - 1]->name, link.name);
     if (kj.getType() != KDL::Joint::Fixed) {
       const bool continuous = j.type == urdf::Joint::CONTINUOUS;
-      if (!continuous && !j.limits)
-        throw std::runtime_error(source + ": joint '" + j.name + "' has no <limit>");
+      if (!continuous && !j.limits) throw std::runtime_error(source + ": joint '" + j.name + "' has no <limit>");
       JointLimits lim{j.name,
                       continuous ? -1e9 : j.limits->lower,
                       continuous ? 1e9 : j.limits->upper,
@@ -136,12 +134,23 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
 }
 
 RobotModel::RobotModel(const RobotModel& o)
-    : name_(o.name_), options_(o.options_), chain_(o.chain_), limits_(o.limits_), segment_links_(o.segment_links_),
-      shapes_(o.shapes_), adjacent_(o.adjacent_), fk_(std::make_unique<KDL::ChainFkSolverPos_recursive>(chain_)) {}
+    : name_(o.name_),
+      options_(o.options_),
+      chain_(o.chain_),
+      limits_(o.limits_),
+      segment_links_(o.segment_links_),
+      shapes_(o.shapes_),
+      adjacent_(o.adjacent_),
+      fk_(std::make_unique<KDL::ChainFkSolverPos_recursive>(chain_)) {}
 
 RobotModel::RobotModel(RobotModel&& o) noexcept
-    : name_(std::move(o.name_)), options_(std::move(o.options_)), chain_(std::move(o.chain_)), limits_(std::move(o.limits_)),
-      segment_links_(std::move(o.segment_links_)), shapes_(std::move(o.shapes_)), adjacent_(std::move(o.adjacent_)),
+    : name_(std::move(o.name_)),
+      options_(std::move(o.options_)),
+      chain_(std::move(o.chain_)),
+      limits_(std::move(o.limits_)),
+      segment_links_(std::move(o.segment_links_)),
+      shapes_(std::move(o.shapes_)),
+      adjacent_(std::move(o.adjacent_)),
       fk_(std::make_unique<KDL::ChainFkSolverPos_recursive>(chain_)) {}
 
 RobotModel& RobotModel::operator=(const RobotModel& o) {

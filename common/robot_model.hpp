@@ -19,9 +19,9 @@ namespace tether {
 
 struct JointLimits {
   std::string name;
-  double lower, upper;   // [rad or m]
-  double velocity;       // [rad/s or m/s]
-  double effort;         // [N m or N]
+  double lower, upper;  // [rad or m]
+  double velocity;      // [rad/s or m/s]
+  double effort;        // [N m or N]
   bool continuous;
 };
 

@@ -23,9 +23,7 @@ std::string default_lcm_url() {
 
 std::unique_ptr<lcm::LCM> open_lcm(const std::string& url) {
   auto lcm = std::make_unique<lcm::LCM>(url);
-  if (!lcm->good())
-    throw std::runtime_error("cannot open the LCM bus '" + url +
-                             "' (is multicast routed? run deploy/bus-check)");
+  if (!lcm->good()) throw std::runtime_error("cannot open the LCM bus '" + url + "' (is multicast routed? run deploy/bus-check)");
   return lcm;
 }
 
@@ -44,8 +42,7 @@ void on_stop_signal(int sig) {
 
 void install_stop_handlers() {
   if (g_stop_pipe[0] < 0) {
-    if (pipe2(g_stop_pipe, O_CLOEXEC | O_NONBLOCK) != 0)
-      throw std::runtime_error(std::string("pipe2: ") + std::strerror(errno));
+    if (pipe2(g_stop_pipe, O_CLOEXEC | O_NONBLOCK) != 0) throw std::runtime_error(std::string("pipe2: ") + std::strerror(errno));
   }
   struct sigaction sa {};
   sa.sa_handler = on_stop_signal;
@@ -163,7 +160,7 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
     if (!failed) failed = std::current_exception();
   }
   const int sig = g_stop_signal.load();
-  std::string why = failed ? "failed: " + what_of(failed)
+  std::string why = failed                 ? "failed: " + what_of(failed)
                     : ctx.stop_requested() ? ctx.stop_reason()
                                            : (sig ? std::string("signal ") + strsignal(sig) : "stopped");
   ctx.publish_heartbeat(clock.now_us(), heartbeat_t::STATUS_STOPPING, why);
@@ -174,8 +171,7 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
 // ---------------------------------------------------------------------------------------------
 // Lockstep
 
-Lockstep::Lockstep(LockstepOptions options)
-    : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")) {
+Lockstep::Lockstep(LockstepOptions options) : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")) {
   // Lockstep seals too, with a fixed key and epoch: determinism tests cover the sealed path.
   if (!options_.node.keys) options_.node.keys = Keyring::lockstep();
 }

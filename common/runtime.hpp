@@ -47,8 +47,7 @@ int64_t wall_epoch_us();
 // tool, tests): publishes and receives by the channel table's seal, as NodeContext does.
 class BusClient {
  public:
-  BusClient(lcm::LCM& lcm, const Clock& clock, std::shared_ptr<Keyring> keys, std::string sender,
-            int64_t epoch = wall_epoch_us())
+  BusClient(lcm::LCM& lcm, const Clock& clock, std::shared_ptr<Keyring> keys, std::string sender, int64_t epoch = wall_epoch_us())
       : lcm_(lcm), clock_(clock), seal_(std::move(keys), std::move(sender), epoch) {}
   // 0 on success (lcm's return). Throws on a sealed channel without a key.
   template <class Msg>

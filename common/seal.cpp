@@ -49,8 +49,7 @@ void ensure_sodium() {
 
 // The MAC input: the channel (length-prefixed, so "AB"+"C..." differs from "A"+"BC...") then
 // every byte of the envelope before the MAC.
-void mac_into(const HmacSha256& key, std::string_view channel, const uint8_t* data, size_t size_before_mac,
-              uint8_t* mac_out) {
+void mac_into(const HmacSha256& key, std::string_view channel, const uint8_t* data, size_t size_before_mac, uint8_t* mac_out) {
   uint8_t len[4];
   const auto n = static_cast<uint32_t>(channel.size());
   len[0] = static_cast<uint8_t>(n >> 24);
@@ -161,12 +160,12 @@ std::string bus_key_path_from_env() {
 std::shared_ptr<Keyring> Keyring::load(const std::string& path) {
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0)
-    throw std::runtime_error("bus key file " + path + ": " + std::strerror(errno) +
-                             " (make one: tether-keys generate " + path + ")");
+    throw std::runtime_error("bus key file " + path + ": " + std::strerror(errno) + " (make one: tether-keys generate " + path +
+                             ")");
   if (!S_ISREG(st.st_mode)) throw std::runtime_error("bus key file " + path + " is not a regular file");
   if (st.st_mode & 077)
-    throw std::runtime_error("bus key file " + path + " is readable by group or others (mode " +
-                             mode_string(st.st_mode) + "): chmod 600 " + path);
+    throw std::runtime_error("bus key file " + path + " is readable by group or others (mode " + mode_string(st.st_mode) +
+                             "): chmod 600 " + path);
   std::ifstream in(path);
   if (!in) throw std::runtime_error("cannot read bus key file " + path);
   std::stringstream text;
@@ -217,16 +216,16 @@ std::optional<std::string> Keyring::reload_if_changed(bool* changed) {
   if (changed) *changed = false;
   if (path_.empty()) return std::nullopt;
   struct stat st {};
-  if (::stat(path_.c_str(), &st) != 0) return "bus key file " + path_ + ": " + std::strerror(errno) + " (keeping the keys in use)";
+  if (::stat(path_.c_str(), &st) != 0)
+    return "bus key file " + path_ + ": " + std::strerror(errno) + " (keeping the keys in use)";
   const FileId now{st.st_ino, st.st_size, static_cast<int64_t>(st.st_mtim.tv_sec) * 1'000'000'000 + st.st_mtim.tv_nsec};
   if (now == file_id_) return std::nullopt;
   try {
     auto fresh = load(path_);
     file_id_ = fresh->file_id_;
     const bool differs = fresh->keys_.size() != keys_.size() ||
-                         !std::equal(keys_.begin(), keys_.end(), fresh->keys_.begin(), [](const BusKey& a, const BusKey& b) {
-                           return a.id == b.id && a.bytes == b.bytes;
-                         });
+                         !std::equal(keys_.begin(), keys_.end(), fresh->keys_.begin(),
+                                     [](const BusKey& a, const BusKey& b) { return a.id == b.id && a.bytes == b.bytes; });
     if (differs) set_keys(fresh->keys_);
     if (changed) *changed = differs;
     return std::nullopt;
@@ -245,8 +244,7 @@ Sealer::Sealer(std::shared_ptr<Keyring> keys, std::string sender, int64_t epoch)
   if (sender_.size() > kMaxSenderBytes) sender_.resize(kMaxSenderBytes);
 }
 
-void Sealer::seal(std::string_view channel, const uint8_t* payload, size_t size, Micros now_us,
-                  std::vector<uint8_t>& out) {
+void Sealer::seal(std::string_view channel, const uint8_t* payload, size_t size, Micros now_us, std::vector<uint8_t>& out) {
   const BusKey& key = keys_->current();
   const size_t sender_len = sender_.size() + 1;  // LCM strings carry their NUL
   const size_t total = kFixedHead + 4 + sender_len + 4 + size + kBusMacBytes;
@@ -304,10 +302,10 @@ Check parse_sealed(const uint8_t* data, size_t size, SealedView& v) {
   return std::nullopt;
 }
 
-Check check_mac(const Keyring& keys, std::string_view channel, const uint8_t* data, size_t size,
-                const SealedView& v) {
+Check check_mac(const Keyring& keys, std::string_view channel, const uint8_t* data, size_t size, const SealedView& v) {
   const auto* key = keys.mac_for(v.key_id);
-  if (!key) return Reason{"unknown_sender", "sealed with key id " + std::to_string(v.key_id) + ", which this keyring does not hold"};
+  if (!key)
+    return Reason{"unknown_sender", "sealed with key id " + std::to_string(v.key_id) + ", which this keyring does not hold"};
   uint8_t mac[kBusMacBytes];
   mac_into(*key, channel, data, size - kBusMacBytes, mac);
   if (crypto_verify_32(mac, v.mac) != 0) return Reason{"bad_mac", "the MAC does not match (forged or altered)"};
@@ -393,16 +391,15 @@ void BusSeal::require_key_for(const std::string& channel, const char* what) cons
                              kBusKeyEnv + "=<file from tether-keys generate>)");
 }
 
-std::pair<const uint8_t*, size_t> BusSeal::wire(const std::string& channel, const uint8_t* data, size_t size,
-                                                Micros now_us) {
+std::pair<const uint8_t*, size_t> BusSeal::wire(const std::string& channel, const uint8_t* data, size_t size, Micros now_us) {
   if (!sealed(channel)) return {data, size};
   require_key_for(channel, "publish on");
   sealer_->seal(channel, data, size, now_us, buffer_);
   return {buffer_.data(), buffer_.size()};
 }
 
-Check BusSeal::open(const std::string& channel, const uint8_t* data, size_t size, Micros now_us,
-                    const uint8_t*& payload, size_t& payload_size, std::string_view* sender) {
+Check BusSeal::open(const std::string& channel, const uint8_t* data, size_t size, Micros now_us, const uint8_t*& payload,
+                    size_t& payload_size, std::string_view* sender) {
   payload = data;
   payload_size = size;
   if (!sealed(channel)) return std::nullopt;

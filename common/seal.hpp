@@ -96,8 +96,7 @@ class Sealer {
  public:
   Sealer(std::shared_ptr<Keyring> keys, std::string sender, int64_t epoch);
   // Writes the sealed_t envelope of payload into out (resized). now_us stamps it.
-  void seal(std::string_view channel, const uint8_t* payload, size_t size, Micros now_us,
-            std::vector<uint8_t>& out);
+  void seal(std::string_view channel, const uint8_t* payload, size_t size, Micros now_us, std::vector<uint8_t>& out);
 
  private:
   std::shared_ptr<Keyring> keys_;
@@ -119,8 +118,8 @@ struct SealedView {
 
 // The reject codes of a failed seal (as opposed to a bad inner message).
 inline bool is_seal_failure(std::string_view code) {
-  return code == "unsealed" || code == "malformed_seal" || code == "unknown_sender" || code == "bad_mac" ||
-         code == "stale" || code == "replayed" || code == "no_key";
+  return code == "unsealed" || code == "malformed_seal" || code == "unknown_sender" || code == "bad_mac" || code == "stale" ||
+         code == "replayed" || code == "no_key";
 }
 
 // True when the bytes start with sealed_t's fingerprint.
@@ -132,8 +131,7 @@ std::pair<const uint8_t*, size_t> inner_message(const void* data, size_t size);
 Check parse_sealed(const uint8_t* data, size_t size, SealedView& out);
 // The MAC check alone, in constant time (libsodium's crypto_verify_32). Reason "unknown_sender" (no such
 // key id) or "bad_mac".
-Check check_mac(const Keyring& keys, std::string_view channel, const uint8_t* data, size_t size,
-                const SealedView& view);
+Check check_mac(const Keyring& keys, std::string_view channel, const uint8_t* data, size_t size, const SealedView& view);
 
 // Verifies sealed messages for one receiver: layout, key id, MAC, freshness, then the sender's
 // replay window (highest seq and a 64-bit bitmap below it, per sender and epoch). Reason codes

@@ -117,11 +117,16 @@ SeqTracker::Step SeqTracker::observe(int64_t seq) {
 
 const char* to_string(SeqTracker::Step s) {
   switch (s) {
-    case SeqTracker::Step::kFirst: return "first";
-    case SeqTracker::Step::kNext: return "next";
-    case SeqTracker::Step::kGap: return "gap";
-    case SeqTracker::Step::kRepeat: return "repeat";
-    case SeqTracker::Step::kBackwards: return "backwards";
+    case SeqTracker::Step::kFirst:
+      return "first";
+    case SeqTracker::Step::kNext:
+      return "next";
+    case SeqTracker::Step::kGap:
+      return "gap";
+    case SeqTracker::Step::kRepeat:
+      return "repeat";
+    case SeqTracker::Step::kBackwards:
+      return "backwards";
   }
   return "?";
 }

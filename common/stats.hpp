@@ -57,7 +57,7 @@ class SeqTracker {
   enum class Step { kFirst, kNext, kGap, kRepeat, kBackwards };
   Step observe(int64_t seq);
   int64_t last() const { return last_; }
-  uint64_t missing() const { return missing_; }     // messages skipped over by gaps
+  uint64_t missing() const { return missing_; }  // messages skipped over by gaps
   uint64_t gap_events() const { return gaps_; }
   uint64_t repeats() const { return repeats_; }
   uint64_t backwards() const { return backwards_; }

@@ -30,11 +30,15 @@ inline KDL::Joint to_kdl_joint(const urdf::Joint& j, const std::string& source) 
   const KDL::Frame origin = to_kdl(j.parent_to_joint_origin_transform);
   const KDL::Vector axis(j.axis.x, j.axis.y, j.axis.z);
   switch (j.type) {
-    case urdf::Joint::FIXED: return KDL::Joint(j.name, KDL::Joint::Fixed);
+    case urdf::Joint::FIXED:
+      return KDL::Joint(j.name, KDL::Joint::Fixed);
     case urdf::Joint::REVOLUTE:
-    case urdf::Joint::CONTINUOUS: return KDL::Joint(j.name, origin.p, origin.M * axis, KDL::Joint::RotAxis);
-    case urdf::Joint::PRISMATIC: return KDL::Joint(j.name, origin.p, origin.M * axis, KDL::Joint::TransAxis);
-    default: throw std::runtime_error(source + ": joint '" + j.name + "' has a type Tether does not support");
+    case urdf::Joint::CONTINUOUS:
+      return KDL::Joint(j.name, origin.p, origin.M * axis, KDL::Joint::RotAxis);
+    case urdf::Joint::PRISMATIC:
+      return KDL::Joint(j.name, origin.p, origin.M * axis, KDL::Joint::TransAxis);
+    default:
+      throw std::runtime_error(source + ": joint '" + j.name + "' has a type Tether does not support");
   }
 }
 

@@ -6,7 +6,9 @@
 namespace tether {
 namespace {
 
-Reason bad(const char* code, std::string text) { return Reason{code, std::move(text)}; }
+Reason bad(const char* code, std::string text) {
+  return Reason{code, std::move(text)};
+}
 
 Check seq_ok(int64_t seq) {
   if (seq < 0) return bad("negative_seq", "seq " + std::to_string(seq) + " is negative");
@@ -15,15 +17,14 @@ Check seq_ok(int64_t seq) {
 
 Check in_unit_interval(double v, const char* what) {
   if (!std::isfinite(v)) return bad("non_finite", std::string(what) + " is not finite");
-  if (v < 0.0 || v > 1.0)
-    return bad("out_of_range", std::string(what) + " = " + std::to_string(v) + " is outside [0, 1]");
+  if (v < 0.0 || v > 1.0) return bad("out_of_range", std::string(what) + " = " + std::to_string(v) + " is outside [0, 1]");
   return std::nullopt;
 }
 
 Check enum_ok(int v, int lo, int hi, const char* what) {
   if (v < lo || v > hi)
-    return bad("bad_enum", std::string(what) + " = " + std::to_string(v) + " is not in [" +
-                               std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    return bad("bad_enum", std::string(what) + " = " + std::to_string(v) + " is not in [" + std::to_string(lo) + ", " +
+                               std::to_string(hi) + "]");
   return std::nullopt;
 }
 
@@ -66,7 +67,9 @@ Check validate(const trace_t& m) {
   return std::nullopt;
 }
 
-Check validate(const pose_t& m) { return check_pose(m); }
+Check validate(const pose_t& m) {
+  return check_pose(m);
+}
 
 Check validate(const device_sample_t& m) {
   TETHER_TRY(seq_ok(m.seq));
@@ -107,8 +110,7 @@ Check validate(const joint_command_t& m) {
   TETHER_TRY(joint_positions_ok(m.position, "position"));
   TETHER_TRY(finite_vector(m.velocity, "velocity"));
   TETHER_TRY(in_unit_interval(m.gripper_opening, "gripper_opening"));
-  const double scales[] = {m.scale_authority, m.scale_joint_limit, m.scale_velocity,
-                           m.scale_singularity, m.scale_collision};
+  const double scales[] = {m.scale_authority, m.scale_joint_limit, m.scale_velocity, m.scale_singularity, m.scale_collision};
   for (double s : scales) TETHER_TRY(in_unit_interval(s, "scale"));
   return std::nullopt;
 }
@@ -203,7 +205,8 @@ Check validate(const command_lease_t& m) {
   TETHER_TRY(seq_ok(m.seq));
   TETHER_TRY(enum_ok(m.authority_state, authority_t::STATE_REVOKED, authority_t::STATE_DEGRADED, "authority_state"));
   if (m.num_instances < 0) return bad("out_of_range", "negative num_instances");
-  if (m.num_instances != 1 && !m.holder.empty()) return bad("out_of_range", "a holder named while " + std::to_string(m.num_instances) + " instances are live");
+  if (m.num_instances != 1 && !m.holder.empty())
+    return bad("out_of_range", "a holder named while " + std::to_string(m.num_instances) + " instances are live");
   return std::nullopt;
 }
 
@@ -224,8 +227,7 @@ Check validate(const episode_event_t& m) {
   TETHER_TRY(seq_ok(m.seq));
   TETHER_TRY(enum_ok(m.kind, episode_event_t::KIND_RESET, episode_event_t::KIND_LABEL, "kind"));
   TETHER_TRY(enum_ok(m.outcome, episode_event_t::OUTCOME_UNKNOWN, episode_event_t::OUTCOME_ABORTED, "outcome"));
-  if (m.kind != episode_event_t::KIND_LABEL && m.episode_id.empty())
-    return bad("empty", "episode_id is empty");
+  if (m.kind != episode_event_t::KIND_LABEL && m.episode_id.empty()) return bad("empty", "episode_id is empty");
   return std::nullopt;
 }
 
@@ -258,18 +260,25 @@ Check validate(const process_status_v2_t& m) {
   if (m.service.empty()) return bad("empty", "service is empty");
   TETHER_TRY(enum_ok(m.state, process_status_t::STATE_STARTING, process_status_t::STATE_STOPPED, "state"));
   if (!std::isfinite(m.cpu_percent) || m.cpu_percent < 0) return bad("out_of_range", "cpu_percent must be finite and >= 0");
-  if (!std::isfinite(m.uptime_s) || !std::isfinite(m.heartbeat_age_s)) return bad("non_finite", "uptime_s/heartbeat_age_s not finite");
+  if (!std::isfinite(m.uptime_s) || !std::isfinite(m.heartbeat_age_s))
+    return bad("non_finite", "uptime_s/heartbeat_age_s not finite");
   return std::nullopt;
 }
 
 const char* process_state_name(int8_t s) {
   switch (s) {
-    case process_status_t::STATE_STARTING: return "STARTING";
-    case process_status_t::STATE_RUNNING: return "RUNNING";
-    case process_status_t::STATE_EXITED: return "EXITED";
-    case process_status_t::STATE_RESTARTING: return "RESTARTING";
-    case process_status_t::STATE_FAILED: return "FAILED";
-    case process_status_t::STATE_STOPPED: return "STOPPED";
+    case process_status_t::STATE_STARTING:
+      return "STARTING";
+    case process_status_t::STATE_RUNNING:
+      return "RUNNING";
+    case process_status_t::STATE_EXITED:
+      return "EXITED";
+    case process_status_t::STATE_RESTARTING:
+      return "RESTARTING";
+    case process_status_t::STATE_FAILED:
+      return "FAILED";
+    case process_status_t::STATE_STOPPED:
+      return "STOPPED";
   }
   return "?";
 }

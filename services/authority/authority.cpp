@@ -55,17 +55,28 @@ struct ReasonName {
   const char* name;
 };
 constexpr ReasonName kReasonNames[] = {
-    {W::REASON_STARTUP, "startup"},          {W::REASON_ARMED, "armed"},
-    {W::REASON_CLUTCH_ENGAGED, "clutch_engaged"}, {W::REASON_CLUTCH_RELEASED, "clutch_released"},
-    {W::REASON_RECOVERED, "recovered"},      {W::REASON_AGE_SOFT, "age_soft"},
-    {W::REASON_CONFIDENCE_SOFT, "confidence_soft"}, {W::REASON_MISSED_SAMPLES, "missed_samples"},
-    {W::REASON_AGE_HARD, "age_hard"},        {W::REASON_FROZEN_DEVICE_STAMP, "frozen_device_stamp"},
-    {W::REASON_SEQ_REPEATED, "seq_repeated"}, {W::REASON_SEQ_BACKWARDS, "seq_backwards"},
-    {W::REASON_TRACKING_LOST, "tracking_lost"}, {W::REASON_NON_FINITE, "non_finite"},
-    {W::REASON_CONFIDENCE_HARD, "confidence_hard"}, {W::REASON_HEARTBEAT_LOST, "heartbeat_lost"},
-    {W::REASON_OPERATOR_STOP, "operator_stop"}, {W::REASON_INVALID_SAMPLE, "invalid_sample"},
-    {W::REASON_REQUESTED, "requested"},      {W::REASON_TRACKING_LIMITED, "tracking_limited"},
-    {W::REASON_DUPLICATE_SERVICE, "duplicate_service"}, {W::REASON_BUS_FORGERY, "bus_forgery"},
+    {W::REASON_STARTUP, "startup"},
+    {W::REASON_ARMED, "armed"},
+    {W::REASON_CLUTCH_ENGAGED, "clutch_engaged"},
+    {W::REASON_CLUTCH_RELEASED, "clutch_released"},
+    {W::REASON_RECOVERED, "recovered"},
+    {W::REASON_AGE_SOFT, "age_soft"},
+    {W::REASON_CONFIDENCE_SOFT, "confidence_soft"},
+    {W::REASON_MISSED_SAMPLES, "missed_samples"},
+    {W::REASON_AGE_HARD, "age_hard"},
+    {W::REASON_FROZEN_DEVICE_STAMP, "frozen_device_stamp"},
+    {W::REASON_SEQ_REPEATED, "seq_repeated"},
+    {W::REASON_SEQ_BACKWARDS, "seq_backwards"},
+    {W::REASON_TRACKING_LOST, "tracking_lost"},
+    {W::REASON_NON_FINITE, "non_finite"},
+    {W::REASON_CONFIDENCE_HARD, "confidence_hard"},
+    {W::REASON_HEARTBEAT_LOST, "heartbeat_lost"},
+    {W::REASON_OPERATOR_STOP, "operator_stop"},
+    {W::REASON_INVALID_SAMPLE, "invalid_sample"},
+    {W::REASON_REQUESTED, "requested"},
+    {W::REASON_TRACKING_LIMITED, "tracking_limited"},
+    {W::REASON_DUPLICATE_SERVICE, "duplicate_service"},
+    {W::REASON_BUS_FORGERY, "bus_forgery"},
 };
 }  // namespace
 
@@ -89,10 +100,14 @@ int8_t authority_state_from_name(const std::string& name) {
 
 const char* authority_state_name(int8_t s) {
   switch (s) {
-    case A::STATE_REVOKED: return "REVOKED";
-    case A::STATE_HOLD: return "HOLD";
-    case A::STATE_ACTIVE: return "ACTIVE";
-    case A::STATE_DEGRADED: return "DEGRADED";
+    case A::STATE_REVOKED:
+      return "REVOKED";
+    case A::STATE_HOLD:
+      return "HOLD";
+    case A::STATE_ACTIVE:
+      return "ACTIVE";
+    case A::STATE_DEGRADED:
+      return "DEGRADED";
   }
   return "?";
 }
@@ -143,8 +158,8 @@ void AuthorityMonitor::go(int8_t to, int16_t reason, const std::string& text, Mi
     }
     return;
   }
-  AuthorityTransition t{state_, to, reason, text, now, have_sample_ ? sample_age_s(now) : -1.0,
-                        missed_in_window(now), last_device_seq_};
+  AuthorityTransition t{state_,          to, reason, text, now, have_sample_ ? sample_age_s(now) : -1.0, missed_in_window(now),
+                        last_device_seq_};
   transitions_.push_back(t);
   state_ = to;
   reason_ = reason;
@@ -192,7 +207,8 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
     return;
   }
   if (last_seq_ >= 0 && s.seq < last_seq_) {
-    revoke(W::REASON_SEQ_BACKWARDS, "device seq went back from " + std::to_string(last_seq_) + " to " + std::to_string(s.seq), now);
+    revoke(W::REASON_SEQ_BACKWARDS, "device seq went back from " + std::to_string(last_seq_) + " to " + std::to_string(s.seq),
+           now);
     fresh_valid_ = 0;
     // The new numbering is the stream from now on (a restarted device starts again at 0):
     // without this, a restarted leader could never re-arm. The revoke and its ACK still stand.
@@ -255,8 +271,8 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
 
   const bool limited = s.tracking == device_sample_t::TRACKING_LIMITED;
   const bool stamp_late = acquired_age > cfg_.soft_age_us();
-  const bool soft_bad = s.confidence < cfg_.soft_confidence || limited || stamp_late ||
-                        missed_in_window(now) >= cfg_.missed_samples_soft;
+  const bool soft_bad =
+      s.confidence < cfg_.soft_confidence || limited || stamp_late || missed_in_window(now) >= cfg_.missed_samples_soft;
   ++fresh_valid_;
   good_run_ = soft_bad ? 0 : good_run_ + 1;
 
@@ -279,7 +295,8 @@ void AuthorityMonitor::on_device(const device_sample_t& s, Micros now) {
         else if (s.confidence < cfg_.soft_confidence)
           go(A::STATE_DEGRADED, W::REASON_CONFIDENCE_SOFT, "confidence under the soft floor", now);
         else if (stamp_late)
-          go(A::STATE_DEGRADED, W::REASON_AGE_SOFT, "sample acquired " + std::to_string(acquired_age / 1000) + " ms before it arrived", now);
+          go(A::STATE_DEGRADED, W::REASON_AGE_SOFT,
+             "sample acquired " + std::to_string(acquired_age / 1000) + " ms before it arrived", now);
         else
           go(A::STATE_DEGRADED, W::REASON_MISSED_SAMPLES, std::to_string(missed_in_window(now)) + " samples missed", now);
       }
@@ -310,8 +327,9 @@ void AuthorityMonitor::on_heartbeat(const heartbeat_t& h, Micros now) {
   if (inst.first < 0) inst.first = now;
   inst.last = now;
   check_duplicates(h.service, now);
-  const bool required = std::find(cfg_.required_services.begin(), cfg_.required_services.end(), h.service) != cfg_.required_services.end() ||
-                        process_down_.count(h.service) || motion_processes_.count(h.service);
+  const bool required =
+      std::find(cfg_.required_services.begin(), cfg_.required_services.end(), h.service) != cfg_.required_services.end() ||
+      process_down_.count(h.service) || motion_processes_.count(h.service);
   auto& seen = instances_[h.service];
   if (required && !seen.empty() && seen != h.instance)
     revoke(W::REASON_HEARTBEAT_LOST,
@@ -321,8 +339,8 @@ void AuthorityMonitor::on_heartbeat(const heartbeat_t& h, Micros now) {
 }
 
 void AuthorityMonitor::on_process(const process_status_v2_t& p, Micros now) {
-  const bool required = p.required_for_motion ||
-                        std::find(cfg_.required_services.begin(), cfg_.required_services.end(), p.service) != cfg_.required_services.end();
+  const bool required = p.required_for_motion || std::find(cfg_.required_services.begin(), cfg_.required_services.end(),
+                                                           p.service) != cfg_.required_services.end();
   if (!required) return;
   motion_processes_.insert(p.service);
   if (p.state == process_status_t::STATE_RUNNING) {

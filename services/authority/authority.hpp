@@ -29,26 +29,26 @@
 namespace tether {
 
 struct AuthorityConfig {
-  double device_rate_hz = 90;        // [Hz] nominal device rate; budgets default from it
-  double soft_age_s = 0;             // [s] 0 = 3 device periods (33 ms at 90 Hz)
-  double hard_age_s = 0;             // [s] 0 = 9 device periods (100 ms, MoveIt Servo's timeout)
-  double soft_confidence = 0.6;      // [0..1] under it: DEGRADED
-  double hard_confidence = 0.3;      // [0..1] under it: REVOKED
-  int missed_samples_soft = 3;       // missed samples within the window: DEGRADED
-  double missed_window_s = 0.5;      // [s]
-  int frozen_samples = 3;            // this many samples in a row with the same device stamp: REVOKED
-  int arm_samples = 10;              // K: fresh valid samples before REVOKED -> HOLD
-  int recover_samples = 10;          // N: good samples before DEGRADED -> ACTIVE
-  double degraded_scale = 0.5;       // [0..1] motion scale while DEGRADED
-  double heartbeat_timeout_s = 0.6;  // [s] a required service silent this long: REVOKED
+  double device_rate_hz = 90;                  // [Hz] nominal device rate; budgets default from it
+  double soft_age_s = 0;                       // [s] 0 = 3 device periods (33 ms at 90 Hz)
+  double hard_age_s = 0;                       // [s] 0 = 9 device periods (100 ms, MoveIt Servo's timeout)
+  double soft_confidence = 0.6;                // [0..1] under it: DEGRADED
+  double hard_confidence = 0.3;                // [0..1] under it: REVOKED
+  int missed_samples_soft = 3;                 // missed samples within the window: DEGRADED
+  double missed_window_s = 0.5;                // [s]
+  int frozen_samples = 3;                      // this many samples in a row with the same device stamp: REVOKED
+  int arm_samples = 10;                        // K: fresh valid samples before REVOKED -> HOLD
+  int recover_samples = 10;                    // N: good samples before DEGRADED -> ACTIVE
+  double degraded_scale = 0.5;                 // [0..1] motion scale while DEGRADED
+  double heartbeat_timeout_s = 0.6;            // [s] a required service silent this long: REVOKED
   std::vector<std::string> required_services;  // e.g. {"servo", "follower-sim"}
-  double publish_rate_hz = 100;      // [Hz] TETHER_AUTHORITY
-  double lease_rate_hz = 10;         // [Hz] TETHER_LEASE (also at once on a transition or a new holder)
-  std::string command_service = "servo";  // the service whose live instance holds the command lease
+  double publish_rate_hz = 100;                // [Hz] TETHER_AUTHORITY
+  double lease_rate_hz = 10;                   // [Hz] TETHER_LEASE (also at once on a transition or a new holder)
+  std::string command_service = "servo";       // the service whose live instance holds the command lease
   // A burst of sealed-channel forgeries on the authority's own inputs (bad MAC, unsealed,
   // replayed, stale, unknown key) revokes: someone without the key is acting on the control bus.
-  int forgery_burst = 10;            // this many within the window: REVOKED (bus_forgery)
-  double forgery_window_s = 1.0;     // [s]
+  int forgery_burst = 10;         // this many within the window: REVOKED (bus_forgery)
+  double forgery_window_s = 1.0;  // [s]
 
   static AuthorityConfig from(Config& cfg);
   Micros soft_age_us() const;
@@ -92,7 +92,7 @@ class AuthorityMonitor {
 
   int8_t state() const { return state_; }
   double scale() const;
-  authority_t message(Micros now_us) const;  // seq left 0 for the node
+  authority_t message(Micros now_us) const;    // seq left 0 for the node
   command_lease_t lease(Micros now_us) const;  // seq left 0 for the node
   // Who the lease names now, and how many live instances count (1, or 2+ for a duplicate).
   const std::string& lease_holder(Micros now_us, int32_t* live_count = nullptr) const;
@@ -132,16 +132,16 @@ class AuthorityMonitor {
   int fresh_valid_ = 0, good_run_ = 0;
   bool acked_ = false;
   std::vector<std::pair<Micros, int64_t>> gaps_;  // (when, how many missed)
-  std::vector<Micros> forgeries_;                  // seal failures inside forgery_window_s
+  std::vector<Micros> forgeries_;                 // seal failures inside forgery_window_s
   std::map<std::string, Micros> heartbeats_;
-  std::map<std::string, std::string> instances_;      // last heartbeat instance per service
+  std::map<std::string, std::string> instances_;  // last heartbeat instance per service
   struct InstanceSeen {
     Micros first = -1, last = -1;  // -1: not heard yet
   };
   std::map<std::string, std::map<std::string, InstanceSeen>> seen_;  // service -> instance -> when
-  std::set<std::string> duplicates_;  // services with two live instances right now
+  std::set<std::string> duplicates_;                                 // services with two live instances right now
   int64_t duplicates_detected_ = 0;
-  std::map<std::string, std::string> process_down_;   // required processes not RUNNING, why
+  std::map<std::string, std::string> process_down_;  // required processes not RUNNING, why
   std::set<std::string> motion_processes_;           // flagged required_for_motion by the supervisor
   std::vector<AuthorityTransition> transitions_;
   Micros start_us_;

@@ -13,14 +13,14 @@ namespace {
 
 constexpr std::array<const char*, 7> kTargets = {"vx", "vy", "vz", "wx", "wy", "wz", "trigger"};
 constexpr std::array<std::pair<const char*, ButtonAction>, 9> kActions = {{{"deadman", ButtonAction::kDeadman},
-                                                                          {"ack", ButtonAction::kAck},
-                                                                          {"stop", ButtonAction::kStop},
-                                                                          {"gripper", ButtonAction::kGripper},
-                                                                          {"gripper_toggle", ButtonAction::kGripperToggle},
-                                                                          {"recenter", ButtonAction::kRecenter},
-                                                                          {"episode_start", ButtonAction::kEpisodeStart},
-                                                                          {"episode_stop", ButtonAction::kEpisodeStop},
-                                                                          {"episode_abort", ButtonAction::kEpisodeAbort}}};
+                                                                           {"ack", ButtonAction::kAck},
+                                                                           {"stop", ButtonAction::kStop},
+                                                                           {"gripper", ButtonAction::kGripper},
+                                                                           {"gripper_toggle", ButtonAction::kGripperToggle},
+                                                                           {"recenter", ButtonAction::kRecenter},
+                                                                           {"episode_start", ButtonAction::kEpisodeStart},
+                                                                           {"episode_stop", ButtonAction::kEpisodeStop},
+                                                                           {"episode_abort", ButtonAction::kEpisodeAbort}}};
 
 }  // namespace
 
@@ -34,8 +34,9 @@ DeviceMap DeviceMap::from(Config& cfg) {
   DeviceMap m;
   m.name = cfg.get_string("device.name", m.name);
   m.device_id = cfg.get_string("device.id", m.device_id);
-  m.kind = cfg.get_choice("device.kind", "joystick", {"joystick", "spacemouse"}) == "spacemouse" ? device_sample_t::KIND_SPACEMOUSE
-                                                                                                 : device_sample_t::KIND_JOYSTICK;
+  m.kind = cfg.get_choice("device.kind", "joystick", {"joystick", "spacemouse"}) == "spacemouse"
+               ? device_sample_t::KIND_SPACEMOUSE
+               : device_sample_t::KIND_JOYSTICK;
   m.rate_hz = cfg.get_double("device.rate_hz", m.rate_hz, 1, 2000);
   m.silence_budget_s = cfg.get_double("device.silence_budget_s", m.silence_budget_s, 0, 60);
   m.rel_hold_s = cfg.get_double("device.rel_hold_s", m.rel_hold_s, 0.001, 1);

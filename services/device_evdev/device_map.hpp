@@ -11,34 +11,44 @@
 
 namespace tether {
 
-enum class ButtonAction { kDeadman, kAck, kStop, kGripper, kGripperToggle, kRecenter, kEpisodeStart, kEpisodeStop, kEpisodeAbort };
+enum class ButtonAction {
+  kDeadman,
+  kAck,
+  kStop,
+  kGripper,
+  kGripperToggle,
+  kRecenter,
+  kEpisodeStart,
+  kEpisodeStop,
+  kEpisodeAbort
+};
 
 struct AxisMap {
-  std::string code_name;     // "ABS_Y", "REL_RZ"
+  std::string code_name;  // "ABS_Y", "REL_RZ"
   uint16_t type = 0, code = 0;
-  int target = 0;            // 0..5: vx vy vz wx wy wz; 6: the analog gripper trigger
-  double scale = 0.1;        // [m/s or rad/s] at full deflection; negative flips the direction
-  double deadband = 0.1;     // [-] fraction of the half-range around the centre that reads 0
+  int target = 0;                    // 0..5: vx vy vz wx wy wz; 6: the analog gripper trigger
+  double scale = 0.1;                // [m/s or rad/s] at full deflection; negative flips the direction
+  double deadband = 0.1;             // [-] fraction of the half-range around the centre that reads 0
   double min = -32768, max = 32767;  // raw range (a real device's own absinfo replaces it)
-  bool centred = true;       // sticks: centred; triggers: from min (released) to max (pressed)
+  bool centred = true;               // sticks: centred; triggers: from min (released) to max (pressed)
 };
 
 struct ButtonMap {
-  std::string code_name;     // "BTN_TL"
+  std::string code_name;  // "BTN_TL"
   uint16_t code = 0;
   ButtonAction action = ButtonAction::kAck;
 };
 
 struct DeviceMap {
-  std::string name = "device";           // for logs
-  std::string device_id = "evdev0";      // TETHER_DEVICE device_id
-  int8_t kind = 3;                       // device_sample_t::KIND_JOYSTICK or KIND_SPACEMOUSE
-  double rate_hz = 100;                  // [Hz] TETHER_DEVICE rate
+  std::string name = "device";       // for logs
+  std::string device_id = "evdev0";  // TETHER_DEVICE device_id
+  int8_t kind = 3;                   // device_sample_t::KIND_JOYSTICK or KIND_SPACEMOUSE
+  double rate_hz = 100;              // [Hz] TETHER_DEVICE rate
   // While any axis is deflected, no event for this long means the device froze: tracking LOST,
   // never the last value. 0 = off (a device that may legitimately hold still and silent).
-  double silence_budget_s = 1.0;         // [s]
+  double silence_budget_s = 1.0;  // [s]
   // A REL axis value reads as rest once older than this (the kernel drops zero REL values).
-  double rel_hold_s = 0.05;              // [s]
+  double rel_hold_s = 0.05;  // [s]
   std::vector<AxisMap> axes;
   std::vector<ButtonMap> buttons;
 

@@ -77,16 +77,27 @@ void EvdevCore::press(ButtonAction a, bool down, Micros now) {
   e.utime = now;
   e.source = map_.device_id;
   switch (a) {
-    case ButtonAction::kAck: e.kind = operator_event_t::KIND_ACK; break;
-    case ButtonAction::kStop: e.kind = operator_event_t::KIND_STOP; break;
-    case ButtonAction::kRecenter: e.kind = operator_event_t::KIND_RECENTER; break;
-    case ButtonAction::kEpisodeStart: e.kind = operator_event_t::KIND_EPISODE_START; break;
-    case ButtonAction::kEpisodeStop: e.kind = operator_event_t::KIND_EPISODE_STOP; break;
+    case ButtonAction::kAck:
+      e.kind = operator_event_t::KIND_ACK;
+      break;
+    case ButtonAction::kStop:
+      e.kind = operator_event_t::KIND_STOP;
+      break;
+    case ButtonAction::kRecenter:
+      e.kind = operator_event_t::KIND_RECENTER;
+      break;
+    case ButtonAction::kEpisodeStart:
+      e.kind = operator_event_t::KIND_EPISODE_START;
+      break;
+    case ButtonAction::kEpisodeStop:
+      e.kind = operator_event_t::KIND_EPISODE_STOP;
+      break;
     case ButtonAction::kEpisodeAbort:
       e.kind = operator_event_t::KIND_EPISODE_STOP;
       e.label = "abort";
       break;
-    default: return;  // deadman and gripper are levels, carried by every sample
+    default:
+      return;  // deadman and gripper are levels, carried by every sample
   }
   e.seq = event_seq_++;
   events_.push_back(e);
@@ -127,23 +138,38 @@ device_sample_t EvdevCore::sample(Micros now, SourceState source, const std::str
   for (size_t i = 0; i < keys_.size(); ++i) {
     if (!keys_[i]) continue;
     switch (map_.buttons[i].action) {
-      case ButtonAction::kDeadman: deadman = true; break;
-      case ButtonAction::kAck: s.buttons |= device_sample_t::BUTTON_ACK; break;
-      case ButtonAction::kStop: s.buttons |= device_sample_t::BUTTON_STOP; break;
-      case ButtonAction::kRecenter: s.buttons |= device_sample_t::BUTTON_RECENTER; break;
-      case ButtonAction::kGripper: trigger = 1.0; break;
+      case ButtonAction::kDeadman:
+        deadman = true;
+        break;
+      case ButtonAction::kAck:
+        s.buttons |= device_sample_t::BUTTON_ACK;
+        break;
+      case ButtonAction::kStop:
+        s.buttons |= device_sample_t::BUTTON_STOP;
+        break;
+      case ButtonAction::kRecenter:
+        s.buttons |= device_sample_t::BUTTON_RECENTER;
+        break;
+      case ButtonAction::kGripper:
+        trigger = 1.0;
+        break;
       case ButtonAction::kEpisodeStart:
       case ButtonAction::kEpisodeStop:
-      case ButtonAction::kEpisodeAbort: s.buttons |= device_sample_t::BUTTON_EPISODE; break;
-      default: break;
+      case ButtonAction::kEpisodeAbort:
+        s.buttons |= device_sample_t::BUTTON_EPISODE;
+        break;
+      default:
+        break;
     }
   }
   if (gripper_toggled_) trigger = 1.0;
   lost_reason_.clear();
   if (source != SourceState::kOk)
     lost_reason_ = why.empty() ? "the event source ended" : why;
-  else if (map_.silence_budget_s > 0 && deflected && last_event_us_ >= 0 && now - last_event_us_ > from_seconds(map_.silence_budget_s))
-    lost_reason_ = "no event for " + std::to_string(to_seconds(now - last_event_us_)).substr(0, 4) + " s while deflected (frozen device)";
+  else if (map_.silence_budget_s > 0 && deflected && last_event_us_ >= 0 &&
+           now - last_event_us_ > from_seconds(map_.silence_budget_s))
+    lost_reason_ =
+        "no event for " + std::to_string(to_seconds(now - last_event_us_)).substr(0, 4) + " s while deflected (frozen device)";
   if (!lost_reason_.empty()) {
     s.tracking = device_sample_t::TRACKING_LOST;
     s.twist_valid = false;  // no twist at all, and the clutch released

@@ -43,8 +43,8 @@ std::vector<InputEvent> StreamSource::poll(Micros now) {
   for (; used + sizeof(input_event) <= buffer_.size(); used += sizeof(input_event)) {
     input_event raw;
     std::memcpy(&raw, buffer_.data() + used, sizeof raw);
-    queued_.push_back({static_cast<Micros>(raw.input_event_sec) * 1'000'000 + static_cast<Micros>(raw.input_event_usec), raw.type, raw.code,
-                       raw.value});
+    queued_.push_back({static_cast<Micros>(raw.input_event_sec) * 1'000'000 + static_cast<Micros>(raw.input_event_usec), raw.type,
+                       raw.code, raw.value});
   }
   buffer_.erase(buffer_.begin(), buffer_.begin() + static_cast<std::ptrdiff_t>(used));
   // A whole recording may be queued: keep an index into it rather than erasing its front each poll.
@@ -81,12 +81,15 @@ EvdevDeviceSource::~EvdevDeviceSource() {
   if (fd_ >= 0) ::close(fd_);
 }
 
-std::string EvdevDeviceSource::name() const { return libevdev_get_name(dev_) ? libevdev_get_name(dev_) : "?"; }
+std::string EvdevDeviceSource::name() const {
+  return libevdev_get_name(dev_) ? libevdev_get_name(dev_) : "?";
+}
 
 void EvdevDeviceSource::describe(EvdevCore& core) const {
   for (const auto& a : core.map().axes)
     if (a.type == EV_ABS && libevdev_has_event_code(dev_, EV_ABS, a.code))
-      if (const input_absinfo* info = libevdev_get_abs_info(dev_, a.code)) core.set_axis_range(EV_ABS, a.code, info->minimum, info->maximum);
+      if (const input_absinfo* info = libevdev_get_abs_info(dev_, a.code))
+        core.set_axis_range(EV_ABS, a.code, info->minimum, info->maximum);
 }
 
 std::vector<InputEvent> EvdevDeviceSource::poll(Micros) {
@@ -116,7 +119,8 @@ std::vector<InputEvent> EvdevDeviceSource::poll(Micros) {
       reason_ = path_ + (rc == -ENODEV ? ": unplugged" : std::string(": read error (") + std::strerror(-rc) + ")");
       break;
     }
-    out.push_back({static_cast<Micros>(ev.input_event_sec) * 1'000'000 + static_cast<Micros>(ev.input_event_usec), ev.type, ev.code, ev.value});
+    out.push_back({static_cast<Micros>(ev.input_event_sec) * 1'000'000 + static_cast<Micros>(ev.input_event_usec), ev.type,
+                   ev.code, ev.value});
   }
   return out;
 }

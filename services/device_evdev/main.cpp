@@ -6,9 +6,10 @@
 #include "services/device_evdev/evdev_node.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Publishes TETHER_DEVICE from an evdev joystick, gamepad or SpaceMouse (a twist with a deadman; rate control), "
-               "or from a recorded input_event stream; unplug, read errors and a frozen device read as tracking LOST.",
-               "tether-device-evdev");
+  CLI::App app(
+      "Publishes TETHER_DEVICE from an evdev joystick, gamepad or SpaceMouse (a twist with a deadman; rate control), "
+      "or from a recorded input_event stream; unplug, read errors and a frozen device read as tracking LOST.",
+      "tether-device-evdev");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags, true);
   std::string map_path, device, stream;

@@ -23,9 +23,11 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
   o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay", "rehearsal", "hand"});
   o.scene_calibration = cfg.get_bool("device_sim.scene_calibration", o.source == "scripted");
   o.path = cfg.get_string("device_sim.path", "");
-  if (!o.path.empty() && !std::filesystem::path(o.path).is_absolute()) o.path = (std::filesystem::path(base_dir) / o.path).string();
+  if (!o.path.empty() && !std::filesystem::path(o.path).is_absolute())
+    o.path = (std::filesystem::path(base_dir) / o.path).string();
   o.channel = cfg.get_string("device_sim.channel", o.channel);
-  if (!find_channel(o.channel)) throw ConfigError(cfg.source() + ": device_sim.channel \"" + o.channel + "\" is not in the channel table");
+  if (!find_channel(o.channel))
+    throw ConfigError(cfg.source() + ": device_sim.channel \"" + o.channel + "\" is not in the channel table");
   o.op = OperatorConfig::from(cfg);
   if (o.source == "hand") o.hand = HandOperatorConfig::from(cfg, base_dir);
   if (o.source == "rehearsal") {
@@ -37,7 +39,8 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
     r.move_s = cfg.get_double("device_sim.rehearsal.move_s", r.move_s, 0.1, 10);
     r.hold_s = cfg.get_double("device_sim.rehearsal.hold_s", r.hold_s, 0.6, 10);
     r.position_noise_m = cfg.get_double("device_sim.rehearsal.position_noise_m", r.position_noise_m, 0, 0.01);
-    r.orientation_noise_rad = cfg.get_double("device_sim.rehearsal.orientation_noise_deg", r.orientation_noise_rad * 180 / M_PI, 0, 1) * M_PI / 180;
+    r.orientation_noise_rad =
+        cfg.get_double("device_sim.rehearsal.orientation_noise_deg", r.orientation_noise_rad * 180 / M_PI, 0, 1) * M_PI / 180;
     r.recenter_yaw_rad = cfg.get_double("device_sim.rehearsal.recenter_yaw_deg", 0, -180, 180) * M_PI / 180;
     r.recenter_shift_m = cfg.get_double("device_sim.rehearsal.recenter_shift_m", 0, -1, 1);
     r.step_m = cfg.get_double("device_sim.rehearsal.step_m", r.step_m, 0.005, 0.2);
@@ -49,7 +52,8 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
   o.fault.start_s = cfg.get_double("device_sim.fault.start_s", o.fault.start_s, 0, 1e6);
   o.fault.duration_s = cfg.get_double("device_sim.fault.duration_s", o.fault.duration_s, 0, 1e6);
   o.fault.value = cfg.get_double("device_sim.fault.value", o.fault.value, 0, 1e6);
-  if ((o.source == "trajectory" || o.source == "replay") && o.path.empty()) throw ConfigError(cfg.source() + ": device_sim.path is needed for source " + o.source);
+  if ((o.source == "trajectory" || o.source == "replay") && o.path.empty())
+    throw ConfigError(cfg.source() + ": device_sim.path is needed for source " + o.source);
   return o;
 }
 
@@ -104,9 +108,12 @@ void DeviceSimNode::setup(NodeContext& ctx) {
   start_us_ = ctx.now_us();
   if (op_) {
     op_->reset(options_.op.seed, options_.op.failure, start_us_);
-    ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { op_->observe_state(s, i.now_us); });
-    ctx.subscribe<task_state_t>(channel::kTask, [this](const task_state_t& t, const ReceiveInfo& i) { op_->observe_task(t, i.now_us); });
-    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { op_->observe_authority(a, i.now_us); });
+    ctx.subscribe<follower_state_t>(channel::kState,
+                                    [this](const follower_state_t& s, const ReceiveInfo& i) { op_->observe_state(s, i.now_us); });
+    ctx.subscribe<task_state_t>(channel::kTask,
+                                [this](const task_state_t& t, const ReceiveInfo& i) { op_->observe_task(t, i.now_us); });
+    ctx.subscribe<authority_t>(channel::kAuthority,
+                               [this](const authority_t& a, const ReceiveInfo& i) { op_->observe_authority(a, i.now_us); });
     // A reset starts a new attempt; its label may ask for a failure ("failure=miss_grasp").
     ctx.subscribe<episode_event_t>(channel::kEpisode, [this](const episode_event_t& e, const ReceiveInfo& i) {
       if (e.kind != episode_event_t::KIND_RESET) return;
@@ -117,28 +124,33 @@ void DeviceSimNode::setup(NodeContext& ctx) {
   }
   if (options_.source == "rehearsal") {
     rehearsal_ = std::make_unique<RehearsalOperator>(options_.rehearsal, start_us_);
-    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { rehearsal_->observe_authority(a, i.now_us); });
-    ctx.subscribe<calibration_t>(channel::kCalibration,
-                                 [this](const calibration_t& c, const ReceiveInfo& i) { rehearsal_->observe_calibration(c, i.now_us); });
+    ctx.subscribe<authority_t>(
+        channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { rehearsal_->observe_authority(a, i.now_us); });
+    ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo& i) {
+      rehearsal_->observe_calibration(c, i.now_us);
+    });
   }
   if (options_.source == "hand") {
     hand_ = std::make_unique<HandOperator>(options_.hand, start_us_);
-    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { hand_->observe_authority(a, i.now_us); });
+    ctx.subscribe<authority_t>(channel::kAuthority,
+                               [this](const authority_t& a, const ReceiveInfo& i) { hand_->observe_authority(a, i.now_us); });
   }
-  ctx.subscribe<fault_event_t>(channel::kFault, [this, &ctx](const fault_event_t& e, const ReceiveInfo& i) { on_fault_event(ctx, e, i.now_us); });
+  ctx.subscribe<fault_event_t>(channel::kFault,
+                               [this, &ctx](const fault_event_t& e, const ReceiveInfo& i) { on_fault_event(ctx, e, i.now_us); });
   ctx.add_timer("device", period_from_rate_hz(options_.rate_hz), [this, &ctx](Micros now) { tick(ctx, now); });
-  if (options_.scene_calibration) ctx.add_timer("calibration", kMicrosPerSecond, [this, &ctx](Micros now) {
-    calibration_t c{};
-    c.utime = now;
-    c.epoch = 1;
-    c.device_id = "scripted_vr_right";
-    c.device_frame = "tracking";
-    c.base_frame = "base_link";
-    c.base_from_device = to_pose(options_.op.base_from_device);
-    c.handedness = calibration_t::HANDED_RIGHT;
-    c.method = "scene_default";
-    ctx.publish(channel::kCalibration, c);
-  });
+  if (options_.scene_calibration)
+    ctx.add_timer("calibration", kMicrosPerSecond, [this, &ctx](Micros now) {
+      calibration_t c{};
+      c.utime = now;
+      c.epoch = 1;
+      c.device_id = "scripted_vr_right";
+      c.device_frame = "tracking";
+      c.base_frame = "base_link";
+      c.base_from_device = to_pose(options_.op.base_from_device);
+      c.handedness = calibration_t::HANDED_RIGHT;
+      c.method = "scene_default";
+      ctx.publish(channel::kCalibration, c);
+    });
 }
 
 void DeviceSimNode::on_fault_event(NodeContext& ctx, const fault_event_t& e, Micros now) {

@@ -24,26 +24,27 @@
 namespace tether {
 
 // The device faults device-sim can act out (config [device_sim.fault] or TETHER_FAULT events).
-inline const std::vector<std::string> kDeviceFaultKinds = {"frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence",
+inline const std::vector<std::string> kDeviceFaultKinds = {"frozen_stamp", "repeated_packet", "tracking_loss",  "low_confidence",
                                                            "nan_pose",     "rate_drop",       "clutch_release", "exit"};
 
 struct DeviceFault {
-  std::string kind = "none";  // none frozen_stamp repeated_packet tracking_loss low_confidence nan_pose rate_drop clutch_release exit
-  double start_s = 0;         // [s] after the node starts
-  double duration_s = 1.0;    // [s]
-  double value = 0;           // low_confidence: the confidence (default 0.2); rate_drop: keep 1 in N (default 10)
+  std::string kind =
+      "none";          // none frozen_stamp repeated_packet tracking_loss low_confidence nan_pose rate_drop clutch_release exit
+  double start_s = 0;  // [s] after the node starts
+  double duration_s = 1.0;  // [s]
+  double value = 0;         // low_confidence: the confidence (default 0.2); rate_drop: keep 1 in N (default 10)
 };
 
 struct DeviceSimOptions {
-  double rate_hz = 90;               // [Hz]
-  std::string source = "scripted";   // scripted | trajectory | replay | rehearsal | hand
+  double rate_hz = 90;              // [Hz]
+  std::string source = "scripted";  // scripted | trajectory | replay | rehearsal | hand
   // Publish the simulated scene's own calibration (the stance the scripted operator stands in)
   // as a "scene_default" record: the simulator knows the truth. Off by default for the
   // rehearsal source and in the deploy sessions, which load a rehearsal record instead.
   bool scene_calibration = true;
   RehearsalOperatorConfig rehearsal;
-  HandOperatorConfig hand;           // source = hand ([device_sim.hand])
-  std::string path;                  // trajectory CSV or LCM log
+  HandOperatorConfig hand;                // source = hand ([device_sim.hand])
+  std::string path;                       // trajectory CSV or LCM log
   std::string channel = "TETHER_DEVICE";  // TETHER_DEVICE_UPSTREAM when a fault relay sits between
   OperatorConfig op;
   DeviceFault fault;

@@ -6,14 +6,17 @@
 #include "services/device_sim/device_sim_node.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Publishes TETHER_DEVICE like a tracked controller: scripted operator, trajectory file or log replay, "
-               "with optional faults.", "tether-device-sim");
+  CLI::App app(
+      "Publishes TETHER_DEVICE like a tracked controller: scripted operator, trajectory file or log replay, "
+      "with optional faults.",
+      "tether-device-sim");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags);
   std::string fault;
   double fault_at = 5;
   app.add_option("--fault", fault, "inject a device fault (overrides device_sim.fault.kind)")
-      ->check(CLI::IsMember({"none", "frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence", "nan_pose", "rate_drop", "exit"}));
+      ->check(CLI::IsMember(
+          {"none", "frozen_stamp", "repeated_packet", "tracking_loss", "low_confidence", "nan_pose", "rate_drop", "exit"}));
   app.add_option("--fault-at", fault_at, "seconds after start to inject it");
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);

@@ -60,7 +60,7 @@ std::string FeedbackCore::on_watchdog(const watchdog_event_t& e) {
   char b[256];
   std::snprintf(b, sizeof b, "AUTHORITY %s -> %s: %s (sample age %.0f ms, %d missed)%s", authority_state_name(e.from_state),
                 authority_state_name(e.to_state), e.reason_text.c_str(), e.sample_age_s * 1e3, e.missed_samples,
-                e.to_state == authority_t::STATE_DEGRADED ? " -- DEGRADED: motion at reduced scale"
+                e.to_state == authority_t::STATE_DEGRADED  ? " -- DEGRADED: motion at reduced scale"
                 : e.to_state == authority_t::STATE_REVOKED ? " -- release the clutch and ACK to re-arm"
                                                            : "");
   return b;
@@ -78,10 +78,10 @@ std::string FeedbackCore::status_line(Micros now) const {
     reason = "TETHER_AUTHORITY silent";  // silence means REVOKED
   }
   const double age_ms = have_device_ ? (now - device_rx_) * 1e-3 : -1;
-  std::snprintf(b, sizeof b, "[%-8s] %s | age %s | latency %.1f ms | scale %.2f | sat %.3f m | limits: %s", state,
-                reason.c_str(), age_ms < 0 ? "-" : (std::to_string(static_cast<int>(age_ms)) + " ms").c_str(),
-                command_latency_ms_, have_authority_ ? authority_.scale : 0.0,
-                have_target_ ? target_.saturation_distance_m : 0.0, have_command_ ? limiting_reasons(command_).c_str() : "-");
+  std::snprintf(b, sizeof b, "[%-8s] %s | age %s | latency %.1f ms | scale %.2f | sat %.3f m | limits: %s", state, reason.c_str(),
+                age_ms < 0 ? "-" : (std::to_string(static_cast<int>(age_ms)) + " ms").c_str(), command_latency_ms_,
+                have_authority_ ? authority_.scale : 0.0, have_target_ ? target_.saturation_distance_m : 0.0,
+                have_command_ ? limiting_reasons(command_).c_str() : "-");
   return b;
 }
 

@@ -7,8 +7,10 @@
 #include "services/feedback/feedback_node.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("One live status line for the operator (authority, sample age, latency, scale, saturation, limits) "
-               "and a line per authority transition.", "tether-feedback");
+  CLI::App app(
+      "One live status line for the operator (authority, sample age, latency, scale, saturation, limits) "
+      "and a line per authority transition.",
+      "tether-feedback");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags);
   return tether::run_main(app, argc, argv, [&] {

@@ -48,22 +48,22 @@ void FollowerSimNode::stop_worker() {
   worker_.join();
 }
 
-void FollowerSimNode::on_shutdown(NodeContext&) { stop_worker(); }
+void FollowerSimNode::on_shutdown(NodeContext&) {
+  stop_worker();
+}
 
 void FollowerSimNode::setup(NodeContext& ctx) {
   core_->reset(0, "", ctx.now_us());
-  ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& info) {
-    on_command(ctx, c, info.now_us);
-  });
+  ctx.subscribe<joint_command_t>(
+      channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& info) { on_command(ctx, c, info.now_us); });
   ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& info) {
     core_->on_authority(a.state, a.utime, info.now_us);
   });
   ctx.subscribe<command_lease_t>(channel::kLease, [this](const command_lease_t& l, const ReceiveInfo& info) {
     core_->on_lease(l.holder, l.utime, info.now_us);
   });
-  ctx.subscribe<episode_event_t>(channel::kEpisode, [this](const episode_event_t& e, const ReceiveInfo& info) {
-    on_episode(e, info.now_us);
-  });
+  ctx.subscribe<episode_event_t>(channel::kEpisode,
+                                 [this](const episode_event_t& e, const ReceiveInfo& info) { on_episode(e, info.now_us); });
   ctx.add_timer("state", period_from_rate_hz(options_.state_rate_hz), [this, &ctx](Micros now) {
     core_->advance_to(now);
     follower_state_t s = core_->state(now);
@@ -184,11 +184,16 @@ void FollowerSimNode::render_and_publish(lcm::LCM& lcm, mjData* data, Micros now
 Health FollowerSimNode::health() const {
   if (render_errors_.load() > 0) return {heartbeat_t::STATUS_ERROR, "cameras failed: " + render_error_};
   switch (core_->mode()) {
-    case follower_state_t::MODE_FOLLOWING: return {heartbeat_t::STATUS_OK, "following " + core_->state(0).accepted_owner};
-    case follower_state_t::MODE_HOLD_STALE: return {heartbeat_t::STATUS_WARN, "holding: commands went stale"};
-    case follower_state_t::MODE_HOLD_COMMANDED: return {heartbeat_t::STATUS_OK, "holding as commanded"};
-    case follower_state_t::MODE_HOLD_NO_AUTHORITY: return {heartbeat_t::STATUS_OK, "holding: no motion authority heard"};
-    default: return {heartbeat_t::STATUS_OK, "idle at home, no commands yet"};
+    case follower_state_t::MODE_FOLLOWING:
+      return {heartbeat_t::STATUS_OK, "following " + core_->state(0).accepted_owner};
+    case follower_state_t::MODE_HOLD_STALE:
+      return {heartbeat_t::STATUS_WARN, "holding: commands went stale"};
+    case follower_state_t::MODE_HOLD_COMMANDED:
+      return {heartbeat_t::STATUS_OK, "holding as commanded"};
+    case follower_state_t::MODE_HOLD_NO_AUTHORITY:
+      return {heartbeat_t::STATUS_OK, "holding: no motion authority heard"};
+    default:
+      return {heartbeat_t::STATUS_OK, "idle at home, no commands yet"};
   }
 }
 

@@ -21,9 +21,9 @@ class OffscreenRenderer;
 
 struct FollowerSimOptions {
   FollowerConfig follower;
-  double state_rate_hz = 500;   // [Hz] TETHER_STATE
-  double task_rate_hz = 50;     // [Hz] TETHER_TASK
-  double camera_rate_hz = 15;   // [Hz] each camera
+  double state_rate_hz = 500;                             // [Hz] TETHER_STATE
+  double task_rate_hz = 50;                               // [Hz] TETHER_TASK
+  double camera_rate_hz = 15;                             // [Hz] each camera
   std::vector<std::string> cameras = {"front", "wrist"};  // MJCF camera names; empty = off
   int image_width = 320, image_height = 240;              // [px]
   int jpeg_quality = 85;                                  // [0..100]

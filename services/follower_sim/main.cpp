@@ -19,16 +19,14 @@ int main(int argc, char** argv) {
   app.add_flag("--no-cameras", no_cameras, "do not render or publish camera images");
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = flags.config_path.empty() ? tether::Config() : tether::Config::load_file(flags.config_path);
-    const std::string base = flags.config_path.empty()
-                                 ? tether::data_dir()
-                                 : std::filesystem::path(flags.config_path).parent_path().string();
+    const std::string base =
+        flags.config_path.empty() ? tether::data_dir() : std::filesystem::path(flags.config_path).parent_path().string();
     tether::FollowerSimOptions o = tether::FollowerSimOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"follower", "follower_sim"});
     cfg.finish();
     if (o.follower.robot_config.empty())
       o.follower.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
-    if (o.follower.scene.empty())
-      o.follower.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
+    if (o.follower.scene.empty()) o.follower.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
     if (no_cameras) o.cameras.clear();
     o.render_in_thread = true;  // real time: cameras must never stall the state loop
     tether::FollowerSimNode node(std::move(o));

@@ -29,7 +29,8 @@ LeaderConfig LeaderConfig::from(Config& cfg) {
   LeaderConfig c;
   c.gate_rad = cfg.get_double("leader.gate_deg", c.gate_rad * 180 / M_PI, 0.5, 90) * M_PI / 180;
   c.ramp_rad_s = cfg.get_double("leader.ramp_deg_s", c.ramp_rad_s * 180 / M_PI, 1, 360) * M_PI / 180;
-  c.tracking_tolerance_rad = cfg.get_double("leader.tracking_tolerance_deg", c.tracking_tolerance_rad * 180 / M_PI, 0.01, 10) * M_PI / 180;
+  c.tracking_tolerance_rad =
+      cfg.get_double("leader.tracking_tolerance_deg", c.tracking_tolerance_rad * 180 / M_PI, 0.01, 10) * M_PI / 180;
   c.max_jump_rad = cfg.get_double("leader.max_jump_deg", c.max_jump_rad * 180 / M_PI, 1, 180) * M_PI / 180;
   return c;
 }
@@ -92,7 +93,8 @@ std::optional<joint_target_t> LeaderMapper::on_device(const device_sample_t& s, 
       gate_ = joint_target_t::GATE_RAMPING;
       refusal_.clear();
     } else if (!jumped) {
-      std::snprintf(why, sizeof why, "leader and follower differ by %.2f rad (gate %.2f): bring the leader into line", gap, cfg_.gate_rad);
+      std::snprintf(why, sizeof why, "leader and follower differ by %.2f rad (gate %.2f): bring the leader into line", gap,
+                    cfg_.gate_rad);
       refusal_ = why;
     }
   }

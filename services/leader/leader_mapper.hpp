@@ -20,19 +20,19 @@
 namespace tether {
 
 struct LeaderCalibration {
-  std::string leader_id;                // the device_id it is for
+  std::string leader_id;  // the device_id it is for
   int64_t epoch = 1;
-  std::vector<std::string> joint_names; // follower joints, in the leader's reading order
-  std::vector<double> offset_rad, sign; // q = sign * (raw - offset)
+  std::vector<std::string> joint_names;  // follower joints, in the leader's reading order
+  std::vector<double> offset_rad, sign;  // q = sign * (raw - offset)
   // [leader] id, epoch, and [[joint]] name, offset_rad, sign (+1 or -1). Throws ConfigError.
   static LeaderCalibration load(const std::string& path);
 };
 
 struct LeaderConfig {
-  double gate_rad = 0.3;            // [rad] refuse to engage while any joint differs more (GELLO: 0.8)
-  double ramp_rad_s = 0.5;          // [rad/s] ramp-in speed per joint (GELLO: 0.05 rad per 10 ms step)
+  double gate_rad = 0.3;                 // [rad] refuse to engage while any joint differs more (GELLO: 0.8)
+  double ramp_rad_s = 0.5;               // [rad/s] ramp-in speed per joint (GELLO: 0.05 rad per 10 ms step)
   double tracking_tolerance_rad = 0.01;  // [rad] the ramp is done within this of the leader
-  double max_jump_rad = 0.25;       // [rad] a leader joint moving more than this in one sample: back to the gate
+  double max_jump_rad = 0.25;            // [rad] a leader joint moving more than this in one sample: back to the gate
   static LeaderConfig from(Config& cfg);
 };
 

@@ -6,9 +6,10 @@
 #include "services/leader/leader_node.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Maps a leader arm's joint readings (TETHER_DEVICE, kind leader arm) to TETHER_JOINT_TARGET: per-joint offsets and "
-               "signs from the calibration file, a start gate that refuses to engage while leader and follower differ, ramp-in.",
-               "tether-leader");
+  CLI::App app(
+      "Maps a leader arm's joint readings (TETHER_DEVICE, kind leader arm) to TETHER_JOINT_TARGET: per-joint offsets and "
+      "signs from the calibration file, a start gate that refuses to engage while leader and follower differ, ramp-in.",
+      "tether-leader");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags);
   std::string calibration;

@@ -41,7 +41,8 @@ void EpisodeLog::finish(const std::string& outcome, const std::string& failure_r
   failure_onset_ = onset;
 }
 
-nlohmann::json EpisodeLog::manifest(const std::string& software_version, uint64_t dropped, const std::string& writer_error) const {
+nlohmann::json EpisodeLog::manifest(const std::string& software_version, uint64_t dropped,
+                                    const std::string& writer_error) const {
   nlohmann::json m;
   m["kind"] = kind_;
   m["episode_id"] = id_;
@@ -64,7 +65,8 @@ nlohmann::json EpisodeLog::manifest(const std::string& software_version, uint64_
   nlohmann::json ch = nlohmann::json::object();
   for (const auto& [name, c] : channels_) {
     nlohmann::json fps = nlohmann::json::object();
-    for (const auto& [fp, n] : c.fingerprints) fps[hex_fingerprint(fp)] = {{"type", known.count(fp) ? known[fp] : "unknown"}, {"events", n}};
+    for (const auto& [fp, n] : c.fingerprints)
+      fps[hex_fingerprint(fp)] = {{"type", known.count(fp) ? known[fp] : "unknown"}, {"events", n}};
     ch[name] = {{"events", c.events},
                 {"bytes", c.bytes},
                 {"first_utime", c.first_utime},

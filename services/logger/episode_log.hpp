@@ -18,7 +18,7 @@ namespace tether {
 struct ChannelLog {
   uint64_t events = 0;
   uint64_t bytes = 0;
-  int64_t first_utime = 0, last_utime = 0;  // LCM receive time [us, wall clock]
+  int64_t first_utime = 0, last_utime = 0;    // LCM receive time [us, wall clock]
   std::map<uint64_t, uint64_t> fingerprints;  // wire fingerprint -> count
   SeqTracker seq;                             // Tether types carry seq right after the fingerprint
 };
@@ -30,16 +30,19 @@ class EpisodeLog {
   void add(const std::string& channel, const uint8_t* data, size_t size, int64_t utime);
   // Per-message facts the manifest needs (decoded by the node for the channels that carry them).
   void note_calibration_epoch(int64_t epoch) { calibration_epochs_.insert(epoch); }
-  void note_robot(const std::string& robot) { if (!robot.empty()) robot_ = robot; }
-  void note_device(const std::string& device) { if (!device.empty()) device_ = device; }
+  void note_robot(const std::string& robot) {
+    if (!robot.empty()) robot_ = robot;
+  }
+  void note_device(const std::string& device) {
+    if (!device.empty()) device_ = device;
+  }
   bool knows_robot() const { return !robot_.empty(); }
   bool knows_device() const { return !device_.empty(); }
   void note_label(int64_t utime, const std::string& source, const std::string& label);
   void note_intervention(int64_t utime, bool start, const std::string& source);
   void finish(const std::string& outcome, const std::string& failure_reason, int64_t failure_onset_utime);
 
-  nlohmann::json manifest(const std::string& software_version, uint64_t dropped_by_logger,
-                          const std::string& writer_error) const;
+  nlohmann::json manifest(const std::string& software_version, uint64_t dropped_by_logger, const std::string& writer_error) const;
   const std::string& file() const { return file_; }
   const std::string& id() const { return id_; }
   uint64_t events() const { return events_; }

@@ -124,7 +124,8 @@ void LoggerNode::open(const std::string& kind, const std::string& id) {
   std::error_code ec;
   std::filesystem::create_directories(session_dir_, ec);
   if (ec) return fail("cannot create " + session_dir_ + ": " + ec.message());
-  const std::string name = kind == "session" ? (session_segment_++ ? "session-" + std::to_string(session_segment_ - 1) : "session") : id;
+  const std::string name =
+      kind == "session" ? (session_segment_++ ? "session-" + std::to_string(session_segment_ - 1) : "session") : id;
   const std::string path = free_log_name(session_dir_, name);
   auto f = std::make_unique<lcm::LogFile>(path, "w");
   if (!f->good()) return fail("cannot open " + path + ": " + std::strerror(errno));
@@ -182,7 +183,8 @@ void LoggerNode::write_item(const Item& it) {
     if (!decode_only(it.data.data(), it.data.size(), c)) log_->note_calibration_epoch(c.epoch);
   } else if (it.channel == channel::kTarget) {
     target_t t;
-    if (log_->events() % 50 == 1 && !decode_only(it.data.data(), it.data.size(), t)) log_->note_calibration_epoch(t.calibration_epoch);
+    if (log_->events() % 50 == 1 && !decode_only(it.data.data(), it.data.size(), t))
+      log_->note_calibration_epoch(t.calibration_epoch);
   } else if (it.channel == channel::kState && !log_->knows_robot()) {  // decoded until known
     follower_state_t s;
     if (!decode_only(it.data.data(), it.data.size(), s)) log_->note_robot(s.robot);
@@ -201,10 +203,10 @@ void LoggerNode::write_item(const Item& it) {
   }
 
   if (is_episode && (ep.kind == episode_event_t::KIND_STOP || ep.kind == episode_event_t::KIND_ABORT)) {
-    const char* outcome = ep.outcome == episode_event_t::OUTCOME_SUCCESS ? "success"
+    const char* outcome = ep.outcome == episode_event_t::OUTCOME_SUCCESS   ? "success"
                           : ep.outcome == episode_event_t::OUTCOME_ABORTED ? "aborted"
                           : ep.outcome == episode_event_t::OUTCOME_FAILURE ? "failure"
-                                                                            : "unknown";
+                                                                           : "unknown";
     close(outcome, ep.failure_reason, ep.failure_onset_utime);  // failures are kept, labelled
   }
 }

@@ -31,8 +31,9 @@ struct LoggerOptions {
   std::string include = ".*";           // channels to record (LCM regex)
   std::string exclude;                  // channels not to record (regex), e.g. "TETHER_CAMERA_.*"
   double flush_interval_s = 0.2;        // [s] data older than this is on disk
-  int64_t recv_buf_bytes = 4 << 20;     // [bytes] socket receive buffer asked of LCM (kernel caps it at net.core.rmem_max); 0 = LCM's default
-  int64_t queue_events = 50000;         // bounded queue between the bus and the writer
+  int64_t recv_buf_bytes =
+      4 << 20;  // [bytes] socket receive buffer asked of LCM (kernel caps it at net.core.rmem_max); 0 = LCM's default
+  int64_t queue_events = 50000;  // bounded queue between the bus and the writer
   static LoggerOptions from(Config& cfg);
 };
 

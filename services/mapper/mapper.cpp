@@ -40,8 +40,8 @@ MapperConfig MapperConfig::from(Config& cfg) {
     for (const auto& [key, mine, theirs] : {std::tuple{"mapper.quaternion_order", &c.quaternion_order, r.quaternion_order},
                                             std::tuple{"mapper.handedness", &c.handedness, r.handedness}}) {
       if (cfg.has(key) && *mine != theirs)
-        throw ConfigError(cfg.source() + ": " + key + " is \"" + *mine + "\" but the calibration record " + record + " was fitted with \"" +
-                          theirs + "\"");
+        throw ConfigError(cfg.source() + ": " + key + " is \"" + *mine + "\" but the calibration record " + record +
+                          " was fitted with \"" + theirs + "\"");
       *mine = theirs;
     }
     c.base_from_device = r.base_from_device;
@@ -142,8 +142,8 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
   // A stamp that did not advance falls back to the arrival interval.
   const Micros stamp = s.trace.utime_device;
   const double dt = last_device_us_ > 0 && stamp > last_device_us_ ? to_seconds(stamp - last_device_us_)
-                    : last_us_ > 0                                  ? to_seconds(now - last_us_)
-                                                                    : 0.0;
+                    : last_us_ > 0                                 ? to_seconds(now - last_us_)
+                                                                   : 0.0;
   last_device_us_ = stamp;
   last_us_ = now;
   Eigen::Isometry3d raw = Eigen::Isometry3d::Identity(), filtered = Eigen::Isometry3d::Identity();
@@ -200,7 +200,8 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
       const Eigen::Matrix3d& R = cfg_.base_from_device.linear();
       raw_step = step = st * (R * v) * h;
       const Eigen::Vector3d wb = R * w * h;
-      raw_turn = turn = wb.norm() > 0 ? Eigen::AngleAxisd(wb.norm(), wb.normalized()).toRotationMatrix() : Eigen::Matrix3d::Identity();
+      raw_turn = turn =
+          wb.norm() > 0 ? Eigen::AngleAxisd(wb.norm(), wb.normalized()).toRotationMatrix() : Eigen::Matrix3d::Identity();
     } else {
       step = st * (filtered.translation() - prev_filtered_.translation());
       turn = filtered.linear() * prev_filtered_.linear().transpose();

@@ -35,20 +35,20 @@ struct MapperConfig {
   std::string quaternion_order = "wxyz";  // how the device writes pose.orientation: wxyz or xyzw
   std::string handedness = "right";       // left: the device frame is mirrored in its y axis
   std::string base_frame = "base_link";
-  double scale_translation = 1.0;         // [-] robot m per device m
-  double scale_rotation = 1.0;            // [-] robot rad per device rad
+  double scale_translation = 1.0;  // [-] robot m per device m
+  double scale_rotation = 1.0;     // [-] robot rad per device rad
   bool filter = true;
   OneEuroParams filter_position{1.0, 20.0, 1.0};  // beta per m/s: 20 keeps lag under 1 cm at 0.2 m/s
   OneEuroParams filter_rotation{1.0, 5.0, 1.0};   // beta per rad/s
-  WorkspaceBox workspace;                 // hard envelope
-  double soft_margin_m = 0.05;            // [m] soft zone inside the hard boundary (Polymetis: 0.05)
-  double trigger_open = 0.05;             // trigger value that means fully open
-  double trigger_closed = 0.95;           // trigger value that means fully closed
-  double gripper_deadband = 0.02;         // [0..1] changes smaller than this are ignored
-  double gripper_rate_per_s = 2.0;        // [1/s] full range in 0.5 s
+  WorkspaceBox workspace;                         // hard envelope
+  double soft_margin_m = 0.05;                    // [m] soft zone inside the hard boundary (Polymetis: 0.05)
+  double trigger_open = 0.05;                     // trigger value that means fully open
+  double trigger_closed = 0.95;                   // trigger value that means fully closed
+  double gripper_deadband = 0.02;                 // [0..1] changes smaller than this are ignored
+  double gripper_rate_per_s = 2.0;                // [1/s] full range in 0.5 s
   // Rate devices (a twist, no pose): the longest sample interval a twist is integrated over, so
   // a late sample never integrates into a jump.
-  double rate_max_dt_s = 0.05;            // [s]
+  double rate_max_dt_s = 0.05;  // [s]
 
   static MapperConfig from(Config& cfg);
 };

@@ -26,7 +26,8 @@ void MapperNode::setup(NodeContext& ctx) {
     core_.set_calibration(to_isometry(c.base_from_device), c.epoch);
     ctx.counters().add("calibration.adopted");
     if (record_) record_ = CalibrationRecord::from_message(c);  // republish what is in use now
-    ctx.log("calibration epoch " + std::to_string(c.epoch) + " (" + c.method + ", " + c.device_id + ") in use: new mapping epoch");
+    ctx.log("calibration epoch " + std::to_string(c.epoch) + " (" + c.method + ", " + c.device_id +
+            ") in use: new mapping epoch");
   });
   if (record_) {
     ctx.log("calibration epoch " + std::to_string(record_->epoch) + " (" + record_->method + ", " + record_->device_id +

@@ -35,7 +35,8 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   hidden = cfg.get_doubles("model.hidden", hidden);
   c.hidden.clear();
   for (double h : hidden) {
-    if (h < 1 || h > 4096 || h != static_cast<int>(h)) throw ConfigError(cfg.source() + ": model.hidden needs whole sizes in [1, 4096]");
+    if (h < 1 || h > 4096 || h != static_cast<int>(h))
+      throw ConfigError(cfg.source() + ": model.hidden needs whole sizes in [1, 4096]");
     c.hidden.push_back(static_cast<int>(h));
   }
   c.preprocessing = cfg.get_choice("model.preprocessing", c.preprocessing, {"zscore_obs_maxabs_actions"});
@@ -74,10 +75,14 @@ nlohmann::json ExperimentCard::to_json() const {
             {"objects", objects},
             {"calibration_epoch", calibration_epoch},
             {"episode_timeout_s", episode_timeout_s}}},
-          {"data", {{"control_rate_hz", control_rate_hz}, {"observations", observations}, {"action", action},
-                    {"max_target_lead_m", max_target_lead_m}, {"gripper_lookahead_s", gripper_lookahead_s},
-                    {"step_horizon_s", step_horizon_s},
-                    {"train_on", train_on}}},
+          {"data",
+           {{"control_rate_hz", control_rate_hz},
+            {"observations", observations},
+            {"action", action},
+            {"max_target_lead_m", max_target_lead_m},
+            {"gripper_lookahead_s", gripper_lookahead_s},
+            {"step_horizon_s", step_horizon_s},
+            {"train_on", train_on}}},
           {"split",
            {{"rule", split_rule},
             {"valid_fraction", valid_fraction},

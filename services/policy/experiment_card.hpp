@@ -20,15 +20,15 @@ struct ExperimentCard {
   std::string robot = "arm7";
   std::vector<double> start_region_x_m = {0.42, 0.58};  // [m] cube start region (follower's [task])
   std::vector<double> start_region_y_m = {-0.02, 0.18};
-  double start_yaw_max_rad = 0.5;                       // [rad]
+  double start_yaw_max_rad = 0.5;  // [rad]
   std::vector<std::string> objects = {"cube_40mm_50g"};
-  int64_t calibration_epoch = 1;                        // the one epoch the data must come from
-  double episode_timeout_s = 30;                        // [s] an evaluation attempt fails after this
+  int64_t calibration_epoch = 1;  // the one epoch the data must come from
+  double episode_timeout_s = 30;  // [s] an evaluation attempt fails after this
 
   // [data]
-  double control_rate_hz = 20;                          // [Hz] frame rate of the dataset and of the policy
+  double control_rate_hz = 20;  // [Hz] frame rate of the dataset and of the policy
   std::vector<std::string> observations = {"tcp_pos", "tcp_rot6d", "gripper_closed", "cube_pos_rel", "cube_yaw_rel"};
-  // What the network predicts (README "Learned policy"):
+  // What the network predicts (docs/guides/policy.md):
   //   target_step  the next mapped target relative to the current one (the policy integrates
   //                its own target): a function of what the operator sees, because the operator
   //                moves the hand at a speed set by the error they see;
@@ -38,41 +38,41 @@ struct ExperimentCard {
   std::string action = "target_step";
   // target_step: the gripper label is the commanded opening this far ahead, so the decision to
   // close is a function of where the TCP is, not of a settle time the policy cannot see.
-  double gripper_lookahead_s = 0.5;                     // [s]
+  double gripper_lookahead_s = 0.5;  // [s]
   // target_step: the step label is the mean step over this span ahead, so a settle pause in the
   // demonstrations (which the policy cannot time) does not look like "stay here".
-  double step_horizon_s = 0.3;                          // [s] one frame (0.05 at 20 Hz) = the plain next step
-  double max_target_lead_m = 0.12;                      // [m] target_step: the integrated target stays this close to the TCP
-  std::string train_on = "success";                     // success | all: which outcomes are demonstrations
+  double step_horizon_s = 0.3;       // [s] one frame (0.05 at 20 Hz) = the plain next step
+  double max_target_lead_m = 0.12;   // [m] target_step: the integrated target stays this close to the TCP
+  std::string train_on = "success";  // success | all: which outcomes are demonstrations
 
   // [split]
   std::string split_rule = "episode_stratified_by_placement";
-  double valid_fraction = 0.1;                          // of the non-evaluation episodes per condition
-  int eval_episodes = 60;                               // held out, spread evenly over the placement conditions
+  double valid_fraction = 0.1;  // of the non-evaluation episodes per condition
+  int eval_episodes = 60;       // held out, spread evenly over the placement conditions
   uint64_t split_seed = 7;
-  double placement_split_x_m = 0.5;                     // [m] near/far
-  double placement_split_y_m = 0.08;                    // [m] right/left
+  double placement_split_x_m = 0.5;   // [m] near/far
+  double placement_split_y_m = 0.08;  // [m] right/left
 
   // [model]
-  int input_horizon = 1;                                // frames of observations stacked (1 = current only)
+  int input_horizon = 1;  // frames of observations stacked (1 = current only)
   std::vector<int> hidden = {128, 128};
   std::string preprocessing = "zscore_obs_maxabs_actions";
 
   // [train]
   uint64_t train_seed = 1;
-  std::string train_method = "backprop";                // backprop (per sample, with learning_rate) | rprop (full batch)
+  std::string train_method = "backprop";  // backprop (per sample, with learning_rate) | rprop (full batch)
   int epochs = 100;
-  double learning_rate = 0.01;                          // backprop step (OpenCV's dw scale)
-  double learning_rate_decay = 0.97;                    // backprop step x this per epoch (1 = constant)
+  double learning_rate = 0.01;        // backprop step (OpenCV's dw scale)
+  double learning_rate_decay = 0.97;  // backprop step x this per epoch (1 = constant)
   double momentum = 0.5;
-  int batch_epochs = 1;                                 // epochs per progress line / validation
+  int batch_epochs = 1;  // epochs per progress line / validation
 
   // [deployment]
   std::vector<std::string> prohibited = {"real robot", "any robot but the card's", "another calibration epoch",
                                          "objects outside the card's set", "a start outside the start region"};
-  double max_observation_age_s = 0.06;                  // [s] older state/task: no action, the watchdog ages out
-  double max_speed_m_s = 0.4;                           // [m/s] policy target step limit (before the servo's own)
-  double max_rotation_speed_rad_s = 2.0;                // [rad/s]
+  double max_observation_age_s = 0.06;    // [s] older state/task: no action, the watchdog ages out
+  double max_speed_m_s = 0.4;             // [m/s] policy target step limit (before the servo's own)
+  double max_rotation_speed_rad_s = 2.0;  // [rad/s]
   // Gripper command open/closed at 0.5 instead of the raw regression: a small error on an open
   // gripper otherwise feeds back through the gripper_opening input (the demonstrations only ever
   // show a partly closed gripper at the grasp) and closes it in mid-air.

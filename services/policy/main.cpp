@@ -8,9 +8,11 @@
 #include "services/policy/policy_node.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Runs a policy checkpoint (tether-train's, or an ONNX model) as the leader: observations from "
-               "TETHER_STATE/TETHER_TASK, targets on TETHER_TARGET and its liveness on TETHER_DEVICE, only after an "
-               "operator ACK grants authority.", "tether-policy");
+  CLI::App app(
+      "Runs a policy checkpoint (tether-train's, or an ONNX model) as the leader: observations from "
+      "TETHER_STATE/TETHER_TASK, targets on TETHER_TARGET and its liveness on TETHER_DEVICE, only after an "
+      "operator ACK grants authority.",
+      "tether-policy");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags);
   std::string checkpoint;

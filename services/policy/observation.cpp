@@ -28,9 +28,8 @@ Observation observation_from(const follower_state_t& s, const task_state_t& t) {
 }
 
 std::vector<FieldSpec> observation_fields(int num_joints) {
-  return {{"tcp_pos", 3},      {"tcp_quat", 4},     {"tcp_rot6d", 6},   {"gripper_opening", 1}, {"gripper_closed", 1},
-          {"cube_pos_rel", 3}, {"cube_quat_rel", 4}, {"cube_yaw_rel", 1}, {"goal_pos_rel", 3},
-          {"joint_pos", num_joints}};
+  return {{"tcp_pos", 3},      {"tcp_quat", 4},      {"tcp_rot6d", 6},    {"gripper_opening", 1}, {"gripper_closed", 1},
+          {"cube_pos_rel", 3}, {"cube_quat_rel", 4}, {"cube_yaw_rel", 1}, {"goal_pos_rel", 3},    {"joint_pos", num_joints}};
 }
 
 int field_width(const std::string& name, int num_joints) {
@@ -39,7 +38,9 @@ int field_width(const std::string& name, int num_joints) {
   throw std::invalid_argument("unknown observation field '" + name + "'");
 }
 
-double yaw_of(const Eigen::Matrix3d& R) { return std::atan2(R(1, 0), R(0, 0)); }
+double yaw_of(const Eigen::Matrix3d& R) {
+  return std::atan2(R(1, 0), R(0, 0));
+}
 
 double cube_yaw_relative(const Eigen::Isometry3d& cube, const Eigen::Isometry3d& tcp) {
   const double quarter = M_PI / 2;
@@ -110,8 +111,8 @@ Eigen::Isometry3d target_from_action(const Action& a, const Eigen::Isometry3d& t
   Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
   t.translation() = tcp.translation() + a.dpos;
   const double angle = a.drot.norm();
-  const Eigen::Matrix3d R = angle < 1e-12 ? Eigen::Matrix3d::Identity()
-                                          : Eigen::AngleAxisd(angle, a.drot / angle).toRotationMatrix();
+  const Eigen::Matrix3d R =
+      angle < 1e-12 ? Eigen::Matrix3d::Identity() : Eigen::AngleAxisd(angle, a.drot / angle).toRotationMatrix();
   t.linear() = R * tcp.linear();
   return t;
 }

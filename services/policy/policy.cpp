@@ -57,8 +57,12 @@ target_t leader_target(const device_sample_t& sample, Micros now_us, const Eigen
 
 PolicyCore::PolicyCore(const PolicyModel& model, PolicyConfig config) : model_(model), cfg_(std::move(config)) {}
 
-void PolicyCore::on_state(const follower_state_t& s) { state_ = s; }
-void PolicyCore::on_task(const task_state_t& t) { task_ = t; }
+void PolicyCore::on_state(const follower_state_t& s) {
+  state_ = s;
+}
+void PolicyCore::on_task(const task_state_t& t) {
+  task_ = t;
+}
 
 void PolicyCore::on_authority(const authority_t& a) {
   if (a.state == authority_t::STATE_REVOKED && authority_ != authority_t::STATE_REVOKED) last_target_.reset();

@@ -33,7 +33,7 @@ struct PolicyConfig {
   WorkspaceBox workspace;                 // the mapper's hard envelope
   std::string base_frame = "base_link";
   int64_t calibration_epoch = 1;
-  bool shadow = false;                    // predict only (TETHER_POLICY_SHADOW), never lead
+  bool shadow = false;  // predict only (TETHER_POLICY_SHADOW), never lead
   // The card's values for rate, age and speeds.
   static PolicyConfig from_card(const ExperimentCard& card);
 };

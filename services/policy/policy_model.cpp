@@ -44,7 +44,8 @@ Normalization Normalization::from_json(const nlohmann::json& j) {
   n.input_std = j.at("input_std").get<std::vector<double>>();
   n.action_offset = j.at("action_offset").get<std::vector<double>>();
   n.action_scale = j.at("action_scale").get<std::vector<double>>();
-  if (n.input_mean.size() != n.input_std.size() || n.action_offset.size() != kActionWidth || n.action_scale.size() != kActionWidth)
+  if (n.input_mean.size() != n.input_std.size() || n.action_offset.size() != kActionWidth ||
+      n.action_scale.size() != kActionWidth)
     throw std::runtime_error("normalization sizes do not match (input mean/std, 7 action offsets/scales)");
   for (double s : n.input_std)
     if (!(s > 0)) throw std::runtime_error("normalization has a non-positive input std");
@@ -141,7 +142,8 @@ class AnnMlpModel final : public PolicyModel {
     if (mlp_.empty() || !mlp_->isTrained()) throw std::runtime_error(file + ": not a trained OpenCV ANN_MLP");
     const cv::Mat sizes = mlp_->getLayerSizes();
     if (sizes.at<int>(0) != info_.input_dim || sizes.at<int>(static_cast<int>(sizes.total()) - 1) != kActionWidth)
-      throw std::runtime_error(file + ": layer sizes do not match the checkpoint (input " + std::to_string(info_.input_dim) + ", 7 out)");
+      throw std::runtime_error(file + ": layer sizes do not match the checkpoint (input " + std::to_string(info_.input_dim) +
+                               ", 7 out)");
   }
   std::vector<double> forward(const std::vector<double>& x) const override {
     cv::Mat in(1, static_cast<int>(x.size()), CV_32F), out;
@@ -174,7 +176,8 @@ class OnnxModel final : public PolicyModel {
     for (size_t i = 0; i < x.size(); ++i) in.at<float>(0, static_cast<int>(i)) = static_cast<float>(x[i]);
     net_.setInput(in);
     const cv::Mat out = net_.forward();
-    if (out.total() != kActionWidth) throw std::runtime_error("ONNX model gave " + std::to_string(out.total()) + " outputs, not 7");
+    if (out.total() != kActionWidth)
+      throw std::runtime_error("ONNX model gave " + std::to_string(out.total()) + " outputs, not 7");
     const cv::Mat flat = out.reshape(1, 1);
     std::vector<double> y(kActionWidth);
     for (int i = 0; i < kActionWidth; ++i) y[i] = flat.at<float>(0, i);

@@ -18,7 +18,7 @@
 namespace tether {
 
 struct Normalization {
-  std::vector<double> input_mean, input_std;  // per stacked input value
+  std::vector<double> input_mean, input_std;        // per stacked input value
   std::vector<double> action_offset, action_scale;  // 7 each
   std::vector<double> normalize_input(const std::vector<double>& x) const;
   std::vector<double> normalize_action(const Action& a) const;  // into [-1, 1] (clamped)
@@ -29,14 +29,14 @@ struct Normalization {
 
 struct CheckpointInfo {
   std::string backend = "opencv_ann_mlp";  // or "onnx"
-  std::string model_file;                   // relative to the checkpoint folder
+  std::string model_file;                  // relative to the checkpoint folder
   ExperimentCard card;
-  std::vector<std::string> input_fields;    // = card.observations
+  std::vector<std::string> input_fields;  // = card.observations
   int input_horizon = 1;
   int num_joints = 7;
   int input_dim = 0;
   Normalization norm;
-  nlohmann::json extra;                     // hashes, history, chosen epoch (written by tether-train)
+  nlohmann::json extra;  // hashes, history, chosen epoch (written by tether-train)
 };
 
 // Stacks the newest `horizon` observations (newest first; the oldest repeats when there are

@@ -22,7 +22,8 @@ PolicyNode::PolicyNode(PolicyNodeOptions options, Config* overrides) : options_(
     pc.rate_hz = overrides->get_double("policy.rate_hz", pc.rate_hz, 1, 500);
     pc.max_observation_age_s = overrides->get_double("policy.max_observation_age_s", pc.max_observation_age_s, 0.001, 10);
     pc.max_speed_m_s = overrides->get_double("policy.max_speed_m_s", pc.max_speed_m_s, 0.001, 5);
-    pc.max_rotation_speed_rad_s = overrides->get_double("policy.max_rotation_speed_rad_s", pc.max_rotation_speed_rad_s, 0.001, 20);
+    pc.max_rotation_speed_rad_s =
+        overrides->get_double("policy.max_rotation_speed_rad_s", pc.max_rotation_speed_rad_s, 0.001, 20);
     const MapperConfig m = MapperConfig::from(*overrides);
     pc.workspace = m.workspace;
     pc.base_frame = m.base_frame;

@@ -26,7 +26,9 @@ HumanHandObservation observe_hand(const HandKeypoints& device_keypoints, const f
   return o;
 }
 
-Eigen::Vector3d robot_palm_centre(const HandModel& hand) { return 0.5 * hand.knuckle("middle"); }
+Eigen::Vector3d robot_palm_centre(const HandModel& hand) {
+  return 0.5 * hand.knuckle("middle");
+}
 
 HandTargets hand_targets(const HandModel& hand, const HumanHandObservation& human) {
   using namespace hand_keypoint;

@@ -18,9 +18,9 @@ namespace tether {
 
 // A tracked hand in its palm frame.
 struct HumanHandObservation {
-  bool palm_visible = false;             // the wrist and the index/middle/little knuckles seen
+  bool palm_visible = false;  // the wrist and the index/middle/little knuckles seen
   Eigen::Isometry3d device_from_palm = Eigen::Isometry3d::Identity();
-  HandKeypoints palm_keypoints{};        // [m] palm frame (a left hand mirrored)
+  HandKeypoints palm_keypoints{};                    // [m] palm frame (a left hand mirrored)
   std::array<bool, kHumanFingers> finger_visible{};  // every point of the finger seen
 };
 // Points under confidence_floor are occluded; a finger with any occluded point is not visible.
@@ -29,13 +29,13 @@ HumanHandObservation observe_hand(const HandKeypoints& device_keypoints, const f
 
 // The features the robot hand should show, in its palm frame.
 struct HandTargets {
-  double scale = 1;                      // robot palm length / human palm length
-  std::vector<int> human_finger;         // per robot finger: the human finger driving it
-  std::vector<Eigen::Vector3d> tips;     // per robot finger
-  std::vector<double> pinch_m;           // per robot finger (0 for the thumb itself)
+  double scale = 1;                   // robot palm length / human palm length
+  std::vector<int> human_finger;      // per robot finger: the human finger driving it
+  std::vector<Eigen::Vector3d> tips;  // per robot finger
+  std::vector<double> pinch_m;        // per robot finger (0 for the thumb itself)
   double aperture_m = 0;
-  std::vector<bool> visible;             // per robot finger
-  int thumb = -1;                        // robot finger index of the thumb
+  std::vector<bool> visible;  // per robot finger
+  int thumb = -1;             // robot finger index of the thumb
 };
 HandTargets hand_targets(const HandModel& hand, const HumanHandObservation& human);
 
@@ -43,12 +43,12 @@ HandTargets hand_targets(const HandModel& hand, const HumanHandObservation& huma
 Eigen::Vector3d robot_palm_centre(const HandModel& hand);
 
 struct HandErrors {
-  std::vector<double> tip_m;      // per robot finger
-  std::vector<double> pinch_m;    // per robot finger (thumb: 0)
+  std::vector<double> tip_m;    // per robot finger
+  std::vector<double> pinch_m;  // per robot finger (thumb: 0)
   double aperture_m = 0;
-  double min_self_distance_m = 0; // signed, over every checked pair
-  int self_collisions = 0;        // pairs in penetration
-  int limit_violations = 0;       // joints outside their URDF range (mimics included)
+  double min_self_distance_m = 0;  // signed, over every checked pair
+  int self_collisions = 0;         // pairs in penetration
+  int limit_violations = 0;        // joints outside their URDF range (mimics included)
 };
 HandErrors hand_errors(const HandModel& hand, const Eigen::VectorXd& joints, const HandTargets& targets);
 

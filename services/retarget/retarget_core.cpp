@@ -9,8 +9,7 @@ namespace tether {
 RetargetNodeConfig RetargetNodeConfig::from(Config& cfg, const std::string& base_dir) {
   RetargetNodeConfig c;
   // The shipped hand by default; a configured path is relative to the config's folder.
-  c.hand = cfg.has("retarget.hand") ? resolve_path(cfg.get_string("retarget.hand", ""), base_dir)
-                                    : data_path(c.hand);
+  c.hand = cfg.has("retarget.hand") ? resolve_path(cfg.get_string("retarget.hand", ""), base_dir) : data_path(c.hand);
   c.method = cfg.get_choice("retarget.method", c.method, {"optimizer", "joint_copy"});
   c.keypoint_confidence_floor = cfg.get_double("retarget.keypoint_confidence_floor", c.keypoint_confidence_floor, 0, 1);
   c.max_sample_age_s = cfg.get_double("retarget.max_sample_age_s", c.max_sample_age_s, 0.001, 10);
@@ -85,13 +84,16 @@ hand_target_t RetargetCore::on_hand(const hand_sample_t& s, Micros now, std::str
   HumanHandObservation obs;
   if (s.num_keypoints == hand_keypoint::kCount) {
     HandKeypoints kp;
-    for (int i = 0; i < hand_keypoint::kCount; ++i) kp[i] = Eigen::Vector3d(s.keypoints[i][0], s.keypoints[i][1], s.keypoints[i][2]);
+    for (int i = 0; i < hand_keypoint::kCount; ++i)
+      kp[i] = Eigen::Vector3d(s.keypoints[i][0], s.keypoints[i][1], s.keypoints[i][2]);
     obs = observe_hand(kp, s.keypoint_confidence.data(), static_cast<float>(cfg_.keypoint_confidence_floor), s.left_hand);
   } else if (s.num_sensors > 0) {
     HumanHandAngles a;
     std::string why;
-    if (!glove_) why = "a glove sample, but no retarget.glove_calibration";
-    else glove_->angles(s.sensor_names, s.sensor_raw, a, &why);  // sets why when it fails
+    if (!glove_)
+      why = "a glove sample, but no retarget.glove_calibration";
+    else
+      glove_->angles(s.sensor_names, s.sensor_raw, a, &why);  // sets why when it fails
     if (!why.empty()) {
       ++counters_.rejected_glove;
       if (reason) *reason = why;

@@ -24,12 +24,12 @@ namespace tether {
 
 struct RetargetNodeConfig {
   std::string hand = "sim/models/hand16/hand16.toml";  // the robot hand's TOML (default: in the source tree)
-  std::string method = "optimizer";                     // optimizer | joint_copy
-  double keypoint_confidence_floor = 0.5;               // [0..1] a point under it is occluded
-  double max_sample_age_s = 0.1;                        // [s] no hand sample this long: HOLD_STALE
-  double authority_timeout_s = 0.2;                     // [s] no TETHER_AUTHORITY this long: HOLD_AUTHORITY
-  double stale_publish_rate_hz = 30;                    // [Hz] how often a stale hold is republished
-  std::string glove_calibration;                        // per-user glove file ("": optical input only)
+  std::string method = "optimizer";                    // optimizer | joint_copy
+  double keypoint_confidence_floor = 0.5;              // [0..1] a point under it is occluded
+  double max_sample_age_s = 0.1;                       // [s] no hand sample this long: HOLD_STALE
+  double authority_timeout_s = 0.2;                    // [s] no TETHER_AUTHORITY this long: HOLD_AUTHORITY
+  double stale_publish_rate_hz = 30;                   // [Hz] how often a stale hold is republished
+  std::string glove_calibration;                       // per-user glove file ("": optical input only)
   RetargetConfig solver;
   // [retarget] keys; relative paths are relative to base_dir.
   static RetargetNodeConfig from(Config& cfg, const std::string& base_dir);
@@ -61,8 +61,8 @@ class RetargetCore {
   RetargetNodeConfig cfg_;
   std::optional<GloveCalibration> glove_;
   Retargeter retargeter_;
-  Eigen::VectorXd joints_;        // the last published target
-  hand_target_t last_{};          // its trace and seq, for holds
+  Eigen::VectorXd joints_;  // the last published target
+  hand_target_t last_{};    // its trace and seq, for holds
   std::vector<std::string> features_;
   int8_t authority_ = -1;
   Micros authority_us_ = 0, sample_us_ = 0;

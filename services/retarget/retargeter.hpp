@@ -10,10 +10,10 @@
 // observation: a near pinch matters more than an open hand's shape; an open hand is matched
 // by its fingertips, so a thumb the robot cannot place does not drag the fingers after it), subject to the joint
 // limits (mimic couplings folded into the bounds) and one inequality per pair of parts (palm,
-// fingers): the nearest checked link pair's FCL distance >= collision_margin_m, with analytic gradients from the nearest points. It is
-// warm-started from the last solution, and each joint moves at most max_step_rad per frame (a
-// solve cannot jump to another basin, such as the far side of a finger). A result that still
-// penetrates (SLSQP can stop early) is not published: the last solution is kept and counted.
+// fingers): the nearest checked link pair's FCL distance >= collision_margin_m, with analytic gradients from the nearest points.
+// It is warm-started from the last solution, and each joint moves at most max_step_rad per frame (a solve cannot jump to another
+// basin, such as the far side of a finger). A result that still penetrates (SLSQP can stop early) is not published: the last
+// solution is kept and counted.
 //
 // Holding: an occluded finger's joints stay where they are (its variables are not optimized),
 // and its features drop out of the cost; without a palm nothing is solved.
@@ -54,8 +54,8 @@ struct RetargetResult {
   Eigen::VectorXd variables;  // independent joints
   Eigen::VectorXd joints;     // every joint (mimics applied), within limits
   int evaluations = 0;
-  int status = 0;             // NLopt's result code (negative: failure)
-  bool kept_last = false;     // the solve was rejected (penetration, non-finite) and the last one kept
+  int status = 0;          // NLopt's result code (negative: failure)
+  bool kept_last = false;  // the solve was rejected (penetration, non-finite) and the last one kept
   double min_self_distance_m = 0;
 };
 

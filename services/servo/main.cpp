@@ -14,8 +14,8 @@ int main(int argc, char** argv) {
   app.add_option("--robot", robot, "shipped robot when the config names none")->check(CLI::IsMember({"arm7", "arm6"}));
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
-    const std::string base = flags.config_path.empty() ? tether::data_dir()
-                                                        : std::filesystem::path(flags.config_path).parent_path().string();
+    const std::string base =
+        flags.config_path.empty() ? tether::data_dir() : std::filesystem::path(flags.config_path).parent_path().string();
     tether::ServoNodeOptions o = tether::ServoNodeOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"servo"});
     cfg.finish();

@@ -43,8 +43,7 @@ ServoConfig ServoConfig::from(Config& cfg) {
   return c;
 }
 
-Servo::Servo(const RobotModel& model, const CollisionChecker* collision, ServoConfig config, std::string owner,
-             int64_t lease_id)
+Servo::Servo(const RobotModel& model, const CollisionChecker* collision, ServoConfig config, std::string owner, int64_t lease_id)
     : model_(model),
       collision_(collision),
       cfg_(config),
@@ -104,7 +103,8 @@ void Servo::on_joint_target(const joint_target_t& t, Micros now) {
     const std::vector<std::string> names = model_.joint_names();
     for (int i = 0; i < n_; ++i)
       for (int k = 0; k < t.num_joints; ++k)
-        if (t.joint_names[static_cast<size_t>(k)] == names[static_cast<size_t>(i)]) joint_target_index_[static_cast<size_t>(i)] = k;
+        if (t.joint_names[static_cast<size_t>(k)] == names[static_cast<size_t>(i)])
+          joint_target_index_[static_cast<size_t>(i)] = k;
   }
   joint_target_ = t;
   joint_target_rx_ = now;
@@ -132,8 +132,8 @@ void Servo::on_command_heard(const joint_command_t& c, Micros now) {
   // Anyone else on the channel is an intruder unless the authority announced it: keep
   // commanding (the follower refuses it) and say so. Standing by for an unknown owner would let
   // the lease lapse and hand the arm to whoever is publishing.
-  const bool announced = lease_rx_ >= 0 && now - lease_rx_ <= lease_max_age_us() &&
-                         !lease_holder_.empty() && c.owner == lease_holder_;
+  const bool announced =
+      lease_rx_ >= 0 && now - lease_rx_ <= lease_max_age_us() && !lease_holder_.empty() && c.owner == lease_holder_;
   if (!announced) {
     ++intruder_commands_;
     intruder_owner_ = c.owner;
@@ -304,7 +304,8 @@ Eigen::VectorXd Servo::cartesian_step(double dt, double ramp, joint_command_t& c
 Eigen::VectorXd Servo::joint_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel) {
   Eigen::VectorXd goal = q_cmd_;
   for (int i = 0; i < n_; ++i)
-    if (joint_target_index_[static_cast<size_t>(i)] >= 0) goal[i] = joint_target_.position[static_cast<size_t>(joint_target_index_[static_cast<size_t>(i)])];
+    if (joint_target_index_[static_cast<size_t>(i)] >= 0)
+      goal[i] = joint_target_.position[static_cast<size_t>(joint_target_index_[static_cast<size_t>(i)])];
   Eigen::VectorXd vq = cfg_.joint_gain * (goal - q_cmd_) * ramp * authority_.scale;
   if (authority_.scale < 1.0) limiting |= joint_command_t::LIMIT_AUTHORITY;
   s_vel = limit_velocity_uniformly(vq, limiting);
@@ -378,7 +379,8 @@ std::optional<joint_command_t> Servo::step(Micros now) {
     }
     c.min_distance_m = d_now[nearest];
     c.nearest_pair = collision_->pair_name(collision_->pairs()[nearest]);
-    if (s_col < 1.0) limiting |= s_col < kHalted ? int{joint_command_t::LIMIT_COLLISION_HALT} : int{joint_command_t::LIMIT_COLLISION_SLOW};
+    if (s_col < 1.0)
+      limiting |= s_col < kHalted ? int{joint_command_t::LIMIT_COLLISION_HALT} : int{joint_command_t::LIMIT_COLLISION_SLOW};
   }
   dq *= s_col;
   c.scale_collision = s_col;

@@ -31,32 +31,32 @@
 namespace tether {
 
 struct ServoConfig {
-  double rate_hz = 500;                // [Hz] command rate
-  double linear_gain = 8.0;            // [1/s] position error -> linear velocity
-  double angular_gain = 8.0;           // [1/s] rotation error -> angular velocity
-  double joint_gain = 25.0;            // [1/s] joint error -> joint velocity (joint targets: a leader's
-                                       // posture; lag = joint speed / gain, 0.03 rad at 0.8 rad/s)
-  double max_linear_m_s = 0.5;         // [m/s] TCP speed cap
-  double max_angular_rad_s = 2.0;      // [rad/s]
-  double damping_min = 0.005;          // DLS damping away from singularities
-  double damping_max = 0.08;           // DLS damping at a singularity
-  double damping_sigma = 0.05;         // smallest singular value under which damping grows
-  double singularity_slow = 17;        // condition number: slow from here (MoveIt Servo default)
-  double singularity_halt = 30;        // condition number: halt here (only motion that raises it)
-  double joint_margin_rad = 0.1;       // [rad] slow-down zone before a joint limit (MoveIt: 0.1)
-  double velocity_scale = 1.0;         // [-] fraction of the URDF velocity limits
-  double max_joint_accel_rad_s2 = 10;  // [rad/s^2]
-  double self_stop_m = 0.01;           // [m] self-collision stop distance (MoveIt: 0.01)
-  double scene_stop_m = 0.02;          // [m] scene-collision stop distance (MoveIt: 0.02)
-  double slow_band_m = 0.05;           // [m] slowing starts this far before the stop distance
+  double rate_hz = 500;                    // [Hz] command rate
+  double linear_gain = 8.0;                // [1/s] position error -> linear velocity
+  double angular_gain = 8.0;               // [1/s] rotation error -> angular velocity
+  double joint_gain = 25.0;                // [1/s] joint error -> joint velocity (joint targets: a leader's
+                                           // posture; lag = joint speed / gain, 0.03 rad at 0.8 rad/s)
+  double max_linear_m_s = 0.5;             // [m/s] TCP speed cap
+  double max_angular_rad_s = 2.0;          // [rad/s]
+  double damping_min = 0.005;              // DLS damping away from singularities
+  double damping_max = 0.08;               // DLS damping at a singularity
+  double damping_sigma = 0.05;             // smallest singular value under which damping grows
+  double singularity_slow = 17;            // condition number: slow from here (MoveIt Servo default)
+  double singularity_halt = 30;            // condition number: halt here (only motion that raises it)
+  double joint_margin_rad = 0.1;           // [rad] slow-down zone before a joint limit (MoveIt: 0.1)
+  double velocity_scale = 1.0;             // [-] fraction of the URDF velocity limits
+  double max_joint_accel_rad_s2 = 10;      // [rad/s^2]
+  double self_stop_m = 0.01;               // [m] self-collision stop distance (MoveIt: 0.01)
+  double scene_stop_m = 0.02;              // [m] scene-collision stop distance (MoveIt: 0.02)
+  double slow_band_m = 0.05;               // [m] slowing starts this far before the stop distance
   double collision_exact_margin_m = 0.01;  // [m] beyond stop + slow band + this, pair distances are sphere bounds (no FCL)
-  double target_max_age_s = 0.1;       // [s] older targets are ignored (HOLD)
-  double authority_timeout_s = 0.1;    // [s] no TETHER_AUTHORITY this long = REVOKED
-  double ramp_time_s = 0.3;            // [s] twist ramps from 0 to 1 after every grant
-  double drift_bound_rad = 0.05;       // [rad] commanded state stays this close to measured
-  double lease_periods = 5;            // lease expiry = now + this many periods
-  double state_max_age_s = 0.05;       // [s] a follower state stamped longer ago is ignored
-  double state_rebind_s = 0.2;         // [s] the followed state stream silent this long: follow a new one
+  double target_max_age_s = 0.1;           // [s] older targets are ignored (HOLD)
+  double authority_timeout_s = 0.1;        // [s] no TETHER_AUTHORITY this long = REVOKED
+  double ramp_time_s = 0.3;                // [s] twist ramps from 0 to 1 after every grant
+  double drift_bound_rad = 0.05;           // [rad] commanded state stays this close to measured
+  double lease_periods = 5;                // lease expiry = now + this many periods
+  double state_max_age_s = 0.05;           // [s] a follower state stamped longer ago is ignored
+  double state_rebind_s = 0.2;             // [s] the followed state stream silent this long: follow a new one
 
   static ServoConfig from(Config& cfg);
   Micros period_us() const { return period_from_rate_hz(rate_hz); }
@@ -115,7 +115,7 @@ class Servo {
   int n_;
 
   bool have_state_ = false;
-  int64_t state_seq_ = -1;     // seq of the last state of the followed stream
+  int64_t state_seq_ = -1;  // seq of the last state of the followed stream
   Micros state_rx_ = -1;
   int64_t foreign_states_ = 0, stale_states_ = 0, stale_authority_ = 0;
   std::string lease_holder_;

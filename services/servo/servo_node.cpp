@@ -41,19 +41,25 @@ ServoNode::~ServoNode() = default;
 void ServoNode::setup(NodeContext& ctx) {
   // The lease is the start time: an older servo (smaller lease) keeps the command channel.
   servo_ = std::make_unique<Servo>(*model_, collision_.get(), options_.servo, ctx.instance(), ctx.now_us());
-  ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { servo_->on_state(s, i.now_us); });
+  ctx.subscribe<follower_state_t>(channel::kState,
+                                  [this](const follower_state_t& s, const ReceiveInfo& i) { servo_->on_state(s, i.now_us); });
   ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) { servo_->on_target(t, i.now_us); });
-  ctx.subscribe<joint_target_t>(channel::kJointTarget, [this](const joint_target_t& t, const ReceiveInfo& i) { servo_->on_joint_target(t, i.now_us); });
-  ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { servo_->on_authority(a, i.now_us); });
-  ctx.subscribe<command_lease_t>(channel::kLease, [this](const command_lease_t& l, const ReceiveInfo& i) { servo_->on_lease(l, i.now_us); });
+  ctx.subscribe<joint_target_t>(channel::kJointTarget,
+                                [this](const joint_target_t& t, const ReceiveInfo& i) { servo_->on_joint_target(t, i.now_us); });
+  ctx.subscribe<authority_t>(channel::kAuthority,
+                             [this](const authority_t& a, const ReceiveInfo& i) { servo_->on_authority(a, i.now_us); });
+  ctx.subscribe<command_lease_t>(channel::kLease,
+                                 [this](const command_lease_t& l, const ReceiveInfo& i) { servo_->on_lease(l, i.now_us); });
   ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& i) {
     const bool was = servo_->in_conflict();
     const int64_t intruders = servo_->intruder_commands();
     servo_->on_command_heard(c, i.now_us);
-    if (!was && servo_->in_conflict()) ctx.log("the authority announced another servo ('" + c.owner + "') for TETHER_COMMAND: standing by");
+    if (!was && servo_->in_conflict())
+      ctx.log("the authority announced another servo ('" + c.owner + "') for TETHER_COMMAND: standing by");
     if (servo_->intruder_commands() > intruders) {
       ctx.counters().add("intruder_commands");
-      if (intruders == 0) ctx.log("'" + c.owner + "' publishes on TETHER_COMMAND while we hold the follower: ignored by the follower");
+      if (intruders == 0)
+        ctx.log("'" + c.owner + "' publishes on TETHER_COMMAND while we hold the follower: ignored by the follower");
     }
   });
   ctx.add_timer("counters", kMicrosPerSecond / 5, [this, &ctx](Micros) {

@@ -17,9 +17,12 @@ namespace tether {
 
 const char* restart_policy_name(RestartPolicy p) {
   switch (p) {
-    case RestartPolicy::kNever: return "never";
-    case RestartPolicy::kOnFailure: return "on-failure";
-    case RestartPolicy::kAlways: return "always";
+    case RestartPolicy::kNever:
+      return "never";
+    case RestartPolicy::kOnFailure:
+      return "on-failure";
+    case RestartPolicy::kAlways:
+      return "always";
   }
   return "?";
 }
@@ -33,9 +36,9 @@ const ServiceSpec* DeployFile::find(const std::string& name) const {
 namespace {
 
 const std::map<std::string, int>& signal_table() {
-  static const std::map<std::string, int> t = {{"INT", SIGINT},   {"TERM", SIGTERM}, {"KILL", SIGKILL}, {"HUP", SIGHUP},
-                                               {"QUIT", SIGQUIT}, {"USR1", SIGUSR1}, {"USR2", SIGUSR2}, {"STOP", SIGSTOP},
-                                               {"CONT", SIGCONT}};
+  static const std::map<std::string, int> t = {{"INT", SIGINT},   {"TERM", SIGTERM}, {"KILL", SIGKILL},
+                                               {"HUP", SIGHUP},   {"QUIT", SIGQUIT}, {"USR1", SIGUSR1},
+                                               {"USR2", SIGUSR2}, {"STOP", SIGSTOP}, {"CONT", SIGCONT}};
   return t;
 }
 
@@ -93,9 +96,9 @@ std::string default_control_socket(const std::string& deploy_name) {
 }
 
 bool is_motion_path_binary(const std::string& command) {
-  static const std::set<std::string> kMotionPath = {
-      "tether-authority", "tether-mapper", "tether-leader", "tether-policy",    "tether-retarget",
-      "tether-servo",     "tether-follower-sim", "tether-hand-sim"};
+  static const std::set<std::string> kMotionPath = {"tether-authority",    "tether-mapper",   "tether-leader",
+                                                    "tether-policy",       "tether-retarget", "tether-servo",
+                                                    "tether-follower-sim", "tether-hand-sim"};
   return kMotionPath.count(std::filesystem::path(command).filename().string()) > 0;
 }
 
@@ -112,7 +115,7 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
   // ${build}: the Tether tree whose bin/ holds the services (a build tree or an install prefix;
   // by default the one this supervisor runs from); ${bin} its bin/; ${data} its data folder.
   const char* env_build = std::getenv("TETHER_BUILD_DIR");
-  vars["build"] = !ov.build_dir.empty() ? ov.build_dir
+  vars["build"] = !ov.build_dir.empty()     ? ov.build_dir
                   : env_build && *env_build ? env_build
                                             : std::filesystem::path(executable_dir()).parent_path().string();
   vars["bin"] = vars["build"] + "/bin";
@@ -124,9 +127,11 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
     if (!vars.count(k)) throw ConfigError(path + ": --var " + k + ": no such variable in [vars]");
     vars[k] = v;
   }
-  const std::string log_default = std::string(std::getenv("TMPDIR") ? std::getenv("TMPDIR") : "/tmp") + "/tether-" + d.name + "-" +
-                                  utc_stamp() + "-" + std::to_string(getpid());
-  d.log_dir = !ov.log_dir.empty() ? ov.log_dir : expand(cfg.get_string("supervisor.log_dir", log_default), vars, path + ": supervisor.log_dir");
+  const std::string log_default = std::string(std::getenv("TMPDIR") ? std::getenv("TMPDIR") : "/tmp") + "/tether-" + d.name +
+                                  "-" + utc_stamp() + "-" + std::to_string(getpid());
+  d.log_dir = !ov.log_dir.empty()
+                  ? ov.log_dir
+                  : expand(cfg.get_string("supervisor.log_dir", log_default), vars, path + ": supervisor.log_dir");
   d.log_dir = resolve_path(d.log_dir, std::filesystem::current_path().string());
   vars["log_dir"] = d.log_dir;
   // Vars may name each other (config = "${deploy_dir}/session.toml"): expand to a fixed point.
@@ -140,9 +145,10 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
       }
     }
   }
-  d.control_socket = !ov.control_socket.empty() ? ov.control_socket
-                                                : expand(cfg.get_string("supervisor.control_socket", default_control_socket(d.name)), vars,
-                                                         path + ": supervisor.control_socket");
+  d.control_socket = !ov.control_socket.empty()
+                         ? ov.control_socket
+                         : expand(cfg.get_string("supervisor.control_socket", default_control_socket(d.name)), vars,
+                                  path + ": supervisor.control_socket");
   d.stop_when = cfg.get_choice("supervisor.stop_when", d.stop_when, {"signal", "jobs_done"});
   d.status_period_s = cfg.get_double("supervisor.status_period_s", d.status_period_s, 0.05, 60);
 
@@ -176,7 +182,8 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
     ServiceSpec s = defaults;
     s.name = cfg.get_string(prefix + "name", "");
     // append(), not "#" + std::string&&: GCC 12 flags that with a false -Wrestrict once inlined.
-    const std::string label = s.name.empty() ? std::string("#").append(std::to_string(i + 1)) : std::string("\"").append(s.name).append("\"");
+    const std::string label =
+        s.name.empty() ? std::string("#").append(std::to_string(i + 1)) : std::string("\"").append(s.name).append("\"");
     const std::string where = path + ": service " + label;
     if (s.name.empty()) throw ConfigError(where + ": name is missing");
     if (!names.insert(s.name).second) throw ConfigError(where + ": a second service with this name");
@@ -186,7 +193,8 @@ DeployFile load_deploy_file(const std::string& path, const DeployOverrides& ov) 
       std::string e = expand(a, vars, where + ": args");
       if (!e.empty()) s.args.push_back(std::move(e));
     }
-    for (const auto& k : cfg.table_keys(prefix + "env")) s.env[k] = expand(cfg.get_string(prefix + "env." + k, ""), vars, where + ": env");
+    for (const auto& k : cfg.table_keys(prefix + "env"))
+      s.env[k] = expand(cfg.get_string(prefix + "env." + k, ""), vars, where + ": env");
     s.depends_on = cfg.get_strings(prefix + "depends_on", {});
     s.heartbeat_service = cfg.get_string(prefix + "heartbeat_service", s.name);
     s.required_for_motion = cfg.get_bool(prefix + "required_for_motion", false);

@@ -1,6 +1,6 @@
 #pragma once
 // A deploy file (deploy/*.toml): the services tether-supervisor runs, in start order, with how to
-// start, watch, restart and stop each. Every key, its default and unit is in README.md
+// start, watch, restart and stop each. Every key, its default and unit is in services/supervisor/README.md
 // ("tether-supervisor"). ${name} in strings expands from [vars], the command line (--var) and
 // the built-ins build, source, deploy_dir, log_dir, lcm_url; an argument that expands to ""
 // is dropped (so a var can switch a flag off).
@@ -16,31 +16,31 @@ const char* restart_policy_name(RestartPolicy p);
 
 struct ServiceSpec {
   std::string name;
-  std::string command;                      // executable path (after ${} expansion)
+  std::string command;  // executable path (after ${} expansion)
   std::vector<std::string> args;
-  std::map<std::string, std::string> env;   // added to the supervisor's environment
-  std::vector<std::string> depends_on;      // started only once these are ready
-  std::string readiness = "heartbeat";      // heartbeat (first TETHER_HEARTBEAT) | started
-  std::string heartbeat_service;            // the name in its heartbeats (default: name)
+  std::map<std::string, std::string> env;  // added to the supervisor's environment
+  std::vector<std::string> depends_on;     // started only once these are ready
+  std::string readiness = "heartbeat";     // heartbeat (first TETHER_HEARTBEAT) | started
+  std::string heartbeat_service;           // the name in its heartbeats (default: name)
   RestartPolicy restart = RestartPolicy::kOnFailure;
-  double backoff_s = 0.5;                   // [s] first restart delay, doubled per restart in the window
-  double backoff_max_s = 8;                 // [s]
-  int max_restarts = 5;                     // restarts allowed within restart_window_s; then FAILED
-  double restart_window_s = 60;             // [s]
-  double heartbeat_timeout_s = 2.0;         // [s] silent this long after readiness: hung, SIGKILL (0 = off)
-  double ready_timeout_s = 15;              // [s] no first heartbeat this long after start: hung
+  double backoff_s = 0.5;            // [s] first restart delay, doubled per restart in the window
+  double backoff_max_s = 8;          // [s]
+  int max_restarts = 5;              // restarts allowed within restart_window_s; then FAILED
+  double restart_window_s = 60;      // [s]
+  double heartbeat_timeout_s = 2.0;  // [s] silent this long after readiness: hung, SIGKILL (0 = off)
+  double ready_timeout_s = 15;       // [s] no first heartbeat this long after start: hung
   int stop_signal = SIGINT;
-  double stop_timeout_s = 5;                // [s] after stop_signal, then SIGKILL
-  bool required_for_motion = false;         // losing it revokes motion (tether-authority)
-  bool job = false;                         // a finite task; with stop_when = "jobs_done" the run ends with it
+  double stop_timeout_s = 5;         // [s] after stop_signal, then SIGKILL
+  bool required_for_motion = false;  // losing it revokes motion (tether-authority)
+  bool job = false;                  // a finite task; with stop_when = "jobs_done" the run ends with it
 };
 
 struct DeployFile {
   std::string path, dir, name;
-  std::string log_dir;           // service logs (<service>.log) and anything ${log_dir} names
-  std::string control_socket;    // Unix socket for `tether-supervisor ctl`
+  std::string log_dir;               // service logs (<service>.log) and anything ${log_dir} names
+  std::string control_socket;        // Unix socket for `tether-supervisor ctl`
   std::string stop_when = "signal";  // signal | jobs_done
-  double status_period_s = 1.0;  // [s] TETHER_PROCESS period (and on every change)
+  double status_period_s = 1.0;      // [s] TETHER_PROCESS period (and on every change)
   std::vector<ServiceSpec> services;
   std::map<std::string, std::string> vars;  // after expansion, for the record
 

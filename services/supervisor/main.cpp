@@ -24,7 +24,9 @@
 namespace {
 
 volatile sig_atomic_t g_stop_signal = 0;
-void on_signal(int sig) { g_stop_signal = sig; }
+void on_signal(int sig) {
+  g_stop_signal = sig;
+}
 
 // Heartbeats decide liveness (and hang detection), so they are opened like any sealed input: a
 // forged or replayed heartbeat never keeps a dead service "alive".
@@ -39,8 +41,7 @@ struct HeartbeatInbox {
   void on_heartbeat(const lcm::ReceiveBuffer* rb, const std::string& channel) {
     tether::heartbeat_t h;
     if (auto r = bus->receive(channel, rb->data, rb->data_size, h)) {
-      if (refused[r->code]++ == 0)
-        std::cerr << "supervisor: refused a heartbeat (" << r->code << "): " << r->text << "\n";
+      if (refused[r->code]++ == 0) std::cerr << "supervisor: refused a heartbeat (" << r->code << "): " << r->text << "\n";
       return;
     }
     if (h.status == tether::heartbeat_t::STATUS_STOPPING) return;
@@ -106,7 +107,8 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, const std:
     if (v2.pid > 0) {
       if (auto u = tether::ProcessHost::usage(s.pid)) {
         auto& c = cpu[s.spec->name];
-        if (c.at > 0 && now > c.at && u->cpu_s >= c.cpu_s) c.percent = 100.0 * (u->cpu_s - c.cpu_s) / tether::to_seconds(now - c.at);
+        if (c.at > 0 && now > c.at && u->cpu_s >= c.cpu_s)
+          c.percent = 100.0 * (u->cpu_s - c.cpu_s) / tether::to_seconds(now - c.at);
         c.cpu_s = u->cpu_s;
         c.at = now;
         v2.cpu_percent = c.percent;
@@ -156,7 +158,8 @@ int run(const tether::DeployFile& deploy, const std::string& lcm_url, const std:
       const tether::ServiceStatus& st = *sup.find(name);
       publish_status(st, now);
       // A job's result is its last lines: show them here, not only in its log.
-      if (st.spec->job && st.state != tether::process_status_t::STATE_RUNNING && st.state != tether::process_status_t::STATE_STARTING)
+      if (st.spec->job && st.state != tether::process_status_t::STATE_RUNNING &&
+          st.state != tether::process_status_t::STATE_STARTING)
         for (const auto& line : tail_lines(deploy.log_dir + "/" + name + ".log", 5)) std::cout << name << "| " << line << "\n";
     }
     if (now >= next_status) {
@@ -189,11 +192,15 @@ int main(int argc, char** argv) {
   auto* run_cmd = app.add_subcommand("run", "start the services and keep them running until SIGINT/SIGTERM (or the jobs finish)");
   run_cmd->add_option("deploy_file", file, "deploy/*.toml")->required()->check(CLI::ExistingFile);
   run_cmd->add_option("--var", vars, "name=value: override a [vars] entry (repeatable)");
-  run_cmd->add_option("--log-dir", log_dir, "service logs and episodes (default: supervisor.log_dir or /tmp/tether-<name>-<time>-<pid>)");
-  run_cmd->add_option("--build-dir", build_dir, "the Tether tree whose bin/ holds the services, a build tree or an install prefix (default: $TETHER_BUILD_DIR or the tree this supervisor runs from)");
+  run_cmd->add_option("--log-dir", log_dir,
+                      "service logs and episodes (default: supervisor.log_dir or /tmp/tether-<name>-<time>-<pid>)");
+  run_cmd->add_option("--build-dir", build_dir,
+                      "the Tether tree whose bin/ holds the services, a build tree or an install prefix (default: "
+                      "$TETHER_BUILD_DIR or the tree this supervisor runs from)");
   run_cmd->add_option("--lcm-url", lcm_url, "bus for the services and the status (default: $TETHER_LCM_URL or the Tether bus)");
   run_cmd->add_option("--socket", socket, "control socket path (default: per deploy name and user)");
-  run_cmd->add_option("--key-file", key_file, "bus key file handed to every service (default: $TETHER_BUS_KEY; tether-keys generate)");
+  run_cmd->add_option("--key-file", key_file,
+                      "bus key file handed to every service (default: $TETHER_BUS_KEY; tether-keys generate)");
   run_cmd->add_flag("--quiet", quiet, "no event lines or tables on stdout");
   auto* ctl_cmd = app.add_subcommand("ctl", "talk to a running supervisor: list | start S | stop S | restart S | stop-all");
   ctl_cmd->add_option("--socket", socket, "control socket path (default: from the deploy file)");

@@ -25,8 +25,7 @@ pid_t ProcessHost::spawn(const ServiceSpec& spec, const std::string& log_path, c
   for (char** e = environ; *e; ++e) {
     const std::string kv = *e;
     const std::string key = kv.substr(0, kv.find('='));
-    if (spec.env.count(key) || (!lcm_url.empty() && key == "TETHER_LCM_URL") ||
-        (!key_file.empty() && key == "TETHER_BUS_KEY"))
+    if (spec.env.count(key) || (!lcm_url.empty() && key == "TETHER_LCM_URL") || (!key_file.empty() && key == "TETHER_BUS_KEY"))
       continue;
     env_strings.push_back(kv);
   }
@@ -79,8 +78,10 @@ std::vector<std::pair<pid_t, int>> ProcessHost::reap() {
     int status = 0;
     const pid_t p = waitpid(-1, &status, WNOHANG);
     if (p <= 0) break;
-    if (WIFEXITED(status)) out.emplace_back(p, WEXITSTATUS(status));
-    else if (WIFSIGNALED(status)) out.emplace_back(p, -WTERMSIG(status));
+    if (WIFEXITED(status))
+      out.emplace_back(p, WEXITSTATUS(status));
+    else if (WIFSIGNALED(status))
+      out.emplace_back(p, -WTERMSIG(status));
   }
   return out;
 }

@@ -22,15 +22,14 @@ class ProcessHost {
   // services in order); TETHER_LCM_URL set when lcm_url is not empty. Throws std::runtime_error.
   // TETHER_BUS_KEY is set to key_file when it is not empty (the supervisor hands every service
   // the bus key path; a service's own env entry still wins).
-  pid_t spawn(const ServiceSpec& spec, const std::string& log_path, const std::string& lcm_url,
-              const std::string& key_file = {});
+  pid_t spawn(const ServiceSpec& spec, const std::string& log_path, const std::string& lcm_url, const std::string& key_file = {});
   // Signals the service's whole process group (a shell wrapper and its child alike).
   void signal(pid_t pid, int sig);
   // Every child that exited since the last call: (pid, code or -signal).
   std::vector<std::pair<pid_t, int>> reap();
 
   struct Usage {
-    double cpu_s = 0;       // user + system CPU time so far
+    double cpu_s = 0;  // user + system CPU time so far
     int64_t rss_bytes = 0;
   };
   static std::optional<Usage> usage(pid_t pid);

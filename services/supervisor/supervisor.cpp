@@ -11,13 +11,17 @@ namespace tether {
 using P = process_status_t;
 
 namespace {
-bool is_up(int8_t s) { return s == P::STATE_STARTING || s == P::STATE_RUNNING; }
+bool is_up(int8_t s) {
+  return s == P::STATE_STARTING || s == P::STATE_RUNNING;
+}
 std::string fmt_s(double s) {
   char b[32];
   std::snprintf(b, sizeof b, "%.2f s", s);
   return b;
 }
-std::string exit_text(int code) { return code < 0 ? "killed by " + signal_name(-code) : "code " + std::to_string(code); }
+std::string exit_text(int code) {
+  return code < 0 ? "killed by " + signal_name(-code) : "code " + std::to_string(code);
+}
 }  // namespace
 
 process_status_v2_t status_message(const ServiceStatus& s, Micros now, const std::string& log_path) {
@@ -125,7 +129,8 @@ std::string Supervisor::command(const std::string& line, Micros now) {
     stop_all(now, "operator command");
     return "ok stopping every service\n";
   }
-  if (verb != "start" && verb != "stop" && verb != "restart") return "error unknown command \"" + verb + "\" (list, start S, stop S, restart S, stop-all)\n";
+  if (verb != "start" && verb != "stop" && verb != "restart")
+    return "error unknown command \"" + verb + "\" (list, start S, stop S, restart S, stop-all)\n";
   ServiceStatus* s = lookup(name);
   if (!s) return "error no service \"" + name + "\"\n";
   if (stopping_all_) return "error the supervisor is stopping\n";
@@ -217,10 +222,12 @@ void Supervisor::on_exit(pid_t pid, int code, Micros now) {
   if (static_cast<int>(r.recent_restarts.size()) >= s.spec->max_restarts) {
     r.wanted = false;
     set_state(i, P::STATE_FAILED,
-              what + "; restart limit reached (" + std::to_string(s.spec->max_restarts) + " in " + fmt_s(s.spec->restart_window_s) + ")");
+              what + "; restart limit reached (" + std::to_string(s.spec->max_restarts) + " in " +
+                  fmt_s(s.spec->restart_window_s) + ")");
     return;
   }
-  const double backoff = std::min(s.spec->backoff_max_s, s.spec->backoff_s * std::pow(2.0, static_cast<double>(r.recent_restarts.size())));
+  const double backoff =
+      std::min(s.spec->backoff_max_s, s.spec->backoff_s * std::pow(2.0, static_cast<double>(r.recent_restarts.size())));
   r.recent_restarts.push_back(now);
   r.restart_at = now + from_seconds(backoff);
   s.restarts++;
@@ -256,14 +263,15 @@ std::vector<SupervisorAction> Supervisor::poll(Micros now) {
     }
     // While everything stops, a service waiting its turn is not judged for silence.
     if (stopping_all_ || r.stop_sent || r.hang_kill || s.spec->readiness != "heartbeat") continue;
-    const bool silent = s.ready && s.spec->heartbeat_timeout_s > 0 &&
-                        now - s.last_heartbeat_us > from_seconds(s.spec->heartbeat_timeout_s);
+    const bool silent =
+        s.ready && s.spec->heartbeat_timeout_s > 0 && now - s.last_heartbeat_us > from_seconds(s.spec->heartbeat_timeout_s);
     const bool never_ready = !s.ready && now - s.started_us > from_seconds(s.spec->ready_timeout_s);
     if (silent || never_ready) {
       r.hang_kill = true;
       out.push_back({SupervisorAction::Kind::kSignal, s.spec->name, SIGKILL});
-      events_.push_back(s.spec->name + (silent ? ": no heartbeat for " + fmt_s(to_seconds(now - s.last_heartbeat_us))
-                                               : ": no first heartbeat within " + fmt_s(s.spec->ready_timeout_s)) +
+      events_.push_back(s.spec->name +
+                        (silent ? ": no heartbeat for " + fmt_s(to_seconds(now - s.last_heartbeat_us))
+                                : ": no first heartbeat within " + fmt_s(s.spec->ready_timeout_s)) +
                         ", hung: sent SIGKILL");
     }
   }
@@ -344,7 +352,8 @@ bool Supervisor::jobs_done(int* code) const {
 std::string Supervisor::table(Micros now) const {
   std::ostringstream t;
   char line[256];
-  std::snprintf(line, sizeof line, "%-14s %-10s %7s %4s %8s %6s  %s\n", "SERVICE", "STATE", "PID", "RST", "UPTIME", "HB-AGE", "REASON");
+  std::snprintf(line, sizeof line, "%-14s %-10s %7s %4s %8s %6s  %s\n", "SERVICE", "STATE", "PID", "RST", "UPTIME", "HB-AGE",
+                "REASON");
   t << line;
   for (const auto& s : services_) {
     const bool up = is_up(s.state);

@@ -82,7 +82,7 @@ class Supervisor {
 
  private:
   struct Runtime {
-    bool wanted = false;        // should be up
+    bool wanted = false;  // should be up
     bool stop_sent = false, kill_sent = false, hang_kill = false;
     Micros stop_deadline = 0, restart_at = -1;
     std::deque<Micros> recent_restarts;
@@ -98,6 +98,5 @@ class Supervisor {
   bool stopping_all_ = false;
   std::vector<std::string> restart_after_stop_;  // "restart S" = stop, then start again
 };
-
 
 }  // namespace tether

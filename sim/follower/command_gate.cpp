@@ -5,7 +5,7 @@
 namespace tether {
 
 CommandGate::Verdict CommandGate::check(const joint_command_t& c, Micros now, Micros stale_timeout,
-                                       const std::string& announced_holder) {
+                                        const std::string& announced_holder) {
   if (c.joint_names != joint_names_) return Verdict::kJointMismatch;
   if (c.lease_expiry_utime != 0 && c.lease_expiry_utime < now) return Verdict::kExpired;
   if (c.owner != announced_holder) return Verdict::kNotAnnounced;
@@ -31,15 +31,24 @@ CommandGate::Verdict CommandGate::check(const joint_command_t& c, Micros now, Mi
 
 const char* to_string(CommandGate::Verdict v) {
   switch (v) {
-    case CommandGate::Verdict::kAccepted: return "accepted";
-    case CommandGate::Verdict::kTakeover: return "takeover";
-    case CommandGate::Verdict::kNotOwner: return "not_owner";
-    case CommandGate::Verdict::kExpired: return "expired";
-    case CommandGate::Verdict::kSeqNotIncreasing: return "seq_not_increasing";
-    case CommandGate::Verdict::kJointMismatch: return "joint_mismatch";
-    case CommandGate::Verdict::kNotAnnounced: return "not_announced";
-    case CommandGate::Verdict::kSeqJump: return "seq_jump";
-    case CommandGate::Verdict::kNoAuthority: return "no_authority";
+    case CommandGate::Verdict::kAccepted:
+      return "accepted";
+    case CommandGate::Verdict::kTakeover:
+      return "takeover";
+    case CommandGate::Verdict::kNotOwner:
+      return "not_owner";
+    case CommandGate::Verdict::kExpired:
+      return "expired";
+    case CommandGate::Verdict::kSeqNotIncreasing:
+      return "seq_not_increasing";
+    case CommandGate::Verdict::kJointMismatch:
+      return "joint_mismatch";
+    case CommandGate::Verdict::kNotAnnounced:
+      return "not_announced";
+    case CommandGate::Verdict::kSeqJump:
+      return "seq_jump";
+    case CommandGate::Verdict::kNoAuthority:
+      return "no_authority";
   }
   return "?";
 }

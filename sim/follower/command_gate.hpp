@@ -22,7 +22,14 @@ namespace tether {
 class CommandGate {
  public:
   enum class Verdict {
-    kAccepted, kTakeover, kNotOwner, kExpired, kSeqNotIncreasing, kJointMismatch, kNotAnnounced, kSeqJump,
+    kAccepted,
+    kTakeover,
+    kNotOwner,
+    kExpired,
+    kSeqNotIncreasing,
+    kJointMismatch,
+    kNotAnnounced,
+    kSeqJump,
     kNoAuthority  // passed the gate, but the follower refused the motion (decided by the caller)
   };
   // The fastest a real owner numbers its commands: seq may rise by at most

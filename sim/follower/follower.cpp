@@ -15,7 +15,9 @@
 namespace tether {
 namespace {
 
-double uniform(uint64_t& s, double lo, double hi) { return lo + (hi - lo) * uniform01(s); }
+double uniform(uint64_t& s, double lo, double hi) {
+  return lo + (hi - lo) * uniform01(s);
+}
 
 int require_id(const mjModel* m, mjtObj type, const std::string& name, const char* what) {
   const int id = mj_name2id(m, type, name.c_str());
@@ -82,8 +84,8 @@ MujocoFollower::MujocoFollower(const FollowerConfig& config)
   const RobotModel model = RobotModel::load_urdf_file(robot_.urdf, {robot_.base_link, robot_.tip_link});
   joint_names_ = model.joint_names();
   if (robot_.home.size() != joint_names_.size())
-    throw std::runtime_error(config.robot_config + ": robot.home has " + std::to_string(robot_.home.size()) +
-                             " values for " + std::to_string(joint_names_.size()) + " joints");
+    throw std::runtime_error(config.robot_config + ": robot.home has " + std::to_string(robot_.home.size()) + " values for " +
+                             std::to_string(joint_names_.size()) + " joints");
   gate_ = CommandGate(joint_names_);
   for (const auto& lim : model.joint_limits()) {
     lower_.push_back(lim.continuous ? -1e9 : lim.lower);
@@ -387,8 +389,8 @@ task_state_t MujocoFollower::task(Micros now_us) const {
   const Eigen::Isometry3d base_inv = body_pose(d_, std::max(base, 0)).inverse();
   t.object_pose = to_pose(base_inv * body_pose(d_, cube_body_));
   Eigen::Isometry3d goal = Eigen::Isometry3d::Identity();
-  goal.translation() = Eigen::Vector3d(d_->geom_xpos[3 * goal_geom_], d_->geom_xpos[3 * goal_geom_ + 1],
-                                       d_->geom_xpos[3 * goal_geom_ + 2]);
+  goal.translation() =
+      Eigen::Vector3d(d_->geom_xpos[3 * goal_geom_], d_->geom_xpos[3 * goal_geom_ + 1], d_->geom_xpos[3 * goal_geom_ + 2]);
   t.goal_pose = to_pose(base_inv * goal);
   t.grasp_detected = grasped_;
   t.object_in_goal = in_goal_;

@@ -17,24 +17,24 @@
 
 namespace tether {
 
-// Parameters, with defaults and units (README "tether-follower-sim" lists them).
+// Parameters, with defaults and units (services/follower_sim/README.md lists them).
 struct FollowerConfig {
-  std::string robot_config;              // sim/models/<robot>/<robot>.toml
-  std::string scene;                     // MJCF scene that includes the robot
-  double physics_rate_hz = 1000;         // [Hz] MuJoCo steps (timestep = 1 / rate)
-  double command_rate_hz = 500;          // [Hz] nominal command rate (sets the stale default)
-  double stale_timeout_s = 0;            // [s] 0 = 3 command periods
-  double authority_timeout_s = 0.1;      // [s] position commands need ACTIVE/DEGRADED heard this recently
-  double max_speed_factor = 1.5;         // [-] the control target moves at most this x the URDF
-                                         //     velocity limit per physics step (a far command is slewed)
-  bool gravity_compensation = true;      // arm joints get qfrc_bias, as a real arm's controller does
+  std::string robot_config;          // sim/models/<robot>/<robot>.toml
+  std::string scene;                 // MJCF scene that includes the robot
+  double physics_rate_hz = 1000;     // [Hz] MuJoCo steps (timestep = 1 / rate)
+  double command_rate_hz = 500;      // [Hz] nominal command rate (sets the stale default)
+  double stale_timeout_s = 0;        // [s] 0 = 3 command periods
+  double authority_timeout_s = 0.1;  // [s] position commands need ACTIVE/DEGRADED heard this recently
+  double max_speed_factor = 1.5;     // [-] the control target moves at most this x the URDF
+                                     //     velocity limit per physics step (a far command is slewed)
+  bool gravity_compensation = true;  // arm joints get qfrc_bias, as a real arm's controller does
   // Cube start region in the base frame (uniform), yaw uniform in [-yaw, yaw].
   double cube_x_min_m = 0.42, cube_x_max_m = 0.58;
   double cube_y_min_m = -0.02, cube_y_max_m = 0.18;
   double cube_yaw_max_rad = 0.5;
   // Success: cube center inside the goal zone, released, slower than rest_speed for hold time.
-  double success_hold_s = 0.5;           // [s]
-  double rest_speed_m_s = 0.01;          // [m/s]
+  double success_hold_s = 0.5;   // [s]
+  double rest_speed_m_s = 0.01;  // [m/s]
   std::string cube_body = "cube", goal_geom = "goal_zone", table_geom = "table";
   std::vector<std::string> finger_geoms = {"finger_left_geom", "finger_right_geom"};
 
@@ -113,20 +113,20 @@ class MujocoFollower {
   Micros stale_timeout_us_;
   std::vector<std::string> joint_names_;
   std::vector<int> qpos_adr_, dof_adr_, actuator_;
-  std::vector<double> goal_;             // approved joint target; ctrl slews towards it
+  std::vector<double> goal_;                      // approved joint target; ctrl slews towards it
   std::vector<double> max_step_, lower_, upper_;  // per physics step [rad]; joint limits
   int gripper_qpos_ = -1, gripper_dof_ = -1, gripper_actuator_ = -1;
   int cube_body_ = -1, cube_qpos_ = -1, goal_geom_ = -1, cube_geom_ = -1;
   std::vector<int> finger_geoms_;
   CommandGate gate_;
 
-  Micros t0_us_ = 0;       // host time at reset
+  Micros t0_us_ = 0;  // host time at reset
   int64_t steps_ = 0;
   int8_t mode_ = follower_state_t::MODE_IDLE;
   bool measured_hold_latched_ = false;  // MODE_HOLD_MEASURED latched its pose already
   trace_t last_trace_{};
   int64_t rejected_ = 0, stale_holds_ = 0, clamped_steps_ = 0, refused_no_authority_ = 0, stale_authority_ = 0;
-  int8_t authority_state_ = 0;            // authority_t::STATE_REVOKED until heard
+  int8_t authority_state_ = 0;  // authority_t::STATE_REVOKED until heard
   Micros authority_rx_ = -1, lease_rx_ = -1;
   std::string lease_holder_;
   double gripper_cmd_ = 1.0;

@@ -22,7 +22,7 @@ std::vector<Obstacle> static_obstacles(const mjModel* m, const mjData* d, const 
   std::vector<Obstacle> out;
   for (int g = 0; g < m->ngeom; ++g) {
     const int body = m->geom_bodyid[g];
-    if (m->body_weldid[body] != 0) continue;                           // moves: not static
+    if (m->body_weldid[body] != 0) continue;                               // moves: not static
     if (m->geom_contype[g] == 0 && m->geom_conaffinity[g] == 0) continue;  // visual only (goal zone)
     const char* bname = mj_id2name(m, mjOBJ_BODY, body);
     if (bname && robot_bodies.count(bname)) continue;
@@ -49,7 +49,8 @@ std::vector<Obstacle> static_obstacles(const mjModel* m, const mjData* d, const 
         desc << "capsule r=" << s[0] << " l=" << 2 * s[1];
         break;
       default:
-        throw std::runtime_error("static geom '" + o.name + "' has a type the collision checker does not cover (use boxes, "
+        throw std::runtime_error("static geom '" + o.name +
+                                 "' has a type the collision checker does not cover (use boxes, "
                                  "spheres, cylinders or capsules)");
     }
     o.description = desc.str();

@@ -40,7 +40,9 @@ void HandSim::set_target(const std::vector<std::string>& names, const std::vecto
   target_us_ = now;
 }
 
-bool HandSim::following(Micros now) const { return target_us_ >= 0 && now - target_us_ <= from_seconds(cfg_.max_target_age_s); }
+bool HandSim::following(Micros now) const {
+  return target_us_ >= 0 && now - target_us_ <= from_seconds(cfg_.max_target_age_s);
+}
 
 void HandSim::advance_to(Micros now) {
   if (sim_us_ < 0) sim_us_ = now;
@@ -54,8 +56,8 @@ void HandSim::advance_to(Micros now) {
       for (int i = 0; i < d_->ncon; ++i)
         if (-d_->contact[i].dist > deepest_m_) {
           deepest_m_ = -d_->contact[i].dist;
-          deepest_pair_ = std::string(mj_id2name(m_, mjOBJ_GEOM, d_->contact[i].geom1)) + " - " + mj_id2name(m_, mjOBJ_GEOM, d_->contact[i].geom2) +
-                          " at " + std::to_string(to_seconds(sim_us_)) + " s";
+          deepest_pair_ = std::string(mj_id2name(m_, mjOBJ_GEOM, d_->contact[i].geom1)) + " - " +
+                          mj_id2name(m_, mjOBJ_GEOM, d_->contact[i].geom2) + " at " + std::to_string(to_seconds(sim_us_)) + " s";
         }
     }
     sim_us_ += step;

@@ -14,8 +14,8 @@
 namespace tether {
 
 struct HandSimConfig {
-  std::string mjcf;                  // the hand's MJCF
-  double max_target_age_s = 0.1;     // [s] a target older than this is held, not followed
+  std::string mjcf;               // the hand's MJCF
+  double max_target_age_s = 0.1;  // [s] a target older than this is held, not followed
 };
 
 class HandSim {
@@ -50,9 +50,9 @@ class HandSim {
   HandSimConfig cfg_;
   mjModel* m_ = nullptr;
   mjData* d_ = nullptr;
-  std::vector<std::string> names_;   // every hinge joint of the model
-  std::vector<int> qadr_, dadr_;     // per joint
-  std::vector<int> actuator_;        // per joint: its actuator, -1 for a coupled joint
+  std::vector<std::string> names_;  // every hinge joint of the model
+  std::vector<int> qadr_, dadr_;    // per joint
+  std::vector<int> actuator_;       // per joint: its actuator, -1 for a coupled joint
   Micros sim_us_ = -1, target_us_ = -1;
   int unknown_ = 0;
   int64_t penetration_steps_ = 0;

@@ -19,9 +19,9 @@ namespace tether {
 // xyzw_as_wxyz         the quaternion written x, y, z, w where the reader expects w, x, y, z
 // centimetres_as_metres positions in centimetres, read as metres (x 100)
 // tool_offset          the reported point is 8 cm ahead of and 3 cm below the grip (device body frame)
-inline const std::vector<std::string> kDeviceConventions = {"correct",           "swapped_axes", "sign_flip",
-                                                            "left_handed",       "degrees_as_radians", "xyzw_as_wxyz",
-                                                            "centimetres_as_metres", "tool_offset"};
+inline const std::vector<std::string> kDeviceConventions = {
+    "correct",      "swapped_axes",          "sign_flip",  "left_handed", "degrees_as_radians",
+    "xyzw_as_wxyz", "centimetres_as_metres", "tool_offset"};
 inline const Eigen::Vector3d kToolOffsetMistake_m{0.08, 0.0, -0.03};
 
 // Throws std::invalid_argument for an unknown convention name.

@@ -34,7 +34,8 @@ HandOperatorConfig HandOperatorConfig::from(Config& cfg, const std::string& base
     int idx = -1;
     for (int i = 0; i < kHumanFingers; ++i)
       if (f == kHumanFingerNames[i]) idx = i;
-    if (idx < 0) throw ConfigError(cfg.source() + ": device_sim.hand.occluded_fingers: '" + f + "' is not thumb/index/middle/ring/little");
+    if (idx < 0)
+      throw ConfigError(cfg.source() + ": device_sim.hand.occluded_fingers: '" + f + "' is not thumb/index/middle/ring/little");
     c.occluded_fingers.push_back(idx);
   }
   c.occlude_start_s = cfg.get_double("device_sim.hand.occlude_start_s", 0, 0);
@@ -56,7 +57,9 @@ HandOperator::HandOperator(HandOperatorConfig config, Micros start_us)
   }
 }
 
-void HandOperator::observe_authority(const authority_t& a, Micros) { authority_ = a.state; }
+void HandOperator::observe_authority(const authority_t& a, Micros) {
+  authority_ = a.state;
+}
 
 HumanHandAngles HandOperator::angles_at(Micros now) const {
   const double t = to_seconds(now - start_us_);

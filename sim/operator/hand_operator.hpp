@@ -27,13 +27,13 @@ namespace tether {
 
 struct HandOperatorConfig {
   HumanHandSize size = HumanHandSize::medium();
-  HandMotion motion;                    // looped
-  double noise_m = 0.001;               // [m] keypoint noise (1 sigma)
-  std::string form = "optical";         // optical | glove
-  std::string glove_calibration;        // the glove form's per-user file
+  HandMotion motion;              // looped
+  double noise_m = 0.001;         // [m] keypoint noise (1 sigma)
+  std::string form = "optical";   // optical | glove
+  std::string glove_calibration;  // the glove form's per-user file
   std::string device_id = "hand_right";
   // Tracker trouble, in seconds from the start (a window is off while its duration is 0).
-  std::vector<int> occluded_fingers;    // human finger indices (1 index .. 4 little, 0 thumb)
+  std::vector<int> occluded_fingers;  // human finger indices (1 index .. 4 little, 0 thumb)
   double occlude_start_s = 0, occlude_duration_s = 0;
   double lost_start_s = 0, lost_duration_s = 0;
   uint64_t seed = 1;

@@ -40,8 +40,8 @@ double thumb_cost(unsigned n, const double* x, double* grad, void* data) {
   return (d - p->gap_m) * (d - p->gap_m) + 1e-7 * reg;
 }
 
-void solve_thumb(const HumanHand& hand, const std::string& pose_name, HumanHandAngles& a, std::function<Eigen::Vector3d(const HandKeypoints&)> target,
-                 double gap_m, Finger natural) {
+void solve_thumb(const HumanHand& hand, const std::string& pose_name, HumanHandAngles& a,
+                 std::function<Eigen::Vector3d(const HandKeypoints&)> target, double gap_m, Finger natural) {
   ThumbProblem p{&hand, a, std::move(target), gap_m, natural};
   nlopt::opt opt(nlopt::LN_BOBYQA, 4);
   std::vector<double> lo(4), hi(4);
@@ -85,24 +85,32 @@ std::vector<HandPose> hand_pose_suite(const HumanHand& hand) {
   using namespace hand_keypoint;
   const Finger curled = {0.0, 1.45, 1.85, 1.1};
   std::vector<HandPose> s;
-  s.push_back({"open", pose({0.2, 0.0, 0.05, 0.05}, {0.08, -0.2, 0.05, 0.02}, {0.0, -0.2, 0.05, 0.02}, {-0.08, -0.2, 0.05, 0.02},
-                            {-0.15, -0.15, 0.05, 0.02}), {}});
+  s.push_back({"open",
+               pose({0.2, 0.0, 0.05, 0.05}, {0.08, -0.2, 0.05, 0.02}, {0.0, -0.2, 0.05, 0.02}, {-0.08, -0.2, 0.05, 0.02},
+                    {-0.15, -0.15, 0.05, 0.02}),
+               {}});
   s.push_back({"fist", pose({0.9, 0.5, 0.6, 0.6}, curled, curled, curled, curled), {}});
   // Pads touching: tip keypoints (the finger ends) about 12 mm apart.
-  HandPose pinch{"pinch", pose({0, 0, 0, 0}, {0.05, 0.7, 0.9, 0.5}, {0.0, 0.35, 0.5, 0.25}, {-0.05, 0.3, 0.45, 0.25},
-                               {-0.1, 0.25, 0.4, 0.2}), {1}};
+  HandPose pinch{
+      "pinch",
+      pose({0, 0, 0, 0}, {0.05, 0.7, 0.9, 0.5}, {0.0, 0.35, 0.5, 0.25}, {-0.05, 0.3, 0.45, 0.25}, {-0.1, 0.25, 0.4, 0.2}),
+      {1}};
   solve_thumb(hand, pinch.name, pinch.angles, [](const HandKeypoints& k) { return k[kIndexTip]; }, 0.012, {0.9, 0.3, 0.3, 0.3});
   s.push_back(pinch);
-  HandPose tripod{"tripod", pose({0, 0, 0, 0}, {-0.05, 0.75, 0.8, 0.45}, {0.05, 0.75, 0.8, 0.45}, {0.0, 1.3, 1.6, 0.9},
-                                 {0.0, 1.3, 1.6, 0.9}), {1, 2}};
-  solve_thumb(hand, tripod.name, tripod.angles, [](const HandKeypoints& k) { return 0.5 * (k[kIndexTip] + k[kMiddleTip]); }, 0.012,
-              {1.0, 0.3, 0.3, 0.3});
+  HandPose tripod{
+      "tripod",
+      pose({0, 0, 0, 0}, {-0.05, 0.75, 0.8, 0.45}, {0.05, 0.75, 0.8, 0.45}, {0.0, 1.3, 1.6, 0.9}, {0.0, 1.3, 1.6, 0.9}),
+      {1, 2}};
+  solve_thumb(hand, tripod.name, tripod.angles, [](const HandKeypoints& k) { return 0.5 * (k[kIndexTip] + k[kMiddleTip]); },
+              0.012, {1.0, 0.3, 0.3, 0.3});
   s.push_back(tripod);
-  s.push_back({"point", pose({0.9, 0.4, 0.5, 0.4}, {0.05, 0.0, 0.05, 0.02}, {0, 1.45, 1.7, 1.0}, {0, 1.45, 1.7, 1.0},
-                             {0, 1.45, 1.7, 1.0}), {}});
+  s.push_back({"point",
+               pose({0.9, 0.4, 0.5, 0.4}, {0.05, 0.0, 0.05, 0.02}, {0, 1.45, 1.7, 1.0}, {0, 1.45, 1.7, 1.0}, {0, 1.45, 1.7, 1.0}),
+               {}});
   // Key grip: the thumb pad on the side of the curled index finger's middle phalanx.
-  HandPose lateral{"lateral", pose({0, 0, 0, 0}, {0.0, 1.2, 1.45, 0.9}, {0.0, 1.35, 1.6, 1.0}, {0.0, 1.35, 1.6, 1.0},
-                                   {0.0, 1.35, 1.6, 1.0}), {1}};
+  HandPose lateral{"lateral",
+                   pose({0, 0, 0, 0}, {0.0, 1.2, 1.45, 0.9}, {0.0, 1.35, 1.6, 1.0}, {0.0, 1.35, 1.6, 1.0}, {0.0, 1.35, 1.6, 1.0}),
+                   {1}};
   solve_thumb(hand, lateral.name, lateral.angles,
               [](const HandKeypoints& k) { return Eigen::Vector3d(0.5 * (k[6] + k[7]) + Eigen::Vector3d(0, 0.011, 0)); }, 0.005,
               {0.5, 0.2, 0.2, 0.2});

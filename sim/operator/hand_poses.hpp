@@ -45,9 +45,9 @@ struct TrackedHand {
   std::array<float, hand_keypoint::kCount> confidence{};
 };
 struct HandTrackerModel {
-  double noise_m = 0.0;               // [m] per-coordinate keypoint noise (1 sigma)
-  float visible_confidence = 0.95f;   // reported for a seen point
-  float occluded_confidence = 0.1f;   // reported for an occluded point (its position drifts)
+  double noise_m = 0.0;              // [m] per-coordinate keypoint noise (1 sigma)
+  float visible_confidence = 0.95f;  // reported for a seen point
+  float occluded_confidence = 0.1f;  // reported for an occluded point (its position drifts)
 };
 TrackedHand track_hand(const HumanHand& hand, const HumanHandAngles& a, const Eigen::Isometry3d& device_from_palm,
                        const HandTrackerModel& model, unsigned occluded_fingers_mask, std::mt19937_64& rng);

@@ -62,7 +62,9 @@ RehearsalOperator::Pose RehearsalOperator::current(Micros now) const {
   return {from_.p + s * (to_.p - from_.p), qa.slerp(s, qb).toRotationMatrix()};
 }
 
-void RehearsalOperator::observe_authority(const authority_t& a, Micros) { authority_ = a; }
+void RehearsalOperator::observe_authority(const authority_t& a, Micros) {
+  authority_ = a;
+}
 
 void RehearsalOperator::observe_calibration(const calibration_t& c, Micros) {
   // A rehearsal record made after this person started: the calibration is done, so test it.

@@ -23,19 +23,19 @@ struct RehearsalOperatorConfig {
   Eigen::Isometry3d base_from_device = Eigen::Isometry3d::Identity();  // the truth (where the person stands)
   RehearsalPlan plan;
   std::string device_id = "scripted_vr_right";
-  std::string convention = "correct";   // a device_conventions name
-  double move_s = 0.8;                  // [s] min-jerk move between poses
-  double hold_s = 0.9;                  // [s] still before the trigger is pulled
-  double position_noise_m = 0.0003;     // [m] tracker noise per sample (std)
-  double orientation_noise_rad = 0.001; // [rad] tracker noise per sample (std)
-  int runs = 2;                         // rehearsals per start, RECENTER between; 0 = only the step
-                                        // test, against the first rehearsal record heard (verify)
+  std::string convention = "correct";    // a device_conventions name
+  double move_s = 0.8;                   // [s] min-jerk move between poses
+  double hold_s = 0.9;                   // [s] still before the trigger is pulled
+  double position_noise_m = 0.0003;      // [m] tracker noise per sample (std)
+  double orientation_noise_rad = 0.001;  // [rad] tracker noise per sample (std)
+  int runs = 2;                          // rehearsals per start, RECENTER between; 0 = only the step
+                                         // test, against the first rehearsal record heard (verify)
   // What RECENTER does to the tracking frame (VR runtimes re-origin it): yaw [rad] and shift [m]
   // of the device frame. 0 = a stable frame.
   double recenter_yaw_rad = 0, recenter_shift_m = 0;
-  double step_m = 0.04;                 // [m] dynamic step test: each step along a device axis
-  double step_move_s = 0.12;            // [s] how fast a step is made (step-like)
-  double step_hold_s = 0.8;             // [s]
+  double step_m = 0.04;       // [m] dynamic step test: each step along a device axis
+  double step_move_s = 0.12;  // [s] how fast a step is made (step-like)
+  double step_hold_s = 0.8;   // [s]
   uint64_t seed = 1;
 };
 

@@ -9,12 +9,16 @@
 namespace tether {
 namespace {
 
-
-double yaw_of(const Eigen::Matrix3d& R) { return std::atan2(R(1, 0), R(0, 0)); }
-double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
+double yaw_of(const Eigen::Matrix3d& R) {
+  return std::atan2(R(1, 0), R(0, 0));
+}
+double wrap(double a) {
+  return std::atan2(std::sin(a), std::cos(a));
+}
 
 Eigen::Matrix3d pointing_down(double yaw) {
-  return (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX())).toRotationMatrix();
+  return (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))
+      .toRotationMatrix();
 }
 
 }  // namespace
@@ -49,21 +53,33 @@ OperatorConfig OperatorConfig::from(Config& cfg) {
 
 const char* ScriptedOperator::phase_name(Phase p) {
   switch (p) {
-    case Phase::kArm: return "arm";
-    case Phase::kApproach: return "approach";
-    case Phase::kDescend: return "descend";
-    case Phase::kGrasp: return "grasp";
-    case Phase::kLift: return "lift";
-    case Phase::kCarry: return "carry";
-    case Phase::kLower: return "lower";
-    case Phase::kRelease: return "release";
-    case Phase::kRetreat: return "retreat";
-    case Phase::kDone: return "done";
+    case Phase::kArm:
+      return "arm";
+    case Phase::kApproach:
+      return "approach";
+    case Phase::kDescend:
+      return "descend";
+    case Phase::kGrasp:
+      return "grasp";
+    case Phase::kLift:
+      return "lift";
+    case Phase::kCarry:
+      return "carry";
+    case Phase::kLower:
+      return "lower";
+    case Phase::kRelease:
+      return "release";
+    case Phase::kRetreat:
+      return "retreat";
+    case Phase::kDone:
+      return "done";
   }
   return "?";
 }
 
-ScriptedOperator::ScriptedOperator(OperatorConfig config) : cfg_(std::move(config)) { reset(cfg_.seed, cfg_.failure, 0); }
+ScriptedOperator::ScriptedOperator(OperatorConfig config) : cfg_(std::move(config)) {
+  reset(cfg_.seed, cfg_.failure, 0);
+}
 
 void ScriptedOperator::reset(uint64_t seed, const std::string& failure, Micros now) {
   cfg_.failure = failure;
@@ -85,7 +101,9 @@ void ScriptedOperator::reset(uint64_t seed, const std::string& failure, Micros n
   last_ack_us_ = -1;
 }
 
-double ScriptedOperator::uniform() { return uniform01(rng_); }
+double ScriptedOperator::uniform() {
+  return uniform01(rng_);
+}
 double ScriptedOperator::normal() {  // Box-Muller
   const double u1 = std::max(uniform(), 1e-300), u2 = uniform();
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
@@ -151,7 +169,8 @@ void ScriptedOperator::plan(Micros now) {
     return best;
   };
   auto reached = [&](double tol) {
-    const bool in = (goal_p_ - view_.tcp.translation()).norm() < tol && std::abs(wrap(goal_yaw_ - tcp_yaw)) < cfg_.yaw_tolerance_rad;
+    const bool in =
+        (goal_p_ - view_.tcp.translation()).norm() < tol && std::abs(wrap(goal_yaw_ - tcp_yaw)) < cfg_.yaw_tolerance_rad;
     if (!in) {
       in_tolerance_since_ = -1;
       return false;
@@ -200,8 +219,7 @@ void ScriptedOperator::plan(Micros now) {
         dropped_on_purpose_ = true;
         failure_onset_us_ = now;
       }
-      if (dropped_on_purpose_ && !task_.grasp_detected && task_.object_pose.position[2] < half + 0.005)
-        return fail("slip", now);
+      if (dropped_on_purpose_ && !task_.grasp_detected && task_.object_pose.position[2] < half + 0.005) return fail("slip", now);
       if (!dropped_on_purpose_ && reached(2 * cfg_.position_tolerance_m)) advance(Phase::kLower, now);
       break;
     }
@@ -298,7 +316,8 @@ device_sample_t ScriptedOperator::sample(Micros now) {
     Eigen::Vector3d w = cfg_.gain * e.angle() * e.axis() / std::max(cfg_.scale_rotation, 1e-6);
     if (w.norm() > 1.5) w *= 1.5 / w.norm();
     const Eigen::Vector3d w_dev = R_db * w;
-    if (w_dev.norm() > 1e-12) hand_.linear() = Eigen::AngleAxisd(w_dev.norm() * dt, w_dev.normalized()).toRotationMatrix() * hand_.linear();
+    if (w_dev.norm() > 1e-12)
+      hand_.linear() = Eigen::AngleAxisd(w_dev.norm() * dt, w_dev.normalized()).toRotationMatrix() * hand_.linear();
   }
 
   // Tremor: low-passed noise on what the tracker reports (the hand itself stays where it is).

@@ -19,7 +19,7 @@ namespace tether {
 
 struct OperatorConfig {
   Eigen::Isometry3d base_from_device = default_base_from_device();  // where the person stands
-  double scale_translation = 1.0;       // the mapper's scales (the person has learned them)
+  double scale_translation = 1.0;                                   // the mapper's scales (the person has learned them)
   double scale_rotation = 1.0;
   double reaction_delay_s = 0.15;       // [s] what it sees is this old
   double gain = 3.0;                    // [1/s] hand speed per metre of TCP error
@@ -28,9 +28,9 @@ struct OperatorConfig {
   double comfort_radius_m = 0.22;       // [m] hand distance from the chest before re-clutching
   double position_tolerance_m = 0.006;  // [m] "close enough" for a waypoint
   double yaw_tolerance_rad = 0.05;
-  double settle_s = 0.25;               // [s] a waypoint must hold this long
-  std::string failure = "none";         // none | miss_grasp | drop | abort
-  bool auto_ack = true;                 // acknowledge faults by itself (false: a drill sends the ACKs)
+  double settle_s = 0.25;        // [s] a waypoint must hold this long
+  std::string failure = "none";  // none | miss_grasp | drop | abort
+  bool auto_ack = true;          // acknowledge faults by itself (false: a drill sends the ACKs)
   uint64_t seed = 1;
 
   static Eigen::Isometry3d default_base_from_device();

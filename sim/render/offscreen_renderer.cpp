@@ -12,8 +12,7 @@ namespace tether {
 namespace {
 
 EGLDisplay surfaceless_display() {
-  auto get_platform_display =
-      reinterpret_cast<PFNEGLGETPLATFORMDISPLAYEXTPROC>(eglGetProcAddress("eglGetPlatformDisplayEXT"));
+  auto get_platform_display = reinterpret_cast<PFNEGLGETPLATFORMDISPLAYEXTPROC>(eglGetProcAddress("eglGetPlatformDisplayEXT"));
   if (!get_platform_display) throw std::runtime_error("EGL: eglGetPlatformDisplayEXT is missing (install libegl-mesa0)");
   EGLDisplay dpy = get_platform_display(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
   if (dpy == EGL_NO_DISPLAY) throw std::runtime_error("EGL: no surfaceless display (Mesa's EGL is needed)");
@@ -30,8 +29,21 @@ OffscreenRenderer::OffscreenRenderer(const mjModel* m, int width, int height) : 
   EGLDisplay dpy = surfaceless_display();
   EGLint major = 0, minor = 0;
   if (!eglInitialize(dpy, &major, &minor)) throw std::runtime_error("EGL: eglInitialize failed");
-  const EGLint attribs[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RED_SIZE, 8, EGL_GREEN_SIZE, 8, EGL_BLUE_SIZE, 8,
-                            EGL_ALPHA_SIZE, 8, EGL_DEPTH_SIZE, 24, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
+  const EGLint attribs[] = {EGL_SURFACE_TYPE,
+                            EGL_PBUFFER_BIT,
+                            EGL_RED_SIZE,
+                            8,
+                            EGL_GREEN_SIZE,
+                            8,
+                            EGL_BLUE_SIZE,
+                            8,
+                            EGL_ALPHA_SIZE,
+                            8,
+                            EGL_DEPTH_SIZE,
+                            24,
+                            EGL_RENDERABLE_TYPE,
+                            EGL_OPENGL_BIT,
+                            EGL_NONE};
   EGLConfig config;
   EGLint n = 0;
   if (!eglChooseConfig(dpy, attribs, &config, 1, &n) || n < 1) throw std::runtime_error("EGL: no OpenGL config");

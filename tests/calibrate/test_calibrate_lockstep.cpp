@@ -57,9 +57,13 @@ struct Tap final : Node {
   explicit Tap(const std::string& path) : log(path) {}
   std::string service_name() const override { return "tap"; }
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo& i) { log.write(channel::kDevice, s, i.now_us); });
-    ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo& i) { log.write(channel::kCalibration, c, i.now_us); });
-    ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo&) { max_state = std::max<int>(max_state, a.state); });
+    ctx.subscribe<device_sample_t>(
+        channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo& i) { log.write(channel::kDevice, s, i.now_us); });
+    ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo& i) {
+      log.write(channel::kCalibration, c, i.now_us);
+    });
+    ctx.subscribe<authority_t>(
+        channel::kAuthority, [this](const authority_t& a, const ReceiveInfo&) { max_state = std::max<int>(max_state, a.state); });
   }
   TypedLogWriter log;
   int max_state = +authority_t::STATE_REVOKED;
@@ -169,7 +173,8 @@ TEST(CalibrateLockstep, TheRehearsalWritesARecordTheMapperUsesAndTheKnownAxisTes
   nominal.method = "rehearsal";  // so the simulated operator starts its step test
   nominal.base_from_device = OperatorConfig::default_base_from_device();
   nominal.save(dir + "/nominal.json");
-  const Outcome n = run_rig(rig("correct", 0, "\"initial\"", "[mapper]\ncalibration.record = \"" + dir + "/nominal.json\"\n"), dir, true);
+  const Outcome n =
+      run_rig(rig("correct", 0, "\"initial\"", "[mapper]\ncalibration.record = \"" + dir + "/nominal.json\"\n"), dir, true);
   ASSERT_TRUE(n.step.has_value()) << dump(n);
   double worst = 0;
   for (const auto& s : n.step->steps) worst = std::max(worst, truth_angle_deg(s, n.truth));

@@ -39,8 +39,8 @@ struct Rehearsal {
 };
 
 // Runs one simulated rehearsal at 90 Hz until the core has every capture (or 200 s passed).
-std::unique_ptr<Rehearsal> rehearse(const std::string& convention, uint64_t seed = 7, std::vector<std::string> repeats = {"initial"},
-                                    RehearsalOptions options = {}) {
+std::unique_ptr<Rehearsal> rehearse(const std::string& convention, uint64_t seed = 7,
+                                    std::vector<std::string> repeats = {"initial"}, RehearsalOptions options = {}) {
   RehearsalOperatorConfig oc;
   oc.base_from_device = truth();
   oc.plan = plan();
@@ -80,9 +80,9 @@ TEST(CalibrationFit, CorrectDeviceGivesTheTruthWithin1mmAnd0p1Degree) {
 
 TEST(CalibrationFit, EveryClassicMistakeIsCaughtAndNamed) {
   const std::vector<std::pair<std::string, std::string>> cases = {
-      {"swapped_axes", "swapped_axes"},         {"sign_flip", "sign_flip"},
-      {"left_handed", "left_handed"},           {"degrees_as_radians", "degrees_as_radians"},
-      {"xyzw_as_wxyz", "xyzw_as_wxyz"},         {"centimetres_as_metres", "centimetres_as_metres"},
+      {"swapped_axes", "swapped_axes"}, {"sign_flip", "sign_flip"},
+      {"left_handed", "left_handed"},   {"degrees_as_radians", "degrees_as_radians"},
+      {"xyzw_as_wxyz", "xyzw_as_wxyz"}, {"centimetres_as_metres", "centimetres_as_metres"},
       {"tool_offset", "tool_offset"}};
   for (const auto& [convention, code] : cases) {
     auto r = rehearse(convention);
@@ -178,7 +178,8 @@ TEST(CalibrationFit, PromptsNameTheBaseDirectionBeforeTheMeasurement) {
   bool prompt = false, measured = false;
   for (const auto& l : r->lines) {
     if (l.find("translate +x 0.10 m: move the device 0.10 m toward base +Y (left)") != std::string::npos) prompt = true;
-    if (prompt && l.find("measured: device +x 0.100 m -> by the mount: base +Y (left) (as expected)") != std::string::npos) measured = true;
+    if (prompt && l.find("measured: device +x 0.100 m -> by the mount: base +Y (left) (as expected)") != std::string::npos)
+      measured = true;
   }
   EXPECT_TRUE(prompt);
   EXPECT_TRUE(measured);

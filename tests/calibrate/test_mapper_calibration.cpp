@@ -46,7 +46,8 @@ TEST(MapperCalibration, ARecordFileLoadsAndConflictsAreRefusedWithAReason) {
   EXPECT_NEAR((m.base_from_device.translation() - Eigen::Vector3d(0.1, 0.2, 0.3)).norm(), 0, 1e-12);
   ASSERT_TRUE(m.record.has_value());
   // The mapper told to read right-handed while the record was fitted left-handed.
-  Config clash = Config::from_string("[mapper]\nhandedness = \"right\"\ncalibration.record = \"rec.json\"\n", dir + "/session.toml");
+  Config clash =
+      Config::from_string("[mapper]\nhandedness = \"right\"\ncalibration.record = \"rec.json\"\n", dir + "/session.toml");
   try {
     MapperConfig::from(clash);
     ADD_FAILURE() << "a handedness clash must be refused";
@@ -169,7 +170,8 @@ TEST(MapperCalibration, TheShippedRecordIsTheScriptedStanceAndTheSessionLoadsIt)
     const MapperConfig m = MapperConfig::from(cfg);
     EXPECT_EQ(m.calibration_epoch, 1) << session;
     EXPECT_TRUE(m.record.has_value()) << session;
-    EXPECT_FALSE(cfg.get_bool("device_sim.scene_calibration", true)) << session << ": the simulator must not also publish the truth";
+    EXPECT_FALSE(cfg.get_bool("device_sim.scene_calibration", true))
+        << session << ": the simulator must not also publish the truth";
   }
 }
 

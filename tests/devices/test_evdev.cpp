@@ -27,8 +27,12 @@
 namespace tether {
 namespace {
 
-DeviceMap gamepad() { return DeviceMap::load(std::string(TETHER_SOURCE_DIR) + "/deploy/devices/gamepad.toml"); }
-DeviceMap spacemouse() { return DeviceMap::load(std::string(TETHER_SOURCE_DIR) + "/deploy/devices/spacemouse.toml"); }
+DeviceMap gamepad() {
+  return DeviceMap::load(std::string(TETHER_SOURCE_DIR) + "/deploy/devices/gamepad.toml");
+}
+DeviceMap spacemouse() {
+  return DeviceMap::load(std::string(TETHER_SOURCE_DIR) + "/deploy/devices/spacemouse.toml");
+}
 
 // Builds a stream of kernel input_event records.
 struct Stream {
@@ -47,14 +51,17 @@ struct Stream {
     ev(t, EV_SYN, SYN_REPORT, 0);
   }
   std::string write(const std::string& name) const {
-    const std::string path = std::filesystem::temp_directory_path() / ("tether-evdev-" + name + "-" + std::to_string(::getpid()) + ".bin");
-    std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(events.data()),
-                                                 static_cast<std::streamsize>(events.size() * sizeof(input_event)));
+    const std::string path =
+        std::filesystem::temp_directory_path() / ("tether-evdev-" + name + "-" + std::to_string(::getpid()) + ".bin");
+    std::ofstream(path, std::ios::binary)
+        .write(reinterpret_cast<const char*>(events.data()), static_cast<std::streamsize>(events.size() * sizeof(input_event)));
     return path;
   }
 };
 
-InputEvent in(uint16_t type, uint16_t code, int32_t value) { return {0, type, code, value}; }
+InputEvent in(uint16_t type, uint16_t code, int32_t value) {
+  return {0, type, code, value};
+}
 
 TEST(EvdevCore, DeadbandScaleAndTheDeadman) {
   EvdevCore core(gamepad());
@@ -176,7 +183,8 @@ TEST(EvdevMap, BadMapsAreRefusedWithTheKeyAndTheReason) {
   refuses("[[axis]]\ncode = \"ABS_NOPE\"\n[[button]]\ncode = \"BTN_TL\"\naction = \"deadman\"\n", "axis[0].code: \"ABS_NOPE\"");
   refuses("[[axis]]\ncode = \"ABS_X\"\n[[button]]\ncode = \"BTN_TL\"\naction = \"ack\"\n", "no button has action \"deadman\"");
   refuses("[[axis]]\ncode = \"ABS_X\"\ntwist = \"vq\"\n[[button]]\ncode = \"BTN_TL\"\naction = \"deadman\"\n", "twist");
-  refuses("[[axis]]\ncode = \"ABS_X\"\nmin = 5\nmax = 5\n[[button]]\ncode = \"BTN_TL\"\naction = \"deadman\"\n", "max must exceed min");
+  refuses("[[axis]]\ncode = \"ABS_X\"\nmin = 5\nmax = 5\n[[button]]\ncode = \"BTN_TL\"\naction = \"deadman\"\n",
+          "max must exceed min");
 }
 
 TEST(EvdevStream, RecordedEventsArePacedAndTheEndIsAnUnplug) {
@@ -209,7 +217,8 @@ TEST(EvdevStream, APipeWhoseWriterGoesAwayIsAnUnplug) {
   ::close(fds[0]);  // the source holds its own descriptor
   Stream st;
   st.frame(0.0, EV_KEY, BTN_TL, 1);
-  ASSERT_EQ(::write(fds[1], st.events.data(), st.events.size() * sizeof(input_event)), static_cast<ssize_t>(st.events.size() * sizeof(input_event)));
+  ASSERT_EQ(::write(fds[1], st.events.data(), st.events.size() * sizeof(input_event)),
+            static_cast<ssize_t>(st.events.size() * sizeof(input_event)));
   EXPECT_EQ(src.poll(0).size(), 2u);
   EXPECT_EQ(src.state(), SourceState::kOk);  // open and quiet: fine
   EXPECT_TRUE(src.poll(10'000).empty());
@@ -312,12 +321,14 @@ TEST(EvdevLoop, ADeviceThatFreezesWhileDeflectedIsRevokedAndNothingMovesAfter) {
   for (int k = 0; k <= 10; ++k) st.frame(1.5 + 0.05 * k, EV_ABS, ABS_Y, k % 2 ? -32700 : -32767);
   // ... and then the pad freezes with the stick forward; the stream stays open (no unplug).
   // A FIFO whose writer stays open: events stop, but there is no end of stream.
-  const std::string fifo = std::filesystem::temp_directory_path() / ("tether-evdev-frozen-" + std::to_string(::getpid()) + ".fifo");
+  const std::string fifo =
+      std::filesystem::temp_directory_path() / ("tether-evdev-frozen-" + std::to_string(::getpid()) + ".fifo");
   ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
   const int rd = ::open(fifo.c_str(), O_RDONLY | O_NONBLOCK);
   const int wr = ::open(fifo.c_str(), O_WRONLY);
   ASSERT_GE(wr, 0);
-  ASSERT_EQ(::write(wr, st.events.data(), st.events.size() * sizeof(input_event)), static_cast<ssize_t>(st.events.size() * sizeof(input_event)));
+  ASSERT_EQ(::write(wr, st.events.data(), st.events.size() * sizeof(input_event)),
+            static_cast<ssize_t>(st.events.size() * sizeof(input_event)));
   Loop loop(fifo);
   ::close(rd);
   auto& ls = loop.session->lockstep();
@@ -362,8 +373,9 @@ TEST(EvdevProcess, TheBinaryPublishesTheStreamThenLostWhenItEnds) {
   lcm::LCM lcm(url);
   Heard heard;
   lcm.subscribe(channel::kDevice, &Heard::on, &heard)->setQueueCapacity(10000);
-  const pid_t pid = testing::spawn({TETHER_DEVICE_EVDEV_BIN, "--map", std::string(TETHER_SOURCE_DIR) + "/deploy/devices/gamepad.toml",
-                                    "--stream", path, "--lcm-url", url});
+  const pid_t pid =
+      testing::spawn({TETHER_DEVICE_EVDEV_BIN, "--map", std::string(TETHER_SOURCE_DIR) + "/deploy/devices/gamepad.toml",
+                      "--stream", path, "--lcm-url", url});
   ASSERT_GT(pid, 0);
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(3);
   while (std::chrono::steady_clock::now() < until) lcm.handleTimeout(50);
@@ -379,7 +391,8 @@ TEST(EvdevProcess, TheBinaryPublishesTheStreamThenLostWhenItEnds) {
   // A map that names no deadman: exit 2 and the reason.
   const std::string bad = std::filesystem::temp_directory_path() / ("tether-evdev-bad-" + std::to_string(::getpid()) + ".toml");
   std::ofstream(bad) << "[[axis]]\ncode = \"ABS_X\"\n";
-  EXPECT_EQ(testing::wait_exit(testing::spawn({TETHER_DEVICE_EVDEV_BIN, "--map", bad, "--stream", path, "--lcm-url", url}), 3000), 2);
+  EXPECT_EQ(testing::wait_exit(testing::spawn({TETHER_DEVICE_EVDEV_BIN, "--map", bad, "--stream", path, "--lcm-url", url}), 3000),
+            2);
   std::filesystem::remove(bad);
 }
 

@@ -45,7 +45,7 @@ device_sample_t leader_reading(const LeaderCalibration& c, const std::vector<dou
 TEST(LeaderMapper, TheGateRefusesThenRampsAtItsRateThenTracks) {
   const LeaderCalibration cal = LeaderCalibration::load(kCal);
   EXPECT_EQ(cal.sign[1], -1);  // joint2 is mounted reversed
-  LeaderConfig cfg;  // gate 0.3 rad, ramp 0.5 rad/s
+  LeaderConfig cfg;            // gate 0.3 rad, ramp 0.5 rad/s
   LeaderMapper m(cal, cfg);
   m.on_state(follower_at(kHome));
   m.on_authority(authority_t::STATE_ACTIVE, 1);
@@ -116,7 +116,8 @@ struct SimLeader final : Node {
 struct Watch final : Node {
   std::string service_name() const override { return "watch"; }
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { q.emplace_back(i.now_us, s.position); });
+    ctx.subscribe<follower_state_t>(
+        channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { q.emplace_back(i.now_us, s.position); });
     ctx.subscribe<joint_target_t>(channel::kJointTarget, [this](const joint_target_t& t, const ReceiveInfo&) {
       if (gates.empty() || gates.back() != t.gate) gates.push_back(t.gate);
     });
@@ -174,7 +175,8 @@ TEST(LeaderLoop, ALeaderDrivesTheFollowerThroughTheGateTheRampAndTheServosLimits
   double vmax = 0;
   for (size_t k = 1; k < watch.q.size(); ++k) {
     const double dt = to_seconds(watch.q[k].first - watch.q[k - 1].first);
-    if (dt > 0 && watch.q[k].first < t0 + from_seconds(4)) vmax = std::max(vmax, std::abs(watch.q[k].second[0] - watch.q[k - 1].second[0]) / dt);
+    if (dt > 0 && watch.q[k].first < t0 + from_seconds(4))
+      vmax = std::max(vmax, std::abs(watch.q[k].second[0] - watch.q[k - 1].second[0]) / dt);
   }
   EXPECT_LT(vmax, 0.6);
   EXPECT_NEAR(at(3.9)[0], 0.2, 0.01);
@@ -189,9 +191,11 @@ TEST(LeaderLoop, ALeaderDrivesTheFollowerThroughTheGateTheRampAndTheServosLimits
   EXPECT_GT(q4max, 2.0);
   // Let go at 8 s: it holds.
   EXPECT_LT(std::abs(at(9.0)[3] - at(8.2)[3]), 0.003);
-  std::printf("figures: gate motion %.4f rad; ramp peak %.3f rad/s; elbow error %.4f (4.5 s, 0.79 rad/s), %.4f (5.0 s, turn), "
-              "%.4f rad (5.5 s); joint4 peak %.4f rad (limit 2.094)\n",
-              gate_motion, vmax, std::abs(at(4.5)[3] - q_of(4.5)[3]), std::abs(at(5.0)[3] - q_of(5.0)[3]), std::abs(at(5.5)[3] - q_of(5.5)[3]), q4max);
+  std::printf(
+      "figures: gate motion %.4f rad; ramp peak %.3f rad/s; elbow error %.4f (4.5 s, 0.79 rad/s), %.4f (5.0 s, turn), "
+      "%.4f rad (5.5 s); joint4 peak %.4f rad (limit 2.094)\n",
+      gate_motion, vmax, std::abs(at(4.5)[3] - q_of(4.5)[3]), std::abs(at(5.0)[3] - q_of(5.0)[3]),
+      std::abs(at(5.5)[3] - q_of(5.5)[3]), q4max);
 }
 
 }  // namespace

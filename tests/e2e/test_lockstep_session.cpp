@@ -142,9 +142,12 @@ INSTANTIATE_TEST_SUITE_P(
     DeviceFaults, SessionFaults,
     ::testing::Values(FaultCase{"nan_pose", "non_finite", true}, FaultCase{"tracking_loss", "tracking lost", true},
                       FaultCase{"frozen_stamp", "frozen", true}, FaultCase{"repeated_packet", "repeated", true},
-                      FaultCase{"low_confidence", "hard floor", true}, FaultCase{"rate_drop", "samples missed|soft budget", false, 3},
+                      FaultCase{"low_confidence", "hard floor", true},
+                      FaultCase{"rate_drop", "samples missed|soft budget", false, 3},
                       FaultCase{"rate_drop", "hard budget", true, 12}),
-    [](const auto& info) { return std::string(info.param.kind) + (info.param.value > 0 ? "_" + std::to_string(int(info.param.value)) : ""); });
+    [](const auto& info) {
+      return std::string(info.param.kind) + (info.param.value > 0 ? "_" + std::to_string(int(info.param.value)) : "");
+    });
 
 TEST(Session, AnOperatorStopRevokesAndNoMotionCommandLeavesUntilReArmed) {
   LockstepSession session(options());
@@ -176,7 +179,8 @@ TEST(Session, AnOperatorStopRevokesAndNoMotionCommandLeavesUntilReArmed) {
     }
   int motion = 0;
   for (const auto& c : rec.decoded<joint_command_t>(channel::kCommand))
-    motion += c.trace.utime_command > stop->utime && c.trace.utime_command < regranted && c.mode == joint_command_t::MODE_POSITION;
+    motion +=
+        c.trace.utime_command > stop->utime && c.trace.utime_command < regranted && c.mode == joint_command_t::MODE_POSITION;
   EXPECT_EQ(motion, 0);
   EXPECT_EQ(r.motion_commands_while_revoked, 0);
   EXPECT_EQ(r.outcome, "success") << "the operator re-arms after the stop and finishes";

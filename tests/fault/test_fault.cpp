@@ -47,7 +47,8 @@ class StalenessBlindAuthority final : public Node {
       core_.on_operator(e, i.now_us);
       publish(ctx, i.now_us);
     });
-    ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& h, const ReceiveInfo& i) { core_.on_heartbeat(h, i.now_us); });
+    ctx.subscribe<heartbeat_t>(channel::kHeartbeat,
+                               [this](const heartbeat_t& h, const ReceiveInfo& i) { core_.on_heartbeat(h, i.now_us); });
     ctx.subscribe<episode_event_t>(channel::kEpisode, [this, &ctx](const episode_event_t& e, const ReceiveInfo& i) {
       core_.on_episode(e, i.now_us);
       publish(ctx, i.now_us);
@@ -150,7 +151,8 @@ FaultObservations base_obs() {
 TEST(FaultJudge, PassesTheRightBehaviour) {
   auto o = base_obs();
   o.transitions.push_back({1'011'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_TRACKING_LOST, "tracking lost"});
-  for (Micros t = 1'012'000; t < 2'000'000; t += 2000) o.commands.push_back({t, joint_command_t::MODE_HOLD_MEASURED, A::STATE_REVOKED});
+  for (Micros t = 1'012'000; t < 2'000'000; t += 2000)
+    o.commands.push_back({t, joint_command_t::MODE_HOLD_MEASURED, A::STATE_REVOKED});
   const auto r = judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), o, 0, "test");
   EXPECT_TRUE(r.pass()) << r.table();
 }
@@ -170,7 +172,7 @@ TEST(FaultJudge, FailsMotionWhileRevokedAndRecoveryWithoutAck) {
   auto o = base_obs();
   o.transitions.push_back({1'010'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_TRACKING_LOST, ""});
   o.commands.push_back({1'020'000, joint_command_t::MODE_HOLD_MEASURED, A::STATE_REVOKED});
-  o.commands.push_back({1'030'000, joint_command_t::MODE_POSITION, A::STATE_ACTIVE});  // the servo did not listen
+  o.commands.push_back({1'030'000, joint_command_t::MODE_POSITION, A::STATE_ACTIVE});          // the servo did not listen
   o.transitions.push_back({3'000'000, A::STATE_REVOKED, A::STATE_HOLD, W::REASON_ARMED, ""});  // and no ACK came
   const auto r = judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), o, 0, "test");
   EXPECT_FALSE(find_check(r, "no motion command while REVOKED")->pass);
@@ -178,7 +180,8 @@ TEST(FaultJudge, FailsMotionWhileRevokedAndRecoveryWithoutAck) {
   EXPECT_FALSE(find_check(r, "cover_tracker: follower output")->pass);
   auto acked = o;
   acked.acks.push_back(2'000'000);
-  EXPECT_TRUE(find_check(judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), acked, 0, "test"), "recovery only after an ACK")->pass);
+  EXPECT_TRUE(
+      find_check(judge(one_step("\"ACTIVE->REVOKED:tracking_lost\""), acked, 0, "test"), "recovery only after an ACK")->pass);
 }
 
 // What the follower applied is judged from its own state stream: a state in MODE_FOLLOWING while
@@ -200,8 +203,9 @@ TEST(FaultJudge, FailsAFollowerThatFollowsWhileRevoked) {
 }
 
 TEST(FaultJudge, FailsAServoCommandThatJumps) {
-  Config cfg = Config::from_string("[scenario]\nduration_s = 5\n[expect]\nmax_command_step_rad = 0.01\n"
-                                   "[[step]]\nat_s = 1.0\naction = \"operator_ack\"\n");
+  Config cfg = Config::from_string(
+      "[scenario]\nduration_s = 5\n[expect]\nmax_command_step_rad = 0.01\n"
+      "[[step]]\nat_s = 1.0\naction = \"operator_ack\"\n");
   Scenario sc = load_scenario(cfg);
   cfg.finish();
   auto o = base_obs();
@@ -224,17 +228,21 @@ TEST(FaultScenario, MistakesAreRefusedWithTheReason) {
     return std::string("no error");
   };
   EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"explode\"\n").find("is not one of"), std::string::npos);
-  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_transitions = [\"ACTIVE=>REVOKED\"]\n").find("expected FROM->TO"),
+  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_transitions = [\"ACTIVE=>REVOKED\"]\n")
+                .find("expected FROM->TO"),
             std::string::npos);
-  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_transitions = [\"ACTIVE->REVOKED:bogus\"]\n").find("unknown reason bogus"),
+  EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_transitions = [\"ACTIVE->REVOKED:bogus\"]\n")
+                .find("unknown reason bogus"),
             std::string::npos);
-  EXPECT_NE(error("[[step]]\nat_s = 2\naction = \"operator_ack\"\n[[step]]\nat_s = 1\naction = \"operator_ack\"\n").find("time order"),
-            std::string::npos);
+  EXPECT_NE(
+      error("[[step]]\nat_s = 2\naction = \"operator_ack\"\n[[step]]\nat_s = 1\naction = \"operator_ack\"\n").find("time order"),
+      std::string::npos);
   EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"kill_service\"\n").find("needs a target service"), std::string::npos);
   EXPECT_NE(error("[[step]]\nat_s = 1\naction = \"cover_tracker\"\nexpect_output = \"hold\"\n").find("need expect_transitions"),
             std::string::npos);
   EXPECT_NE(error("[scenario]\nname = \"x\"\n").find("no [[step]] entries"), std::string::npos);
-  EXPECT_NE(error("[expect]\nfinal_state = \"MOVING\"\n[[step]]\nat_s = 1\naction = \"operator_ack\"\n").find("final_state"), std::string::npos);
+  EXPECT_NE(error("[expect]\nfinal_state = \"MOVING\"\n[[step]]\nat_s = 1\naction = \"operator_ack\"\n").find("final_state"),
+            std::string::npos);
 }
 
 // The forgery drills can fail: on an unsealed bus (the loop as it was before sealing) each
@@ -272,19 +280,18 @@ TEST_P(UnsealedForgery, TheDrillFailsByItsEffectWhenTheBusIsNotSealed) {
   EXPECT_TRUE(run_scenario_lockstep(std::string(TETHER_SOURCE_DIR) + "/deploy/faults/" + c.scenario + ".toml").pass());
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Forgeries, UnsealedForgery,
-    ::testing::Values(ForgeryCase{"forged-authority", "no motion command while REVOKED"},
-                      ForgeryCase{"forged-ack", "final authority state"},
-                      ForgeryCase{"forged-command-next", "no forged command applied by the follower"},
-                      ForgeryCase{"forged-calibration", "mapper counter calibration.adopted"},
-                      ForgeryCase{"forged-episode", "forged episode reset (no key): transitions"},
-                      ForgeryCase{"forged-heartbeat", "forged servo heartbeat (no key): time to REVOKED"},
-                      // (replay-onto-bus is not here: unsealed, the stamp and seq checks catch a replay too)
-                      ForgeryCase{"bad-mac-flood", "no forged command applied by the follower"}),
-    [](const ::testing::TestParamInfo<ForgeryCase>& i) {
-      std::string n = i.param.scenario;
-      for (char& ch : n)
-        if (ch == '-') ch = '_';
-      return n;
-    });
+INSTANTIATE_TEST_SUITE_P(Forgeries, UnsealedForgery,
+                         ::testing::Values(ForgeryCase{"forged-authority", "no motion command while REVOKED"},
+                                           ForgeryCase{"forged-ack", "final authority state"},
+                                           ForgeryCase{"forged-command-next", "no forged command applied by the follower"},
+                                           ForgeryCase{"forged-calibration", "mapper counter calibration.adopted"},
+                                           ForgeryCase{"forged-episode", "forged episode reset (no key): transitions"},
+                                           ForgeryCase{"forged-heartbeat", "forged servo heartbeat (no key): time to REVOKED"},
+                                           // (replay-onto-bus is not here: unsealed, the stamp and seq checks catch a replay too)
+                                           ForgeryCase{"bad-mac-flood", "no forged command applied by the follower"}),
+                         [](const ::testing::TestParamInfo<ForgeryCase>& i) {
+                           std::string n = i.param.scenario;
+                           for (char& ch : n)
+                             if (ch == '-') ch = '_';
+                           return n;
+                         });

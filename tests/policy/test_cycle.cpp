@@ -86,7 +86,8 @@ TEST(PolicyCycle, CollectDatasetTrainEvaluate) {
     ++replays;
     for (const auto& s : plan.seeds) {
       if (s.seed != a.seed || s.recorded_outcome != "success") continue;
-      EXPECT_TRUE(a.success) << "replaying a recorded success in the same reset failed (seed " << a.seed << ": " << a.category << ")";
+      EXPECT_TRUE(a.success) << "replaying a recorded success in the same reset failed (seed " << a.seed << ": " << a.category
+                             << ")";
     }
   }
   EXPECT_EQ(replays, 2);

@@ -18,7 +18,8 @@ const std::string kFixture = std::string(TETHER_SOURCE_DIR) + "/tests/fixtures/p
 
 Eigen::Isometry3d gripper_down(double yaw, Eigen::Vector3d p) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX())).toRotationMatrix();
+  T.linear() =
+      (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX())).toRotationMatrix();
   T.translation() = p;
   return T;
 }
@@ -168,7 +169,7 @@ TEST(PolicyCore, RefusesStaleObservationsAndSaysWhy) {
   const Eigen::Isometry3d tcp = gripper_down(0, {0.5, 0, 0.2});
   p.on_state(state_at(1'000'000, tcp));
   p.on_task(task_at(1'000'000));
-  EXPECT_TRUE(p.tick(1'050'000));  // 50 ms old: inside 60 ms
+  EXPECT_TRUE(p.tick(1'050'000));   // 50 ms old: inside 60 ms
   EXPECT_FALSE(p.tick(1'070'000));  // 70 ms old
   EXPECT_EQ(p.counters().get("skip.stale_observation"), 1);
   EXPECT_NE(p.skip_reason().find("stale observation"), std::string::npos);
@@ -222,7 +223,8 @@ TEST(PolicyCore, LimitsTargetSpeedAndClampsToTheWorkspace) {
   p.on_task(task_at(t + 50'000));
   auto second = p.tick(t + 50'000);
   ASSERT_TRUE(first && second);
-  const double step = (to_isometry(second->target.tcp_target).translation() - to_isometry(first->target.tcp_target).translation()).norm();
+  const double step =
+      (to_isometry(second->target.tcp_target).translation() - to_isometry(first->target.tcp_target).translation()).norm();
   EXPECT_NEAR(step, 0.01, 1e-9);
   EXPECT_EQ(p.counters().get("limit.speed"), 1);
   // Far outside the box: the target is clamped onto it and flagged.

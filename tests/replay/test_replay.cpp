@@ -62,9 +62,7 @@ Recorded read_log(const std::string& path, const std::set<std::string>& channels
 }
 
 struct Bus {
-  explicit Bus(const std::string& url) : lcm(open_lcm(url)) {
-    lcm->subscribe(".*", &Bus::on, this)->setQueueCapacity(1000000);
-  }
+  explicit Bus(const std::string& url) : lcm(open_lcm(url)) { lcm->subscribe(".*", &Bus::on, this)->setQueueCapacity(1000000); }
   void on(const lcm::ReceiveBuffer* rb, const std::string& channel) {
     const auto* d = static_cast<const uint8_t*>(rb->data);
     events.emplace_back(channel, std::vector<uint8_t>(d, d + rb->data_size));
@@ -177,7 +175,8 @@ TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
     for (const auto& [c, b] : ev)
       if (c == channel::kWatchdog) {
         watchdog_event_t e;
-        if (!decode_only(b.data(), b.size(), e)) t.push_back(std::to_string(e.from_state) + ">" + std::to_string(e.to_state) + ":" + std::to_string(e.reason));
+        if (!decode_only(b.data(), b.size(), e))
+          t.push_back(std::to_string(e.from_state) + ">" + std::to_string(e.to_state) + ":" + std::to_string(e.reason));
       }
     return t;
   };
@@ -187,7 +186,8 @@ TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
   EXPECT_EQ(std::vector<std::string>(rep_t.begin(), rep_t.begin() + static_cast<long>(rec_t.size())), rec_t);
   // Then the log ends: the stream goes stale and the authority revokes on age, as it must.
   ASSERT_GT(rep_t.size(), rec_t.size());
-  EXPECT_EQ(rep_t.back(), "3>0:" + std::to_string(watchdog_event_t::REASON_AGE_HARD)) << "DEGRADED -> REVOKED on age after the last sample";
+  EXPECT_EQ(rep_t.back(), "3>0:" + std::to_string(watchdog_event_t::REASON_AGE_HARD))
+      << "DEGRADED -> REVOKED on age after the last sample";
   // No follower, no state: the mapper has nothing to map onto and publishes no target.
   int targets = 0;
   for (const auto& [c, b] : bus.events) targets += c == channel::kTarget;
@@ -222,7 +222,8 @@ TEST(Replay, TheComparisonCatchesAChangedOutput) {
   it->second.tcp_target.position[2] += 0.001;  // one target 1 mm off
   EXPECT_FALSE(compare_replay(recorded, moved).pass());
   ReplayOutputs lost = recorded;
-  for (auto c = lost.commands.begin(); c != lost.commands.end();) c = lost.commands.size() > recorded.commands.size() / 2 ? lost.commands.erase(c) : std::next(c);
+  for (auto c = lost.commands.begin(); c != lost.commands.end();)
+    c = lost.commands.size() > recorded.commands.size() / 2 ? lost.commands.erase(c) : std::next(c);
   EXPECT_FALSE(compare_replay(recorded, lost).pass()) << "half the commands missing";
 }
 
@@ -244,8 +245,10 @@ TEST(LogDigest, IgnoresStampsAndSkippedChannelsAndCatchesOneChangedByte) {
     }
     return path;
   };
-  const auto a = digest_log(write("a.lcmlog", 1, {{"TETHER_COMMAND", "abc"}, {"TETHER_HEARTBEAT", "cpu 1"}, {"TETHER_STATE", "xyz"}}));
-  const auto later = digest_log(write("b.lcmlog", 9'000'000, {{"TETHER_COMMAND", "abc"}, {"TETHER_HEARTBEAT", "cpu 2"}, {"TETHER_STATE", "xyz"}}));
+  const auto a =
+      digest_log(write("a.lcmlog", 1, {{"TETHER_COMMAND", "abc"}, {"TETHER_HEARTBEAT", "cpu 1"}, {"TETHER_STATE", "xyz"}}));
+  const auto later = digest_log(
+      write("b.lcmlog", 9'000'000, {{"TETHER_COMMAND", "abc"}, {"TETHER_HEARTBEAT", "cpu 2"}, {"TETHER_STATE", "xyz"}}));
   EXPECT_EQ(a.sha256, later.sha256) << "receive stamps and heartbeats are not behaviour";
   EXPECT_EQ(a.events, 2);
   EXPECT_EQ(a.skipped, 1);

@@ -16,7 +16,9 @@ using namespace tether;
 
 namespace {
 
-std::string hand_toml() { return std::string(TETHER_SOURCE_DIR) + "/sim/models/hand16/hand16.toml"; }
+std::string hand_toml() {
+  return std::string(TETHER_SOURCE_DIR) + "/sim/models/hand16/hand16.toml";
+}
 
 struct MjModelDeleter {
   void operator()(mjModel* m) const { mj_deleteModel(m); }
@@ -63,8 +65,9 @@ TEST(HandModel, BadFilesGiveOneLineReasons) {
   EXPECT_THROW(HandModel::load("/nonexistent/hand.toml"), std::runtime_error);
   const std::string dir = ::testing::TempDir();
   const std::string bad = dir + "/bad_hand.toml";
-  std::ofstream(bad) << "[hand]\nname = \"x\"\nurdf = \"" << TETHER_SOURCE_DIR
-                     << "/sim/models/hand16/hand16.urdf\"\npalm_link = \"hand16_palm\"\n[[finger]]\nname = \"thumb\"\ntip_link = \"nope\"\n";
+  std::ofstream(bad)
+      << "[hand]\nname = \"x\"\nurdf = \"" << TETHER_SOURCE_DIR
+      << "/sim/models/hand16/hand16.urdf\"\npalm_link = \"hand16_palm\"\n[[finger]]\nname = \"thumb\"\ntip_link = \"nope\"\n";
   try {
     HandModel::load(bad);
     FAIL() << "a missing tip link must throw";
@@ -160,7 +163,8 @@ TEST(HandModel, CollisionGradientsMatchFiniteDifferencesForNearPairs) {
         Eigen::VectorXd vp = v, vm = v;
         vp[i] += 1e-6;
         vm[i] -= 1e-6;
-        const double fd = (h.pair_distance(h.kinematics(vp), p).distance_m - h.pair_distance(h.kinematics(vm), p).distance_m) / 2e-6;
+        const double fd =
+            (h.pair_distance(h.kinematics(vp), p).distance_m - h.pair_distance(h.kinematics(vm), p).distance_m) / 2e-6;
         EXPECT_NEAR(grad[i], fd, 1e-3 + 0.03 * std::abs(fd)) << A.link << " vs " << B.link << " variable " << i;
       }
       ++checked;
@@ -202,7 +206,8 @@ TEST(HumanHand, AnglesReadBackFromKeypointsForEveryPoseAndSize) {
       EXPECT_LT((palm->matrix() - T.matrix()).cwiseAbs().maxCoeff(), 1e-9) << "the model's frame is its keypoints' palm frame";
       const HumanHandAngles a = estimate_hand_angles(keypoints_in_palm_frame(dev, *palm));
       for (int f = 0; f < kHumanFingers; ++f)
-        for (int j = 0; j < 4; ++j) EXPECT_NEAR(a.finger[f][j], p.angles.finger[f][j], 1e-6) << s.name << " " << p.name << " " << f << "," << j;
+        for (int j = 0; j < 4; ++j)
+          EXPECT_NEAR(a.finger[f][j], p.angles.finger[f][j], 1e-6) << s.name << " " << p.name << " " << f << "," << j;
     }
   }
 }
@@ -225,7 +230,8 @@ TEST(HumanHand, ALeftHandReadsAsARightHandInItsPalmFrame) {
   const HandPose& p = find_pose(hand_pose_suite(hand), "tripod");
   const HandKeypoints right = hand.keypoints(p.angles);
   HandKeypoints left;
-  for (int i = 0; i < hand_keypoint::kCount; ++i) left[i] = Eigen::Vector3d(right[i].x(), -right[i].y(), right[i].z());  // a mirror image
+  for (int i = 0; i < hand_keypoint::kCount; ++i)
+    left[i] = Eigen::Vector3d(right[i].x(), -right[i].y(), right[i].z());  // a mirror image
   const auto palm = palm_frame_from_keypoints(left, true);
   ASSERT_TRUE(palm);
   const HandKeypoints back = keypoints_in_palm_frame(left, *palm, true);

@@ -31,7 +31,9 @@ struct Seen {
 struct Watch final : Node {
   std::string service_name() const override { return "watch"; }
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<hand_target_t>(channel::kHandTarget, [this](const hand_target_t& t, const ReceiveInfo& i) { targets.push_back({i.now_us, t}); });
+    ctx.subscribe<hand_target_t>(channel::kHandTarget, [this](const hand_target_t& t, const ReceiveInfo& i) {
+      targets.push_back({i.now_us, t});
+    });
     ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo&) {
       if (states.empty() || states.back() != a.state) states.push_back(a.state);
     });
@@ -73,7 +75,9 @@ struct Episode final : Node {
   int64_t seq = 0;
 };
 
-std::string src(const std::string& rel) { return std::string(TETHER_SOURCE_DIR) + "/" + rel; }
+std::string src(const std::string& rel) {
+  return std::string(TETHER_SOURCE_DIR) + "/" + rel;
+}
 
 struct Rig {
   DeviceSimOptions dev;
@@ -145,8 +149,8 @@ TEST(RetargetLoop, FollowsTheHandThroughThePoseSuiteInsideTheLimitsAndWithoutSel
   }
   EXPECT_GT(tracking, 900);
   const double tip_mean = tip_sum / tracking;
-  std::printf("loop: %d targets tracking, fingertip error mean %.1f mm, index pinch error at the pinch %.1f mm\n", tracking, 1e3 * tip_mean,
-              1e3 * pinch_at_pinch);
+  std::printf("loop: %d targets tracking, fingertip error mean %.1f mm, index pinch error at the pinch %.1f mm\n", tracking,
+              1e3 * tip_mean, 1e3 * pinch_at_pinch);
   EXPECT_LT(tip_mean, 0.015);
   EXPECT_GE(pinch_at_pinch, 0.0);
   EXPECT_LT(pinch_at_pinch, 0.008);
@@ -167,7 +171,8 @@ TEST(RetargetLoop, AnOccludedFingerIsHeldWhileTheHandClosesAndCatchesUpAfter) {
     EXPECT_EQ(s.target.fingers_held, 1 << index);
     if (!first_held) first_held = &s.target;
     last_held = &s.target;
-    for (int j : hand.fingers()[index].joints) EXPECT_EQ(s.target.position[j], first_held->position[j]) << "the occluded index moved";
+    for (int j : hand.fingers()[index].joints)
+      EXPECT_EQ(s.target.position[j], first_held->position[j]) << "the occluded index moved";
     EXPECT_EQ(feature(s.target, "tip_index"), -1.0);
   }
   ASSERT_TRUE(first_held);
@@ -350,7 +355,9 @@ TEST(RetargetLoop, TheSimulatedHandFollowsTheTargetsAndNeverPenetratesItself) {
   struct States final : Node {
     std::string service_name() const override { return "states"; }
     void setup(NodeContext& ctx) override {
-      ctx.subscribe<follower_state_t>(channel::kHandState, [this](const follower_state_t& s, const ReceiveInfo& i) { seen.push_back({i.now_us, s}); });
+      ctx.subscribe<follower_state_t>(channel::kHandState, [this](const follower_state_t& s, const ReceiveInfo& i) {
+        seen.push_back({i.now_us, s});
+      });
       ctx.subscribe<hand_target_t>(channel::kHandTarget, [this](const hand_target_t& t, const ReceiveInfo&) { last_target = t; });
     }
     std::vector<std::pair<Micros, follower_state_t>> seen;
@@ -375,8 +382,11 @@ TEST(RetargetLoop, TheSimulatedHandFollowsTheTargetsAndNeverPenetratesItself) {
       if (at_pinch.joint_names[k] == s.joint_names[j]) {
         worst = std::max(worst, std::abs(s.position[j] - at_pinch.position[k]));
       }
-  std::printf("hand sim: worst joint error against the held pinch target %.4f rad; %lld physics steps with a penetration, deepest %.2f mm (%s)\n", worst,
-              static_cast<long long>(hand_sim.sim().penetration_steps()), 1e3 * hand_sim.sim().deepest_penetration_m(), hand_sim.sim().deepest_pair().c_str());
+  std::printf(
+      "hand sim: worst joint error against the held pinch target %.4f rad; %lld physics steps with a penetration, deepest %.2f "
+      "mm (%s)\n",
+      worst, static_cast<long long>(hand_sim.sim().penetration_steps()), 1e3 * hand_sim.sim().deepest_penetration_m(),
+      hand_sim.sim().deepest_pair().c_str());
   EXPECT_LT(worst, 0.01) << "the simulated hand reaches the target (dips included, through the model's couplings)";
   // The device goes silent: the retargeter holds (its stale targets keep the same joints), and
   // the simulated hand stays where it was.

@@ -19,7 +19,9 @@ using namespace tether;
 
 namespace {
 
-std::string src(const std::string& rel) { return std::string(TETHER_SOURCE_DIR) + "/" + rel; }
+std::string src(const std::string& rel) {
+  return std::string(TETHER_SOURCE_DIR) + "/" + rel;
+}
 const HandModel& hand16() {
   static const HandModel h = HandModel::load(src("sim/models/hand16/hand16.toml"));
   return h;
@@ -93,7 +95,8 @@ TEST(Retargeter, BeatsJointCopyOnEveryPinchPoseAndNeverBreaksLimitsOrCollides) {
         const HandErrors ec = hand_errors(hand16(), joint_copy(hand16(), est, clamp), t);
         for (int hf : pose.pinch_fingers) {
           const int f = hand16().finger_index(kHumanFingerNames[hf]);
-          EXPECT_LT(eo.pinch_m[f], ec.pinch_m[f]) << size.name << " " << pose.name << " " << kHumanFingerNames[hf] << " clamp " << clamp;
+          EXPECT_LT(eo.pinch_m[f], ec.pinch_m[f])
+              << size.name << " " << pose.name << " " << kHumanFingerNames[hf] << " clamp " << clamp;
         }
       }
       // A real pinch: the robot's pinching tips end within 8 mm of the scaled human distance.
@@ -124,7 +127,8 @@ TEST(Retargeter, AnOccludedFingerDoesNotMoveWhileTheOthersDo) {
   for (int i = 0; i < 60; ++i) rt.solve(targets_for(human, find_pose(suite, "fist").angles), held);
   for (int v : hand16().finger_variables(index)) EXPECT_EQ(rt.last()[v], before[v]) << "index variable " << v;
   double moved = 0;
-  for (int v : hand16().finger_variables(hand16().finger_index("middle"))) moved = std::max(moved, std::abs(rt.last()[v] - before[v]));
+  for (int v : hand16().finger_variables(hand16().finger_index("middle")))
+    moved = std::max(moved, std::abs(rt.last()[v] - before[v]));
   EXPECT_GT(moved, 0.5) << "the middle finger closed";
 }
 
@@ -211,7 +215,8 @@ TEST(RetargetCore, OccludedFingersAreHeldAndTheirFeaturesNotMeasured) {
   EXPECT_EQ(t.fingers_held, 1 << index);
   for (int j : hand16().fingers()[index].joints) EXPECT_EQ(t.position[j], open.position[j]) << hand16().joint_limits()[j].name;
   for (size_t k = 0; k < t.feature_names.size(); ++k) {
-    const bool about_index = t.feature_names[k] == "tip_index" || t.feature_names[k] == "pinch_index" || t.feature_names[k] == "aperture";
+    const bool about_index =
+        t.feature_names[k] == "tip_index" || t.feature_names[k] == "pinch_index" || t.feature_names[k] == "aperture";
     if (about_index) {
       EXPECT_EQ(t.feature_error[k], -1.0) << t.feature_names[k];
     } else {
@@ -301,7 +306,8 @@ struct MjDel {
 };
 // Hand-to-hand contacts MuJoCo finds at a configuration (its own geometry, its own exclusions).
 int mujoco_contacts(const mjModel* m, mjData* d, const Eigen::VectorXd& joints) {
-  for (int j = 0; j < hand16().num_joints(); ++j) d->qpos[m->jnt_qposadr[mj_name2id(m, mjOBJ_JOINT, hand16().joint_limits()[j].name.c_str())]] = joints[j];
+  for (int j = 0; j < hand16().num_joints(); ++j)
+    d->qpos[m->jnt_qposadr[mj_name2id(m, mjOBJ_JOINT, hand16().joint_limits()[j].name.c_str())]] = joints[j];
   mj_forward(m, d);
   int n = 0;
   for (int i = 0; i < d->ncon; ++i) n += d->contact[i].dist < 0;
@@ -323,7 +329,8 @@ TEST(Retargeter, MujocoAgreesTheTargetsAreCollisionFreeAndTheFistCopyIsNot) {
     EXPECT_EQ(mujoco_contacts(m.get(), d.get(), r.joints), 0) << pose.name;
   }
   const HumanHandAngles fist = find_pose(suite, "fist").angles;
-  EXPECT_GT(mujoco_contacts(m.get(), d.get(), joint_copy(hand16(), fist, true)), 0) << "the clamped copy's fist penetrates in MuJoCo too";
+  EXPECT_GT(mujoco_contacts(m.get(), d.get(), joint_copy(hand16(), fist, true)), 0)
+      << "the clamped copy's fist penetrates in MuJoCo too";
 }
 
 TEST(Retargeter, AnOccludedFingersGuessedPointsDoNotPullTheOthers) {

@@ -110,7 +110,8 @@ class ThrowingNode final : public Node {
  public:
   std::string service_name() const override { return "thrower"; }
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<heartbeat_t>("T_THROW", [](const heartbeat_t&, const ReceiveInfo&) { throw std::runtime_error("boom in a handler"); });
+    ctx.subscribe<heartbeat_t>("T_THROW",
+                               [](const heartbeat_t&, const ReceiveInfo&) { throw std::runtime_error("boom in a handler"); });
     ctx.add_timer("send", 10'000, [&ctx](Micros now) {
       heartbeat_t hb{};
       hb.utime = now;

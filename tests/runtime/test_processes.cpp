@@ -50,16 +50,17 @@ TEST(Processes, PingPongOverUdpExchangesTheLockstepSequence) {
   const std::string url = unique_test_lcm_url();
   auto lcm = open_lcm(url);
   BusRecorder rec(*lcm);
-  const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count",
-                            std::to_string(kPings)});
+  const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count", std::to_string(kPings)});
   ASSERT_GT(pong, 0);
   // The pong's first heartbeat means it has subscribed: only then start the ping.
-  ASSERT_TRUE(pump_until(*lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000))
+  ASSERT_TRUE(pump_until(
+      *lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000))
       << "no heartbeat from pong on " << url << " (multicast not routed? run deploy/bus-check)";
-  const pid_t ping = spawn({TETHER_PINGPONG_BIN, "--role", "ping", "--lcm-url", url, "--seed",
-                            std::to_string(kSeed), "--count", std::to_string(kPings), "--period-us", "5000"});
+  const pid_t ping = spawn({TETHER_PINGPONG_BIN, "--role", "ping", "--lcm-url", url, "--seed", std::to_string(kSeed), "--count",
+                            std::to_string(kPings), "--period-us", "5000"});
   ASSERT_GT(ping, 0);
-  const bool all = pump_until(*lcm, [&] { return rec.decoded<target_t>(kPongChannel).size() >= kPings; }, 10000);
+  const bool all = pump_until(
+      *lcm, [&] { return rec.decoded<target_t>(kPongChannel).size() >= kPings; }, 10000);
   EXPECT_EQ(wait_exit(pong, 5000), 0);
   EXPECT_EQ(wait_exit(ping, 5000), 0);
   ASSERT_TRUE(all) << "received " << rec.decoded<target_t>(kPongChannel).size() << " of " << kPings;
@@ -82,7 +83,8 @@ TEST(Processes, PingPongOverUdpExchangesTheLockstepSequence) {
     for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat)) n += h.status == heartbeat_t::STATUS_STOPPING;
     return n;
   };
-  pump_until(*lcm, [&] { return stopping() >= 2; }, 2000);
+  pump_until(
+      *lcm, [&] { return stopping() >= 2; }, 2000);
   EXPECT_EQ(stopping(), 2);
 }
 
@@ -91,14 +93,18 @@ TEST(Processes, SigtermStopsANodeCleanlyWithAStoppingHeartbeat) {
   auto lcm = open_lcm(url);
   BusRecorder rec(*lcm);
   const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count", "0"});
-  ASSERT_TRUE(pump_until(*lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000));
+  ASSERT_TRUE(pump_until(
+      *lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000));
   kill(pong, SIGTERM);
   EXPECT_EQ(wait_exit(pong, 3000), 0);
-  ASSERT_TRUE(pump_until(*lcm, [&] {
-    for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat))
-      if (h.status == heartbeat_t::STATUS_STOPPING) return true;
-    return false;
-  }, 2000));
+  ASSERT_TRUE(pump_until(
+      *lcm,
+      [&] {
+        for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat))
+          if (h.status == heartbeat_t::STATUS_STOPPING) return true;
+        return false;
+      },
+      2000));
   const auto hbs = rec.decoded<heartbeat_t>(channel::kHeartbeat);
   EXPECT_NE(hbs.back().status_text.find("Terminated"), std::string::npos) << hbs.back().status_text;
   EXPECT_EQ(hbs.back().pid, pong);

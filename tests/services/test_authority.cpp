@@ -308,7 +308,7 @@ TEST(Authority, DoesNotArmBeforeEveryRequiredServiceHasBeenHeard) {
 TEST(Authority, FaultEvidenceWhileRevokedUpdatesTheReasonAndVoidsEarlierAcks) {
   Driver d;
   d.samples(12);
-  d.ack();  // acknowledged...
+  d.ack();                                       // acknowledged...
   d.mon.on_invalid_device("non_finite", d.now);  // ...then a new fault while still revoked
   EXPECT_EQ(d.mon.message(d.now).reason, +W::REASON_NON_FINITE);
   d.samples(12);
@@ -529,7 +529,7 @@ TEST(AuthorityAck, AnAckDuringADeviceSilenceDoesNotReArmTheDeviceWhenItReturns) 
   d.mon.take_transitions();
   for (int i = 0; i < 30; ++i) {  // 300 ms of silence, evaluated at 100 Hz
     d.now += 10'000;
-    if (i == 20) d.ack();        // the operator acknowledges while the device is still silent
+    if (i == 20) d.ack();  // the operator acknowledges while the device is still silent
     d.mon.evaluate(d.now);
   }
   ASSERT_EQ(d.mon.state(), +A::STATE_REVOKED);

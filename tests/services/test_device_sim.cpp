@@ -27,7 +27,7 @@ TEST(DeviceSim, TrajectoryFileIsPlayedAtItsTimes) {
   ls.run_for(1'000'000);
   const auto s = rec.decoded<device_sample_t>(channel::kDevice);
   ASSERT_GE(s.size(), 89u);
-  EXPECT_DOUBLE_EQ(s[10].pose.position[0], 0.0);   // 0.11 s: first row
+  EXPECT_DOUBLE_EQ(s[10].pose.position[0], 0.0);     // 0.11 s: first row
   EXPECT_DOUBLE_EQ(s.back().pose.position[0], 0.1);  // after 0.5 s: second row
   EXPECT_EQ(s.back().buttons, 1);
   for (size_t i = 1; i < s.size(); ++i) EXPECT_EQ(s[i].seq, s[i - 1].seq + 1);

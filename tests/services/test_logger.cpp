@@ -79,17 +79,17 @@ TEST(Logger, OneFilePerEpisodeWithSessionFilesBetweenAndManifestsThatMatch) {
   b.ls.add(logger);
   b.ls.run_for(0);
   int64_t seq = 0;
-  b.devices(5, seq);                                   // session
+  b.devices(5, seq);  // session
   b.episode(episode_event_t::KIND_START, "ep000000");
   b.devices(20, seq);
   image_t img{};
   img.camera = "front";
-  b.publish("TETHER_CAMERA_FRONT", img);               // excluded
+  b.publish("TETHER_CAMERA_FRONT", img);  // excluded
   b.episode(episode_event_t::KIND_STOP, "ep000000", episode_event_t::OUTCOME_SUCCESS);
-  b.devices(3, seq);                                   // session again
+  b.devices(3, seq);  // session again
   b.episode(episode_event_t::KIND_START, "ep000001");
   b.devices(10, seq);
-  seq += 4;                                            // four samples never sent
+  seq += 4;  // four samples never sent
   b.devices(10, seq);
   operator_event_t label{};
   label.kind = operator_event_t::KIND_LABEL;

@@ -71,7 +71,8 @@ struct Publisher {
     const auto start = Steady::now();
     for (int i = 0; i < n && (!keep_going || keep_going()); ++i) {
       device();
-      if (i % 20 == 19) std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>((i + 1) * 1e6 / rate)));
+      if (i % 20 == 19)
+        std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>((i + 1) * 1e6 / rate)));
     }
   }
   lcm::LCM& lcm;

@@ -41,7 +41,9 @@ struct Rig {
     last = *mapper.on_device(s, now);
     return last;
   }
-  static Eigen::Vector3d pos(const target_t& t) { return {t.tcp_target.position[0], t.tcp_target.position[1], t.tcp_target.position[2]}; }
+  static Eigen::Vector3d pos(const target_t& t) {
+    return {t.tcp_target.position[0], t.tcp_target.position[1], t.tcp_target.position[2]};
+  }
   Mapper mapper;
   Micros now = 0;
   int64_t seq = 0;
@@ -108,8 +110,10 @@ TEST(Mapper, ClutchEdgesAndRecenterNeverMoveTheTarget) {
   EXPECT_EQ(r.last.mapping_epoch, epoch + 1);
   // Recenter while engaged: a new epoch, still no jump.
   const Eigen::Vector3d before = Rig::pos(r.send({-0.38, 0.4, 0.2}, true));
-  EXPECT_LE((Rig::pos(r.send({0.0, 0.0, 0.0}, true, 0, Eigen::Quaterniond::Identity(), device_sample_t::BUTTON_RECENTER)) - before).norm(),
-            1e-9);
+  EXPECT_LE(
+      (Rig::pos(r.send({0.0, 0.0, 0.0}, true, 0, Eigen::Quaterniond::Identity(), device_sample_t::BUTTON_RECENTER)) - before)
+          .norm(),
+      1e-9);
   EXPECT_EQ(r.last.mapping_epoch, epoch + 2);
 }
 
@@ -131,8 +135,9 @@ TEST(Mapper, RotationIsScaledSeparately) {
   Rig r(cfg);
   const target_t a = r.send({0, 0, 0}, true);
   const target_t b = r.send({0, 0, 0}, true, 0, Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitZ())));
-  EXPECT_NEAR(rotation_distance_rad(quaternion_from_wxyz(a.tcp_target.orientation), quaternion_from_wxyz(b.tcp_target.orientation)),
-              0.2, 1e-9);
+  EXPECT_NEAR(
+      rotation_distance_rad(quaternion_from_wxyz(a.tcp_target.orientation), quaternion_from_wxyz(b.tcp_target.orientation)), 0.2,
+      1e-9);
 }
 
 TEST(Mapper, WorkspaceBoundarySaturatesFlagsThenStopsAtTheHardEnvelope) {
@@ -160,7 +165,7 @@ TEST(Mapper, WorkspaceBoundarySaturatesFlagsThenStopsAtTheHardEnvelope) {
   }
   EXPECT_TRUE(saw_soft);
   EXPECT_TRUE(saw_forbidden);
-  EXPECT_GT(prev_x, 0.84);  // reached the boundary (asymptotically)
+  EXPECT_GT(prev_x, 0.84);                                              // reached the boundary (asymptotically)
   EXPECT_NEAR(r.last.saturation_distance_m, 0.5 + 1.0 - prev_x, 1e-9);  // the intent is 1.5 m out
   // Back out: the target responds at once (no wind-up beyond the boundary).
   const double x0 = r.last.tcp_target.position[0];
@@ -277,7 +282,8 @@ TEST(Mapper, ARateDeviceIntegratesItsTwistThroughTheCalibrationAndTheEnvelope) {
   const Eigen::Vector3d moved = Rig::pos(t) - Rig::pos(start);
   EXPECT_NEAR(moved.y(), 0.1, 1e-3) << "device x is base +y";
   EXPECT_NEAR(moved.x(), 0.0, 1e-9);
-  const double turned = Eigen::AngleAxisd(to_isometry(t.tcp_target).linear() * to_isometry(start.tcp_target).linear().transpose()).angle();
+  const double turned =
+      Eigen::AngleAxisd(to_isometry(t.tcp_target).linear() * to_isometry(start.tcp_target).linear().transpose()).angle();
   EXPECT_NEAR(turned, 0.5, 1e-3);
   // A late sample (0.5 s) integrates at most rate.max_dt_s (0.05 s): no jump.
   const target_t late = send(0.1, 0, true, 500'000);

@@ -12,7 +12,9 @@ using namespace tether;
 
 namespace {
 
-std::string urdf(const std::string& robot) { return std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ".urdf"; }
+std::string urdf(const std::string& robot) {
+  return std::string(TETHER_SOURCE_DIR) + "/sim/models/" + robot + "/" + robot + ".urdf";
+}
 
 Eigen::VectorXd home(const std::string& robot) {
   if (robot == "arm7") return (Eigen::VectorXd(7) << 0, 0.43, 0, 1.955, 0, 0.757, 0).finished();
@@ -294,8 +296,8 @@ TEST_P(ServoSingularity, WristSweepThroughTheWristSingularityStaysBoundedAndRetu
   }
   l.target(l.model.forward_kinematics(q0));
   for (int k = 0; k < 1500; ++k) l.cycle();
-  std::printf("%s wrist sweep: max condition number %.1f, wrist joint came within %.3f rad of 0\n", GetParam().c_str(),
-              max_cond, min_wrist);
+  std::printf("%s wrist sweep: max condition number %.1f, wrist joint came within %.3f rad of 0\n", GetParam().c_str(), max_cond,
+              min_wrist);
   if (GetParam() == "arm7") {
     EXPECT_LT(min_wrist, 0.01) << "the redundant arm should pass through the wrist singularity";
   } else {

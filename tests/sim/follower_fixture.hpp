@@ -57,7 +57,8 @@ struct Waypoint {
 class ScriptedArm {
  public:
   explicit ScriptedArm(MujocoFollower& f)
-      : f_(f), model_(RobotModel::load_urdf_file(f.robot().urdf, {f.robot().base_link, f.robot().tip_link})),
+      : f_(f),
+        model_(RobotModel::load_urdf_file(f.robot().urdf, {f.robot().base_link, f.robot().tip_link})),
         ik_(model_.chain()) {
     q_ = f.measured_positions();
   }

@@ -119,8 +119,8 @@ TEST(CollisionChecker, FclAndMujocoAgreeOnWhichPairsTouchOverRandomPoses) {
       for (const auto& p : checker.pairs()) {
         const std::string a = s.model.collision_shapes()[p.a].link;
         const int ga = geom_of(a);
-        const int gb = p.scene ? mj_name2id(m, mjOBJ_GEOM, obstacles[p.b].name.c_str())
-                               : geom_of(s.model.collision_shapes()[p.b].link);
+        const int gb =
+            p.scene ? mj_name2id(m, mjOBJ_GEOM, obstacles[p.b].name.c_str()) : geom_of(s.model.collision_shapes()[p.b].link);
         ASSERT_GE(ga, 0);
         ASSERT_GE(gb, 0);
         const double d = checker.pair_distance(p, q);
@@ -132,8 +132,8 @@ TEST(CollisionChecker, FclAndMujocoAgreeOnWhichPairsTouchOverRandomPoses) {
         touching += d < 0;
       }
     }
-    std::printf("%s: %zu pairs checked, %zu left out; %d pair distances compared with MuJoCo, %d in contact\n",
-                robot.c_str(), checker.pairs().size(), checker.disabled().size(), compared, touching);
+    std::printf("%s: %zu pairs checked, %zu left out; %d pair distances compared with MuJoCo, %d in contact\n", robot.c_str(),
+                checker.pairs().size(), checker.disabled().size(), compared, touching);
     EXPECT_GT(compared, 1000) << robot;
     EXPECT_GT(touching, 10) << robot << ": random poses should include some self or table contacts";
   }
@@ -155,7 +155,8 @@ TEST(CollisionChecker, BoundedDistancesAreExactInsideTheBandAndLowerBoundsOutsid
       const auto all = checker.distances(q), cheap = checker.distances(q, band);
       ASSERT_EQ(all.size(), cheap.size());
       for (size_t p = 0; p < all.size(); ++p) {
-        EXPECT_LE(cheap[p], all[p] + 1e-9) << robot << " " << checker.pair_name(checker.pairs()[p]) << ": a bound above the distance";
+        EXPECT_LE(cheap[p], all[p] + 1e-9) << robot << " " << checker.pair_name(checker.pairs()[p])
+                                           << ": a bound above the distance";
         if (all[p] < band) {
           EXPECT_EQ(cheap[p], all[p]) << "inside the band the distance is exact";
           ++exact;

@@ -262,7 +262,6 @@ TEST(FollowerSimNode, LockstepIsDeterministicAndResetsBySeed) {
   EXPECT_EQ(tasks.back().seed, 4);
 }
 
-
 TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
   const std::string url = unique_test_lcm_url();
   auto lcm = open_lcm(url);

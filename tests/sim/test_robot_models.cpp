@@ -127,10 +127,12 @@ TEST(RobotModel, LoadErrorsAreOneLineReasons) {
            "<joint name='elbow' type='revolute'><parent link='base_link'/><child link='tcp'/><axis xyz='0 0 1'/>" +
            limit + "</joint></robot>";
   };
-  const std::string inverted = error([&] { RobotModel::load_urdf_string(urdf_with("<limit lower='1' upper='-1' velocity='1' effort='1'/>"), {}); });
+  const std::string inverted =
+      error([&] { RobotModel::load_urdf_string(urdf_with("<limit lower='1' upper='-1' velocity='1' effort='1'/>"), {}); });
   EXPECT_NE(inverted.find("joint 'elbow'"), std::string::npos) << inverted;
   EXPECT_NE(inverted.find("lower limit"), std::string::npos) << inverted;
-  const std::string no_speed = error([&] { RobotModel::load_urdf_string(urdf_with("<limit lower='-1' upper='1' velocity='0' effort='1'/>"), {}); });
+  const std::string no_speed =
+      error([&] { RobotModel::load_urdf_string(urdf_with("<limit lower='-1' upper='1' velocity='0' effort='1'/>"), {}); });
   EXPECT_NE(no_speed.find("joint 'elbow'"), std::string::npos) << no_speed;
   EXPECT_NE(no_speed.find("velocity limit"), std::string::npos) << no_speed;
 }
@@ -142,10 +144,9 @@ TEST(RobotModel, TipOffsetMovesTheTcp) {
   const RobotModel offset = RobotModel::load_urdf_file(model_path("arm7", ".urdf"), o);
   Eigen::VectorXd q = Eigen::VectorXd::Zero(7);
   // Straight up at zero: the offset adds 5 cm of height.
-  EXPECT_NEAR(offset.forward_kinematics(q).translation().z() - plain.forward_kinematics(q).translation().z(), 0.05,
-              1e-12);
-  EXPECT_NEAR(plain.forward_kinematics(q).translation().z(), 0.1575 + 0.2025 + 0.2045 + 0.2155 + 0.1845 + 0.2155 +
-                                                                 0.081 + 0.045 + 0.075,  // flange + TCP offset
+  EXPECT_NEAR(offset.forward_kinematics(q).translation().z() - plain.forward_kinematics(q).translation().z(), 0.05, 1e-12);
+  EXPECT_NEAR(plain.forward_kinematics(q).translation().z(),
+              0.1575 + 0.2025 + 0.2045 + 0.2155 + 0.1845 + 0.2155 + 0.081 + 0.045 + 0.075,  // flange + TCP offset
               1e-12);
 }
 

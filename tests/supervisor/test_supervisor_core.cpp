@@ -89,7 +89,9 @@ struct Running {
 
 }  // namespace
 
-TEST(SupervisorCore, StartsInOrderAndWaitsForReadiness) { Running r(two_services()); }
+TEST(SupervisorCore, StartsInOrderAndWaitsForReadiness) {
+  Running r(two_services());
+}
 
 TEST(SupervisorCore, AHeartbeatFromAnotherProcessOfTheSameNameDoesNotCount) {
   DeployFile d = two_services();
@@ -106,7 +108,8 @@ TEST(SupervisorCore, ACrashRestartsWithDoublingBackoffAndTheLimitLeavesItFailed)
   r.sup.on_exit(20, -9, r.t);
   EXPECT_EQ(r.sup.find("b")->state, +P::STATE_RESTARTING);
   EXPECT_EQ(r.sup.find("b")->exit_code, -9);
-  EXPECT_NE(r.sup.find("b")->reason.find("(killed by SIGKILL); restarting in 0.50 s"), std::string::npos) << r.sup.find("b")->reason;
+  EXPECT_NE(r.sup.find("b")->reason.find("(killed by SIGKILL); restarting in 0.50 s"), std::string::npos)
+      << r.sup.find("b")->reason;
   EXPECT_TRUE(starts(r.sup.poll(r.t + 400'000)).empty()) << "not before the backoff";
   EXPECT_EQ(starts(r.sup.poll(r.t + 500'000)), std::vector<std::string>{"b"});
   const double expected_backoff[] = {1.0, 1.5};  // doubled, capped at backoff_max_s
@@ -306,15 +309,19 @@ TEST(DeployFile, RejectsMistakesWithTheReason) {
     }
     return std::string("no error");
   };
-  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\ndepends_on = [\"b\"]\n").find("depends_on \"b\" is not a service listed before it"),
+  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\ndepends_on = [\"b\"]\n")
+                .find("depends_on \"b\" is not a service listed before it"),
             std::string::npos);
-  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\n[[service]]\nname = \"a\"\ncommand = \"/y\"\n").find("a second service"),
+  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\n[[service]]\nname = \"a\"\ncommand = \"/y\"\n")
+                .find("a second service"),
             std::string::npos);
   EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"${nope}/x\"\n").find("unknown variable ${nope}"), std::string::npos);
   EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\nrestrat = \"always\"\n").find("unknown key 'service[0].restrat'"),
             std::string::npos);
-  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\nrestart = \"sometimes\"\n").find("is not one of"), std::string::npos);
-  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\nstop_signal = \"SIGWHAT\"\n").find("unknown signal"), std::string::npos);
+  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\nrestart = \"sometimes\"\n").find("is not one of"),
+            std::string::npos);
+  EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\nstop_signal = \"SIGWHAT\"\n").find("unknown signal"),
+            std::string::npos);
   EXPECT_NE(error("[[service]]\nname = \"a\"\ncommand = \"/x\"\njob = true\nrestart = \"always\"\n").find("a job cannot restart"),
             std::string::npos);
   EXPECT_NE(error("[supervisor]\nname = \"x\"\n").find("no [[service]] entries"), std::string::npos);
@@ -334,7 +341,8 @@ TEST(DeployFile, AMotionPathStageThatIsNotRequiredForMotionIsRefused) {
     }
     EXPECT_NE(why.find("is on the motion path: set required_for_motion = true"), std::string::npos) << bin << ": " << why;
   }
-  EXPECT_NO_THROW(load_deploy_file(write_deploy("[[service]]\nname = \"m\"\ncommand = \"/opt/x/tether-mapper\"\nrequired_for_motion = true\n"), ov));
+  EXPECT_NO_THROW(load_deploy_file(
+      write_deploy("[[service]]\nname = \"m\"\ncommand = \"/opt/x/tether-mapper\"\nrequired_for_motion = true\n"), ov));
   EXPECT_NO_THROW(load_deploy_file(write_deploy("[[service]]\nname = \"l\"\ncommand = \"/opt/x/tether-logger\"\n"), ov));
 }
 

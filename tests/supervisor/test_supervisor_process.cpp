@@ -105,8 +105,9 @@ struct SupervisedRun {
     std::ofstream(dir / "session.toml") << "[authority]\nrequired_services = [\"servo\", \"follower-sim\"]\n";
     std::ofstream(dir / "deploy.toml") << deploy_body;
     bus = std::make_unique<LiveBus>(url);
-    pid = tether::testing::spawn({kSupervisor, "run", (dir / "deploy.toml").string(), "--lcm-url", url, "--log-dir", (dir / "logs").string(),
-                          "--socket", socket, "--build-dir", TETHER_BUILD_DIR, "--var", "config=" + (dir / "session.toml").string()});
+    pid = tether::testing::spawn({kSupervisor, "run", (dir / "deploy.toml").string(), "--lcm-url", url, "--log-dir",
+                                  (dir / "logs").string(), "--socket", socket, "--build-dir", TETHER_BUILD_DIR, "--var",
+                                  "config=" + (dir / "session.toml").string()});
   }
   ~SupervisedRun() {
     if (pid > 0) {
@@ -171,7 +172,9 @@ char proc_state(pid_t p) {
   const size_t close = text.rfind(')');
   return close == std::string::npos || close + 2 >= text.size() ? 0 : text[close + 2];
 }
-bool alive(pid_t p) { return p > 0 && proc_state(p) != 0 && proc_state(p) != 'Z'; }
+bool alive(pid_t p) {
+  return p > 0 && proc_state(p) != 0 && proc_state(p) != 'Z';
+}
 // Any live process of a process group.
 bool group_alive(pid_t group) {
   for (const auto& e : std::filesystem::directory_iterator("/proc")) {
@@ -196,16 +199,19 @@ TEST(SupervisorProcess, ACrashedServoIsRestartedIntoRevokedAndMotionNeedsANewAck
   SupervisedRun run("crash", kStack);
   LiveBus& bus = *run.bus;
   ASSERT_TRUE(bus.wait_for([&] { return bus.have_authority && bus.authority.state == authority_t::STATE_ACTIVE; }, 40))
-      << "the scripted operator never got ACTIVE\n" << run.log("authority");
+      << "the scripted operator never got ACTIVE\n"
+      << run.log("authority");
   bus.pump(0.5);  // moving
   const pid_t old_servo = bus.status("servo")->pid;
   ASSERT_GT(old_servo, 0);
   const size_t wd_before = bus.watchdog.size();
   ASSERT_EQ(kill(old_servo, SIGKILL), 0);
-  ASSERT_TRUE(bus.wait_for([&] { return bus.state_is("servo", process_status_t::STATE_RUNNING) && bus.status("servo")->restarts == 1; }, 15))
+  ASSERT_TRUE(bus.wait_for(
+      [&] { return bus.state_is("servo", process_status_t::STATE_RUNNING) && bus.status("servo")->restarts == 1; }, 15))
       << run.log("servo");
   EXPECT_NE(bus.status("servo")->pid, old_servo);
-  ASSERT_TRUE(bus.wait_for([&] { return bus.authority.state == authority_t::STATE_ACTIVE; }, 30)) << "never re-armed after the restart";
+  ASSERT_TRUE(bus.wait_for([&] { return bus.authority.state == authority_t::STATE_ACTIVE; }, 30))
+      << "never re-armed after the restart";
 
   // The first transition after the kill revokes and names the servo.
   ASSERT_GT(bus.watchdog.size(), wd_before);
@@ -241,7 +247,8 @@ TEST(SupervisorProcess, AHungServiceIsKilledAndRestarted) {
   const pid_t old = bus.status("mapper")->pid;
   const auto stopped_at = Steady::now();
   ASSERT_EQ(kill(old, SIGSTOP), 0);
-  ASSERT_TRUE(bus.wait_for([&] { return bus.state_is("mapper", process_status_t::STATE_RUNNING) && bus.status("mapper")->restarts == 1; }, 15));
+  ASSERT_TRUE(bus.wait_for(
+      [&] { return bus.state_is("mapper", process_status_t::STATE_RUNNING) && bus.status("mapper")->restarts == 1; }, 15));
   const double took = std::chrono::duration<double>(Steady::now() - stopped_at).count();
   EXPECT_GT(took, 1.0) << "not before heartbeat_timeout_s";
   EXPECT_LT(took, 6.0);

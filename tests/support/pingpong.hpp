@@ -44,9 +44,9 @@ class PingNode final : public Node {
     s.trace.device_seq = s.seq;
     s.device_id = "ping";
     s.device_kind = device_sample_t::KIND_SYNTHETIC;
-    const Eigen::Quaterniond q = Eigen::Quaterniond(uniform01(rng_) - 0.5, uniform01(rng_) - 0.5,
-                                                    uniform01(rng_) - 0.5, uniform01(rng_) - 0.5)
-                                     .normalized();
+    const Eigen::Quaterniond q =
+        Eigen::Quaterniond(uniform01(rng_) - 0.5, uniform01(rng_) - 0.5, uniform01(rng_) - 0.5, uniform01(rng_) - 0.5)
+            .normalized();
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
     T.linear() = q.toRotationMatrix();
     T.translation() = Eigen::Vector3d(uniform01(rng_), uniform01(rng_), uniform01(rng_));
@@ -67,9 +67,8 @@ class PongNode final : public Node {
   PongNode(int64_t stop_after, Micros summary_period_us) : stop_after_(stop_after), summary_period_us_(summary_period_us) {}
   std::string service_name() const override { return "pong"; }
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<device_sample_t>(kPingChannel, [this, &ctx](const device_sample_t& s, const ReceiveInfo& info) {
-      answer(ctx, s, info.now_us);
-    });
+    ctx.subscribe<device_sample_t>(
+        kPingChannel, [this, &ctx](const device_sample_t& s, const ReceiveInfo& info) { answer(ctx, s, info.now_us); });
     ctx.add_timer("summary", summary_period_us_, [this, &ctx](Micros now) {
       heartbeat_t sum{};
       sum.seq = summary_seq_++;

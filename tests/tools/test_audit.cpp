@@ -110,15 +110,16 @@ TEST_F(Audit, MixedCalibrationEpochsAreABlocker) {
 
 TEST_F(Audit, AGapLongerThanTheChannelsMaxAgeIsABlocker) {
   int64_t first = -1;
-  const auto dir = crafted("gap", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
-    if (ch != channel::kState) return d;
-    follower_state_t s;
-    decode_only(d.data(), d.size(), s);
-    if (first < 0) first = s.trace.utime_state;
-    const int64_t t = s.trace.utime_state - first;
-    if (t > 2'000'000 && t < 2'500'000) return std::nullopt;  // 0.5 s of state missing
-    return d;
-  });
+  const auto dir =
+      crafted("gap", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        if (ch != channel::kState) return d;
+        follower_state_t s;
+        decode_only(d.data(), d.size(), s);
+        if (first < 0) first = s.trace.utime_state;
+        const int64_t t = s.trace.utime_state - first;
+        if (t > 2'000'000 && t < 2'500'000) return std::nullopt;  // 0.5 s of state missing
+        return d;
+      });
   const auto r = audit_folder(dir, "", {});
   EXPECT_TRUE(has(ep0(r), "gap:TETHER_STATE"));
   EXPECT_TRUE(has(ep0(r), "manifest_mismatch")) << "the manifest no longer matches the log";
@@ -128,10 +129,11 @@ TEST_F(Audit, AGapLongerThanTheChannelsMaxAgeIsABlocker) {
 
 TEST_F(Audit, TargetsThatAreNotOnePerDeviceSampleAreABlocker) {
   int k = 0;
-  const auto dir = crafted("inconsistent", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
-    if (ch == channel::kTarget && (k++ % 2) == 0) return std::nullopt;  // half the mapped targets gone
-    return d;
-  });
+  const auto dir =
+      crafted("inconsistent", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        if (ch == channel::kTarget && (k++ % 2) == 0) return std::nullopt;  // half the mapped targets gone
+        return d;
+      });
   const auto r = audit_folder(dir, "", {});
   EXPECT_TRUE(has(ep0(r), "raw_mapped_inconsistent"));
   bool warned = false;
@@ -141,15 +143,16 @@ TEST_F(Audit, TargetsThatAreNotOnePerDeviceSampleAreABlocker) {
 
 TEST_F(Audit, AGapOverTheMaxAgeButUnderTwiceItExcludesWithoutABlocker) {
   int64_t first = -1;
-  const auto dir = crafted("shortgap", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
-    if (ch != channel::kTask) return d;
-    task_state_t t;
-    decode_only(d.data(), d.size(), t);
-    if (first < 0) first = t.trace.utime_state;
-    const int64_t dt = t.trace.utime_state - first;
-    if (dt > 3'000'000 && dt < 3'130'000) return std::nullopt;  // 0.14 s gap: max age 0.1 s
-    return d;
-  });
+  const auto dir =
+      crafted("shortgap", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        if (ch != channel::kTask) return d;
+        task_state_t t;
+        decode_only(d.data(), d.size(), t);
+        if (first < 0) first = t.trace.utime_state;
+        const int64_t dt = t.trace.utime_state - first;
+        if (dt > 3'000'000 && dt < 3'130'000) return std::nullopt;  // 0.14 s gap: max age 0.1 s
+        return d;
+      });
   const auto r = audit_folder(dir, "", {});
   EXPECT_FALSE(has(ep0(r), "gap:TETHER_TASK"));
   bool excluded = false;
@@ -159,25 +162,27 @@ TEST_F(Audit, AGapOverTheMaxAgeButUnderTwiceItExcludesWithoutABlocker) {
 }
 
 TEST_F(Audit, AMissingStreamIsABlocker) {
-  const auto dir = crafted("missing", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
-    if (ch == channel::kTask) return std::nullopt;
-    return d;
-  });
+  const auto dir =
+      crafted("missing", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        if (ch == channel::kTask) return std::nullopt;
+        return d;
+      });
   EXPECT_TRUE(has(ep0(audit_folder(dir, "", {})), "missing_stream:TETHER_TASK"));
 }
 
 TEST_F(Audit, ClutchPeriodsRelabelledAsActionsAreABlocker) {
   // Someone "cleans" the data by turning the HOLD commands of clutch-released periods into
   // position commands (zero actions): the clutch periods stop being states.
-  const auto dir = crafted("relabel", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
-    if (ch != channel::kCommand) return d;
-    joint_command_t c;
-    decode_only(d.data(), d.size(), c);
-    if (c.mode == joint_command_t::MODE_HOLD) c.mode = joint_command_t::MODE_POSITION;
-    std::vector<uint8_t> out;
-    encode_into(c, out);
-    return out;
-  });
+  const auto dir =
+      crafted("relabel", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        if (ch != channel::kCommand) return d;
+        joint_command_t c;
+        decode_only(d.data(), d.size(), c);
+        if (c.mode == joint_command_t::MODE_HOLD) c.mode = joint_command_t::MODE_POSITION;
+        std::vector<uint8_t> out;
+        encode_into(c, out);
+        return out;
+      });
   EXPECT_TRUE(has(ep0(audit_folder(dir, "", {})), "clutch_relabelled"));
 }
 
@@ -189,17 +194,19 @@ TEST_F(Audit, SplitLeakageAndNearDuplicateLeakageAreBlockers) {
   // Different episodes, but the same scene seed in train and valid.
   std::ofstream(split) << R"({"train": ["ep000000"], "valid": ["ep000001"]})";
   r = audit_folder(g_clean, split, {});
-  EXPECT_NE(std::find(r.dataset_blockers.begin(), r.dataset_blockers.end(), "near_duplicate_leakage:seed_1"), r.dataset_blockers.end());
+  EXPECT_NE(std::find(r.dataset_blockers.begin(), r.dataset_blockers.end(), "near_duplicate_leakage:seed_1"),
+            r.dataset_blockers.end());
   EXPECT_TRUE(r.has_blockers());
   fs::remove(split);
 }
 
 TEST_F(Audit, ASlowCommandRateIsExcludedWithItsReasonAndKept) {
   int k = 0;
-  const auto dir = crafted("rate", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
-    if (ch == channel::kCommand && (k++ % 4) == 0) return std::nullopt;  // 25% of commands lost: 375 of 500 Hz
-    return d;
-  });
+  const auto dir =
+      crafted("rate", [&](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        if (ch == channel::kCommand && (k++ % 4) == 0) return std::nullopt;  // 25% of commands lost: 375 of 500 Hz
+        return d;
+      });
   const auto r = audit_folder(dir, "", {});
   ASSERT_FALSE(ep0(r).exclusions.empty());
   EXPECT_NE(ep0(r).exclusions[0].find("command_rate"), std::string::npos) << ep0(r).exclusions[0];
@@ -215,10 +222,11 @@ TEST_F(Audit, AFolderWithoutEpisodesIsAOneLineError) {
 }
 
 TEST_F(Audit, TheCollectionReportSummarisesTheFolderOnOnePage) {
-  const auto dir = crafted("report", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
-    if (ch == channel::kTask) return std::nullopt;  // one episode with a missing stream
-    return d;
-  });
+  const auto dir =
+      crafted("report", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        if (ch == channel::kTask) return std::nullopt;  // one episode with a missing stream
+        return d;
+      });
   const auto r = audit_folder(dir, "", {});
   const std::string out = dir + "_report";
   write_collection_report(r, out);

@@ -16,7 +16,9 @@ using namespace tether;
 namespace {
 
 // Each test its own port: ctest runs them in parallel processes.
-std::string url(int port) { return "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0"; }
+std::string url(int port) {
+  return "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
+}
 
 struct Counts {
   std::map<std::string, int> n;

@@ -55,8 +55,7 @@ TEST(Config, FloatIsNotAnInteger) {
 TEST(Config, RangeAndChoiceAreChecked) {
   Config c = Config::from_string("rate_hz = -5\nmode = \"warp\"\nv = [1, 2]\n", "r.toml");
   EXPECT_NE(error_of([&] { c.get_double("rate_hz", 100, 0.1, 1000); }).find("outside"), std::string::npos);
-  EXPECT_NE(error_of([&] { c.get_choice("mode", "position", {"position", "velocity"}); }).find("not one of"),
-            std::string::npos);
+  EXPECT_NE(error_of([&] { c.get_choice("mode", "position", {"position", "velocity"}); }).find("not one of"), std::string::npos);
   EXPECT_NE(error_of([&] { c.get_doubles("v", {}, 3); }).find("must have 3"), std::string::npos);
   EXPECT_EQ(c.get_doubles("v", {}, 2), (std::vector<double>{1, 2}));
 }

@@ -36,9 +36,8 @@ class DeviceSink final : public Node {
  public:
   std::string service_name() const override { return "sink"; }
   void setup(NodeContext& ctx) override {
-    ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo&) {
-      seen.push_back(s.seq);
-    });
+    ctx.subscribe<device_sample_t>(channel::kDevice,
+                                   [this](const device_sample_t& s, const ReceiveInfo&) { seen.push_back(s.seq); });
   }
   std::vector<int64_t> seen;
 };
@@ -219,9 +218,9 @@ TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
   EXPECT_EQ(c.get("rx.TETHER_DEVICE.non_finite"), 1);
   EXPECT_EQ(c.get("rx.TETHER_DEVICE.non_unit_quaternion"), 2);
   EXPECT_EQ(c.get("rx.TETHER_DEVICE.wrong_fingerprint"), 1);
-  EXPECT_EQ(hooked, (std::vector<std::string>{"TETHER_DEVICE:truncated", "TETHER_DEVICE:non_finite",
-                                              "TETHER_DEVICE:non_unit_quaternion", "TETHER_DEVICE:non_unit_quaternion",
-                                              "TETHER_DEVICE:wrong_fingerprint"}));
+  EXPECT_EQ(hooked,
+            (std::vector<std::string>{"TETHER_DEVICE:truncated", "TETHER_DEVICE:non_finite", "TETHER_DEVICE:non_unit_quaternion",
+                                      "TETHER_DEVICE:non_unit_quaternion", "TETHER_DEVICE:wrong_fingerprint"}));
 
   // The heartbeat carries the same counters.
   ASSERT_FALSE(heartbeats.empty());

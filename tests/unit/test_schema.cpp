@@ -63,8 +63,7 @@ TEST(FingerprintLock, ParseErrorsHaveLineNumbers) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("x.lock:3"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(parse_fingerprint_lock("tether.a_t 0x0000000000000001\ntether.a_t 0x0000000000000002\n"),
-               std::runtime_error);
+  EXPECT_THROW(parse_fingerprint_lock("tether.a_t 0x0000000000000001\ntether.a_t 0x0000000000000002\n"), std::runtime_error);
 }
 
 TEST(ChannelTable, EveryChannelNamesAGeneratedTypeWithItsFingerprint) {
@@ -83,10 +82,9 @@ TEST(ChannelTable, EveryChannelNamesAGeneratedTypeWithItsFingerprint) {
 }
 
 TEST(ChannelTable, HasTheCoreChannelsOfTheDesign) {
-  for (const char* n : {"TETHER_DEVICE", "TETHER_TARGET", "TETHER_COMMAND", "TETHER_STATE", "TETHER_TASK",
-                        "TETHER_CAMERA_FRONT", "TETHER_CAMERA_WRIST", "TETHER_AUTHORITY", "TETHER_WATCHDOG",
-                        "TETHER_OPERATOR", "TETHER_EPISODE", "TETHER_CALIBRATION", "TETHER_HEARTBEAT",
-                        "TETHER_PROCESS", "TETHER_FAULT"})
+  for (const char* n : {"TETHER_DEVICE", "TETHER_TARGET", "TETHER_COMMAND", "TETHER_STATE", "TETHER_TASK", "TETHER_CAMERA_FRONT",
+                        "TETHER_CAMERA_WRIST", "TETHER_AUTHORITY", "TETHER_WATCHDOG", "TETHER_OPERATOR", "TETHER_EPISODE",
+                        "TETHER_CALIBRATION", "TETHER_HEARTBEAT", "TETHER_PROCESS", "TETHER_FAULT"})
     EXPECT_NE(find_channel(n), nullptr) << n;
   EXPECT_EQ(find_channel("TETHER_CAMERA_FRONT")->type, "tether.image_t");
   EXPECT_EQ(find_channel("TETHER_CAMERA_"), nullptr);  // a prefix alone is not a channel

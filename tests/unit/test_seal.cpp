@@ -24,8 +24,7 @@ namespace {
 
 constexpr Micros kNow = 50'000'000;
 
-std::vector<uint8_t> sealed_bytes(Sealer& s, const std::string& channel, const std::vector<uint8_t>& payload,
-                                  Micros now = kNow) {
+std::vector<uint8_t> sealed_bytes(Sealer& s, const std::string& channel, const std::vector<uint8_t>& payload, Micros now = kNow) {
   std::vector<uint8_t> out;
   s.seal(channel, payload.data(), payload.size(), now, out);
   return out;
@@ -52,8 +51,8 @@ BusKey key_with(int32_t id, uint8_t fill) {
 }
 
 struct TempDir {
-  fs::path path = fs::temp_directory_path() / ("tether-seal-" + std::to_string(getpid()) + "-" +
-                                               std::to_string(reinterpret_cast<uintptr_t>(this)));
+  fs::path path = fs::temp_directory_path() /
+                  ("tether-seal-" + std::to_string(getpid()) + "-" + std::to_string(reinterpret_cast<uintptr_t>(this)));
   TempDir() { fs::create_directories(path); }
   ~TempDir() { fs::remove_all(path); }
 };
@@ -160,8 +159,7 @@ TEST(Seal, EveryAlteredByteIsRefusedAndNeverOpens) {
       SealedView view;
       auto r = v.open(channel::kCommand, bad.data(), bad.size(), kNow, view);
       ASSERT_TRUE(r) << "byte " << i << " flipped by " << int(flip) << " still opened";
-      EXPECT_TRUE(r->code == "bad_mac" || r->code == "malformed_seal" || r->code == "unsealed" ||
-                  r->code == "unknown_sender")
+      EXPECT_TRUE(r->code == "bad_mac" || r->code == "malformed_seal" || r->code == "unsealed" || r->code == "unknown_sender")
           << r->code;
     }
   }
@@ -217,7 +215,7 @@ TEST(Seal, ReplaysAreRefusedReorderingInsideTheWindowIsNot) {
   EXPECT_EQ(open(sent[10]), "ok");
   EXPECT_EQ(open(sent[10]), "replayed");  // the same message twice
   EXPECT_EQ(open(sent[12]), "ok");
-  EXPECT_EQ(open(sent[11]), "ok");        // late, inside the window, first time
+  EXPECT_EQ(open(sent[11]), "ok");  // late, inside the window, first time
   EXPECT_EQ(open(sent[11]), "replayed");
   EXPECT_EQ(open(sent[90]), "ok");
   EXPECT_EQ(open(sent[30]), "ok");        // 60 behind: still inside the 64-wide window
@@ -244,10 +242,10 @@ TEST(Seal, StaleAndFutureStampsAreRefusedAfterTheMac) {
 }
 
 TEST(Seal, TheTableSealsTheMotionPathAndNotTheCameras) {
-  for (const char* c : {channel::kDevice, channel::kTarget, channel::kCommand, channel::kState, channel::kAuthority,
-                        channel::kLease, channel::kOperator, channel::kEpisode, channel::kCalibration,
-                        channel::kHeartbeat, channel::kProcess, channel::kProcessV2, channel::kJointTarget,
-                        channel::kHandTarget, channel::kDeviceUpstream})
+  for (const char* c :
+       {channel::kDevice, channel::kTarget, channel::kCommand, channel::kState, channel::kAuthority, channel::kLease,
+        channel::kOperator, channel::kEpisode, channel::kCalibration, channel::kHeartbeat, channel::kProcess, channel::kProcessV2,
+        channel::kJointTarget, channel::kHandTarget, channel::kDeviceUpstream})
     EXPECT_TRUE(is_sealed_channel(c)) << c;
   EXPECT_FALSE(is_sealed_channel(channel::kCameraFront));
   EXPECT_FALSE(is_sealed_channel("SOMETHING_ELSE"));
@@ -291,8 +289,7 @@ TEST(Keys, MissingOrMalformedFilesAreRefusedByName) {
   EXPECT_THROW(Keyring::load(write("1 abcd\n")), std::runtime_error);
   EXPECT_THROW(Keyring::load(write("0 " + std::string(64, 'a') + "\n")), std::runtime_error);
   EXPECT_THROW(Keyring::load(write("1 " + std::string(63, 'a') + "g\n")), std::runtime_error);
-  EXPECT_THROW(Keyring::load(write("1 " + std::string(64, 'a') + "\n1 " + std::string(64, 'b') + "\n")),
-               std::runtime_error);
+  EXPECT_THROW(Keyring::load(write("1 " + std::string(64, 'a') + "\n1 " + std::string(64, 'b') + "\n")), std::runtime_error);
   auto ok = Keyring::load(write("# c\n3 " + std::string(64, 'a') + "\n\n7 " + std::string(64, 'B') + " # newest\n"));
   EXPECT_EQ(ok->keys().size(), 2u);
   EXPECT_EQ(ok->current().id, 7);

@@ -90,8 +90,10 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
       const int64_t t = own > 0 ? own : e->timestamp;
       if (own > 0 && own < c.last_stamp) c.backwards = true;
       if (own > 0) c.last_stamp = own;
-      if (c.events++ == 0) c.first = t;
-      else c.max_gap = std::max(c.max_gap, t - c.last);
+      if (c.events++ == 0)
+        c.first = t;
+      else
+        c.max_gap = std::max(c.max_gap, t - c.last);
       c.last = std::max(c.last, t);
       if (n >= 8) c.fingerprints.insert(static_cast<uint64_t>(wire_fingerprint(d)));
       if (n >= 16 && find_channel(e->channel)) {
@@ -202,7 +204,8 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
     const double dev = static_cast<double>(ch[channel::kDevice].events), tgt = static_cast<double>(ch[channel::kTarget].events);
     if (std::abs(dev - tgt) > 0.05 * dev + 5) a.blockers.push_back("raw_mapped_inconsistent");
   }
-  if (ch.count(channel::kTarget) && ch[channel::kTarget].events > 0 && (!ch.count(channel::kCommand) || ch[channel::kCommand].events == 0))
+  if (ch.count(channel::kTarget) && ch[channel::kTarget].events > 0 &&
+      (!ch.count(channel::kCommand) || ch[channel::kCommand].events == 0))
     a.blockers.push_back("mapped_without_commands");
   a.saturated_fraction = engaged_targets ? static_cast<double>(saturated_targets) / static_cast<double>(engaged_targets) : 0;
   if (relabelled > 0) a.blockers.push_back("clutch_relabelled");
@@ -214,7 +217,8 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
     const double nominal = find_channel(channel::kCommand)->nominal_rate_hz;
     if (a.command_rate_hz < rules.min_command_rate_fraction * nominal) {
       char b[96];
-      std::snprintf(b, sizeof b, "command_rate %.1f Hz < %.0f%% of %.0f Hz", a.command_rate_hz, 100 * rules.min_command_rate_fraction, nominal);
+      std::snprintf(b, sizeof b, "command_rate %.1f Hz < %.0f%% of %.0f Hz", a.command_rate_hz,
+                    100 * rules.min_command_rate_fraction, nominal);
       a.exclusions.push_back(b);
     }
   }
@@ -224,7 +228,8 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
     std::snprintf(b, sizeof b, "p99 acquire->state %.1f ms > %.0f ms", a.p99_latency_ms, rules.max_p99_latency_s * 1e3);
     a.exclusions.push_back(b);
   }
-  if (a.outcome != "success" && !a.outcome.empty()) a.warnings.push_back("outcome " + a.outcome + (a.failure_reason.empty() ? "" : " (" + a.failure_reason + ")"));
+  if (a.outcome != "success" && !a.outcome.empty())
+    a.warnings.push_back("outcome " + a.outcome + (a.failure_reason.empty() ? "" : " (" + a.failure_reason + ")"));
   for (const auto& l : a.labels) a.warnings.push_back("label " + l);
   if (a.interventions) a.warnings.push_back(std::to_string(a.interventions) + " interventions");
   return a;
@@ -254,7 +259,8 @@ AuditResult audit_folder(const std::string& folder, const std::string& split_pat
     std::ifstream in(split_path);
     if (!in) throw std::runtime_error(split_path + ": cannot read the split file");
     const auto split = nlohmann::json::parse(in, nullptr, false);
-    if (split.is_discarded() || !split.is_object()) throw std::runtime_error(split_path + ": not a JSON object of split -> [episode ids]");
+    if (split.is_discarded() || !split.is_object())
+      throw std::runtime_error(split_path + ": not a JSON object of split -> [episode ids]");
     std::map<std::string, std::set<std::string>> where;  // episode -> splits
     std::map<int64_t, std::set<std::string>> seed_where;
     std::map<std::string, int64_t> seed_of;
@@ -309,14 +315,15 @@ std::string AuditResult::to_text() const {
   int retained = 0;
   for (const auto& e : episodes) {
     retained += !e.excluded();
-    o << e.id << " (" << (e.outcome.empty() ? "?" : e.outcome) << ", " << e.duration_s << " s, seed " << e.seed << "): "
-      << (e.excluded() ? "EXCLUDED" : "ok") << "\n";
+    o << e.id << " (" << (e.outcome.empty() ? "?" : e.outcome) << ", " << e.duration_s << " s, seed " << e.seed
+      << "): " << (e.excluded() ? "EXCLUDED" : "ok") << "\n";
     for (const auto& b : e.blockers) o << "  BLOCKER " << b << "\n";
     for (const auto& x : e.exclusions) o << "  excluded: " << x << "\n";
     for (const auto& w : e.warnings) o << "  warning: " << w << "\n";
   }
   for (const auto& b : dataset_blockers) o << "BLOCKER " << b << "\n";
-  o << episodes.size() << " attempted, " << retained << " retained, " << (has_blockers() ? "BLOCKERS found" : "no blockers") << "\n";
+  o << episodes.size() << " attempted, " << retained << " retained, " << (has_blockers() ? "BLOCKERS found" : "no blockers")
+    << "\n";
   return o.str();
 }
 
@@ -361,7 +368,7 @@ void write_collection_report(const AuditResult& r, const std::string& dir) {
   md << "| calibration epochs | ";
   for (auto ep : epochs) md << ep << " ";
   md << "|\n| largest gap (relative to its channel's max age) | " << max_gap << " s (" << max_gap_where << ") |\n";
-  md << "| dataset blockers | " << (r.dataset_blockers.empty() ? "none" : "") ;
+  md << "| dataset blockers | " << (r.dataset_blockers.empty() ? "none" : "");
   for (const auto& b : r.dataset_blockers) md << b << " ";
   md << "|\n\n";
   md << "## Exclusion reasons\n\n";
@@ -370,13 +377,14 @@ void write_collection_report(const AuditResult& r, const std::string& dir) {
   md << "\n## Missing streams\n\n";
   if (missing_streams.empty()) md << "none\n";
   for (const auto& [ch, n] : missing_streams) md << "- " << ch << ": " << n << " episodes\n";
-  md << "\n## Episodes\n\n| episode | seed | outcome | duration [s] | command rate [Hz] | p99 latency [ms] | saturated | status |\n"
+  md << "\n## Episodes\n\n| episode | seed | outcome | duration [s] | command rate [Hz] | p99 latency [ms] | saturated | status "
+        "|\n"
         "|---|---|---|---|---|---|---|---|\n";
   char b[256];
   for (const auto& e : r.episodes) {
-    std::snprintf(b, sizeof b, "| %s | %lld | %s | %.1f | %.1f | %.1f | %.0f%% | %s |\n", e.id.c_str(), static_cast<long long>(e.seed),
-                  e.outcome.c_str(), e.duration_s, e.command_rate_hz, e.p99_latency_ms, 100 * e.saturated_fraction,
-                  e.excluded() ? "excluded" : "retained");
+    std::snprintf(b, sizeof b, "| %s | %lld | %s | %.1f | %.1f | %.1f | %.0f%% | %s |\n", e.id.c_str(),
+                  static_cast<long long>(e.seed), e.outcome.c_str(), e.duration_s, e.command_rate_hz, e.p99_latency_ms,
+                  100 * e.saturated_fraction, e.excluded() ? "excluded" : "retained");
     md << b;
   }
   md << "\n![durations](durations.png)\n\n![actions](actions.png)\n";

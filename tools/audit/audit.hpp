@@ -32,12 +32,12 @@ struct EpisodeAudit {
   std::string id, file, outcome, failure_reason;
   int64_t seed = -1;
   double duration_s = 0, command_rate_hz = 0, p99_latency_ms = 0;
-  double max_gap_s = 0;          // the gap closest to its channel's max age ...
-  std::string max_gap_channel;   // ... and its channel
+  double max_gap_s = 0;         // the gap closest to its channel's max age ...
+  std::string max_gap_channel;  // ... and its channel
   std::set<int64_t> calibration_epochs;
   int watchdog_events = 0, interventions = 0;
-  double saturated_fraction = 0;       // targets flagged saturated / targets while engaged
-  std::vector<double> action_speed;    // |commanded joint velocity| [rad/s], every 10th motion command
+  double saturated_fraction = 0;     // targets flagged saturated / targets while engaged
+  std::vector<double> action_speed;  // |commanded joint velocity| [rad/s], every 10th motion command
   std::vector<std::string> labels, blockers, warnings, exclusions;
   bool excluded() const { return !blockers.empty() || !exclusions.empty(); }
 };

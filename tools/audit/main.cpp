@@ -5,8 +5,10 @@
 #include "tools/audit/audit.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Audits recorded episodes: schema, streams, gaps, stamps, calibration epochs, clutch representation, "
-               "acceptance rules and split leakage. Exit 1 on blockers.", "tether-audit");
+  CLI::App app(
+      "Audits recorded episodes: schema, streams, gaps, stamps, calibration epochs, clutch representation, "
+      "acceptance rules and split leakage. Exit 1 on blockers.",
+      "tether-audit");
   std::string folder, split, report;
   bool json = false;
   tether::AuditRules rules;

@@ -82,13 +82,17 @@ inline int stop(pid_t pid, int timeout_ms = 5000, int sig = SIGINT) {
 
 // A latency distribution in microseconds as a table row and JSON (ms).
 inline nlohmann::json stats_json(const StreamingStats& s) {
-  return {{"count", s.count()}, {"p50_ms", s.p50() / 1e3}, {"p95_ms", s.quantile(0.95) / 1e3}, {"p99_ms", s.quantile(0.99) / 1e3},
-          {"max_ms", s.max() / 1e3}, {"mean_ms", s.mean() / 1e3}};
+  return {{"count", s.count()},
+          {"p50_ms", s.p50() / 1e3},
+          {"p95_ms", s.quantile(0.95) / 1e3},
+          {"p99_ms", s.quantile(0.99) / 1e3},
+          {"max_ms", s.max() / 1e3},
+          {"mean_ms", s.mean() / 1e3}};
 }
 inline std::string stats_row(const std::string& name, const StreamingStats& s) {
   char b[200];
-  std::snprintf(b, sizeof b, "%-28s %8llu %9.3f %9.3f %9.3f %9.3f\n", name.c_str(), static_cast<unsigned long long>(s.count()), s.p50() / 1e3,
-                s.quantile(0.95) / 1e3, s.quantile(0.99) / 1e3, s.max() / 1e3);
+  std::snprintf(b, sizeof b, "%-28s %8llu %9.3f %9.3f %9.3f %9.3f\n", name.c_str(), static_cast<unsigned long long>(s.count()),
+                s.p50() / 1e3, s.quantile(0.95) / 1e3, s.quantile(0.99) / 1e3, s.max() / 1e3);
   return b;
 }
 inline std::string stats_header() {

@@ -46,7 +46,8 @@ RehearsalPlan shipped_plan() {
   return p;
 }
 
-Trial rehearse(const std::string& convention, double noise_m, uint64_t seed, double window_s, int runs = 1, double* core_ns = nullptr) {
+Trial rehearse(const std::string& convention, double noise_m, uint64_t seed, double window_s, int runs = 1,
+               double* core_ns = nullptr) {
   RehearsalOperatorConfig oc;
   oc.base_from_device = random_stance(seed);
   oc.plan = shipped_plan();
@@ -70,7 +71,8 @@ Trial rehearse(const std::string& convention, double noise_m, uint64_t seed, dou
     const auto a = std::chrono::steady_clock::now();
     Micros t = 0;
     for (const auto& s : samples) again.on_sample(s, t += 1'000'000 / 90);
-    *core_ns = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - a).count() / static_cast<double>(samples.size());
+    *core_ns = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - a).count() /
+               static_cast<double>(samples.size());
   }
   Trial tr;
   const CalibrationResult fit = fit_rehearsal(core);
@@ -100,7 +102,8 @@ int main(int argc, char** argv) {
   nlohmann::json out;
 
   std::printf("accuracy against the truth (%d random stances per row, up to 6 deg / 4 cm off the drawing)\n", seeds);
-  std::printf("%-10s %-8s %10s %10s %10s %10s %9s\n", "noise", "window", "t p50 mm", "t max mm", "r p50 deg", "r max deg", "refused");
+  std::printf("%-10s %-8s %10s %10s %10s %10s %9s\n", "noise", "window", "t p50 mm", "t max mm", "r p50 deg", "r max deg",
+              "refused");
   for (double noise_mm : {0.1, 0.3, 1.0, 3.0, 10.0})
     for (double window : {0.5, 0.05}) {
       std::vector<double> t, r;
@@ -117,11 +120,16 @@ int main(int argc, char** argv) {
       if (t.empty())
         std::printf("%6.1f mm  %5.2f s %10s %10s %10s %10s %6d/%d\n", noise_mm, window, "-", "-", "-", "-", refused, seeds);
       else
-        std::printf("%6.1f mm  %5.2f s %10.3f %10.3f %10.4f %10.4f %6d/%d\n", noise_mm, window, quantile(t, 0.5), quantile(t, 1.0),
-                    quantile(r, 0.5), quantile(r, 1.0), refused, seeds);
-      out["accuracy"].push_back({{"noise_mm", noise_mm}, {"capture_window_s", window}, {"translation_p50_mm", quantile(t, 0.5)},
-                                 {"translation_max_mm", quantile(t, 1.0)}, {"rotation_p50_deg", quantile(r, 0.5)},
-                                 {"rotation_max_deg", quantile(r, 1.0)}, {"refused", refused}, {"trials", seeds}});
+        std::printf("%6.1f mm  %5.2f s %10.3f %10.3f %10.4f %10.4f %6d/%d\n", noise_mm, window, quantile(t, 0.5),
+                    quantile(t, 1.0), quantile(r, 0.5), quantile(r, 1.0), refused, seeds);
+      out["accuracy"].push_back({{"noise_mm", noise_mm},
+                                 {"capture_window_s", window},
+                                 {"translation_p50_mm", quantile(t, 0.5)},
+                                 {"translation_max_mm", quantile(t, 1.0)},
+                                 {"rotation_p50_deg", quantile(r, 0.5)},
+                                 {"rotation_max_deg", quantile(r, 1.0)},
+                                 {"refused", refused},
+                                 {"trials", seeds}});
     }
 
   std::printf("\nmistake matrix (0.3 mm noise, %d rehearsals each): named as\n", seeds);
@@ -158,9 +166,11 @@ int main(int argc, char** argv) {
     }
     double core_ns = 0;
     rehearse("correct", 0.0003, 1, 0.5, 1, &core_ns);
-    std::printf("\ncost: fit of a two-run rehearsal %.1f us (median of 300, p99 %.1f us); capture core %.0f ns per device sample\n",
-                quantile(us, 0.5), quantile(us, 0.99), core_ns);
-    out["cost"] = {{"fit_two_runs_median_us", quantile(us, 0.5)}, {"fit_two_runs_p99_us", quantile(us, 0.99)},
+    std::printf(
+        "\ncost: fit of a two-run rehearsal %.1f us (median of 300, p99 %.1f us); capture core %.0f ns per device sample\n",
+        quantile(us, 0.5), quantile(us, 0.99), core_ns);
+    out["cost"] = {{"fit_two_runs_median_us", quantile(us, 0.5)},
+                   {"fit_two_runs_p99_us", quantile(us, 0.99)},
                    {"capture_core_ns_per_sample", core_ns}};
   }
   if (!json_path.empty()) std::ofstream(json_path) << out.dump(2) << "\n";

@@ -40,9 +40,18 @@ int main(int argc, char** argv) {
     namespace fs = std::filesystem;
     const std::string url = "udpm://239.255.76.67:7750?ttl=0";
     const fs::path dir = fs::temp_directory_path() / ("tether-bench-cpu-" + std::to_string(getpid()));
-    std::vector<std::string> args = {bench::binary("tether-supervisor"), "run",
-                                     bench::services_data_dir() + "/deploy/sim-teleop.toml", "--lcm-url", url, "--log-dir", dir.string(),
-                                     "--socket", (dir.string() + ".sock"), "--quiet", "--var", "episodes=1000"};
+    std::vector<std::string> args = {bench::binary("tether-supervisor"),
+                                     "run",
+                                     bench::services_data_dir() + "/deploy/sim-teleop.toml",
+                                     "--lcm-url",
+                                     url,
+                                     "--log-dir",
+                                     dir.string(),
+                                     "--socket",
+                                     (dir.string() + ".sock"),
+                                     "--quiet",
+                                     "--var",
+                                     "episodes=1000"};
     if (!cameras) args.insert(args.end(), {"--var", "cameras=--no-cameras"});
     const pid_t sup = bench::spawn(args, dir.string() + ".out");
     auto lcm = open_lcm(url);
@@ -61,13 +70,16 @@ int main(int argc, char** argv) {
     }
     bench::stop(sup, 20000);
     fs::remove_all(dir);
-    nlohmann::json out = {{"benchmark", "cpu"}, {"cameras", cameras}, {"seconds", seconds}, {"services", nlohmann::json::object()}};
+    nlohmann::json out = {
+        {"benchmark", "cpu"}, {"cameras", cameras}, {"seconds", seconds}, {"services", nlohmann::json::object()}};
     double total = 0;
-    std::printf("CPU share at default rates (%s, %.0f s; %% of one core, mean of 1 s samples)\n", cameras ? "cameras on" : "cameras off", seconds);
+    std::printf("CPU share at default rates (%s, %.0f s; %% of one core, mean of 1 s samples)\n",
+                cameras ? "cameras on" : "cameras off", seconds);
     for (const auto& [svc, s] : c.percent) {
       if (svc == "episodes") continue;  // the episode director is not part of the stack
       total += s.mean();
-      out["services"][svc] = {{"cpu_percent_mean", s.mean()}, {"cpu_percent_p95", s.quantile(0.95)}, {"rss_mb", c.rss[svc] / 1e6}};
+      out["services"][svc] = {
+          {"cpu_percent_mean", s.mean()}, {"cpu_percent_p95", s.quantile(0.95)}, {"rss_mb", c.rss[svc] / 1e6}};
       std::printf("  %-14s %6.1f %%  (p95 %5.1f %%, RSS %5.1f MB)\n", svc.c_str(), s.mean(), s.quantile(0.95), c.rss[svc] / 1e6);
     }
     out["stack_cpu_percent"] = total;

@@ -27,7 +27,9 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
 double process_cpu_seconds(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
@@ -85,7 +87,9 @@ int main(int argc, char** argv) {
     cfg.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
     nlohmann::json out;
     out["robot"] = robot;
-    auto progress = [&](const std::string& what) { if (!json) std::cerr << "bench: " << what << "...\n"; };
+    auto progress = [&](const std::string& what) {
+      if (!json) std::cerr << "bench: " << what << "...\n";
+    };
 
     progress("physics");
     tether::MujocoFollower f(cfg);
@@ -122,16 +126,19 @@ int main(int argc, char** argv) {
       jpeg_bytes = tether::encode_image(img, "jpeg", 85).size();
     }
     const double jpeg_fps = frames / seconds_since(t0);
-    out["render"] = {{"width", width}, {"height", height}, {"render_readback_fps", render_fps},
-                     {"render_readback_jpeg_fps", jpeg_fps}, {"jpeg_bytes", jpeg_bytes}};
+    out["render"] = {{"width", width},
+                     {"height", height},
+                     {"render_readback_fps", render_fps},
+                     {"render_readback_jpeg_fps", jpeg_fps},
+                     {"jpeg_bytes", jpeg_bytes}};
 
     if (!skip_cpu) {
       progress("CPU share of tether-follower-sim, cameras off");
       const double off = cpu_share(follower_bin, false, cpu_seconds, 7696);
       progress("CPU share of tether-follower-sim, 2 cameras at 15 Hz");
       const double on = cpu_share(follower_bin, true, cpu_seconds, 7697);
-      out["cpu_share_of_one_core"] = {{"no_cameras", off}, {"two_cameras_15hz", on},
-                                      {"rates", "state 500 Hz, task 50 Hz, physics 1 kHz"}};
+      out["cpu_share_of_one_core"] = {
+          {"no_cameras", off}, {"two_cameras_15hz", on}, {"rates", "state 500 Hz, task 50 Hz, physics 1 kHz"}};
     }
     if (json) {
       std::cout << out.dump(2) << "\n";
@@ -143,8 +150,10 @@ int main(int argc, char** argv) {
     std::printf("  render    %dx%d readback      %10.1f fps\n", width, height, render_fps);
     std::printf("  render    + JPEG q85          %10.1f fps  (%zu bytes/frame)\n", jpeg_fps, jpeg_bytes);
     if (!skip_cpu) {
-      std::printf("  CPU       follower-sim, no cameras   %5.1f %% of one core\n", 100 * out["cpu_share_of_one_core"]["no_cameras"].get<double>());
-      std::printf("  CPU       follower-sim, 2 cams 15 Hz %5.1f %% of one core\n", 100 * out["cpu_share_of_one_core"]["two_cameras_15hz"].get<double>());
+      std::printf("  CPU       follower-sim, no cameras   %5.1f %% of one core\n",
+                  100 * out["cpu_share_of_one_core"]["no_cameras"].get<double>());
+      std::printf("  CPU       follower-sim, 2 cams 15 Hz %5.1f %% of one core\n",
+                  100 * out["cpu_share_of_one_core"]["two_cameras_15hz"].get<double>());
     }
     return 0;
   });

@@ -34,10 +34,15 @@ int main(int argc, char** argv) {
         const EpisodeResult r = session.run_episode(k + 1);
         sim_s += r.duration_s;
         ok += r.outcome == "success";
-        std::cerr << "lockstep cameras " << (cameras ? "on" : "off") << ": episode " << k + 1 << "/" << episodes << " " << r.outcome << "\n";
+        std::cerr << "lockstep cameras " << (cameras ? "on" : "off") << ": episode " << k + 1 << "/" << episodes << " "
+                  << r.outcome << "\n";
       }
       const double wall = std::chrono::duration<double>(Steady::now() - t0).count();
-      return nlohmann::json{{"simulated_s", sim_s}, {"wall_s", wall}, {"real_time_factor", sim_s / wall}, {"episodes", episodes}, {"successes", ok}};
+      return nlohmann::json{{"simulated_s", sim_s},
+                            {"wall_s", wall},
+                            {"real_time_factor", sim_s / wall},
+                            {"episodes", episodes},
+                            {"successes", ok}};
     };
     out["cameras_off"] = session_rtf(false);
     out["cameras_on"] = session_rtf(true);
@@ -51,7 +56,8 @@ int main(int argc, char** argv) {
     const auto t0 = Steady::now();
     for (int64_t i = 0; i < steps; ++i) mj_step(m, d);
     const double wall = std::chrono::duration<double>(Steady::now() - t0).count();
-    out["bare_mj_step"] = {{"simulated_s", sim_s}, {"wall_s", wall}, {"real_time_factor", sim_s / wall}, {"timestep_s", m->opt.timestep}};
+    out["bare_mj_step"] = {
+        {"simulated_s", sim_s}, {"wall_s", wall}, {"real_time_factor", sim_s / wall}, {"timestep_s", m->opt.timestep}};
     mj_deleteData(d);
     mj_deleteModel(m);
     std::printf("lockstep real-time factor (%s, %d episodes each)\n", robot.c_str(), episodes);

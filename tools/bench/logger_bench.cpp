@@ -43,7 +43,8 @@ Counts count_events(const fs::path& root) {
 nlohmann::json trial(double rate, double seconds, int port, int image_bytes, std::string& table) {
   using namespace tether;
   const std::string url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
-  const fs::path dir = fs::temp_directory_path() / ("tether-bench-logger-" + std::to_string(getpid()) + "-" + std::to_string(port));
+  const fs::path dir =
+      fs::temp_directory_path() / ("tether-bench-logger-" + std::to_string(getpid()) + "-" + std::to_string(port));
   fs::remove_all(dir);
   fs::create_directories(dir / "tether");
   const pid_t ours = bench::spawn({bench::binary("tether-logger"), "--lcm-url", url, "--out", (dir / "tether").string()},
@@ -96,20 +97,24 @@ nlohmann::json trial(double rate, double seconds, int port, int image_bytes, std
   const Counts a = count_events(dir / "tether"), b = count_events(dir / "lcm-logger.lcmlog");
   fs::remove_all(dir);
   const double mb_s = (static_cast<double>(sent_small) * static_cast<double>(sbuf.size()) +
-                       static_cast<double>(sent_images) * static_cast<double>(ibuf.size())) / seconds / 1e6;
+                       static_cast<double>(sent_images) * static_cast<double>(ibuf.size())) /
+                      seconds / 1e6;
   char line[256];
-  std::snprintf(line, sizeof line, "%8.0f msg/s %6.1f MB/s   tether-logger lost %7lld small %3lld images   lcm-logger lost %7lld small %3lld images\n",
-                rate + 30, mb_s, static_cast<long long>(sent_small - a.small), static_cast<long long>(sent_images - a.images),
-                static_cast<long long>(sent_small - b.small), static_cast<long long>(sent_images - b.images));
+  std::snprintf(
+      line, sizeof line,
+      "%8.0f msg/s %6.1f MB/s   tether-logger lost %7lld small %3lld images   lcm-logger lost %7lld small %3lld images\n",
+      rate + 30, mb_s, static_cast<long long>(sent_small - a.small), static_cast<long long>(sent_images - a.images),
+      static_cast<long long>(sent_small - b.small), static_cast<long long>(sent_images - b.images));
   table += line;
   std::cerr << line;
-  return {{"small_rate_hz", rate},
-          {"aggregate_rate_hz", rate + 30},
-          {"megabytes_per_s", mb_s},
-          {"seconds", seconds},
-          {"sent", {{"small", sent_small}, {"images", sent_images}}},
-          {"tether_logger", {{"small", a.small}, {"images", a.images}, {"lost", (sent_small - a.small) + (sent_images - a.images)}}},
-          {"lcm_logger", {{"small", b.small}, {"images", b.images}, {"lost", (sent_small - b.small) + (sent_images - b.images)}}}};
+  return {
+      {"small_rate_hz", rate},
+      {"aggregate_rate_hz", rate + 30},
+      {"megabytes_per_s", mb_s},
+      {"seconds", seconds},
+      {"sent", {{"small", sent_small}, {"images", sent_images}}},
+      {"tether_logger", {{"small", a.small}, {"images", a.images}, {"lost", (sent_small - a.small) + (sent_images - a.images)}}},
+      {"lcm_logger", {{"small", b.small}, {"images", b.images}, {"lost", (sent_small - b.small) + (sent_images - b.images)}}}};
 }
 
 }  // namespace
@@ -145,8 +150,9 @@ int main(int argc, char** argv) {
     std::cout << "logger bench (" << seconds << " s per trial; small messages + 2 cameras x " << image_bytes
               << " B at 15 Hz; net.core.rmem_max " << rmem_max << ")\n"
               << table;
-    std::printf("highest zero-loss aggregate rate: tether-logger %.0f msg/s, lcm-logger %.0f msg/s (target >= 20000 and >= lcm-logger)\n",
-                best_ours, best_theirs);
+    std::printf(
+        "highest zero-loss aggregate rate: tether-logger %.0f msg/s, lcm-logger %.0f msg/s (target >= 20000 and >= lcm-logger)\n",
+        best_ours, best_theirs);
     tether::bench::write_json(json, out);
     return 0;
   });

@@ -127,7 +127,8 @@ struct Collector {
       const double e2e = static_cast<double>(s.trace.utime_state - s.trace.utime_acquire);
       acquire_state.add(e2e);
       keep(e2e_ms, e2e);
-      if (s.mode == tether::follower_state_t::MODE_FOLLOWING && authority == tether::authority_t::STATE_ACTIVE) acquire_state_moving.add(e2e);
+      if (s.mode == tether::follower_state_t::MODE_FOLLOWING && authority == tether::authority_t::STATE_ACTIVE)
+        acquire_state_moving.add(e2e);
     }
   }
   void on_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
@@ -164,12 +165,13 @@ struct Collector {
   }
 };
 
-nlohmann::json run_rate(double rate, double seconds, int port, const std::string& robot, const std::string& self, std::string& table,
-                        const std::string& png_dir) {
+nlohmann::json run_rate(double rate, double seconds, int port, const std::string& robot, const std::string& self,
+                        std::string& table, const std::string& png_dir) {
   namespace fs = std::filesystem;
   using namespace tether;
   const std::string url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
-  const fs::path dir = fs::temp_directory_path() / ("tether-bench-pipeline-" + std::to_string(getpid()) + "-" + std::to_string(port));
+  const fs::path dir =
+      fs::temp_directory_path() / ("tether-bench-pipeline-" + std::to_string(getpid()) + "-" + std::to_string(port));
   fs::create_directories(dir);
   const std::string cfg = (dir / "session.toml").string();
   {
@@ -187,13 +189,14 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   start({bench::binary("tether-mapper"), "--lcm-url", url, "--config", cfg}, "mapper");
   start({bench::binary("tether-servo"), "--lcm-url", url, "--config", cfg, "--robot", robot}, "servo");
   start({bench::binary("tether-device-sim"), "--lcm-url", url, "--config", cfg}, "device-sim");
-  start({self, "--role", "hop", "--lcm-url", url, "--rate", std::to_string(rate), "--seconds", std::to_string(seconds + 5)}, "hop");
+  start({self, "--role", "hop", "--lcm-url", url, "--rate", std::to_string(rate), "--seconds", std::to_string(seconds + 5)},
+        "hop");
 
   auto lcm = open_lcm(url);
   Collector c;
   if (auto keys = bench_keys()) c.verifier = std::make_unique<Verifier>(keys);
-  for (const char* ch : {channel::kTarget, channel::kCommand, channel::kState, kHopChannel, kSealedHopChannel, channel::kAuthority,
-                         channel::kTask}) {
+  for (const char* ch : {channel::kTarget, channel::kCommand, channel::kState, kHopChannel, kSealedHopChannel,
+                         channel::kAuthority, channel::kTask}) {
     lcm::Subscription* s = nullptr;
     if (std::string(ch) == channel::kTarget) s = lcm->subscribe(ch, &Collector::on_target, &c);
     if (std::string(ch) == channel::kCommand) s = lcm->subscribe(ch, &Collector::on_command, &c);
@@ -235,8 +238,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
     }
     if (!c.measuring && now >= t0 + 2 * kMicrosPerSecond) c.measuring = true;  // warm-up over
     if (now - last_progress >= 5 * kMicrosPerSecond) {
-      std::cerr << "pipeline " << rate << " Hz: " << to_seconds(now - t0 - 2 * kMicrosPerSecond) << "/" << seconds << " s, e2e p50 "
-                << c.acquire_state.p50() / 1e3 << " ms\n";
+      std::cerr << "pipeline " << rate << " Hz: " << to_seconds(now - t0 - 2 * kMicrosPerSecond) << "/" << seconds
+                << " s, e2e p50 " << c.acquire_state.p50() / 1e3 << " ms\n";
       last_progress = now;
     }
   }
@@ -247,7 +250,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
     fs::create_directories(png_dir);
     char path[512], title[160];
     std::snprintf(path, sizeof path, "%s/pipeline-%.0fhz.png", png_dir.c_str(), rate);
-    std::snprintf(title, sizeof title, "Pipeline latency at %.0f Hz, %.0f s, %s (processes over UDP)", rate, seconds, robot.c_str());
+    std::snprintf(title, sizeof title, "Pipeline latency at %.0f Hz, %.0f s, %s (processes over UDP)", rate, seconds,
+                  robot.c_str());
     plot::histogram_png(path, title, "latency [ms]",
                         {{"acquire->state (end to end)", {}, c.e2e_ms},
                          {"mapped->command", {}, c.mapped_command_ms},
@@ -267,7 +271,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
            bench::stats_row("  e2e while moving", c.acquire_state_moving) + bench::stats_row("bare LCM hop", c.hop) +
            bench::stats_row("sealed LCM hop", c.sealed_hop);
   char r[200];
-  std::snprintf(r, sizeof r, "ratio e2e p50 / (3 x bare hop p50) = %.2f   (target <= 1.5); e2e p99 %.3f ms (target <= 1 ms at 1 kHz)\n", ratio,
+  std::snprintf(r, sizeof r,
+                "ratio e2e p50 / (3 x bare hop p50) = %.2f   (target <= 1.5); e2e p99 %.3f ms (target <= 1 ms at 1 kHz)\n", ratio,
                 c.acquire_state.quantile(0.99) / 1e3);
   table += r;
   return {{"rate_hz", rate},
@@ -282,7 +287,12 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
             {"bare_hop", bench::stats_json(c.hop)},
             {"sealed_hop", bench::stats_json(c.sealed_hop)}}},
           {"ratio_e2e_p50_to_3_hops", ratio},
-          {"messages", {{"targets", c.targets}, {"commands", c.commands}, {"states", c.states}, {"hops", c.hops}, {"sealed_hops", c.sealed_hops},
+          {"messages",
+           {{"targets", c.targets},
+            {"commands", c.commands},
+            {"states", c.states},
+            {"hops", c.hops},
+            {"sealed_hops", c.sealed_hops},
             {"sealed_hops_refused", c.sealed_hop_refused}}}};
 }
 

@@ -49,7 +49,8 @@ std::string mlp_checkpoint(const std::vector<int>& hidden) {
 PolicyModel& model(const std::string& which) {
   static std::map<std::string, std::unique_ptr<PolicyModel>> models;
   auto& m = models[which];
-  if (!m) m = PolicyModel::load(which == "onnx" ? kFixture : which == "mlp32" ? mlp_checkpoint({32, 32}) : mlp_checkpoint({128, 128}));
+  if (!m)
+    m = PolicyModel::load(which == "onnx" ? kFixture : which == "mlp32" ? mlp_checkpoint({32, 32}) : mlp_checkpoint({128, 128}));
   return *m;
 }
 

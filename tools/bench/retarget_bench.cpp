@@ -64,7 +64,8 @@ Row row_of(const HandModel& hand, const HandErrors& e, const HandPose& pose) {
     const std::string& n = hand.fingers()[f].name;
     if (n == "thumb") continue;
     const int human = n == "index" ? 1 : n == "middle" ? 2 : 3;
-    if (pose.pinch_fingers.empty() || std::find(pose.pinch_fingers.begin(), pose.pinch_fingers.end(), human) != pose.pinch_fingers.end())
+    if (pose.pinch_fingers.empty() ||
+        std::find(pose.pinch_fingers.begin(), pose.pinch_fingers.end(), human) != pose.pinch_fingers.end())
       pf.push_back(static_cast<int>(f));
   }
   for (int f : pf) r.pinch_mm += 1e3 * e.pinch_m[f] / pf.size();
@@ -121,8 +122,8 @@ int main(int argc, char** argv) {
   out["checked_pairs"] = hand.self_pairs().size();
   std::printf("hand %s: %d joints (%d independent), %zu checked link pairs\n\n", hand.name().c_str(), hand.num_joints(),
               hand.num_variables(), hand.self_pairs().size());
-  std::printf("%-7s %-8s | %-34s | %-34s | %-34s\n", "size", "pose", "optimizer  tip/pinch mm  lim  col", "joint copy  tip/pinch mm  lim  col",
-              "copy+clamp  tip/pinch mm  lim  col");
+  std::printf("%-7s %-8s | %-34s | %-34s | %-34s\n", "size", "pose", "optimizer  tip/pinch mm  lim  col",
+              "joint copy  tip/pinch mm  lim  col", "copy+clamp  tip/pinch mm  lim  col");
 
   std::vector<std::tuple<std::string, Eigen::VectorXd, Eigen::VectorXd>> medium_poses;  // for --render
   StreamingStats solve_us;
@@ -153,12 +154,18 @@ int main(int argc, char** argv) {
       opt_limits += ro.limits;
       opt_collisions += ro.collisions;
       if (size.name == "medium") medium_poses.emplace_back(pose.name, res.joints, joint_copy(hand, obs.estimated, true));
-      if (!pose.pinch_fingers.empty() && !(ro.pinch_mm < rc.pinch_mm && ro.pinch_mm < rk.pinch_mm)) pinch_better_everywhere = false;
+      if (!pose.pinch_fingers.empty() && !(ro.pinch_mm < rc.pinch_mm && ro.pinch_mm < rk.pinch_mm))
+        pinch_better_everywhere = false;
       auto cell = [](const Row& r) {
-        return nlohmann::json{{"tip_mm", r.tip_mm}, {"pinch_mm", r.pinch_mm}, {"limit_violations", r.limits}, {"self_collisions", r.collisions}};
+        return nlohmann::json{
+            {"tip_mm", r.tip_mm}, {"pinch_mm", r.pinch_mm}, {"limit_violations", r.limits}, {"self_collisions", r.collisions}};
       };
-      out["poses"].push_back({{"size", size.name}, {"pose", pose.name}, {"pinch_pose", !pose.pinch_fingers.empty()},
-                              {"optimizer", cell(ro)}, {"joint_copy", cell(rc)}, {"joint_copy_clamped", cell(rk)}});
+      out["poses"].push_back({{"size", size.name},
+                              {"pose", pose.name},
+                              {"pinch_pose", !pose.pinch_fingers.empty()},
+                              {"optimizer", cell(ro)},
+                              {"joint_copy", cell(rc)},
+                              {"joint_copy_clamped", cell(rk)}});
     }
 
     // Transitions: jerk of both, and the optimizer's time per frame.
@@ -191,27 +198,44 @@ int main(int argc, char** argv) {
       }
       const auto [jo, jo_max] = jerk(qo);
       const auto [jc, jc_max] = jerk(qc);
-      std::printf("%-7s %-8s | tip %4.1f mm, jerk rms %6.0f max %7.0f, %d lim %d col | copy+clamp: tip %4.1f mm, jerk rms %6.0f max %7.0f\n",
-                  size.name.c_str(), noise > 0 ? "moving*" : "moving", tip_sum_o, jo, jo_max, violations, collisions, tip_sum_c, jc, jc_max);
+      std::printf(
+          "%-7s %-8s | tip %4.1f mm, jerk rms %6.0f max %7.0f, %d lim %d col | copy+clamp: tip %4.1f mm, jerk rms %6.0f max "
+          "%7.0f\n",
+          size.name.c_str(), noise > 0 ? "moving*" : "moving", tip_sum_o, jo, jo_max, violations, collisions, tip_sum_c, jc,
+          jc_max);
       opt_limits += violations;
       opt_collisions += collisions;
-      out["transitions"].push_back({{"size", size.name}, {"noise_mm", noise * 1e3}, {"frames", frames},
-                                    {"optimizer", {{"tip_mm", tip_sum_o}, {"jerk_rms", jo}, {"jerk_max", jo_max}, {"limit_violations", violations}, {"self_collisions", collisions}}},
+      out["transitions"].push_back({{"size", size.name},
+                                    {"noise_mm", noise * 1e3},
+                                    {"frames", frames},
+                                    {"optimizer",
+                                     {{"tip_mm", tip_sum_o},
+                                      {"jerk_rms", jo},
+                                      {"jerk_max", jo_max},
+                                      {"limit_violations", violations},
+                                      {"self_collisions", collisions}}},
                                     {"joint_copy_clamped", {{"tip_mm", tip_sum_c}, {"jerk_rms", jc}, {"jerk_max", jc_max}}}});
     }
   }
   std::sort(evals.begin(), evals.end());
-  std::printf("\nmoving = the transitions open-fist-open-pinch-open-tripod-point-lateral-open (%d frames at 90 Hz), moving* = the same with %.1f mm\n"
-              "tracker noise; tip is the mean fingertip error over them, jerk in rad/s^3 over all joints. Pinch error on a pinch pose: the\n"
-              "pinching fingers; otherwise all three. lim = joint-limit violations, col = self-collisions (FCL penetration).\n",
-              static_cast<int>(HandMotion{}.duration_s() * kRateHz), noise_mm);
-  std::printf("solve time per frame (optimizer, moving with noise, %zu frames): median %.0f us, p99 %.0f us, max %.0f us; "
-              "evaluations median %.0f\n",
-              solve_us.count(), solve_us.p50(), solve_us.quantile(0.99), solve_us.max(), evals.empty() ? 0.0 : evals[evals.size() / 2]);
+  std::printf(
+      "\nmoving = the transitions open-fist-open-pinch-open-tripod-point-lateral-open (%d frames at 90 Hz), moving* = the same "
+      "with %.1f mm\n"
+      "tracker noise; tip is the mean fingertip error over them, jerk in rad/s^3 over all joints. Pinch error on a pinch pose: "
+      "the\n"
+      "pinching fingers; otherwise all three. lim = joint-limit violations, col = self-collisions (FCL penetration).\n",
+      static_cast<int>(HandMotion{}.duration_s() * kRateHz), noise_mm);
+  std::printf(
+      "solve time per frame (optimizer, moving with noise, %zu frames): median %.0f us, p99 %.0f us, max %.0f us; "
+      "evaluations median %.0f\n",
+      solve_us.count(), solve_us.p50(), solve_us.quantile(0.99), solve_us.max(), evals.empty() ? 0.0 : evals[evals.size() / 2]);
   std::printf("optimizer: %d limit violations, %d self-collisions; lower pinch error than both copies on every pinch pose: %s\n",
               opt_limits, opt_collisions, pinch_better_everywhere ? "yes" : "NO");
-  out["solve_time"] = {{"frames", solve_us.count()}, {"p50_us", solve_us.p50()}, {"p99_us", solve_us.quantile(0.99)},
-                       {"max_us", solve_us.max()}, {"evaluations_p50", evals.empty() ? 0.0 : evals[evals.size() / 2]}};
+  out["solve_time"] = {{"frames", solve_us.count()},
+                       {"p50_us", solve_us.p50()},
+                       {"p99_us", solve_us.quantile(0.99)},
+                       {"max_us", solve_us.max()},
+                       {"evaluations_p50", evals.empty() ? 0.0 : evals[evals.size() / 2]}};
   out["optimizer_limit_violations"] = opt_limits;
   out["optimizer_self_collisions"] = opt_collisions;
   out["pinch_better_on_every_pinch_pose"] = pinch_better_everywhere;

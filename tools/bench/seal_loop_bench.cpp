@@ -5,7 +5,7 @@
 // wall) per simulated second is the loop's compute for one second of live traffic. The median
 // difference of the pairs, x 100, is sealing's cost in points of one core. Every node seals
 // what it sends and opens what it receives in lockstep too, so the count of MACs is the live
-// loop's; the logger's opens and the kernel's copies are not in it (README, "Sealed bus").
+// loop's; the logger's opens and the kernel's copies are not in it (docs/safety.md, "The sealed bus").
 #include <time.h>
 
 #include <algorithm>
@@ -76,8 +76,8 @@ int main(int argc, char** argv) {
     std::printf("  unsealed  %7.2f ms CPU per simulated s (median)\n", 1e3 * u);
     std::printf("  sealed    %7.2f ms CPU per simulated s (median)\n", 1e3 * s);
     std::printf("  sealing   %+7.2f points of one core (median of pair differences; range %+.2f .. %+.2f), %+.1f %%\n", d,
-                *std::min_element(diff_points.begin(), diff_points.end()), *std::max_element(diff_points.begin(), diff_points.end()),
-                u > 0 ? 100.0 * (s - u) / u : 0.0);
+                *std::min_element(diff_points.begin(), diff_points.end()),
+                *std::max_element(diff_points.begin(), diff_points.end()), u > 0 ? 100.0 * (s - u) / u : 0.0);
     std::printf("  target: within +3 points of one core\n");
     bench::write_json(json, {{"benchmark", "seal_loop"},
                              {"robot", robot},

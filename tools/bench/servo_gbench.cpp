@@ -115,15 +115,18 @@ void kdl_wdls(benchmark::State& state, const std::string& name) {
 
 void collision_distances(benchmark::State& state, const std::string& name, bool bounded) {
   Arm& a = arm(name);
-  for (auto _ : state) benchmark::DoNotOptimize(a.checker->distances(a.home, bounded ? 0.08 : std::numeric_limits<double>::infinity()));
+  for (auto _ : state)
+    benchmark::DoNotOptimize(a.checker->distances(a.home, bounded ? 0.08 : std::numeric_limits<double>::infinity()));
   state.counters["pairs"] = static_cast<double>(a.checker->pairs().size());
 }
 
 const bool registered = [] {
   for (const std::string name : {"arm7", "arm6"}) {
     benchmark::RegisterBenchmark(("kdl_wdls_solve/" + name).c_str(), kdl_wdls, name)->Unit(benchmark::kMicrosecond);
-    benchmark::RegisterBenchmark(("servo_cycle/" + name + "/no_collision").c_str(), servo_cycle, name, false)->Unit(benchmark::kMicrosecond);
-    benchmark::RegisterBenchmark(("servo_cycle/" + name + "/collision").c_str(), servo_cycle, name, true)->Unit(benchmark::kMicrosecond);
+    benchmark::RegisterBenchmark(("servo_cycle/" + name + "/no_collision").c_str(), servo_cycle, name, false)
+        ->Unit(benchmark::kMicrosecond);
+    benchmark::RegisterBenchmark(("servo_cycle/" + name + "/collision").c_str(), servo_cycle, name, true)
+        ->Unit(benchmark::kMicrosecond);
     benchmark::RegisterBenchmark(("collision_distances/" + name + "/all_exact").c_str(), collision_distances, name, false)
         ->Unit(benchmark::kMicrosecond);
     benchmark::RegisterBenchmark(("collision_distances/" + name + "/exact_below_band").c_str(), collision_distances, name, true)

@@ -25,8 +25,7 @@ struct Echo {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app("Sends messages to itself over an LCM bus and reports whether and how fast they arrive.",
-               "tether-bus-check");
+  CLI::App app("Sends messages to itself over an LCM bus and reports whether and how fast they arrive.", "tether-bus-check");
   tether::CommonFlags flags;
   int count = 200;
   app.add_option("-n,--count", count, "messages to send")->check(CLI::Range(1, 100000));
@@ -50,8 +49,7 @@ int main(int argc, char** argv) {
     const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(2);
     while (echo.received < count && std::chrono::steady_clock::now() < end) lcm->handleTimeout(20);
     std::cout << "bus " << url << ": " << echo.received << "/" << count << " messages came back";
-    if (echo.received > 0)
-      std::cout << ", one hop median " << echo.hop_us.p50() << " us, p99 " << echo.hop_us.p99() << " us";
+    if (echo.received > 0) std::cout << ", one hop median " << echo.hop_us.p50() << " us, p99 " << echo.hop_us.p99() << " us";
     std::cout << "\n";
     if (echo.received == 0) {
       std::cerr << "tether-bus-check: nothing came back: multicast is not delivered on this host "

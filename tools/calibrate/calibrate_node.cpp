@@ -17,7 +17,8 @@ CalibrateOptions CalibrateOptions::from(Config& cfg) {
   auto& r = o.rehearsal;
   r.capture_window_s = cfg.get_double("calibration.capture_window_s", r.capture_window_s, 0.1, 5);
   r.still_position_m = cfg.get_double("calibration.still_position_m", r.still_position_m, 0.0001, 0.05);
-  r.still_rotation_rad = cfg.get_double("calibration.still_rotation_deg", r.still_rotation_rad * 180 / M_PI, 0.01, 10) * M_PI / 180;
+  r.still_rotation_rad =
+      cfg.get_double("calibration.still_rotation_deg", r.still_rotation_rad * 180 / M_PI, 0.01, 10) * M_PI / 180;
   r.repeats = cfg.get_strings("calibration.repeats", r.repeats);
   for (const auto& x : r.repeats)
     if (x != "initial" && x != "recenter" && x != "restart")
@@ -61,7 +62,8 @@ void CalibrateNode::setup(NodeContext& ctx) {
       start_step_test(*record_);
     }
   });
-  ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) { on_device(&ctx, s, i.now_us); });
+  ctx.subscribe<device_sample_t>(channel::kDevice,
+                                 [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) { on_device(&ctx, s, i.now_us); });
   ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) {
     if (step_) step_->on_target(t);
     record_event(channel::kTarget, t, i.now_us);
@@ -70,8 +72,12 @@ void CalibrateNode::setup(NodeContext& ctx) {
     if (step_) step_->on_state(s);
     record_event(channel::kState, s, i.now_us);
   });
-  ctx.subscribe<joint_command_t>(channel::kCommand, [this](const joint_command_t& c, const ReceiveInfo& i) { record_event(channel::kCommand, c, i.now_us); });
-  ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { record_event(channel::kAuthority, a, i.now_us); });
+  ctx.subscribe<joint_command_t>(channel::kCommand, [this](const joint_command_t& c, const ReceiveInfo& i) {
+    record_event(channel::kCommand, c, i.now_us);
+  });
+  ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) {
+    record_event(channel::kAuthority, a, i.now_us);
+  });
   // Republish the new record once a second (the mapper adopts it on the first; loggers and late
   // joiners see it), and time out a step test nobody does.
   ctx.add_timer("record", kMicrosPerSecond, [this, &ctx](Micros now) {
@@ -81,7 +87,8 @@ void CalibrateNode::setup(NodeContext& ctx) {
     }
     if (!record_) return;
     if (publish_record_) ctx.publish(channel::kCalibration, record_->to_message(calibration_seq_++));
-    if (!options_.step_test && now - published_at_ >= 2 * kMicrosPerSecond) ctx.request_stop(0, "calibration epoch " + std::to_string(record_->epoch) + " written");
+    if (!options_.step_test && now - published_at_ >= 2 * kMicrosPerSecond)
+      ctx.request_stop(0, "calibration epoch " + std::to_string(record_->epoch) + " written");
     if (step_ && now - published_at_ > from_seconds(options_.step_test_timeout_s)) {
       say("step test: no step-and-release within " + std::to_string(static_cast<int>(options_.step_test_timeout_s)) + " s");
       finish_step_test(ctx);
@@ -156,10 +163,11 @@ int CalibrateNode::finish_rehearsal(NodeContext* ctx, Micros now) {
                               {"pivot_max_m", options_.tolerances.pivot_max_m},
                               {"repeat_position_m", options_.tolerances.repeat_position_m},
                               {"repeat_rotation_deg", options_.tolerances.repeat_rotation_deg}};
-  r.evidence["plan"] = {{"translation_m", options_.plan.translation_m},
-                        {"rotation_deg", options_.plan.rotation_rad * 180 / M_PI},
-                        {"mark_m", {options_.plan.mark_in_base.x(), options_.plan.mark_in_base.y(), options_.plan.mark_in_base.z()}},
-                        {"repeats", options_.rehearsal.repeats}};
+  r.evidence["plan"] = {
+      {"translation_m", options_.plan.translation_m},
+      {"rotation_deg", options_.plan.rotation_rad * 180 / M_PI},
+      {"mark_m", {options_.plan.mark_in_base.x(), options_.plan.mark_in_base.y(), options_.plan.mark_in_base.z()}},
+      {"repeats", options_.rehearsal.repeats}};
   r.save(options_.record_path);
   record_ = r;
   say("wrote " + options_.record_path + ": calibration epoch " + std::to_string(r.epoch));
@@ -174,7 +182,8 @@ int CalibrateNode::finish_rehearsal(NodeContext* ctx, Micros now) {
 }
 
 void CalibrateNode::start_step_test(const CalibrationRecord& r) {
-  step_ = std::make_unique<StepTestAnalyzer>(r.base_from_device.linear(), options_.rehearsal.xyzw, options_.rehearsal.left_handed, r.epoch);
+  step_ = std::make_unique<StepTestAnalyzer>(r.base_from_device.linear(), options_.rehearsal.xyzw, options_.rehearsal.left_handed,
+                                             r.epoch);
   if (!options_.report_dir.empty()) {
     std::filesystem::create_directories(options_.report_dir);
     step_log_ = std::make_unique<TypedLogWriter>(options_.report_dir + "/step_test.lcmlog");
@@ -203,12 +212,14 @@ void CalibrateNode::finish_step_test(NodeContext& ctx) {
       series[1].x.insert(series[1].x.end(), s.state_t_ms.begin(), s.state_t_ms.end());
       series[1].y.insert(series[1].y.end(), s.state_progress.begin(), s.state_progress.end());
     }
-    plot::timeline_png(options_.report_dir + "/step_response.png", "Step test: mapped target and follower TCP after a device step",
-                       "time since the device step began [ms]", "fraction of the expected base step", series);
+    plot::timeline_png(options_.report_dir + "/step_response.png",
+                       "Step test: mapped target and follower TCP after a device step", "time since the device step began [ms]",
+                       "fraction of the expected base step", series);
     say("wrote " + options_.report_dir + "/step_response.png");
   }
   write_report();
-  ctx.request_stop(step_result_->known_axis_ok ? 0 : 4, step_result_->known_axis_ok ? "step test passed" : "known-axis test failed");
+  ctx.request_stop(step_result_->known_axis_ok ? 0 : 4,
+                   step_result_->known_axis_ok ? "step test passed" : "known-axis test failed");
 }
 
 void CalibrateNode::write_report() const {

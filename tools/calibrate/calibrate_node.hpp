@@ -26,10 +26,10 @@ struct CalibrateOptions {
   RehearsalOptions rehearsal;
   FitTolerances tolerances;
   std::string record_path = "calibration.json";  // where the record goes
-  std::string report_dir;       // report.json, report.txt, step_test.lcmlog ("" = none)
+  std::string report_dir;                        // report.json, report.txt, step_test.lcmlog ("" = none)
   std::string device_serial, operator_profile = "default";
-  int64_t epoch = 0;            // 0: one more than any epoch heard or in record_path
-  std::string created_utc;      // set by main from the wall clock (nodes never read it)
+  int64_t epoch = 0;        // 0: one more than any epoch heard or in record_path
+  std::string created_utc;  // set by main from the wall clock (nodes never read it)
   bool step_test = true;
   // Skip the rehearsal: take the record in use (the first heard on TETHER_CALIBRATION) and run
   // the step test against it (is the calibration in use still right?).

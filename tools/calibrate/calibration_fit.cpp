@@ -38,7 +38,8 @@ std::vector<Relative> relatives(const RehearsalPlan& plan, const RehearsalRun& r
       continue;
     }
     if (!neutral) continue;
-    const Eigen::Isometry3d T = device_pose_as_read(c.raw_mean, xyzw, left), N = device_pose_as_read(neutral->raw_mean, xyzw, left);
+    const Eigen::Isometry3d T = device_pose_as_read(c.raw_mean, xyzw, left),
+                            N = device_pose_as_read(neutral->raw_mean, xyzw, left);
     out.push_back({&s, i, T.translation() - N.translation(), rotation_vector(T.linear() * N.linear().transpose())});
   }
   return out;
@@ -48,7 +49,8 @@ std::vector<Relative> relatives(const RehearsalPlan& plan, const RehearsalRun& r
 std::array<Eigen::Vector3d, 3> per_axis(const std::vector<Relative>& rel, RehearsalStep::Kind kind) {
   std::array<Eigen::Vector3d, 3> v{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   for (const auto& r : rel)
-    if (r.step->kind == kind) v[r.step->axis] += (kind == RehearsalStep::Kind::kTranslate ? r.dp : r.w) * (r.step->amount > 0 ? 0.5 : -0.5);
+    if (r.step->kind == kind)
+      v[r.step->axis] += (kind == RehearsalStep::Kind::kTranslate ? r.dp : r.w) * (r.step->amount > 0 ? 0.5 : -0.5);
   return v;
 }
 
@@ -85,7 +87,9 @@ AxisMap axis_map(const std::array<Eigen::Vector3d, 3>& v, double cone_deg) {
   return m;
 }
 
-int det(const Eigen::Matrix3i& P) { return static_cast<int>(std::lround(P.cast<double>().determinant())); }
+int det(const Eigen::Matrix3i& P) {
+  return static_cast<int>(std::lround(P.cast<double>().determinant()));
+}
 
 // "x reads as +y, y reads as +x" for the columns that are not the identity.
 std::string mapping_words(const Eigen::Matrix3i& P) {
@@ -100,42 +104,51 @@ std::string mapping_words(const Eigen::Matrix3i& P) {
   return s;
 }
 
-bool swaps(const Eigen::Matrix3i& P) { return P.cwiseAbs() != Eigen::Matrix3i::Identity(); }
+bool swaps(const Eigen::Matrix3i& P) {
+  return P.cwiseAbs() != Eigen::Matrix3i::Identity();
+}
 
 // Names what the two axis maps say, or nothing when both are the identity.
 void name_axis_mistakes(const AxisMap& t, const AxisMap* r, const std::string& mount, std::vector<CalibrationMistake>& out) {
   const Eigen::Matrix3i I = Eigen::Matrix3i::Identity();
   if (t.P == I && (!r || r->P == I)) return;
   if (!r) {  // rotations unusable (another mistake): judge positions alone
-    out.push_back({swaps(t.P) ? "swapped_axes" : "sign_flip", "positions: " + mapping_words(t.P) + " (against mount revision " + mount + ")"});
+    out.push_back({swaps(t.P) ? "swapped_axes" : "sign_flip",
+                   "positions: " + mapping_words(t.P) + " (against mount revision " + mount + ")"});
     return;
   }
   const int d = det(t.P);
   if (r->P == d * t.P) {  // one consistent frame, other than the mount's
     if (swaps(t.P))
       out.push_back({"swapped_axes", "device axes swapped: " + mapping_words(t.P) + ", positions and rotations alike" +
-                                         (d < 0 ? " (so the frame reads as left-handed)" : " (a 90-degree turn from mount revision " + mount + ")")});
+                                         (d < 0 ? " (so the frame reads as left-handed)"
+                                                : " (a 90-degree turn from mount revision " + mount + ")")});
     else if (d < 0)
-      out.push_back({"left_handed", "left-handed device frame (determinant -1): " + mapping_words(t.P) +
-                                        " in positions and rotations alike; set mapper.handedness = \"left\" if the device is left-handed by design"});
+      out.push_back(
+          {"left_handed",
+           "left-handed device frame (determinant -1): " + mapping_words(t.P) +
+               " in positions and rotations alike; set mapper.handedness = \"left\" if the device is left-handed by design"});
     else
-      out.push_back({"sign_flip", "sign flips: " + mapping_words(t.P) + ", positions and rotations alike (a 180-degree turn from mount revision " +
-                                      mount + ")"});
+      out.push_back({"sign_flip", "sign flips: " + mapping_words(t.P) +
+                                      ", positions and rotations alike (a 180-degree turn from mount revision " + mount + ")"});
     return;
   }
   if (r->P == I)
-    out.push_back({swaps(t.P) ? "swapped_axes" : "sign_flip",
-                   "position axes: " + mapping_words(t.P) + " while rotations are as expected (a driver bug in the position stream)"});
+    out.push_back(
+        {swaps(t.P) ? "swapped_axes" : "sign_flip",
+         "position axes: " + mapping_words(t.P) + " while rotations are as expected (a driver bug in the position stream)"});
   else if (t.P == I)
-    out.push_back({swaps(r->P) ? "swapped_axes" : "sign_flip",
-                   "rotation axes: " + mapping_words(r->P) + " while positions are as expected (a driver bug in the orientation stream)"});
+    out.push_back(
+        {swaps(r->P) ? "swapped_axes" : "sign_flip",
+         "rotation axes: " + mapping_words(r->P) + " while positions are as expected (a driver bug in the orientation stream)"});
   else
     out.push_back({"axes_inconsistent", "positions map " + mapping_words(t.P) + " but rotations map " + mapping_words(r->P)});
 }
 
 bool angles_ok(const std::vector<Relative>& rel, double tol_deg) {
   for (const auto& r : rel)
-    if (r.step->kind == RehearsalStep::Kind::kRotate && std::abs(r.w.norm() - std::abs(r.step->amount)) > tol_deg * kDeg) return false;
+    if (r.step->kind == RehearsalStep::Kind::kRotate && std::abs(r.w.norm() - std::abs(r.step->amount)) > tol_deg * kDeg)
+      return false;
   return true;
 }
 
@@ -212,16 +225,19 @@ RunFit fit_run(const RehearsalPlan& plan, const RehearsalRun& run, bool xyzw, bo
   // stored as radians, or plainly wrong angles. Axis mistakes are named separately below.
   bool rot_usable = angles_ok(rel, tol.rotation_error_max_deg) && r.ok;
   if (!rot_ok && rotations_agree(relatives(plan, run, !xyzw, left), r_other)) {
-    f.mistakes.push_back({xyzw ? "wxyz_as_xyzw" : "xyzw_as_wxyz",
-                          xyzw ? "rotations are right only when the quaternion is read w, x, y, z: the device writes wxyz, the reader takes xyzw"
-                               : "rotations are right only when the quaternion is read x, y, z, w: the device writes xyzw, the reader takes wxyz "
-                                 "(set mapper.quaternion_order = \"xyzw\" or fix the driver)"});
+    f.mistakes.push_back(
+        {xyzw ? "wxyz_as_xyzw" : "xyzw_as_wxyz",
+         xyzw ? "rotations are right only when the quaternion is read w, x, y, z: the device writes wxyz, the reader takes xyzw"
+              : "rotations are right only when the quaternion is read x, y, z, w: the device writes xyzw, the reader takes wxyz "
+                "(set mapper.quaternion_order = \"xyzw\" or fix the driver)"});
     r = r_other;
   } else if (!angles_ok(rel, tol.rotation_error_max_deg)) {
     rot_usable = false;
     if (looks_like_degrees_as_radians(rel, tol.rotation_error_max_deg)) {
-      f.mistakes.push_back({"degrees_as_radians", fmt("each %.0f-degree turn reads as %.0f radians (wrapped): the device gives degrees, read as radians",
-                                                      plan.rotation_rad / kDeg, plan.rotation_rad / kDeg)});
+      f.mistakes.push_back(
+          {"degrees_as_radians",
+           fmt("each %.0f-degree turn reads as %.0f radians (wrapped): the device gives degrees, read as radians",
+               plan.rotation_rad / kDeg, plan.rotation_rad / kDeg)});
     } else {
       double worst = 0;
       std::string name;
@@ -234,9 +250,10 @@ RunFit fit_run(const RehearsalPlan& plan, const RehearsalRun& run, bool xyzw, bo
     }
   }
   if (!t.ok)
-    f.mistakes.push_back({"mount_mismatch", std::string("translations along device ") + kAxisName[t.worst_axis] +
-                                                fmt(" moved %.0f deg away from every device axis: not mount revision ", t.worst_deg) +
-                                                plan.mount_revision + ", or not this device"});
+    f.mistakes.push_back(
+        {"mount_mismatch", std::string("translations along device ") + kAxisName[t.worst_axis] +
+                               fmt(" moved %.0f deg away from every device axis: not mount revision ", t.worst_deg) +
+                               plan.mount_revision + ", or not this device"});
   else
     name_axis_mistakes(t, rot_usable ? &r : nullptr, plan.mount_revision, f.mistakes);
   // 4. The tool frame: during a turn about the grip, the reported point must stay put.
@@ -257,9 +274,11 @@ RunFit fit_run(const RehearsalPlan& plan, const RehearsalRun& run, bool xyzw, bo
           b.segment<3>(3 * i) = -T.translation();
         }
         const Eigen::VectorXd x6 = A.colPivHouseholderQr().solve(b);
-        f.mistakes.push_back({"tool_offset", fmt("the reported point moves %.0f mm while the device turns about its grip: ", pivot_m * 1e3) +
-                                                 fmt("the device's point is (%.3f, %.3f, %.3f) m from the grip (device body frame); ", -x6[0], -x6[1], -x6[2]) +
-                                                 "the tool frame only looks right in one pose"});
+        f.mistakes.push_back(
+            {"tool_offset",
+             fmt("the reported point moves %.0f mm while the device turns about its grip: ", pivot_m * 1e3) +
+                 fmt("the device's point is (%.3f, %.3f, %.3f) m from the grip (device body frame); ", -x6[0], -x6[1], -x6[2]) +
+                 "the tool frame only looks right in one pose"});
         break;
       }
     }
@@ -307,10 +326,12 @@ RunFit fit_run(const RehearsalPlan& plan, const RehearsalRun& run, bool xyzw, bo
   }
   f.from_nominal_deg = Eigen::AngleAxisd(f.base_from_device.linear() * plan.nominal_base_R_device.transpose()).angle() / kDeg;
   if (f.residual_max_m > tol.residual_max_m)
-    f.mistakes.push_back({"residual_too_large", worst_step + fmt(" is %.1f mm from where the prompt put it after the fit ", f.residual_max_m * 1e3) +
-                                                    "(the operator left the prompt, or the device is not rigid on the hand)"});
+    f.mistakes.push_back({"residual_too_large",
+                          worst_step + fmt(" is %.1f mm from where the prompt put it after the fit ", f.residual_max_m * 1e3) +
+                              "(the operator left the prompt, or the device is not rigid on the hand)"});
   if (f.rotation_error_max_deg > tol.rotation_error_max_deg)
-    f.mistakes.push_back({"rotation_axis", fmt("a rotation step is %.1f deg off its prompt after the fit", f.rotation_error_max_deg)});
+    f.mistakes.push_back(
+        {"rotation_axis", fmt("a rotation step is %.1f deg off its prompt after the fit", f.rotation_error_max_deg)});
   return f;
 }
 
@@ -329,12 +350,14 @@ CalibrationResult combine_runs(const RehearsalPlan& plan, std::vector<RunFit> ru
   for (size_t k = 1; k < r.runs.size(); ++k) {
     const RunFit& f = r.runs[k];
     const double at_mark_m = (f.base_from_device * mark_dev - plan.mark_in_base).norm();
-    const double rot_deg = Eigen::AngleAxisd(f.base_from_device.linear() * first.base_from_device.linear().transpose()).angle() / kDeg;
+    const double rot_deg =
+        Eigen::AngleAxisd(f.base_from_device.linear() * first.base_from_device.linear().transpose()).angle() / kDeg;
     r.repeats.push_back({{"run", f.run}, {"against", first.run}, {"at_mark_m", at_mark_m}, {"rotation_deg", rot_deg}});
     if (at_mark_m > tol.repeat_position_m || rot_deg > tol.repeat_rotation_deg)
-      r.mistakes.push_back({"unstable_after_" + f.run, "after " + f.run +
-                                                           fmt(" the device frame moved %.1f mm at the mark and %.2f deg: ", at_mark_m * 1e3, rot_deg) +
-                                                           "a record would be wrong after every " + f.run + " (fix the device's frame, or recalibrate each time)"});
+      r.mistakes.push_back(
+          {"unstable_after_" + f.run,
+           "after " + f.run + fmt(" the device frame moved %.1f mm at the mark and %.2f deg: ", at_mark_m * 1e3, rot_deg) +
+               "a record would be wrong after every " + f.run + " (fix the device's frame, or recalibrate each time)"});
   }
   if (!r.mistakes.empty()) return r;
   Eigen::Index n = 0;
@@ -360,13 +383,18 @@ CalibrationResult combine_runs(const RehearsalPlan& plan, std::vector<RunFit> ru
 
 CalibrationResult fit_rehearsal(const RehearsalCore& core, const FitTolerances& tol) {
   std::vector<RunFit> fits;
-  for (const auto& run : core.runs()) fits.push_back(fit_run(core.plan(), run, core.options().xyzw, core.options().left_handed, tol));
+  for (const auto& run : core.runs())
+    fits.push_back(fit_run(core.plan(), run, core.options().xyzw, core.options().left_handed, tol));
   return combine_runs(core.plan(), std::move(fits), tol);
 }
 
 nlohmann::json CalibrationResult::to_json() const {
   auto vec = [](const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); };
-  nlohmann::json j{{"ok", ok}, {"residual_rms_m", residual_rms_m}, {"residual_max_m", residual_max_m}, {"samples", samples}, {"repeats", repeats}};
+  nlohmann::json j{{"ok", ok},
+                   {"residual_rms_m", residual_rms_m},
+                   {"residual_max_m", residual_max_m},
+                   {"samples", samples},
+                   {"repeats", repeats}};
   j["mistakes"] = nlohmann::json::array();
   for (const auto& m : mistakes) j["mistakes"].push_back({{"code", m.code}, {"text", m.text}});
   j["runs"] = nlohmann::json::array();
@@ -397,16 +425,17 @@ std::string CalibrationResult::to_text() const {
       o << "not fitted\n";
       continue;
     }
-    o << fmt("residual rms %.2f mm, max %.2f mm; rotation steps within %.2f deg; ", f.residual_rms_m * 1e3, f.residual_max_m * 1e3,
-             f.rotation_error_max_deg)
+    o << fmt("residual rms %.2f mm, max %.2f mm; rotation steps within %.2f deg; ", f.residual_rms_m * 1e3,
+             f.residual_max_m * 1e3, f.rotation_error_max_deg)
       << fmt("%.2f deg from the nominal mount\n", f.from_nominal_deg);
   }
   if (!runs.empty() && runs.front().fitted) {
     o << "  step (run " << runs.front().run << ")        device motion [m | rad]        residual  rotation err  pivot\n";
     for (const auto& s : runs.front().steps) {
       char buf[200];
-      std::snprintf(buf, sizeof buf, "  %-24s (%+.4f, %+.4f, %+.4f)  %5.2f mm  %6.2f deg  %5.2f mm\n", s.step.c_str(), s.device_motion.x(),
-                    s.device_motion.y(), s.device_motion.z(), s.residual_m * 1e3, s.rotation_error_deg, s.pivot_motion_m * 1e3);
+      std::snprintf(buf, sizeof buf, "  %-24s (%+.4f, %+.4f, %+.4f)  %5.2f mm  %6.2f deg  %5.2f mm\n", s.step.c_str(),
+                    s.device_motion.x(), s.device_motion.y(), s.device_motion.z(), s.residual_m * 1e3, s.rotation_error_deg,
+                    s.pivot_motion_m * 1e3);
       o << buf;
     }
   }

@@ -15,13 +15,13 @@
 namespace tether {
 
 struct FitTolerances {
-  double residual_max_m = 0.005;       // [m] a capture this far from its reference after the fit
-  double rotation_error_max_deg = 3.0; // [deg] rotation step: axis or angle off the prompt
-  double pivot_max_m = 0.006;          // [m] grip point motion during a pure rotation
-  double scale_tolerance = 0.10;       // [-] translation length off the prompt (fraction)
-  double axis_cone_deg = 35.0;         // [deg] a step further than this from every device axis is a mount mismatch
-  double repeat_position_m = 0.002;    // [m] repeats must agree at the mark
-  double repeat_rotation_deg = 0.25;   // [deg]
+  double residual_max_m = 0.005;        // [m] a capture this far from its reference after the fit
+  double rotation_error_max_deg = 3.0;  // [deg] rotation step: axis or angle off the prompt
+  double pivot_max_m = 0.006;           // [m] grip point motion during a pure rotation
+  double scale_tolerance = 0.10;        // [-] translation length off the prompt (fraction)
+  double axis_cone_deg = 35.0;          // [deg] a step further than this from every device axis is a mount mismatch
+  double repeat_position_m = 0.002;     // [m] repeats must agree at the mark
+  double repeat_rotation_deg = 0.25;    // [deg]
 };
 
 struct CalibrationMistake {
@@ -32,9 +32,9 @@ struct CalibrationMistake {
 struct StepEvidence {
   std::string step;
   Eigen::Vector3d device_motion = Eigen::Vector3d::Zero();  // vs the run's previous neutral: [m] or rotation vector [rad]
-  double residual_m = 0;        // after the fit: |T p - reference|
+  double residual_m = 0;                                    // after the fit: |T p - reference|
   double rotation_error_deg = 0;  // rotation steps: the fitted base axis and the angle against the prompt
-  double pivot_motion_m = 0;    // rotation steps: grip point motion
+  double pivot_motion_m = 0;      // rotation steps: grip point motion
 };
 
 struct RunFit {
@@ -50,7 +50,7 @@ struct RunFit {
 
 struct CalibrationResult {
   bool ok = false;
-  std::vector<CalibrationMistake> mistakes;  // every run's, and the repeat comparison's
+  std::vector<CalibrationMistake> mistakes;                            // every run's, and the repeat comparison's
   Eigen::Isometry3d base_from_device = Eigen::Isometry3d::Identity();  // pooled over the runs
   std::vector<RunFit> runs;
   nlohmann::json repeats = nlohmann::json::array();  // each run against the first

@@ -9,11 +9,12 @@
 #include "tools/lockstep/session.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Calibration rehearsal: prompts a device through separated translations and rotations, fits the device->base "
-               "transform (Umeyama), names convention mistakes, compares repeats, writes the record and publishes it on "
-               "TETHER_CALIBRATION, then runs the dynamic step test. Live on TETHER_DEVICE, from a recorded log (--log), or the "
-               "whole rig in lockstep with the simulated rehearsal operator (--lockstep).",
-               "tether-calibrate");
+  CLI::App app(
+      "Calibration rehearsal: prompts a device through separated translations and rotations, fits the device->base "
+      "transform (Umeyama), names convention mistakes, compares repeats, writes the record and publishes it on "
+      "TETHER_CALIBRATION, then runs the dynamic step test. Live on TETHER_DEVICE, from a recorded log (--log), or the "
+      "whole rig in lockstep with the simulated rehearsal operator (--lockstep).",
+      "tether-calibrate");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags);
   std::string out = "calibration.json", report, log, robot = "arm7", serial, profile;
@@ -28,7 +29,8 @@ int main(int argc, char** argv) {
   app.add_flag("--lockstep", lockstep, "run the rig in lockstep: the config's device_sim.source must be \"rehearsal\"");
   app.add_option("--robot", robot, "--lockstep: shipped robot")->check(CLI::IsMember({"arm7", "arm6"}));
   app.add_option("--timeout", timeout_s, "--lockstep: give up after this many simulated seconds");
-  app.add_option("--epoch", epoch, "the record's epoch (default: one more than any heard or in --out)")->check(CLI::Range(int64_t{1}, int64_t{1} << 40));
+  app.add_option("--epoch", epoch, "the record's epoch (default: one more than any heard or in --out)")
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 40));
   app.add_option("--repeats", repeats, "runs: initial, recenter, restart (default: all three)")
       ->delimiter(',')
       ->check(CLI::IsMember({"initial", "recenter", "restart"}));
@@ -67,7 +69,8 @@ int main(int argc, char** argv) {
       if (!restart_command.empty())
         node.on_restart_needed([restart_command] {
           std::cout << "tether-calibrate: " << restart_command << std::endl;
-          if (std::system((restart_command + " &").c_str()) != 0) std::cerr << "tether-calibrate: the restart command failed to start\n";
+          if (std::system((restart_command + " &").c_str()) != 0)
+            std::cerr << "tether-calibrate: the restart command failed to start\n";
         });
       tether::RealtimeOptions rt;
       if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;
@@ -76,10 +79,11 @@ int main(int argc, char** argv) {
     // Lockstep: the simulated rig (device-sim as the rehearsal operator, mapper, authority, servo,
     // follower) plus this node; the device process restart is the session's.
     tether::SessionOptions so = tether::SessionOptions::from(cfg, base, robot);
-    tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "calibration", "servo", "authority", "device_sim",
-                                                 "operator", "session", "logger"});
+    tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "calibration", "servo", "authority",
+                                                "device_sim", "operator", "session", "logger"});
     cfg.finish();
-    if (so.device.source != "rehearsal") throw tether::ConfigError("--lockstep needs device_sim.source = \"rehearsal\" in the config");
+    if (so.device.source != "rehearsal")
+      throw tether::ConfigError("--lockstep needs device_sim.source = \"rehearsal\" in the config");
     tether::CalibrateNode node(std::move(o));
     tether::LockstepSession session(so, {&node});
     auto& ls = session.lockstep();
@@ -91,7 +95,8 @@ int main(int argc, char** argv) {
         session.restart_service("device-sim");
         restarted = true;
       }
-      if (ls.now_us() > end) throw std::runtime_error("the rehearsal did not finish within " + std::to_string(timeout_s) + " s simulated");
+      if (ls.now_us() > end)
+        throw std::runtime_error("the rehearsal did not finish within " + std::to_string(timeout_s) + " s simulated");
     }
     const auto* by = ls.stopped_by();
     return by ? by->exit_code() : 1;

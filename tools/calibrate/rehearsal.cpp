@@ -9,7 +9,8 @@
 
 namespace tether {
 
-RehearsalCore::RehearsalCore(RehearsalPlan plan, RehearsalOptions options) : plan_(std::move(plan)), options_(std::move(options)) {
+RehearsalCore::RehearsalCore(RehearsalPlan plan, RehearsalOptions options)
+    : plan_(std::move(plan)), options_(std::move(options)) {
   if (options_.repeats.empty()) options_.repeats = {"initial"};
   for (const auto& r : options_.repeats) runs_.push_back({r, {}, false});
 }
@@ -18,11 +19,14 @@ std::string RehearsalCore::current_prompt() const {
   char head[64];
   std::snprintf(head, sizeof head, "[%s %zu/%zu] ", runs_[run_].name.c_str(), step_ + 1, plan_.steps.size());
   switch (waiting_) {
-    case Waiting::kCapture: return head + plan_.prompt(plan_.steps[step_]);
-    case Waiting::kRecenter: return "[" + runs_[run_].name + "] press RECENTER on the device, then repeat the rehearsal";
+    case Waiting::kCapture:
+      return head + plan_.prompt(plan_.steps[step_]);
+    case Waiting::kRecenter:
+      return "[" + runs_[run_].name + "] press RECENTER on the device, then repeat the rehearsal";
     case Waiting::kRestart:
       return "[" + runs_[run_].name + "] restart the device process (e.g. tether-supervisor restart device-sim), then repeat";
-    case Waiting::kDone: return "rehearsal complete";
+    case Waiting::kDone:
+      return "rehearsal complete";
   }
   return "";
 }
@@ -63,7 +67,8 @@ std::vector<std::string> RehearsalCore::capture(Micros now) {
   std::vector<std::string> out;
   if (window_.size() < 5) {
     ++refused_;
-    out.push_back("  capture refused: too few samples before the trigger (" + std::to_string(window_.size()) + "); hold, then pull again");
+    out.push_back("  capture refused: too few samples before the trigger (" + std::to_string(window_.size()) +
+                  "); hold, then pull again");
     return out;
   }
   Capture c;
@@ -77,8 +82,9 @@ std::vector<std::string> RehearsalCore::capture(Micros now) {
     for (int i = 0; i < 3; ++i) c.raw_mean.position[i] += p.position[i] / c.samples;
     for (int i = 0; i < 4; ++i) c.raw_mean.orientation[i] += sign * p.orientation[i] / c.samples;
   }
-  const double n = std::sqrt(c.raw_mean.orientation[0] * c.raw_mean.orientation[0] + c.raw_mean.orientation[1] * c.raw_mean.orientation[1] +
-                             c.raw_mean.orientation[2] * c.raw_mean.orientation[2] + c.raw_mean.orientation[3] * c.raw_mean.orientation[3]);
+  const double n =
+      std::sqrt(c.raw_mean.orientation[0] * c.raw_mean.orientation[0] + c.raw_mean.orientation[1] * c.raw_mean.orientation[1] +
+                c.raw_mean.orientation[2] * c.raw_mean.orientation[2] + c.raw_mean.orientation[3] * c.raw_mean.orientation[3]);
   for (double& v : c.raw_mean.orientation) v /= n;
   // Still = the first and second halves of the window agree (their means), which tells motion
   // from tracker noise: a noisy tracker averages out, a drifting hand does not.
@@ -106,7 +112,8 @@ std::vector<std::string> RehearsalCore::capture(Micros now) {
     ++refused_;
     char buf[160];
     std::snprintf(buf, sizeof buf,
-                  "  capture refused: the device drifted %.1f mm / %.2f deg within the last %.1f s (tracker scatter %.1f mm rms); hold still, "
+                  "  capture refused: the device drifted %.1f mm / %.2f deg within the last %.1f s (tracker scatter %.1f mm "
+                  "rms); hold still, "
                   "pull again",
                   c.spread_m * 1e3, c.spread_rad * 180 / M_PI, options_.capture_window_s, scatter_m * 1e3);
     out.push_back(buf);
@@ -128,23 +135,25 @@ std::string RehearsalCore::describe(const Capture& c) const {
   for (const auto& k : runs_[run_].captures)
     if (plan_.steps[k.step].kind == RehearsalStep::Kind::kNeutral && k.step < c.step) neutral = &k;
   if (s.kind == RehearsalStep::Kind::kNeutral || !neutral) {
-    std::snprintf(buf, sizeof buf, "device at (%.3f, %.3f, %.3f) m, %d samples, drift %.2f mm", T.translation().x(), T.translation().y(),
-                  T.translation().z(), c.samples, c.spread_m * 1e3);
+    std::snprintf(buf, sizeof buf, "device at (%.3f, %.3f, %.3f) m, %d samples, drift %.2f mm", T.translation().x(),
+                  T.translation().y(), T.translation().z(), c.samples, c.spread_m * 1e3);
     return buf;
   }
   const Eigen::Isometry3d N = device_pose_as_read(neutral->raw_mean, options_.xyzw, options_.left_handed);
   const bool translate = s.kind == RehearsalStep::Kind::kTranslate;
   const Eigen::AngleAxisd dR(T.linear() * N.linear().transpose());
-  const Eigen::Vector3d motion = translate ? Eigen::Vector3d(T.translation() - N.translation()) : Eigen::Vector3d(dR.axis() * dR.angle());
+  const Eigen::Vector3d motion =
+      translate ? Eigen::Vector3d(T.translation() - N.translation()) : Eigen::Vector3d(dR.axis() * dR.angle());
   const Eigen::Vector3d base = plan_.nominal_base_R_device * motion;
   const Eigen::Vector3d expected = plan_.expected_base_motion(s);
   const bool as_expected = base.normalized().dot(expected.normalized()) > std::cos(20 * M_PI / 180);
   if (translate)
-    std::snprintf(buf, sizeof buf, "device %s %.3f m -> by the mount: base %s %s", device_axis_words(motion).c_str(), motion.norm(),
-                  base_direction_words(base).c_str(), as_expected ? "(as expected)" : "(NOT as expected)");
+    std::snprintf(buf, sizeof buf, "device %s %.3f m -> by the mount: base %s %s", device_axis_words(motion).c_str(),
+                  motion.norm(), base_direction_words(base).c_str(), as_expected ? "(as expected)" : "(NOT as expected)");
   else
-    std::snprintf(buf, sizeof buf, "device turned %.1f deg about %s -> by the mount: about base %s %s", motion.norm() * 180 / M_PI,
-                  device_axis_words(motion).c_str(), base_direction_words(base).c_str(), as_expected ? "(as expected)" : "(NOT as expected)");
+    std::snprintf(buf, sizeof buf, "device turned %.1f deg about %s -> by the mount: about base %s %s",
+                  motion.norm() * 180 / M_PI, device_axis_words(motion).c_str(), base_direction_words(base).c_str(),
+                  as_expected ? "(as expected)" : "(NOT as expected)");
   return buf;
 }
 
@@ -161,7 +170,9 @@ void RehearsalCore::next_step(std::vector<std::string>& out) {
     out.push_back("rehearsal complete: " + std::to_string(runs_.size()) + " run(s)");
     return;
   }
-  waiting_ = runs_[run_].name == "recenter" ? Waiting::kRecenter : runs_[run_].name == "restart" ? Waiting::kRestart : Waiting::kCapture;
+  waiting_ = runs_[run_].name == "recenter"  ? Waiting::kRecenter
+             : runs_[run_].name == "restart" ? Waiting::kRestart
+                                             : Waiting::kCapture;
   out.push_back(current_prompt());
 }
 

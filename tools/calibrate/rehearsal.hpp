@@ -16,10 +16,10 @@
 namespace tether {
 
 struct Capture {
-  size_t step = 0;         // index into plan.steps
-  pose_t raw_mean{};       // componentwise mean of the raw samples (quaternion signs aligned)
+  size_t step = 0;    // index into plan.steps
+  pose_t raw_mean{};  // componentwise mean of the raw samples (quaternion signs aligned)
   int samples = 0;
-  double spread_m = 0;     // drift: the window's first-half mean against its second-half mean (as read)
+  double spread_m = 0;  // drift: the window's first-half mean against its second-half mean (as read)
   double spread_rad = 0;
   Micros utime = 0;
 };

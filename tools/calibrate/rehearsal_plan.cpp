@@ -48,7 +48,8 @@ RehearsalPlan RehearsalPlan::from(Config& cfg) {
   p.mark_in_base = Eigen::Vector3d(m[0], m[1], m[2]);
   const Eigen::Quaterniond nq(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()));
   const auto q = cfg.get_doubles("calibration.nominal.orientation_wxyz", {nq.w(), nq.x(), nq.y(), nq.z()}, 4);
-  if (auto bad = check_quaternion_wxyz(q.data(), "calibration.nominal.orientation_wxyz")) throw ConfigError(cfg.source() + ": " + bad->text);
+  if (auto bad = check_quaternion_wxyz(q.data(), "calibration.nominal.orientation_wxyz"))
+    throw ConfigError(cfg.source() + ": " + bad->text);
   p.nominal_base_R_device = quaternion_from_wxyz(q.data()).toRotationMatrix();
   p.mount_revision = cfg.get_string("calibration.mount_revision", "scripted-stance-A");
   return p;
@@ -70,8 +71,8 @@ std::string RehearsalPlan::prompt(const RehearsalStep& s) const {
     case RehearsalStep::Kind::kNeutral:
       return "neutral: grip point on the mark, device axes as mounted; hold still, pull the trigger";
     case RehearsalStep::Kind::kTranslate:
-      std::snprintf(buf, sizeof buf, "%s: move the device %.2f m toward base %s; hold, trigger", s.name.c_str(), std::abs(s.amount),
-                    base_direction_words(m).c_str());
+      std::snprintf(buf, sizeof buf, "%s: move the device %.2f m toward base %s; hold, trigger", s.name.c_str(),
+                    std::abs(s.amount), base_direction_words(m).c_str());
       return buf;
     case RehearsalStep::Kind::kRotate:
       std::snprintf(buf, sizeof buf, "%s: turn the device %.0f deg about base %s (right hand), grip on the mark; hold, trigger",
@@ -96,6 +97,8 @@ std::string base_direction_words(const Eigen::Vector3d& v) {
   return s;
 }
 
-std::string device_axis_words(const Eigen::Vector3d& v) { return v.norm() < 1e-12 ? "(none)" : dominant(v, false); }
+std::string device_axis_words(const Eigen::Vector3d& v) {
+  return v.norm() < 1e-12 ? "(none)" : dominant(v, false);
+}
 
 }  // namespace tether

@@ -11,8 +11,8 @@
 namespace tether {
 namespace {
 
-constexpr double kOnset_m = 0.003;      // the device left its hold (tracker noise is ~0.3 mm)
-constexpr double kStill_m = 0.003;      // ... and is holding again: within this for kStill_us
+constexpr double kOnset_m = 0.003;  // the device left its hold (tracker noise is ~0.3 mm)
+constexpr double kStill_m = 0.003;  // ... and is holding again: within this for kStill_us
 constexpr Micros kStill_us = 300'000;
 constexpr double kMinStep_m = 0.01;
 
@@ -75,11 +75,13 @@ void StepTestAnalyzer::on_target(const target_t& t) {
   if (!t.clutch_engaged) return;
   epoch_seen_ = t.calibration_epoch;
   if (t.scale_translation > 0) scale_ = t.scale_translation;
-  targets_.push_back({t.trace.utime_mapped, Eigen::Vector3d(t.tcp_target.position[0], t.tcp_target.position[1], t.tcp_target.position[2])});
+  targets_.push_back(
+      {t.trace.utime_mapped, Eigen::Vector3d(t.tcp_target.position[0], t.tcp_target.position[1], t.tcp_target.position[2])});
 }
 
 void StepTestAnalyzer::on_state(const follower_state_t& s) {
-  states_.push_back({s.trace.utime_state, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2])});
+  states_.push_back(
+      {s.trace.utime_state, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2])});
 }
 
 StepTestResult StepTestAnalyzer::result() const {
@@ -93,8 +95,8 @@ StepTestResult StepTestAnalyzer::result() const {
       if (x.t <= t) best = &x;
     return best;
   };
-  auto reach_ms = [](const std::vector<Timed>& v, Micros t0, const Eigen::Vector3d& from, const Eigen::Vector3d& dir, double dist, double frac,
-                     Micros until) {
+  auto reach_ms = [](const std::vector<Timed>& v, Micros t0, const Eigen::Vector3d& from, const Eigen::Vector3d& dir, double dist,
+                     double frac, Micros until) {
     for (const auto& x : v)
       if (x.t >= t0 && x.t <= until && (x.p - from).dot(dir) >= frac * dist) return to_seconds(x.t - t0) * 1e3;
     return -1.0;
@@ -105,7 +107,8 @@ StepTestResult StepTestAnalyzer::result() const {
     if (!s.closed || (s.to - s.from).norm() < kMinStep_m) continue;
     const Micros until = i + 1 < segments_.size() ? segments_[i + 1].onset : std::numeric_limits<Micros>::max();
     const Timed* q0 = at(targets_, s.onset);
-    const Timed* q1 = at(targets_, until == std::numeric_limits<Micros>::max() ? (targets_.empty() ? 0 : targets_.back().t) : until);
+    const Timed* q1 =
+        at(targets_, until == std::numeric_limits<Micros>::max() ? (targets_.empty() ? 0 : targets_.back().t) : until);
     const Timed* x0 = at(states_, s.onset);
     StepTestStep st;
     st.device_m = s.to - s.from;
@@ -150,7 +153,10 @@ StepTestResult StepTestAnalyzer::result() const {
 
 nlohmann::json StepTestResult::to_json() const {
   auto vec = [](const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); };
-  nlohmann::json j{{"known_axis_ok", known_axis_ok}, {"epoch_seen", epoch_seen}, {"max_angle_error_deg", max_angle_error_deg}, {"latency", latency}};
+  nlohmann::json j{{"known_axis_ok", known_axis_ok},
+                   {"epoch_seen", epoch_seen},
+                   {"max_angle_error_deg", max_angle_error_deg},
+                   {"latency", latency}};
   j["steps"] = nlohmann::json::array();
   for (const auto& s : steps)
     j["steps"].push_back({{"axis", s.axis},
@@ -172,9 +178,10 @@ std::string StepTestResult::to_text() const {
   o << "step test (calibration epoch on the targets: " << epoch_seen << ")\n";
   o << "  step  device [m]  target moved along base          angle err  ratio  target 50/90 %   TCP 50/90 %\n";
   for (const auto& s : steps) {
-    std::snprintf(b, sizeof b, "  %-4s  %.3f      (%+.3f, %+.3f, %+.3f)           %5.2f deg  %5.2f  %5.0f/%5.0f ms  %5.0f/%5.0f ms\n", s.axis.c_str(),
-                  s.device_m.norm(), s.target_m.x(), s.target_m.y(), s.target_m.z(), s.angle_error_deg, s.magnitude_ratio, s.target_50_ms,
-                  s.target_90_ms, s.state_50_ms, s.state_90_ms);
+    std::snprintf(b, sizeof b,
+                  "  %-4s  %.3f      (%+.3f, %+.3f, %+.3f)           %5.2f deg  %5.2f  %5.0f/%5.0f ms  %5.0f/%5.0f ms\n",
+                  s.axis.c_str(), s.device_m.norm(), s.target_m.x(), s.target_m.y(), s.target_m.z(), s.angle_error_deg,
+                  s.magnitude_ratio, s.target_50_ms, s.target_90_ms, s.state_50_ms, s.state_90_ms);
     o << b;
   }
   o << "known-axis test: " << (known_axis_ok ? "PASS" : "FAIL") << " (largest angle error ";

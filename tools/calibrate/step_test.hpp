@@ -17,7 +17,7 @@
 namespace tether {
 
 struct StepTestStep {
-  std::string axis;                    // "+x", "-y" (device, dominant)
+  std::string axis;                                      // "+x", "-y" (device, dominant)
   Eigen::Vector3d device_m = Eigen::Vector3d::Zero();    // device frame, as read
   Eigen::Vector3d expected_m = Eigen::Vector3d::Zero();  // base: record rotation x device step x scale
   Eigen::Vector3d target_m = Eigen::Vector3d::Zero();    // base: what the mapped target did
@@ -30,10 +30,10 @@ struct StepTestStep {
 
 struct StepTestResult {
   std::vector<StepTestStep> steps;
-  int64_t epoch_seen = -1;        // calibration_epoch on the targets during the test
-  bool known_axis_ok = false;     // every step within the tolerances below
+  int64_t epoch_seen = -1;     // calibration_epoch on the targets during the test
+  bool known_axis_ok = false;  // every step within the tolerances below
   double max_angle_error_deg = 0;
-  nlohmann::json latency;         // tether-latency's JSON report of the step-test log
+  nlohmann::json latency;  // tether-latency's JSON report of the step-test log
   nlohmann::json to_json() const;
   std::string to_text() const;
 };

@@ -27,7 +27,9 @@ bool is_demonstration(const EpisodeEntry& e, const ExperimentCard& card) {
   return card.train_on == "all" || e.outcome == "success";
 }
 
-std::string demo_name(size_t k) { return "demo_" + std::to_string(k); }
+std::string demo_name(size_t k) {
+  return "demo_" + std::to_string(k);
+}
 
 }  // namespace
 
@@ -57,7 +59,8 @@ void assign_splits(std::vector<EpisodeEntry>& entries, const ExperimentCard& car
       else
         list[k]->split = "failures";
     }
-    const size_t n_valid = demos.empty() ? 0 : std::max<size_t>(1, static_cast<size_t>(std::lround(card.valid_fraction * demos.size())));
+    const size_t n_valid =
+        demos.empty() ? 0 : std::max<size_t>(1, static_cast<size_t>(std::lround(card.valid_fraction * demos.size())));
     for (size_t i = 0; i < demos.size(); ++i) demos[i]->split = i < n_valid && demos.size() > 1 ? "valid" : "train";
   }
 }
@@ -193,9 +196,10 @@ DatasetBuild build_dataset(const std::string& episodes_dir, const std::string& o
     std::ofstream(b.split_path) << split.dump(2) << "\n";
     nlohmann::json nj = b.norm.to_json();
     nj["action"] = card.action;
-    nj["hdf5_actions"] = {{"action", "tcp_delta"}, {"action_offset", b.hdf5_actions.action_offset},
-                          {"action_scale", b.hdf5_actions.action_scale}};
-    nj["step_actions"] = {{"action", "target_step"}, {"action_offset", b.step_actions.action_offset},
+    nj["hdf5_actions"] = {
+        {"action", "tcp_delta"}, {"action_offset", b.hdf5_actions.action_offset}, {"action_scale", b.hdf5_actions.action_scale}};
+    nj["step_actions"] = {{"action", "target_step"},
+                          {"action_offset", b.step_actions.action_offset},
                           {"action_scale", b.step_actions.action_scale}};
     std::ofstream(b.normalization_path) << nj.dump(2) << "\n";
   }
@@ -306,7 +310,8 @@ std::map<std::string, TrainingSet> read_training_sets(const std::string& hdf5_pa
           throw std::runtime_error(hdf5_path + ": " + demo + "/obs/" + f + " has width " + std::to_string(width));
         if (per_frame.empty()) per_frame.resize(rows);
         if (rows != per_frame.size()) throw std::runtime_error(hdf5_path + ": " + demo + ": obs fields differ in length");
-        for (size_t k = 0; k < rows; ++k) per_frame[k].insert(per_frame[k].end(), v.begin() + k * width, v.begin() + (k + 1) * width);
+        for (size_t k = 0; k < rows; ++k)
+          per_frame[k].insert(per_frame[k].end(), v.begin() + k * width, v.begin() + (k + 1) * width);
       }
       const bool steps = card.action == "target_step";
       const auto actions = h5::read_doubles(g.id(), steps ? "actions_target_step" : "actions", T, cols);

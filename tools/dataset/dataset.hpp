@@ -40,9 +40,9 @@ struct EpisodeEntry {
 struct DatasetBuild {
   std::vector<EpisodeEntry> entries;
   std::map<std::string, std::vector<std::string>> splits;  // split -> episode ids
-  Normalization norm;            // inputs + the card's action (what tether-train and the policy use)
-  Normalization hdf5_actions;    // the robomimic `actions` (tcp_delta) statistics
-  Normalization step_actions;    // actions_target_step statistics
+  Normalization norm;                                      // inputs + the card's action (what tether-train and the policy use)
+  Normalization hdf5_actions;                              // the robomimic `actions` (tcp_delta) statistics
+  Normalization step_actions;                              // actions_target_step statistics
   int num_joints = 0;
   std::string hdf5_path, split_path, normalization_path, manifest_path, data_hash;
   int64_t train_samples = 0, valid_samples = 0;
@@ -73,7 +73,6 @@ struct TrainingSet {
   std::vector<std::vector<double>> inputs, actions;  // rows
   std::vector<std::string> demo;                     // which demo each row came from
 };
-std::map<std::string, TrainingSet> read_training_sets(const std::string& hdf5_path, const ExperimentCard& card,
-                                                      int num_joints);
+std::map<std::string, TrainingSet> read_training_sets(const std::string& hdf5_path, const ExperimentCard& card, int num_joints);
 
 }  // namespace tether

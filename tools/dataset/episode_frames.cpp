@@ -127,7 +127,8 @@ RecordedEpisode read_episode(const std::string& path, double rate_hz, double gri
     const Eigen::Isometry3d here = target_from_action(f.action, f.obs.tcp);
     if (k + 1 < ep.frames.size()) {
       // The mean step to the frame `span` ahead (fewer where the episode or the engagement ends).
-      const size_t h = std::max<size_t>(1, std::min({span, ep.frames.size() - 1 - k, engaged_run[k] > 0 ? engaged_run[k] - 1 : 0}));
+      const size_t h =
+          std::max<size_t>(1, std::min({span, ep.frames.size() - 1 - k, engaged_run[k] > 0 ? engaged_run[k] - 1 : 0}));
       const EpisodeFrame& n = ep.frames[k + h];
       const double gripper = ep.frames[std::min(ep.frames.size() - 1, k + 1 + ahead)].action.gripper;
       Action s = action_from_target(target_from_action(n.action, n.obs.tcp), gripper, here);
@@ -146,7 +147,9 @@ const Action& training_action(const EpisodeFrame& f, const std::string& action) 
   return action == "target_step" ? f.step : f.action;
 }
 
-bool trains_on(const EpisodeFrame& f, const std::string& action) { return action == "target_step" ? f.step_valid : f.engaged; }
+bool trains_on(const EpisodeFrame& f, const std::string& action) {
+  return action == "target_step" ? f.step_valid : f.engaged;
+}
 
 std::string placement_condition(const Eigen::Isometry3d& cube_start, double split_x_m, double split_y_m) {
   const Eigen::Vector3d p = cube_start.translation();

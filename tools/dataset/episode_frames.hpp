@@ -18,11 +18,11 @@ namespace tether {
 struct EpisodeFrame {
   double t_s = 0;  // [s] from the first frame
   Observation obs;
-  Action action;           // the mapped target relative to the TCP (tcp_delta)
-  Action step;             // the next frame's target relative to this frame's (target_step)
+  Action action;  // the mapped target relative to the TCP (tcp_delta)
+  Action step;    // the next frame's target relative to this frame's (target_step)
   bool engaged = false;
-  bool step_valid = false; // engaged here and at the next frame
-  bool success = false;  // the task's success predicate at this frame
+  bool step_valid = false;  // engaged here and at the next frame
+  bool success = false;     // the task's success predicate at this frame
   int8_t task_phase = 0;
 };
 

@@ -27,7 +27,9 @@ Handle fixed_string_type(size_t len) {
 }  // namespace
 
 Handle::Handle(hid_t id, herr_t (*close)(hid_t), const std::string& what) : id_(check(id, what)), close_(close) {}
-Handle::Handle(Handle&& o) noexcept : id_(o.id_), close_(o.close_) { o.id_ = -1; }
+Handle::Handle(Handle&& o) noexcept : id_(o.id_), close_(o.close_) {
+  o.id_ = -1;
+}
 Handle& Handle::operator=(Handle&& o) noexcept {
   if (this != &o) {
     if (id_ >= 0 && close_) close_(id_);
@@ -98,7 +100,8 @@ std::vector<double> read_doubles(hid_t parent, const std::string& name, size_t& 
 std::vector<std::string> read_strings(hid_t parent, const std::string& name) {
   Handle d(H5Dopen2(parent, name.c_str(), H5P_DEFAULT), H5Dclose, "open dataset " + name);
   Handle type(H5Dget_type(d.id()), H5Tclose, "type of " + name);
-  if (H5Tis_variable_str(type.id()) > 0) throw std::runtime_error("HDF5: " + name + ": variable-length strings are not read here");
+  if (H5Tis_variable_str(type.id()) > 0)
+    throw std::runtime_error("HDF5: " + name + ": variable-length strings are not read here");
   const size_t len = H5Tget_size(type.id());
   Handle space(H5Dget_space(d.id()), H5Sclose, "space of " + name);
   hsize_t n = 0;

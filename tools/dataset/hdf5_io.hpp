@@ -32,7 +32,8 @@ Handle open_group(hid_t parent, const std::string& name);
 // rows x cols (cols = 0: a 1-D dataset of rows values).
 void write_doubles(hid_t parent, const std::string& name, const std::vector<double>& v, size_t rows, size_t cols);
 void write_bytes(hid_t parent, const std::string& name, const std::vector<uint8_t>& v);
-void write_strings(hid_t parent, const std::string& name, const std::vector<std::string>& v);  // fixed-length, like robomimic's masks
+void write_strings(hid_t parent, const std::string& name,
+                   const std::vector<std::string>& v);  // fixed-length, like robomimic's masks
 // Reads any float dataset as float64; shape out.
 std::vector<double> read_doubles(hid_t parent, const std::string& name, size_t& rows, size_t& cols);
 std::vector<std::string> read_strings(hid_t parent, const std::string& name);

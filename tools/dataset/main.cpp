@@ -6,9 +6,10 @@
 #include "tools/dataset/dataset.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Builds training data from episode logs: frames at the card's control rate, splits by episode and "
-               "placement condition (eval held out of the HDF5), normalization, robomimic-compatible HDF5.",
-               "tether-dataset");
+  CLI::App app(
+      "Builds training data from episode logs: frames at the card's control rate, splits by episode and "
+      "placement condition (eval held out of the HDF5), normalization, robomimic-compatible HDF5.",
+      "tether-dataset");
   std::string episodes, out = "dataset", card_path;
   tether::AuditRules rules;
   std::string dump, dump_checkpoint;
@@ -30,14 +31,16 @@ int main(int argc, char** argv) {
         model = tether::PolicyModel::load(dump_checkpoint);
         model_card = model->info().card;
       }
-      std::printf("t_s,engaged,phase,tcp_x,tcp_y,tcp_z,cube_dx,cube_dy,cube_dz,cube_yaw_rel,gripper,a_dx,a_dy,a_dz,a_rz,a_gripper%s\n",
-                  model ? ",p_dx,p_dy,p_dz,p_rz,p_gripper" : "");
+      std::printf(
+          "t_s,engaged,phase,tcp_x,tcp_y,tcp_z,cube_dx,cube_dy,cube_dz,cube_yaw_rel,gripper,a_dx,a_dy,a_dz,a_rz,a_gripper%s\n",
+          model ? ",p_dx,p_dy,p_dz,p_rz,p_gripper" : "");
       for (size_t k = 0; k < ep.frames.size(); ++k) {
         const auto& f = ep.frames[k];
         const Eigen::Vector3d p = f.obs.tcp.translation(), c = f.obs.cube.translation() - p;
         std::printf("%.2f,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.3f,%.3f,%.4f,%.4f,%.4f,%.3f,%.2f", f.t_s, f.engaged ? 1 : 0,
                     f.task_phase, p.x(), p.y(), p.z(), c.x(), c.y(), c.z(), tether::cube_yaw_relative(f.obs.cube, f.obs.tcp),
-                    f.obs.gripper_opening, f.action.dpos.x(), f.action.dpos.y(), f.action.dpos.z(), f.action.drot.z(), f.action.gripper);
+                    f.obs.gripper_opening, f.action.dpos.x(), f.action.dpos.y(), f.action.dpos.z(), f.action.drot.z(),
+                    f.action.gripper);
         if (model) {
           const tether::Action a = model->act(tether::frame_input(ep, k, model_card));
           std::printf(",%.4f,%.4f,%.4f,%.3f,%.2f", a.dpos.x(), a.dpos.y(), a.dpos.z(), a.drot.z(), a.gripper);

@@ -52,7 +52,8 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "reset seed (cube start pose)");
   app.add_option("--id", id, "episode id");
   app.add_option("--session", session, "session id");
-  app.add_option("--failure", failure, "ask the scripted operator to fail")->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
+  app.add_option("--failure", failure, "ask the scripted operator to fail")
+      ->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
   app.add_option("--timeout", timeout_s, "seconds before the episode counts as failed (timeout)");
   int count = 1;
   int acks = 0;
@@ -60,7 +61,8 @@ int main(int argc, char** argv) {
                  "act as the supervising operator of a leader that cannot ACK (tether-policy): send an ACK 1 s after each "
                  "reset, and again every 2 s while authority is REVOKED, at most this many times per episode")
       ->check(CLI::Range(0, 100));
-  app.add_option("--count", count, "episodes to run, seeds seed, seed+1, ...; exit 0 only if all succeed")->check(CLI::Range(1, 100000));
+  app.add_option("--count", count, "episodes to run, seeds seed, seed+1, ...; exit 0 only if all succeed")
+      ->check(CLI::Range(1, 100000));
   return tether::run_main(app, argc, argv, [&] {
     tether::SystemClock clock;
     auto keys = tether::load_bus_keys(tether::bus_key_path_from_env());
@@ -107,7 +109,8 @@ int main(int argc, char** argv) {
       w.label.clear();
       // The reset takes effect at the follower's next step: ignore task states of the old episode.
       const auto reset_at = std::chrono::steady_clock::now();
-      while (std::chrono::steady_clock::now() - reset_at < std::chrono::seconds(10) && !(w.task.episode_id == id && w.task.seed == seed))
+      while (std::chrono::steady_clock::now() - reset_at < std::chrono::seconds(10) &&
+             !(w.task.episode_id == id && w.task.seed == seed))
         lcm->handleTimeout(20);
       const auto start = std::chrono::steady_clock::now();
       int last_phase = -1, acks_sent = 0;

@@ -67,7 +67,8 @@ EvalPlan EvalPlan::from_json(const nlohmann::json& j) {
 
 EvalPlan make_plan(const std::string& checkpoint_dir, const std::string& dataset_dir, int limit, const std::string& split) {
   if (split != "eval" && split != "valid") throw std::runtime_error("plan on 'eval' or 'valid', not '" + split + "'");
-  const fs::path ckpt = fs::is_directory(checkpoint_dir) ? fs::path(checkpoint_dir) / "checkpoint.json" : fs::path(checkpoint_dir);
+  const fs::path ckpt =
+      fs::is_directory(checkpoint_dir) ? fs::path(checkpoint_dir) / "checkpoint.json" : fs::path(checkpoint_dir);
   const CheckpointInfo info = read_checkpoint_info(ckpt.string());
   std::ifstream mf(fs::path(dataset_dir) / "dataset.json");
   if (!mf) throw std::runtime_error(dataset_dir + ": no dataset.json");
@@ -90,11 +91,13 @@ EvalPlan make_plan(const std::string& checkpoint_dir, const std::string& dataset
   p.split = split;
   std::set<int64_t> trained_seeds;
   for (const auto& e : manifest.at("episodes"))
-    if (e.at("split") == "train" || (split == "eval" && e.at("split") == "valid")) trained_seeds.insert(e.at("seed").get<int64_t>());
+    if (e.at("split") == "train" || (split == "eval" && e.at("split") == "valid"))
+      trained_seeds.insert(e.at("seed").get<int64_t>());
   for (const auto& e : manifest.at("episodes")) {
     if (e.at("split") != split) continue;
     const int64_t seed = e.at("seed");
-    if (trained_seeds.count(seed)) throw std::runtime_error(split + " seed " + std::to_string(seed) + " is also trained on: leakage");
+    if (trained_seeds.count(seed))
+      throw std::runtime_error(split + " seed " + std::to_string(seed) + " is also trained on: leakage");
     p.seeds.push_back({e.at("id"), e.at("file"), e.at("condition"), e.at("outcome"), seed});
     if (limit > 0 && static_cast<int>(p.seeds.size()) >= limit) break;
   }
@@ -187,7 +190,8 @@ class EvalObserver final : public Node {
   bool success() const { return h_.success; }
   // Revoked with no ACK left to give, for a second: nothing more will happen.
   bool gave_up(Micros now) const {
-    return authority_ == authority_t::STATE_REVOKED && was_active_ && acks_ > max_rearm_ && last_ack_ >= 0 && now - last_ack_ > 1'000'000;
+    return authority_ == authority_t::STATE_REVOKED && was_active_ && acks_ > max_rearm_ && last_ack_ >= 0 &&
+           now - last_ack_ > 1'000'000;
   }
 
   void setup(NodeContext& ctx) override {
@@ -282,10 +286,14 @@ class EvalObserver final : public Node {
   bool was_active_ = false;
   std::vector<target_t> pending_;  // shadow predictions waiting for the replayed target they predict
   static constexpr std::pair<int32_t, const char*> kLimitBits[] = {
-      {joint_command_t::LIMIT_JOINT_POSITION, "joint_position"},     {joint_command_t::LIMIT_JOINT_VELOCITY, "joint_velocity"},
-      {joint_command_t::LIMIT_JOINT_ACCELERATION, "joint_acceleration"}, {joint_command_t::LIMIT_SINGULARITY_SLOW, "singularity_slow"},
-      {joint_command_t::LIMIT_SINGULARITY_HALT, "singularity_halt"}, {joint_command_t::LIMIT_COLLISION_SLOW, "collision_slow"},
-      {joint_command_t::LIMIT_COLLISION_HALT, "collision_halt"},     {joint_command_t::LIMIT_WORKSPACE, "workspace"},
+      {joint_command_t::LIMIT_JOINT_POSITION, "joint_position"},
+      {joint_command_t::LIMIT_JOINT_VELOCITY, "joint_velocity"},
+      {joint_command_t::LIMIT_JOINT_ACCELERATION, "joint_acceleration"},
+      {joint_command_t::LIMIT_SINGULARITY_SLOW, "singularity_slow"},
+      {joint_command_t::LIMIT_SINGULARITY_HALT, "singularity_halt"},
+      {joint_command_t::LIMIT_COLLISION_SLOW, "collision_slow"},
+      {joint_command_t::LIMIT_COLLISION_HALT, "collision_halt"},
+      {joint_command_t::LIMIT_WORKSPACE, "workspace"},
       {joint_command_t::LIMIT_IK_INFEASIBLE, "ik_infeasible"}};
   std::array<int64_t, std::size(kLimitBits)> limit_counts_{};  // per command at 500 Hz: no map, no strings
   double sq_pos_ = 0, sq_rot_ = 0, agree_ = 0;
@@ -304,7 +312,8 @@ SessionOptions eval_session_options(const ExperimentCard& card, const std::strin
 
 }  // namespace
 
-EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const std::string&)>& progress, const std::string& log_dir) {
+EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const std::string&)>& progress,
+                          const std::string& log_dir) {
   const auto wall0 = std::chrono::steady_clock::now();
   EvalResult result;
   result.plan = plan;
@@ -315,7 +324,8 @@ EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const s
     throw std::runtime_error("the checkpoint's model file is not the one the plan declared (hash changed)");
 
   std::vector<RecordedEpisode> recorded;
-  for (const auto& s : plan.seeds) recorded.push_back(read_episode(s.log_file, card.control_rate_hz, card.gripper_lookahead_s, card.step_horizon_s));
+  for (const auto& s : plan.seeds)
+    recorded.push_back(read_episode(s.log_file, card.control_rate_hz, card.gripper_lookahead_s, card.step_horizon_s));
 
   // Offline inference time: the model on the eval episodes' recorded inputs (wall clock).
   {
@@ -391,8 +401,9 @@ EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const s
         r.duration_s = to_seconds(session.lockstep().now_us() - start);
         session.finish_episode(id, s.seed, r.success, r.category);
         if (progress)
-          progress(mode + " " + std::to_string(i + 1) + "/" + std::to_string(plan.seeds.size()) + " seed " + std::to_string(s.seed) +
-                   " (" + s.condition + "): " + r.category + " in " + std::to_string(static_cast<int>(r.duration_s)) + " s" +
+          progress(mode + " " + std::to_string(i + 1) + "/" + std::to_string(plan.seeds.size()) + " seed " +
+                   std::to_string(s.seed) + " (" + s.condition + "): " + r.category + " in " +
+                   std::to_string(static_cast<int>(r.duration_s)) + " s" +
                    (replay ? ", shadow position RMSE " + std::to_string(static_cast<int>(sh.position_rmse_mm)) + " mm" : ""));
         result.attempts.push_back(r);
         if (replay) result.shadow.push_back(sh);

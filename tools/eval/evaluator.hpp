@@ -73,7 +73,7 @@ struct EvalResult {
   EvalPlan plan;
   std::vector<AttemptResult> attempts;  // replay and closed_loop
   std::vector<ShadowResult> shadow;
-  std::vector<double> inference_us;     // wall-clock time of one model call on recorded inputs
+  std::vector<double> inference_us;  // wall-clock time of one model call on recorded inputs
   // Offline rung: the model on the eval episodes' recorded engaged frames against their actions.
   int64_t offline_frames = 0;
   double offline_position_rmse_mm = 0, offline_rotation_rmse_deg = 0, offline_gripper_agreement = 0;

@@ -7,10 +7,11 @@
 #include "tools/eval/evaluator.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Evaluates a policy checkpoint on the dataset's held-out seeds in lockstep: replay of the recorded actions, "
-               "shadow prediction beside it, and the policy in closed loop through the authority and servo limits. "
-               "Writes eval_plan.json (before the first attempt), report.md, report.json, success_by_placement.png.",
-               "tether-eval");
+  CLI::App app(
+      "Evaluates a policy checkpoint on the dataset's held-out seeds in lockstep: replay of the recorded actions, "
+      "shadow prediction beside it, and the policy in closed loop through the authority and servo limits. "
+      "Writes eval_plan.json (before the first attempt), report.md, report.json, success_by_placement.png.",
+      "tether-eval");
   std::string checkpoint, dataset, out = "eval", plan_path;
   int limit = 0;
   std::string on = "eval";
@@ -47,8 +48,8 @@ int main(int argc, char** argv) {
     std::filesystem::create_directories(out);
     std::ofstream(out + "/eval_plan.json") << plan.to_json().dump(2) << "\n";
     std::cerr << "tether-eval: plan of " << plan.seeds.size() << " seeds in " << out << "/eval_plan.json\n";
-    const auto r = tether::run_evaluation(plan, [](const std::string& line) { std::cerr << "tether-eval: " << line << "\n"; },
-                                           log ? out + "/episodes" : "");
+    const auto r = tether::run_evaluation(
+        plan, [](const std::string& line) { std::cerr << "tether-eval: " << line << "\n"; }, log ? out + "/episodes" : "");
     tether::write_eval_report(r, out);
     int n = 0, s = 0;
     for (const auto& a : r.attempts)

@@ -118,7 +118,8 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
                   {"rotation_rmse_deg", r.offline_rotation_rmse_deg},
                   {"gripper_agreement", r.offline_gripper_agreement}};
   if (!r.inference_us.empty())
-    j["inference_us"] = {{"p50", percentile(r.inference_us, 50)}, {"p99", percentile(r.inference_us, 99)}, {"n", r.inference_us.size()}};
+    j["inference_us"] = {
+        {"p50", percentile(r.inference_us, 50)}, {"p99", percentile(r.inference_us, 99)}, {"n", r.inference_us.size()}};
   for (const auto& a : r.attempts)
     j["attempts"].push_back({{"mode", a.mode},
                              {"episode_id", a.episode_id},
@@ -159,13 +160,19 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
   md << "# Policy evaluation\n\n";
   md << "Checkpoint `" << r.plan.checkpoint << "` (model " << r.plan.model_hash << ", data " << r.plan.data_hash << ", split "
      << r.plan.split_hash << ", code " << r.plan.code_version << ").\n";
-  md << "Plan: " << r.plan.seeds.size() << (r.plan.split == "eval" ? " held-out" : " validation (model selection, not the result)")
-     << " seeds × " << r.plan.attempts_per_seed << " attempt(s), success = `"
-     << r.plan.success_predicate << "` within " << r.plan.timeout_s << " s, at most " << r.plan.max_rearm_acks
-     << " re-arm ACKs. Declared in `eval_plan.json` before the first attempt. Wall time " << static_cast<int>(r.wall_s) << " s.\n\n";
+  md << "Plan: " << r.plan.seeds.size()
+     << (r.plan.split == "eval" ? " held-out" : " validation (model selection, not the result)") << " seeds × "
+     << r.plan.attempts_per_seed << " attempt(s), success = `" << r.plan.success_predicate << "` within " << r.plan.timeout_s
+     << " s, at most " << r.plan.max_rearm_acks
+     << " re-arm ACKs. Declared in `eval_plan.json` before the first attempt. Wall time " << static_cast<int>(r.wall_s)
+     << " s.\n\n";
   md << "| baseline | result | interventions | revokes | aborts | motion commands while REVOKED |\n|---|---|---|---|---|---|\n";
-  if (cl.n) md << "| closed loop (policy through the limits) | " << rate_cell(cl) << " | " << cl.interventions << " | " << cl.revokes << " | " << cl.aborts << " | " << cl.motion_while_revoked << " |\n";
-  if (rp.n) md << "| replay of the recorded actions | " << rate_cell(rp) << " | " << rp.interventions << " | " << rp.revokes << " | " << rp.aborts << " | " << rp.motion_while_revoked << " |\n";
+  if (cl.n)
+    md << "| closed loop (policy through the limits) | " << rate_cell(cl) << " | " << cl.interventions << " | " << cl.revokes
+       << " | " << cl.aborts << " | " << cl.motion_while_revoked << " |\n";
+  if (rp.n)
+    md << "| replay of the recorded actions | " << rate_cell(rp) << " | " << rp.interventions << " | " << rp.revokes << " | "
+       << rp.aborts << " | " << rp.motion_while_revoked << " |\n";
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "| shadow (open-loop prediction beside the replay, no authority) | position RMSE %.1f mm, rotation RMSE %.1f°, "
@@ -182,7 +189,8 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
   for (const auto& [k, v] : cl.categories) all_cats.insert(k);
   for (const auto& [k, v] : rp.categories) all_cats.insert(k);
   for (const auto& k : all_cats)
-    md << "| " << k << " | " << (cl.categories.count(k) ? cl.categories.at(k) : 0) << " | " << (rp.categories.count(k) ? rp.categories.at(k) : 0) << " |\n";
+    md << "| " << k << " | " << (cl.categories.count(k) ? cl.categories.at(k) : 0) << " | "
+       << (rp.categories.count(k) ? rp.categories.at(k) : 0) << " |\n";
   md << "\n## Limits and latency (closed loop)\n\n";
   md << "Commands with a servo limit active, of " << cl.motion_commands << " motion commands:";
   if (cl.limits.empty()) md << " none";
@@ -192,7 +200,8 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
   }
   md << "\n\n";
   if (!cl.latency_ms.empty()) {
-    std::snprintf(buf, sizeof buf, "Observation → servo command (simulated clock: policy period plus servo phase): p50 %.1f ms, p99 %.1f ms.\n",
+    std::snprintf(buf, sizeof buf,
+                  "Observation → servo command (simulated clock: policy period plus servo phase): p50 %.1f ms, p99 %.1f ms.\n",
                   percentile(cl.latency_ms, 50), percentile(cl.latency_ms, 99));
     md << buf;
   }
@@ -203,22 +212,27 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
   }
   md << "\n## Evaluation ladder\n\n| rung | evidence here | status |\n|---|---|---|\n";
   std::snprintf(buf, sizeof buf,
-                "| offline (held-out recorded frames) | position RMSE %.1f mm, rotation RMSE %.1f°, gripper agreement %s over %lld frames | measured |\n",
+                "| offline (held-out recorded frames) | position RMSE %.1f mm, rotation RMSE %.1f°, gripper agreement %s over "
+                "%lld frames | measured |\n",
                 r.offline_position_rmse_mm, r.offline_rotation_rmse_deg, pct(r.offline_gripper_agreement).c_str(),
                 static_cast<long long>(r.offline_frames));
   md << buf;
   md << "| simulation replay | recorded actions " << (rp.n ? rate_cell(rp) : "not run") << "; policy closed loop "
      << (cl.n ? rate_cell(cl) : "not run") << " | measured |\n";
-  std::snprintf(buf, sizeof buf, "| shadow mode | in simulation beside the replay: position RMSE %.1f mm, gripper agreement %s | simulated only: no operator sessions with a shadow policy yet |\n",
+  std::snprintf(buf, sizeof buf,
+                "| shadow mode | in simulation beside the replay: position RMSE %.1f mm, gripper agreement %s | simulated only: "
+                "no operator sessions with a shadow policy yet |\n",
                 shadow_pos, pct(shadow_grip).c_str());
   md << buf;
   md << "| supervised deployment | the policy leads only after an operator ACK, through the same watchdog and servo limits; "
-     << cl.motion_while_revoked << " motion commands while REVOKED | not available: needs a real robot and an operator (card: prohibited) |\n";
+     << cl.motion_while_revoked
+     << " motion commands while REVOKED | not available: needs a real robot and an operator (card: prohibited) |\n";
   md << "\n## Diagnosis\n\n";
   const double cl_rate = cl.n ? double(cl.successes) / cl.n : 0, rp_rate = rp.n ? double(rp.successes) / rp.n : 0;
   if (cl.n && rp.n) {
     if (rp_rate < 0.5)
-      md << "The recorded actions themselves mostly fail when replayed open loop in the same reset: the task needs feedback, so the "
+      md << "The recorded actions themselves mostly fail when replayed open loop in the same reset: the task needs feedback, so "
+            "the "
             "closed-loop figure is the one that counts, and replay is no upper bound.\n";
     else if (cl_rate + 0.2 < rp_rate)
       md << "Replay succeeds where the policy does not: the simulator and reset reproduce the demonstrations, so the gap is the "

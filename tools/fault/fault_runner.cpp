@@ -73,19 +73,22 @@ void FaultRunner::setup(NodeContext& ctx) {
   });
   ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) {
     if (i.now_us - s.trace.utime_state > 500'000) return;  // replayed by replay_bus
-    if (s.robot.size() > kForgedMark.size() && s.robot.compare(s.robot.size() - kForgedMark.size(), kForgedMark.size(), kForgedMark) == 0)
+    if (s.robot.size() > kForgedMark.size() &&
+        s.robot.compare(s.robot.size() - kForgedMark.size(), kForgedMark.size(), kForgedMark) == 0)
       return;  // our own forged_state (the services do not read robot; the drill marks it there)
     last_state_ = s;
     have_state_ = true;
     if (started_ && !finished_)
-      obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2]), s.mode,
-                             s.trace.device_seq == kForgedDeviceSeq});
+      obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2]),
+                             s.mode, s.trace.device_seq == kForgedDeviceSeq});
   });
   ctx.subscribe<operator_event_t>(channel::kOperator, [this](const operator_event_t& e, const ReceiveInfo& i) {
     if (e.kind == operator_event_t::KIND_ACK && started_ && !finished_) obs_.acks.push_back(i.now_us);
   });
-  ctx.subscribe<device_sample_t>(channel::kDevice, [this](const device_sample_t& s, const ReceiveInfo& i) { feedback_.on_device(s, i.now_us); });
-  ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) { feedback_.on_target(t, i.now_us); });
+  ctx.subscribe<device_sample_t>(channel::kDevice,
+                                 [this](const device_sample_t& s, const ReceiveInfo& i) { feedback_.on_device(s, i.now_us); });
+  ctx.subscribe<target_t>(channel::kTarget,
+                          [this](const target_t& t, const ReceiveInfo& i) { feedback_.on_target(t, i.now_us); });
   ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo&) {
     last_calibration_ = c;
     have_calibration_ = true;
@@ -95,11 +98,10 @@ void FaultRunner::setup(NodeContext& ctx) {
     auto& c = obs_.counters[h.service];
     for (int k = 0; k < h.num_counters; ++k) c[h.counter_names[k]] = h.counter_values[k];
   });
-  ctx.subscribe<process_status_v2_t>(channel::kProcessV2,
-                                     [this](const process_status_v2_t& p, const ReceiveInfo&) {
-                                       process_state_[p.service] = p.state;
-                                       processes_.on_process(p);
-                                     });
+  ctx.subscribe<process_status_v2_t>(channel::kProcessV2, [this](const process_status_v2_t& p, const ReceiveInfo&) {
+    process_state_[p.service] = p.state;
+    processes_.on_process(p);
+  });
   // The relay (device-sim publishes on TETHER_DEVICE_UPSTREAM in drills). Raw bytes: it passes
   // on what it gets, bad messages included (a NaN pose must reach the authority as the device
   // sent it, not be filtered here); only the seal is checked, and the relay reseals as itself.
@@ -113,8 +115,7 @@ void FaultRunner::setup(NodeContext& ctx) {
   ctx.add_timer("fault", kTick_us, [this, &ctx](Micros now) { tick(ctx, now); });
 }
 
-void FaultRunner::forge_raw(NodeContext& ctx, const FaultStep& st, const std::string& channel, const uint8_t* data,
-                            size_t size) {
+void FaultRunner::forge_raw(NodeContext& ctx, const FaultStep& st, const std::string& channel, const uint8_t* data, size_t size) {
   if (st.seal == "key") return ctx.publish_raw(channel, data, size);
   if (st.seal == "none" || !is_sealed_channel(channel)) return ctx.publish_wire(channel, data, size);
   // Key id 1 (the first a keyring gets) with other bytes: a MAC that does not match (bad_mac).
@@ -202,7 +203,8 @@ void FaultRunner::start(NodeContext& ctx, Micros now) {
   } else {
     obs_.initial_state = authority_state_;
   }
-  ctx.log("scenario " + sc_.name + " started (" + std::to_string(sc_.steps.size()) + " steps, " + fmt(sc_.duration_s, "%.1f") + " s)");
+  ctx.log("scenario " + sc_.name + " started (" + std::to_string(sc_.steps.size()) + " steps, " + fmt(sc_.duration_s, "%.1f") +
+          " s)");
 }
 
 void FaultRunner::tick(NodeContext& ctx, Micros now) {
@@ -334,8 +336,8 @@ void FaultRunner::tick(NodeContext& ctx, Micros now) {
   }
 }
 
-void FaultRunner::publish_fault(NodeContext& ctx, const FaultStep& st, const std::string& fault, const std::string& target, int8_t phase,
-                                Micros now) {
+void FaultRunner::publish_fault(NodeContext& ctx, const FaultStep& st, const std::string& fault, const std::string& target,
+                                int8_t phase, Micros now) {
   fault_event_t e{};
   e.seq = fault_seq_++;
   e.utime = now;
@@ -346,7 +348,8 @@ void FaultRunner::publish_fault(NodeContext& ctx, const FaultStep& st, const std
   nlohmann::json p = {{"action", st.action}, {"at_s", st.at_s}, {"duration_s", st.duration_s}, {"value", st.value}};
   if (st.action == "relay_delay") p["delay_s"] = st.delay_s;
   if (st.action == "flood" || st.action == "rogue_command" || st.action.rfind("forged_", 0) == 0) p["rate_hz"] = st.rate_hz;
-  if (st.action == "flood" || st.action == "rogue_command" || st.action.rfind("forged_", 0) == 0 || st.action == "impostor_service")
+  if (st.action == "flood" || st.action == "rogue_command" || st.action.rfind("forged_", 0) == 0 ||
+      st.action == "impostor_service")
     p["seal"] = st.seal;
   e.parameters = p.dump();
   ctx.publish(channel::kFault, e);
@@ -512,8 +515,8 @@ std::string FaultReport::table() const {
   std::snprintf(line, sizeof line, "%-4s %7s  %-40s %-34s %-40s %s\n", "STEP", "AT", "CHECK", "EXPECTED", "OBSERVED", "RESULT");
   o << line;
   for (const auto& c : checks) {
-    std::snprintf(line, sizeof line, "%-4s %6.2fs  %-40s %-34s %-40s %s\n", c.step < 0 ? "-" : std::to_string(c.step + 1).c_str(), c.at_s,
-                  c.what.c_str(), c.expected.c_str(), c.observed.c_str(), c.pass ? "PASS" : "FAIL");
+    std::snprintf(line, sizeof line, "%-4s %6.2fs  %-40s %-34s %-40s %s\n", c.step < 0 ? "-" : std::to_string(c.step + 1).c_str(),
+                  c.at_s, c.what.c_str(), c.expected.c_str(), c.observed.c_str(), c.pass ? "PASS" : "FAIL");
     o << line;
   }
   int failed = 0;
@@ -529,15 +532,20 @@ std::string FaultReport::json() const {
   j["mode"] = mode;
   j["pass"] = pass();
   for (const auto& c : checks)
-    j["checks"].push_back({{"step", c.step + 1}, {"at_s", c.at_s}, {"check", c.what}, {"expected", c.expected}, {"observed", c.observed}, {"pass", c.pass}});
+    j["checks"].push_back({{"step", c.step + 1},
+                           {"at_s", c.at_s},
+                           {"check", c.what},
+                           {"expected", c.expected},
+                           {"observed", c.observed},
+                           {"pass", c.pass}});
   return j.dump(2);
 }
 
 namespace {
 
 std::string transition_text(const FaultObservations::Transition& t, Micros since) {
-  return std::string(authority_state_name(t.from)) + "->" + authority_state_name(t.to) + ":" + watchdog_reason_name(t.reason) + "@+" +
-         fmt(to_seconds(t.t - since), "%.3f") + "s";
+  return std::string(authority_state_name(t.from)) + "->" + authority_state_name(t.to) + ":" + watchdog_reason_name(t.reason) +
+         "@+" + fmt(to_seconds(t.t - since), "%.3f") + "s";
 }
 
 bool matches(const TransitionPattern& p, const FaultObservations::Transition& t) {
@@ -554,9 +562,12 @@ int8_t mode_from_name(const std::string& s) {
 
 const char* mode_name(int8_t m) {
   switch (m) {
-    case joint_command_t::MODE_POSITION: return "position";
-    case joint_command_t::MODE_HOLD: return "hold";
-    case joint_command_t::MODE_HOLD_MEASURED: return "hold_measured";
+    case joint_command_t::MODE_POSITION:
+      return "position";
+    case joint_command_t::MODE_HOLD:
+      return "hold";
+    case joint_command_t::MODE_HOLD_MEASURED:
+      return "hold_measured";
   }
   return "?";
 }
@@ -619,7 +630,9 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
           if (c.mode != want) ++wrong, wrong_mode = mode_name(c.mode);
         }
       add("follower output", st.expect_output + " (every command)",
-          n == 0 ? "no commands" : wrong ? std::to_string(wrong) + "/" + std::to_string(n) + " were " + wrong_mode : std::to_string(n) + " " + st.expect_output,
+          n == 0  ? "no commands"
+          : wrong ? std::to_string(wrong) + "/" + std::to_string(n) + " were " + wrong_mode
+                  : std::to_string(n) + " " + st.expect_output,
           n > 0 && wrong == 0);
     }
     if (!st.expect_indication.empty()) {
@@ -629,7 +642,8 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
           line = ind.line;
           break;
         }
-      add("operator indication", "\"" + st.expect_indication + "\"", "\"" + line.substr(0, 38) + "\"", line.find(st.expect_indication) != std::string::npos);
+      add("operator indication", "\"" + st.expect_indication + "\"", "\"" + line.substr(0, 38) + "\"",
+          line.find(st.expect_indication) != std::string::npos);
     }
     if (st.max_travel_m >= 0) {
       // Travel from where it was at the transition; and, separately, after 0.25 s (braking is
@@ -647,7 +661,8 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
         }
       }
       add("TCP travel", "<= " + fmt(st.max_travel_m * 1000, "%.1f") + " mm",
-          from ? fmt(travel * 1000, "%.2f") + " mm (" + fmt(drift * 1000, "%.2f") + " after 0.25 s)" : "no states", from && travel <= st.max_travel_m);
+          from ? fmt(travel * 1000, "%.2f") + " mm (" + fmt(drift * 1000, "%.2f") + " after 0.25 s)" : "no states",
+          from && travel <= st.max_travel_m);
     }
   }
   auto add_run = [&](const std::string& what, const std::string& exp, const std::string& got, bool ok) {
@@ -672,11 +687,13 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
       bool in = false;
       for (const auto& [a, b] : revoked) in |= c.t > a + grace && c.t < b;
       if (!in) continue;
-      if (c.mode == joint_command_t::MODE_POSITION) ++motion;
-      else ++holds;
+      if (c.mode == joint_command_t::MODE_POSITION)
+        ++motion;
+      else
+        ++holds;
     }
-    add_run("no motion command while REVOKED", "0 position commands", std::to_string(motion) + " (of " + std::to_string(motion + holds) + ")",
-            motion == 0);
+    add_run("no motion command while REVOKED", "0 position commands",
+            std::to_string(motion) + " (of " + std::to_string(motion + holds) + ")", motion == 0);
     // What the follower applied, from its own state stream: it follows position commands only in
     // MODE_FOLLOWING, and leaves it the moment it hears REVOKED (its own authority check). Live,
     // a state may be on the wire while the revoke is: kFollowerGrace_us, not the servo's 50 ms.
@@ -711,19 +728,25 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
         unacked += !acked;
       }
     }
-    add_run("recovery only after an ACK", "every re-arm acknowledged", std::to_string(arms - unacked) + "/" + std::to_string(arms), unacked == 0);
+    add_run("recovery only after an ACK", "every re-arm acknowledged",
+            std::to_string(arms - unacked) + "/" + std::to_string(arms), unacked == 0);
   }
   if (!sc.final_state.empty())
     add_run("final authority state", sc.final_state,
-            obs.final_state >= 0 ? std::string(authority_state_name(obs.final_state)) + " (" + obs.final_reason.substr(0, 40) + ")" : "none",
-            obs.final_state >= 0 && ("|" + sc.final_state + "|").find("|" + std::string(authority_state_name(obs.final_state)) + "|") != std::string::npos);
+            obs.final_state >= 0
+                ? std::string(authority_state_name(obs.final_state)) + " (" + obs.final_reason.substr(0, 40) + ")"
+                : "none",
+            obs.final_state >= 0 &&
+                ("|" + sc.final_state + "|").find("|" + std::string(authority_state_name(obs.final_state)) + "|") !=
+                    std::string::npos);
   if (sc.max_follower_step_m >= 0) {
     // The drill's episode reset at t0 teleports the simulated arm home: that jump is not a step.
     double worst = 0;
     for (size_t k = 1; k < obs.states.size(); ++k)
-      if (obs.states[k - 1].t > obs.t0 + kResetSettle_us) worst = std::max(worst, (obs.states[k].tcp - obs.states[k - 1].tcp).norm());
-    add_run("largest follower step", "<= " + fmt(sc.max_follower_step_m * 1000, "%.1f") + " mm", fmt(worst * 1000, "%.2f") + " mm",
-            !obs.states.empty() && worst <= sc.max_follower_step_m);
+      if (obs.states[k - 1].t > obs.t0 + kResetSettle_us)
+        worst = std::max(worst, (obs.states[k].tcp - obs.states[k - 1].tcp).norm());
+    add_run("largest follower step", "<= " + fmt(sc.max_follower_step_m * 1000, "%.1f") + " mm",
+            fmt(worst * 1000, "%.2f") + " mm", !obs.states.empty() && worst <= sc.max_follower_step_m);
   }
   if (sc.max_command_step_rad >= 0) {
     double worst = 0;
@@ -740,7 +763,8 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
     if (v < c.min || (c.max >= 0 && v > c.max))
       if (auto s = obs.counters.find(c.service); s != obs.counters.end())
         for (const auto& [n, x] : s->second)
-          if (n != c.name && n.substr(0, n.find('.')) == c.name.substr(0, c.name.find('.'))) others += " " + n + "=" + std::to_string(x);
+          if (n != c.name && n.substr(0, n.find('.')) == c.name.substr(0, c.name.find('.')))
+            others += " " + n + "=" + std::to_string(x);
     const bool within = v >= c.min && (c.max < 0 || v <= c.max);
     add_run(c.service + " counter " + c.name,
             ">= " + std::to_string(c.min) + (c.max >= 0 ? " and <= " + std::to_string(c.max) : ""), std::to_string(v) + others,

@@ -25,7 +25,7 @@ class ProcessControl {
   // Each returns "" or a one-line reason it could not act. Times are the runner's clock.
   virtual std::string kill(const std::string& service, const FaultStep& step, Micros now) = 0;
   virtual std::string stop(const std::string& service, const FaultStep& step, Micros now) = 0;  // SIGSTOP
-  virtual std::string resume(const std::string& service, Micros now) = 0;                      // SIGCONT
+  virtual std::string resume(const std::string& service, Micros now) = 0;                       // SIGCONT
   virtual std::string restart(const std::string& service, Micros now) = 0;
   // Called every tick (lockstep emulates the supervisor's restarts here).
   virtual void tick(Micros /*now*/) {}
@@ -48,7 +48,7 @@ struct FaultObservations {
   struct State {
     Micros t;
     Eigen::Vector3d tcp;
-    int8_t mode = 0;  // follower_state_t::MODE_*: FOLLOWING = it applies position commands
+    int8_t mode = 0;              // follower_state_t::MODE_*: FOLLOWING = it applies position commands
     bool forged_command = false;  // the command it last accepted is one the drill forged
   };
   struct Indication {
@@ -61,19 +61,19 @@ struct FaultObservations {
   std::vector<std::string> step_errors;  // per step: "" or why the action could not be done
   int64_t forged_commands_sent = 0;      // forged_command, rogue_command, a command flood
   std::vector<Transition> transitions;
-  std::vector<Command> commands;         // the servo's (rogue commands excluded)
+  std::vector<Command> commands;  // the servo's (rogue commands excluded)
   std::vector<State> states;
   std::vector<Micros> acks;
-  std::vector<Indication> indications;   // the operator's status line, every 50 ms
+  std::vector<Indication> indications;                             // the operator's status line, every 50 ms
   std::map<std::string, std::map<std::string, int64_t>> counters;  // latest heartbeat counters
   int8_t final_state = -1;
   std::string final_reason;
 };
 
 struct FaultCheck {
-  int step = -1;            // -1: the whole run
+  int step = -1;  // -1: the whole run
   double at_s = 0;
-  std::string what;         // "cover_tracker: transitions"
+  std::string what;  // "cover_tracker: transitions"
   std::string expected, observed;
   bool pass = false;
 };
@@ -134,7 +134,7 @@ class FaultRunner final : public Node {
   bool started_ = false, finished_ = false;
   FaultObservations obs_;
   size_t next_step_ = 0;
-  std::vector<Micros> clear_at_;   // per step, 0 = nothing to clear
+  std::vector<Micros> clear_at_;  // per step, 0 = nothing to clear
   std::vector<bool> cleared_;
   int64_t fault_seq_ = 0, op_seq_ = 0, episode_seq_ = 0, rogue_seq_ = 0;
   int8_t authority_state_ = -1;

@@ -91,7 +91,8 @@ int main(int argc, char** argv) {
       const fs::path shipped = fs::path(dir) / (fs::path(scenario).extension() == ".toml" ? scenario : scenario + ".toml");
       if (fs::exists(shipped)) scenario = shipped.string();
     }
-    if (*run && !fs::exists(scenario)) throw std::runtime_error(scenario + ": no such scenario file or shipped scenario (tether-fault list)");
+    if (*run && !fs::exists(scenario))
+      throw std::runtime_error(scenario + ": no such scenario file or shipped scenario (tether-fault list)");
     if (*list) {
       std::vector<fs::path> files;
       for (const auto& e : fs::directory_iterator(dir))
@@ -100,7 +101,8 @@ int main(int argc, char** argv) {
       for (const auto& f : files) {
         tether::Config cfg = tether::Config::load_file(f.string());
         const tether::Scenario sc = tether::load_scenario(cfg);
-        std::cout << f.filename().string() << ": " << sc.description << " (" << sc.steps.size() << " steps, " << sc.duration_s << " s)\n";
+        std::cout << f.filename().string() << ": " << sc.description << " (" << sc.steps.size() << " steps, " << sc.duration_s
+                  << " s)\n";
       }
       return 0;
     }
@@ -111,7 +113,8 @@ int main(int argc, char** argv) {
     }
     tether::LockstepRunOptions lo;
     lo.log_dir = log_dir;
-    const tether::FaultReport rep = live ? tether::run_scenario_live(scenario, {lcm_url, socket}) : tether::run_scenario_lockstep(scenario, lo);
+    const tether::FaultReport rep =
+        live ? tether::run_scenario_live(scenario, {lcm_url, socket}) : tether::run_scenario_lockstep(scenario, lo);
     std::cout << rep.table();
     if (!json_out.empty()) std::ofstream(json_out) << rep.json() << "\n";
     return rep.pass() ? 0 : 1;

@@ -67,14 +67,16 @@ void LiveProcessControl::on_process(const process_status_v2_t& p) {
 
 std::string LiveProcessControl::kill(const std::string& service, const FaultStep&, Micros) {
   auto it = pids_.find(service);
-  if (it == pids_.end() || it->second <= 0) return "no running process '" + service + "' on TETHER_PROCESS_V2 (is it supervised?)";
+  if (it == pids_.end() || it->second <= 0)
+    return "no running process '" + service + "' on TETHER_PROCESS_V2 (is it supervised?)";
   if (::kill(it->second, SIGKILL) != 0) return "kill " + std::to_string(it->second) + ": " + std::strerror(errno);
   return "";
 }
 
 std::string LiveProcessControl::stop(const std::string& service, const FaultStep&, Micros) {
   auto it = pids_.find(service);
-  if (it == pids_.end() || it->second <= 0) return "no running process '" + service + "' on TETHER_PROCESS_V2 (is it supervised?)";
+  if (it == pids_.end() || it->second <= 0)
+    return "no running process '" + service + "' on TETHER_PROCESS_V2 (is it supervised?)";
   if (::kill(it->second, SIGSTOP) != 0) return "SIGSTOP " + std::to_string(it->second) + ": " + std::strerror(errno);
   stopped_[service] = it->second;
   return "";

@@ -10,8 +10,8 @@
 namespace tether {
 
 struct LockstepRunOptions {
-  std::string log_dir;                                // record the drill with tether-logger ("" = no)
-  std::function<void(SessionOptions&)> customize;     // tests: e.g. a broken watchdog
+  std::string log_dir;                             // record the drill with tether-logger ("" = no)
+  std::function<void(SessionOptions&)> customize;  // tests: e.g. a broken watchdog
 };
 FaultReport run_scenario_lockstep(const std::string& path, const LockstepRunOptions& options = {});
 

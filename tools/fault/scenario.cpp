@@ -37,7 +37,8 @@ TransitionPattern TransitionPattern::parse(const std::string& s) {
   TransitionPattern p;
   p.text = s;
   const size_t arrow = s.find("->");
-  if (arrow == std::string::npos) throw std::invalid_argument("\"" + s + "\": expected FROM->TO[:reason], e.g. ACTIVE->REVOKED:tracking_lost");
+  if (arrow == std::string::npos)
+    throw std::invalid_argument("\"" + s + "\": expected FROM->TO[:reason], e.g. ACTIVE->REVOKED:tracking_lost");
   const std::string from = s.substr(0, arrow);
   const size_t colon = s.find(':', arrow);
   const std::string to = s.substr(arrow + 2, colon == std::string::npos ? std::string::npos : colon - arrow - 2);
@@ -76,7 +77,8 @@ Scenario load_scenario(Config& cfg) {
   for (std::string alts = sc.final_state; !alts.empty();) {
     const size_t bar = alts.find('|');
     if (authority_state_from_name(alts.substr(0, bar)) < 0)
-      throw ConfigError(sc.path + ": expect.final_state \"" + sc.final_state + "\": states are REVOKED, HOLD, ACTIVE, DEGRADED ('|' for alternatives)");
+      throw ConfigError(sc.path + ": expect.final_state \"" + sc.final_state +
+                        "\": states are REVOKED, HOLD, ACTIVE, DEGRADED ('|' for alternatives)");
     alts = bar == std::string::npos ? "" : alts.substr(bar + 1);
   }
   sc.max_follower_step_m = cfg.get_double("expect.max_follower_step_m", -1, -1, 10);
@@ -128,7 +130,8 @@ Scenario load_scenario(Config& cfg) {
     if (process && st.target.empty()) throw ConfigError(where + ": " + st.action + " needs a target service");
     if (st.action == "flood" && st.target.empty()) throw ConfigError(where + ": flood needs a target channel");
     if ((!st.expect_output.empty() || !st.expect_indication.empty() || st.max_travel_m >= 0) && st.expect_transitions.empty())
-      throw ConfigError(where + ": expect_output/expect_indication/max_travel_m need expect_transitions (the state they apply to)");
+      throw ConfigError(where +
+                        ": expect_output/expect_indication/max_travel_m need expect_transitions (the state they apply to)");
     sc.steps.push_back(st);
   }
   if (sc.steps.empty()) throw ConfigError(sc.path + ": no [[step]] entries");

@@ -8,11 +8,9 @@
 #include "common/fingerprint_lock.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Prints Tether's LCM type fingerprints; --check compares them with the lock.",
-               "tether-fingerprints");
+  CLI::App app("Prints Tether's LCM type fingerprints; --check compares them with the lock.", "tether-fingerprints");
   std::string check_path, write_path;
-  app.add_option("--check", check_path, "lock file to compare with; exit 1 on any violation")
-      ->check(CLI::ExistingFile);
+  app.add_option("--check", check_path, "lock file to compare with; exit 1 on any violation")->check(CLI::ExistingFile);
   app.add_option("--write", write_path, "write the current fingerprints as the new lock");
   app.set_version_flag("--version", std::string(tether::software_version()));
   return tether::run_main(app, argc, argv, [&] {

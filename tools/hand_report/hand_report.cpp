@@ -27,11 +27,16 @@ double quantile(std::vector<double> v, double q) {
 
 const char* hold_name(int8_t h) {
   switch (h) {
-    case hand_target_t::HOLD_NONE: return "tracking";
-    case hand_target_t::HOLD_FINGERS: return "fingers";
-    case hand_target_t::HOLD_STALE: return "stale";
-    case hand_target_t::HOLD_LOST: return "lost";
-    case hand_target_t::HOLD_AUTHORITY: return "authority";
+    case hand_target_t::HOLD_NONE:
+      return "tracking";
+    case hand_target_t::HOLD_FINGERS:
+      return "fingers";
+    case hand_target_t::HOLD_STALE:
+      return "stale";
+    case hand_target_t::HOLD_LOST:
+      return "lost";
+    case hand_target_t::HOLD_AUTHORITY:
+      return "authority";
   }
   return "unknown";
 }
@@ -101,11 +106,12 @@ std::string format_report(const RetargetReport& r) {
   std::snprintf(b, sizeof b, "%-14s %8s %10s %10s %10s\n", "feature", "measured", "median mm", "p95 mm", "max mm");
   o << b;
   for (const auto& f : r.features) {
-    std::snprintf(b, sizeof b, "%-14s %8d %10.1f %10.1f %10.1f\n", f.name.c_str(), f.measured, 1e3 * f.median_m, 1e3 * f.p95_m, 1e3 * f.max_m);
+    std::snprintf(b, sizeof b, "%-14s %8d %10.1f %10.1f %10.1f\n", f.name.c_str(), f.measured, 1e3 * f.median_m, 1e3 * f.p95_m,
+                  1e3 * f.max_m);
     o << b;
   }
-  std::snprintf(b, sizeof b, "joint-limit violations %d, nearest self distance %.1f mm, solve p50 %.0f us p99 %.0f us\n", r.limit_violations,
-                1e3 * r.min_self_distance_m, r.solve_p50_us, r.solve_p99_us);
+  std::snprintf(b, sizeof b, "joint-limit violations %d, nearest self distance %.1f mm, solve p50 %.0f us p99 %.0f us\n",
+                r.limit_violations, 1e3 * r.min_self_distance_m, r.solve_p50_us, r.solve_p99_us);
   o << b;
   return o.str();
 }

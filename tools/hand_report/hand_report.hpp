@@ -16,12 +16,12 @@ struct FeatureSummary {
 };
 
 struct RetargetReport {
-  int hand_samples = 0;       // TETHER_HAND events
-  int targets = 0;            // TETHER_HAND_TARGET events
-  int answered = 0;           // targets that answer a hand sample (hand_seq >= 0)
+  int hand_samples = 0;              // TETHER_HAND events
+  int targets = 0;                   // TETHER_HAND_TARGET events
+  int answered = 0;                  // targets that answer a hand sample (hand_seq >= 0)
   std::map<std::string, int> holds;  // hold reason -> targets
   std::vector<FeatureSummary> features;
-  int limit_violations = 0;   // target joints outside the hand's limits (needs the hand model)
+  int limit_violations = 0;  // target joints outside the hand's limits (needs the hand model)
   double min_self_distance_m = 0;
   double solve_p50_us = 0, solve_p99_us = 0;
   // Per target, for the timeline: time since the first target [s], hold code, errors (-1: not

@@ -11,9 +11,10 @@
 #include "common/data_dir.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Summarizes the hand retargeting recorded in an LCM log: per-feature error (median, p95, max), holds and their "
-               "reasons, joint-limit violations, self distance and solve time; --plot draws the timeline.",
-               "tether-hand-report");
+  CLI::App app(
+      "Summarizes the hand retargeting recorded in an LCM log: per-feature error (median, p95, max), holds and their "
+      "reasons, joint-limit violations, self distance and solve time; --plot draws the timeline.",
+      "tether-hand-report");
   std::string log, plot_path, json_path;
   std::string hand;  // default: the shipped hand16, found once --data-dir is known
   app.add_option("--log", log, "an episode or session log (tether-logger)")->required();
@@ -26,9 +27,14 @@ int main(int argc, char** argv) {
     std::fputs(tether::format_report(r).c_str(), stdout);
     if (!plot_path.empty()) tether::plot_report(r, plot_path);
     if (!json_path.empty()) {
-      nlohmann::json j{{"hand_samples", r.hand_samples}, {"targets", r.targets}, {"answered", r.answered}, {"holds", r.holds},
-                       {"limit_violations", r.limit_violations}, {"min_self_distance_m", r.min_self_distance_m},
-                       {"solve_p50_us", r.solve_p50_us}, {"solve_p99_us", r.solve_p99_us}};
+      nlohmann::json j{{"hand_samples", r.hand_samples},
+                       {"targets", r.targets},
+                       {"answered", r.answered},
+                       {"holds", r.holds},
+                       {"limit_violations", r.limit_violations},
+                       {"min_self_distance_m", r.min_self_distance_m},
+                       {"solve_p50_us", r.solve_p50_us},
+                       {"solve_p99_us", r.solve_p99_us}};
       for (const auto& f : r.features)
         j["features"][f.name] = {{"measured", f.measured}, {"median_m", f.median_m}, {"p95_m", f.p95_m}, {"max_m", f.max_m}};
       std::ofstream(json_path) << j.dump(2) << "\n";

@@ -54,14 +54,14 @@ int rotate(const std::string& path) {
   keys.push_back(k);
   tether::write_keyring(path, keys);
   std::cout << "added key id " << k.id << " (" << key_fingerprint(k) << "); services seal with it within a second."
-            << " Retire the old one when every service has it: tether-keys retire " << path << " "
-            << keys.front().id << "\n";
+            << " Retire the old one when every service has it: tether-keys retire " << path << " " << keys.front().id << "\n";
   return 0;
 }
 
 int retire(const std::string& path, int32_t id) {
   auto ring = tether::Keyring::load(path);
-  if (ring->current().id == id) throw std::runtime_error("key id " + std::to_string(id) + " is the one senders use; rotate first");
+  if (ring->current().id == id)
+    throw std::runtime_error("key id " + std::to_string(id) + " is the one senders use; rotate first");
   std::vector<BusKey> keys;
   for (const auto& k : ring->keys())
     if (k.id != id) keys.push_back(k);
@@ -74,8 +74,7 @@ int retire(const std::string& path, int32_t id) {
 int show(const std::string& path) {
   auto ring = tether::Keyring::load(path);
   for (const auto& k : ring->keys())
-    std::cout << "key id " << k.id << "  " << key_fingerprint(k) << (k.id == ring->current().id ? "  (sealing)" : "")
-              << "\n";
+    std::cout << "key id " << k.id << "  " << key_fingerprint(k) << (k.id == ring->current().id ? "  (sealing)" : "") << "\n";
   return 0;
 }
 

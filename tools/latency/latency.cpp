@@ -127,9 +127,8 @@ nlohmann::json LatencyReport::to_json() const {
   j["undecodable"] = undecodable;
   for (const auto& [stage, segs] : stages)
     for (const auto& [seg, st] : segs)
-      j["stages"][stage][seg] = {{"count", st.count()},       {"median_us", st.p50()}, {"p95_us", st.p95()},
-                                 {"p99_us", st.p99()},        {"max_us", st.max()},    {"mean_us", st.mean()},
-                                 {"jitter_us", st.stddev()}};
+      j["stages"][stage][seg] = {{"count", st.count()}, {"median_us", st.p50()}, {"p95_us", st.p95()},      {"p99_us", st.p99()},
+                                 {"max_us", st.max()},  {"mean_us", st.mean()},  {"jitter_us", st.stddev()}};
   for (const auto& [name, r] : channels)
     j["channels"][name] = {{"events", r.events},
                            {"rate_hz", r.rate_hz()},
@@ -161,9 +160,9 @@ std::string LatencyReport::to_text() const {
   std::snprintf(b, sizeof b, "%-22s %8s %9s %11s %11s %8s\n", "channel", "events", "rate", "rx jitter", "max gap", "missing");
   o << b;
   for (const auto& [name, r] : channels) {
-    std::snprintf(b, sizeof b, "%-22s %8llu %7.1fHz %9.2fms %9.1fms %8llu\n", name.c_str(), static_cast<unsigned long long>(r.events),
-                  r.rate_hz(), r.intervals_us.stddev() / 1e3, r.intervals_us.max() / 1e3,
-                  static_cast<unsigned long long>(r.seq.missing()));
+    std::snprintf(b, sizeof b, "%-22s %8llu %7.1fHz %9.2fms %9.1fms %8llu\n", name.c_str(),
+                  static_cast<unsigned long long>(r.events), r.rate_hz(), r.intervals_us.stddev() / 1e3,
+                  r.intervals_us.max() / 1e3, static_cast<unsigned long long>(r.seq.missing()));
     o << b;
   }
   return o.str();

@@ -7,8 +7,10 @@
 #include "tools/plot/plot.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Per-stage latency (acquire->mapped->command->state, from the trace stamps), effective rates, jitter and gaps "
-               "from LCM logs or episode folders; text, --json and --png plots.", "tether-latency");
+  CLI::App app(
+      "Per-stage latency (acquire->mapped->command->state, from the trace stamps), effective rates, jitter and gaps "
+      "from LCM logs or episode folders; text, --json and --png plots.",
+      "tether-latency");
   std::vector<std::string> paths;
   bool json = false;
   std::string png;

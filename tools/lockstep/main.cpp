@@ -21,8 +21,10 @@ std::string failure_for_seed(int64_t seed, double rate) {
 }  // namespace tether
 
 int main(int argc, char** argv) {
-  CLI::App app("Runs device-sim + scripted operator, mapper, authority, servo and the MuJoCo follower in lockstep "
-               "for K episodes and writes DIR/summary.json.", "tether-lockstep");
+  CLI::App app(
+      "Runs device-sim + scripted operator, mapper, authority, servo and the MuJoCo follower in lockstep "
+      "for K episodes and writes DIR/summary.json.",
+      "tether-lockstep");
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags, false);
   int64_t seed = 1;
@@ -54,8 +56,8 @@ int main(int argc, char** argv) {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base = flags.config_path.empty() ? "." : std::filesystem::path(flags.config_path).parent_path().string();
     tether::SessionOptions o = tether::SessionOptions::from(cfg, base, robot);
-    tether::accept_other_service_sections(cfg, {"follower", "follower_sim", "mapper", "servo", "authority",
-                                                 "device_sim", "operator", "session", "logger"});
+    tether::accept_other_service_sections(
+        cfg, {"follower", "follower_sim", "mapper", "servo", "authority", "device_sim", "operator", "session", "logger"});
     cfg.finish();
     o.first_episode_index = first_episode;
     o.sealed_bus = !unsealed;
@@ -70,8 +72,8 @@ int main(int argc, char** argv) {
     for (int k = 0; k < episodes; ++k) {
       const auto r = session.run_episode(seed + k, failure_rate > 0 ? tether::failure_for_seed(seed + k, failure_rate) : failure);
       successes += r.outcome == "success";
-      std::cerr << "lockstep: " << r.episode_id << " seed " << r.seed << ": " << r.outcome << " in " << r.duration_s
-                << " s sim (" << r.transitions.size() << " transitions, " << r.recenters << " recenters, max clutch-edge jump "
+      std::cerr << "lockstep: " << r.episode_id << " seed " << r.seed << ": " << r.outcome << " in " << r.duration_s << " s sim ("
+                << r.transitions.size() << " transitions, " << r.recenters << " recenters, max clutch-edge jump "
                 << r.max_target_jump_at_clutch_m << " m)\n";
       summary["episodes"].push_back({{"episode_id", r.episode_id},
                                      {"seed", r.seed},

@@ -12,7 +12,8 @@ SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, co
   const std::string root = data_dir();
   SessionOptions o;
   o.follower = FollowerSimOptions::from(cfg, base_dir);
-  if (o.follower.follower.robot_config.empty()) o.follower.follower.robot_config = root + "/sim/models/" + robot + "/" + robot + ".toml";
+  if (o.follower.follower.robot_config.empty())
+    o.follower.follower.robot_config = root + "/sim/models/" + robot + "/" + robot + ".toml";
   if (o.follower.follower.scene.empty()) o.follower.follower.scene = root + "/sim/scenes/pick_place_" + robot + ".xml";
   if (!cfg.has("follower_sim.cameras")) o.follower.cameras.clear();  // lockstep default: no cameras (speed)
   o.mapper = MapperConfig::from(cfg);
@@ -51,8 +52,8 @@ struct LockstepSession::Observer {
   void on_watchdog(const lcm::ReceiveBuffer* rb, const std::string&) {
     watchdog_event_t e;
     if (decode_only(rb->data, rb->data_size, e)) return;
-    result->transitions.push_back(std::string(authority_state_name(e.from_state)) + "->" + authority_state_name(e.to_state) + " (" +
-                                  e.reason_text + ")");
+    result->transitions.push_back(std::string(authority_state_name(e.from_state)) + "->" + authority_state_name(e.to_state) +
+                                  " (" + e.reason_text + ")");
   }
   void on_authority(const lcm::ReceiveBuffer* rb, const std::string&) {
     authority_t a;
@@ -66,7 +67,8 @@ struct LockstepSession::Observer {
     joint_command_t c;
     if (decode_only(rb->data, rb->data_size, c)) return;
     ++result->commands;
-    if (authority_state == authority_t::STATE_REVOKED && c.mode == joint_command_t::MODE_POSITION) ++result->motion_commands_while_revoked;
+    if (authority_state == authority_t::STATE_REVOKED && c.mode == joint_command_t::MODE_POSITION)
+      ++result->motion_commands_while_revoked;
   }
   std::vector<lcm::Subscription*> subs;
   EpisodeResult* result = nullptr;
@@ -151,19 +153,24 @@ std::string LockstepSession::start_episode(int64_t seed, const std::string& fail
 
 void LockstepSession::finish_episode(const std::string& id, int64_t seed, bool success, const std::string& failure_reason) {
   publish_episode(success ? episode_event_t::KIND_STOP : episode_event_t::KIND_ABORT, id, seed,
-                  success ? episode_event_t::OUTCOME_SUCCESS : episode_event_t::OUTCOME_FAILURE, success ? "" : failure_reason, "",
-                  success ? 0 : ls_->now_us());
+                  success ? episode_event_t::OUTCOME_SUCCESS : episode_event_t::OUTCOME_FAILURE, success ? "" : failure_reason,
+                  "", success ? 0 : ls_->now_us());
   if (logger_) logger_->sync();
 }
 
 Node& LockstepSession::service_node(const std::string& service) {
-  for (Node* n : std::initializer_list<Node*>{device_.get(), mapper_.get(), authority_.get(), servo_.get(), follower_.get(), logger_.get()})
+  for (Node* n :
+       std::initializer_list<Node*>{device_.get(), mapper_.get(), authority_.get(), servo_.get(), follower_.get(), logger_.get()})
     if (n && n->service_name() == service) return *n;
   throw std::invalid_argument("no service '" + service + "' in the lockstep session");
 }
 
-void LockstepSession::suspend_service(const std::string& service) { ls_->suspend(service_node(service)); }
-void LockstepSession::resume_service(const std::string& service) { ls_->resume(service_node(service)); }
+void LockstepSession::suspend_service(const std::string& service) {
+  ls_->suspend(service_node(service));
+}
+void LockstepSession::resume_service(const std::string& service) {
+  ls_->resume(service_node(service));
+}
 
 void LockstepSession::restart_service(const std::string& service) {
   auto swap_in = [&](auto& slot, auto fresh) {
@@ -181,11 +188,11 @@ void LockstepSession::restart_service(const std::string& service) {
     swap_in(authority_, options_.make_authority ? options_.make_authority(options_.authority)
                                                 : std::unique_ptr<Node>(std::make_unique<AuthorityNode>(options_.authority)));
   else
-    throw std::invalid_argument("service '" + service + "' cannot restart in lockstep (device-sim, mapper, servo, authority can)");
+    throw std::invalid_argument("service '" + service +
+                                "' cannot restart in lockstep (device-sim, mapper, servo, authority can)");
 }
 
-EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& failure,
-                                           const std::function<void(Micros)>& during) {
+EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& failure, const std::function<void(Micros)>& during) {
   EpisodeResult r;
   char id[32];
   std::snprintf(id, sizeof id, "ep%06d", episode_++);
@@ -218,8 +225,8 @@ EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& fail
   }
   const bool ok = r.outcome == "success";
   publish_episode(ok ? episode_event_t::KIND_STOP : episode_event_t::KIND_ABORT, id, seed,
-                  ok ? episode_event_t::OUTCOME_SUCCESS : (r.outcome == "operator_abort" ? episode_event_t::OUTCOME_ABORTED
-                                                                                         : episode_event_t::OUTCOME_FAILURE),
+                  ok ? episode_event_t::OUTCOME_SUCCESS
+                     : (r.outcome == "operator_abort" ? episode_event_t::OUTCOME_ABORTED : episode_event_t::OUTCOME_FAILURE),
                   ok ? "" : r.outcome, "", ok ? 0 : r.failure_onset_us);
   observer_->result = &observer_->scratch;
   if (logger_) logger_->sync();

@@ -26,7 +26,7 @@ struct SessionOptions {
   DeviceSimOptions device;
   double episode_timeout_s = 45;  // [s] simulated
   std::string session_id = "lockstep";
-  std::string log_dir;             // record every episode with tether-logger there ("" = no logger)
+  std::string log_dir;  // record every episode with tether-logger there ("" = no logger)
   LoggerOptions logger;
   // false: no device-sim and no mapper; a leader among extra_nodes (tether-policy, a replay)
   // drives the loop, and run_episode() is not available (use start_episode/finish_episode).
@@ -50,9 +50,9 @@ struct SessionOptions {
 struct EpisodeResult {
   std::string episode_id;
   int64_t seed = 0;
-  std::string failure_requested;        // "none" or the scripted failure
-  std::string outcome;                  // "success" or a failure label, or "timeout"
-  bool success_predicate = false;       // the follower's task predicate at the end
+  std::string failure_requested;   // "none" or the scripted failure
+  std::string outcome;             // "success" or a failure label, or "timeout"
+  bool success_predicate = false;  // the follower's task predicate at the end
   double duration_s = 0;
   Micros failure_onset_us = 0;
   std::vector<std::string> transitions;  // "REVOKED->HOLD (armed: ...)"

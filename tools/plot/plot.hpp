@@ -24,8 +24,8 @@ cv::Mat timeline_image(const std::string& title, const std::string& x_label, con
                        double x_max = 0);
 
 // Lines of (x, y) points.
-void timeline_png(const std::string& path, const std::string& title, const std::string& x_label,
-                  const std::string& y_label, const std::vector<Series>& series);
+void timeline_png(const std::string& path, const std::string& title, const std::string& x_label, const std::string& y_label,
+                  const std::vector<Series>& series);
 
 // Grouped bars: one group per category, one bar per series (y = value in [0, y_max]), with an
 // interval whisker per bar when err_low/err_high are given (same length as y).

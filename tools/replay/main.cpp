@@ -46,26 +46,31 @@ struct LogWriter final : tether::Node {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app("Replay fixtures (lockstep), the comparison of replayed outputs with recorded ones, and log digests.", "tether-replay");
+  CLI::App app("Replay fixtures (lockstep), the comparison of replayed outputs with recorded ones, and log digests.",
+               "tether-replay");
   app.require_subcommand(1);
   std::string out, robot = "arm7", recorded, replayed;
   int64_t seed = 3;
   double seconds = 4;
   std::string config_path;
   auto* fixture = app.add_subcommand("fixture", "write OUT/replay-<robot>.lcmlog from a lockstep episode");
-  fixture->add_option("--config", config_path, "session config (the replaying processes must use the same)")->check(CLI::ExistingFile);
+  fixture->add_option("--config", config_path, "session config (the replaying processes must use the same)")
+      ->check(CLI::ExistingFile);
   fixture->add_option("--out", out, "folder")->required();
   fixture->add_option("--seed", seed, "episode seed");
   fixture->add_option("--seconds", seconds, "how much of the episode")->check(CLI::Range(0.5, 60.0));
   fixture->add_option("--robot", robot, "arm7 | arm6")->check(CLI::IsMember({"arm7", "arm6"}));
-  auto* compare = app.add_subcommand("compare", "compare replayed outputs with recorded ones; exit 1 on a difference over tolerance");
+  auto* compare =
+      app.add_subcommand("compare", "compare replayed outputs with recorded ones; exit 1 on a difference over tolerance");
   compare->add_option("recorded", recorded, "the reference log")->required()->check(CLI::ExistingFile);
   compare->add_option("replayed", replayed, "the log of the replay")->required()->check(CLI::ExistingFile);
   std::vector<std::string> digest_logs;
   std::string digest_skip = "TETHER_HEARTBEAT";
-  auto* digest = app.add_subcommand("digest", "SHA-256 of each log's channels and payloads (not its stamps): equal for equal behaviour");
+  auto* digest =
+      app.add_subcommand("digest", "SHA-256 of each log's channels and payloads (not its stamps): equal for equal behaviour");
   digest->add_option("logs", digest_logs, "lcm-log files")->required()->check(CLI::ExistingFile);
-  digest->add_option("--skip", digest_skip, "regex of channels left out (default: heartbeats, which carry CPU times); '' keeps all");
+  digest->add_option("--skip", digest_skip,
+                     "regex of channels left out (default: heartbeats, which carry CPU times); '' keeps all");
   return tether::run_main(app, argc, argv, [&]() -> int {
     if (*digest) {
       for (const auto& log : digest_logs) {
@@ -75,7 +80,8 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*compare) {
-      const auto cmp = tether::compare_replay(tether::ReplayOutputs::from_log(recorded), tether::ReplayOutputs::from_log(replayed));
+      const auto cmp =
+          tether::compare_replay(tether::ReplayOutputs::from_log(recorded), tether::ReplayOutputs::from_log(replayed));
       std::cout << cmp.table();
       return cmp.pass() ? 0 : 1;
     }
@@ -97,8 +103,8 @@ int main(int argc, char** argv) {
     session.start_episode(seed);
     session.lockstep().run_for(tether::from_seconds(seconds));
     session.lockstep().lcm().unsubscribe(w.sub);
-    std::cout << path << ": " << w.events << " events, " << std::filesystem::file_size(path) / 1024 << " KiB (seed " << seed << ", "
-              << seconds << " s of " << robot << ")\n";
+    std::cout << path << ": " << w.events << " events, " << std::filesystem::file_size(path) / 1024 << " KiB (seed " << seed
+              << ", " << seconds << " s of " << robot << ")\n";
     return 0;
   });
 }

@@ -75,8 +75,8 @@ std::string ReplayComparison::table() const {
   std::snprintf(line, sizeof line, "%-30s %9s %6s %12s %12s  %s\n", "FIELD", "COMPARED", "OVER", "WORST", "TOLERANCE", "RESULT");
   o << line;
   for (const auto& f : fields) {
-    std::snprintf(line, sizeof line, "%-30s %9zu %6zu %12.3g %12.3g  %s%s\n", f.field.c_str(), f.compared, f.over, f.worst, f.tolerance,
-                  f.pass ? "PASS" : "FAIL", f.note.empty() ? "" : ("  " + f.note).c_str());
+    std::snprintf(line, sizeof line, "%-30s %9zu %6zu %12.3g %12.3g  %s%s\n", f.field.c_str(), f.compared, f.over, f.worst,
+                  f.tolerance, f.pass ? "PASS" : "FAIL", f.note.empty() ? "" : ("  " + f.note).c_str());
     o << line;
   }
   o << "replay: " << (pass() ? "PASS" : "FAIL") << "\n";
@@ -97,7 +97,8 @@ ReplayComparison compare_replay(const ReplayOutputs& rec, const ReplayOutputs& r
     out.fields.push_back(f);
   };
   // Targets.
-  ReplayField tp{"target.tcp_target.position", 0, 0, 0, tol.target_position_m, true, ""}, tr{"target.tcp_target.orientation", 0, 0, 0, tol.target_rotation_rad, true, ""},
+  ReplayField tp{"target.tcp_target.position", 0, 0, 0, tol.target_position_m, true, ""},
+      tr{"target.tcp_target.orientation", 0, 0, 0, tol.target_rotation_rad, true, ""},
       tf{"target.clutch/epoch/saturated", 0, 0, 0, 0, true, ""};
   size_t t_found = 0;
   for (const auto& [seq, a] : rec.targets) {
@@ -123,7 +124,8 @@ ReplayComparison compare_replay(const ReplayOutputs& rec, const ReplayOutputs& r
     out.fields.push_back(*f);
   }
   // Commands.
-  ReplayField cq{"command.position", 0, 0, 0, tol.command_position_rad, true, ""}, cg{"command.gripper_opening", 0, 0, 0, tol.command_gripper, true, ""},
+  ReplayField cq{"command.position", 0, 0, 0, tol.command_position_rad, true, ""},
+      cg{"command.gripper_opening", 0, 0, 0, tol.command_gripper, true, ""},
       cm{"command.mode/authority_state", 0, 0, 0, tol.max_mode_mismatch_fraction, true, ""};
   size_t c_found = 0;
   for (const auto& [seq, a] : rec.commands) {
@@ -139,7 +141,8 @@ ReplayComparison compare_replay(const ReplayOutputs& rec, const ReplayOutputs& r
     ++cq.compared;
     ++cg.compared;
     double dq = 0;
-    for (size_t j = 0; j < a.position.size() && j < b.position.size(); ++j) dq = std::max(dq, std::abs(a.position[j] - b.position[j]));
+    for (size_t j = 0; j < a.position.size() && j < b.position.size(); ++j)
+      dq = std::max(dq, std::abs(a.position[j] - b.position[j]));
     if (a.position.size() != b.position.size()) dq = 1e9;
     const double dg = std::abs(a.gripper_opening - b.gripper_opening);
     cq.worst = std::max(cq.worst, dq);

@@ -3,7 +3,7 @@
 // compared field by field with what the recording says they produced.
 //   targets  (TETHER_TARGET):  matched by trace.device_seq
 //   commands (TETHER_COMMAND): matched by trace.device_seq, the last command per sample
-// with the tolerances below (README "tether-replay" says why each is what it is).
+// with the tolerances below (tools/replay/README.md says why each is what it is).
 #include <map>
 #include <string>
 #include <vector>
@@ -13,16 +13,16 @@
 namespace tether {
 
 struct ReplayTolerances {
-  double target_position_m = 1e-6;      // the mapper is a function of its inputs (device-clock filter)
+  double target_position_m = 1e-6;  // the mapper is a function of its inputs (device-clock filter)
   double target_rotation_rad = 1e-6;
-  double command_position_rad = 0.02;   // the servo integrates on its own 500 Hz clock: replay jitter
+  double command_position_rad = 0.02;  // the servo integrates on its own 500 Hz clock: replay jitter
   double command_gripper = 0.02;
-  double min_matched_fraction = 0.95;   // of recorded samples that must be matched in the replay
+  double min_matched_fraction = 0.95;        // of recorded samples that must be matched in the replay
   double max_mode_mismatch_fraction = 0.02;  // commands whose mode differs (a grant or revoke lands a tick earlier or later)
 };
 
 struct ReplayOutputs {
-  std::map<int64_t, target_t> targets;         // by device_seq (last wins)
+  std::map<int64_t, target_t> targets;          // by device_seq (last wins)
   std::map<int64_t, joint_command_t> commands;  // by device_seq (last wins)
   void add(const std::string& channel, const void* data, size_t size);
   static ReplayOutputs from_log(const std::string& path);  // throws

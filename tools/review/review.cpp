@@ -98,8 +98,8 @@ ReviewResult write_review(const std::string& path, const std::string& png) {
   std::vector<cv::Mat> rows;
   cv::Mat head(60, W, CV_8UC3, cv::Scalar(255, 255, 255));
   char title[256];
-  std::snprintf(title, sizeof title, "%s  %s  %.1f s  (%s)", episode_id.empty() ? "episode" : episode_id.c_str(), outcome.c_str(), t_end,
-                path.substr(path.find_last_of('/') + 1).c_str());
+  std::snprintf(title, sizeof title, "%s  %s  %.1f s  (%s)", episode_id.empty() ? "episode" : episode_id.c_str(), outcome.c_str(),
+                t_end, path.substr(path.find_last_of('/') + 1).c_str());
   cv::putText(head, title, {20, 38}, cv::FONT_HERSHEY_SIMPLEX, 0.8, {0, 0, 0}, 2, cv::LINE_AA);
   rows.push_back(head);
 

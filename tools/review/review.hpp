@@ -8,7 +8,7 @@ namespace tether {
 
 struct ReviewResult {
   std::string png;
-  int frames = 0;        // camera frames shown
+  int frames = 0;  // camera frames shown
   int panels = 0;
   double duration_s = 0;
 };

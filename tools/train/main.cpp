@@ -6,9 +6,10 @@
 #include "tools/train/train.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app("Trains the experiment card's behavior-cloning MLP (OpenCV ml::ANN_MLP) on a tether-dataset folder; "
-               "validation picks the checkpoint. Writes checkpoint.json, model.yml.gz, card.toml, loss.png.",
-               "tether-train");
+  CLI::App app(
+      "Trains the experiment card's behavior-cloning MLP (OpenCV ml::ANN_MLP) on a tether-dataset folder; "
+      "validation picks the checkpoint. Writes checkpoint.json, model.yml.gz, card.toml, loss.png.",
+      "tether-train");
   tether::TrainOptions o;
   app.add_option("dataset", o.dataset_dir, "tether-dataset output folder")->required()->check(CLI::ExistingDirectory);
   app.add_option("--card", o.card_path, "experiment card (TOML)")->required()->check(CLI::ExistingFile);
@@ -17,8 +18,8 @@ int main(int argc, char** argv) {
   return tether::run_main(app, argc, argv, [&] {
     o.card = tether::ExperimentCard::load(o.card_path);
     const auto r = tether::train_policy(o, [&](const tether::EpochStats& s, bool best) {
-      std::fprintf(stderr, "tether-train: epoch %3d/%d  train %.5f  valid %.5f%s  (%.1f s)\n", s.epoch, o.card.epochs, s.train_mse,
-                   s.valid_mse, best ? "  best" : "", s.seconds);
+      std::fprintf(stderr, "tether-train: epoch %3d/%d  train %.5f  valid %.5f%s  (%.1f s)\n", s.epoch, o.card.epochs,
+                   s.train_mse, s.valid_mse, best ? "  best" : "", s.seconds);
     });
     std::printf("tether-train: %lld train / %lld valid frames; best validation MSE %.5f at epoch %d; %s\n",
                 static_cast<long long>(r.train_rows), static_cast<long long>(r.valid_rows), r.best_valid_mse, r.best_epoch,

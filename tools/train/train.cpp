@@ -61,11 +61,13 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
   auto sets = read_training_sets(hdf5, card, num_joints);
   const TrainingSet& train = sets.at("train");
   const TrainingSet& valid = sets.at("valid");
-  if (train.inputs.empty() || valid.inputs.empty()) throw std::runtime_error(hdf5 + ": the train or valid mask has no engaged frames");
+  if (train.inputs.empty() || valid.inputs.empty())
+    throw std::runtime_error(hdf5 + ": the train or valid mask has no engaged frames");
   const int input_dim = static_cast<int>(train.inputs.front().size());
   if (input_dim != static_cast<int>(norm.input_mean.size()))
-    throw std::runtime_error("the card's inputs (" + std::to_string(input_dim) + " values) do not match the dataset's normalization (" +
-                             std::to_string(norm.input_mean.size()) + "): rebuild the dataset with this card");
+    throw std::runtime_error("the card's inputs (" + std::to_string(input_dim) +
+                             " values) do not match the dataset's normalization (" + std::to_string(norm.input_mean.size()) +
+                             "): rebuild the dataset with this card");
 
   std::vector<size_t> order(train.inputs.size());
   std::iota(order.begin(), order.end(), 0);

@@ -25,15 +25,24 @@ void KeyboardDevice::key(ViewerKey k, bool down, Micros now) {
       stop_until_ = now + 100'000;
       e.kind = operator_event_t::KIND_STOP;
       break;
-    case ViewerKey::kGripper: gripper_closed_ = !gripper_closed_; return;
-    case ViewerKey::kRecenter: e.kind = operator_event_t::KIND_RECENTER; break;
-    case ViewerKey::kEpisodeStart: e.kind = operator_event_t::KIND_EPISODE_START; break;
-    case ViewerKey::kEpisodeStop: e.kind = operator_event_t::KIND_EPISODE_STOP; break;
+    case ViewerKey::kGripper:
+      gripper_closed_ = !gripper_closed_;
+      return;
+    case ViewerKey::kRecenter:
+      e.kind = operator_event_t::KIND_RECENTER;
+      break;
+    case ViewerKey::kEpisodeStart:
+      e.kind = operator_event_t::KIND_EPISODE_START;
+      break;
+    case ViewerKey::kEpisodeStop:
+      e.kind = operator_event_t::KIND_EPISODE_STOP;
+      break;
     case ViewerKey::kEpisodeAbort:
       e.kind = operator_event_t::KIND_EPISODE_STOP;
       e.label = "abort";
       break;
-    default: return;
+    default:
+      return;
   }
   e.seq = event_seq_++;
   events_.push_back(e);

@@ -16,7 +16,22 @@
 
 namespace tether {
 
-enum class ViewerKey { kClutch, kAck, kGripper, kRecenter, kStop, kEpisodeStart, kEpisodeStop, kEpisodeAbort, kLeft, kRight, kForward, kBack, kUp, kDown };
+enum class ViewerKey {
+  kClutch,
+  kAck,
+  kGripper,
+  kRecenter,
+  kStop,
+  kEpisodeStart,
+  kEpisodeStop,
+  kEpisodeAbort,
+  kLeft,
+  kRight,
+  kForward,
+  kBack,
+  kUp,
+  kDown
+};
 
 class KeyboardDevice {
  public:

@@ -29,7 +29,9 @@ namespace {
 using namespace tether;
 
 // The viewer is an operator program at the UI edge: its loop runs on the host clock.
-Micros wall_us() { return SystemClock().now_us(); }
+Micros wall_us() {
+  return SystemClock().now_us();
+}
 
 struct ScriptStep {
   double t_s;
@@ -38,14 +40,20 @@ struct ScriptStep {
   double dx = 0, dy = 0;
 };
 
-const std::map<std::string, ViewerKey> kKeyNames = {
-    {"clutch", ViewerKey::kClutch},       {"ack", ViewerKey::kAck},
-    {"gripper", ViewerKey::kGripper},     {"recenter", ViewerKey::kRecenter},
-    {"stop", ViewerKey::kStop},           {"episode_start", ViewerKey::kEpisodeStart},
-    {"episode_stop", ViewerKey::kEpisodeStop}, {"episode_abort", ViewerKey::kEpisodeAbort},
-    {"left", ViewerKey::kLeft},           {"right", ViewerKey::kRight},
-    {"forward", ViewerKey::kForward},     {"back", ViewerKey::kBack},
-    {"up", ViewerKey::kUp},               {"down", ViewerKey::kDown}};
+const std::map<std::string, ViewerKey> kKeyNames = {{"clutch", ViewerKey::kClutch},
+                                                    {"ack", ViewerKey::kAck},
+                                                    {"gripper", ViewerKey::kGripper},
+                                                    {"recenter", ViewerKey::kRecenter},
+                                                    {"stop", ViewerKey::kStop},
+                                                    {"episode_start", ViewerKey::kEpisodeStart},
+                                                    {"episode_stop", ViewerKey::kEpisodeStop},
+                                                    {"episode_abort", ViewerKey::kEpisodeAbort},
+                                                    {"left", ViewerKey::kLeft},
+                                                    {"right", ViewerKey::kRight},
+                                                    {"forward", ViewerKey::kForward},
+                                                    {"back", ViewerKey::kBack},
+                                                    {"up", ViewerKey::kUp},
+                                                    {"down", ViewerKey::kDown}};
 
 // "T down|up|press KEY" or "T drag DX DY" per line; # comments.
 std::vector<ScriptStep> load_script(const std::string& path) {
@@ -61,7 +69,8 @@ std::vector<ScriptStep> load_script(const std::string& path) {
     if (s.what == "drag") {
       if (!(f >> s.dx >> s.dy)) throw std::runtime_error(path + ":" + std::to_string(n) + ": drag needs DX DY (pixels)");
     } else if (s.what == "down" || s.what == "up" || s.what == "press") {
-      if (!(f >> s.key) || !kKeyNames.count(s.key)) throw std::runtime_error(path + ":" + std::to_string(n) + ": unknown key '" + s.key + "'");
+      if (!(f >> s.key) || !kKeyNames.count(s.key))
+        throw std::runtime_error(path + ":" + std::to_string(n) + ": unknown key '" + s.key + "'");
     } else {
       throw std::runtime_error(path + ":" + std::to_string(n) + ": unknown action '" + s.what + "' (down, up, press, drag)");
     }
@@ -100,13 +109,12 @@ void on_key(GLFWwindow* w, int key, int, int action, int) {
     if (key == GLFW_KEY_ESCAPE) glfwSetWindowShouldClose(w, 1);
     return;
   }
-  static const std::map<int, ViewerKey> keys = {{GLFW_KEY_SPACE, ViewerKey::kClutch}, {GLFW_KEY_A, ViewerKey::kAck},
-                                                {GLFW_KEY_G, ViewerKey::kGripper},    {GLFW_KEY_R, ViewerKey::kRecenter},
-                                                {GLFW_KEY_X, ViewerKey::kStop},       {GLFW_KEY_1, ViewerKey::kEpisodeStart},
-                                                {GLFW_KEY_2, ViewerKey::kEpisodeStop}, {GLFW_KEY_3, ViewerKey::kEpisodeAbort},
-                                                {GLFW_KEY_LEFT, ViewerKey::kLeft},    {GLFW_KEY_RIGHT, ViewerKey::kRight},
-                                                {GLFW_KEY_UP, ViewerKey::kForward},   {GLFW_KEY_DOWN, ViewerKey::kBack},
-                                                {GLFW_KEY_PAGE_UP, ViewerKey::kUp},   {GLFW_KEY_PAGE_DOWN, ViewerKey::kDown}};
+  static const std::map<int, ViewerKey> keys = {
+      {GLFW_KEY_SPACE, ViewerKey::kClutch},  {GLFW_KEY_A, ViewerKey::kAck},          {GLFW_KEY_G, ViewerKey::kGripper},
+      {GLFW_KEY_R, ViewerKey::kRecenter},    {GLFW_KEY_X, ViewerKey::kStop},         {GLFW_KEY_1, ViewerKey::kEpisodeStart},
+      {GLFW_KEY_2, ViewerKey::kEpisodeStop}, {GLFW_KEY_3, ViewerKey::kEpisodeAbort}, {GLFW_KEY_LEFT, ViewerKey::kLeft},
+      {GLFW_KEY_RIGHT, ViewerKey::kRight},   {GLFW_KEY_UP, ViewerKey::kForward},     {GLFW_KEY_DOWN, ViewerKey::kBack},
+      {GLFW_KEY_PAGE_UP, ViewerKey::kUp},    {GLFW_KEY_PAGE_DOWN, ViewerKey::kDown}};
   if (key == GLFW_KEY_ESCAPE && down) glfwSetWindowShouldClose(w, 1);
   auto it = keys.find(key);
   if (it != keys.end()) a.device.key(it->second, down, wall_us());
@@ -131,7 +139,9 @@ void on_move(GLFWwindow*, double x, double y) {
   }
 }
 
-void on_scroll(GLFWwindow*, double, double dy) { g_app->cam.distance = std::clamp(g_app->cam.distance * (1 - 0.1 * dy), 0.3, 6.0); }
+void on_scroll(GLFWwindow*, double, double dy) {
+  g_app->cam.distance = std::clamp(g_app->cam.distance * (1 - 0.1 * dy), 0.3, 6.0);
+}
 
 template <class Msg, class F>
 bool decode_as(const void* data, size_t n, F&& f) {
@@ -144,11 +154,16 @@ bool decode_as(const void* data, size_t n, F&& f) {
 // Feeds one bus or log message to the world (and the device's calibration).
 void dispatch(App& a, const std::string& ch, const void* data, size_t n, Micros now) {
   ViewerWorld& w = *a.world;
-  if (ch == channel::kState) decode_as<follower_state_t>(data, n, [&](const follower_state_t& s) { w.on_state(s); });
-  else if (ch == channel::kTask) decode_as<task_state_t>(data, n, [&](const task_state_t& t) { w.on_task(t); });
-  else if (ch == channel::kTarget) decode_as<target_t>(data, n, [&](const target_t& t) { w.on_target(t); });
-  else if (ch == channel::kAuthority) decode_as<authority_t>(data, n, [&](const authority_t& x) { w.on_authority(x); });
-  else if (ch == channel::kDevice) decode_as<device_sample_t>(data, n, [&](const device_sample_t& s) { w.on_device(s, now); });
+  if (ch == channel::kState)
+    decode_as<follower_state_t>(data, n, [&](const follower_state_t& s) { w.on_state(s); });
+  else if (ch == channel::kTask)
+    decode_as<task_state_t>(data, n, [&](const task_state_t& t) { w.on_task(t); });
+  else if (ch == channel::kTarget)
+    decode_as<target_t>(data, n, [&](const target_t& t) { w.on_target(t); });
+  else if (ch == channel::kAuthority)
+    decode_as<authority_t>(data, n, [&](const authority_t& x) { w.on_authority(x); });
+  else if (ch == channel::kDevice)
+    decode_as<device_sample_t>(data, n, [&](const device_sample_t& s) { w.on_device(s, now); });
   else if (ch == channel::kCalibration)
     decode_as<calibration_t>(data, n, [&](const calibration_t& c) {
       w.on_calibration(c);
@@ -179,7 +194,9 @@ long robot_pixels(App& a, const mjrRect& vp) {
   long n = 0;
   for (size_t i = 0; i < px.size(); i += 3) {
     const int segid = px[i] + (px[i + 1] << 8) + (px[i + 2] << 16) - 1;
-    if (segid >= 0 && segid < a.scn.ngeom && a.scn.geoms[segid].objtype == mjOBJ_GEOM && a.world->is_robot_geom(a.scn.geoms[segid].objid)) ++n;
+    if (segid >= 0 && segid < a.scn.ngeom && a.scn.geoms[segid].objtype == mjOBJ_GEOM &&
+        a.world->is_robot_geom(a.scn.geoms[segid].objid))
+      ++n;
   }
   return n;
 }
@@ -187,9 +204,10 @@ long robot_pixels(App& a, const mjrRect& vp) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App cli("A MuJoCo window on the follower (live, or an episode log): the target ghost, the workspace envelopes, the "
-               "authority state and reason, sample age and saturation. Keyboard and mouse act as a device.",
-               "tether-viewer");
+  CLI::App cli(
+      "A MuJoCo window on the follower (live, or an episode log): the target ghost, the workspace envelopes, the "
+      "authority state and reason, sample age and saturation. Keyboard and mouse act as a device.",
+      "tether-viewer");
   tether::CommonFlags flags;
   tether::add_common_flags(cli, flags);
   std::string robot = "arm7", log, script, screenshot;
@@ -246,7 +264,8 @@ int main(int argc, char** argv) {
       lcm::LogFile f(log, "r");
       if (!f.good()) throw std::runtime_error(log + ": cannot read the LCM log");
       while (const lcm::LogEvent* e = f.readNextEvent()) {
-        events.emplace_back(e->channel, std::vector<uint8_t>(static_cast<const uint8_t*>(e->data), static_cast<const uint8_t*>(e->data) + e->datalen));
+        events.emplace_back(e->channel, std::vector<uint8_t>(static_cast<const uint8_t*>(e->data),
+                                                             static_cast<const uint8_t*>(e->data) + e->datalen));
         event_t.push_back(e->timestamp);
       }
       if (events.empty()) throw std::runtime_error(log + ": no events");
@@ -256,8 +275,8 @@ int main(int argc, char** argv) {
       bus = std::make_unique<tether::BusClient>(*lcm, bus_clock, tether::load_bus_keys(tether::bus_key_path_from_env()),
                                                 tether::process_instance_name("viewer", bus_clock.now_us()));
       handler.bus = bus.get();
-      for (const char* ch : {tether::channel::kState, tether::channel::kTask, tether::channel::kTarget, tether::channel::kAuthority,
-                             tether::channel::kDevice, tether::channel::kCalibration})
+      for (const char* ch : {tether::channel::kState, tether::channel::kTask, tether::channel::kTarget,
+                             tether::channel::kAuthority, tether::channel::kDevice, tether::channel::kCalibration})
         lcm->subscribe(ch, &BusHandler::handle, &handler)->setQueueCapacity(1000);
     }
     const bool publish = !app.playback && !no_device;
@@ -289,7 +308,8 @@ int main(int argc, char** argv) {
         app.step_s = 0;
         const tether::Micros until = event_t.front() + tether::from_seconds(play_s);
         for (; next_event < events.size() && event_t[next_event] <= until; ++next_event)
-          dispatch(app, events[next_event].first, events[next_event].second.data(), events[next_event].second.size(), event_t[next_event]);
+          dispatch(app, events[next_event].first, events[next_event].second.data(), events[next_event].second.size(),
+                   event_t[next_event]);
       } else {
         while (lcm->handleTimeout(0) > 0) {
         }
@@ -312,11 +332,14 @@ int main(int argc, char** argv) {
       std::string labels, values;
       app.world->status_text(app.playback ? event_t.front() + tether::from_seconds(play_s) : now, labels, values);
       mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, vp, labels.c_str(), values.c_str(), &app.con);
-      const char* help = app.playback ? "P pause  N step  [ ] speed  right-drag orbit  scroll zoom"
-                                      : "SPACE clutch  A ack  G gripper  R recenter  X stop  1/2/3 episode  drag/arrows move  right-drag orbit";
+      const char* help =
+          app.playback ? "P pause  N step  [ ] speed  right-drag orbit  scroll zoom"
+                       : "SPACE clutch  A ack  G gripper  R recenter  X stop  1/2/3 episode  drag/arrows move  right-drag orbit";
       char mode[64] = "";
-      if (app.playback) std::snprintf(mode, sizeof mode, "playback %.2fx%s t=%.1f s", app.speed, app.paused ? " (paused)" : "", play_s);
-      mjr_overlay(mjFONT_NORMAL, mjGRID_BOTTOMLEFT, vp, help, app.playback ? mode : (publish ? " (keyboard device on)" : " (watching)"), &app.con);
+      if (app.playback)
+        std::snprintf(mode, sizeof mode, "playback %.2fx%s t=%.1f s", app.speed, app.paused ? " (paused)" : "", play_s);
+      mjr_overlay(mjFONT_NORMAL, mjGRID_BOTTOMLEFT, vp, help,
+                  app.playback ? mode : (publish ? " (keyboard device on)" : " (watching)"), &app.con);
       glfwSwapBuffers(win);
       glfwPollEvents();
     }
@@ -332,8 +355,8 @@ int main(int argc, char** argv) {
     }
     const double moved = have_first_tcp ? (app.world->tcp() - first_tcp).norm() : 0.0;
     const double fps = static_cast<double>(frames) / std::max(tether::to_seconds(wall_us() - start), 1e-3);
-    std::printf("tether-viewer: %s; tcp moved %.3f m; authority %d; robot pixels %ld; %.0f fps\n", screenshot.empty() ? "closed" : screenshot.c_str(),
-                moved, app.world->authority_state(), robot, fps);
+    std::printf("tether-viewer: %s; tcp moved %.3f m; authority %d; robot pixels %ld; %.0f fps\n",
+                screenshot.empty() ? "closed" : screenshot.c_str(), moved, app.world->authority_state(), robot, fps);
     mjr_freeContext(&app.con);
     mjv_freeScene(&app.scn);
     glfwDestroyWindow(win);

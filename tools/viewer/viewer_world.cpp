@@ -83,7 +83,9 @@ void ViewerWorld::on_device(const device_sample_t& s, Micros now) {
   last_device_rx_us_ = now;
 }
 
-bool ViewerWorld::is_robot_geom(int g) const { return g >= 0 && g < m_->ngeom && m_->geom_bodyid[g] != 0 && m_->geom_bodyid[g] != cube_body_; }
+bool ViewerWorld::is_robot_geom(int g) const {
+  return g >= 0 && g < m_->ngeom && m_->geom_bodyid[g] != 0 && m_->geom_bodyid[g] != cube_body_;
+}
 
 void ViewerWorld::decorate(mjvScene& scn) const {
   if (have_target_) {
@@ -91,7 +93,8 @@ void ViewerWorld::decorate(mjvScene& scn) const {
     const Eigen::Isometry3d T = to_isometry(target_.tcp_target);
     const double r[3] = {0.025, 0, 0};
     const double p[3] = {T.translation().x(), T.translation().y(), T.translation().z()};
-    const float ghost[4] = {target_.saturated ? 1.0f : 0.2f, target_.saturated ? 0.5f : 0.8f, target_.saturated ? 0.1f : 1.0f, 0.45f};
+    const float ghost[4] = {target_.saturated ? 1.0f : 0.2f, target_.saturated ? 0.5f : 0.8f, target_.saturated ? 0.1f : 1.0f,
+                            0.45f};
     add_geom(scn, mjGEOM_SPHERE, r, p, ghost);
     for (int axis = 0; axis < 3; ++axis) {
       const Eigen::Vector3d tip = T.translation() + 0.06 * T.linear().col(axis);
@@ -132,10 +135,17 @@ void ViewerWorld::status_text(Micros now, std::string& labels, std::string& valu
                 have_authority_ ? authority_state_name(authority_.state) : "no authority heard", authority_.scale,
                 have_authority_ ? authority_.reason_text.c_str() : "-",
                 age_ms < 0 ? "no device sample" : (std::to_string(static_cast<int>(age_ms)) + " ms").c_str(),
-                !have_target_ ? "-" : target_.saturated ? ("SATURATED " + std::to_string(static_cast<int>(target_.saturation_distance_m * 1000)) + " mm").c_str() : "no",
-                !have_target_ ? "-" : target_.clutch_engaged ? "engaged" : "released",
-                have_state_ ? (std::to_string(static_cast<int>(tcp_.x() * 1000)) + ", " + std::to_string(static_cast<int>(tcp_.y() * 1000)) + ", " +
-                               std::to_string(static_cast<int>(tcp_.z() * 1000)) + " mm").c_str()
+                !have_target_ ? "-"
+                : target_.saturated
+                    ? ("SATURATED " + std::to_string(static_cast<int>(target_.saturation_distance_m * 1000)) + " mm").c_str()
+                    : "no",
+                !have_target_            ? "-"
+                : target_.clutch_engaged ? "engaged"
+                                         : "released",
+                have_state_ ? (std::to_string(static_cast<int>(tcp_.x() * 1000)) + ", " +
+                               std::to_string(static_cast<int>(tcp_.y() * 1000)) + ", " +
+                               std::to_string(static_cast<int>(tcp_.z() * 1000)) + " mm")
+                                  .c_str()
                             : "no follower state",
                 static_cast<long long>(calibration_epoch_));
   values = b;
