@@ -166,6 +166,16 @@ add_test(NAME deploy.hand_retarget_processes
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_hand_deploy.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7717)
 set_tests_properties(deploy.hand_retarget_processes PROPERTIES TIMEOUT 90 PASS_REGULAR_EXPRESSION "hand deploy: ok")
 
+# The committed .clang-format, enforced.
+add_test(NAME style.clang_format COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/style/check_format.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(style.clang_format PROPERTIES TIMEOUT 120 PASS_REGULAR_EXPRESSION "follow .clang-format")
+
+# The docs: every link inside the repository, every binary documented in its folder's README.
+add_test(NAME docs.links_resolve_and_every_binary_is_documented COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/style/check_docs.py ${PROJECT_SOURCE_DIR})
+
+# The benchmark tables in docs/performance.md are what the committed JSON says.
+add_test(NAME docs.performance_tables_are_current COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/bench/tables.py check)
+
 # An installed tree runs with its sources and build tree hidden (cmake --install, then lockstep).
 add_test(NAME deploy.installed_tree_runs_without_sources
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})

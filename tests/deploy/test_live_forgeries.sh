@@ -3,7 +3,7 @@
 # with the suite's key), then tether-fault --live with forged-command-next (a copied command
 # with the servo's next seq, plain LCM) and a 10,000 msg/s flood of wrong-key commands from a
 # process of its own (`tether-fault flood`, beside the bad-mac-flood-live scenario; 20,000 is
-# the lockstep drill's rate and passes here only in some runs, see README),
+# the lockstep drill's rate and passes here only in some runs, see docs/safety.md),
 # then a recording of those drills (tether-logger's own files) replayed onto the same live bus
 # with lcm-logplayer during the logplayer-replay scenario. Passes only if every scenario passes
 # (no forged command applied, judged from the follower's own states; the loop ACTIVE through

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Merges tools/bench/seal-compare's JSON files into bench-seal.json and writes its table into
-README.md between the seal-compare markers (the table is generated, never typed).
+docs/performance.md between the seal-compare markers through tools/bench/tables.py (generated, never typed).
 
 Which figures carry the targets, and why: the live 1 kHz end-to-end p99 moves by more than 5 %
 between rounds of the *same* build (each round starts five processes whose timer phases land
@@ -15,7 +15,7 @@ import statistics
 import sys
 import time
 
-tmp, rounds, out, readme, version, base = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5], sys.argv[6]
+tmp, rounds, out, version, base = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
 E2E_SEALED_HOPS = 3  # device sample -> mapper, target -> servo, command -> follower
 
 
@@ -97,13 +97,4 @@ result = {"date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "softwa
           "rows": [{"figure": a, "value": b, "target": c, "met": d} for a, b, c, d in rows]}
 with open(out, "w") as f:
     json.dump(result, f, indent=2)
-text = open(readme).read()
-begin, end = "<!-- seal-compare:begin -->", "<!-- seal-compare:end -->"
-if begin in text and end in text:
-    head, rest = text.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    intro = (f"\n`tools/bench/seal-compare`, {result['date']}, {rounds} alternating rounds, sealed ({version}) beside "
-             f"the loop before sealing ({base}); JSON: `{os.path.basename(out)}`.\n\n")
-    text = head + begin + intro + "\n".join(table) + "\n" + end + tail
-    open(readme, "w").write(text)
 print("\n".join(table))
