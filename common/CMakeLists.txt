@@ -12,6 +12,7 @@ add_library(tether_common
   runtime.cpp
   stats.cpp
   validate.cpp
+  wire_names.cpp
   decode.cpp
   bus_filter.cpp
   hmac_sha256.cpp
@@ -22,9 +23,8 @@ target_link_libraries(tether_common PUBLIC
   nlohmann_json::nlohmann_json Threads::Threads PkgConfig::SODIUM PkgConfig::LIBCRYPTO)
 target_compile_definitions(tether_common PRIVATE TETHER_GIT_DESCRIBE="${TETHER_GIT_DESCRIBE}")
 
-# libtether_robot: URDF -> KDL chain, limits, FK, FCL collision shapes (common/robot_model);
-# the dexterous hand (common/hand_model) and the human hand model it is driven by (common/human_hand).
-add_library(tether_robot robot_model.cpp collision_checker.cpp hand_model.cpp human_hand.cpp glove_calibration.cpp)
-target_include_directories(tether_robot PUBLIC ${PROJECT_SOURCE_DIR} ${orocos_kdl_INCLUDE_DIRS})
-target_include_directories(tether_robot SYSTEM PUBLIC ${urdfdom_INCLUDE_DIRS})
-target_link_libraries(tether_robot PUBLIC tether_common ${orocos_kdl_LIBRARIES} ${urdfdom_LIBRARIES} fcl)
+# The domain models, each its own library and folder:
+#   common/robot/ -> libtether_robot: URDF -> KDL chain, limits, FK, FCL collision shapes and distances
+#   common/hand/  -> libtether_hand: the dexterous hand, the human hand it is driven by, glove calibrations
+add_subdirectory(robot)
+add_subdirectory(hand)

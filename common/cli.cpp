@@ -21,6 +21,9 @@ void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm) {
     app.add_option("--lcm-url", flags.lcm_url,
                    std::string("LCM bus URL (default $TETHER_LCM_URL or ") + kTetherDefaultLcmUrl + ")");
   app.set_version_flag("--version", std::string(software_version()));
+  app.add_flag_callback(
+      "--print-config", [] { request_config_print(); },
+      "print every config key this program reads (default, range, unit, meaning) as Markdown, then exit");
 }
 
 void accept_other_service_sections(Config& cfg, const std::vector<std::string>& own) {
@@ -32,7 +35,9 @@ void accept_other_service_sections(Config& cfg, const std::vector<std::string>& 
 }
 
 Config load_config_or_defaults(const std::string& path) {
-  return path.empty() ? Config() : Config::load_file(path);
+  Config c = path.empty() ? Config() : Config::load_file(path);
+  c.mark_program_config();  // the config --print-config prints
+  return c;
 }
 
 int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
@@ -50,6 +55,8 @@ int run_main(CLI::App& app, int argc, char** argv, const std::function<int()>& b
   try {
     if (!data_dir_flag.empty()) set_data_dir(data_dir_flag);
     return body();
+  } catch (const ConfigPrinted&) {
+    return 0;
   } catch (const NodeFailure& e) {
     std::cerr << app.get_name() << ": crashed: " << e.what() << std::endl;
     return 3;

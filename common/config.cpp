@@ -1,5 +1,9 @@
 #include "common/config.hpp"
 
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+
 #include <cmath>
 
 #include <filesystem>
@@ -62,6 +66,56 @@ std::string resolve_path(const std::string& path, const std::string& base_dir) {
   return (std::filesystem::path(base_dir) / path).lexically_normal().string();
 }
 
+namespace {
+
+bool g_print_config = false;
+
+// The shortest text that reads back as the same double (0.05, not 0.050000000000000003).
+std::string number_text(double v) {
+  if (std::floor(v) == v && std::abs(v) < 1e15) return std::to_string(static_cast<long long>(v));  // 100000, not 1e+05
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+
+std::string range_text(double min, double max) {
+  const bool lo = std::isfinite(min), hi = std::isfinite(max);
+  if (lo && hi) return "[" + number_text(min) + ", " + number_text(max) + "]";
+  if (lo) return "≥ " + number_text(min);
+  if (hi) return "≤ " + number_text(max);
+  return "";
+}
+
+}  // namespace
+
+void request_config_print(bool on) {
+  g_print_config = on;
+}
+
+std::string declared_markdown(const std::vector<DeclaredParam>& params) {
+  // A '|' in a cell would end it: Markdown tables take it escaped.
+  auto cell = [](std::string s) {
+    for (size_t i = 0; (i = s.find('|', i)) != std::string::npos; i += 2) s.replace(i, 1, "\\|");
+    return s.empty() ? std::string("–") : s;
+  };
+  std::string out = "| key | default | range | unit | meaning |\n|---|---|---|---|---|\n";
+  for (const auto& p : params)
+    out += "| `" + p.key + "` | " + cell(p.default_value) + " | " + cell(p.range) + " | " + cell(p.unit) + " | " +
+           (p.meaning.empty() ? std::string() : cell(p.meaning)) + " |\n";
+  return out;
+}
+
+void Config::declare(const Param& p, const char* kind, std::string default_value, std::string range) {
+  for (auto& d : declared_)
+    if (d.key == p.key) {  // read again (get_choice reads through get_string): keep the first, add what it lacked
+      if (d.unit.empty()) d.unit = p.unit;
+      if (d.meaning.empty()) d.meaning = p.meaning;
+      return;
+    }
+  declared_.push_back(
+      {std::string(p.key), kind, std::move(default_value), std::move(range), std::string(p.unit), std::string(p.meaning)});
+}
+
 Config::Config() : source_("<defaults>"), table_(std::make_unique<toml::table>()) {}
 Config::~Config() = default;
 Config::Config(Config&&) noexcept = default;
@@ -109,7 +163,9 @@ void Config::fail(const toml::node* node, std::string_view key, const std::strin
   throw ConfigError(where(source_, node) + ": key '" + std::string(key) + "' " + what);
 }
 
-double Config::get_double(std::string_view key, double default_value, double min, double max) {
+double Config::get_double(Param param, double default_value, double min, double max) {
+  const std::string_view key = param.key;
+  declare(param, "number", number_text(default_value), range_text(min, max));
   consumed_.emplace(key);
   const toml::node* n = find(key);
   if (!n) return default_value;
@@ -129,7 +185,11 @@ double Config::get_double(std::string_view key, double default_value, double min
   return v;
 }
 
-int64_t Config::get_int(std::string_view key, int64_t default_value, int64_t min, int64_t max) {
+int64_t Config::get_int(Param param, int64_t default_value, int64_t min, int64_t max) {
+  const std::string_view key = param.key;
+  declare(param, "integer", std::to_string(default_value),
+          range_text(min == std::numeric_limits<int64_t>::min() ? -INFINITY : static_cast<double>(min),
+                     max == std::numeric_limits<int64_t>::max() ? INFINITY : static_cast<double>(max)));
   consumed_.emplace(key);
   const toml::node* n = find(key);
   if (!n) return default_value;
@@ -140,7 +200,9 @@ int64_t Config::get_int(std::string_view key, int64_t default_value, int64_t min
   return *i;
 }
 
-bool Config::get_bool(std::string_view key, bool default_value) {
+bool Config::get_bool(Param param, bool default_value) {
+  const std::string_view key = param.key;
+  declare(param, "bool", default_value ? "true" : "false");
   consumed_.emplace(key);
   const toml::node* n = find(key);
   if (!n) return default_value;
@@ -149,7 +211,9 @@ bool Config::get_bool(std::string_view key, bool default_value) {
   return *b;
 }
 
-std::string Config::get_string(std::string_view key, const std::string& default_value) {
+std::string Config::get_string(Param param, const std::string& default_value) {
+  const std::string_view key = param.key;
+  declare(param, "string", "\"" + default_value + "\"");
   consumed_.emplace(key);
   const toml::node* n = find(key);
   if (!n) return default_value;
@@ -158,17 +222,25 @@ std::string Config::get_string(std::string_view key, const std::string& default_
   return *s;
 }
 
-std::string Config::get_choice(std::string_view key, const std::string& default_value, const std::vector<std::string>& allowed) {
+std::string Config::get_choice(Param param, const std::string& default_value, const std::vector<std::string>& allowed) {
+  const std::string_view key = param.key;
+  std::string list;
+  for (const auto& a : allowed) list += (list.empty() ? "" : " | ") + a;
+  declare(param, "choice", "\"" + default_value + "\"", list);
   std::string v = get_string(key, default_value);
   for (const auto& a : allowed)
     if (a == v) return v;
-  std::string list;
-  for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
-  fail(find(key), key, "= \"" + v + "\" is not one of: " + list);
+  std::string names;
+  for (const auto& a : allowed) names += (names.empty() ? "" : ", ") + a;
+  fail(find(key), key, "= \"" + v + "\" is not one of: " + names);
 }
 
-std::vector<double> Config::get_doubles(std::string_view key, const std::vector<double>& default_value,
+std::vector<double> Config::get_doubles(Param param, const std::vector<double>& default_value,
                                         std::optional<size_t> required_size) {
+  const std::string_view key = param.key;
+  std::string shown;
+  for (double d : default_value) shown += (shown.empty() ? "" : ", ") + number_text(d);
+  declare(param, "numbers", "[" + shown + "]", required_size ? std::to_string(*required_size) + " values" : "");
   consumed_.emplace(key);
   const toml::node* n = find(key);
   if (!n) return default_value;
@@ -190,7 +262,11 @@ std::vector<double> Config::get_doubles(std::string_view key, const std::vector<
   return out;
 }
 
-std::vector<std::string> Config::get_strings(std::string_view key, const std::vector<std::string>& default_value) {
+std::vector<std::string> Config::get_strings(Param param, const std::vector<std::string>& default_value) {
+  const std::string_view key = param.key;
+  std::string shown;
+  for (const auto& d : default_value) shown += (shown.empty() ? "\"" : ", \"") + d + "\"";
+  declare(param, "strings", "[" + shown + "]");
   consumed_.emplace(key);
   const toml::node* n = find(key);
   if (!n) return default_value;
@@ -228,6 +304,11 @@ std::vector<std::string> Config::table_keys(std::string_view key) const {
 }
 
 void Config::finish() const {
+  if (program_config_ && g_print_config) {
+    std::fputs(declared_markdown(declared_).c_str(), stdout);
+    std::fflush(stdout);
+    throw ConfigPrinted();
+  }
   std::vector<std::pair<std::string, const toml::node*>> leaves;
   collect_leaves(*table_, "", leaves);
   std::string errors;

@@ -24,6 +24,32 @@ namespace tether {
 // A path from a config file: relative paths are relative to base_dir (the file's folder).
 std::string resolve_path(const std::string& path, const std::string& base_dir);
 
+// A parameter: its key and, where it is read, its unit and meaning. That read is the one
+// declaration of a parameter: its default (the value passed in), range and choices come from the
+// same call, and --print-config and the config tables in the docs are generated from it
+// (tools/docs/config_tables.py checks that the committed tables are current).
+//   cfg.get_double({"servo.rate_hz", "Hz", "command rate"}, c.rate_hz, 10, 5000)
+struct Param {
+  std::string_view key, unit, meaning;
+  Param(const char* k) : key(k) {}
+  Param(std::string_view k) : key(k) {}
+  Param(const std::string& k) : key(k) {}
+  Param(std::string_view k, std::string_view u, std::string_view m) : key(k), unit(u), meaning(m) {}
+};
+
+// One parameter a program read, as --print-config lists it.
+struct DeclaredParam {
+  std::string key, kind, default_value, range, unit, meaning;
+};
+
+// --print-config: the program's config (load_config_or_defaults) prints what was read at
+// finish() as a Markdown table and throws ConfigPrinted, which run_main turns into exit 0.
+void request_config_print(bool on = true);
+struct ConfigPrinted : std::exception {
+  const char* what() const noexcept override { return "config printed"; }
+};
+std::string declared_markdown(const std::vector<DeclaredParam>& params);
+
 class ConfigError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
@@ -48,18 +74,18 @@ class Config {
   bool has(std::string_view dotted_key) const;
 
   // Typed reads of "section.key". Integers are accepted where a double is asked for.
-  double get_double(std::string_view key, double default_value, double min = -std::numeric_limits<double>::infinity(),
+  double get_double(Param key, double default_value, double min = -std::numeric_limits<double>::infinity(),
                     double max = std::numeric_limits<double>::infinity());
-  int64_t get_int(std::string_view key, int64_t default_value, int64_t min = std::numeric_limits<int64_t>::min(),
+  int64_t get_int(Param key, int64_t default_value, int64_t min = std::numeric_limits<int64_t>::min(),
                   int64_t max = std::numeric_limits<int64_t>::max());
-  bool get_bool(std::string_view key, bool default_value);
-  std::string get_string(std::string_view key, const std::string& default_value);
+  bool get_bool(Param key, bool default_value);
+  std::string get_string(Param key, const std::string& default_value);
   // One of the allowed values.
-  std::string get_choice(std::string_view key, const std::string& default_value, const std::vector<std::string>& allowed);
-  std::vector<double> get_doubles(std::string_view key, const std::vector<double>& default_value,
+  std::string get_choice(Param key, const std::string& default_value, const std::vector<std::string>& allowed);
+  std::vector<double> get_doubles(Param key, const std::vector<double>& default_value,
                                   std::optional<size_t> required_size = std::nullopt);
 
-  std::vector<std::string> get_strings(std::string_view key, const std::vector<std::string>& default_value);
+  std::vector<std::string> get_strings(Param key, const std::vector<std::string>& default_value);
 
   // Arrays of tables ([[service]]) are read element by element: "service[0].name".
   size_t array_size(std::string_view key) const;  // 0 when absent
@@ -69,8 +95,13 @@ class Config {
   // Marks a whole subtree as consumed (a caller that walks it itself).
   void accept_subtree(std::string_view key);
 
-  // Throws ConfigError listing every key in the file that nothing read.
+  // Throws ConfigError listing every key in the file that nothing read. For the program's config
+  // under --print-config: prints declared() and throws ConfigPrinted instead.
   void finish() const;
+  // Every parameter read so far, in reading order (a key read twice is listed once).
+  const std::vector<DeclaredParam>& declared() const { return declared_; }
+  // This is the program's own config (--config): --print-config prints it.
+  void mark_program_config() { program_config_ = true; }
 
  private:
   const toml::node* find(std::string_view key) const;
@@ -79,6 +110,9 @@ class Config {
   std::string source_;
   std::unique_ptr<toml::table> table_;
   std::set<std::string, std::less<>> consumed_;
+  void declare(const Param& p, const char* kind, std::string default_value, std::string range = {});
+  std::vector<DeclaredParam> declared_;
+  bool program_config_ = false;
 };
 
 }  // namespace tether

@@ -265,24 +265,6 @@ Check validate(const process_status_v2_t& m) {
   return std::nullopt;
 }
 
-const char* process_state_name(int8_t s) {
-  switch (s) {
-    case process_status_t::STATE_STARTING:
-      return "STARTING";
-    case process_status_t::STATE_RUNNING:
-      return "RUNNING";
-    case process_status_t::STATE_EXITED:
-      return "EXITED";
-    case process_status_t::STATE_RESTARTING:
-      return "RESTARTING";
-    case process_status_t::STATE_FAILED:
-      return "FAILED";
-    case process_status_t::STATE_STOPPED:
-      return "STOPPED";
-  }
-  return "?";
-}
-
 Check validate(const fault_event_t& m) {
   TETHER_TRY(seq_ok(m.seq));
   if (m.fault.empty()) return bad("empty", "fault is empty");

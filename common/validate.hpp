@@ -28,8 +28,6 @@ Check validate(const calibration_t& m);
 Check validate(const heartbeat_t& m);
 Check validate(const process_status_t& m);
 Check validate(const process_status_v2_t& m);
-// process_status_t::STATE_* as a word ("RUNNING"); "?" for anything else.
-const char* process_state_name(int8_t state);
 Check validate(const fault_event_t& m);
 
 }  // namespace tether

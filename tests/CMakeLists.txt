@@ -59,8 +59,9 @@ target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
 target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(test_follower_node tether-follower-sim)
 tether_gtest(test_services unit services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
-             services/test_feedback.cpp services/test_device_sim.cpp services/test_logger.cpp)
-target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_feedback
+             services/test_feedback.cpp services/test_device_sim.cpp services/test_logger.cpp services/test_servo_node.cpp
+             services/test_servo_stages.cpp)
+target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_servo_node tether_feedback
                       tether_device_sim_node tether_logger)
 
 # End to end: the whole loop in lockstep.
@@ -172,6 +173,9 @@ set_tests_properties(style.clang_format PROPERTIES TIMEOUT 120 PASS_REGULAR_EXPR
 
 # The docs: every link inside the repository, every binary documented in its folder's README.
 add_test(NAME docs.links_resolve_and_every_binary_is_documented COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/style/check_docs.py ${PROJECT_SOURCE_DIR})
+
+# The config tables in the folder READMEs are what each binary's --print-config says.
+add_test(NAME docs.config_tables_are_current COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/docs/config_tables.py check ${PROJECT_BINARY_DIR})
 
 # The benchmark tables in docs/performance.md are what the committed JSON says.
 add_test(NAME docs.performance_tables_are_current COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/bench/tables.py check)

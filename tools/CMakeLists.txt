@@ -118,6 +118,6 @@ add_executable(tether-bench-retarget bench/retarget_bench.cpp)
 target_link_libraries(tether-bench-retarget PRIVATE tether_retarget tether_operator tether_render)
 # tether-hand-report: the retargeting error recorded in a log (issue 9).
 add_library(tether_hand_report hand_report/hand_report.cpp)
-target_link_libraries(tether_hand_report PUBLIC tether_robot tether_plot)
+target_link_libraries(tether_hand_report PUBLIC tether_hand tether_plot)
 add_executable(tether-hand-report hand_report/main.cpp)
 target_link_libraries(tether-hand-report PRIVATE tether_hand_report)

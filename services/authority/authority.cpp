@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "common/validate.hpp"
+#include "common/wire_names.hpp"
 
 namespace tether {
 
@@ -17,24 +18,42 @@ constexpr Micros kAckMaxAge_us = 1'000'000;  // an operator event older than thi
 
 AuthorityConfig AuthorityConfig::from(Config& cfg) {
   AuthorityConfig c;
-  c.device_rate_hz = cfg.get_double("authority.device_rate_hz", c.device_rate_hz, 1, 2000);
-  c.soft_age_s = cfg.get_double("authority.soft_age_s", c.soft_age_s, 0, 10);
-  c.hard_age_s = cfg.get_double("authority.hard_age_s", c.hard_age_s, 0, 10);
-  c.soft_confidence = cfg.get_double("authority.soft_confidence", c.soft_confidence, 0, 1);
-  c.hard_confidence = cfg.get_double("authority.hard_confidence", c.hard_confidence, 0, 1);
-  c.missed_samples_soft = static_cast<int>(cfg.get_int("authority.missed_samples_soft", c.missed_samples_soft, 1, 1000));
-  c.missed_window_s = cfg.get_double("authority.missed_window_s", c.missed_window_s, 0.01, 60);
-  c.frozen_samples = static_cast<int>(cfg.get_int("authority.frozen_samples", c.frozen_samples, 2, 1000));
-  c.arm_samples = static_cast<int>(cfg.get_int("authority.arm_samples", c.arm_samples, 1, 10000));
-  c.recover_samples = static_cast<int>(cfg.get_int("authority.recover_samples", c.recover_samples, 1, 10000));
-  c.degraded_scale = cfg.get_double("authority.degraded_scale", c.degraded_scale, 0, 1);
-  c.heartbeat_timeout_s = cfg.get_double("authority.heartbeat_timeout_s", c.heartbeat_timeout_s, 0.05, 60);
-  c.required_services = cfg.get_strings("authority.required_services", c.required_services);
-  c.publish_rate_hz = cfg.get_double("authority.publish_rate_hz", c.publish_rate_hz, 1, 2000);
-  c.command_service = cfg.get_string("authority.command_service", c.command_service);
-  c.lease_rate_hz = cfg.get_double("authority.lease_rate_hz", c.lease_rate_hz, 3, 1000);  // >= 3: its max age is 0.35 s
-  c.forgery_burst = static_cast<int>(cfg.get_int("authority.forgery_burst", c.forgery_burst, 1, 100000));
-  c.forgery_window_s = cfg.get_double("authority.forgery_window_s", c.forgery_window_s, 0.01, 60);
+  c.device_rate_hz = cfg.get_double({"authority.device_rate_hz", "Hz", "budgets default from it"}, c.device_rate_hz, 1, 2000);
+  c.soft_age_s = cfg.get_double({"authority.soft_age_s", "s", "DEGRADED over it (0 = 3 device periods, 33 ms at 90 Hz)"},
+                                c.soft_age_s, 0, 10);
+  c.hard_age_s = cfg.get_double({"authority.hard_age_s", "s", "REVOKED over it (0 = 9 device periods, 100 ms at 90 Hz)"},
+                                c.hard_age_s, 0, 10);
+  c.soft_confidence = cfg.get_double({"authority.soft_confidence", "", "DEGRADED / REVOKED under them"}, c.soft_confidence, 0, 1);
+  c.hard_confidence = cfg.get_double({"authority.hard_confidence", "", "DEGRADED / REVOKED under them"}, c.hard_confidence, 0, 1);
+  c.missed_samples_soft = static_cast<int>(
+      cfg.get_int({"authority.missed_samples_soft", "", "DEGRADED on missed samples"}, c.missed_samples_soft, 1, 1000));
+  c.missed_window_s =
+      cfg.get_double({"authority.missed_window_s", "s", "DEGRADED on missed samples"}, c.missed_window_s, 0.01, 60);
+  c.frozen_samples = static_cast<int>(
+      cfg.get_int({"authority.frozen_samples", "", "same device stamp this often: REVOKED"}, c.frozen_samples, 2, 1000));
+  c.arm_samples =
+      static_cast<int>(cfg.get_int({"authority.arm_samples", "", "K fresh valid samples to re-arm"}, c.arm_samples, 1, 10000));
+  c.recover_samples = static_cast<int>(
+      cfg.get_int({"authority.recover_samples", "", "N good samples DEGRADED → ACTIVE"}, c.recover_samples, 1, 10000));
+  c.degraded_scale = cfg.get_double({"authority.degraded_scale", "", "motion scale while DEGRADED"}, c.degraded_scale, 0, 1);
+  c.heartbeat_timeout_s = cfg.get_double({"authority.heartbeat_timeout_s", "s", "a required service silent this long: REVOKED"},
+                                         c.heartbeat_timeout_s, 0.05, 60);
+  c.required_services = cfg.get_strings({"authority.required_services", "",
+                                         "services whose heartbeats motion needs: one stale or missing revokes "
+                                         "(`required_service_stale`); the lockstep session requires servo and follower-sim"},
+                                        c.required_services);
+  c.publish_rate_hz = cfg.get_double({"authority.publish_rate_hz", "Hz", "`TETHER_AUTHORITY`"}, c.publish_rate_hz, 1, 2000);
+  c.command_service = cfg.get_string(
+      {"authority.command_service", "", "the service whose live instance is announced as the lease holder"}, c.command_service);
+  c.lease_rate_hz = cfg.get_double(
+      {"authority.lease_rate_hz", "Hz", "`TETHER_LEASE` (and on change); at least 3, since a lease is valid 0.35 s"},
+      c.lease_rate_hz, 3, 1000);  // >= 3: its max age is 0.35 s
+  c.forgery_burst = static_cast<int>(cfg.get_int({"authority.forgery_burst", "",
+                                                  "this many seal failures (unsealed, bad MAC, replayed, stale, unknown key) on "
+                                                  "the authority's inputs within the window: REVOKED (`bus_forgery`)"},
+                                                 c.forgery_burst, 1, 100000));
+  c.forgery_window_s =
+      cfg.get_double({"authority.forgery_window_s", "s", "the window of `forgery_burst`"}, c.forgery_window_s, 0.01, 60);
   if (c.hard_confidence > c.soft_confidence)
     throw ConfigError(cfg.source() + ": authority.hard_confidence must not exceed soft_confidence");
   if (c.soft_age_s > 0 && c.hard_age_s > 0 && c.soft_age_s >= c.hard_age_s)

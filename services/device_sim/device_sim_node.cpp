@@ -19,13 +19,19 @@ namespace tether {
 
 DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir) {
   DeviceSimOptions o;
-  o.rate_hz = cfg.get_double("device_sim.rate_hz", o.rate_hz, 1, 2000);
-  o.source = cfg.get_choice("device_sim.source", o.source, {"scripted", "trajectory", "replay", "rehearsal", "hand"});
-  o.scene_calibration = cfg.get_bool("device_sim.scene_calibration", o.source == "scripted");
-  o.path = cfg.get_string("device_sim.path", "");
+  o.rate_hz = cfg.get_double({"device_sim.rate_hz", "Hz", "sample rate"}, o.rate_hz, 1, 2000);
+  o.source = cfg.get_choice({"device_sim.source", "", "`scripted`, `trajectory`, `replay` or `rehearsal`"}, o.source,
+                            {"scripted", "trajectory", "replay", "rehearsal", "hand"});
+  o.scene_calibration = cfg.get_bool({"device_sim.scene_calibration", "",
+                                      "with `source = \"scripted\"`: publish the simulator's true stance as a `scene_default` "
+                                      "record; the deploy sessions set false and load the rehearsal record"},
+                                     o.source == "scripted");
+  o.path =
+      cfg.get_string({"device_sim.path", "path", "trajectory CSV or LCM log (`source = \"trajectory\"` or `\"replay\"`)"}, "");
   if (!o.path.empty() && !std::filesystem::path(o.path).is_absolute())
     o.path = (std::filesystem::path(base_dir) / o.path).string();
-  o.channel = cfg.get_string("device_sim.channel", o.channel);
+  o.channel = cfg.get_string({"device_sim.channel", "", "`TETHER_DEVICE_UPSTREAM` when tether-fault relays the device stream"},
+                             o.channel);
   if (!find_channel(o.channel))
     throw ConfigError(cfg.source() + ": device_sim.channel \"" + o.channel + "\" is not in the channel table");
   o.op = OperatorConfig::from(cfg);
@@ -34,24 +40,42 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
     auto& r = o.rehearsal;
     r.base_from_device = o.op.base_from_device;
     r.plan = RehearsalPlan::from(cfg);
-    r.convention = cfg.get_choice("device_sim.rehearsal.convention", r.convention, kDeviceConventions);
-    r.runs = static_cast<int>(cfg.get_int("device_sim.rehearsal.runs", r.runs, 0, 10));
-    r.move_s = cfg.get_double("device_sim.rehearsal.move_s", r.move_s, 0.1, 10);
-    r.hold_s = cfg.get_double("device_sim.rehearsal.hold_s", r.hold_s, 0.6, 10);
-    r.position_noise_m = cfg.get_double("device_sim.rehearsal.position_noise_m", r.position_noise_m, 0, 0.01);
+    r.convention = cfg.get_choice({"device_sim.rehearsal.convention", "",
+                                   "a classic mistake for the simulated device: `swapped_axes`, `sign_flip`, `left_handed`, "
+                                   "`degrees_as_radians`, `xyzw_as_wxyz`, `centimetres_as_metres`, `tool_offset`"},
+                                  r.convention, kDeviceConventions);
+    r.runs = static_cast<int>(
+        cfg.get_int({"device_sim.rehearsal.runs", "",
+                     "rehearsals per start, RECENTER between; 0 = only the step test (for `tether-calibrate --verify`)"},
+                    r.runs, 0, 10));
+    r.move_s = cfg.get_double({"device_sim.rehearsal.move_s", "s", "min-jerk move between poses; hold before the trigger"},
+                              r.move_s, 0.1, 10);
+    r.hold_s = cfg.get_double({"device_sim.rehearsal.hold_s", "s", "min-jerk move between poses; hold before the trigger"},
+                              r.hold_s, 0.6, 10);
+    r.position_noise_m = cfg.get_double({"device_sim.rehearsal.position_noise_m", "m", "tracker noise per sample (std)"},
+                                        r.position_noise_m, 0, 0.01);
     r.orientation_noise_rad =
-        cfg.get_double("device_sim.rehearsal.orientation_noise_deg", r.orientation_noise_rad * 180 / M_PI, 0, 1) * M_PI / 180;
-    r.recenter_yaw_rad = cfg.get_double("device_sim.rehearsal.recenter_yaw_deg", 0, -180, 180) * M_PI / 180;
-    r.recenter_shift_m = cfg.get_double("device_sim.rehearsal.recenter_shift_m", 0, -1, 1);
-    r.step_m = cfg.get_double("device_sim.rehearsal.step_m", r.step_m, 0.005, 0.2);
+        cfg.get_double({"device_sim.rehearsal.orientation_noise_deg", "deg", "tracker noise per sample (std)"},
+                       r.orientation_noise_rad * 180 / M_PI, 0, 1) *
+        M_PI / 180;
+    r.recenter_yaw_rad = cfg.get_double({"device_sim.rehearsal.recenter_yaw_deg", "deg",
+                                         "what RECENTER does to the tracking frame (VR runtimes re-origin it)"},
+                                        0, -180, 180) *
+                         M_PI / 180;
+    r.recenter_shift_m = cfg.get_double(
+        {"device_sim.rehearsal.recenter_shift_m", "m", "what RECENTER does to the tracking frame (VR runtimes re-origin it)"}, 0,
+        -1, 1);
+    r.step_m = cfg.get_double({"device_sim.rehearsal.step_m", "m", "each step of the dynamic step test"}, r.step_m, 0.005, 0.2);
     r.seed = o.op.seed;
   }
   std::vector<std::string> kinds = kDeviceFaultKinds;
   kinds.insert(kinds.begin(), "none");
-  o.fault.kind = cfg.get_choice("device_sim.fault.kind", o.fault.kind, kinds);
-  o.fault.start_s = cfg.get_double("device_sim.fault.start_s", o.fault.start_s, 0, 1e6);
-  o.fault.duration_s = cfg.get_double("device_sim.fault.duration_s", o.fault.duration_s, 0, 1e6);
-  o.fault.value = cfg.get_double("device_sim.fault.value", o.fault.value, 0, 1e6);
+  o.fault.kind = cfg.get_choice({"device_sim.fault.kind", "", "one of the faults above"}, o.fault.kind, kinds);
+  o.fault.start_s = cfg.get_double({"device_sim.fault.start_s", "s", "when, how long"}, o.fault.start_s, 0, 1e6);
+  o.fault.duration_s = cfg.get_double({"device_sim.fault.duration_s", "s", "when, how long"}, o.fault.duration_s, 0, 1e6);
+  o.fault.value =
+      cfg.get_double({"device_sim.fault.value", "", "`low_confidence`: the confidence (0.2); `rate_drop`: keep 1 in N (10)"},
+                     o.fault.value, 0, 1e6);
   if ((o.source == "trajectory" || o.source == "replay") && o.path.empty())
     throw ConfigError(cfg.source() + ": device_sim.path is needed for source " + o.source);
   return o;

@@ -11,13 +11,17 @@ namespace tether {
 FollowerSimOptions FollowerSimOptions::from(Config& cfg, const std::string& base_dir) {
   FollowerSimOptions o;
   o.follower = FollowerConfig::from(cfg, base_dir);
-  o.state_rate_hz = cfg.get_double("follower_sim.state_rate_hz", o.state_rate_hz, 1, 5000);
-  o.task_rate_hz = cfg.get_double("follower_sim.task_rate_hz", o.task_rate_hz, 1, 1000);
-  o.camera_rate_hz = cfg.get_double("follower_sim.camera_rate_hz", o.camera_rate_hz, 0.1, 120);
-  o.image_width = static_cast<int>(cfg.get_int("follower_sim.image_width", o.image_width, 16, 640));
-  o.image_height = static_cast<int>(cfg.get_int("follower_sim.image_height", o.image_height, 16, 480));
-  o.jpeg_quality = static_cast<int>(cfg.get_int("follower_sim.jpeg_quality", o.jpeg_quality, 1, 100));
-  o.cameras = cfg.get_strings("follower_sim.cameras", o.cameras);  // [] turns cameras off
+  o.state_rate_hz = cfg.get_double({"follower_sim.state_rate_hz", "Hz", "`TETHER_STATE`"}, o.state_rate_hz, 1, 5000);
+  o.task_rate_hz = cfg.get_double({"follower_sim.task_rate_hz", "Hz", "`TETHER_TASK`"}, o.task_rate_hz, 1, 1000);
+  o.camera_rate_hz = cfg.get_double({"follower_sim.camera_rate_hz", "Hz", "each camera"}, o.camera_rate_hz, 0.1, 120);
+  o.image_width = static_cast<int>(
+      cfg.get_int({"follower_sim.image_width", "px", "at most the scene's offscreen buffer (640×480)"}, o.image_width, 16, 640));
+  o.image_height = static_cast<int>(cfg.get_int(
+      {"follower_sim.image_height", "px", "at most the scene's offscreen buffer (640×480)"}, o.image_height, 16, 480));
+  o.jpeg_quality = static_cast<int>(
+      cfg.get_int({"follower_sim.jpeg_quality", "", "JPEG quality of the camera frames"}, o.jpeg_quality, 1, 100));
+  o.cameras = cfg.get_strings({"follower_sim.cameras", "", "MJCF camera names; `[]` turns cameras off"},
+                              o.cameras);  // [] turns cameras off
   return o;
 }
 

@@ -18,7 +18,7 @@ int main(int argc, char** argv) {
   app.add_option("--robot", robot, "shipped robot when the config names none")->check(CLI::IsMember({"arm7", "arm6"}));
   app.add_flag("--no-cameras", no_cameras, "do not render or publish camera images");
   return tether::run_main(app, argc, argv, [&] {
-    tether::Config cfg = flags.config_path.empty() ? tether::Config() : tether::Config::load_file(flags.config_path);
+    tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base =
         flags.config_path.empty() ? tether::data_dir() : std::filesystem::path(flags.config_path).parent_path().string();
     tether::FollowerSimOptions o = tether::FollowerSimOptions::from(cfg, base);

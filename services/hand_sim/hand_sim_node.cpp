@@ -6,10 +6,15 @@ namespace tether {
 
 HandSimNodeConfig HandSimNodeConfig::from(Config& cfg, const std::string& base_dir, const std::string& default_mjcf) {
   HandSimNodeConfig c;
-  c.sim.mjcf = cfg.has("hand_sim.mjcf") ? resolve_path(cfg.get_string("hand_sim.mjcf", ""), base_dir) : default_mjcf;
-  c.sim.max_target_age_s = cfg.get_double("hand_sim.max_target_age_s", c.sim.max_target_age_s, 0.001, 10);
-  c.physics_rate_hz = cfg.get_double("hand_sim.physics_rate_hz", c.physics_rate_hz, 10, 1000);
-  c.state_rate_hz = cfg.get_double("hand_sim.state_rate_hz", c.state_rate_hz, 1, 1000);
+  c.sim.mjcf =
+      cfg.has("hand_sim.mjcf")
+          ? resolve_path(cfg.get_string({"hand_sim.mjcf", "path", "the hand's MJCF (default: the shipped hand16)"}, ""), base_dir)
+          : default_mjcf;
+  c.sim.max_target_age_s =
+      cfg.get_double({"hand_sim.max_target_age_s", "s", "a hand target older than this is not followed: the hand holds"},
+                     c.sim.max_target_age_s, 0.001, 10);
+  c.physics_rate_hz = cfg.get_double({"hand_sim.physics_rate_hz", "Hz", "MuJoCo steps per second"}, c.physics_rate_hz, 10, 1000);
+  c.state_rate_hz = cfg.get_double({"hand_sim.state_rate_hz", "Hz", "`TETHER_HAND_STATE` rate"}, c.state_rate_hz, 1, 1000);
   return c;
 }
 

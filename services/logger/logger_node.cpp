@@ -16,13 +16,19 @@ namespace tether {
 
 LoggerOptions LoggerOptions::from(Config& cfg) {
   LoggerOptions o;
-  o.out_dir = cfg.get_string("logger.out_dir", o.out_dir);
-  o.session_id = cfg.get_string("logger.session_id", o.session_id);
-  o.include = cfg.get_string("logger.include", o.include);
-  o.exclude = cfg.get_string("logger.exclude", o.exclude);
-  o.flush_interval_s = cfg.get_double("logger.flush_interval_s", o.flush_interval_s, 0.0, 60);
-  o.recv_buf_bytes = cfg.get_int("logger.recv_buf_bytes", o.recv_buf_bytes, 0, 1LL << 31);
-  o.queue_events = cfg.get_int("logger.queue_events", o.queue_events, 10, 100'000'000);
+  o.out_dir = cfg.get_string({"logger.out_dir", "path", "sessions go to `<out_dir>/<session_id>/`"}, o.out_dir);
+  o.session_id = cfg.get_string({"logger.session_id", "", "the session folder's name; empty: UTC time and pid"}, o.session_id);
+  o.include = cfg.get_string({"logger.include", "", "channels to record (LCM regex)"}, o.include);
+  o.exclude = cfg.get_string({"logger.exclude", "", "channels not to record (regex), e.g. `TETHER_CAMERA_.*`"}, o.exclude);
+  o.flush_interval_s = cfg.get_double({"logger.flush_interval_s", "s", "written data older than this is in the kernel"},
+                                      o.flush_interval_s, 0.0, 60);
+  o.recv_buf_bytes =
+      cfg.get_int({"logger.recv_buf_bytes", "bytes",
+                   "socket receive buffer asked of LCM (`recv_buf_size` in the URL; the kernel caps it at `net.core.rmem_max`): "
+                   "rides out stalls that the 208 KB default turns into loss; 0 = LCM's default"},
+                  o.recv_buf_bytes, 0, 1LL << 31);
+  o.queue_events =
+      cfg.get_int({"logger.queue_events", "events", "queue between bus and writer"}, o.queue_events, 10, 100'000'000);
   try {
     std::regex check(o.exclude);
   } catch (const std::regex_error& e) {

@@ -20,19 +20,28 @@ Eigen::Matrix3d rotate_scaled(const Eigen::Matrix3d& dR, double s, const Eigen::
 
 MapperConfig MapperConfig::from(Config& cfg) {
   MapperConfig c;
-  const auto p = cfg.get_doubles("mapper.calibration.position_m", {0, 0, 0}, 3);
-  const auto q = cfg.get_doubles("mapper.calibration.orientation_wxyz", {1, 0, 0, 0}, 4);
+  const auto p = cfg.get_doubles({"mapper.calibration.position_m", "m", "base_from_device translation (until a record arrives)"},
+                                 {0, 0, 0}, 3);
+  const auto q = cfg.get_doubles({"mapper.calibration.orientation_wxyz", "", "base_from_device rotation"}, {1, 0, 0, 0}, 4);
   if (auto bad = check_quaternion_wxyz(q.data(), "mapper.calibration.orientation_wxyz"))
     throw ConfigError(cfg.source() + ": " + bad->text);
   c.base_from_device = Eigen::Isometry3d::Identity();
   c.base_from_device.linear() = quaternion_from_wxyz(q.data()).toRotationMatrix();
   c.base_from_device.translation() = Eigen::Vector3d(p[0], p[1], p[2]);
-  c.calibration_epoch = cfg.get_int("mapper.calibration.epoch", 0, 0);
-  c.quaternion_order = cfg.get_choice("mapper.quaternion_order", c.quaternion_order, {"wxyz", "xyzw"});
-  c.handedness = cfg.get_choice("mapper.handedness", c.handedness, {"right", "left"});
+  c.calibration_epoch = cfg.get_int({"mapper.calibration.epoch", "", "the epoch of the config transform"}, 0, 0);
+  c.quaternion_order =
+      cfg.get_choice({"mapper.quaternion_order", "", "how the device writes orientations (`xyzw` for OpenXR-style)"},
+                     c.quaternion_order, {"wxyz", "xyzw"});
+  c.handedness =
+      cfg.get_choice({"mapper.handedness", "", "`left` mirrors the device frame in y"}, c.handedness, {"right", "left"});
   // A record (tether-calibrate's output) replaces the transform above. It was fitted to samples
   // read in its own quaternion order and handedness: the mapper must read them the same way.
-  std::string record = cfg.get_string("mapper.calibration.record", "");
+  std::string record =
+      cfg.get_string({"mapper.calibration.record", "path",
+                      "a tether-calibrate record (relative to the config file); replaces the two keys below, sets the quaternion "
+                      "order and handedness it was fitted with (a conflicting `mapper.quaternion_order`/`handedness` is an "
+                      "error), and is republished on `TETHER_CALIBRATION` at 1 Hz"},
+                     "");
   if (!record.empty()) {
     if (!std::filesystem::path(record).is_absolute() && std::filesystem::path(cfg.source()).has_parent_path())
       record = (std::filesystem::path(cfg.source()).parent_path() / record).string();
@@ -48,33 +57,51 @@ MapperConfig MapperConfig::from(Config& cfg) {
     c.calibration_epoch = r.epoch;
     c.record = std::move(r);
   }
-  c.base_frame = cfg.get_string("mapper.base_frame", c.base_frame);
-  c.scale_translation = cfg.get_double("mapper.scale_translation", c.scale_translation, 0.01, 10);
-  c.scale_rotation = cfg.get_double("mapper.scale_rotation", c.scale_rotation, 0.0, 10);
-  c.filter = cfg.get_bool("mapper.filter.enabled", c.filter);
-  c.filter_position.min_cutoff_hz = cfg.get_double("mapper.filter.min_cutoff_hz", c.filter_position.min_cutoff_hz, 0.01, 100);
-  c.filter_position.beta = cfg.get_double("mapper.filter.beta", c.filter_position.beta, 0, 1000);
+  c.base_frame = cfg.get_string({"mapper.base_frame", "", "the frame name targets carry (`target_t.frame`)"}, c.base_frame);
+  c.scale_translation = cfg.get_double({"mapper.scale_translation", "", "robot m per device m"}, c.scale_translation, 0.01, 10);
+  c.scale_rotation = cfg.get_double({"mapper.scale_rotation", "", "robot rad per device rad"}, c.scale_rotation, 0.0, 10);
+  c.filter = cfg.get_bool({"mapper.filter.enabled", "", "One Euro filter"}, c.filter);
+  c.filter_position.min_cutoff_hz =
+      cfg.get_double({"mapper.filter.min_cutoff_hz", "Hz", "position: jitter at rest kept 28%, lag 3 mm at 0.2 m/s"},
+                     c.filter_position.min_cutoff_hz, 0.01, 100);
+  c.filter_position.beta =
+      cfg.get_double({"mapper.filter.beta", "1/(m/s)", "position: jitter at rest kept 28%, lag 3 mm at 0.2 m/s"},
+                     c.filter_position.beta, 0, 1000);
   c.filter_rotation.min_cutoff_hz =
-      cfg.get_double("mapper.filter.rotation_min_cutoff_hz", c.filter_rotation.min_cutoff_hz, 0.01, 100);
-  c.filter_rotation.beta = cfg.get_double("mapper.filter.rotation_beta", c.filter_rotation.beta, 0, 1000);
-  const auto lo = cfg.get_doubles("mapper.workspace.min_m", {c.workspace.min.x(), c.workspace.min.y(), c.workspace.min.z()}, 3);
-  const auto hi = cfg.get_doubles("mapper.workspace.max_m", {c.workspace.max.x(), c.workspace.max.y(), c.workspace.max.z()}, 3);
+      cfg.get_double({"mapper.filter.rotation_min_cutoff_hz", "Hz", "orientation"}, c.filter_rotation.min_cutoff_hz, 0.01, 100);
+  c.filter_rotation.beta =
+      cfg.get_double({"mapper.filter.rotation_beta", "1/(rad/s)", "orientation"}, c.filter_rotation.beta, 0, 1000);
+  const auto lo = cfg.get_doubles({"mapper.workspace.min_m", "m", "hard envelope (base frame)"},
+                                  {c.workspace.min.x(), c.workspace.min.y(), c.workspace.min.z()}, 3);
+  const auto hi = cfg.get_doubles({"mapper.workspace.max_m", "m", "hard envelope (base frame)"},
+                                  {c.workspace.max.x(), c.workspace.max.y(), c.workspace.max.z()}, 3);
   c.workspace.min = Eigen::Vector3d(lo[0], lo[1], lo[2]);
   c.workspace.max = Eigen::Vector3d(hi[0], hi[1], hi[2]);
   if ((c.workspace.max - c.workspace.min).minCoeff() <= 0)
     throw ConfigError(cfg.source() + ": mapper.workspace.max_m must exceed min_m on every axis");
-  c.soft_margin_m = cfg.get_double("mapper.workspace.soft_margin_m", c.soft_margin_m, 0, 1);
-  c.trigger_open = cfg.get_double("mapper.gripper.trigger_open", c.trigger_open, 0, 1);
-  c.trigger_closed = cfg.get_double("mapper.gripper.trigger_closed", c.trigger_closed, 0, 1);
+  c.soft_margin_m =
+      cfg.get_double({"mapper.workspace.soft_margin_m", "m", "soft zone inside it (Polymetis: 0.05)"}, c.soft_margin_m, 0, 1);
+  c.trigger_open = cfg.get_double({"mapper.gripper.trigger_open", "", "trigger calibration"}, c.trigger_open, 0, 1);
+  c.trigger_closed = cfg.get_double({"mapper.gripper.trigger_closed", "", "trigger calibration"}, c.trigger_closed, 0, 1);
   if (c.trigger_closed <= c.trigger_open)
     throw ConfigError(cfg.source() + ": mapper.gripper.trigger_closed must exceed trigger_open");
-  c.gripper_deadband = cfg.get_double("mapper.gripper.deadband", c.gripper_deadband, 0, 0.5);
-  c.gripper_rate_per_s = cfg.get_double("mapper.gripper.rate_per_s", c.gripper_rate_per_s, 0.01, 100);
-  c.rate_max_dt_s = cfg.get_double("mapper.rate.max_dt_s", c.rate_max_dt_s, 0.001, 1);
+  c.gripper_deadband =
+      cfg.get_double({"mapper.gripper.deadband", "", "trigger changes smaller than this leave the gripper opening where it is"},
+                     c.gripper_deadband, 0, 0.5);
+  c.gripper_rate_per_s =
+      cfg.get_double({"mapper.gripper.rate_per_s", "1/s", "full range in 0.5 s"}, c.gripper_rate_per_s, 0.01, 100);
+  c.rate_max_dt_s =
+      cfg.get_double({"mapper.rate.max_dt_s", "s",
+                      "rate devices: the longest interval a twist is integrated over (a late sample never integrates a jump)"},
+                     c.rate_max_dt_s, 0.001, 1);
   return c;
 }
 
-Mapper::Mapper(MapperConfig config) : cfg_(std::move(config)), filter_(cfg_.filter_position, cfg_.filter_rotation) {}
+Mapper::Mapper(MapperConfig config)
+    : cfg_(std::move(config)),
+      reads_xyzw_(cfg_.quaternion_order == "xyzw"),
+      left_handed_(cfg_.handedness == "left"),
+      filter_(cfg_.filter_position, cfg_.filter_rotation) {}
 
 void Mapper::on_state(const Eigen::Isometry3d& tcp, double gripper) {
   measured_tcp_ = tcp;
@@ -103,7 +130,7 @@ void Mapper::set_calibration(const Eigen::Isometry3d& base_from_device, int64_t 
 }
 
 Eigen::Isometry3d Mapper::device_in_base(const device_sample_t& s) const {
-  return cfg_.base_from_device * device_pose_as_read(s.pose, cfg_.quaternion_order == "xyzw", cfg_.handedness == "left");
+  return cfg_.base_from_device * device_pose_as_read(s.pose, reads_xyzw_, left_handed_);
 }
 
 int8_t Mapper::zone_of(const Eigen::Vector3d& p) const {
@@ -193,7 +220,7 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
     if (rate) {
       const double h = std::min(dt, cfg_.rate_max_dt_s);
       Eigen::Vector3d v(s.twist[0], s.twist[1], s.twist[2]), w(s.twist[3], s.twist[4], s.twist[5]);
-      if (cfg_.handedness == "left") {  // mirror in y: a velocity as a point, an angular velocity as an axial vector
+      if (left_handed_) {  // mirror in y: a velocity as a point, an angular velocity as an axial vector
         v.y() = -v.y();
         w = Eigen::Vector3d(-w.x(), w.y(), -w.z());
       }

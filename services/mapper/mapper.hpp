@@ -75,6 +75,9 @@ class Mapper {
   int8_t zone_of(const Eigen::Vector3d& p) const;
 
   MapperConfig cfg_;
+  // The device conventions as read once from cfg_ (they never change after construction): no
+  // string compare per sample.
+  bool reads_xyzw_ = false, left_handed_ = false;
   bool have_state_ = false;
   Eigen::Isometry3d measured_tcp_ = Eigen::Isometry3d::Identity();
   double measured_gripper_ = 1.0;

@@ -7,9 +7,13 @@ namespace tether {
 
 PolicyNodeOptions PolicyNodeOptions::from(Config& cfg, const std::string& base_dir) {
   PolicyNodeOptions o;
-  o.checkpoint = cfg.get_string("policy.checkpoint", "");
+  o.checkpoint =
+      cfg.get_string({"policy.checkpoint", "path", "the trained checkpoint (`tether-train`); `--checkpoint` sets it"}, "");
   if (!o.checkpoint.empty()) o.checkpoint = resolve_path(o.checkpoint, base_dir);
-  o.shadow = cfg.get_bool("policy.shadow", false);
+  o.shadow =
+      cfg.get_bool({"policy.shadow", "",
+                    "beside a person: its targets go to `TETHER_POLICY_SHADOW` (compared with the leader's), never to the servo"},
+                   false);
   return o;
 }
 
@@ -19,11 +23,17 @@ PolicyNode::PolicyNode(PolicyNodeOptions options, Config* overrides) : options_(
   PolicyConfig pc = PolicyConfig::from_card(model_->info().card);
   pc.shadow = options_.shadow;
   if (overrides) {
-    pc.rate_hz = overrides->get_double("policy.rate_hz", pc.rate_hz, 1, 500);
-    pc.max_observation_age_s = overrides->get_double("policy.max_observation_age_s", pc.max_observation_age_s, 0.001, 10);
-    pc.max_speed_m_s = overrides->get_double("policy.max_speed_m_s", pc.max_speed_m_s, 0.001, 5);
+    pc.rate_hz =
+        overrides->get_double({"policy.rate_hz", "Hz", "overrides the card: how often the policy acts"}, pc.rate_hz, 1, 500);
+    pc.max_observation_age_s = overrides->get_double(
+        {"policy.max_observation_age_s", "s", "overrides the card: an older observation makes the policy hold"},
+        pc.max_observation_age_s, 0.001, 10);
+    pc.max_speed_m_s =
+        overrides->get_double({"policy.max_speed_m_s", "m/s", "overrides the card: TCP speed limit of the policy's targets"},
+                              pc.max_speed_m_s, 0.001, 5);
     pc.max_rotation_speed_rad_s =
-        overrides->get_double("policy.max_rotation_speed_rad_s", pc.max_rotation_speed_rad_s, 0.001, 20);
+        overrides->get_double({"policy.max_rotation_speed_rad_s", "rad/s", "overrides the card: TCP rotation speed limit"},
+                              pc.max_rotation_speed_rad_s, 0.001, 20);
     const MapperConfig m = MapperConfig::from(*overrides);
     pc.workspace = m.workspace;
     pc.base_frame = m.base_frame;

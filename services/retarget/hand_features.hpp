@@ -11,8 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "common/hand_model.hpp"
-#include "common/human_hand.hpp"
+#include "common/hand/hand_model.hpp"
+#include "common/hand/human_hand.hpp"
 
 namespace tether {
 

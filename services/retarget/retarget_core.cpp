@@ -9,13 +9,18 @@ namespace tether {
 RetargetNodeConfig RetargetNodeConfig::from(Config& cfg, const std::string& base_dir) {
   RetargetNodeConfig c;
   // The shipped hand by default; a configured path is relative to the config's folder.
-  c.hand = cfg.has("retarget.hand") ? resolve_path(cfg.get_string("retarget.hand", ""), base_dir) : data_path(c.hand);
-  c.method = cfg.get_choice("retarget.method", c.method, {"optimizer", "joint_copy"});
-  c.keypoint_confidence_floor = cfg.get_double("retarget.keypoint_confidence_floor", c.keypoint_confidence_floor, 0, 1);
-  c.max_sample_age_s = cfg.get_double("retarget.max_sample_age_s", c.max_sample_age_s, 0.001, 10);
-  c.authority_timeout_s = cfg.get_double("retarget.authority_timeout_s", c.authority_timeout_s, 0.001, 10);
-  c.stale_publish_rate_hz = cfg.get_double("retarget.stale_publish_rate_hz", c.stale_publish_rate_hz, 0.1, 1000);
-  const std::string glove = cfg.get_string("retarget.glove_calibration", "");
+  c.hand = cfg.has("retarget.hand") ? resolve_path(cfg.get_string({"retarget.hand", "path", "the robot hand"}, ""), base_dir)
+                                    : data_path(c.hand);
+  c.method = cfg.get_choice({"retarget.method", "", "or `joint_copy`"}, c.method, {"optimizer", "joint_copy"});
+  c.keypoint_confidence_floor = cfg.get_double({"retarget.keypoint_confidence_floor", "[0..1]", "a point under it is occluded"},
+                                               c.keypoint_confidence_floor, 0, 1);
+  c.max_sample_age_s = cfg.get_double({"retarget.max_sample_age_s", "s", "stale after"}, c.max_sample_age_s, 0.001, 10);
+  c.authority_timeout_s = cfg.get_double({"retarget.authority_timeout_s", "s", "authority silent this long = no authority"},
+                                         c.authority_timeout_s, 0.001, 10);
+  c.stale_publish_rate_hz = cfg.get_double({"retarget.stale_publish_rate_hz", "Hz", "how often a stale hold is republished"},
+                                           c.stale_publish_rate_hz, 0.1, 1000);
+  const std::string glove = cfg.get_string(
+      {"retarget.glove_calibration", "path", "a glove user's calibration (`deploy/hand/`; \"\" = none, keypoints only)"}, "");
   c.glove_calibration = glove.empty() ? "" : resolve_path(glove, base_dir);
   c.solver = RetargetConfig::from(cfg);
   return c;

@@ -14,8 +14,8 @@
 
 #include "common/clock.hpp"
 #include "common/config.hpp"
-#include "common/hand_model.hpp"
-#include "common/glove_calibration.hpp"
+#include "common/hand/hand_model.hpp"
+#include "common/hand/glove_calibration.hpp"
 #include "services/retarget/retargeter.hpp"
 #include <tether/hand_sample_t.hpp>
 #include <tether/hand_target_t.hpp>

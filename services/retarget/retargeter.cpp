@@ -20,17 +20,26 @@ constexpr double kConditioning = 0.01;
 
 RetargetConfig RetargetConfig::from(Config& cfg) {
   RetargetConfig c;
-  c.w_tip = cfg.get_double("retarget.w_tip", c.w_tip, 0);
-  c.w_pinch = cfg.get_double("retarget.w_pinch", c.w_pinch, 0);
-  c.pinch_close_m = cfg.get_double("retarget.pinch_close_m", c.pinch_close_m, 1e-4, 1);
-  c.pinch_close_gain = cfg.get_double("retarget.pinch_close_gain", c.pinch_close_gain, 0);
-  c.w_aperture = cfg.get_double("retarget.w_aperture", c.w_aperture, 0);
-  c.w_smooth = cfg.get_double("retarget.w_smooth", c.w_smooth, 0);
-  c.collision_margin_m = cfg.get_double("retarget.collision_margin_m", c.collision_margin_m, 0, 0.05);
-  c.collision_activation_m = cfg.get_double("retarget.collision_activation_m", c.collision_activation_m, 0, 1);
-  c.max_evaluations = static_cast<int>(cfg.get_int("retarget.max_evaluations", c.max_evaluations, 1, 10000));
-  c.xtol_rad = cfg.get_double("retarget.xtol_rad", c.xtol_rad, 1e-9, 0.1);
-  c.max_step_rad = cfg.get_double("retarget.max_step_rad", c.max_step_rad, 1e-3, 10);
+  c.w_tip = cfg.get_double({"retarget.w_tip", "per cm²", "fingertip position"}, c.w_tip, 0);
+  c.w_pinch = cfg.get_double({"retarget.w_pinch", "per cm²", "thumb-to-finger vectors of an open hand"}, c.w_pinch, 0);
+  c.pinch_close_m = cfg.get_double(
+      {"retarget.pinch_close_m", "m", "the pinch weight ramps to `w_pinch·(1+gain)` = 10 as the robot-scale pinch closes"},
+      c.pinch_close_m, 1e-4, 1);
+  c.pinch_close_gain = cfg.get_double(
+      {"retarget.pinch_close_gain", "", "the pinch weight ramps to `w_pinch·(1+gain)` = 10 as the robot-scale pinch closes"},
+      c.pinch_close_gain, 0);
+  c.w_aperture = cfg.get_double({"retarget.w_aperture", "per cm²", "grasp aperture"}, c.w_aperture, 0);
+  c.w_smooth = cfg.get_double({"retarget.w_smooth", "per rad²", "change from the last solution"}, c.w_smooth, 0);
+  c.collision_margin_m = cfg.get_double({"retarget.collision_margin_m", "m", "every checked pair stays this far apart"},
+                                        c.collision_margin_m, 0, 0.05);
+  c.collision_activation_m = cfg.get_double({"retarget.collision_activation_m", "m", "pairs farther apart get no exact distance"},
+                                            c.collision_activation_m, 0, 1);
+  c.max_evaluations = static_cast<int>(
+      cfg.get_int({"retarget.max_evaluations", "", "SLSQP's budget per frame and its stop"}, c.max_evaluations, 1, 10000));
+  c.xtol_rad = cfg.get_double({"retarget.xtol_rad", "rad", "SLSQP's budget per frame and its stop"}, c.xtol_rad, 1e-9, 0.1);
+  c.max_step_rad = cfg.get_double(
+      {"retarget.max_step_rad", "rad", "per joint and frame (7 rad/s at 90 Hz): a solve cannot jump to another basin"},
+      c.max_step_rad, 1e-3, 10);
   if (c.collision_activation_m < c.collision_margin_m)
     throw ConfigError(cfg.source() + ": retarget.collision_activation_m must be at least collision_margin_m");
   return c;

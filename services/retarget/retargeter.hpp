@@ -25,8 +25,8 @@
 #include <vector>
 
 #include "common/config.hpp"
-#include "common/hand_model.hpp"
-#include "common/human_hand.hpp"
+#include "common/hand/hand_model.hpp"
+#include "common/hand/human_hand.hpp"
 #include "services/retarget/hand_features.hpp"
 
 namespace nlopt {

@@ -4,6 +4,7 @@
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "services/servo/servo_node.hpp"
+#include "sim/follower/scene_obstacles.hpp"
 #include "common/data_dir.hpp"
 
 int main(int argc, char** argv) {
@@ -21,7 +22,7 @@ int main(int argc, char** argv) {
     cfg.finish();
     if (o.robot_config.empty()) o.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
     if (o.scene.empty()) o.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
-    tether::ServoNode node(std::move(o));
+    tether::ServoNode node(std::move(o), tether::read_scene_obstacles);
     tether::RealtimeOptions rt;
     if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;
     return tether::run_realtime(node, rt);

@@ -5,6 +5,7 @@
 
 #include "common/channels.hpp"
 #include "common/frames.hpp"
+#include "services/servo/servo_stages.hpp"
 
 namespace tether {
 namespace {
@@ -13,31 +14,55 @@ constexpr double kHalted = 0.01;  // a scale under 1% is reported as a halt
 
 ServoConfig ServoConfig::from(Config& cfg) {
   ServoConfig c;
-  c.rate_hz = cfg.get_double("servo.rate_hz", c.rate_hz, 10, 5000);
-  c.linear_gain = cfg.get_double("servo.linear_gain", c.linear_gain, 0.1, 1000);
-  c.angular_gain = cfg.get_double("servo.angular_gain", c.angular_gain, 0.1, 1000);
-  c.joint_gain = cfg.get_double("servo.joint_gain", c.joint_gain, 0.1, 1000);
-  c.max_linear_m_s = cfg.get_double("servo.max_linear_m_s", c.max_linear_m_s, 0.001, 10);
-  c.max_angular_rad_s = cfg.get_double("servo.max_angular_rad_s", c.max_angular_rad_s, 0.001, 50);
-  c.damping_min = cfg.get_double("servo.damping_min", c.damping_min, 0, 1);
-  c.damping_max = cfg.get_double("servo.damping_max", c.damping_max, 0, 1);
-  c.damping_sigma = cfg.get_double("servo.damping_sigma", c.damping_sigma, 1e-6, 1);
-  c.singularity_slow = cfg.get_double("servo.singularity_slow", c.singularity_slow, 1, 1e6);
-  c.singularity_halt = cfg.get_double("servo.singularity_halt", c.singularity_halt, 1, 1e6);
-  c.joint_margin_rad = cfg.get_double("servo.joint_margin_rad", c.joint_margin_rad, 0, 1);
-  c.velocity_scale = cfg.get_double("servo.velocity_scale", c.velocity_scale, 0.01, 1);
-  c.max_joint_accel_rad_s2 = cfg.get_double("servo.max_joint_accel_rad_s2", c.max_joint_accel_rad_s2, 0.1, 1000);
-  c.self_stop_m = cfg.get_double("servo.self_stop_m", c.self_stop_m, 0, 1);
-  c.scene_stop_m = cfg.get_double("servo.scene_stop_m", c.scene_stop_m, 0, 1);
-  c.slow_band_m = cfg.get_double("servo.slow_band_m", c.slow_band_m, 0.001, 1);
-  c.collision_exact_margin_m = cfg.get_double("servo.collision_exact_margin_m", c.collision_exact_margin_m, 0, 10);
-  c.target_max_age_s = cfg.get_double("servo.target_max_age_s", c.target_max_age_s, 0.001, 10);
-  c.authority_timeout_s = cfg.get_double("servo.authority_timeout_s", c.authority_timeout_s, 0.001, 10);
-  c.ramp_time_s = cfg.get_double("servo.ramp_time_s", c.ramp_time_s, 0, 10);
-  c.drift_bound_rad = cfg.get_double("servo.drift_bound_rad", c.drift_bound_rad, 0.001, 1);
-  c.lease_periods = cfg.get_double("servo.lease_periods", c.lease_periods, 1, 1000);
-  c.state_max_age_s = cfg.get_double("servo.state_max_age_s", c.state_max_age_s, 0.001, 10);
-  c.state_rebind_s = cfg.get_double("servo.state_rebind_s", c.state_rebind_s, 0.01, 10);
+  c.rate_hz = cfg.get_double({"servo.rate_hz", "Hz", "command rate"}, c.rate_hz, 10, 5000);
+  c.linear_gain = cfg.get_double({"servo.linear_gain", "1/s", "pose error → twist"}, c.linear_gain, 0.1, 1000);
+  c.angular_gain = cfg.get_double({"servo.angular_gain", "1/s", "pose error → twist"}, c.angular_gain, 0.1, 1000);
+  c.joint_gain = cfg.get_double({"servo.joint_gain", "1/s",
+                                 "joint error → joint velocity for a leader's joint target (`TETHER_JOINT_TARGET`, tracked in "
+                                 "joint space when it is the fresher input and engaged)"},
+                                c.joint_gain, 0.1, 1000);
+  c.max_linear_m_s = cfg.get_double({"servo.max_linear_m_s", "m/s", "TCP speed caps"}, c.max_linear_m_s, 0.001, 10);
+  c.max_angular_rad_s = cfg.get_double({"servo.max_angular_rad_s", "rad/s", "TCP speed caps"}, c.max_angular_rad_s, 0.001, 50);
+  c.damping_min =
+      cfg.get_double({"servo.damping_min", "", "DLS damping grows as σ_min falls under damping_sigma"}, c.damping_min, 0, 1);
+  c.damping_max =
+      cfg.get_double({"servo.damping_max", "", "DLS damping grows as σ_min falls under damping_sigma"}, c.damping_max, 0, 1);
+  c.damping_sigma = cfg.get_double({"servo.damping_sigma", "", "DLS damping grows as σ_min falls under damping_sigma"},
+                                   c.damping_sigma, 1e-6, 1);
+  c.singularity_slow =
+      cfg.get_double({"servo.singularity_slow", "", "condition number (MoveIt Servo defaults)"}, c.singularity_slow, 1, 1e6);
+  c.singularity_halt =
+      cfg.get_double({"servo.singularity_halt", "", "condition number (MoveIt Servo defaults)"}, c.singularity_halt, 1, 1e6);
+  c.joint_margin_rad = cfg.get_double({"servo.joint_margin_rad", "rad", "slow-down zone before a joint limit (MoveIt: 0.1)"},
+                                      c.joint_margin_rad, 0, 1);
+  c.velocity_scale =
+      cfg.get_double({"servo.velocity_scale", "", "fraction of the URDF velocity limits"}, c.velocity_scale, 0.01, 1);
+  c.max_joint_accel_rad_s2 =
+      cfg.get_double({"servo.max_joint_accel_rad_s2", "rad/s²", "on speed-ups"}, c.max_joint_accel_rad_s2, 0.1, 1000);
+  c.self_stop_m = cfg.get_double({"servo.self_stop_m", "m", "stop distances (MoveIt: 0.01, 0.02)"}, c.self_stop_m, 0, 1);
+  c.scene_stop_m = cfg.get_double({"servo.scene_stop_m", "m", "stop distances (MoveIt: 0.01, 0.02)"}, c.scene_stop_m, 0, 1);
+  c.slow_band_m =
+      cfg.get_double({"servo.slow_band_m", "m", "slowing starts this far before the stop distance"}, c.slow_band_m, 0.001, 1);
+  c.collision_exact_margin_m =
+      cfg.get_double({"servo.collision_exact_margin_m", "m",
+                      "pairs farther than stop + slow band + this (+ the cycle's motion) get a bounding-capsule lower bound "
+                      "instead of an FCL distance (they cannot scale the motion; `min_distance_m` is then a lower bound)"},
+                     c.collision_exact_margin_m, 0, 10);
+  c.target_max_age_s = cfg.get_double({"servo.target_max_age_s", "s", "older targets: HOLD"}, c.target_max_age_s, 0.001, 10);
+  c.authority_timeout_s =
+      cfg.get_double({"servo.authority_timeout_s", "s", "no `TETHER_AUTHORITY`: REVOKED"}, c.authority_timeout_s, 0.001, 10);
+  c.ramp_time_s = cfg.get_double({"servo.ramp_time_s", "s", "ramp-in after every grant"}, c.ramp_time_s, 0, 10);
+  c.drift_bound_rad =
+      cfg.get_double({"servo.drift_bound_rad", "rad", "commanded stays this close to measured"}, c.drift_bound_rad, 0.001, 1);
+  c.lease_periods =
+      cfg.get_double({"servo.lease_periods", "periods", "lease expiry ahead of each command"}, c.lease_periods, 1, 1000);
+  c.state_max_age_s =
+      cfg.get_double({"servo.state_max_age_s", "s", "a follower state stamped longer ago (or further ahead) is ignored"},
+                     c.state_max_age_s, 0.001, 10);
+  c.state_rebind_s =
+      cfg.get_double({"servo.state_rebind_s", "s",
+                      "the followed state stream silent this long: follow the next one, re-seeded from what it measures"},
+                     c.state_rebind_s, 0.01, 10);
   if (c.singularity_halt <= c.singularity_slow)
     throw ConfigError(cfg.source() + ": servo.singularity_halt must exceed singularity_slow");
   return c;
@@ -156,8 +181,7 @@ double Servo::condition_number(const Eigen::VectorXd& q) const {
   KDL::Jacobian J(n_);
   jac_->JntToJac(jq, J);
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(J.data);
-  const auto& s = svd.singularValues();
-  return s[s.size() - 1] > 1e-12 ? s[0] / s[s.size() - 1] : 1e12;
+  return servo::condition_number(svd.singularValues());
 }
 
 joint_command_t Servo::base_command(Micros now, int8_t mode, int8_t authority) {
@@ -183,15 +207,9 @@ joint_command_t Servo::base_command(Micros now, int8_t mode, int8_t authority) {
   return c;
 }
 
-// Scales v down uniformly (its direction kept) until every joint is within its velocity limit;
-// returns the scale and flags the limit.
+// servo::limit_velocity_uniformly with this arm's limits, flagging the limit.
 double Servo::limit_velocity_uniformly(Eigen::VectorXd& v, int32_t& limiting) const {
-  double s = 1.0;
-  for (int i = 0; i < n_; ++i) {
-    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
-    if (std::abs(v[i]) > vmax) s = std::min(s, vmax / std::abs(v[i]));
-  }
-  v *= s;
+  const double s = servo::limit_velocity_uniformly(v, model_.joint_limits(), cfg_.velocity_scale);
   if (s < 1.0) limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
   return s;
 }
@@ -199,103 +217,73 @@ double Servo::limit_velocity_uniformly(Eigen::VectorXd& v, int32_t& limiting) co
 // The TCP target's step: pose error -> twist -> damped least squares, velocity limit and the
 // singularity handling (slow what raises the condition number; probe out when blocked).
 Eigen::VectorXd Servo::cartesian_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel) {
-  // Pose error at the commanded state -> twist.
-  const Eigen::Isometry3d T_cmd = model_.forward_kinematics(q_cmd_);
   const Eigen::Isometry3d T_tgt = to_isometry(target_.tcp_target);
-  Eigen::Vector3d v = cfg_.linear_gain * (T_tgt.translation() - T_cmd.translation());
-  const Eigen::AngleAxisd err_R(T_tgt.linear() * T_cmd.linear().transpose());
-  Eigen::Vector3d w = cfg_.angular_gain * err_R.angle() * err_R.axis();
-  if (v.norm() > cfg_.max_linear_m_s) v *= cfg_.max_linear_m_s / v.norm();
-  if (w.norm() > cfg_.max_angular_rad_s) w *= cfg_.max_angular_rad_s / w.norm();
-  Eigen::Matrix<double, 6, 1> twist;
-  twist << v, w;
+  servo::Twist twist = servo::pose_error_twist(model_.forward_kinematics(q_cmd_), T_tgt, cfg_.linear_gain, cfg_.angular_gain,
+                                               cfg_.max_linear_m_s, cfg_.max_angular_rad_s);
   twist *= ramp * authority_.scale;
   if (authority_.scale < 1.0) limiting |= joint_command_t::LIMIT_AUTHORITY;
   if (target_.saturated) limiting |= joint_command_t::LIMIT_WORKSPACE;
 
-  // Damped least squares; damping rises as the smallest singular value falls.
   KDL::JntArray jq(n_);
   jq.data = q_cmd_;
   KDL::Jacobian J(n_);
   jac_->JntToJac(jq, J);
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(J.data, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Eigen::VectorXd sig = svd.singularValues();
-  const double smin = sig[sig.size() - 1];
-  double lambda2 = cfg_.damping_min * cfg_.damping_min;
-  if (smin < cfg_.damping_sigma) {
-    const double r = smin / cfg_.damping_sigma;
-    lambda2 += (1.0 - r * r) * cfg_.damping_max * cfg_.damping_max;
-  }
-  Eigen::VectorXd sinv(sig.size());
-  for (int i = 0; i < sig.size(); ++i) sinv[i] = sig[i] / (sig[i] * sig[i] + lambda2);
-  Eigen::VectorXd dq = svd.matrixV() * sinv.asDiagonal() * svd.matrixU().transpose() * (twist * dt);
-  const double cond = smin > 1e-12 ? sig[0] / smin : 1e12;
+  Eigen::VectorXd dq = servo::damped_least_squares(svd, twist * dt, cfg_.damping_min, cfg_.damping_max, cfg_.damping_sigma);
+  const double cond = servo::condition_number(svd.singularValues());
   c.condition_number = cond;
 
-  // Velocity limit (uniform: keeps the direction).
   Eigen::VectorXd vq = dq / dt;
   s_vel = limit_velocity_uniformly(vq, limiting);
   dq = vq * dt;
 
-  // Singularity: only the part of the motion that raises the condition number is slowed (to
-  // nothing at the halt threshold); the rest proceeds, so the arm can always leave.
-  double s_sing = 1.0;
-  if (cond > cfg_.singularity_slow && condition_number(q_cmd_ + dq) > cond) {
-    s_sing = std::clamp((cfg_.singularity_halt - cond) / (cfg_.singularity_halt - cfg_.singularity_slow), 0.0, 1.0);
-    limiting |= s_sing < kHalted ? int{joint_command_t::LIMIT_SINGULARITY_HALT} : int{joint_command_t::LIMIT_SINGULARITY_SLOW};
-    Eigen::VectorXd grad(n_);  // numerical gradient of the condition number
-    for (int i = 0; i < n_; ++i) {
-      Eigen::VectorXd qh = q_cmd_;
-      qh[i] += 1e-6;
-      grad[i] = (condition_number(qh) - cond) / 1e-6;
-    }
-    Eigen::VectorXd free = dq;
-    const double g2 = grad.squaredNorm();
-    if (g2 > 0 && std::isfinite(g2) && dq.dot(grad) > 0) free -= (dq.dot(grad) / g2) * grad;
-    // The cond-neutral part is only worth taking if it brings the TCP closer to the target;
-    // otherwise it just winds joints around while chasing a target out of reach.
-    auto task_error = [&](const Eigen::VectorXd& q) {
-      const Eigen::Isometry3d T = model_.forward_kinematics(q);
-      return (T_tgt.translation() - T.translation()).norm() +
-             0.1 * Eigen::AngleAxisd(T_tgt.linear() * T.linear().transpose()).angle();
-    };
-    if (task_error(q_cmd_ + free) >= task_error(q_cmd_)) free.setZero();
-    dq = s_sing * dq + (1.0 - s_sing) * free;
-  }
-  c.scale_singularity = s_sing;
-  if (dq.norm() < 1e-9 && cond > cfg_.singularity_slow) {
-    // Blocked at a singularity: first-order motion cannot leave it (the target needs a direction
-    // whose singular value is ~0). Probe small steps along the near-null joint directions and take
-    // the one that lowers the condition number and the pose error most: leaving is always allowed.
-    // Candidates: +-v for the least singular direction and, at a double singularity (a stretched
-    // elbow with aligned wrist axes), +-v for the next one and the +-/+- combinations.
-    const int last = static_cast<int>(sig.size()) - 1;
-    std::vector<Eigen::VectorXd> dirs;
-    const Eigen::VectorXd v1 = svd.matrixV().col(last);
-    dirs.push_back(v1);
-    dirs.push_back(-v1);
-    if (last >= 1 && sig[last - 1] < cfg_.damping_sigma) {
-      const Eigen::VectorXd v2 = svd.matrixV().col(last - 1);
-      for (double a : {1.0, -1.0})
-        for (double b : {1.0, -1.0}) dirs.push_back((a * v1 + b * v2).normalized());
-      dirs.push_back(v2);
-      dirs.push_back(-v2);
-    }
-    const double probe = 0.5 * dt * ramp * authority_.scale;  // 0.5 rad/s along the null directions
-    double best_err = std::numeric_limits<double>::infinity();
-    for (const auto& d : dirs) {
-      const Eigen::VectorXd q_try = q_cmd_ + probe * d;
-      if (condition_number(q_try) >= cond) continue;
-      const Eigen::Isometry3d T = model_.forward_kinematics(q_try);
-      const double err = (T_tgt.translation() - T.translation()).norm() +
-                         0.1 * Eigen::AngleAxisd(T_tgt.linear() * T.linear().transpose()).angle();
-      if (err < best_err) {
-        best_err = err;
-        dq = probe * d;
-      }
-    }
-  }
+  dq = singularity_stage(dq, cond, T_tgt, limiting, c);
+  if (dq.norm() < 1e-9 && cond > cfg_.singularity_slow) dq = probe_out_of_singularity(svd, cond, T_tgt, dt, ramp, dq);
+  return dq;
+}
 
+// Only the part of the motion that raises the condition number is slowed (to nothing at the
+// halt threshold); the rest proceeds if it brings the TCP closer, so the arm can always leave.
+Eigen::VectorXd Servo::singularity_stage(const Eigen::VectorXd& dq, double cond, const Eigen::Isometry3d& T_tgt,
+                                         int32_t& limiting, joint_command_t& c) const {
+  c.scale_singularity = 1.0;
+  if (!(cond > cfg_.singularity_slow && condition_number(q_cmd_ + dq) > cond)) return dq;
+  const double s_sing = servo::singularity_scale(cond, cfg_.singularity_slow, cfg_.singularity_halt);
+  c.scale_singularity = s_sing;
+  limiting |= s_sing < kHalted ? int{joint_command_t::LIMIT_SINGULARITY_HALT} : int{joint_command_t::LIMIT_SINGULARITY_SLOW};
+  Eigen::VectorXd grad(n_);  // numerical gradient of the condition number
+  for (int i = 0; i < n_; ++i) {
+    Eigen::VectorXd qh = q_cmd_;
+    qh[i] += 1e-6;
+    grad[i] = (condition_number(qh) - cond) / 1e-6;
+  }
+  Eigen::VectorXd free = servo::without_uphill_component(dq, grad);
+  // The cond-neutral part is only worth taking if it brings the TCP closer to the target;
+  // otherwise it just winds joints around while chasing a target out of reach.
+  if (servo::task_error(T_tgt, model_.forward_kinematics(q_cmd_ + free)) >=
+      servo::task_error(T_tgt, model_.forward_kinematics(q_cmd_)))
+    free.setZero();
+  return s_sing * dq + (1.0 - s_sing) * free;
+}
+
+// Blocked at a singularity: first-order motion cannot leave it (the target needs a direction
+// whose singular value is ~0). Probe small steps along the near-null joint directions and take
+// the one that lowers the condition number and the pose error most: leaving is always allowed.
+Eigen::VectorXd Servo::probe_out_of_singularity(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, double cond,
+                                                const Eigen::Isometry3d& T_tgt, double dt, double ramp,
+                                                const Eigen::VectorXd& blocked) const {
+  Eigen::VectorXd dq = blocked;                             // kept when no probe lowers the condition number
+  const double probe = 0.5 * dt * ramp * authority_.scale;  // 0.5 rad/s along the null directions
+  double best_err = std::numeric_limits<double>::infinity();
+  for (const auto& d : servo::null_probe_directions(svd.matrixV(), svd.singularValues(), cfg_.damping_sigma)) {
+    const Eigen::VectorXd q_try = q_cmd_ + probe * d;
+    if (condition_number(q_try) >= cond) continue;
+    const double err = servo::task_error(T_tgt, model_.forward_kinematics(q_try));
+    if (err < best_err) {
+      best_err = err;
+      dq = probe * d;
+    }
+  }
   return dq;
 }
 
@@ -355,80 +343,20 @@ std::optional<joint_command_t> Servo::step(Micros now) {
   double s_vel = 1.0;
   Eigen::VectorXd dq = joint_ok ? joint_step(dt, ramp, c, limiting, s_vel) : cartesian_step(dt, ramp, c, limiting, s_vel);
 
-  // Collision: direction-aware, per pair.
-  double s_col = 1.0;
-  if (collision_ && !collision_->pairs().empty()) {
-    // Only pairs within the slow band (plus this cycle's motion) can scale the motion: those are
-    // computed exactly; the rest get a cheaper lower bound that is beyond the band anyway.
-    // This cycle's motion moves any point of the arm by at most sum|dq_j| x reach (1.5 m bounds
-    // both shipped arms' reach), so the band grows with the step.
-    const double band = std::max(cfg_.scene_stop_m, cfg_.self_stop_m) + cfg_.slow_band_m + cfg_.collision_exact_margin_m +
-                        1.5 * dq.cwiseAbs().sum();
-    const auto d_now = collision_->distances(q_cmd_, band);
-    const auto d_next = collision_->distances(q_cmd_ + dq, band);
-    size_t nearest = 0;
-    for (size_t k = 0; k < d_now.size(); ++k) {
-      if (d_now[k] < d_now[nearest]) nearest = k;
-      // Moving away or parallel is free. The epsilon keeps a pair at constant distance (noise in the
-      // last digits) from flickering into "approaching" and throttling every other cycle.
-      if (d_next[k] >= d_now[k] - 1e-7) continue;
-      const double stop = collision_->pairs()[k].scene ? cfg_.scene_stop_m : cfg_.self_stop_m;
-      double s = std::clamp((d_now[k] - stop) / cfg_.slow_band_m, 0.0, 1.0);
-      if (d_next[k] < stop && d_now[k] > stop) s = std::min(s, (d_now[k] - stop) / (d_now[k] - d_next[k]));
-      s_col = std::min(s_col, s);
-    }
-    c.min_distance_m = d_now[nearest];
-    c.nearest_pair = collision_->pair_name(collision_->pairs()[nearest]);
-    if (s_col < 1.0)
-      limiting |= s_col < kHalted ? int{joint_command_t::LIMIT_COLLISION_HALT} : int{joint_command_t::LIMIT_COLLISION_SLOW};
-  }
-  dq *= s_col;
-  c.scale_collision = s_col;
+  dq *= collision_stage(dq, c, limiting);
 
-  // Joint position margins: a joint slows in its margin and stops at its limit; out is free.
-  double s_jl = 1.0;
-  for (int i = 0; i < n_; ++i) {
-    const auto& lim = model_.joint_limits()[i];
-    if (lim.continuous || dq[i] == 0.0) continue;
-    const double room = dq[i] > 0 ? lim.upper - q_cmd_[i] : q_cmd_[i] - lim.lower;
-    if (room < cfg_.joint_margin_rad) {
-      const double s = std::max(room, 0.0) / std::max(cfg_.joint_margin_rad, 1e-12);
-      dq[i] *= s;
-      s_jl = std::min(s_jl, s);
-    }
-    const double next = std::clamp(q_cmd_[i] + dq[i], lim.lower, lim.upper);
-    dq[i] = next - q_cmd_[i];
-  }
+  const double s_jl = servo::joint_margin_stage(dq, q_cmd_, model_.joint_limits(), cfg_.joint_margin_rad);
   if (s_jl < 1.0) limiting |= joint_command_t::LIMIT_JOINT_POSITION;
   c.scale_joint_limit = s_jl;
 
   // The singularity projection can enlarge single joints: the velocity limits hold on the final
   // step too (a uniform scale down is always safe).
   Eigen::VectorXd v_out = dq / dt;
-  for (int i = 0; i < n_; ++i) {
-    const double vmax = model_.joint_limits()[i].velocity * cfg_.velocity_scale;
-    if (std::abs(v_out[i]) > vmax) {
-      s_vel *= vmax / std::abs(v_out[i]);
-      v_out *= vmax / std::abs(v_out[i]);
-      limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
-    }
-  }
+  if (servo::cap_joint_velocities(v_out, model_.joint_limits(), cfg_.velocity_scale, s_vel))
+    limiting |= joint_command_t::LIMIT_JOINT_VELOCITY;
   dq = v_out * dt;
-  // Acceleration limit on the final velocity, for speeding up only: slowing down and stopping
-  // (limits, collision) are never delayed. Uniform on the change, so its direction is kept.
-  double s_acc = 1.0;
-  if (v_out.norm() > v_prev_.norm()) {
-    const Eigen::VectorXd dv = v_out - v_prev_;
-    for (int i = 0; i < n_; ++i)
-      if (std::abs(dv[i]) > cfg_.max_joint_accel_rad_s2 * dt)
-        s_acc = std::min(s_acc, cfg_.max_joint_accel_rad_s2 * dt / std::abs(dv[i]));
-    v_out = v_prev_ + s_acc * dv;
-    for (int i = 0; i < n_; ++i) {  // the blend must not step past a limit either
-      const auto& lim = model_.joint_limits()[i];
-      if (!lim.continuous) v_out[i] = std::clamp(q_cmd_[i] + v_out[i] * dt, lim.lower, lim.upper) / dt - q_cmd_[i] / dt;
-    }
-    dq = v_out * dt;
-  }
+  const double s_acc = servo::limit_acceleration(v_out, v_prev_, q_cmd_, model_.joint_limits(), cfg_.max_joint_accel_rad_s2, dt);
+  dq = v_out * dt;
   if (s_acc < 1.0) limiting |= joint_command_t::LIMIT_JOINT_ACCELERATION;
   c.scale_velocity = s_vel * s_acc;
   v_prev_ = v_out;
@@ -436,16 +364,35 @@ std::optional<joint_command_t> Servo::step(Micros now) {
   // Never run ahead of the real arm by more than the drift bound (contact, saturation), and let
   // the correction move no joint faster than its velocity limit: a jump in the measured state
   // (a forged or replayed state) cannot make the command jump.
-  for (int i = 0; i < n_; ++i) {
-    const double vmax_step = model_.joint_limits()[i].velocity * cfg_.velocity_scale * dt;
-    const double next = std::clamp(q_cmd_[i] + dq[i], q_meas_[i] - cfg_.drift_bound_rad, q_meas_[i] + cfg_.drift_bound_rad);
-    q_cmd_[i] += std::clamp(next - q_cmd_[i], -vmax_step, vmax_step);
-  }
+  servo::drift_bounded_update(q_cmd_, dq, q_meas_, model_.joint_limits(), cfg_.velocity_scale, cfg_.drift_bound_rad, dt);
 
   c.position.assign(q_cmd_.data(), q_cmd_.data() + n_);
   c.velocity.assign(v_out.data(), v_out.data() + n_);
   c.limiting = limiting;
   return c;
+}
+
+// Collision: direction-aware, per pair. Only pairs within the slow band (plus this cycle's motion)
+// can scale the motion: those are computed exactly; the rest get a cheaper lower bound that is
+// beyond the band anyway. This cycle's motion moves any point of the arm by at most
+// sum|dq_j| x reach (1.5 m bounds both shipped arms' reach), so the band grows with the step.
+double Servo::collision_stage(const Eigen::VectorXd& dq, joint_command_t& c, int32_t& limiting) const {
+  c.scale_collision = 1.0;
+  if (!collision_ || collision_->pairs().empty()) return 1.0;
+  const double band = std::max(cfg_.scene_stop_m, cfg_.self_stop_m) + cfg_.slow_band_m + cfg_.collision_exact_margin_m +
+                      1.5 * dq.cwiseAbs().sum();
+  const auto d_now = collision_->distances(q_cmd_, band);
+  const auto d_next = collision_->distances(q_cmd_ + dq, band);
+  std::vector<double> stop(d_now.size());
+  for (size_t k = 0; k < stop.size(); ++k) stop[k] = collision_->pairs()[k].scene ? cfg_.scene_stop_m : cfg_.self_stop_m;
+  size_t nearest = 0;
+  const double s_col = servo::collision_scale(d_now, d_next, stop, cfg_.slow_band_m, nearest);
+  c.min_distance_m = d_now[nearest];
+  c.nearest_pair = collision_->pair_name(collision_->pairs()[nearest]);
+  if (s_col < 1.0)
+    limiting |= s_col < kHalted ? int{joint_command_t::LIMIT_COLLISION_HALT} : int{joint_command_t::LIMIT_COLLISION_SLOW};
+  c.scale_collision = s_col;
+  return s_col;
 }
 
 std::optional<joint_command_t> Servo::shutdown_command(Micros now) {

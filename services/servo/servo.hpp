@@ -24,9 +24,9 @@
 #include <tether/all_types.hpp>
 
 #include "common/clock.hpp"
-#include "common/collision_checker.hpp"
+#include "common/robot/collision_checker.hpp"
 #include "common/config.hpp"
-#include "common/robot_model.hpp"
+#include "common/robot/robot_model.hpp"
 
 namespace tether {
 
@@ -105,6 +105,13 @@ class Servo {
   double limit_velocity_uniformly(Eigen::VectorXd& v, int32_t& limiting) const;
   Eigen::VectorXd cartesian_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel);
   Eigen::VectorXd joint_step(double dt, double ramp, joint_command_t& c, int32_t& limiting, double& s_vel);
+  // The stages of a step that need the arm's model (the pure ones are services/servo/servo_stages.hpp).
+  Eigen::VectorXd singularity_stage(const Eigen::VectorXd& dq, double cond, const Eigen::Isometry3d& target, int32_t& limiting,
+                                    joint_command_t& c) const;
+  Eigen::VectorXd probe_out_of_singularity(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, double cond,
+                                           const Eigen::Isometry3d& target, double dt, double ramp,
+                                           const Eigen::VectorXd& blocked) const;
+  double collision_stage(const Eigen::VectorXd& dq, joint_command_t& c, int32_t& limiting) const;
 
   const RobotModel& model_;
   const CollisionChecker* collision_;

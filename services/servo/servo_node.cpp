@@ -4,34 +4,36 @@
 #include <set>
 
 #include "common/channels.hpp"
-#include "sim/follower/follower.hpp"
-#include "sim/follower/scene_obstacles.hpp"
+#include "common/robot/robot_description.hpp"
 
 namespace tether {
 ServoNodeOptions ServoNodeOptions::from(Config& cfg, const std::string& base_dir) {
   ServoNodeOptions o;
-  o.robot_config = resolve_path(cfg.get_string("servo.robot", ""), base_dir);
-  o.scene = resolve_path(cfg.get_string("servo.scene", ""), base_dir);
-  o.self_collision = cfg.get_bool("servo.self_collision", o.self_collision);
+  o.robot_config = resolve_path(
+      cfg.get_string(
+          {"servo.robot", "path", "the robot TOML; \"\" = the shipped robot `--robot` names (`sim/models/<robot>/<robot>.toml`)"},
+          ""),
+      base_dir);
+  o.scene = resolve_path(cfg.get_string({"servo.scene", "path",
+                                         "MJCF scene whose static geoms are obstacles; \"\" = the shipped scene of `--robot` "
+                                         "(`sim/scenes/pick_place_<robot>.xml`)"},
+                                        ""),
+                         base_dir);
+  o.self_collision =
+      cfg.get_bool({"servo.self_collision", "", "check the robot's own link pairs as well as the scene"}, o.self_collision);
   o.servo = ServoConfig::from(cfg);
   return o;
 }
 
-ServoNode::ServoNode(ServoNodeOptions options) : options_(std::move(options)) {
+ServoNode::ServoNode(ServoNodeOptions options, const ObstacleReader& read_obstacles) : options_(std::move(options)) {
   const RobotDescription robot = RobotDescription::load(options_.robot_config);
   model_ = std::make_unique<RobotModel>(RobotModel::load_urdf_file(robot.urdf, {robot.base_link, robot.tip_link}));
   std::vector<Obstacle> obstacles;
   if (!options_.scene.empty()) {
-    char err[1000] = "";
-    mjModel* m = mj_loadXML(options_.scene.c_str(), nullptr, err, sizeof err);
-    if (!m) throw std::runtime_error(options_.scene + ": " + err);
-    mjData* d = mj_makeData(m);
-    mj_forward(m, d);
+    if (!read_obstacles) throw std::runtime_error(options_.scene + ": no reader for scene files was given to the servo");
     std::set<std::string> robot_bodies(model_->segment_links().begin(), model_->segment_links().end());
     robot_bodies.insert(model_->base_link());
-    obstacles = static_obstacles(m, d, robot.base_link, robot_bodies);
-    mj_deleteData(d);
-    mj_deleteModel(m);
+    obstacles = read_obstacles(options_.scene, robot.base_link, robot_bodies);
   }
   if (options_.self_collision || !obstacles.empty()) collision_ = std::make_unique<CollisionChecker>(*model_, obstacles);
 }

@@ -1,14 +1,25 @@
 #pragma once
 // tether-servo on the bus: TETHER_TARGET, TETHER_STATE, TETHER_AUTHORITY and every
 // TETHER_COMMAND heard in; TETHER_COMMAND at its rate out (HOLD on shutdown). The robot model and
-// the scene's obstacles come from files, so nothing is specific to one arm.
+// the scene's obstacles come from files, so nothing is specific to one arm. The servo does not
+// know how a scene file is read: its obstacles come through an ObstacleReader (the MuJoCo one is
+// sim/follower/scene_obstacles.hpp's read_scene_obstacles), so the servo links no simulator.
+#include <functional>
 #include <memory>
+#include <set>
+#include <string>
+#include <vector>
 
-#include "common/collision_checker.hpp"
+#include "common/robot/collision_checker.hpp"
 #include "common/node.hpp"
 #include "services/servo/servo.hpp"
 
 namespace tether {
+
+// The static obstacles of a scene file, in the frame of body `base_body`, leaving out the robot's
+// own bodies. Throws with a one-line reason.
+using ObstacleReader = std::function<std::vector<Obstacle>(const std::string& scene, const std::string& base_body,
+                                                           const std::set<std::string>& robot_bodies)>;
 
 struct ServoNodeOptions {
   std::string robot_config;  // sim/models/<robot>/<robot>.toml
@@ -20,7 +31,8 @@ struct ServoNodeOptions {
 
 class ServoNode final : public Node {
  public:
-  explicit ServoNode(ServoNodeOptions options);
+  // read_obstacles may be empty when options.scene is (no scene collision).
+  ServoNode(ServoNodeOptions options, const ObstacleReader& read_obstacles);
   ~ServoNode() override;
   std::string service_name() const override { return "servo"; }
   void setup(NodeContext& ctx) override;

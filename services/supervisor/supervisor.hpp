@@ -18,7 +18,7 @@
 #include <tether/all_types.hpp>
 
 #include "common/clock.hpp"
-#include "common/validate.hpp"  // process_state_name
+#include "common/wire_names.hpp"
 #include "services/supervisor/deploy_file.hpp"
 
 namespace tether {

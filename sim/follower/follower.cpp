@@ -10,7 +10,7 @@
 #include "common/channels.hpp"
 #include "common/frames.hpp"
 #include "common/random.hpp"
-#include "common/robot_model.hpp"
+#include "common/robot/robot_model.hpp"
 
 namespace tether {
 namespace {
@@ -37,21 +37,39 @@ Eigen::Isometry3d body_pose(const mjData* d, int body) {
 
 FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
   FollowerConfig c;
-  c.robot_config = resolve_path(cfg.get_string("follower.robot", c.robot_config), base_dir);
-  c.scene = resolve_path(cfg.get_string("follower.scene", c.scene), base_dir);
-  c.physics_rate_hz = cfg.get_double("follower.physics_rate_hz", c.physics_rate_hz, 100, 20000);
-  c.command_rate_hz = cfg.get_double("follower.command_rate_hz", c.command_rate_hz, 1, 10000);
-  c.stale_timeout_s = cfg.get_double("follower.stale_timeout_s", c.stale_timeout_s, 0, 10);
-  c.authority_timeout_s = cfg.get_double("follower.authority_timeout_s", c.authority_timeout_s, 0.005, 10);
-  c.max_speed_factor = cfg.get_double("follower.max_speed_factor", c.max_speed_factor, 0.1, 10);
-  c.gravity_compensation = cfg.get_bool("follower.gravity_compensation", c.gravity_compensation);
-  c.cube_x_min_m = cfg.get_double("follower.cube_x_min_m", c.cube_x_min_m);
-  c.cube_x_max_m = cfg.get_double("follower.cube_x_max_m", c.cube_x_max_m);
-  c.cube_y_min_m = cfg.get_double("follower.cube_y_min_m", c.cube_y_min_m);
-  c.cube_y_max_m = cfg.get_double("follower.cube_y_max_m", c.cube_y_max_m);
-  c.cube_yaw_max_rad = cfg.get_double("follower.cube_yaw_max_rad", c.cube_yaw_max_rad, 0, M_PI);
-  c.success_hold_s = cfg.get_double("follower.success_hold_s", c.success_hold_s, 0, 60);
-  c.rest_speed_m_s = cfg.get_double("follower.rest_speed_m_s", c.rest_speed_m_s, 0, 10);
+  c.robot_config = resolve_path(
+      cfg.get_string(
+          {"follower.robot", "path", "the robot TOML, relative to the config file; \"\" = the shipped robot `--robot` names"},
+          c.robot_config),
+      base_dir);
+  c.scene = resolve_path(
+      cfg.get_string({"follower.scene", "path", "MJCF scene including the robot; \"\" = the shipped scene of `--robot`"},
+                     c.scene),
+      base_dir);
+  c.physics_rate_hz = cfg.get_double({"follower.physics_rate_hz", "Hz", "MuJoCo steps"}, c.physics_rate_hz, 100, 20000);
+  c.command_rate_hz = cfg.get_double({"follower.command_rate_hz", "Hz", "nominal command rate (sets the stale default)"},
+                                     c.command_rate_hz, 1, 10000);
+  c.stale_timeout_s =
+      cfg.get_double({"follower.stale_timeout_s", "s", "no fresh command for this long: hold (0 = 3 command periods)"},
+                     c.stale_timeout_s, 0, 10);
+  c.authority_timeout_s = cfg.get_double({"follower.authority_timeout_s", "s",
+                                          "position commands need ACTIVE/DEGRADED heard this recently (and an authority or lease "
+                                          "message's stamp must be this close to now)"},
+                                         c.authority_timeout_s, 0.005, 10);
+  c.max_speed_factor = cfg.get_double(
+      {"follower.max_speed_factor", "", "the control target moves at most this × the URDF velocity limit per physics step"},
+      c.max_speed_factor, 0.1, 10);
+  c.gravity_compensation =
+      cfg.get_bool({"follower.gravity_compensation", "", "arm joints get MuJoCo's bias forces"}, c.gravity_compensation);
+  c.cube_x_min_m = cfg.get_double({"follower.cube_x_min_m", "m", "cube start region (base frame)"}, c.cube_x_min_m);
+  c.cube_x_max_m = cfg.get_double({"follower.cube_x_max_m", "m", "cube start region (base frame)"}, c.cube_x_max_m);
+  c.cube_y_min_m = cfg.get_double({"follower.cube_y_min_m", "m", "cube start region (base frame)"}, c.cube_y_min_m);
+  c.cube_y_max_m = cfg.get_double({"follower.cube_y_max_m", "m", "cube start region (base frame)"}, c.cube_y_max_m);
+  c.cube_yaw_max_rad =
+      cfg.get_double({"follower.cube_yaw_max_rad", "rad", "yaw drawn from [−max, max]"}, c.cube_yaw_max_rad, 0, M_PI);
+  c.success_hold_s =
+      cfg.get_double({"follower.success_hold_s", "s", "cube at rest in the goal this long = success"}, c.success_hold_s, 0, 60);
+  c.rest_speed_m_s = cfg.get_double({"follower.rest_speed_m_s", "m/s", "\"at rest\""}, c.rest_speed_m_s, 0, 10);
   if (c.cube_x_min_m > c.cube_x_max_m || c.cube_y_min_m > c.cube_y_max_m)
     throw ConfigError(cfg.source() + ": follower cube region has min > max");
   return c;
@@ -59,24 +77,6 @@ FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
 
 Micros FollowerConfig::stale_timeout_us() const {
   return stale_timeout_s > 0 ? from_seconds(stale_timeout_s) : 3 * period_from_rate_hz(command_rate_hz);
-}
-
-RobotDescription RobotDescription::load(const std::string& toml_path) {
-  Config cfg = Config::load_file(toml_path);
-  const std::string dir = std::filesystem::path(toml_path).parent_path().string();
-  RobotDescription r;
-  r.name = cfg.get_string("robot.name", "");
-  r.urdf = resolve_path(cfg.get_string("robot.urdf", ""), dir);
-  r.mjcf = resolve_path(cfg.get_string("robot.mjcf", ""), dir);
-  r.base_link = cfg.get_string("robot.base_link", "base_link");
-  r.tip_link = cfg.get_string("robot.tip_link", "tcp");
-  r.gripper_joint = cfg.get_string("robot.gripper_joint", "");
-  r.gripper_actuator = cfg.get_string("robot.gripper_actuator", "");
-  r.gripper_travel_m = cfg.get_double("robot.gripper_travel_m", 0.04, 1e-4, 1.0);
-  r.home = cfg.get_doubles("robot.home", {});
-  cfg.finish();
-  if (r.name.empty() || r.urdf.empty()) throw ConfigError(toml_path + ": robot.name and robot.urdf are required");
-  return r;
 }
 
 MujocoFollower::MujocoFollower(const FollowerConfig& config)

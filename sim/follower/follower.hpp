@@ -13,6 +13,7 @@
 #include <tether/task_state_t.hpp>
 
 #include "common/config.hpp"
+#include "common/robot/robot_description.hpp"
 #include "sim/follower/command_gate.hpp"
 
 namespace tether {
@@ -42,13 +43,6 @@ struct FollowerConfig {
   static FollowerConfig from(Config& cfg, const std::string& base_dir);
   Micros stale_timeout_us() const;
   Micros authority_timeout_us() const { return from_seconds(authority_timeout_s); }
-};
-
-struct RobotDescription {
-  std::string name, urdf, mjcf, base_link, tip_link, gripper_joint, gripper_actuator;
-  double gripper_travel_m = 0.04;
-  std::vector<double> home;
-  static RobotDescription load(const std::string& toml_path);  // paths made absolute
 };
 
 class MujocoFollower {

@@ -66,4 +66,24 @@ std::vector<Obstacle> static_obstacles(const mjModel* m, const mjData* d, const 
   return out;
 }
 
+std::vector<Obstacle> read_scene_obstacles(const std::string& scene_path, const std::string& base_body,
+                                           const std::set<std::string>& robot_bodies) {
+  char err[1000] = "";
+  mjModel* m = mj_loadXML(scene_path.c_str(), nullptr, err, sizeof err);
+  if (!m) throw std::runtime_error(scene_path + ": " + err);
+  mjData* d = mj_makeData(m);
+  mj_forward(m, d);
+  std::vector<Obstacle> obstacles;
+  try {
+    obstacles = static_obstacles(m, d, base_body, robot_bodies);
+  } catch (...) {
+    mj_deleteData(d);
+    mj_deleteModel(m);
+    throw;
+  }
+  mj_deleteData(d);
+  mj_deleteModel(m);
+  return obstacles;
+}
+
 }  // namespace tether

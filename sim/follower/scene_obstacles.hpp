@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "common/collision_checker.hpp"
+#include "common/robot/collision_checker.hpp"
 
 namespace tether {
 
@@ -15,5 +15,9 @@ namespace tether {
 // mj_forward (or mj_kinematics) run. Throws on a geom type FCL shapes do not cover here (mesh).
 std::vector<Obstacle> static_obstacles(const mjModel* m, const mjData* d, const std::string& base_body,
                                        const std::set<std::string>& robot_bodies);
+
+// The same from an MJCF file (loaded, forwarded, read, freed): the servo's ObstacleReader.
+std::vector<Obstacle> read_scene_obstacles(const std::string& scene_path, const std::string& base_body,
+                                           const std::set<std::string>& robot_bodies);
 
 }  // namespace tether

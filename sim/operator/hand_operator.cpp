@@ -18,19 +18,27 @@ Eigen::Isometry3d HandOperatorConfig::default_device_from_palm() {
 
 HandOperatorConfig HandOperatorConfig::from(Config& cfg, const std::string& base_dir) {
   HandOperatorConfig c;
-  const std::string size = cfg.get_choice("device_sim.hand.size", "medium", {"small", "medium", "large"});
+  const std::string size =
+      cfg.get_choice({"device_sim.hand.size", "", "the simulated human hand's size"}, "medium", {"small", "medium", "large"});
   c.size = size == "small" ? HumanHandSize::small() : size == "large" ? HumanHandSize::large() : HumanHandSize::medium();
-  c.motion.sequence = cfg.get_strings("device_sim.hand.sequence", c.motion.sequence);
-  c.motion.move_s = cfg.get_double("device_sim.hand.move_s", c.motion.move_s, 0.05, 30);
-  c.motion.hold_s = cfg.get_double("device_sim.hand.hold_s", c.motion.hold_s, 0, 30);
-  c.noise_m = cfg.get_double("device_sim.hand.noise_mm", c.noise_m * 1e3, 0, 20) * 1e-3;
-  c.form = cfg.get_choice("device_sim.hand.form", c.form, {"optical", "glove"});
-  const std::string glove = cfg.get_string("device_sim.hand.glove_calibration", "");
+  c.motion.sequence = cfg.get_strings(
+      {"device_sim.hand.sequence", "", "the poses the hand goes through, in order (names from `sim/operator/hand_poses.cpp`)"},
+      c.motion.sequence);
+  c.motion.move_s = cfg.get_double({"device_sim.hand.move_s", "s", "time between two poses"}, c.motion.move_s, 0.05, 30);
+  c.motion.hold_s = cfg.get_double({"device_sim.hand.hold_s", "s", "time each pose is held"}, c.motion.hold_s, 0, 30);
+  c.noise_m =
+      cfg.get_double({"device_sim.hand.noise_mm", "mm", "keypoint noise per sample (std)"}, c.noise_m * 1e3, 0, 20) * 1e-3;
+  c.form = cfg.get_choice({"device_sim.hand.form", "", "`optical`: keypoints; `glove`: raw sensors through a glove calibration"},
+                          c.form, {"optical", "glove"});
+  const std::string glove = cfg.get_string(
+      {"device_sim.hand.glove_calibration", "path", "the glove user's calibration (`deploy/hand/`), for `form = \"glove\"`"}, "");
   c.glove_calibration = glove.empty() ? "" : resolve_path(glove, base_dir);
   if (c.form == "glove" && c.glove_calibration.empty())
     throw ConfigError(cfg.source() + ": device_sim.hand.form = \"glove\" needs device_sim.hand.glove_calibration");
-  c.device_id = cfg.get_string("device_sim.hand.device_id", c.device_id);
-  for (const std::string& f : cfg.get_strings("device_sim.hand.occluded_fingers", {})) {
+  c.device_id = cfg.get_string({"device_sim.hand.device_id", "", "the samples' device id"}, c.device_id);
+  for (const std::string& f : cfg.get_strings({"device_sim.hand.occluded_fingers", "",
+                                               "fingers whose points are occluded between `occlude_start_s` and its duration"},
+                                              {})) {
     int idx = -1;
     for (int i = 0; i < kHumanFingers; ++i)
       if (f == kHumanFingerNames[i]) idx = i;
@@ -38,11 +46,13 @@ HandOperatorConfig HandOperatorConfig::from(Config& cfg, const std::string& base
       throw ConfigError(cfg.source() + ": device_sim.hand.occluded_fingers: '" + f + "' is not thumb/index/middle/ring/little");
     c.occluded_fingers.push_back(idx);
   }
-  c.occlude_start_s = cfg.get_double("device_sim.hand.occlude_start_s", 0, 0);
-  c.occlude_duration_s = cfg.get_double("device_sim.hand.occlude_duration_s", 0, 0);
-  c.lost_start_s = cfg.get_double("device_sim.hand.lost_start_s", 0, 0);
-  c.lost_duration_s = cfg.get_double("device_sim.hand.lost_duration_s", 0, 0);
-  c.seed = static_cast<uint64_t>(cfg.get_int("device_sim.hand.seed", 1, 0));
+  c.occlude_start_s =
+      cfg.get_double({"device_sim.hand.occlude_start_s", "s", "when the occlusion starts (none while its duration is 0)"}, 0, 0);
+  c.occlude_duration_s = cfg.get_double({"device_sim.hand.occlude_duration_s", "s", "how long the occlusion lasts"}, 0, 0);
+  c.lost_start_s =
+      cfg.get_double({"device_sim.hand.lost_start_s", "s", "when the whole hand is lost (never while its duration is 0)"}, 0, 0);
+  c.lost_duration_s = cfg.get_double({"device_sim.hand.lost_duration_s", "s", "how long it stays lost"}, 0, 0);
+  c.seed = static_cast<uint64_t>(cfg.get_int({"device_sim.hand.seed", "", "the noise stream"}, 1, 0));
   return c;
 }
 

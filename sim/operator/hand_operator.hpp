@@ -16,7 +16,7 @@
 
 #include "common/clock.hpp"
 #include "common/config.hpp"
-#include "common/glove_calibration.hpp"
+#include "common/hand/glove_calibration.hpp"
 #include "sim/operator/hand_poses.hpp"
 #include <tether/authority_t.hpp>
 #include <tether/device_sample_t.hpp>

@@ -1,6 +1,6 @@
 #pragma once
 // Synthetic human hand motion for tests, benches and demos, from the human hand model
-// (common/human_hand): a static pose suite (open, fist, pinch, tripod, point, lateral), smooth
+// (common/hand/human_hand): a static pose suite (open, fist, pinch, tripod, point, lateral), smooth
 // minimum-jerk transitions through it, and the tracker's imperfections (keypoint noise,
 // occluded fingers, a lost hand). The pinch poses are solved per hand size: the thumb's four
 // angles are found (NLopt BOBYQA) that put its tip on the pinching fingertips, so a small and
@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "common/human_hand.hpp"
+#include "common/hand/human_hand.hpp"
 
 namespace tether {
 

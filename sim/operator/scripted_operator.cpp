@@ -35,19 +35,31 @@ Eigen::Isometry3d OperatorConfig::default_base_from_device() {
 OperatorConfig OperatorConfig::from(Config& cfg) {
   OperatorConfig c;
   // Where the person really stands, off the default stance: what a calibration must find.
-  const double yaw = cfg.get_double("operator.stance_yaw_deg", 0, -180, 180) * M_PI / 180;
-  const auto off = cfg.get_doubles("operator.stance_offset_m", {0, 0, 0}, 3);
+  const double yaw = cfg.get_double({"operator.stance_yaw_deg", "deg",
+                                     "where the person really stands, off the default stance (what a calibration must find)"},
+                                    0, -180, 180) *
+                     M_PI / 180;
+  const auto off = cfg.get_doubles(
+      {"operator.stance_offset_m", "m", "where the person really stands, off the default stance (what a calibration must find)"},
+      {0, 0, 0}, 3);
   c.base_from_device.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() * c.base_from_device.linear();
   c.base_from_device.translation() += Eigen::Vector3d(off[0], off[1], off[2]);
-  c.reaction_delay_s = cfg.get_double("operator.reaction_delay_s", c.reaction_delay_s, 0, 2);
-  c.gain = cfg.get_double("operator.gain", c.gain, 0.1, 50);
-  c.max_hand_speed_m_s = cfg.get_double("operator.max_hand_speed_m_s", c.max_hand_speed_m_s, 0.01, 5);
-  c.tremor_m = cfg.get_double("operator.tremor_m", c.tremor_m, 0, 0.05);
-  c.comfort_radius_m = cfg.get_double("operator.comfort_radius_m", c.comfort_radius_m, 0.05, 2);
-  c.position_tolerance_m = cfg.get_double("operator.position_tolerance_m", c.position_tolerance_m, 0.0005, 0.1);
-  c.auto_ack = cfg.get_bool("operator.auto_ack", c.auto_ack);
-  c.failure = cfg.get_choice("operator.failure", c.failure, {"none", "miss_grasp", "drop", "abort"});
-  c.seed = static_cast<uint64_t>(cfg.get_int("operator.seed", 1, 0));
+  c.reaction_delay_s =
+      cfg.get_double({"operator.reaction_delay_s", "s", "what the operator sees is this old"}, c.reaction_delay_s, 0, 2);
+  c.gain = cfg.get_double({"operator.gain", "1/s", "hand speed per metre of TCP error"}, c.gain, 0.1, 50);
+  c.max_hand_speed_m_s =
+      cfg.get_double({"operator.max_hand_speed_m_s", "m/s", "the simulated hand's top speed"}, c.max_hand_speed_m_s, 0.01, 5);
+  c.tremor_m = cfg.get_double({"operator.tremor_m", "m", "hand tremor (low-passed)"}, c.tremor_m, 0, 0.05);
+  c.comfort_radius_m = cfg.get_double({"operator.comfort_radius_m", "m", "reach before the operator re-clutches (recentre)"},
+                                      c.comfort_radius_m, 0.05, 2);
+  c.position_tolerance_m =
+      cfg.get_double({"operator.position_tolerance_m", "m", "\"there\" for a waypoint"}, c.position_tolerance_m, 0.0005, 0.1);
+  c.auto_ack =
+      cfg.get_bool({"operator.auto_ack", "", "false: the operator never acknowledges; a fault drill sends the ACKs"}, c.auto_ack);
+  c.failure = cfg.get_choice({"operator.failure", "", "`miss_grasp`, `drop` (label `slip`), `abort`"}, c.failure,
+                             {"none", "miss_grasp", "drop", "abort"});
+  c.seed = static_cast<uint64_t>(
+      cfg.get_int({"operator.seed", "", "the scripted operator's seed until an episode reset seeds it"}, 1, 0));
   return c;
 }
 

@@ -8,8 +8,8 @@
 #include <fstream>
 #include <random>
 
-#include "common/hand_model.hpp"
-#include "common/human_hand.hpp"
+#include "common/hand/hand_model.hpp"
+#include "common/hand/human_hand.hpp"
 #include "sim/operator/hand_poses.hpp"
 
 using namespace tether;

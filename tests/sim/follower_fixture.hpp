@@ -5,7 +5,7 @@
 
 #include <functional>
 
-#include "common/robot_model.hpp"
+#include "common/robot/robot_model.hpp"
 #include "sim/follower/follower.hpp"
 
 namespace tether::testing {

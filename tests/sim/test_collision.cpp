@@ -5,7 +5,7 @@
 #include <map>
 #include <set>
 
-#include "common/collision_checker.hpp"
+#include "common/robot/collision_checker.hpp"
 #include "sim/follower/scene_obstacles.hpp"
 #include "tests/sim/follower_fixture.hpp"
 #include "tests/support/pingpong.hpp"

@@ -11,7 +11,7 @@
 
 #include <map>
 
-#include "common/robot_model.hpp"
+#include "common/robot/robot_model.hpp"
 #include "tests/support/pingpong.hpp"  // splitmix64
 
 using namespace tether;

@@ -110,3 +110,47 @@ TEST(Config, InfAndNanAreRefusedInNumbersAndArrays) {
   EXPECT_NE(g.find("mapper.toml:4"), std::string::npos) << g;
   EXPECT_NE(g.find("finite"), std::string::npos) << g;
 }
+
+// The one declaration of a parameter: what --print-config and the docs' tables are made of.
+TEST(ConfigDeclarations, EachReadDeclaresKeyKindDefaultRangeUnitAndMeaningOnce) {
+  Config c = Config::from_string("[servo]\nrate_hz = 250\n");
+  EXPECT_EQ(c.get_double({"servo.rate_hz", "Hz", "command rate"}, 500, 10, 5000), 250);
+  c.get_double("servo.gain", 0.05);
+  c.get_int("servo.n", 3, 1);
+  c.get_choice({"servo.mode", "", "how"}, "fast", {"fast", "slow"});
+  c.get_doubles("servo.home", {0, 1.5}, 2);
+  c.get_double("servo.rate_hz", 1);  // read again: still one entry, the first declaration's
+  const auto& d = c.declared();
+  ASSERT_EQ(d.size(), 5u);
+  EXPECT_EQ(d[0].key, "servo.rate_hz");
+  EXPECT_EQ(d[0].default_value, "500") << "the default in the code, not the value in the file";
+  EXPECT_EQ(d[0].range, "[10, 5000]");
+  EXPECT_EQ(d[0].unit, "Hz");
+  EXPECT_EQ(d[0].meaning, "command rate");
+  EXPECT_EQ(d[1].default_value, "0.05") << "the shortest text that reads back as the same double";
+  EXPECT_EQ(d[1].range, "");
+  EXPECT_EQ(d[2].range, "≥ 1");
+  EXPECT_EQ(d[3].kind, "choice");
+  EXPECT_EQ(d[3].range, "fast | slow");
+  EXPECT_EQ(d[4].default_value, "[0, 1.5]");
+  const std::string md = tether::declared_markdown(d);
+  EXPECT_NE(md.find("| `servo.rate_hz` | 500 | [10, 5000] | Hz | command rate |"), std::string::npos) << md;
+  EXPECT_NE(md.find("fast \\| slow"), std::string::npos) << "a | inside a cell is escaped";
+}
+
+TEST(ConfigDeclarations, OnlyTheProgramsConfigPrintsAtFinishUnderPrintConfig) {
+  Config other = Config::from_string("");
+  other.get_double("robot.gripper_travel_m", 0.04);
+  Config program = Config::from_string("");
+  program.mark_program_config();
+  program.get_double({"servo.rate_hz", "Hz", "command rate"}, 500);
+  EXPECT_NO_THROW(program.finish()) << "without --print-config, finish() only checks";
+  tether::request_config_print();
+  EXPECT_NO_THROW(other.finish()) << "a robot file read on the way is not the program's config";
+  testing::internal::CaptureStdout();
+  EXPECT_THROW(program.finish(), tether::ConfigPrinted);
+  const std::string out = testing::internal::GetCapturedStdout();
+  EXPECT_NE(out.find("`servo.rate_hz`"), std::string::npos) << out;
+  EXPECT_EQ(out.find("gripper_travel_m"), std::string::npos) << out;
+  tether::request_config_print(false);
+}

@@ -16,7 +16,7 @@
 #include <random>
 #include <tuple>
 
-#include "common/hand_model.hpp"
+#include "common/hand/hand_model.hpp"
 #include "common/stats.hpp"
 #include "services/retarget/hand_features.hpp"
 #include "services/retarget/retargeter.hpp"

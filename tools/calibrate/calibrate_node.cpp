@@ -15,27 +15,41 @@ CalibrateOptions CalibrateOptions::from(Config& cfg) {
   CalibrateOptions o;
   o.plan = RehearsalPlan::from(cfg);
   auto& r = o.rehearsal;
-  r.capture_window_s = cfg.get_double("calibration.capture_window_s", r.capture_window_s, 0.1, 5);
-  r.still_position_m = cfg.get_double("calibration.still_position_m", r.still_position_m, 0.0001, 0.05);
-  r.still_rotation_rad =
-      cfg.get_double("calibration.still_rotation_deg", r.still_rotation_rad * 180 / M_PI, 0.01, 10) * M_PI / 180;
-  r.repeats = cfg.get_strings("calibration.repeats", r.repeats);
+  r.capture_window_s = cfg.get_double(
+      {"calibration.capture_window_s", "s", "samples before the trigger pull that make a capture"}, r.capture_window_s, 0.1, 5);
+  r.still_position_m = cfg.get_double({"calibration.still_position_m", "m", "drift allowed within a capture window"},
+                                      r.still_position_m, 0.0001, 0.05);
+  r.still_rotation_rad = cfg.get_double({"calibration.still_rotation_deg", "deg", "drift allowed within a capture window"},
+                                        r.still_rotation_rad * 180 / M_PI, 0.01, 10) *
+                         M_PI / 180;
+  r.repeats = cfg.get_strings({"calibration.repeats", "", "the runs"}, r.repeats);
   for (const auto& x : r.repeats)
     if (x != "initial" && x != "recenter" && x != "restart")
       throw ConfigError(cfg.source() + ": calibration.repeats: \"" + x + "\" is not initial, recenter or restart");
   // The mapper's reading of the device: the fit must see what the mapper will see.
-  r.xyzw = cfg.get_choice("mapper.quaternion_order", "wxyz", {"wxyz", "xyzw"}) == "xyzw";
-  r.left_handed = cfg.get_choice("mapper.handedness", "right", {"right", "left"}) == "left";
+  r.xyzw = cfg.get_choice({"mapper.quaternion_order", "", "how the device writes orientations (`xyzw` for OpenXR-style)"}, "wxyz",
+                          {"wxyz", "xyzw"}) == "xyzw";
+  r.left_handed =
+      cfg.get_choice({"mapper.handedness", "", "`left` mirrors the device frame in y"}, "right", {"right", "left"}) == "left";
   auto& t = o.tolerances;
-  t.residual_max_m = cfg.get_double("calibration.residual_max_m", t.residual_max_m, 0.0001, 0.1);
-  t.rotation_error_max_deg = cfg.get_double("calibration.rotation_error_max_deg", t.rotation_error_max_deg, 0.01, 30);
-  t.pivot_max_m = cfg.get_double("calibration.pivot_max_m", t.pivot_max_m, 0.0001, 0.1);
-  t.repeat_position_m = cfg.get_double("calibration.repeat_position_m", t.repeat_position_m, 0.0001, 0.1);
-  t.repeat_rotation_deg = cfg.get_double("calibration.repeat_rotation_deg", t.repeat_rotation_deg, 0.001, 10);
-  o.device_serial = cfg.get_string("calibration.device_serial", o.device_serial);
-  o.operator_profile = cfg.get_string("calibration.operator_profile", o.operator_profile);
-  o.step_test = cfg.get_bool("calibration.step_test", o.step_test);
-  o.step_test_timeout_s = cfg.get_double("calibration.step_test_timeout_s", o.step_test_timeout_s, 1, 600);
+  t.residual_max_m =
+      cfg.get_double({"calibration.residual_max_m", "m", "a capture this far from its reference after the fit refuses"},
+                     t.residual_max_m, 0.0001, 0.1);
+  t.rotation_error_max_deg =
+      cfg.get_double({"calibration.rotation_error_max_deg", "deg", "rotation steps: axis or angle off the prompt"},
+                     t.rotation_error_max_deg, 0.01, 30);
+  t.pivot_max_m = cfg.get_double({"calibration.pivot_max_m", "m", "grip motion during a pure rotation before `tool_offset`"},
+                                 t.pivot_max_m, 0.0001, 0.1);
+  t.repeat_position_m =
+      cfg.get_double({"calibration.repeat_position_m", "m", "repeats must agree at the mark"}, t.repeat_position_m, 0.0001, 0.1);
+  t.repeat_rotation_deg = cfg.get_double({"calibration.repeat_rotation_deg", "deg", "repeats must agree at the mark"},
+                                         t.repeat_rotation_deg, 0.001, 10);
+  o.device_serial = cfg.get_string({"calibration.device_serial", "", "the device's serial in the record (\"\" = its device id)"},
+                                   o.device_serial);
+  o.operator_profile = cfg.get_string({"calibration.operator_profile", "", "for the record"}, o.operator_profile);
+  o.step_test = cfg.get_bool({"calibration.step_test", "", "the dynamic step test after the record"}, o.step_test);
+  o.step_test_timeout_s = cfg.get_double({"calibration.step_test_timeout_s", "s", "the dynamic step test after the record"},
+                                         o.step_test_timeout_s, 1, 600);
   return o;
 }
 

@@ -42,16 +42,22 @@ RehearsalPlan RehearsalPlan::standard(double translation_m, double rotation_rad)
 
 RehearsalPlan RehearsalPlan::from(Config& cfg) {
   const RehearsalPlan d;
-  RehearsalPlan p = standard(cfg.get_double("calibration.translation_m", d.translation_m, 0.02, 0.5),
-                             cfg.get_double("calibration.rotation_deg", d.rotation_rad * 180 / M_PI, 5, 90) * M_PI / 180);
-  const auto m = cfg.get_doubles("calibration.mark_m", {d.mark_in_base.x(), d.mark_in_base.y(), d.mark_in_base.z()}, 3);
+  RehearsalPlan p =
+      standard(cfg.get_double({"calibration.translation_m", "m", "the steps"}, d.translation_m, 0.02, 0.5),
+               cfg.get_double({"calibration.rotation_deg", "deg", "the steps"}, d.rotation_rad * 180 / M_PI, 5, 90) * M_PI / 180);
+  const auto m = cfg.get_doubles({"calibration.mark_m", "m", "the calibration mark (base frame)"},
+                                 {d.mark_in_base.x(), d.mark_in_base.y(), d.mark_in_base.z()}, 3);
   p.mark_in_base = Eigen::Vector3d(m[0], m[1], m[2]);
   const Eigen::Quaterniond nq(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()));
-  const auto q = cfg.get_doubles("calibration.nominal.orientation_wxyz", {nq.w(), nq.x(), nq.y(), nq.z()}, 4);
+  const auto q =
+      cfg.get_doubles({"calibration.nominal.orientation_wxyz", "",
+                       "the nominal mount: device axes in the base (prompts and mistake names only; the fit measures)"},
+                      {nq.w(), nq.x(), nq.y(), nq.z()}, 4);
   if (auto bad = check_quaternion_wxyz(q.data(), "calibration.nominal.orientation_wxyz"))
     throw ConfigError(cfg.source() + ": " + bad->text);
   p.nominal_base_R_device = quaternion_from_wxyz(q.data()).toRotationMatrix();
-  p.mount_revision = cfg.get_string("calibration.mount_revision", "scripted-stance-A");
+  p.mount_revision = cfg.get_string(
+      {"calibration.mount_revision", "", "the rig drawing the nominal mount comes from (in the record)"}, "scripted-stance-A");
   return p;
 }
 

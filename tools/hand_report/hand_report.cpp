@@ -10,7 +10,7 @@
 
 #include "common/channels.hpp"
 #include "common/decode.hpp"
-#include "common/hand_model.hpp"
+#include "common/hand/hand_model.hpp"
 #include "tools/plot/plot.hpp"
 
 #include <opencv2/imgcodecs.hpp>

@@ -4,6 +4,7 @@
 
 #include "common/channels.hpp"
 #include "common/frames.hpp"
+#include "sim/follower/scene_obstacles.hpp"
 #include "common/data_dir.hpp"
 
 namespace tether {
@@ -23,8 +24,9 @@ SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, co
   o.authority = AuthorityConfig::from(cfg);
   if (!cfg.has("authority.required_services")) o.authority.required_services = {"servo", "follower-sim"};
   o.device = DeviceSimOptions::from(cfg, base_dir);
-  o.episode_timeout_s = cfg.get_double("session.episode_timeout_s", o.episode_timeout_s, 1, 3600);
-  o.session_id = cfg.get_string("session.id", o.session_id);
+  o.episode_timeout_s = cfg.get_double({"session.episode_timeout_s", "s", "an episode not done by then ends as `timeout`"},
+                                       o.episode_timeout_s, 1, 3600);
+  o.session_id = cfg.get_string({"session.id", "", "the session id in manifests and on `TETHER_EPISODE`"}, o.session_id);
   o.logger = LoggerOptions::from(cfg);
   return o;
 }
@@ -89,7 +91,7 @@ LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extr
     mapper_ = std::make_unique<MapperNode>(options_.mapper);
     device_ = std::make_unique<DeviceSimNode>(options_.device);
   }
-  servo_ = std::make_unique<ServoNode>(options_.servo);
+  servo_ = std::make_unique<ServoNode>(options_.servo, read_scene_obstacles);
   // Every stage between the device and the servo is required for motion: a restarted mapper
   // revokes and needs a new ACK, as the deploy files have it live.
   auto& required = options_.authority.required_services;
@@ -183,7 +185,7 @@ void LockstepSession::restart_service(const std::string& service) {
   else if (service == "mapper" && mapper_)
     swap_in(mapper_, std::make_unique<MapperNode>(options_.mapper));
   else if (service == "servo")
-    swap_in(servo_, std::make_unique<ServoNode>(options_.servo));
+    swap_in(servo_, std::make_unique<ServoNode>(options_.servo, read_scene_obstacles));
   else if (service == "authority")
     swap_in(authority_, options_.make_authority ? options_.make_authority(options_.authority)
                                                 : std::unique_ptr<Node>(std::make_unique<AuthorityNode>(options_.authority)));

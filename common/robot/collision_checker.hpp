@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "common/robot_model.hpp"
+#include "common/robot/robot_model.hpp"
 
 namespace tether {
 

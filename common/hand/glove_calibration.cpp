@@ -1,4 +1,4 @@
-#include "common/glove_calibration.hpp"
+#include "common/hand/glove_calibration.hpp"
 
 #include <toml++/toml.h>
 

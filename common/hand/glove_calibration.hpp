@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "common/human_hand.hpp"
+#include "common/hand/human_hand.hpp"
 
 namespace tether {
 

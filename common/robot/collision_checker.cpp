@@ -1,4 +1,4 @@
-#include "common/collision_checker.hpp"
+#include "common/robot/collision_checker.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -1,6 +1,6 @@
 #pragma once
-// urdfdom -> KDL conversions shared by the arm model (common/robot_model) and the hand model
-// (common/hand_model). kdl_parser does this in ROS; in Debian it depends on ROS, so Tether
+// urdfdom -> KDL conversions shared by the arm model (common/robot/robot_model) and the hand model
+// (common/hand/hand_model). kdl_parser does this in ROS; in Debian it depends on ROS, so Tether
 // converts itself, the way kdl_parser does.
 #include <Eigen/Geometry>
 #include <kdl/frames.hpp>

@@ -1,4 +1,4 @@
-#include "common/robot_model.hpp"
+#include "common/robot/robot_model.hpp"
 
 #include <cmath>
 
@@ -8,7 +8,7 @@
 #include <kdl/frames.hpp>
 #include <urdf_parser/urdf_parser.h>
 
-#include "common/urdf_kdl.hpp"
+#include "common/robot/urdf_kdl.hpp"
 
 #include <algorithm>
 #include <fstream>

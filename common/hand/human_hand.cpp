@@ -1,4 +1,4 @@
-#include "common/human_hand.hpp"
+#include "common/hand/human_hand.hpp"
 
 #include <algorithm>
 #include <cmath>

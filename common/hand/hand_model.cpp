@@ -1,4 +1,4 @@
-#include "common/hand_model.hpp"
+#include "common/hand/hand_model.hpp"
 
 #include <fcl/geometry/shape/box.h>
 #include <fcl/geometry/shape/capsule.h>
@@ -18,7 +18,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "common/urdf_kdl.hpp"
+#include "common/robot/urdf_kdl.hpp"
 
 namespace tether {
 namespace {

@@ -1,0 +1,25 @@
+#include "common/wire_names.hpp"
+
+#include <tether/process_status_t.hpp>
+
+namespace tether {
+
+const char* process_state_name(int8_t s) {
+  switch (s) {
+    case process_status_t::STATE_STARTING:
+      return "STARTING";
+    case process_status_t::STATE_RUNNING:
+      return "RUNNING";
+    case process_status_t::STATE_EXITED:
+      return "EXITED";
+    case process_status_t::STATE_RESTARTING:
+      return "RESTARTING";
+    case process_status_t::STATE_FAILED:
+      return "FAILED";
+    case process_status_t::STATE_STOPPED:
+      return "STOPPED";
+  }
+  return "?";
+}
+
+}  // namespace tether

@@ -1,0 +1,10 @@
+#pragma once
+// The wire types' enums as words, for logs, status tables and reports.
+#include <cstdint>
+
+namespace tether {
+
+// process_status_t::STATE_* as a word ("RUNNING"); "?" for anything else.
+const char* process_state_name(int8_t state);
+
+}  // namespace tether

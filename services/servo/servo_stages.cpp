@@ -1,0 +1,153 @@
+#include "services/servo/servo_stages.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace tether::servo {
+
+Twist pose_error_twist(const Eigen::Isometry3d& tcp, const Eigen::Isometry3d& target, double linear_gain, double angular_gain,
+                       double max_linear_m_s, double max_angular_rad_s) {
+  Eigen::Vector3d v = linear_gain * (target.translation() - tcp.translation());
+  const Eigen::AngleAxisd err_R(target.linear() * tcp.linear().transpose());
+  Eigen::Vector3d w = angular_gain * err_R.angle() * err_R.axis();
+  if (v.norm() > max_linear_m_s) v *= max_linear_m_s / v.norm();
+  if (w.norm() > max_angular_rad_s) w *= max_angular_rad_s / w.norm();
+  Twist twist;
+  twist << v, w;
+  return twist;
+}
+
+double task_error(const Eigen::Isometry3d& target, const Eigen::Isometry3d& tcp) {
+  return (target.translation() - tcp.translation()).norm() +
+         0.1 * Eigen::AngleAxisd(target.linear() * tcp.linear().transpose()).angle();
+}
+
+double condition_number(const Eigen::VectorXd& s) {
+  return s[s.size() - 1] > 1e-12 ? s[0] / s[s.size() - 1] : 1e12;
+}
+
+Eigen::VectorXd damped_least_squares(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, const Twist& dx, double damping_min,
+                                     double damping_max, double damping_sigma) {
+  const Eigen::VectorXd sig = svd.singularValues();
+  const double smin = sig[sig.size() - 1];
+  double lambda2 = damping_min * damping_min;
+  if (smin < damping_sigma) {
+    const double r = smin / damping_sigma;
+    lambda2 += (1.0 - r * r) * damping_max * damping_max;
+  }
+  Eigen::VectorXd sinv(sig.size());
+  for (int i = 0; i < sig.size(); ++i) sinv[i] = sig[i] / (sig[i] * sig[i] + lambda2);
+  return svd.matrixV() * sinv.asDiagonal() * svd.matrixU().transpose() * dx;
+}
+
+double singularity_scale(double condition, double slow, double halt) {
+  if (condition <= slow) return 1.0;
+  return std::clamp((halt - condition) / (halt - slow), 0.0, 1.0);
+}
+
+Eigen::VectorXd without_uphill_component(const Eigen::VectorXd& dq, const Eigen::VectorXd& grad) {
+  Eigen::VectorXd free = dq;
+  const double g2 = grad.squaredNorm();
+  if (g2 > 0 && std::isfinite(g2) && dq.dot(grad) > 0) free -= (dq.dot(grad) / g2) * grad;
+  return free;
+}
+
+std::vector<Eigen::VectorXd> null_probe_directions(const Eigen::MatrixXd& V, const Eigen::VectorXd& sig, double damping_sigma) {
+  const int last = static_cast<int>(sig.size()) - 1;
+  std::vector<Eigen::VectorXd> dirs;
+  const Eigen::VectorXd v1 = V.col(last);
+  dirs.push_back(v1);
+  dirs.push_back(-v1);
+  if (last >= 1 && sig[last - 1] < damping_sigma) {
+    const Eigen::VectorXd v2 = V.col(last - 1);
+    for (double a : {1.0, -1.0})
+      for (double b : {1.0, -1.0}) dirs.push_back((a * v1 + b * v2).normalized());
+    dirs.push_back(v2);
+    dirs.push_back(-v2);
+  }
+  return dirs;
+}
+
+double limit_velocity_uniformly(Eigen::VectorXd& v, const std::vector<JointLimits>& limits, double velocity_scale) {
+  double s = 1.0;
+  for (int i = 0; i < v.size(); ++i) {
+    const double vmax = limits[static_cast<size_t>(i)].velocity * velocity_scale;
+    if (std::abs(v[i]) > vmax) s = std::min(s, vmax / std::abs(v[i]));
+  }
+  v *= s;
+  return s;
+}
+
+bool cap_joint_velocities(Eigen::VectorXd& v, const std::vector<JointLimits>& limits, double velocity_scale, double& scale) {
+  bool limited = false;
+  for (int i = 0; i < v.size(); ++i) {
+    const double vmax = limits[static_cast<size_t>(i)].velocity * velocity_scale;
+    if (std::abs(v[i]) > vmax) {
+      scale *= vmax / std::abs(v[i]);
+      v *= vmax / std::abs(v[i]);
+      limited = true;
+    }
+  }
+  return limited;
+}
+
+double collision_scale(const std::vector<double>& d_now, const std::vector<double>& d_next, const std::vector<double>& stop_m,
+                       double slow_band_m, size_t& nearest) {
+  double s_col = 1.0;
+  nearest = 0;
+  for (size_t k = 0; k < d_now.size(); ++k) {
+    if (d_now[k] < d_now[nearest]) nearest = k;
+    // Moving away or parallel is free. The epsilon keeps a pair at constant distance (noise in the
+    // last digits) from flickering into "approaching" and throttling every other cycle.
+    if (d_next[k] >= d_now[k] - 1e-7) continue;
+    const double stop = stop_m[k];
+    double s = std::clamp((d_now[k] - stop) / slow_band_m, 0.0, 1.0);
+    if (d_next[k] < stop && d_now[k] > stop) s = std::min(s, (d_now[k] - stop) / (d_now[k] - d_next[k]));
+    s_col = std::min(s_col, s);
+  }
+  return s_col;
+}
+
+double joint_margin_stage(Eigen::VectorXd& dq, const Eigen::VectorXd& q, const std::vector<JointLimits>& limits,
+                          double margin_rad) {
+  double s_jl = 1.0;
+  for (int i = 0; i < dq.size(); ++i) {
+    const auto& lim = limits[static_cast<size_t>(i)];
+    if (lim.continuous || dq[i] == 0.0) continue;
+    const double room = dq[i] > 0 ? lim.upper - q[i] : q[i] - lim.lower;
+    if (room < margin_rad) {
+      const double s = std::max(room, 0.0) / std::max(margin_rad, 1e-12);
+      dq[i] *= s;
+      s_jl = std::min(s_jl, s);
+    }
+    const double next = std::clamp(q[i] + dq[i], lim.lower, lim.upper);
+    dq[i] = next - q[i];
+  }
+  return s_jl;
+}
+
+double limit_acceleration(Eigen::VectorXd& v_out, const Eigen::VectorXd& v_prev, const Eigen::VectorXd& q,
+                          const std::vector<JointLimits>& limits, double max_accel_rad_s2, double dt) {
+  double s_acc = 1.0;
+  if (!(v_out.norm() > v_prev.norm())) return s_acc;  // slowing down and stopping are never delayed
+  const Eigen::VectorXd dv = v_out - v_prev;
+  for (int i = 0; i < v_out.size(); ++i)
+    if (std::abs(dv[i]) > max_accel_rad_s2 * dt) s_acc = std::min(s_acc, max_accel_rad_s2 * dt / std::abs(dv[i]));
+  v_out = v_prev + s_acc * dv;
+  for (int i = 0; i < v_out.size(); ++i) {  // the blend must not step past a limit either
+    const auto& lim = limits[static_cast<size_t>(i)];
+    if (!lim.continuous) v_out[i] = std::clamp(q[i] + v_out[i] * dt, lim.lower, lim.upper) / dt - q[i] / dt;
+  }
+  return s_acc;
+}
+
+void drift_bounded_update(Eigen::VectorXd& q_cmd, const Eigen::VectorXd& dq, const Eigen::VectorXd& q_meas,
+                          const std::vector<JointLimits>& limits, double velocity_scale, double drift_bound_rad, double dt) {
+  for (int i = 0; i < q_cmd.size(); ++i) {
+    const double vmax_step = limits[static_cast<size_t>(i)].velocity * velocity_scale * dt;
+    const double next = std::clamp(q_cmd[i] + dq[i], q_meas[i] - drift_bound_rad, q_meas[i] + drift_bound_rad);
+    q_cmd[i] += std::clamp(next - q_cmd[i], -vmax_step, vmax_step);
+  }
+}
+
+}  // namespace tether::servo
