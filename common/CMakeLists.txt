@@ -9,6 +9,7 @@ add_library(tether_common
   calibration_record.cpp
   frames.cpp
   node.cpp
+  process_spawn.cpp
   runtime.cpp
   stats.cpp
   validate.cpp

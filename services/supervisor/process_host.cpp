@@ -1,5 +1,7 @@
 #include "services/supervisor/process_host.hpp"
 
+#include "common/process_spawn.hpp"
+
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -32,38 +34,15 @@ pid_t ProcessHost::spawn(const ServiceSpec& spec, const std::string& log_path, c
   for (const auto& [k, v] : spec.env) env_strings.push_back(k + "=" + v);
   if (!lcm_url.empty()) env_strings.push_back("TETHER_LCM_URL=" + lcm_url);
   if (!key_file.empty()) env_strings.push_back("TETHER_BUS_KEY=" + key_file);
-  std::vector<char*> envp, argv;
-  for (auto& s : env_strings) envp.push_back(s.data());
-  envp.push_back(nullptr);
   std::vector<std::string> args = spec.args;
   args.insert(args.begin(), spec.command);
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
-  posix_spawn_file_actions_addopen(&fa, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-  posix_spawn_file_actions_adddup2(&fa, 1, 2);
-  // Nothing else of the supervisor's: LCM opens its sockets without CLOEXEC, and a child holding
-  // the supervisor's receive socket would share its queue and any socket filter it sets.
-  posix_spawn_file_actions_addclosefrom_np(&fa, 3);
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  sigset_t none, defaults;
-  sigemptyset(&none);
-  sigemptyset(&defaults);
-  for (int s : {SIGINT, SIGTERM, SIGPIPE, SIGCHLD, SIGHUP}) sigaddset(&defaults, s);
-  posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setsigdefault(&attr, &defaults);
-  posix_spawnattr_setpgroup(&attr, 0);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETPGROUP | POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, spec.command.c_str(), &fa, &attr, argv.data(), envp.data());
-  posix_spawn_file_actions_destroy(&fa);
-  posix_spawnattr_destroy(&attr);
-  if (rc != 0) throw std::runtime_error(spec.command + ": " + std::strerror(rc));
-  return pid;
+  SpawnOptions o;
+  o.log_path = log_path;
+  o.stdin_from_dev_null = true;
+  o.environment = std::move(env_strings);
+  o.own_process_group = true;  // stop and kill reach the service's children too
+  o.default_signals = true;    // the supervisor's own signal handling is not the service's
+  return spawn_process(args, o);
 }
 
 void ProcessHost::signal(pid_t pid, int sig) {

@@ -5,10 +5,15 @@
 #include <spawn.h>
 #include <sys/wait.h>
 
+#include <fcntl.h>
+
 #include <chrono>
+#include <cstdio>
+#include <fstream>
 #include <thread>
 
 #include "common/channels.hpp"
+#include "common/process_spawn.hpp"
 #include "common/runtime.hpp"
 #include "tests/runtime/recorder.hpp"
 #include "tests/support/pingpong.hpp"
@@ -113,4 +118,41 @@ TEST(Processes, SigtermStopsANodeCleanlyWithAStoppingHeartbeat) {
 TEST(Processes, BadFlagsExitNonZeroWithOneLine) {
   const pid_t p = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", "udpm://not-an-address:1"});
   EXPECT_EQ(wait_exit(p, 3000), 2);
+}
+
+// The one spawner (common/process_spawn.hpp) the supervisor, the benchmarks and these tests share.
+TEST(Spawn, AChildGetsItsLogAndEnvironmentAndNoDescriptorOfItsParent) {
+  const std::string dir = ::testing::TempDir();
+  const std::string log = dir + "/spawn.log";
+  std::remove(log.c_str());
+  const int held = ::open("/dev/null", O_RDONLY);  // without CLOEXEC, as LCM opens its sockets
+  ASSERT_GE(held, 3);
+  tether::SpawnOptions o;
+  o.log_path = log;
+  o.environment = std::vector<std::string>{"ONLY=this", "PATH=/usr/bin:/bin"};
+  const std::string script = "echo env=$ONLY home=${HOME:-unset}; [ -e /proc/self/fd/" + std::to_string(held) +
+                             " ] && echo inherited || echo clean; echo oops >&2; exit 7";
+  const pid_t pid = tether::spawn_process({"/bin/sh", "-c", script}, o);
+  EXPECT_EQ(tether::wait_exit(pid, 5000), 7);
+  ::close(held);
+  std::ifstream in(log);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("env=this home=unset"), std::string::npos) << text;
+  EXPECT_NE(text.find("clean"), std::string::npos) << text;
+  EXPECT_NE(text.find("oops"), std::string::npos) << "stderr goes to the log too: " << text;
+}
+
+TEST(Spawn, AMissingBinaryIsRefusedWithItsNameAndAHungOneIsKilledAtTheTimeout) {
+  try {
+    tether::spawn_process({"/nonexistent/tether-nothing"});
+    FAIL() << "a missing binary started";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/tether-nothing"), std::string::npos) << e.what();
+  }
+  const pid_t sleeper = tether::spawn_process({"/bin/sleep", "30"});
+  EXPECT_EQ(tether::wait_exit(sleeper, 100), tether::kTimedOut);
+  EXPECT_EQ(::kill(sleeper, 0), -1) << "killed and reaped";
+  const pid_t stubborn = tether::spawn_process({"/bin/sh", "-c", "trap '' INT; exec sleep 30"});
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(tether::stop_process(stubborn, 200, SIGINT), -SIGKILL);
 }

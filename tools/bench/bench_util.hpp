@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "common/data_dir.hpp"
+#include "common/process_spawn.hpp"
 #include "common/stats.hpp"
 
 extern char** environ;
@@ -49,35 +50,17 @@ inline std::string services_data_dir() {
   return other && *other ? other : data_dir();
 }
 
-// posix_spawn with stdout/stderr to log_path ("" = inherit); throws on failure.
+// A binary with stdout/stderr to log_path ("" = inherited), through the project's one spawner;
+// throws when it cannot start.
 inline pid_t spawn(const std::vector<std::string>& args, const std::string& log_path = "") {
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  if (!log_path.empty()) {
-    posix_spawn_file_actions_addopen(&fa, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_adddup2(&fa, 1, 2);
-  }
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&fa);
-  if (rc != 0) throw std::runtime_error(args[0] + ": cannot start");
-  return pid;
+  SpawnOptions o;
+  o.log_path = log_path;
+  return spawn_process(args, o);
 }
 
 // SIGINT, then SIGKILL after timeout_ms. Returns the exit code (or -signal).
 inline int stop(pid_t pid, int timeout_ms = 5000, int sig = SIGINT) {
-  kill(pid, sig);
-  for (int waited = 0; waited < timeout_ms; waited += 10) {
-    int status = 0;
-    if (waitpid(pid, &status, WNOHANG) == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, nullptr, 0);
-  return -SIGKILL;
+  return stop_process(pid, timeout_ms, sig);
 }
 
 // A latency distribution in microseconds as a table row and JSON (ms).

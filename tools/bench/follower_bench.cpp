@@ -21,6 +21,7 @@
 #include "sim/follower/follower.hpp"
 #include "sim/render/offscreen_renderer.hpp"
 #include "common/data_dir.hpp"
+#include "common/process_spawn.hpp"
 
 extern char** environ;
 using Clock = std::chrono::steady_clock;
@@ -47,11 +48,7 @@ double process_cpu_seconds(pid_t pid) {
 double cpu_share(const std::string& bin, bool cameras, double seconds, int port) {
   std::vector<std::string> args = {bin, "--lcm-url", "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0"};
   if (!cameras) args.push_back("--no-cameras");
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t pid;
-  if (posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) throw std::runtime_error("cannot start " + bin);
+  const pid_t pid = tether::spawn_process(args);
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // start-up (model load, EGL) not counted
   const double c0 = process_cpu_seconds(pid);
   const auto t0 = Clock::now();
