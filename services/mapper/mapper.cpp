@@ -159,20 +159,104 @@ void Mapper::project(Eigen::Vector3d& p, const Eigen::Vector3d& step, bool& satu
   if ((p - wanted).norm() > 0) saturated = true;
 }
 
-std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) {
-  // A rate device (SpaceMouse, joystick) has a twist and no pose: the same clutch, scaling,
-  // envelopes and limits, but the increments are the twist integrated over the sample interval.
-  const bool rate = !s.pose_valid && s.twist_valid;
-  if (!have_state_ || (!s.pose_valid && !rate)) return std::nullopt;
-  // The filter runs on the device's clock: the sample interval is what the device measured, not
-  // when the bus delivered it (arrival jitter is not motion; and a replayed log filters the same).
-  // A stamp that did not advance falls back to the arrival interval.
+// The sample interval on the device's clock: what the device measured, not when the bus delivered
+// it (arrival jitter is not motion; and a replayed log filters the same). A stamp that did not
+// advance falls back to the arrival interval.
+double Mapper::sample_interval_s(const device_sample_t& s, Micros now) {
   const Micros stamp = s.trace.utime_device;
   const double dt = last_device_us_ > 0 && stamp > last_device_us_ ? to_seconds(stamp - last_device_us_)
                     : last_us_ > 0                                 ? to_seconds(now - last_us_)
                                                                    : 0.0;
   last_device_us_ = stamp;
   last_us_ = now;
+  return dt;
+}
+
+// A pose device's increment since the last sample: the filtered motion moves the target, the raw
+// motion moves the raw target (both in the base frame; translation scaled, rotation not yet).
+Mapper::Increment Mapper::pose_increment(const Eigen::Isometry3d& raw, const Eigen::Isometry3d& filtered, double st) const {
+  Increment inc;
+  inc.step = st * (filtered.translation() - prev_filtered_.translation());
+  inc.turn = filtered.linear() * prev_filtered_.linear().transpose();
+  inc.raw_step = st * (raw.translation() - prev_raw_.translation());
+  inc.raw_turn = raw.linear() * prev_raw_.linear().transpose();
+  return inc;
+}
+
+// A rate device's increment (SpaceMouse, joystick): its twist integrated over the sample interval
+// (at most rate_max_dt_s, so a late sample never integrates a jump), in the base frame.
+Mapper::Increment Mapper::rate_increment(const device_sample_t& s, double dt, double st) const {
+  const double h = std::min(dt, cfg_.rate_max_dt_s);
+  Eigen::Vector3d v(s.twist[0], s.twist[1], s.twist[2]), w(s.twist[3], s.twist[4], s.twist[5]);
+  if (left_handed_) {  // mirror in y: a velocity as a point, an angular velocity as an axial vector
+    v.y() = -v.y();
+    w = Eigen::Vector3d(-w.x(), w.y(), -w.z());
+  }
+  const Eigen::Matrix3d& R = cfg_.base_from_device.linear();
+  Increment inc;
+  inc.raw_step = inc.step = st * (R * v) * h;
+  const Eigen::Vector3d wb = R * w * h;
+  inc.raw_turn = inc.turn =
+      wb.norm() > 0 ? Eigen::AngleAxisd(wb.norm(), wb.normalized()).toRotationMatrix() : Eigen::Matrix3d::Identity();
+  return inc;
+}
+
+// The increment onto the target (projected into the workspace) and the raw target.
+void Mapper::apply_increment(const Increment& inc, double sr) {
+  Eigen::Vector3d p = target_.translation();
+  bool sat = false;
+  project(p, inc.step, sat);
+  target_.translation() = p;
+  intent_ += inc.step;
+  target_.linear() = rotate_scaled(inc.turn, sr, target_.linear());
+  raw_target_.translation() += inc.raw_step;
+  raw_target_.linear() = rotate_scaled(inc.raw_turn, sr, raw_target_.linear());
+  // Orthonormalize against drift from many small rotations.
+  target_.linear() = Eigen::Quaterniond(target_.linear()).normalized().toRotationMatrix();
+  raw_target_.linear() = Eigen::Quaterniond(raw_target_.linear()).normalized().toRotationMatrix();
+  saturation_m_ = (intent_ - target_.translation()).norm();
+  saturated_ = sat || zone_of(intent_) != target_t::ZONE_OPERATING;
+}
+
+// Gripper: follows the trigger only while engaged (the caller's condition); otherwise it holds
+// (never keeps closing on an old trigger). Rate-limited, with a deadband except at the ends.
+void Mapper::follow_trigger(double trigger, double dt) {
+  const double pressed = std::clamp((trigger - cfg_.trigger_open) / (cfg_.trigger_closed - cfg_.trigger_open), 0.0, 1.0);
+  const double want = 1.0 - pressed;
+  if (std::abs(want - gripper_) > cfg_.gripper_deadband || want == 0.0 || want == 1.0) {
+    const double max_step = cfg_.gripper_rate_per_s * dt;
+    gripper_ += std::clamp(want - gripper_, -max_step, max_step);
+  }
+}
+
+target_t Mapper::target_message(const device_sample_t& s, Micros now, bool engaged, bool moving) const {
+  target_t t{};
+  t.seq = 0;  // the node numbers its messages
+  t.trace = s.trace;
+  t.trace.device_seq = s.seq;
+  t.trace.utime_mapped = now;
+  t.base_frame = cfg_.base_frame;
+  t.tcp_target = to_pose(target_);
+  t.tcp_target_raw = to_pose(raw_target_);
+  t.gripper_opening = std::clamp(gripper_, 0.0, 1.0);
+  t.clutch_engaged = engaged;
+  t.mapping_epoch = epoch_;
+  t.calibration_epoch = cfg_.calibration_epoch;
+  t.scale_translation = cfg_.scale_translation * (moving ? authority_scale_ : 0.0);
+  t.scale_rotation = cfg_.scale_rotation * (moving ? authority_scale_ : 0.0);
+  t.zone = zone_of(intent_);
+  t.saturated = saturated_;
+  t.saturation_distance_m = saturation_m_;
+  return t;
+}
+
+// One sample: the interval, the pose path's filter (a rate device has a twist and no pose: the
+// same clutch, scaling, envelopes and limits, with increments from the twist), the clutch and
+// its origin, the increment, the gripper, the message.
+std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) {
+  const bool rate = !s.pose_valid && s.twist_valid;
+  if (!have_state_ || (!s.pose_valid && !rate)) return std::nullopt;
+  const double dt = sample_interval_s(s, now);
   Eigen::Isometry3d raw = Eigen::Isometry3d::Identity(), filtered = Eigen::Isometry3d::Identity();
   if (!rate) {
     raw = device_in_base(s);
@@ -215,75 +299,15 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
   } else if (engaged) {
     const double st = cfg_.scale_translation * authority_scale_;
     const double sr = cfg_.scale_rotation * authority_scale_;
-    Eigen::Vector3d step, raw_step;  // base frame, scaled
-    Eigen::Matrix3d turn, raw_turn;  // base frame, unscaled
-    if (rate) {
-      const double h = std::min(dt, cfg_.rate_max_dt_s);
-      Eigen::Vector3d v(s.twist[0], s.twist[1], s.twist[2]), w(s.twist[3], s.twist[4], s.twist[5]);
-      if (left_handed_) {  // mirror in y: a velocity as a point, an angular velocity as an axial vector
-        v.y() = -v.y();
-        w = Eigen::Vector3d(-w.x(), w.y(), -w.z());
-      }
-      const Eigen::Matrix3d& R = cfg_.base_from_device.linear();
-      raw_step = step = st * (R * v) * h;
-      const Eigen::Vector3d wb = R * w * h;
-      raw_turn = turn =
-          wb.norm() > 0 ? Eigen::AngleAxisd(wb.norm(), wb.normalized()).toRotationMatrix() : Eigen::Matrix3d::Identity();
-    } else {
-      step = st * (filtered.translation() - prev_filtered_.translation());
-      turn = filtered.linear() * prev_filtered_.linear().transpose();
-      raw_step = st * (raw.translation() - prev_raw_.translation());
-      raw_turn = raw.linear() * prev_raw_.linear().transpose();
-    }
-    Eigen::Vector3d p = target_.translation();
-    bool sat = false;
-    project(p, step, sat);
-    target_.translation() = p;
-    intent_ += step;
-    target_.linear() = rotate_scaled(turn, sr, target_.linear());
-    raw_target_.translation() += raw_step;
-    raw_target_.linear() = rotate_scaled(raw_turn, sr, raw_target_.linear());
-    // Orthonormalize against drift from many small rotations.
-    target_.linear() = Eigen::Quaterniond(target_.linear()).normalized().toRotationMatrix();
-    raw_target_.linear() = Eigen::Quaterniond(raw_target_.linear()).normalized().toRotationMatrix();
-    saturation_m_ = (intent_ - target_.translation()).norm();
-    saturated_ = sat || zone_of(intent_) != target_t::ZONE_OPERATING;
+    apply_increment(rate ? rate_increment(s, dt, st) : pose_increment(raw, filtered, st), sr);
   }
   engaged_ = engaged;
   if (!rate) {
     prev_filtered_ = filtered;
     prev_raw_ = raw;
   }
-
-  // Gripper: follows the trigger only while engaged; otherwise it holds (never keeps closing on
-  // an old trigger).
-  if (engaged && dt > 0) {
-    const double pressed = std::clamp((s.trigger - cfg_.trigger_open) / (cfg_.trigger_closed - cfg_.trigger_open), 0.0, 1.0);
-    const double want = 1.0 - pressed;
-    if (std::abs(want - gripper_) > cfg_.gripper_deadband || want == 0.0 || want == 1.0) {
-      const double max_step = cfg_.gripper_rate_per_s * dt;
-      gripper_ += std::clamp(want - gripper_, -max_step, max_step);
-    }
-  }
-
-  target_t t{};
-  t.seq = 0;  // the node numbers its messages
-  t.trace = s.trace;
-  t.trace.device_seq = s.seq;
-  t.trace.utime_mapped = now;
-  t.base_frame = cfg_.base_frame;
-  t.tcp_target = to_pose(target_);
-  t.tcp_target_raw = to_pose(raw_target_);
-  t.gripper_opening = std::clamp(gripper_, 0.0, 1.0);
-  t.clutch_engaged = engaged;
-  t.mapping_epoch = epoch_;
-  t.calibration_epoch = cfg_.calibration_epoch;
-  t.scale_translation = cfg_.scale_translation * (moving ? authority_scale_ : 0.0);
-  t.scale_rotation = cfg_.scale_rotation * (moving ? authority_scale_ : 0.0);
-  t.zone = zone_of(intent_);
-  t.saturated = saturated_;
-  t.saturation_distance_m = saturation_m_;
-  return t;
+  if (engaged && dt > 0) follow_trigger(s.trigger, dt);
+  return target_message(s, now, engaged, moving);
 }
 
 }  // namespace tether

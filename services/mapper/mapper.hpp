@@ -71,6 +71,17 @@ class Mapper {
   int32_t mapping_epoch() const { return epoch_; }
 
  private:
+  // The stages of on_device, in order.
+  struct Increment {
+    Eigen::Vector3d step, raw_step;  // base frame, scaled
+    Eigen::Matrix3d turn, raw_turn;  // base frame, unscaled
+  };
+  double sample_interval_s(const device_sample_t& s, Micros now);
+  Increment pose_increment(const Eigen::Isometry3d& raw, const Eigen::Isometry3d& filtered, double st) const;
+  Increment rate_increment(const device_sample_t& s, double dt, double st) const;
+  void apply_increment(const Increment& inc, double sr);
+  void follow_trigger(double trigger, double dt);
+  target_t target_message(const device_sample_t& s, Micros now, bool engaged, bool moving) const;
   void project(Eigen::Vector3d& p, const Eigen::Vector3d& step, bool& saturated) const;
   int8_t zone_of(const Eigen::Vector3d& p) const;
 
