@@ -23,9 +23,8 @@ file(CHMOD ${TETHER_TEST_BUS_KEY} PERMISSIONS OWNER_READ OWNER_WRITE)
 function(tether_gtest name label)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE tether_common GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE
-    TETHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    TETHER_PINGPONG_BIN="$<TARGET_FILE:tether-test-pingpong>")
+  # Paths are found at run time (support/paths.hpp), not compiled in: a clone elsewhere reuses the objects.
+  target_compile_options(${name} PRIVATE -include ${CMAKE_CURRENT_SOURCE_DIR}/support/paths.hpp)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120 LABELS ${label}
                        ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
 endfunction()
@@ -53,10 +52,8 @@ add_test(NAME sim.robot_files_are_generated_and_current
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/sim/models/generate_robots.py --check)
 tether_gtest(test_render unit sim/test_render.cpp)
 target_link_libraries(test_render PRIVATE tether_follower tether_render)
-target_compile_definitions(test_render PRIVATE TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 tether_gtest(test_follower_node process sim/test_follower_node.cpp)
 target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
-target_compile_definitions(test_follower_node PRIVATE TETHER_FOLLOWER_SIM_BIN="$<TARGET_FILE:tether-follower-sim>")
 add_dependencies(test_follower_node tether-follower-sim)
 tether_gtest(test_services unit services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
              services/test_feedback.cpp services/test_device_sim.cpp services/test_logger.cpp services/test_servo_node.cpp
@@ -76,7 +73,6 @@ set_tests_properties(e2e.process_session_places_the_cube PROPERTIES TIMEOUT 150
                      ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "episodes: 1/1 succeeded")
 
 tether_gtest(test_logger_process process services/test_logger_process.cpp)
-target_compile_definitions(test_logger_process PRIVATE TETHER_LOGGER_BIN="$<TARGET_FILE:tether-logger>")
 add_dependencies(test_logger_process tether-logger)
 
 tether_gtest(test_tools unit tools/test_latency.cpp tools/test_audit.cpp tools/test_review.cpp)
@@ -86,8 +82,6 @@ target_link_libraries(test_tools PRIVATE tether_latency tether_plot tether_audit
 tether_gtest(test_supervisor unit supervisor/test_supervisor_core.cpp)
 target_link_libraries(test_supervisor PRIVATE tether_supervisor)
 tether_gtest(test_supervisor_process process supervisor/test_supervisor_process.cpp)
-target_compile_definitions(test_supervisor_process PRIVATE TETHER_SUPERVISOR_BIN="$<TARGET_FILE:tether-supervisor>"
-                           TETHER_BUILD_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(test_supervisor_process tether-supervisor tether-follower-sim tether-authority tether-mapper tether-servo
                  tether-device-sim)
 
@@ -120,8 +114,6 @@ set_tests_properties(fault.impostor_drills_live PROPERTIES TIMEOUT 180 RUN_SERIA
 # Replay tests: lcm-logplayer into live services, against tests/fixtures/replay.
 tether_gtest(test_replay process replay/test_replay.cpp)
 target_link_libraries(test_replay PRIVATE tether_replay)
-target_compile_definitions(test_replay PRIVATE TETHER_AUTHORITY_BIN="$<TARGET_FILE:tether-authority>"
-                           TETHER_MAPPER_BIN="$<TARGET_FILE:tether-mapper>" TETHER_SERVO_BIN="$<TARGET_FILE:tether-servo>")
 add_dependencies(test_replay tether-authority tether-mapper tether-servo)
 
 # The learned-policy cycle (issue 7): features, checkpoints (incl. the ONNX fixture), the policy
@@ -152,7 +144,6 @@ set_tests_properties(calibrate.live_rehearsal_deploy PROPERTIES TIMEOUT 180 PASS
 # Input devices (issue 11): evdev streams through files and pipes, and the gamepad in the loop.
 tether_gtest(test_devices process devices/test_evdev.cpp devices/test_keyboard_device.cpp devices/test_leader.cpp)
 target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer tether_leader)
-target_compile_definitions(test_devices PRIVATE TETHER_DEVICE_EVDEV_BIN="$<TARGET_FILE:tether-device-evdev>")
 add_dependencies(test_devices tether-device-evdev)
 # tether-viewer under Xvfb: playback of the replay fixture, and live driven by a synthetic script.
 add_test(NAME viewer.xvfb_playback_and_live_drive

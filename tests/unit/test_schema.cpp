@@ -25,7 +25,7 @@ bool any_contains(const std::vector<std::string>& v, const std::string& needle) 
 }  // namespace
 
 TEST(FingerprintLock, GeneratedTypesMatchTheCommittedLock) {
-  const auto lock = parse_fingerprint_lock(read_file(TETHER_SOURCE_DIR "/lcmtypes/fingerprints.lock"));
+  const auto lock = parse_fingerprint_lock(read_file(std::string(TETHER_SOURCE_DIR) + "/lcmtypes/fingerprints.lock"));
   const auto errors = check_fingerprint_lock(generated_fingerprints(), lock);
   for (const auto& e : errors) ADD_FAILURE() << e;
   EXPECT_GE(lock.size(), 16u);
