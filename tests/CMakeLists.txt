@@ -174,7 +174,7 @@ add_test(NAME docs.performance_tables_are_current COMMAND /usr/bin/python3 ${PRO
 # An installed tree runs with its sources and build tree hidden (cmake --install, then lockstep).
 add_test(NAME deploy.installed_tree_runs_without_sources
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-set_tests_properties(deploy.installed_tree_runs_without_sources PROPERTIES TIMEOUT 120 PASS_REGULAR_EXPRESSION "install: PASS")
+set_tests_properties(deploy.installed_tree_runs_without_sources PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "install: PASS")
 
 # Every other test (scripts, tools) gets the suite's bus key too, and a label by what it runs:
 # the shipped drills in lockstep; *_live, *deploy* and deploy.* run real processes under the

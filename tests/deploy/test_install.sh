@@ -7,6 +7,8 @@
 #   3. The prefix is moved elsewhere (it is relocatable), and then, in a mount namespace where
 #      the source folder (and the build tree under it) is an empty tmpfs, a lockstep episode and
 #      a lockstep fault drill run from the installed tree and succeed.
+#      Then the main job's deploy file runs from the installed tree under its supervisor (one
+#      episode, no cameras, on a private port): the episode succeeds.
 #   4. A wrong --data-dir is refused with one line and exit 2.
 #   tests/deploy/test_install.sh BUILD_DIR SOURCE_DIR
 set -euo pipefail
@@ -48,10 +50,17 @@ run_hidden "$p/bin/tether-fault" run operator-stop --log-dir "$work/drill" >"$wo
   { tail -5 "$work/drill.log"; fail "lockstep drill from the installed tree"; }
 grep -q "PASS" "$work/drill.log" || { tail -5 "$work/drill.log"; fail "the drill did not pass"; }
 
+# The main job from the installed tree (the key is copied out: the build tree is hidden).
+install -m 600 "${TETHER_BUS_KEY:?the suite sets TETHER_BUS_KEY}" "$work/bus.key"
+run_hidden "$p/bin/tether-supervisor" run "$p/share/tether/deploy/sim-teleop.toml" --key-file "$work/bus.key" \
+  --var episodes=1 --var cameras=--no-cameras --lcm-url "udpm://239.255.76.67:7741?ttl=0" --log-dir "$work/session" \
+  --socket "$work/ctl.sock" --quiet >"$work/session.log" 2>&1 || { tail -5 "$work/session.log"; fail "the main job from the installed tree"; }
+grep -q "episodes: 1/1 succeeded" "$work/session.log" || { tail -5 "$work/session.log"; fail "the main job's episode did not succeed"; }
+
 set +e
 msg=$("$p/bin/tether-lockstep" --data-dir "$work/nowhere" --episodes 1 2>&1)
 rc=$?
 set -e
 [ "$rc" -eq 2 ] || fail "a wrong --data-dir exited $rc, not 2"
 [ "$(printf '%s\n' "$msg" | wc -l)" -eq 1 ] && printf '%s' "$msg" | grep -q "holds no sim/models" || fail "a wrong --data-dir said: $msg"
-echo "install: PASS (an episode and a drill ran from $p with the sources hidden)"
+echo "install: PASS (an episode, a drill and the main job ran from $p with the sources hidden)"
