@@ -24,9 +24,8 @@ int main(int argc, char** argv) {
     tether::FollowerSimOptions o = tether::FollowerSimOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"follower", "follower_sim"});
     cfg.finish();
-    if (o.follower.robot_config.empty())
-      o.follower.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
-    if (o.follower.scene.empty()) o.follower.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
+    if (o.follower.robot_config.empty()) o.follower.robot_config = tether::shipped_robot_config(robot);
+    if (o.follower.scene.empty()) o.follower.scene = tether::shipped_scene(robot);
     if (no_cameras) o.cameras.clear();
     o.render_in_thread = true;  // real time: cameras must never stall the state loop
     tether::FollowerSimNode node(std::move(o));

@@ -20,8 +20,8 @@ int main(int argc, char** argv) {
     tether::ServoNodeOptions o = tether::ServoNodeOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"servo"});
     cfg.finish();
-    if (o.robot_config.empty()) o.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
-    if (o.scene.empty()) o.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
+    if (o.robot_config.empty()) o.robot_config = tether::shipped_robot_config(robot);
+    if (o.scene.empty()) o.scene = tether::shipped_scene(robot);
     tether::ServoNode node(std::move(o), tether::read_scene_obstacles);
     tether::RealtimeOptions rt;
     if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;

@@ -78,6 +78,9 @@ Servo::Servo(const RobotModel& model, const CollisionChecker* collision, ServoCo
       n_(model.num_joints()) {
   q_meas_ = q_cmd_ = v_prev_ = Eigen::VectorXd::Zero(n_);
   joint_names_ = model.joint_names();
+  // Each pair's stop distance is fixed with the checker: set once, not on every cycle.
+  if (collision_)
+    for (const auto& pair : collision_->pairs()) pair_stop_m_.push_back(pair.scene ? cfg_.scene_stop_m : cfg_.self_stop_m);
 }
 
 namespace {
@@ -383,10 +386,8 @@ double Servo::collision_stage(const Eigen::VectorXd& dq, joint_command_t& c, int
                       1.5 * dq.cwiseAbs().sum();
   const auto d_now = collision_->distances(q_cmd_, band);
   const auto d_next = collision_->distances(q_cmd_ + dq, band);
-  std::vector<double> stop(d_now.size());
-  for (size_t k = 0; k < stop.size(); ++k) stop[k] = collision_->pairs()[k].scene ? cfg_.scene_stop_m : cfg_.self_stop_m;
   size_t nearest = 0;
-  const double s_col = servo::collision_scale(d_now, d_next, stop, cfg_.slow_band_m, nearest);
+  const double s_col = servo::collision_scale(d_now, d_next, pair_stop_m_, cfg_.slow_band_m, nearest);
   c.min_distance_m = d_now[nearest];
   c.nearest_pair = collision_->pair_name(collision_->pairs()[nearest]);
   if (s_col < 1.0)

@@ -115,6 +115,7 @@ class Servo {
 
   const RobotModel& model_;
   const CollisionChecker* collision_;
+  std::vector<double> pair_stop_m_;  // per collision pair: scene_stop_m or self_stop_m
   ServoConfig cfg_;
   std::string owner_;
   int64_t lease_id_;

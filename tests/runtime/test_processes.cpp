@@ -2,7 +2,6 @@
 // exchanged sequence equals the lockstep one, and real-time stamps are consistent across processes.
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 
 #include <fcntl.h>

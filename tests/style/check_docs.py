@@ -54,8 +54,6 @@ for group in ("services", "tools"):
             sources += "\n".join(l for l in cmake.splitlines() if f" {folder}/" in l or f"({folder}/" in l)
         for m in binary.finditer(sources):
             name = m.group(1) or "tether-" + m.group(2)
-            if name.startswith("tether-bench-") and folder == "bench":
-                pass
             if name not in text:
                 problems.append(f"{group}/{folder}/README.md does not document {name}")
 if problems:

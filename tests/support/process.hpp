@@ -1,7 +1,6 @@
 #pragma once
 // Starting and reaping the project's binaries from tests.
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 
 #include <chrono>
@@ -10,8 +9,6 @@
 #include <vector>
 
 #include "common/process_spawn.hpp"
-
-extern char** environ;
 
 namespace tether::testing {
 

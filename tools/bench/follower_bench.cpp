@@ -6,7 +6,6 @@
 //    /proc/<pid>/stat over a window of real-time running.
 // Prints a table and, with --json, one JSON object.
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -23,7 +22,6 @@
 #include "common/data_dir.hpp"
 #include "common/process_spawn.hpp"
 
-extern char** environ;
 using Clock = std::chrono::steady_clock;
 
 namespace {
@@ -80,8 +78,8 @@ int main(int argc, char** argv) {
   return tether::run_main(app, argc, argv, [&] {
     if (follower_bin.empty()) follower_bin = TETHER_FOLLOWER_SIM_BIN;
     tether::FollowerConfig cfg;
-    cfg.robot_config = tether::data_dir() + "/sim/models/" + robot + "/" + robot + ".toml";
-    cfg.scene = tether::data_dir() + "/sim/scenes/pick_place_" + robot + ".xml";
+    cfg.robot_config = tether::shipped_robot_config(robot);
+    cfg.scene = tether::shipped_scene(robot);
     nlohmann::json out;
     out["robot"] = robot;
     auto progress = [&](const std::string& what) {

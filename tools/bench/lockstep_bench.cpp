@@ -48,7 +48,7 @@ int main(int argc, char** argv) {
     out["cameras_on"] = session_rtf(true);
     // Bare physics of the same scene: mj_step only, for as long as the cameras-off run simulated.
     char err[1000] = "";
-    mjModel* m = mj_loadXML((data_path("sim/scenes/pick_place_") + robot + ".xml").c_str(), nullptr, err, sizeof err);
+    mjModel* m = mj_loadXML(shipped_scene(robot).c_str(), nullptr, err, sizeof err);
     if (!m) throw std::runtime_error(err);
     mjData* d = mj_makeData(m);
     const double sim_s = out["cameras_off"]["simulated_s"].get<double>();

@@ -35,11 +35,10 @@ Arm& arm(const std::string& name) {
   auto& a = arms[name];
   if (a) return *a;
   a = std::make_unique<Arm>();
-  const std::string root = tether::data_dir();
-  a->desc = RobotDescription::load(root + "/sim/models/" + name + "/" + name + ".toml");
+  a->desc = RobotDescription::load(tether::shipped_robot_config(name));
   a->model = std::make_unique<RobotModel>(RobotModel::load_urdf_file(a->desc.urdf, {a->desc.base_link, a->desc.tip_link}));
   char err[1000] = "";
-  mjModel* m = mj_loadXML((root + "/sim/scenes/pick_place_" + name + ".xml").c_str(), nullptr, err, sizeof err);
+  mjModel* m = mj_loadXML(tether::shipped_scene(name).c_str(), nullptr, err, sizeof err);
   if (!m) throw std::runtime_error(err);
   mjData* d = mj_makeData(m);
   mj_forward(m, d);

@@ -30,7 +30,7 @@ def docs():
 
 def printed(build, binary, args):
     cmd = [os.path.join(build, "bin", binary), *args.split(), "--print-config"]
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "TETHER_BUS_KEY": os.environ.get("TETHER_BUS_KEY", "/nonexistent")})
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     if r.returncode != 0:
         raise SystemExit(f"config_tables: {' '.join(cmd)} exited {r.returncode}: {r.stderr.strip()}")
     return r.stdout

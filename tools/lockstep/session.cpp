@@ -10,12 +10,10 @@
 namespace tether {
 
 SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, const std::string& robot) {
-  const std::string root = data_dir();
   SessionOptions o;
   o.follower = FollowerSimOptions::from(cfg, base_dir);
-  if (o.follower.follower.robot_config.empty())
-    o.follower.follower.robot_config = root + "/sim/models/" + robot + "/" + robot + ".toml";
-  if (o.follower.follower.scene.empty()) o.follower.follower.scene = root + "/sim/scenes/pick_place_" + robot + ".xml";
+  if (o.follower.follower.robot_config.empty()) o.follower.follower.robot_config = shipped_robot_config(robot);
+  if (o.follower.follower.scene.empty()) o.follower.follower.scene = shipped_scene(robot);
   if (!cfg.has("follower_sim.cameras")) o.follower.cameras.clear();  // lockstep default: no cameras (speed)
   o.mapper = MapperConfig::from(cfg);
   o.servo = ServoNodeOptions::from(cfg, base_dir);

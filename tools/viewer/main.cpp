@@ -231,8 +231,7 @@ int main(int argc, char** argv) {
     App app;
     g_app = &app;
     app.playback = !log.empty();
-    app.world = std::make_unique<tether::ViewerWorld>(tether::data_path("sim/scenes/pick_place_") + robot + ".xml",
-                                                      mapper.workspace, mapper.soft_margin_m);
+    app.world = std::make_unique<tether::ViewerWorld>(tether::shipped_scene(robot), mapper.workspace, mapper.soft_margin_m);
     if (!glfwInit()) throw std::runtime_error("GLFW could not start (no display? run under xvfb-run for headless)");
     GLFWwindow* win = glfwCreateWindow(width, height, "tether-viewer", nullptr, nullptr);
     if (!win) throw std::runtime_error("GLFW could not open a window (OpenGL 1.5 or later needed)");
