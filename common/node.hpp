@@ -61,6 +61,10 @@ class Node {
   virtual void on_shutdown(NodeContext& /*ctx*/) {}
   // Reported in every heartbeat.
   virtual Health health() const { return {}; }
+  // SIGINT or SIGTERM under run_realtime. false (the default): the runtime stops now, through
+  // on_shutdown. true: the node stops in its own order and calls ctx.request_stop when it is done
+  // (the supervisor stops its children first); a later signal is offered again.
+  virtual bool on_stop_signal(NodeContext& /*ctx*/, int /*sig*/) { return false; }
 };
 
 struct Timer {

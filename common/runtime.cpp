@@ -118,7 +118,24 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
 
   // Every way out of the loop (a signal, a stop request, a handler or timer that threw) goes
   // through on_shutdown, so the servo always sends its HOLD.
-  while (g_stop_signal.load() == 0 && !ctx.stop_requested() && !ctx.has_pending_error()) {
+  int stopped_by_signal = 0;
+  while (!ctx.stop_requested() && !ctx.has_pending_error()) {
+    if (const int sig = g_stop_signal.exchange(0)) {
+      char drain[64];
+      while (read(g_stop_pipe[0], drain, sizeof drain) > 0) {
+      }
+      bool node_stops_itself = false;
+      try {
+        node_stops_itself = node.on_stop_signal(ctx, sig);
+      } catch (...) {
+        ctx.hold_error(std::current_exception());
+      }
+      if (!node_stops_itself) {
+        stopped_by_signal = sig;
+        break;
+      }
+      continue;  // the node stops by itself; a second signal arrives here again
+    }
     Timer* next = earliest(ctx.timers());
     const Micros now = clock.now_us();
     if (next && now >= next->next_us) {
@@ -159,7 +176,7 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
   } catch (...) {
     if (!failed) failed = std::current_exception();
   }
-  const int sig = g_stop_signal.load();
+  const int sig = stopped_by_signal;
   std::string why = failed                 ? "failed: " + what_of(failed)
                     : ctx.stop_requested() ? ctx.stop_reason()
                                            : (sig ? std::string("signal ") + strsignal(sig) : "stopped");

@@ -4,184 +4,13 @@
 //   tether-supervisor run deploy/sim-teleop.toml [--var episodes=10] [--log-dir D] [--lcm-url U]
 //   tether-supervisor ctl deploy/sim-teleop.toml list | start S | stop S | restart S | stop-all
 //   tether-supervisor check deploy/sim-teleop.toml
-#include <signal.h>
-#include <unistd.h>
-
-#include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
-#include <map>
 
-#include "common/channels.hpp"
 #include "common/cli.hpp"
-#include "common/decode.hpp"
-#include "common/bus_filter.hpp"
 #include "common/runtime.hpp"
 #include "services/supervisor/process_host.hpp"
-#include "services/supervisor/supervisor.hpp"
-
-namespace {
-
-volatile sig_atomic_t g_stop_signal = 0;
-void on_signal(int sig) {
-  g_stop_signal = sig;
-}
-
-// Heartbeats decide liveness (and hang detection), so they are opened like any sealed input: a
-// forged or replayed heartbeat never keeps a dead service "alive".
-struct HeartbeatInbox {
-  struct Seen {
-    std::string service, instance;
-    int32_t pid;
-  };
-  tether::BusClient* bus = nullptr;
-  std::vector<Seen> seen;
-  std::map<std::string, int64_t> refused;  // by reason
-  void on_heartbeat(const lcm::ReceiveBuffer* rb, const std::string& channel) {
-    tether::heartbeat_t h;
-    if (auto r = bus->receive(channel, rb->data, rb->data_size, h)) {
-      if (refused[r->code]++ == 0) std::cerr << "supervisor: refused a heartbeat (" << r->code << "): " << r->text << "\n";
-      return;
-    }
-    if (h.status == tether::heartbeat_t::STATUS_STOPPING) return;
-    seen.push_back({h.service, h.instance, h.pid});
-  }
-};
-
-std::vector<std::string> tail_lines(const std::string& path, size_t n) {
-  std::ifstream f(path);
-  std::vector<std::string> lines;
-  for (std::string l; std::getline(f, l);) {
-    lines.push_back(l);
-    if (lines.size() > n) lines.erase(lines.begin());
-  }
-  return lines;
-}
-
-struct CpuSample {
-  double cpu_s = 0;
-  tether::Micros at = 0;
-  double percent = 0;
-};
-
-int run(const tether::DeployFile& deploy, const std::string& lcm_url, const std::string& key_file, bool quiet) {
-  namespace fs = std::filesystem;
-  auto keys = tether::load_bus_keys(key_file);  // refused at start, one line, before any child runs
-  const std::string key_path = fs::absolute(key_file).string();
-  fs::create_directories(deploy.log_dir);
-  const auto inherited = tether::bus_sockets(lcm_url);  // a parent's sockets are not ours to filter
-  auto lcm = tether::open_lcm(lcm_url);
-  tether::SystemClock clock;
-  tether::BusClient bus(*lcm, clock, keys, tether::process_instance_name("supervisor", clock.now_us()));
-  HeartbeatInbox inbox;
-  inbox.bus = &bus;
-  lcm->subscribe(tether::channel::kHeartbeat, &HeartbeatInbox::on_heartbeat, &inbox)->setQueueCapacity(10000);
-  // The supervisor reads heartbeats only: the kernel drops the rest of the bus for it
-  // (common/bus_filter.hpp), so a flood on another channel does not reach its loop.
-  lcm->getFileno();
-  std::string filter_note;
-  tether::apply_bus_filter(lcm_url, std::vector<std::string>{tether::channel::kHeartbeat}, &filter_note, inherited);
-  tether::ControlServer control(deploy.control_socket);
-  tether::Supervisor sup(deploy);
-  tether::ProcessHost host;
-
-  struct sigaction sa {};
-  sa.sa_handler = on_signal;
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
-  signal(SIGPIPE, SIG_IGN);
-
-  std::cout << "supervisor: " << deploy.name << " (" << deploy.path << "), " << deploy.services.size() << " services\n"
-            << "supervisor: logs in " << deploy.log_dir << "\n"
-            << "supervisor: bus " << lcm_url << ", sealed with key id " << keys->current().id << " from " << key_path
-            << "; control: tether-supervisor ctl --socket " << deploy.control_socket << " list\n"
-            << "supervisor: " << filter_note << "\n"
-            << std::flush;
-  int64_t seq = 0;
-  std::map<std::string, CpuSample> cpu;
-  auto publish_status = [&](const tether::ServiceStatus& s, tether::Micros now) {
-    tether::process_status_v2_t v2 = tether::status_message(s, now, deploy.log_dir + "/" + s.spec->name + ".log");
-    v2.seq = seq++;
-    if (v2.pid > 0) {
-      if (auto u = tether::ProcessHost::usage(s.pid)) {
-        auto& c = cpu[s.spec->name];
-        if (c.at > 0 && now > c.at && u->cpu_s >= c.cpu_s)
-          c.percent = 100.0 * (u->cpu_s - c.cpu_s) / tether::to_seconds(now - c.at);
-        c.cpu_s = u->cpu_s;
-        c.at = now;
-        v2.cpu_percent = c.percent;
-        v2.rss_bytes = u->rss_bytes;
-      }
-    } else {
-      cpu.erase(s.spec->name);
-    }
-    bus.publish(tether::channel::kProcess, tether::status_v1(v2));
-    bus.publish(tether::channel::kProcessV2, v2);
-  };
-
-  sup.start_all(clock.now_us());
-  tether::Micros next_status = 0, next_table = clock.now_us() + 10 * tether::kMicrosPerSecond;
-  const bool tty = isatty(1);
-  int job_code = 0;
-  bool ended_by_jobs = false;
-  for (;;) {
-    lcm->handleTimeout(20);
-    const tether::Micros now = clock.now_us();
-    for (const auto& h : inbox.seen) sup.on_heartbeat(h.service, h.instance, h.pid, now);
-    inbox.seen.clear();
-    for (const auto& [pid, code] : host.reap()) sup.on_exit(pid, code, now);
-    control.serve([&](const std::string& line) { return sup.command(line, now); });
-    if (g_stop_signal && !sup.stopping()) sup.stop_all(now, "received " + tether::signal_name(g_stop_signal));
-    if (deploy.stop_when == "jobs_done" && !sup.stopping() && sup.jobs_done(&job_code)) {
-      ended_by_jobs = true;
-      sup.stop_all(now, "every job has finished");
-    }
-    for (const auto& a : sup.poll(now)) {
-      const tether::ServiceSpec* spec = deploy.find(a.service);
-      if (a.kind == tether::SupervisorAction::Kind::kStart) {
-        try {
-          const pid_t pid = host.spawn(*spec, deploy.log_dir + "/" + spec->name + ".log", lcm_url, key_path);
-          sup.on_spawned(spec->name, pid, now);
-        } catch (const std::exception& e) {
-          sup.on_spawn_failed(spec->name, e.what(), now);
-        }
-      } else if (const auto* s = sup.find(a.service)) {
-        host.signal(s->pid, a.signal);
-      }
-    }
-    for (const auto& e : sup.take_events())
-      if (!quiet) std::cout << "supervisor: " << e << "\n" << std::flush;
-    const auto changed = sup.take_changed();
-    for (const auto& name : changed) {
-      const tether::ServiceStatus& st = *sup.find(name);
-      publish_status(st, now);
-      // A job's result is its last lines: show them here, not only in its log.
-      if (st.spec->job && st.state != tether::process_status_t::STATE_RUNNING &&
-          st.state != tether::process_status_t::STATE_STARTING)
-        for (const auto& line : tail_lines(deploy.log_dir + "/" + name + ".log", 5)) std::cout << name << "| " << line << "\n";
-    }
-    if (now >= next_status) {
-      for (const auto& s : sup.services()) publish_status(s, now);
-      next_status = now + tether::from_seconds(deploy.status_period_s);
-    }
-    if (tty && !quiet && now >= next_table) {
-      std::cout << sup.table(now) << std::flush;
-      next_table = now + 10 * tether::kMicrosPerSecond;
-    }
-    if (sup.stopping() && sup.all_down()) break;
-  }
-  for (const auto& s : sup.services()) publish_status(s, clock.now_us());
-  if (!quiet) std::cout << sup.table(clock.now_us()) << std::flush;
-  if (ended_by_jobs) {
-    std::cout << "supervisor: jobs finished with exit code " << job_code << "\n";
-    return job_code;
-  }
-  return 0;
-}
-
-}  // namespace
+#include "services/supervisor/supervisor_node.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app("Runs the services of a deploy file as supervised processes.", "tether-supervisor");
@@ -247,6 +76,16 @@ int main(int argc, char** argv) {
       }
       return 0;
     }
-    return run(deploy, ov.lcm_url, key_file, quiet);
+    // The supervisor is a node like its services (services/supervisor/supervisor_node.hpp): the
+    // key file is refused before any service starts, and SIGINT/SIGTERM stop them in order.
+    tether::SupervisorNodeOptions options;
+    options.lcm_url = ov.lcm_url;
+    options.key_path = std::filesystem::absolute(key_file).string();
+    options.quiet = quiet;
+    tether::SupervisorNode node(deploy, options);
+    tether::RealtimeOptions realtime;
+    realtime.lcm_url = ov.lcm_url;
+    realtime.key_file = key_file;
+    return tether::run_realtime(node, realtime);
   });
 }

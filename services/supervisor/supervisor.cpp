@@ -93,6 +93,7 @@ void Supervisor::start_all(Micros) {
 void Supervisor::stop_all(Micros, const std::string& why) {
   if (stopping_all_) return;
   stopping_all_ = true;
+  stop_reason_ = why;
   events_.push_back("stopping every service (" + why + ")");
   for (auto& r : rt_) r.wanted = false;
   restart_after_stop_.clear();

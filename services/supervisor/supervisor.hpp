@@ -75,6 +75,7 @@ class Supervisor {
   std::vector<std::string> take_events();
 
   bool stopping() const { return stopping_all_; }
+  const std::string& stop_reason() const { return stop_reason_; }  // what stop_all was given
   bool all_down() const;
   // With jobs: all of them have exited; *code is the first non-zero exit (or 0).
   bool jobs_done(int* code) const;
@@ -96,6 +97,7 @@ class Supervisor {
   std::vector<Runtime> rt_;
   std::vector<std::string> changed_, events_;
   bool stopping_all_ = false;
+  std::string stop_reason_;
   std::vector<std::string> restart_after_stop_;  // "restart S" = stop, then start again
 };
 

@@ -34,6 +34,7 @@ struct LiveBus {
     lcm->subscribe(channel::kAuthority, &LiveBus::on_authority, this)->setQueueCapacity(100000);
     lcm->subscribe(channel::kOperator, &LiveBus::on_operator, this)->setQueueCapacity(100000);
     lcm->subscribe(channel::kCommand, &LiveBus::on_command, this)->setQueueCapacity(100000);
+    lcm->subscribe(channel::kHeartbeat, &LiveBus::on_heartbeat, this)->setQueueCapacity(100000);
   }
   template <class M>
   static bool dec(const lcm::ReceiveBuffer* rb, M& m) {
@@ -58,6 +59,23 @@ struct LiveBus {
   void on_command(const lcm::ReceiveBuffer* rb, const std::string&) {
     joint_command_t c;
     if (dec(rb, c)) commands.push_back({c.mode, c.authority_state, Steady::now()});
+  }
+  void on_heartbeat(const lcm::ReceiveBuffer* rb, const std::string&) {
+    heartbeat_t h;
+    if (dec(rb, h)) heartbeats[h.service].push_back(h);
+  }
+  // The newest heartbeat of a service, or nullptr.
+  const heartbeat_t* heartbeat(const std::string& s) const {
+    auto it = heartbeats.find(s);
+    return it == heartbeats.end() || it->second.empty() ? nullptr : &it->second.back();
+  }
+  // A counter of the newest heartbeat of a service; -1 when it has none of that name.
+  int64_t counter(const std::string& s, const std::string& name) const {
+    const heartbeat_t* h = heartbeat(s);
+    if (!h) return -1;
+    for (size_t i = 0; i < h->counter_names.size(); ++i)
+      if (h->counter_names[i] == name) return h->counter_values[i];
+    return -1;
   }
   // Handles messages until pred() holds or the timeout passes.
   bool wait_for(const std::function<bool()>& pred, double timeout_s) {
@@ -87,6 +105,7 @@ struct LiveBus {
   };
   std::unique_ptr<lcm::LCM> lcm;
   std::map<std::string, process_status_v2_t> process;
+  std::map<std::string, std::vector<heartbeat_t>> heartbeats;
   std::vector<Watchdog> watchdog;
   std::vector<Steady::time_point> acks;
   std::vector<Command> commands;
@@ -280,6 +299,11 @@ backoff_s = 0.1
   EXPECT_EQ(bus.authority.state, +authority_t::STATE_REVOKED);
   EXPECT_NE(bus.authority.reason_text.find("'crasher' is FAILED"), std::string::npos) << bus.authority.reason_text;
   EXPECT_GT(bus.acks.size(), 0u) << "the operator did ack";
+  // The supervisor's own health says so: an error naming the failed motion service.
+  const heartbeat_t* h = bus.heartbeat("supervisor-test");
+  ASSERT_NE(h, nullptr) << "the supervisor heartbeats";
+  EXPECT_EQ(h->status, +heartbeat_t::STATUS_ERROR) << h->status_text;
+  EXPECT_NE(h->status_text.find("crasher FAILED"), std::string::npos) << h->status_text;
 }
 
 TEST(SupervisorProcess, ACleanShutdownLeavesNoProcessBehind) {
@@ -336,4 +360,65 @@ TEST(SupervisorProcess, CtlStopsAndStartsOneService) {
   EXPECT_GT(a->rss_bytes, 1 << 20) << "RSS read from /proc";
   EXPECT_GE(a->heartbeat_age_s, 0);
   EXPECT_LT(a->heartbeat_age_s, 1.0);
+}
+
+// The supervisor is a node like the services it runs: it heartbeats (service "supervisor-<deploy
+// name>", so two deploy files may share a bus) with its counters and a health that says which
+// services are down; a heartbeat that is not sealed with the bus key is refused and counted; on
+// SIGTERM it stops every service first and only then says goodbye (a STOPPING heartbeat).
+TEST(SupervisorProcess, TheSupervisorHeartbeatsItsCountersAndHealthAndSaysGoodbyeLast) {
+  SupervisedRun run("heartbeat", kStack);
+  LiveBus& bus = *run.bus;
+  const std::string me = "supervisor-test";
+  ASSERT_TRUE(bus.wait_for(
+      [&] {
+        const heartbeat_t* h = bus.heartbeat(me);
+        return h && bus.counter(me, "spawned") == 5 && h->status == heartbeat_t::STATUS_OK;
+      },
+      30))
+      << (bus.heartbeat(me) ? bus.heartbeat(me)->status_text : "no supervisor heartbeat");
+  EXPECT_NE(bus.heartbeat(me)->status_text.find("5 of 5 running"), std::string::npos) << bus.heartbeat(me)->status_text;
+  EXPECT_GT(bus.heartbeat(me)->pid, 0);
+
+  // A crash: counted as an exit and a restart, and the restarted mapper is spawned again.
+  const pid_t mapper = bus.status("mapper")->pid;
+  ASSERT_EQ(kill(mapper, SIGKILL), 0);
+  EXPECT_TRUE(bus.wait_for(
+      [&] { return bus.counter(me, "exited") == 1 && bus.counter(me, "restarts") == 1 && bus.counter(me, "spawned") == 6; }, 20))
+      << "exited " << bus.counter(me, "exited") << ", restarts " << bus.counter(me, "restarts");
+
+  // An unsealed heartbeat for the mapper (what a forger without the key sends) is refused.
+  heartbeat_t forged{};
+  forged.service = "mapper";
+  forged.instance = "mapper@forger:1:1";
+  forged.pid = mapper;
+  forged.status_text = "ok";
+  std::vector<uint8_t> wire(static_cast<size_t>(forged.getEncodedSize()));
+  forged.encode(wire.data(), 0, static_cast<int>(wire.size()));
+  for (int i = 0; i < 3; ++i) bus.lcm->publish(channel::kHeartbeat, wire.data(), static_cast<unsigned>(wire.size()));
+  EXPECT_TRUE(bus.wait_for(
+      [&] {
+        const heartbeat_t* h = bus.heartbeat(me);
+        int64_t refused = 0;
+        for (size_t i = 0; h && i < h->counter_names.size(); ++i)
+          if (h->counter_names[i].rfind("rx.TETHER_HEARTBEAT.", 0) == 0 && h->counter_names[i] != "rx.TETHER_HEARTBEAT.ok")
+            refused += h->counter_values[i];
+        return refused == 3;
+      },
+      10))
+      << "the three unsealed heartbeats are refused and counted";
+
+  // The operator's stop: every service is down before the supervisor's goodbye.
+  std::vector<pid_t> pids;
+  for (const auto& [n, p] : bus.process) pids.push_back(p.pid);
+  kill(run.pid, SIGTERM);
+  const auto said_goodbye = [&] {
+    const heartbeat_t* h = bus.heartbeat(me);
+    return h && h->status == heartbeat_t::STATUS_STOPPING;
+  };
+  ASSERT_TRUE(bus.wait_for(said_goodbye, 20));
+  for (pid_t p : pids) EXPECT_FALSE(alive(p)) << p << " still runs after the supervisor's goodbye";
+  EXPECT_NE(bus.heartbeat(me)->status_text.find("SIGTERM"), std::string::npos) << bus.heartbeat(me)->status_text;
+  EXPECT_EQ(tether::testing::wait_exit(run.pid, 20000), 0);
+  run.pid = -1;
 }
