@@ -48,7 +48,7 @@ tether_tool(review review/main.cpp)
 target_link_libraries(tether-review PRIVATE tether_review)
 
 # Fault drills: scenarios in deploy/faults, lockstep or live against tether-supervisor.
-add_library(tether_fault fault/scenario.cpp fault/fault_runner.cpp fault/process_control.cpp fault/run.cpp)
+add_library(tether_fault fault/scenario.cpp fault/fault_runner.cpp fault/fault_judge.cpp fault/process_control.cpp fault/run.cpp)
 target_link_libraries(tether_fault PUBLIC tether_session tether_feedback tether_supervisor)
 add_executable(tether-fault fault/main.cpp)
 target_link_libraries(tether-fault PRIVATE tether_fault)
