@@ -75,44 +75,54 @@ std::string rate_cell(const Tally& t) {
          pct(ci.low) + "–" + pct(ci.high) + ")";
 }
 
-}  // namespace
-
-void write_eval_report(const EvalResult& r, const std::string& dir) {
-  fs::create_directories(dir);
+// The attempts tallied by baseline and by placement, and the shadow baseline pooled over seeds.
+struct Tallies {
   std::map<std::string, Tally> by_mode;
   std::map<std::string, std::map<std::string, Tally>> by_condition;  // mode -> condition
+  std::vector<std::string> conditions;                               // sorted
+  Tally closed_loop, replay;
+  double shadow_pos = 0, shadow_rot = 0, shadow_grip = 0;  // RMSEs and agreement, weighted by predictions
+  int64_t shadow_n = 0;
+};
+
+Tallies tally(const EvalResult& r) {
+  Tallies t;
   std::set<std::string> conditions;
   for (const auto& a : r.attempts) {
-    by_mode[a.mode].add(a);
-    by_condition[a.mode][a.condition].add(a);
+    t.by_mode[a.mode].add(a);
+    t.by_condition[a.mode][a.condition].add(a);
     conditions.insert(a.condition);
   }
-  double shadow_pos = 0, shadow_rot = 0, shadow_grip = 0;
-  int64_t shadow_n = 0;
+  t.conditions.assign(conditions.begin(), conditions.end());
+  if (t.by_mode.count("closed_loop")) t.closed_loop = t.by_mode["closed_loop"];
+  if (t.by_mode.count("replay")) t.replay = t.by_mode["replay"];
   for (const auto& s : r.shadow)
     if (s.predictions > 0) {
-      shadow_pos += s.position_rmse_mm * s.position_rmse_mm * s.predictions;
-      shadow_rot += s.rotation_rmse_deg * s.rotation_rmse_deg * s.predictions;
-      shadow_grip += s.gripper_agreement * s.predictions;
-      shadow_n += s.predictions;
+      t.shadow_pos += s.position_rmse_mm * s.position_rmse_mm * s.predictions;
+      t.shadow_rot += s.rotation_rmse_deg * s.rotation_rmse_deg * s.predictions;
+      t.shadow_grip += s.gripper_agreement * s.predictions;
+      t.shadow_n += s.predictions;
     }
-  if (shadow_n) {
-    shadow_pos = std::sqrt(shadow_pos / shadow_n);
-    shadow_rot = std::sqrt(shadow_rot / shadow_n);
-    shadow_grip /= shadow_n;
+  if (t.shadow_n) {
+    t.shadow_pos = std::sqrt(t.shadow_pos / t.shadow_n);
+    t.shadow_rot = std::sqrt(t.shadow_rot / t.shadow_n);
+    t.shadow_grip /= t.shadow_n;
   }
+  return t;
+}
 
+nlohmann::json report_json(const EvalResult& r, Tallies& t) {
   nlohmann::json j;
   j["plan"] = r.plan.to_json();
   j["wall_s"] = r.wall_s;
-  for (const auto& [mode, t] : by_mode) {
-    j["baselines"][mode] = t.to_json();
-    for (const auto& [c, tc] : by_condition[mode]) j["baselines"][mode]["by_placement"][c] = tc.to_json();
+  for (const auto& [mode, tm] : t.by_mode) {
+    j["baselines"][mode] = tm.to_json();
+    for (const auto& [c, tc] : t.by_condition[mode]) j["baselines"][mode]["by_placement"][c] = tc.to_json();
   }
-  j["baselines"]["shadow"] = {{"predictions", shadow_n},
-                              {"position_rmse_mm", shadow_pos},
-                              {"rotation_rmse_deg", shadow_rot},
-                              {"gripper_agreement", shadow_grip}};
+  j["baselines"]["shadow"] = {{"predictions", t.shadow_n},
+                              {"position_rmse_mm", t.shadow_pos},
+                              {"rotation_rmse_deg", t.shadow_rot},
+                              {"gripper_agreement", t.shadow_grip}};
   j["offline"] = {{"frames", r.offline_frames},
                   {"position_rmse_mm", r.offline_position_rmse_mm},
                   {"rotation_rmse_deg", r.offline_rotation_rmse_deg},
@@ -134,29 +144,37 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
                              {"interventions", a.interventions},
                              {"aborted", a.aborted},
                              {"motion_commands_while_revoked", a.motion_commands_while_revoked}});
-  std::ofstream(fs::path(dir) / "report.json") << j.dump(2) << "\n";
+  return j;
+}
 
-  // Success by placement, both baselines with Wilson intervals.
-  std::vector<std::string> cats(conditions.begin(), conditions.end());
+// Success by placement, both baselines with Wilson intervals.
+void write_placement_plot(Tallies& t, const std::string& png) {
   std::vector<plot::BarSeries> bars;
   for (const char* mode : {"closed_loop", "replay"}) {
-    if (!by_condition.count(mode)) continue;
+    if (!t.by_condition.count(mode)) continue;
     plot::BarSeries b{mode == std::string("closed_loop") ? "closed loop (policy)" : "replay (recorded actions)", {}, {}, {}};
-    for (const auto& c : cats) {
-      const Tally& t = by_condition[mode][c];
-      const Interval ci = wilson_interval(t.successes, t.n);
-      b.y.push_back(t.n ? double(t.successes) / t.n : 0);
+    for (const auto& c : t.conditions) {
+      const Tally& tc = t.by_condition[mode][c];
+      const Interval ci = wilson_interval(tc.successes, tc.n);
+      b.y.push_back(tc.n ? double(tc.successes) / tc.n : 0);
       b.err_low.push_back(ci.low);
       b.err_high.push_back(ci.high);
     }
     bars.push_back(b);
   }
-  plot::bars_png((fs::path(dir) / "success_by_placement.png").string(), "success by cube placement (Wilson 95% intervals)",
-                 "success rate", cats, bars, 1.2);  // headroom: the legend sits above a 100 % bar
+  plot::bars_png(png, "success by cube placement (Wilson 95% intervals)", "success rate", t.conditions, bars,
+                 1.2);  // headroom: the legend sits above a 100 % bar
+}
 
-  const Tally cl = by_mode.count("closed_loop") ? by_mode["closed_loop"] : Tally{};
-  const Tally rp = by_mode.count("replay") ? by_mode["replay"] : Tally{};
-  std::ostringstream md;
+// printf into a string (the report's fixed-precision figures).
+template <class... Args>
+std::string format(const char* f, Args... args) {
+  char buf[512];
+  std::snprintf(buf, sizeof buf, f, args...);
+  return buf;
+}
+
+void md_plan(std::ostream& md, const EvalResult& r) {
   md << "# Policy evaluation\n\n";
   md << "Checkpoint `" << r.plan.checkpoint << "` (model " << r.plan.model_hash << ", data " << r.plan.data_hash << ", split "
      << r.plan.split_hash << ", code " << r.plan.code_version << ").\n";
@@ -166,6 +184,10 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
      << " s, at most " << r.plan.max_rearm_acks
      << " re-arm ACKs. Declared in `eval_plan.json` before the first attempt. Wall time " << static_cast<int>(r.wall_s)
      << " s.\n\n";
+}
+
+void md_baselines(std::ostream& md, Tallies& t) {
+  const Tally &cl = t.closed_loop, &rp = t.replay;
   md << "| baseline | result | interventions | revokes | aborts | motion commands while REVOKED |\n|---|---|---|---|---|---|\n";
   if (cl.n)
     md << "| closed loop (policy through the limits) | " << rate_cell(cl) << " | " << cl.interventions << " | " << cl.revokes
@@ -173,74 +195,94 @@ void write_eval_report(const EvalResult& r, const std::string& dir) {
   if (rp.n)
     md << "| replay of the recorded actions | " << rate_cell(rp) << " | " << rp.interventions << " | " << rp.revokes << " | "
        << rp.aborts << " | " << rp.motion_while_revoked << " |\n";
-  char buf[512];
-  std::snprintf(buf, sizeof buf,
-                "| shadow (open-loop prediction beside the replay, no authority) | position RMSE %.1f mm, rotation RMSE %.1f°, "
-                "gripper agreement %s over %lld predictions | – | – | – | – |\n\n",
-                shadow_pos, shadow_rot, pct(shadow_grip).c_str(), static_cast<long long>(shadow_n));
-  md << buf;
+  md << format(
+      "| shadow (open-loop prediction beside the replay, no authority) | position RMSE %.1f mm, rotation RMSE %.1f°, "
+      "gripper agreement %s over %lld predictions | – | – | – | – |\n\n",
+      t.shadow_pos, t.shadow_rot, pct(t.shadow_grip).c_str(), static_cast<long long>(t.shadow_n));
   md << "![success by placement](success_by_placement.png)\n\n";
   md << "| placement | closed loop | replay |\n|---|---|---|\n";
-  for (const auto& c : cats)
-    md << "| " << c << " | " << (by_condition["closed_loop"].count(c) ? rate_cell(by_condition["closed_loop"][c]) : "–") << " | "
-       << (by_condition["replay"].count(c) ? rate_cell(by_condition["replay"][c]) : "–") << " |\n";
+  auto& cl_by = t.by_condition["closed_loop"];
+  auto& rp_by = t.by_condition["replay"];
+  for (const auto& c : t.conditions)
+    md << "| " << c << " | " << (cl_by.count(c) ? rate_cell(cl_by[c]) : "–") << " | "
+       << (rp_by.count(c) ? rate_cell(rp_by[c]) : "–") << " |\n";
+}
+
+void md_failure_categories(std::ostream& md, const Tallies& t) {
   md << "\n## Failure categories\n\n| category | closed loop | replay |\n|---|---|---|\n";
-  std::set<std::string> all_cats;
-  for (const auto& [k, v] : cl.categories) all_cats.insert(k);
-  for (const auto& [k, v] : rp.categories) all_cats.insert(k);
-  for (const auto& k : all_cats)
-    md << "| " << k << " | " << (cl.categories.count(k) ? cl.categories.at(k) : 0) << " | "
-       << (rp.categories.count(k) ? rp.categories.at(k) : 0) << " |\n";
+  std::set<std::string> all;
+  for (const auto& [k, v] : t.closed_loop.categories) all.insert(k);
+  for (const auto& [k, v] : t.replay.categories) all.insert(k);
+  auto count = [](const Tally& x, const std::string& k) { return x.categories.count(k) ? x.categories.at(k) : 0; };
+  for (const auto& k : all) md << "| " << k << " | " << count(t.closed_loop, k) << " | " << count(t.replay, k) << " |\n";
+}
+
+void md_limits_and_latency(std::ostream& md, const EvalResult& r, const Tally& cl) {
   md << "\n## Limits and latency (closed loop)\n\n";
   md << "Commands with a servo limit active, of " << cl.motion_commands << " motion commands:";
   if (cl.limits.empty()) md << " none";
-  for (const auto& [k, v] : cl.limits) {
-    std::snprintf(buf, sizeof buf, " %s %.1f%%;", k.c_str(), cl.motion_commands ? 100.0 * v / cl.motion_commands : 0.0);
-    md << buf;
-  }
+  for (const auto& [k, v] : cl.limits)
+    md << format(" %s %.1f%%;", k.c_str(), cl.motion_commands ? 100.0 * v / cl.motion_commands : 0.0);
   md << "\n\n";
-  if (!cl.latency_ms.empty()) {
-    std::snprintf(buf, sizeof buf,
-                  "Observation → servo command (simulated clock: policy period plus servo phase): p50 %.1f ms, p99 %.1f ms.\n",
-                  percentile(cl.latency_ms, 50), percentile(cl.latency_ms, 99));
-    md << buf;
-  }
-  if (!r.inference_us.empty()) {
-    std::snprintf(buf, sizeof buf, "Model inference (wall clock, this machine, %zu calls): p50 %.0f µs, p99 %.0f µs.\n",
-                  r.inference_us.size(), percentile(r.inference_us, 50), percentile(r.inference_us, 99));
-    md << buf;
-  }
+  if (!cl.latency_ms.empty())
+    md << format("Observation → servo command (simulated clock: policy period plus servo phase): p50 %.1f ms, p99 %.1f ms.\n",
+                 percentile(cl.latency_ms, 50), percentile(cl.latency_ms, 99));
+  if (!r.inference_us.empty())
+    md << format("Model inference (wall clock, this machine, %zu calls): p50 %.0f µs, p99 %.0f µs.\n", r.inference_us.size(),
+                 percentile(r.inference_us, 50), percentile(r.inference_us, 99));
+}
+
+void md_ladder(std::ostream& md, const EvalResult& r, const Tallies& t) {
+  const Tally &cl = t.closed_loop, &rp = t.replay;
   md << "\n## Evaluation ladder\n\n| rung | evidence here | status |\n|---|---|---|\n";
-  std::snprintf(buf, sizeof buf,
-                "| offline (held-out recorded frames) | position RMSE %.1f mm, rotation RMSE %.1f°, gripper agreement %s over "
-                "%lld frames | measured |\n",
-                r.offline_position_rmse_mm, r.offline_rotation_rmse_deg, pct(r.offline_gripper_agreement).c_str(),
-                static_cast<long long>(r.offline_frames));
-  md << buf;
+  md << format(
+      "| offline (held-out recorded frames) | position RMSE %.1f mm, rotation RMSE %.1f°, gripper agreement %s over "
+      "%lld frames | measured |\n",
+      r.offline_position_rmse_mm, r.offline_rotation_rmse_deg, pct(r.offline_gripper_agreement).c_str(),
+      static_cast<long long>(r.offline_frames));
   md << "| simulation replay | recorded actions " << (rp.n ? rate_cell(rp) : "not run") << "; policy closed loop "
      << (cl.n ? rate_cell(cl) : "not run") << " | measured |\n";
-  std::snprintf(buf, sizeof buf,
-                "| shadow mode | in simulation beside the replay: position RMSE %.1f mm, gripper agreement %s | simulated only: "
-                "no operator sessions with a shadow policy yet |\n",
-                shadow_pos, pct(shadow_grip).c_str());
-  md << buf;
+  md << format(
+      "| shadow mode | in simulation beside the replay: position RMSE %.1f mm, gripper agreement %s | simulated only: "
+      "no operator sessions with a shadow policy yet |\n",
+      t.shadow_pos, pct(t.shadow_grip).c_str());
   md << "| supervised deployment | the policy leads only after an operator ACK, through the same watchdog and servo limits; "
      << cl.motion_while_revoked
      << " motion commands while REVOKED | not available: needs a real robot and an operator (card: prohibited) |\n";
+}
+
+// Which baseline explains the failures: replay against closed loop.
+void md_diagnosis(std::ostream& md, const Tallies& t) {
+  const Tally &cl = t.closed_loop, &rp = t.replay;
   md << "\n## Diagnosis\n\n";
-  const double cl_rate = cl.n ? double(cl.successes) / cl.n : 0, rp_rate = rp.n ? double(rp.successes) / rp.n : 0;
-  if (cl.n && rp.n) {
-    if (rp_rate < 0.5)
-      md << "The recorded actions themselves mostly fail when replayed open loop in the same reset: the task needs feedback, so "
-            "the "
-            "closed-loop figure is the one that counts, and replay is no upper bound.\n";
-    else if (cl_rate + 0.2 < rp_rate)
-      md << "Replay succeeds where the policy does not: the simulator and reset reproduce the demonstrations, so the gap is the "
-            "policy's (compounding error or a missed phase: see the failure categories and the shadow error).\n";
-    else
-      md << "The policy is within 20 points of replaying the recorded actions: the remaining failures are shared with open-loop "
-            "replay or are category-specific (see above).\n";
-  }
+  if (!cl.n || !rp.n) return;
+  const double cl_rate = double(cl.successes) / cl.n, rp_rate = double(rp.successes) / rp.n;
+  if (rp_rate < 0.5)
+    md << "The recorded actions themselves mostly fail when replayed open loop in the same reset: the task needs feedback, so "
+          "the "
+          "closed-loop figure is the one that counts, and replay is no upper bound.\n";
+  else if (cl_rate + 0.2 < rp_rate)
+    md << "Replay succeeds where the policy does not: the simulator and reset reproduce the demonstrations, so the gap is the "
+          "policy's (compounding error or a missed phase: see the failure categories and the shadow error).\n";
+  else
+    md << "The policy is within 20 points of replaying the recorded actions: the remaining failures are shared with open-loop "
+          "replay or are category-specific (see above).\n";
+}
+
+}  // namespace
+
+void write_eval_report(const EvalResult& r, const std::string& dir) {
+  fs::create_directories(dir);
+  Tallies t = tally(r);
+  std::ofstream(fs::path(dir) / "report.json") << report_json(r, t).dump(2) << "\n";
+  write_placement_plot(t, (fs::path(dir) / "success_by_placement.png").string());
+  std::ostringstream md;
+  md_plan(md, r);
+  md_baselines(md, t);
+  md_failure_categories(md, t);
+  md_limits_and_latency(md, r, t.closed_loop);
+  md_ladder(md, r, t);
+  md_diagnosis(md, t);
   std::ofstream(fs::path(dir) / "report.md") << md.str();
 }
 
