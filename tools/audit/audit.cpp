@@ -70,108 +70,120 @@ int64_t own_stamp(const std::string& channel, const uint8_t* d, size_t n) {
   return -1;  // event channels (no rate to keep): receive time
 }
 
-EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
-  EpisodeAudit a;
-  a.file = path;
-  a.id = fs::path(path).stem().string();
+// What one pass over an episode's log gathers: per channel, and the few cross-channel counts.
+struct EpisodeScan {
   std::map<std::string, ChannelScan> ch;
-  StreamingStats latency_us;
+  StreamingStats latency_us;  // acquire -> state while following
   int64_t relabelled = 0, engaged_targets = 0, saturated_targets = 0, motion_commands = 0;
-  {
-    lcm::LogFile log(path, "r");
-    if (!log.good()) {
-      a.blockers.push_back("unreadable_log");
-      return a;
-    }
-    while (const lcm::LogEvent* e = log.readNextEvent()) {
-      const auto [d, n] = inner_message(e->data, static_cast<size_t>(e->datalen));  // a sealed log's inner messages
-      ChannelScan& c = ch[e->channel];
-      const int64_t own = own_stamp(e->channel, d, n);
-      const int64_t t = own > 0 ? own : e->timestamp;
-      if (own > 0 && own < c.last_stamp) c.backwards = true;
-      if (own > 0) c.last_stamp = own;
-      if (c.events++ == 0)
-        c.first = t;
-      else
-        c.max_gap = std::max(c.max_gap, t - c.last);
-      c.last = std::max(c.last, t);
-      if (n >= 8) c.fingerprints.insert(static_cast<uint64_t>(wire_fingerprint(d)));
-      if (n >= 16 && find_channel(e->channel)) {
-        c.seq.observe(wire_fingerprint(d + 8));
-        c.missing = c.seq.missing();
-      }
-      if (e->channel == channel::kCommand) {
-        // The command records the authority its servo acted under: motion under HOLD/REVOKED
-        // means clutch periods (or faults) were turned into actions.
-        joint_command_t m;
-        if (!decode_only(d, n, m) && m.mode == joint_command_t::MODE_POSITION) {
-          if (m.authority_state == authority_t::STATE_HOLD || m.authority_state == authority_t::STATE_REVOKED) ++relabelled;
-          if (motion_commands++ % 10 == 0) {
-            double v2 = 0;
-            for (double v : m.velocity) v2 += v * v;
-            a.action_speed.push_back(std::sqrt(v2));
-          }
-        }
-      } else if (e->channel == channel::kState) {
-        follower_state_t m;
-        if (!decode_only(d, n, m) && m.mode == follower_state_t::MODE_FOLLOWING && m.trace.utime_acquire > 0)
-          latency_us.add(static_cast<double>(m.trace.utime_state - m.trace.utime_acquire));
-      } else if (e->channel == channel::kCalibration) {
-        calibration_t m;
-        if (!decode_only(d, n, m)) a.calibration_epochs.insert(m.epoch);
-      } else if (e->channel == channel::kTarget) {
-        target_t m;
-        if (!decode_only(d, n, m) && m.clutch_engaged) {
-          a.calibration_epochs.insert(m.calibration_epoch);
-          ++engaged_targets;
-          saturated_targets += m.saturated;
-        }
-      } else if (e->channel == channel::kTask && a.seed < 0) {
-        task_state_t m;
-        if (!decode_only(d, n, m) && !m.episode_id.empty()) a.seed = m.seed;
-      } else if (e->channel == channel::kWatchdog) {
-        ++a.watchdog_events;
-      }
-    }
-  }
-  // Duration on one clock: the follower state's own stamps (host clock), else the receive times.
-  if (ch.count(channel::kState)) {
-    a.duration_s = (ch[channel::kState].last - ch[channel::kState].first) * 1e-6;
-  } else {
-    int64_t t0 = 0, t1 = 0;
-    for (const auto& [name, c] : ch) {
-      if (t0 == 0 || c.first < t0) t0 = c.first;
-      t1 = std::max(t1, c.last);
-    }
-    a.duration_s = (t1 - t0) * 1e-6;
-  }
+  bool has(const std::string& channel) const { return ch.count(channel) > 0; }
+  uint64_t events(const std::string& channel) const { return has(channel) ? ch.at(channel).events : 0; }
+};
 
-  // Manifest: present and agreeing with the log.
+// Stamps, gaps, fingerprints and sequence gaps of one event on its channel.
+void scan_timing(ChannelScan& c, const std::string& channel, const uint8_t* d, size_t n, int64_t receive_time) {
+  const int64_t own = own_stamp(channel, d, n);
+  const int64_t t = own > 0 ? own : receive_time;
+  if (own > 0 && own < c.last_stamp) c.backwards = true;
+  if (own > 0) c.last_stamp = own;
+  if (c.events++ == 0)
+    c.first = t;
+  else
+    c.max_gap = std::max(c.max_gap, t - c.last);
+  c.last = std::max(c.last, t);
+  if (n >= 8) c.fingerprints.insert(static_cast<uint64_t>(wire_fingerprint(d)));
+  if (n >= 16 && find_channel(channel)) {
+    c.seq.observe(wire_fingerprint(d + 8));
+    c.missing = c.seq.missing();
+  }
+}
+
+// What the message says, for the checks that read contents.
+void scan_contents(const std::string& channel, const uint8_t* d, size_t n, EpisodeScan& scan, EpisodeAudit& a) {
+  if (channel == channel::kCommand) {
+    // The command records the authority its servo acted under: motion under HOLD/REVOKED
+    // means clutch periods (or faults) were turned into actions.
+    joint_command_t m;
+    if (!decode_only(d, n, m) && m.mode == joint_command_t::MODE_POSITION) {
+      if (m.authority_state == authority_t::STATE_HOLD || m.authority_state == authority_t::STATE_REVOKED) ++scan.relabelled;
+      if (scan.motion_commands++ % 10 == 0) {
+        double v2 = 0;
+        for (double v : m.velocity) v2 += v * v;
+        a.action_speed.push_back(std::sqrt(v2));
+      }
+    }
+  } else if (channel == channel::kState) {
+    follower_state_t m;
+    if (!decode_only(d, n, m) && m.mode == follower_state_t::MODE_FOLLOWING && m.trace.utime_acquire > 0)
+      scan.latency_us.add(static_cast<double>(m.trace.utime_state - m.trace.utime_acquire));
+  } else if (channel == channel::kCalibration) {
+    calibration_t m;
+    if (!decode_only(d, n, m)) a.calibration_epochs.insert(m.epoch);
+  } else if (channel == channel::kTarget) {
+    target_t m;
+    if (!decode_only(d, n, m) && m.clutch_engaged) {
+      a.calibration_epochs.insert(m.calibration_epoch);
+      ++scan.engaged_targets;
+      scan.saturated_targets += m.saturated;
+    }
+  } else if (channel == channel::kTask && a.seed < 0) {
+    task_state_t m;
+    if (!decode_only(d, n, m) && !m.episode_id.empty()) a.seed = m.seed;
+  } else if (channel == channel::kWatchdog) {
+    ++a.watchdog_events;
+  }
+}
+
+// false when the log cannot be opened. A truncated log is scanned up to where it ends.
+bool scan_log(const std::string& path, EpisodeScan& scan, EpisodeAudit& a) {
+  lcm::LogFile log(path, "r");
+  if (!log.good()) return false;
+  while (const lcm::LogEvent* e = log.readNextEvent()) {
+    const auto [d, n] = inner_message(e->data, static_cast<size_t>(e->datalen));  // a sealed log's inner messages
+    scan_timing(scan.ch[e->channel], e->channel, d, n, e->timestamp);
+    scan_contents(e->channel, d, n, scan, a);
+  }
+  return true;
+}
+
+// Duration on one clock: the follower state's own stamps (host clock), else the receive times.
+double episode_duration_s(const EpisodeScan& scan) {
+  if (scan.has(channel::kState)) {
+    const ChannelScan& s = scan.ch.at(channel::kState);
+    return (s.last - s.first) * 1e-6;
+  }
+  int64_t t0 = 0, t1 = 0;
+  for (const auto& [name, c] : scan.ch) {
+    if (t0 == 0 || c.first < t0) t0 = c.first;
+    t1 = std::max(t1, c.last);
+  }
+  return (t1 - t0) * 1e-6;
+}
+
+// The manifest beside the log: present, readable, and counting the events the log holds.
+void check_manifest(const std::string& path, const EpisodeScan& scan, EpisodeAudit& a) {
   const std::string manifest_path = path.substr(0, path.size() - 7) + ".manifest.json";
   std::ifstream in(manifest_path);
-  if (!in) {
+  const auto m = in ? nlohmann::json::parse(in, nullptr, false) : nlohmann::json(nlohmann::json::value_t::discarded);
+  if (m.is_discarded()) {
     a.blockers.push_back("missing_manifest");
-  } else {
-    const auto m = nlohmann::json::parse(in, nullptr, false);
-    if (m.is_discarded()) {
-      a.blockers.push_back("missing_manifest");
-    } else {
-      a.outcome = m.value("outcome", "unknown");
-      a.failure_reason = m.value("failure_reason", "");
-      for (const auto& l : m.value("labels", nlohmann::json::array())) a.labels.push_back(l.value("label", ""));
-      a.interventions = static_cast<int>(m.value("interventions", nlohmann::json::array()).size());
-      bool agrees = true;
-      for (const auto& [name, c] : ch)
-        if (!m["channels"].contains(name) || m["channels"][name].value("events", 0ull) != c.events) agrees = false;
-      if (m["channels"].size() != ch.size()) agrees = false;
-      if (!agrees) a.blockers.push_back("manifest_mismatch");
-    }
+    return;
   }
+  a.outcome = m.value("outcome", "unknown");
+  a.failure_reason = m.value("failure_reason", "");
+  for (const auto& l : m.value("labels", nlohmann::json::array())) a.labels.push_back(l.value("label", ""));
+  a.interventions = static_cast<int>(m.value("interventions", nlohmann::json::array()).size());
+  bool agrees = m["channels"].size() == scan.ch.size();
+  for (const auto& [name, c] : scan.ch)
+    if (!m["channels"].contains(name) || m["channels"][name].value("events", 0ull) != c.events) agrees = false;
+  if (!agrees) a.blockers.push_back("manifest_mismatch");
+}
 
+// Per channel: required streams, schema, stamp order, gaps against the channel's max age, seq gaps.
+void check_streams(const EpisodeScan& scan, const AuditRules& rules, EpisodeAudit& a) {
   for (const auto& req : rules.required_channels)
-    if (!ch.count(req) || ch[req].events == 0) a.blockers.push_back("missing_stream:" + req);
+    if (scan.events(req) == 0) a.blockers.push_back("missing_stream:" + req);
   double worst_ratio = 0;
-  for (const auto& [name, c] : ch) {
+  for (const auto& [name, c] : scan.ch) {
     const ChannelSpec* spec = find_channel(name);
     if (!spec) continue;
     for (uint64_t fp : c.fingerprints)
@@ -197,22 +209,27 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
     }
     if (c.missing > 0) a.warnings.push_back(std::to_string(c.missing) + " " + name + " samples missing (seq gaps)");
   }
+}
+
+// Raw, mapped and sent tell one story: one target per device sample with a pose, commands
+// whenever there are targets, one calibration epoch, and no clutch period turned into motion.
+void check_consistency(const EpisodeScan& scan, EpisodeAudit& a) {
   if (a.calibration_epochs.size() > 1) a.blockers.push_back("mixed_calibration_epochs");
-  // Raw, mapped and sent must tell one story: one target per device sample with a pose, and
-  // commands whenever there are targets.
-  if (ch.count(channel::kDevice) && ch.count(channel::kTarget)) {
-    const double dev = static_cast<double>(ch[channel::kDevice].events), tgt = static_cast<double>(ch[channel::kTarget].events);
+  if (scan.has(channel::kDevice) && scan.has(channel::kTarget)) {
+    const double dev = static_cast<double>(scan.events(channel::kDevice)),
+                 tgt = static_cast<double>(scan.events(channel::kTarget));
     if (std::abs(dev - tgt) > 0.05 * dev + 5) a.blockers.push_back("raw_mapped_inconsistent");
   }
-  if (ch.count(channel::kTarget) && ch[channel::kTarget].events > 0 &&
-      (!ch.count(channel::kCommand) || ch[channel::kCommand].events == 0))
-    a.blockers.push_back("mapped_without_commands");
-  a.saturated_fraction = engaged_targets ? static_cast<double>(saturated_targets) / static_cast<double>(engaged_targets) : 0;
-  if (relabelled > 0) a.blockers.push_back("clutch_relabelled");
+  if (scan.events(channel::kTarget) > 0 && scan.events(channel::kCommand) == 0) a.blockers.push_back("mapped_without_commands");
+  a.saturated_fraction =
+      scan.engaged_targets ? static_cast<double>(scan.saturated_targets) / static_cast<double>(scan.engaged_targets) : 0;
+  if (scan.relabelled > 0) a.blockers.push_back("clutch_relabelled");
+}
 
-  // Acceptance rules.
-  if (ch.count(channel::kCommand)) {
-    const auto& c = ch[channel::kCommand];
+// The acceptance rules: an episode that breaks one is kept and excluded, not blocked.
+void check_acceptance(const EpisodeScan& scan, const AuditRules& rules, EpisodeAudit& a) {
+  if (scan.has(channel::kCommand)) {
+    const auto& c = scan.ch.at(channel::kCommand);
     a.command_rate_hz = c.last > c.first ? (c.events - 1) * 1e6 / static_cast<double>(c.last - c.first) : 0;
     const double nominal = find_channel(channel::kCommand)->nominal_rate_hz;
     if (a.command_rate_hz < rules.min_command_rate_fraction * nominal) {
@@ -222,16 +239,37 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
       a.exclusions.push_back(b);
     }
   }
-  a.p99_latency_ms = latency_us.p99() * 1e-3;
-  if (latency_us.count() > 0 && a.p99_latency_ms > rules.max_p99_latency_s * 1e3) {
+  a.p99_latency_ms = scan.latency_us.p99() * 1e-3;
+  if (scan.latency_us.count() > 0 && a.p99_latency_ms > rules.max_p99_latency_s * 1e3) {
     char b[96];
     std::snprintf(b, sizeof b, "p99 acquire->state %.1f ms > %.0f ms", a.p99_latency_ms, rules.max_p99_latency_s * 1e3);
     a.exclusions.push_back(b);
   }
+}
+
+// What a reviewer should know that blocks nothing: the outcome, labels, interventions.
+void add_outcome_warnings(EpisodeAudit& a) {
   if (a.outcome != "success" && !a.outcome.empty())
     a.warnings.push_back("outcome " + a.outcome + (a.failure_reason.empty() ? "" : " (" + a.failure_reason + ")"));
   for (const auto& l : a.labels) a.warnings.push_back("label " + l);
   if (a.interventions) a.warnings.push_back(std::to_string(a.interventions) + " interventions");
+}
+
+EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
+  EpisodeAudit a;
+  a.file = path;
+  a.id = fs::path(path).stem().string();
+  EpisodeScan scan;
+  if (!scan_log(path, scan, a)) {
+    a.blockers.push_back("unreadable_log");
+    return a;
+  }
+  a.duration_s = episode_duration_s(scan);
+  check_manifest(path, scan, a);
+  check_streams(scan, rules, a);
+  check_consistency(scan, a);
+  check_acceptance(scan, rules, a);
+  add_outcome_warnings(a);
   return a;
 }
 
