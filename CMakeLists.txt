@@ -70,6 +70,7 @@ tether_link_build_data()
 add_subdirectory(common)
 add_subdirectory(sim)
 add_subdirectory(services)
+add_subdirectory(session)
 add_subdirectory(tools)
 tether_install()
 

@@ -21,10 +21,7 @@ add_dependencies(tether-bench-follower tether-follower-sim)
 add_library(tether_calibrate calibrate/rehearsal_plan.cpp calibrate/rehearsal.cpp calibrate/calibration_fit.cpp)
 target_link_libraries(tether_calibrate PUBLIC tether_common)
 
-# The whole loop in one process (lockstep).
-add_library(tether_session lockstep/session.cpp)
-target_link_libraries(tether_session PUBLIC tether_follower_sim_node tether_authority_node tether_mapper_node
-                      tether_servo_node tether_device_sim_node tether_logger)
+# The whole loop in one process (lockstep): tether_session, in session/.
 add_executable(tether-lockstep lockstep/main.cpp)
 target_link_libraries(tether-lockstep PRIVATE tether_session)
 tether_tool(episode episode/main.cpp)

@@ -13,7 +13,7 @@
 #include "common/log_writer.hpp"
 #include "sim/operator/scripted_operator.hpp"
 #include "tools/calibrate/calibrate_node.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 namespace tether {
 namespace {

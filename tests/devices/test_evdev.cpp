@@ -22,7 +22,7 @@
 #include "tests/support/test_bus.hpp"
 #include "services/device_evdev/evdev_node.hpp"
 #include "services/mapper/mapper_node.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 namespace tether {
 namespace {

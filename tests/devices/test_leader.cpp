@@ -8,7 +8,7 @@
 
 #include "common/channels.hpp"
 #include "services/leader/leader_node.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 namespace tether {
 namespace {

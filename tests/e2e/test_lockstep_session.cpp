@@ -5,7 +5,7 @@
 
 #include "common/channels.hpp"
 #include "tests/runtime/recorder.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 #include "tests/support/sealed_publisher.hpp"
 
 using namespace tether;

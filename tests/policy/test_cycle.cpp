@@ -12,7 +12,7 @@
 
 #include "tools/dataset/dataset.hpp"
 #include "tools/eval/evaluator.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 #include "tools/train/train.hpp"
 
 namespace tether {

@@ -6,7 +6,7 @@
 
 #include "common/channels.hpp"
 #include "services/policy/policy_node.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 namespace tether {
 namespace {

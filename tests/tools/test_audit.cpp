@@ -12,7 +12,7 @@
 #include "common/channels.hpp"
 #include "common/decode.hpp"
 #include "tools/audit/audit.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 using namespace tether;
 namespace fs = std::filesystem;

@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 #include "tools/review/review.hpp"
 
 using namespace tether;

@@ -8,7 +8,7 @@
 
 #include "common/cli.hpp"
 #include "tools/bench/bench_util.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 using Steady = std::chrono::steady_clock;
 

@@ -6,7 +6,7 @@
 #include "common/cli.hpp"
 #include "common/runtime.hpp"
 #include "tools/calibrate/calibrate_node.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app(

@@ -16,7 +16,7 @@
 #include "services/policy/policy_node.hpp"
 #include "tools/dataset/dataset.hpp"
 #include "tools/dataset/episode_frames.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 namespace fs = std::filesystem;
 

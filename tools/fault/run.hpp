@@ -5,7 +5,7 @@
 #include <string>
 
 #include "tools/fault/fault_runner.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 namespace tether {
 

@@ -6,7 +6,7 @@
 
 #include "common/cli.hpp"
 #include "common/random.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 namespace tether {
 // Which scripted failure (if any) the episode with this seed gets: a fixed draw per seed, so a

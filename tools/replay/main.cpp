@@ -12,7 +12,7 @@
 
 #include "common/channels.hpp"
 #include "common/cli.hpp"
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 #include "tools/replay/replay_compare.hpp"
 
 namespace {

@@ -1,4 +1,4 @@
-#include "tools/lockstep/session.hpp"
+#include "session/lockstep_session.hpp"
 
 #include <algorithm>
 

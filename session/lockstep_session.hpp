@@ -2,7 +2,8 @@
 // The whole teleoperation loop in one process, in lockstep: device-sim (scripted operator),
 // mapper, authority, servo and the MuJoCo follower on one memq:// bus with a manual clock, plus
 // an episode director. Deterministic for a given config and seeds; the same node code as the
-// processes. Used by tether-lockstep and the end-to-end tests.
+// processes. Used by tether-lockstep, the fault drills, calibration, evaluation, replay, the
+// benchmarks and the tests (session/README.md).
 #include <functional>
 #include <memory>
 #include <string>
