@@ -7,9 +7,9 @@
 #include <vector>
 #include <string>
 
-namespace tether {
+#include "common/version.hpp"
 
-const char* software_version();  // git describe at configure time
+namespace tether {
 
 struct CommonFlags {
   std::string config_path;  // empty: defaults only
@@ -18,10 +18,6 @@ struct CommonFlags {
 
 void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm = true);
 
-// One session file may configure every service ([authority], [mapper], ...). A service reads its
-// own sections strictly and accepts the other known ones without reading them; an unknown
-// top-level section is still an error (typos are caught by the service that owns the section).
-void accept_other_service_sections(class Config& cfg, const std::vector<std::string>& own);
 // Loads --config (or an empty config when none was given).
 class Config load_config_or_defaults(const std::string& path);
 

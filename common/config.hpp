@@ -115,4 +115,10 @@ class Config {
   bool program_config_ = false;
 };
 
+// One session file may configure every service ([authority], [mapper], ...). A service reads its
+// own sections strictly and accepts the other known ones without reading them; an unknown
+// top-level section is still an error (typos are caught by the service that owns the section).
+// (Defined in common/cli.cpp.)
+void accept_other_service_sections(Config& cfg, const std::vector<std::string>& own);
+
 }  // namespace tether

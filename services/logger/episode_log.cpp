@@ -1,5 +1,7 @@
 #include "services/logger/episode_log.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <filesystem>
 
 #include "common/channels.hpp"
@@ -28,11 +30,11 @@ void EpisodeLog::add(const std::string& channel, const uint8_t* wire, size_t wir
 }
 
 void EpisodeLog::note_label(int64_t utime, const std::string& source, const std::string& label) {
-  labels_.push_back({{"utime", utime}, {"source", source}, {"label", label}});
+  labels_.push_back({utime, source, label});
 }
 
 void EpisodeLog::note_intervention(int64_t utime, bool start, const std::string& source) {
-  interventions_.push_back({{"utime", utime}, {"kind", start ? "start" : "end"}, {"source", source}});
+  interventions_.push_back({utime, start, source});
 }
 
 void EpisodeLog::finish(const std::string& outcome, const std::string& failure_reason, int64_t onset) {
@@ -55,8 +57,11 @@ nlohmann::json EpisodeLog::manifest(const std::string& software_version, uint64_
   m["outcome"] = outcome_;
   m["failure_reason"] = failure_reason_;
   m["failure_onset_utime"] = failure_onset_;
-  m["labels"] = labels_;
-  m["interventions"] = interventions_;
+  m["labels"] = nlohmann::json::array();
+  for (const auto& l : labels_) m["labels"].push_back({{"utime", l.utime}, {"source", l.source}, {"label", l.label}});
+  m["interventions"] = nlohmann::json::array();
+  for (const auto& i : interventions_)
+    m["interventions"].push_back({{"utime", i.utime}, {"kind", i.start ? "start" : "end"}, {"source", i.source}});
   m["events"] = events_;
   m["dropped_by_logger"] = dropped;
   m["writer_error"] = writer_error;

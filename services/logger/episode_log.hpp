@@ -6,9 +6,10 @@
 #include <cstdint>
 #include <map>
 #include <set>
-#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
+
+#include <nlohmann/json_fwd.hpp>
 
 #include "common/clock.hpp"
 #include "common/stats.hpp"
@@ -52,7 +53,17 @@ class EpisodeLog {
   std::map<std::string, ChannelLog> channels_;
   std::set<int64_t> calibration_epochs_;
   std::string robot_, device_;
-  nlohmann::json labels_ = nlohmann::json::array(), interventions_ = nlohmann::json::array();
+  struct Label {
+    int64_t utime;
+    std::string source, label;
+  };
+  struct Intervention {
+    int64_t utime;
+    bool start;
+    std::string source;
+  };
+  std::vector<Label> labels_;
+  std::vector<Intervention> interventions_;
   std::string outcome_ = "unknown", failure_reason_;
   int64_t failure_onset_ = 0;
   uint64_t events_ = 0;

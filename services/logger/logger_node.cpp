@@ -7,12 +7,18 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <regex>
+#include <nlohmann/json.hpp>
 
 #include "common/channels.hpp"
-#include "common/cli.hpp"
+#include "common/version.hpp"
 #include "common/decode.hpp"
 
 namespace tether {
+
+struct LoggerNode::ExcludeFilter {
+  std::regex regex;
+};
 
 LoggerOptions LoggerOptions::from(Config& cfg) {
   LoggerOptions o;
@@ -39,8 +45,7 @@ LoggerOptions LoggerOptions::from(Config& cfg) {
 
 LoggerNode::LoggerNode(LoggerOptions options) : options_(std::move(options)) {
   if (!options_.exclude.empty()) {
-    exclude_ = std::regex(options_.exclude);
-    has_exclude_ = true;
+    exclude_ = std::make_unique<ExcludeFilter>(ExcludeFilter{std::regex(options_.exclude)});
   }
   if (options_.session_id.empty()) {
     std::string t = wall_clock_iso8601();
@@ -88,7 +93,7 @@ void LoggerNode::setup(NodeContext& ctx) {
 }
 
 void LoggerNode::on_event(const lcm::ReceiveBuffer* rb, const std::string& channel) {
-  if (has_exclude_ && std::regex_match(channel, exclude_)) return;
+  if (exclude_ && std::regex_match(channel, exclude_->regex)) return;
   const auto* d = static_cast<const uint8_t*>(rb->data);
   // What was on the wire is recorded as it was. A message that fails its seal (a forgery, a
   // replay) is recorded too, but under <CHANNEL>/REJECTED, so the evidence stays and no offline

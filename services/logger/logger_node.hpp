@@ -10,7 +10,6 @@
 #include <deque>
 #include <memory>
 #include <mutex>
-#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -63,8 +62,8 @@ class LoggerNode final : public Node {
   void fail(const std::string& what);
 
   LoggerOptions options_;
-  std::regex exclude_;
-  bool has_exclude_ = false;
+  struct ExcludeFilter;  // the compiled exclude regex (<regex> stays in the .cpp)
+  std::unique_ptr<ExcludeFilter> exclude_;
   std::string session_dir_;
   lcm::Subscription* sub_ = nullptr;
   NodeContext* ctx_ = nullptr;  // the seal is checked on the runtime's thread, before queueing

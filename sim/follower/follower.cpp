@@ -1,5 +1,7 @@
 #include "sim/follower/follower.hpp"
 
+#include <mujoco/mujoco.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>

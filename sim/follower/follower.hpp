@@ -3,8 +3,6 @@
 // current owner, holding by itself when commands go stale, and judging the task. Time is passed
 // in (host microseconds); physics advances in fixed steps to the time it is given, so the same
 // seed and command stream give a bitwise-identical state stream. No LCM, no threads, no clock.
-#include <mujoco/mujoco.h>
-
 #include <memory>
 #include <string>
 #include <vector>
@@ -15,6 +13,11 @@
 #include "common/config.hpp"
 #include "common/robot/robot_description.hpp"
 #include "sim/follower/command_gate.hpp"
+
+// MuJoCo's model and data, declared as mujoco.h does: who only holds a follower needs no MuJoCo
+// header (the session, the tests); who reads the model includes <mujoco/mujoco.h> itself.
+typedef struct mjModel_ mjModel;
+typedef struct mjData_ mjData;
 
 namespace tether {
 

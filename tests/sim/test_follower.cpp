@@ -1,6 +1,7 @@
 // The MuJoCo follower core: who may command it, what it does when commands stop, determinism,
 // and the task's success predicate.
 #include <gtest/gtest.h>
+#include <mujoco/mujoco.h>
 
 #include "common/decode.hpp"
 #include "tests/sim/follower_fixture.hpp"

@@ -4,7 +4,7 @@
 #include <fstream>
 
 #include "common/channels.hpp"
-#include "common/cli.hpp"
+#include "common/version.hpp"
 #include "common/decode.hpp"
 #include "tools/latency/latency.hpp"
 #include "tools/plot/plot.hpp"

@@ -7,7 +7,7 @@
 #include <set>
 #include <stdexcept>
 
-#include "common/cli.hpp"
+#include "common/version.hpp"
 #include "common/random.hpp"
 #include "tools/dataset/hdf5_io.hpp"
 

@@ -10,7 +10,7 @@
 #include <stdexcept>
 
 #include "common/channels.hpp"
-#include "common/cli.hpp"
+#include "common/version.hpp"
 #include "common/frames.hpp"
 #include "services/policy/policy.hpp"
 #include "services/policy/policy_node.hpp"

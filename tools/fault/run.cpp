@@ -3,7 +3,7 @@
 #include <filesystem>
 
 #include "common/channels.hpp"
-#include "common/cli.hpp"
+#include "common/config.hpp"
 #include "common/runtime.hpp"
 #include "tools/fault/process_control.hpp"
 

@@ -11,7 +11,7 @@
 #include <random>
 #include <stdexcept>
 
-#include "common/cli.hpp"
+#include "common/version.hpp"
 #include "common/random.hpp"
 #include "services/policy/policy_model.hpp"
 #include "tools/dataset/dataset.hpp"
