@@ -6,10 +6,10 @@ namespace tether {
 
 HandSimNodeConfig HandSimNodeConfig::from(Config& cfg, const std::string& base_dir, const std::string& default_mjcf) {
   HandSimNodeConfig c;
-  c.sim.mjcf =
-      cfg.has("hand_sim.mjcf")
-          ? resolve_path(cfg.get_string({"hand_sim.mjcf", "path", "the hand's MJCF (default: the shipped hand16)"}, ""), base_dir)
-          : default_mjcf;
+  // Declared whether or not it is set, so --print-config and the README table list it.
+  const std::string mjcf =
+      cfg.get_string({"hand_sim.mjcf", "path", "the hand's MJCF, relative to the config file; \"\" = the shipped hand16"}, "");
+  c.sim.mjcf = mjcf.empty() ? default_mjcf : resolve_path(mjcf, base_dir);
   c.sim.max_target_age_s =
       cfg.get_double({"hand_sim.max_target_age_s", "s", "a hand target older than this is not followed: the hand holds"},
                      c.sim.max_target_age_s, 0.001, 10);

@@ -9,8 +9,9 @@ namespace tether {
 RetargetNodeConfig RetargetNodeConfig::from(Config& cfg, const std::string& base_dir) {
   RetargetNodeConfig c;
   // The shipped hand by default; a configured path is relative to the config's folder.
-  c.hand = cfg.has("retarget.hand") ? resolve_path(cfg.get_string({"retarget.hand", "path", "the robot hand"}, ""), base_dir)
-                                    : data_path(c.hand);
+  const std::string hand = cfg.get_string(
+      {"retarget.hand", "path", "the robot hand's TOML, relative to the config file; \"\" = the shipped hand16"}, "");
+  c.hand = hand.empty() ? data_path(c.hand) : resolve_path(hand, base_dir);
   c.method = cfg.get_choice({"retarget.method", "", "or `joint_copy`"}, c.method, {"optimizer", "joint_copy"});
   c.keypoint_confidence_floor = cfg.get_double({"retarget.keypoint_confidence_floor", "[0..1]", "a point under it is occluded"},
                                                c.keypoint_confidence_floor, 0, 1);
