@@ -120,6 +120,9 @@ add_dependencies(test_replay tether-authority tether-mapper tether-servo)
 # core, datasets (HDF5 read back by h5py), the policy node in lockstep, and the whole cycle small.
 tether_gtest(test_policy unit policy/test_policy_core.cpp policy/test_dataset.cpp)
 target_link_libraries(test_policy PRIVATE tether_policy tether_dataset tether_eval)
+# The LibTorch learner and its exported MLP (trains small networks: a few seconds).
+tether_gtest(test_torch_mlp unit policy/test_torch_mlp.cpp)
+target_link_libraries(test_torch_mlp PRIVATE tether_torch_mlp)
 tether_gtest(test_policy_loop lockstep policy/test_policy_lockstep.cpp policy/test_cycle.cpp)
 target_link_libraries(test_policy_loop PRIVATE tether_eval tether_train)
 # The ONNX fixture's script still produces the committed fixture (same seed, same outputs).

@@ -40,13 +40,16 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
     c.hidden.push_back(static_cast<int>(h));
   }
   c.preprocessing = cfg.get_choice("model.preprocessing", c.preprocessing, {"zscore_obs_maxabs_actions"});
+  c.dropout = cfg.get_double("model.dropout", c.dropout, 0, 0.9);
   c.train_seed = static_cast<uint64_t>(cfg.get_int("train.seed", static_cast<int64_t>(c.train_seed), 0));
-  c.train_method = cfg.get_choice("train.method", c.train_method, {"rprop", "backprop"});
+  c.train_method = cfg.get_choice("train.method", c.train_method, {"rprop", "backprop", "adam"});
   c.epochs = static_cast<int>(cfg.get_int("train.epochs", c.epochs, 1, 100000));
   c.learning_rate = cfg.get_double("train.learning_rate", c.learning_rate, 1e-6, 10);
   c.learning_rate_decay = cfg.get_double("train.learning_rate_decay", c.learning_rate_decay, 0.5, 1.0);
   c.momentum = cfg.get_double("train.momentum", c.momentum, 0, 0.999);
   c.batch_epochs = static_cast<int>(cfg.get_int("train.epochs_per_validation", c.batch_epochs, 1, 1000));
+  c.batch_size = static_cast<int>(cfg.get_int("train.batch_size", c.batch_size, 1, 65536));
+  c.weight_decay = cfg.get_double("train.weight_decay", c.weight_decay, 0, 1);
   c.prohibited = cfg.get_strings("deployment.prohibited", c.prohibited);
   c.max_observation_age_s = cfg.get_double("deployment.max_observation_age_s", c.max_observation_age_s, 0.001, 10);
   c.max_speed_m_s = cfg.get_double("deployment.max_speed_m_s", c.max_speed_m_s, 0.001, 5);
@@ -65,48 +68,51 @@ ExperimentCard ExperimentCard::load(const std::string& path) {
 }
 
 nlohmann::json ExperimentCard::to_json() const {
-  return {{"task",
-           {{"name", task},
-            {"success", success_predicate},
-            {"robot", robot},
-            {"start_region_x_m", start_region_x_m},
-            {"start_region_y_m", start_region_y_m},
-            {"start_yaw_max_rad", start_yaw_max_rad},
-            {"objects", objects},
-            {"calibration_epoch", calibration_epoch},
-            {"episode_timeout_s", episode_timeout_s}}},
-          {"data",
-           {{"control_rate_hz", control_rate_hz},
-            {"observations", observations},
-            {"action", action},
-            {"max_target_lead_m", max_target_lead_m},
-            {"gripper_lookahead_s", gripper_lookahead_s},
-            {"step_horizon_s", step_horizon_s},
-            {"train_on", train_on}}},
-          {"split",
-           {{"rule", split_rule},
-            {"valid_fraction", valid_fraction},
-            {"eval_episodes", eval_episodes},
-            {"seed", split_seed},
-            {"placement_split_x_m", placement_split_x_m},
-            {"placement_split_y_m", placement_split_y_m}}},
-          {"model", {{"input_horizon", input_horizon}, {"hidden", hidden}, {"preprocessing", preprocessing}}},
-          {"train",
-           {{"seed", train_seed},
-            {"method", train_method},
-            {"epochs", epochs},
-            {"learning_rate", learning_rate},
-            {"learning_rate_decay", learning_rate_decay},
-            {"momentum", momentum},
-            {"epochs_per_validation", batch_epochs}}},
-          {"deployment",
-           {{"prohibited", prohibited},
-            {"max_observation_age_s", max_observation_age_s},
-            {"max_speed_m_s", max_speed_m_s},
-            {"max_rotation_speed_rad_s", max_rotation_speed_rad_s},
-            {"gripper_binary", gripper_binary}}},
-          {"eval", {{"attempts_per_seed", eval_attempts_per_seed}}},
-          {"source", source}};
+  return {
+      {"task",
+       {{"name", task},
+        {"success", success_predicate},
+        {"robot", robot},
+        {"start_region_x_m", start_region_x_m},
+        {"start_region_y_m", start_region_y_m},
+        {"start_yaw_max_rad", start_yaw_max_rad},
+        {"objects", objects},
+        {"calibration_epoch", calibration_epoch},
+        {"episode_timeout_s", episode_timeout_s}}},
+      {"data",
+       {{"control_rate_hz", control_rate_hz},
+        {"observations", observations},
+        {"action", action},
+        {"max_target_lead_m", max_target_lead_m},
+        {"gripper_lookahead_s", gripper_lookahead_s},
+        {"step_horizon_s", step_horizon_s},
+        {"train_on", train_on}}},
+      {"split",
+       {{"rule", split_rule},
+        {"valid_fraction", valid_fraction},
+        {"eval_episodes", eval_episodes},
+        {"seed", split_seed},
+        {"placement_split_x_m", placement_split_x_m},
+        {"placement_split_y_m", placement_split_y_m}}},
+      {"model", {{"input_horizon", input_horizon}, {"hidden", hidden}, {"preprocessing", preprocessing}, {"dropout", dropout}}},
+      {"train",
+       {{"seed", train_seed},
+        {"method", train_method},
+        {"epochs", epochs},
+        {"learning_rate", learning_rate},
+        {"learning_rate_decay", learning_rate_decay},
+        {"momentum", momentum},
+        {"epochs_per_validation", batch_epochs},
+        {"batch_size", batch_size},
+        {"weight_decay", weight_decay}}},
+      {"deployment",
+       {{"prohibited", prohibited},
+        {"max_observation_age_s", max_observation_age_s},
+        {"max_speed_m_s", max_speed_m_s},
+        {"max_rotation_speed_rad_s", max_rotation_speed_rad_s},
+        {"gripper_binary", gripper_binary}}},
+      {"eval", {{"attempts_per_seed", eval_attempts_per_seed}}},
+      {"source", source}};
 }
 
 ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
@@ -140,6 +146,7 @@ ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
   c.input_horizon = m.at("input_horizon");
   c.hidden = m.at("hidden").get<std::vector<int>>();
   c.preprocessing = m.at("preprocessing");
+  c.dropout = m.value("dropout", 0.0);
   const auto& tr = j.at("train");
   c.train_seed = tr.at("seed");
   c.train_method = tr.at("method");
@@ -148,6 +155,8 @@ ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
   c.learning_rate_decay = tr.value("learning_rate_decay", 1.0);
   c.momentum = tr.at("momentum");
   c.batch_epochs = tr.at("epochs_per_validation");
+  c.batch_size = tr.value("batch_size", c.batch_size);
+  c.weight_decay = tr.value("weight_decay", c.weight_decay);
   const auto& dep = j.at("deployment");
   c.prohibited = dep.at("prohibited").get<std::vector<std::string>>();
   c.max_observation_age_s = dep.at("max_observation_age_s");

@@ -57,15 +57,20 @@ struct ExperimentCard {
   int input_horizon = 1;  // frames of observations stacked (1 = current only)
   std::vector<int> hidden = {128, 128};
   std::string preprocessing = "zscore_obs_maxabs_actions";
+  double dropout = 0;  // adam: after each hidden layer, while training
 
   // [train]
   uint64_t train_seed = 1;
-  std::string train_method = "backprop";  // backprop (per sample, with learning_rate) | rprop (full batch)
+  // backprop (OpenCV ANN_MLP, per sample) | rprop (ANN_MLP, full batch) | adam (LibTorch:
+  // minibatch AdamW, ReLU MLP; the checkpoint's backend is "mlp", run without LibTorch)
+  std::string train_method = "backprop";
   int epochs = 100;
   double learning_rate = 0.01;        // backprop step (OpenCV's dw scale)
   double learning_rate_decay = 0.97;  // backprop step x this per epoch (1 = constant)
   double momentum = 0.5;
-  int batch_epochs = 1;  // epochs per progress line / validation
+  int batch_epochs = 1;        // epochs per progress line / validation
+  int batch_size = 256;        // adam: rows per step
+  double weight_decay = 1e-4;  // adam: AdamW's decoupled weight decay
 
   // [deployment]
   std::vector<std::string> prohibited = {"real robot", "any robot but the card's", "another calibration epoch",

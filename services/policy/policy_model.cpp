@@ -10,6 +10,8 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "services/policy/mlp_weights.hpp"
+
 namespace tether {
 
 std::vector<double> Normalization::normalize_input(const std::vector<double>& x) const {
@@ -74,8 +76,8 @@ CheckpointInfo read_checkpoint_info(const std::string& path) {
   try {
     CheckpointInfo c;
     c.backend = j.at("backend");
-    if (c.backend != "opencv_ann_mlp" && c.backend != "onnx")
-      throw std::runtime_error("unknown backend '" + c.backend + "' (opencv_ann_mlp, onnx)");
+    if (c.backend != "opencv_ann_mlp" && c.backend != "onnx" && c.backend != "mlp")
+      throw std::runtime_error("unknown backend '" + c.backend + "' (opencv_ann_mlp, mlp, onnx)");
     c.model_file = j.at("model_file");
     c.card = ExperimentCard::from_json(j.at("card"));
     c.input_fields = j.at("input_fields").get<std::vector<std::string>>();
@@ -158,6 +160,27 @@ class AnnMlpModel final : public PolicyModel {
   cv::Ptr<cv::ml::ANN_MLP> mlp_;
 };
 
+// tether-train's LibTorch MLP in its exported form (services/policy/mlp_weights.hpp), run with Eigen.
+class MlpModel final : public PolicyModel {
+ public:
+  MlpModel(CheckpointInfo info, const std::string& file) : weights_(MlpWeights::load(file)) {
+    info_ = std::move(info);
+    if (weights_.input_dim() != info_.input_dim || weights_.output_dim() != kActionWidth)
+      throw std::runtime_error(file + ": the network takes " + std::to_string(weights_.input_dim()) + " inputs and gives " +
+                               std::to_string(weights_.output_dim()) + " outputs; the checkpoint's card needs " +
+                               std::to_string(info_.input_dim) + " and 7");
+  }
+  std::vector<double> forward(const std::vector<double>& x) const override {
+    Eigen::VectorXf in(static_cast<Eigen::Index>(x.size()));
+    for (size_t i = 0; i < x.size(); ++i) in[static_cast<Eigen::Index>(i)] = static_cast<float>(x[i]);
+    const Eigen::VectorXf out = weights_.forward(in);
+    return std::vector<double>(out.data(), out.data() + out.size());
+  }
+
+ private:
+  MlpWeights weights_;
+};
+
 class OnnxModel final : public PolicyModel {
  public:
   OnnxModel(CheckpointInfo info, const std::string& file) {
@@ -197,6 +220,7 @@ std::unique_ptr<PolicyModel> PolicyModel::load(const std::string& checkpoint) {
   const std::string file = (p.parent_path() / info.model_file).string();
   if (!std::filesystem::exists(file)) throw std::runtime_error(file + ": model file named by the checkpoint is missing");
   if (info.backend == "onnx") return std::make_unique<OnnxModel>(std::move(info), file);
+  if (info.backend == "mlp") return std::make_unique<MlpModel>(std::move(info), file);
   return std::make_unique<AnnMlpModel>(std::move(info), file);
 }
 

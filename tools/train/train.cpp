@@ -16,6 +16,7 @@
 #include "services/policy/policy_model.hpp"
 #include "tools/dataset/dataset.hpp"
 #include "tools/plot/plot.hpp"
+#include "tools/train/torch_mlp.hpp"
 
 namespace fs = std::filesystem;
 
@@ -39,6 +40,98 @@ double mse(const cv::Ptr<cv::ml::ANN_MLP>& mlp, const cv::Mat& x, const cv::Mat&
   mlp->predict(x, out);
   cv::Mat d = cv::min(cv::max(out, -1.0), 1.0) - y;  // the policy clamps, so the loss does too
   return cv::sum(d.mul(d))[0] / static_cast<double>(d.total());
+}
+
+// OpenCV's ml::ANN_MLP (backprop or rprop), the first learner: kept to compare against.
+using Progress = std::function<void(const EpochStats&, bool best)>;
+
+void train_ann_mlp(const TrainOptions& o, const TrainingSet& train, const TrainingSet& valid, const Normalization& norm,
+                   int input_dim, const Progress& progress, TrainResult& r) {
+  const ExperimentCard& card = o.card;
+  std::vector<size_t> order(train.inputs.size());
+  std::iota(order.begin(), order.end(), 0);
+  uint64_t rng = card.train_seed;
+  for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[splitmix64(rng) % i]);
+  const cv::Mat x_train = to_mat(train.inputs, order, &norm), y_train = to_mat(train.actions, order, nullptr);
+  std::vector<size_t> sub(order.begin(), order.begin() + std::min<size_t>(order.size(), o.max_train_rows_for_loss));
+  const cv::Mat x_sub = to_mat(train.inputs, sub, &norm), y_sub = to_mat(train.actions, sub, nullptr);
+  std::vector<size_t> vorder(valid.inputs.size());
+  std::iota(vorder.begin(), vorder.end(), 0);
+  const cv::Mat x_valid = to_mat(valid.inputs, vorder, &norm), y_valid = to_mat(valid.actions, vorder, nullptr);
+
+  cv::theRNG().state = card.train_seed + 1;
+  auto mlp = cv::ml::ANN_MLP::create();
+  std::vector<int> layers = {input_dim};
+  layers.insert(layers.end(), card.hidden.begin(), card.hidden.end());
+  layers.push_back(kActionWidth);
+  mlp->setLayerSizes(layers);
+  mlp->setActivationFunction(cv::ml::ANN_MLP::SIGMOID_SYM, 0, 0);
+  if (card.train_method == "rprop")
+    mlp->setTrainMethod(cv::ml::ANN_MLP::RPROP);  // OpenCV's defaults: dw0 0.1, dw+ 1.2, dw- 0.5
+  else
+    mlp->setTrainMethod(cv::ml::ANN_MLP::BACKPROP, card.learning_rate, card.momentum);
+  mlp->setTermCriteria(cv::TermCriteria(cv::TermCriteria::MAX_ITER, card.batch_epochs, 0));
+  const auto data = cv::ml::TrainData::create(x_train, cv::ml::ROW_SAMPLE, y_train);
+
+  const std::string model_file = "model.yml.gz";
+  r.train_rows = x_train.rows;
+  r.valid_rows = x_valid.rows;
+  r.best_valid_mse = std::numeric_limits<double>::infinity();
+  for (int epoch = card.batch_epochs; epoch <= card.epochs; epoch += card.batch_epochs) {
+    const auto t0 = std::chrono::steady_clock::now();
+    int flags = cv::ml::ANN_MLP::NO_INPUT_SCALE | cv::ml::ANN_MLP::NO_OUTPUT_SCALE;
+    if (epoch > card.batch_epochs) flags |= cv::ml::ANN_MLP::UPDATE_WEIGHTS;
+    if (card.train_method == "backprop")
+      mlp->setBackpropWeightScale(card.learning_rate * std::pow(card.learning_rate_decay, epoch - card.batch_epochs));
+    if (!mlp->train(data, flags)) throw std::runtime_error("ANN_MLP training failed at epoch " + std::to_string(epoch));
+    EpochStats s{epoch, mse(mlp, x_sub, y_sub), mse(mlp, x_valid, y_valid),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
+    const bool best = s.valid_mse < r.best_valid_mse;
+    if (best) {
+      r.best_valid_mse = s.valid_mse;
+      r.best_epoch = epoch;
+      mlp->save((fs::path(o.out_dir) / model_file).string());
+    }
+    r.history.push_back(s);
+    if (progress) progress(s, best);
+  }
+}
+
+Rows to_rows(const std::vector<std::vector<double>>& rows, const Normalization* norm) {
+  Rows out;
+  out.width = rows.empty() ? 0 : static_cast<int>(rows.front().size());
+  out.values.reserve(rows.size() * static_cast<size_t>(out.width));
+  for (const auto& row : rows)
+    for (double v : norm ? norm->normalize_input(row) : row) out.values.push_back(static_cast<float>(v));
+  return out;
+}
+
+// LibTorch: minibatch AdamW on the same normalized rows; the exported weights are the checkpoint.
+void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingSet& valid, const Normalization& norm,
+                const Progress& progress, TrainResult& r) {
+  const ExperimentCard& card = o.card;
+  TorchMlpSpec spec;
+  spec.hidden = card.hidden;
+  spec.learning_rate = card.learning_rate;
+  spec.weight_decay = card.weight_decay;
+  spec.dropout = card.dropout;
+  spec.batch_size = card.batch_size;
+  spec.epochs = card.epochs;
+  spec.epochs_per_validation = card.batch_epochs;
+  spec.seed = card.train_seed;
+  spec.max_rows_for_train_loss = o.max_train_rows_for_loss;
+  const Rows x = to_rows(train.inputs, &norm), y = to_rows(train.actions, nullptr);
+  const Rows xv = to_rows(valid.inputs, &norm), yv = to_rows(valid.actions, nullptr);
+  r.train_rows = static_cast<int64_t>(x.rows());
+  r.valid_rows = static_cast<int64_t>(xv.rows());
+  const TorchMlpResult t = train_torch_mlp(x, y, xv, yv, spec, [&](const TorchEpoch& e, bool best) {
+    r.history.push_back({e.epoch, e.train_mse, e.valid_mse, e.seconds});
+    if (progress) progress(r.history.back(), best);
+  });
+  r.best_epoch = t.best_epoch;
+  r.best_valid_mse = t.best_valid_mse;
+  t.best.save((fs::path(o.out_dir) / "mlp.bin").string());
+  t.last.save((fs::path(o.out_dir) / "mlp_last_epoch.bin").string());
 }
 
 }  // namespace
@@ -69,58 +162,23 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
                              " values) do not match the dataset's normalization (" + std::to_string(norm.input_mean.size()) +
                              "): rebuild the dataset with this card");
 
-  std::vector<size_t> order(train.inputs.size());
-  std::iota(order.begin(), order.end(), 0);
-  uint64_t rng = card.train_seed;
-  for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[splitmix64(rng) % i]);
-  const cv::Mat x_train = to_mat(train.inputs, order, &norm), y_train = to_mat(train.actions, order, nullptr);
-  std::vector<size_t> sub(order.begin(), order.begin() + std::min<size_t>(order.size(), o.max_train_rows_for_loss));
-  const cv::Mat x_sub = to_mat(train.inputs, sub, &norm), y_sub = to_mat(train.actions, sub, nullptr);
-  std::vector<size_t> vorder(valid.inputs.size());
-  std::iota(vorder.begin(), vorder.end(), 0);
-  const cv::Mat x_valid = to_mat(valid.inputs, vorder, &norm), y_valid = to_mat(valid.actions, vorder, nullptr);
-
-  cv::theRNG().state = card.train_seed + 1;
-  auto mlp = cv::ml::ANN_MLP::create();
-  std::vector<int> layers = {input_dim};
-  layers.insert(layers.end(), card.hidden.begin(), card.hidden.end());
-  layers.push_back(kActionWidth);
-  mlp->setLayerSizes(layers);
-  mlp->setActivationFunction(cv::ml::ANN_MLP::SIGMOID_SYM, 0, 0);
-  if (card.train_method == "rprop")
-    mlp->setTrainMethod(cv::ml::ANN_MLP::RPROP);  // OpenCV's defaults: dw0 0.1, dw+ 1.2, dw- 0.5
-  else
-    mlp->setTrainMethod(cv::ml::ANN_MLP::BACKPROP, card.learning_rate, card.momentum);
-  mlp->setTermCriteria(cv::TermCriteria(cv::TermCriteria::MAX_ITER, card.batch_epochs, 0));
-  const auto data = cv::ml::TrainData::create(x_train, cv::ml::ROW_SAMPLE, y_train);
-
   fs::create_directories(o.out_dir);
-  const std::string model_file = "model.yml.gz";
   TrainResult r;
-  r.train_rows = x_train.rows;
-  r.valid_rows = x_valid.rows;
-  r.best_valid_mse = std::numeric_limits<double>::infinity();
-  for (int epoch = card.batch_epochs; epoch <= card.epochs; epoch += card.batch_epochs) {
-    const auto t0 = std::chrono::steady_clock::now();
-    int flags = cv::ml::ANN_MLP::NO_INPUT_SCALE | cv::ml::ANN_MLP::NO_OUTPUT_SCALE;
-    if (epoch > card.batch_epochs) flags |= cv::ml::ANN_MLP::UPDATE_WEIGHTS;
-    if (card.train_method == "backprop")
-      mlp->setBackpropWeightScale(card.learning_rate * std::pow(card.learning_rate_decay, epoch - card.batch_epochs));
-    if (!mlp->train(data, flags)) throw std::runtime_error("ANN_MLP training failed at epoch " + std::to_string(epoch));
-    EpochStats s{epoch, mse(mlp, x_sub, y_sub), mse(mlp, x_valid, y_valid),
-                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
-    const bool best = s.valid_mse < r.best_valid_mse;
-    if (best) {
-      r.best_valid_mse = s.valid_mse;
-      r.best_epoch = epoch;
-      mlp->save((fs::path(o.out_dir) / model_file).string());
-    }
-    r.history.push_back(s);
-    if (progress) progress(s, best);
+  std::string model_file, library, backend;
+  if (card.train_method == "adam") {
+    train_adam(o, train, valid, norm, progress, r);
+    backend = "mlp";
+    model_file = "mlp.bin";
+    library = torch_library_description() + "; minibatch AdamW, ReLU MLP";
+  } else {
+    train_ann_mlp(o, train, valid, norm, input_dim, progress, r);
+    backend = "opencv_ann_mlp";
+    model_file = "model.yml.gz";
+    library = std::string("OpenCV ") + CV_VERSION + " ml::ANN_MLP (" + card.train_method + ", SIGMOID_SYM)";
   }
 
   CheckpointInfo info;
-  info.backend = "opencv_ann_mlp";
+  info.backend = backend;
   info.model_file = model_file;
   info.card = card;
   info.input_fields = card.observations;
@@ -148,7 +206,7 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
                 {"card_hash", card_hash},
                 {"model_hash", file_hash((fs::path(o.out_dir) / model_file).string())},
                 {"code_version", software_version()},
-                {"library", std::string("OpenCV ") + CV_VERSION + " ml::ANN_MLP (" + card.train_method + ", SIGMOID_SYM)"}};
+                {"library", library}};
   r.checkpoint_json = (fs::path(o.out_dir) / "checkpoint.json").string();
   write_checkpoint_info(info, r.checkpoint_json);
 

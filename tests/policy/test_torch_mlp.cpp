@@ -1,0 +1,170 @@
+// The LibTorch learner and its exported form: AdamW learns a known function, the same seed gives
+// the same bytes, the exported weights compute what the trained network computes, and a
+// damaged, truncated, NaN or mis-sized MLP file is refused with a reason.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+#include "common/random.hpp"
+#include "services/policy/mlp_weights.hpp"
+#include "services/policy/policy_model.hpp"
+#include "tools/train/torch_mlp.hpp"
+
+namespace tether {
+namespace {
+
+namespace fs = std::filesystem;
+
+// y = (sin(x0) + x1 * x2, x0 - 0.5 * x2) on x in [-1, 1]^3.
+void make_rows(size_t n, uint64_t seed, Rows& x, Rows& y) {
+  x.width = 3;
+  y.width = 2;
+  uint64_t rng = seed;
+  for (size_t i = 0; i < n; ++i) {
+    float v[3];
+    for (float& a : v) a = static_cast<float>(static_cast<double>(splitmix64(rng) % 20001) / 10000.0 - 1.0);
+    x.values.insert(x.values.end(), v, v + 3);
+    y.values.push_back(std::sin(v[0]) + v[1] * v[2]);
+    y.values.push_back(v[0] - 0.5f * v[2]);
+  }
+}
+
+TorchMlpSpec small_spec() {
+  TorchMlpSpec s;
+  s.hidden = {32, 32};
+  s.learning_rate = 3e-3;
+  s.weight_decay = 1e-4;
+  s.batch_size = 64;
+  s.epochs = 25;
+  s.seed = 5;
+  return s;
+}
+
+std::string bytes_of(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("tether-mlp-" + name + "-" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return d;
+}
+
+TEST(TorchMlp, AdamWLearnsAKnownFunctionAndTheExportComputesTheSame) {
+  Rows x, y, xv, yv;
+  make_rows(4000, 1, x, y);
+  make_rows(500, 2, xv, yv);
+  double variance = 0;
+  for (float v : yv.values) variance += v * v;
+  variance /= static_cast<double>(yv.values.size());
+  const TorchMlpResult r = train_torch_mlp(x, y, xv, yv, small_spec(), nullptr);
+  ASSERT_EQ(r.history.size(), 25u);
+  EXPECT_LT(r.best_valid_mse, 0.02 * variance) << "the network did not learn the function";
+  EXPECT_LT(r.history.back().train_mse, r.history.front().train_mse / 3);
+  // The exported weights (what tether-policy runs with Eigen) give the validation MSE it reported.
+  const MlpWeights& w = r.best;
+  ASSERT_EQ(w.input_dim(), 3);
+  ASSERT_EQ(w.output_dim(), 2);
+  double sq = 0;
+  for (size_t i = 0; i < xv.rows(); ++i) {
+    const Eigen::VectorXf out = w.forward(Eigen::Map<const Eigen::VectorXf>(&xv.values[3 * i], 3));
+    for (int k = 0; k < 2; ++k) sq += std::pow(out[k] - yv.values[2 * i + k], 2);
+  }
+  EXPECT_NEAR(sq / static_cast<double>(yv.values.size()), r.best_valid_mse, 1e-5 + 1e-3 * r.best_valid_mse);
+}
+
+TEST(TorchMlp, TheSameSeedGivesTheSameBytesAndAnotherSeedDoesNot) {
+  Rows x, y, xv, yv;
+  make_rows(1000, 3, x, y);
+  make_rows(200, 4, xv, yv);
+  TorchMlpSpec s = small_spec();
+  s.epochs = 4;
+  s.dropout = 0.2;  // dropout masks come from torch's generator: seeded too
+  const fs::path d = temp_dir("seed");
+  train_torch_mlp(x, y, xv, yv, s, nullptr).best.save((d / "a.bin").string());
+  train_torch_mlp(x, y, xv, yv, s, nullptr).best.save((d / "b.bin").string());
+  s.seed = 6;
+  train_torch_mlp(x, y, xv, yv, s, nullptr).best.save((d / "c.bin").string());
+  EXPECT_EQ(bytes_of((d / "a.bin").string()), bytes_of((d / "b.bin").string()));
+  EXPECT_NE(bytes_of((d / "a.bin").string()), bytes_of((d / "c.bin").string()));
+  // Saved and loaded: the same numbers.
+  const MlpWeights a = MlpWeights::load((d / "a.bin").string());
+  a.save((d / "a2.bin").string());
+  EXPECT_EQ(bytes_of((d / "a.bin").string()), bytes_of((d / "a2.bin").string()));
+  fs::remove_all(d);
+}
+
+TEST(MlpWeightsFile, DamagedFilesAreRefusedWithAReason) {
+  MlpWeights w;
+  w.layers.push_back({Eigen::MatrixXf::Constant(4, 3, 0.5f), Eigen::VectorXf::Zero(4)});
+  w.layers.push_back({Eigen::MatrixXf::Constant(2, 4, -0.25f), Eigen::VectorXf::Ones(2)});
+  const fs::path d = temp_dir("bad");
+  const std::string good = (d / "good.bin").string();
+  w.save(good);
+  const std::string bytes = bytes_of(good);
+  auto write = [&](const std::string& name, const std::string& content) {
+    const std::string p = (d / name).string();
+    std::ofstream(p, std::ios::binary) << content;
+    return p;
+  };
+  auto refusal = [](const std::string& path) {
+    try {
+      MlpWeights::load(path);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(refusal(write("truncated.bin", bytes.substr(0, bytes.size() - 3))).find("truncated"), std::string::npos);
+  EXPECT_NE(refusal(write("trailing.bin", bytes + "xx")).find("trailing"), std::string::npos);
+  EXPECT_NE(refusal(write("magic.bin", "PK" + bytes.substr(2))).find("not a Tether MLP"), std::string::npos);
+  std::string nan = bytes;
+  const float q = std::nanf("");
+  std::memcpy(&nan[13 + 4 + 8], &q, sizeof q);  // the first weight of the first layer
+  EXPECT_NE(refusal(write("nan.bin", nan)).find("NaN"), std::string::npos);
+  EXPECT_NE(refusal((d / "missing.bin").string()).find("cannot read"), std::string::npos);
+  // Layers that do not chain cannot even be saved.
+  MlpWeights broken = w;
+  broken.layers[1].weight = Eigen::MatrixXf::Zero(2, 5);
+  EXPECT_THROW(broken.save((d / "broken.bin").string()), std::runtime_error);
+  fs::remove_all(d);
+}
+
+// A checkpoint whose network does not fit its card's inputs is refused when it loads, naming both.
+TEST(MlpWeightsFile, ACheckpointWhoseNetworkDoesNotFitItsCardIsRefused) {
+  const fs::path d = temp_dir("fit");
+  CheckpointInfo info;
+  info.backend = "mlp";
+  info.model_file = "mlp.bin";
+  info.input_fields = info.card.observations;
+  info.input_dim = 14;  // the default card's observations: tcp_pos 3, rot6d 6, gripper 1, cube 3, yaw 1
+  info.norm.input_mean.assign(14, 0.0);
+  info.norm.input_std.assign(14, 1.0);
+  info.norm.action_offset.assign(kActionWidth, 0.0);
+  info.norm.action_scale.assign(kActionWidth, 1.0);
+  write_checkpoint_info(info, (d / "checkpoint.json").string());
+  auto net = [&](int in) {
+    MlpWeights w;
+    w.layers.push_back({Eigen::MatrixXf::Constant(8, in, 0.1f), Eigen::VectorXf::Zero(8)});
+    w.layers.push_back({Eigen::MatrixXf::Constant(kActionWidth, 8, 0.1f), Eigen::VectorXf::Zero(kActionWidth)});
+    w.save((d / "mlp.bin").string());
+  };
+  net(14);
+  EXPECT_EQ(PolicyModel::load(d.string())->forward(std::vector<double>(14, 0.0)).size(), static_cast<size_t>(kActionWidth));
+  net(3);  // another card's network in this checkpoint
+  try {
+    PolicyModel::load(d.string());
+    ADD_FAILURE() << "a network with 3 inputs loaded for a card with 14";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("takes 3 inputs"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("needs 14"), std::string::npos) << e.what();
+  }
+  fs::remove_all(d);
+}
+
+}  // namespace
+}  // namespace tether
