@@ -41,6 +41,9 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   }
   c.preprocessing = cfg.get_choice("model.preprocessing", c.preprocessing, {"zscore_obs_maxabs_actions"});
   c.dropout = cfg.get_double("model.dropout", c.dropout, 0, 0.9);
+  c.activation = cfg.get_choice("model.activation", c.activation, {"tanh", "relu"});
+  c.chunk_steps = static_cast<int>(cfg.get_int("model.chunk_steps", c.chunk_steps, 1, 100));
+  c.ensemble_decay = cfg.get_double("model.ensemble_decay", c.ensemble_decay, 0, 10);
   c.train_seed = static_cast<uint64_t>(cfg.get_int("train.seed", static_cast<int64_t>(c.train_seed), 0));
   c.train_method = cfg.get_choice("train.method", c.train_method, {"rprop", "backprop", "adam"});
   c.epochs = static_cast<int>(cfg.get_int("train.epochs", c.epochs, 1, 100000));
@@ -68,51 +71,57 @@ ExperimentCard ExperimentCard::load(const std::string& path) {
 }
 
 nlohmann::json ExperimentCard::to_json() const {
-  return {
-      {"task",
-       {{"name", task},
-        {"success", success_predicate},
-        {"robot", robot},
-        {"start_region_x_m", start_region_x_m},
-        {"start_region_y_m", start_region_y_m},
-        {"start_yaw_max_rad", start_yaw_max_rad},
-        {"objects", objects},
-        {"calibration_epoch", calibration_epoch},
-        {"episode_timeout_s", episode_timeout_s}}},
-      {"data",
-       {{"control_rate_hz", control_rate_hz},
-        {"observations", observations},
-        {"action", action},
-        {"max_target_lead_m", max_target_lead_m},
-        {"gripper_lookahead_s", gripper_lookahead_s},
-        {"step_horizon_s", step_horizon_s},
-        {"train_on", train_on}}},
-      {"split",
-       {{"rule", split_rule},
-        {"valid_fraction", valid_fraction},
-        {"eval_episodes", eval_episodes},
-        {"seed", split_seed},
-        {"placement_split_x_m", placement_split_x_m},
-        {"placement_split_y_m", placement_split_y_m}}},
-      {"model", {{"input_horizon", input_horizon}, {"hidden", hidden}, {"preprocessing", preprocessing}, {"dropout", dropout}}},
-      {"train",
-       {{"seed", train_seed},
-        {"method", train_method},
-        {"epochs", epochs},
-        {"learning_rate", learning_rate},
-        {"learning_rate_decay", learning_rate_decay},
-        {"momentum", momentum},
-        {"epochs_per_validation", batch_epochs},
-        {"batch_size", batch_size},
-        {"weight_decay", weight_decay}}},
-      {"deployment",
-       {{"prohibited", prohibited},
-        {"max_observation_age_s", max_observation_age_s},
-        {"max_speed_m_s", max_speed_m_s},
-        {"max_rotation_speed_rad_s", max_rotation_speed_rad_s},
-        {"gripper_binary", gripper_binary}}},
-      {"eval", {{"attempts_per_seed", eval_attempts_per_seed}}},
-      {"source", source}};
+  return {{"task",
+           {{"name", task},
+            {"success", success_predicate},
+            {"robot", robot},
+            {"start_region_x_m", start_region_x_m},
+            {"start_region_y_m", start_region_y_m},
+            {"start_yaw_max_rad", start_yaw_max_rad},
+            {"objects", objects},
+            {"calibration_epoch", calibration_epoch},
+            {"episode_timeout_s", episode_timeout_s}}},
+          {"data",
+           {{"control_rate_hz", control_rate_hz},
+            {"observations", observations},
+            {"action", action},
+            {"max_target_lead_m", max_target_lead_m},
+            {"gripper_lookahead_s", gripper_lookahead_s},
+            {"step_horizon_s", step_horizon_s},
+            {"train_on", train_on}}},
+          {"split",
+           {{"rule", split_rule},
+            {"valid_fraction", valid_fraction},
+            {"eval_episodes", eval_episodes},
+            {"seed", split_seed},
+            {"placement_split_x_m", placement_split_x_m},
+            {"placement_split_y_m", placement_split_y_m}}},
+          {"model",
+           {{"input_horizon", input_horizon},
+            {"hidden", hidden},
+            {"preprocessing", preprocessing},
+            {"dropout", dropout},
+            {"activation", activation},
+            {"chunk_steps", chunk_steps},
+            {"ensemble_decay", ensemble_decay}}},
+          {"train",
+           {{"seed", train_seed},
+            {"method", train_method},
+            {"epochs", epochs},
+            {"learning_rate", learning_rate},
+            {"learning_rate_decay", learning_rate_decay},
+            {"momentum", momentum},
+            {"epochs_per_validation", batch_epochs},
+            {"batch_size", batch_size},
+            {"weight_decay", weight_decay}}},
+          {"deployment",
+           {{"prohibited", prohibited},
+            {"max_observation_age_s", max_observation_age_s},
+            {"max_speed_m_s", max_speed_m_s},
+            {"max_rotation_speed_rad_s", max_rotation_speed_rad_s},
+            {"gripper_binary", gripper_binary}}},
+          {"eval", {{"attempts_per_seed", eval_attempts_per_seed}}},
+          {"source", source}};
 }
 
 ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
@@ -147,6 +156,9 @@ ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
   c.hidden = m.at("hidden").get<std::vector<int>>();
   c.preprocessing = m.at("preprocessing");
   c.dropout = m.value("dropout", 0.0);
+  c.activation = m.value("activation", c.activation);
+  c.chunk_steps = m.value("chunk_steps", 1);
+  c.ensemble_decay = m.value("ensemble_decay", c.ensemble_decay);
   const auto& tr = j.at("train");
   c.train_seed = tr.at("seed");
   c.train_method = tr.at("method");

@@ -58,6 +58,14 @@ struct ExperimentCard {
   std::vector<int> hidden = {128, 128};
   std::string preprocessing = "zscore_obs_maxabs_actions";
   double dropout = 0;  // adam: after each hidden layer, while training
+  // adam: the hidden layers' activation. tanh measured 35/60 closed loop where relu gave 10/60
+  // on the same data (docs/guides/policy.md); OpenCV's ANN_MLP uses a scaled tanh too.
+  std::string activation = "tanh";
+  // adam: the network predicts the next chunk_steps actions (action chunking); the policy
+  // executes their temporal ensemble: every chunk that covers the current step, weighted
+  // exp(-ensemble_decay * i) with i = 0 for the oldest (ACT's scheme). 1 = one action per step.
+  int chunk_steps = 1;
+  double ensemble_decay = 0.1;
 
   // [train]
   uint64_t train_seed = 1;

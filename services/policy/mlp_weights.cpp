@@ -33,6 +33,12 @@ struct Reader {
 
 }  // namespace
 
+MlpActivation mlp_activation_from_name(const std::string& name) {
+  if (name == "relu") return MlpActivation::kRelu;
+  if (name == "tanh") return MlpActivation::kTanh;
+  throw std::invalid_argument("activation '" + name + "' (relu, tanh)");
+}
+
 void MlpWeights::check(const std::string& what) const {
   if (layers.empty()) throw std::runtime_error(what + ": an MLP with no layers");
   for (size_t i = 0; i < layers.size(); ++i) {
@@ -52,7 +58,11 @@ Eigen::VectorXf MlpWeights::forward(const Eigen::VectorXf& x) const {
   Eigen::VectorXf h = x;
   for (size_t i = 0; i < layers.size(); ++i) {
     h = layers[i].weight * h + layers[i].bias;
-    if (i + 1 < layers.size()) h = h.cwiseMax(0.0f);  // ReLU on hidden layers
+    if (i + 1 == layers.size()) break;  // the output layer is linear
+    if (activation == MlpActivation::kTanh)
+      h = h.array().tanh().matrix();
+    else
+      h = h.cwiseMax(0.0f);
   }
   return h;
 }
@@ -62,6 +72,8 @@ void MlpWeights::save(const std::string& path) const {
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
   if (!f) throw std::runtime_error(path + ": cannot write");
   f.write(kMagic, static_cast<std::streamsize>(kMagicSize));
+  const int32_t act = static_cast<int32_t>(activation);
+  f.write(reinterpret_cast<const char*>(&act), sizeof act);
   const int32_t n = static_cast<int32_t>(layers.size());
   f.write(reinterpret_cast<const char*>(&n), sizeof n);
   for (const auto& l : layers) {
@@ -83,9 +95,13 @@ MlpWeights MlpWeights::load(const std::string& path) {
   if (bytes.size() < kMagicSize || std::memcmp(bytes.data(), kMagic, kMagicSize) != 0)
     throw std::runtime_error(path + ": not a Tether MLP file (no TETHER-MLP-1 header)");
   Reader r{bytes, path, kMagicSize};
+  MlpWeights m;
+  const int32_t act = r.int32();
+  if (act != static_cast<int32_t>(MlpActivation::kRelu) && act != static_cast<int32_t>(MlpActivation::kTanh))
+    throw std::runtime_error(path + ": unknown activation code " + std::to_string(act) + " (0 relu, 1 tanh)");
+  m.activation = static_cast<MlpActivation>(act);
   const int32_t n = r.int32();
   if (n < 1 || n > 64) throw std::runtime_error(path + ": " + std::to_string(n) + " layers is not a plausible MLP");
-  MlpWeights m;
   for (int32_t i = 0; i < n; ++i) {
     const int32_t rows = r.int32(), cols = r.int32();
     if (rows < 1 || cols < 1 || rows > kMaxWidth || cols > kMaxWidth)

@@ -70,8 +70,42 @@ void PolicyCore::on_authority(const authority_t& a) {
   grant_epoch_ = a.grant_epoch;
 }
 
+// Temporal ensembling (ACT, Zhao et al. 2023): the action for this step is the weighted mean of
+// what every chunk still covering it predicted for it, weight exp(-ensemble_decay * i) with i = 0
+// the oldest chunk. One-step models pass through unchanged.
+Action PolicyCore::ensemble(std::vector<Action> chunk) {
+  const int64_t k = static_cast<int64_t>(chunk.size());
+  if (k <= 1) {
+    ++step_;
+    return chunk.front();
+  }
+  chunks_.emplace_back(step_, std::move(chunk));
+  while (!chunks_.empty() && chunks_.front().first + k <= step_) chunks_.pop_front();
+  Action sum;
+  sum.dpos.setZero();
+  sum.drot.setZero();
+  sum.gripper = 0;
+  double total = 0;
+  const double decay = model_.info().card.ensemble_decay;
+  for (size_t i = 0; i < chunks_.size(); ++i) {
+    const Action& a = chunks_[i].second[static_cast<size_t>(step_ - chunks_[i].first)];
+    const double w = std::exp(-decay * static_cast<double>(i));
+    sum.dpos += w * a.dpos;
+    sum.drot += w * a.drot;
+    sum.gripper += w * a.gripper;
+    total += w;
+  }
+  sum.dpos /= total;
+  sum.drot /= total;
+  sum.gripper /= total;
+  ++step_;
+  return sum;
+}
+
 void PolicyCore::on_reset() {
   history_.clear();
+  chunks_.clear();
+  step_ = 0;
   last_target_.reset();
   state_.reset();
   task_.reset();
@@ -101,7 +135,7 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
   std::vector<const Observation*> newest_first;
   for (const auto& o : history_) newest_first.push_back(&o);
   PolicyOutput out;
-  out.action = model_.act(stacked_input(newest_first, model_.info().input_fields, model_.info().input_horizon));
+  out.action = ensemble(model_.act_chunk(stacked_input(newest_first, model_.info().input_fields, model_.info().input_horizon)));
   counters_.add("actions");
   if (cfg_.gripper_binary) out.action.gripper = out.action.gripper >= 0.5 ? 1.0 : 0.0;
 

@@ -82,6 +82,11 @@ class PolicyCore {
   int8_t authority_ = authority_t::STATE_REVOKED;
   int64_t grant_epoch_ = -1;
   std::deque<Observation> history_;  // newest first, at the control rate
+  // Action chunking: the chunks that still cover a step (oldest first), by the step they were
+  // predicted at; step_ counts the steps acted on since the last reset.
+  std::deque<std::pair<int64_t, std::vector<Action>>> chunks_;
+  int64_t step_ = 0;
+  Action ensemble(std::vector<Action> chunk);
   std::optional<Eigen::Isometry3d> last_target_, leader_target_;
   int64_t seq_ = 0;
   std::string skip_reason_, skip_code_;

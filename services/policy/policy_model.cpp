@@ -131,7 +131,19 @@ std::string file_hash(const std::string& path) {
 }
 
 Action PolicyModel::act(const std::vector<double>& raw_input) const {
-  return info_.norm.denormalize_action(forward(info_.norm.normalize_input(raw_input)));
+  return act_chunk(raw_input).front();
+}
+
+std::vector<Action> PolicyModel::act_chunk(const std::vector<double>& raw_input) const {
+  const std::vector<double> y = forward(info_.norm.normalize_input(raw_input));
+  const size_t k = static_cast<size_t>(chunk_steps());
+  if (y.size() != k * kActionWidth)
+    throw std::runtime_error("the model gave " + std::to_string(y.size()) + " outputs, not " + std::to_string(k * kActionWidth));
+  std::vector<Action> out;
+  for (size_t j = 0; j < k; ++j)
+    out.push_back(
+        info_.norm.denormalize_action(std::vector<double>(y.begin() + j * kActionWidth, y.begin() + (j + 1) * kActionWidth)));
+  return out;
 }
 
 namespace {
@@ -165,10 +177,14 @@ class MlpModel final : public PolicyModel {
  public:
   MlpModel(CheckpointInfo info, const std::string& file) : weights_(MlpWeights::load(file)) {
     info_ = std::move(info);
-    if (weights_.input_dim() != info_.input_dim || weights_.output_dim() != kActionWidth)
+    if (weights_.activation != mlp_activation_from_name(info_.card.activation))
+      throw std::runtime_error(file + ": the network's activation is not the card's model.activation (" + info_.card.activation +
+                               ")");
+    const int outputs = kActionWidth * chunk_steps();
+    if (weights_.input_dim() != info_.input_dim || weights_.output_dim() != outputs)
       throw std::runtime_error(file + ": the network takes " + std::to_string(weights_.input_dim()) + " inputs and gives " +
                                std::to_string(weights_.output_dim()) + " outputs; the checkpoint's card needs " +
-                               std::to_string(info_.input_dim) + " and 7");
+                               std::to_string(info_.input_dim) + " and " + std::to_string(outputs));
   }
   std::vector<double> forward(const std::vector<double>& x) const override {
     Eigen::VectorXf in(static_cast<Eigen::Index>(x.size()));

@@ -51,8 +51,12 @@ class PolicyModel {
   // reason (missing file, wrong backend, input size that does not match the fields).
   static std::unique_ptr<PolicyModel> load(const std::string& checkpoint);
   const CheckpointInfo& info() const { return info_; }
-  // Raw stacked input -> action (normalization both ways, output clamped).
+  // Raw stacked input -> action (normalization both ways, output clamped). A chunking model's
+  // first action.
   Action act(const std::vector<double>& raw_input) const;
+  // Raw stacked input -> the next chunk_steps() actions.
+  std::vector<Action> act_chunk(const std::vector<double>& raw_input) const;
+  int chunk_steps() const { return std::max(1, info_.card.chunk_steps); }
   // The network alone: normalized input -> normalized output.
   virtual std::vector<double> forward(const std::vector<double>& normalized_input) const = 0;
 

@@ -5,6 +5,8 @@
 // a recorded success reproduces it, and no motion command leaves while REVOKED.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -60,6 +62,29 @@ TEST(PolicyCycle, CollectDatasetTrainEvaluate) {
   // The audit accepts the split file (no leakage).
   const AuditResult audit = audit_folder(episodes, b.split_path, AuditRules{});
   EXPECT_TRUE(audit.dataset_blockers.empty());
+
+  // Chunk labels (model.chunk_steps): each row's label is its own action, then the demo's next
+  // frames' actions (the last frame's repeating past the demo's end).
+  {
+    const std::string hdf5 = (root / "dataset" / "dataset.hdf5").string();
+    const auto one = read_training_sets(hdf5, card, 7);
+    ExperimentCard chunked = card;
+    chunked.chunk_steps = 3;
+    const auto three = read_training_sets(hdf5, chunked, 7);
+    const TrainingSet& a = one.at("train");
+    const TrainingSet& c = three.at("train");
+    ASSERT_EQ(a.actions.size(), c.actions.size());
+    size_t checked_next = 0;
+    for (size_t k = 0; k < c.actions.size(); ++k) {
+      ASSERT_EQ(c.actions[k].size(), 3u * kActionWidth);
+      EXPECT_TRUE(std::equal(a.actions[k].begin(), a.actions[k].end(), c.actions[k].begin())) << "row " << k;
+      // Consecutive engaged rows of one demo are consecutive frames almost always: then the
+      // second element of the chunk is the next row's action.
+      if (k + 1 < c.actions.size() && c.demo[k + 1] == c.demo[k])
+        checked_next += std::equal(a.actions[k + 1].begin(), a.actions[k + 1].end(), c.actions[k].begin() + kActionWidth);
+    }
+    EXPECT_GT(checked_next, c.actions.size() * 9 / 10) << "the second element is the next frame's action";
+  }
 
   TrainOptions to;
   to.dataset_dir = (root / "dataset").string();

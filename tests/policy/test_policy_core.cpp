@@ -3,6 +3,8 @@
 // speed and workspace limits).
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -205,6 +207,54 @@ TEST(PolicyCore, LeadsOnlyWhileActiveAndStampsTheObservationTime) {
   EXPECT_NEAR(d.x(), 0.03, 1e-9);
   EXPECT_NEAR(d.z(), -0.03, 1e-9);
   EXPECT_NEAR(out->target.gripper_opening, 0.0, 1e-12);
+}
+
+// A chunking model: call n predicts, for its step n + j, the normalized dx (10 n + j) / 100.
+class CountingChunkModel final : public PolicyModel {
+ public:
+  explicit CountingChunkModel(int k, double decay) {
+    info_ = read_checkpoint_info(kFixture + "/checkpoint.json");
+    info_.card.chunk_steps = k;
+    info_.card.ensemble_decay = decay;
+  }
+  std::vector<double> forward(const std::vector<double>&) const override {
+    std::vector<double> y(static_cast<size_t>(kActionWidth * chunk_steps()), 0.0);
+    for (int j = 0; j < chunk_steps(); ++j) y[static_cast<size_t>(j * kActionWidth)] = (10.0 * calls_ + j) / 100;
+    ++calls_;
+    return y;
+  }
+
+ private:
+  mutable int calls_ = 0;
+};
+
+// Temporal ensembling: each step acts on the weighted mean of what every chunk still covering it
+// predicted for it (weight exp(-decay * i), i = 0 the oldest); a chunk stops counting after its
+// last step, and a reset forgets every chunk.
+TEST(PolicyCore, ChunksAreExecutedAsTheirTemporalEnsemble) {
+  const double decay = 0.5;
+  CountingChunkModel m(3, decay);
+  PolicyCore p(m, PolicyConfig{});
+  const Eigen::Isometry3d tcp = gripper_down(0, {0.5, 0, 0.2});
+  const auto& norm = m.info().norm;
+  const double w1 = std::exp(-decay), w2 = std::exp(-2 * decay);
+  // Normalized expectations per step (see CountingChunkModel), oldest chunk first.
+  const std::vector<double> expected = {0.00, (0.01 + w1 * 0.10) / (1 + w1), (0.02 + w1 * 0.11 + w2 * 0.20) / (1 + w1 + w2),
+                                        (0.12 + w1 * 0.21 + w2 * 0.30) / (1 + w1 + w2)};
+  Micros t = 1'000'000;
+  for (size_t step = 0; step < expected.size(); ++step, t += 50'000) {
+    p.on_state(state_at(t, tcp));
+    p.on_task(task_at(t));
+    const auto out = p.tick(t + 1'000);
+    ASSERT_TRUE(out);
+    EXPECT_NEAR(out->action.dpos.x(), norm.action_offset[0] + norm.action_scale[0] * expected[step], 1e-12) << "step " << step;
+  }
+  p.on_reset();  // a new episode: only the newest chunk (call 4) counts
+  p.on_state(state_at(t, tcp));
+  p.on_task(task_at(t));
+  const auto out = p.tick(t + 1'000);
+  ASSERT_TRUE(out);
+  EXPECT_NEAR(out->action.dpos.x(), norm.action_offset[0] + norm.action_scale[0] * 0.40, 1e-12);
 }
 
 TEST(PolicyCore, LimitsTargetSpeedAndClampsToTheWorkspace) {

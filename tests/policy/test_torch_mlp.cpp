@@ -54,14 +54,19 @@ fs::path temp_dir(const std::string& name) {
   return d;
 }
 
-TEST(TorchMlp, AdamWLearnsAKnownFunctionAndTheExportComputesTheSame) {
+class TorchMlpByActivation : public ::testing::TestWithParam<MlpActivation> {};
+
+TEST_P(TorchMlpByActivation, AdamWLearnsAKnownFunctionAndTheExportComputesTheSame) {
   Rows x, y, xv, yv;
   make_rows(4000, 1, x, y);
   make_rows(500, 2, xv, yv);
   double variance = 0;
   for (float v : yv.values) variance += v * v;
   variance /= static_cast<double>(yv.values.size());
-  const TorchMlpResult r = train_torch_mlp(x, y, xv, yv, small_spec(), nullptr);
+  TorchMlpSpec spec = small_spec();
+  spec.activation = GetParam();
+  const TorchMlpResult r = train_torch_mlp(x, y, xv, yv, spec, nullptr);
+  EXPECT_EQ(r.best.activation, GetParam());
   ASSERT_EQ(r.history.size(), 25u);
   EXPECT_LT(r.best_valid_mse, 0.02 * variance) << "the network did not learn the function";
   EXPECT_LT(r.history.back().train_mse, r.history.front().train_mse / 3);
@@ -76,6 +81,8 @@ TEST(TorchMlp, AdamWLearnsAKnownFunctionAndTheExportComputesTheSame) {
   }
   EXPECT_NEAR(sq / static_cast<double>(yv.values.size()), r.best_valid_mse, 1e-5 + 1e-3 * r.best_valid_mse);
 }
+
+INSTANTIATE_TEST_SUITE_P(Activations, TorchMlpByActivation, ::testing::Values(MlpActivation::kRelu, MlpActivation::kTanh));
 
 TEST(TorchMlp, TheSameSeedGivesTheSameBytesAndAnotherSeedDoesNot) {
   Rows x, y, xv, yv;
@@ -124,9 +131,12 @@ TEST(MlpWeightsFile, DamagedFilesAreRefusedWithAReason) {
   EXPECT_NE(refusal(write("magic.bin", "PK" + bytes.substr(2))).find("not a Tether MLP"), std::string::npos);
   std::string nan = bytes;
   const float q = std::nanf("");
-  std::memcpy(&nan[13 + 4 + 8], &q, sizeof q);  // the first weight of the first layer
+  std::memcpy(&nan[13 + 4 + 4 + 8], &q, sizeof q);  // the first weight of the first layer
   EXPECT_NE(refusal(write("nan.bin", nan)).find("NaN"), std::string::npos);
   EXPECT_NE(refusal((d / "missing.bin").string()).find("cannot read"), std::string::npos);
+  std::string act = bytes;
+  act[13] = 7;  // an activation code that does not exist
+  EXPECT_NE(refusal(write("activation.bin", act)).find("unknown activation"), std::string::npos);
   // Layers that do not chain cannot even be saved.
   MlpWeights broken = w;
   broken.layers[1].weight = Eigen::MatrixXf::Zero(2, 5);
@@ -147,8 +157,10 @@ TEST(MlpWeightsFile, ACheckpointWhoseNetworkDoesNotFitItsCardIsRefused) {
   info.norm.action_offset.assign(kActionWidth, 0.0);
   info.norm.action_scale.assign(kActionWidth, 1.0);
   write_checkpoint_info(info, (d / "checkpoint.json").string());
+  MlpActivation act = MlpActivation::kTanh;  // the card's default model.activation
   auto net = [&](int in) {
     MlpWeights w;
+    w.activation = act;
     w.layers.push_back({Eigen::MatrixXf::Constant(8, in, 0.1f), Eigen::VectorXf::Zero(8)});
     w.layers.push_back({Eigen::MatrixXf::Constant(kActionWidth, 8, 0.1f), Eigen::VectorXf::Zero(kActionWidth)});
     w.save((d / "mlp.bin").string());
@@ -162,6 +174,14 @@ TEST(MlpWeightsFile, ACheckpointWhoseNetworkDoesNotFitItsCardIsRefused) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("takes 3 inputs"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("needs 14"), std::string::npos) << e.what();
+  }
+  act = MlpActivation::kRelu;  // the right sizes, another activation than the card's
+  net(14);
+  try {
+    PolicyModel::load(d.string());
+    ADD_FAILURE() << "a relu network loaded for a tanh card";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("activation"), std::string::npos) << e.what();
   }
   fs::remove_all(d);
 }

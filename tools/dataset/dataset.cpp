@@ -327,7 +327,13 @@ std::map<std::string, TrainingSet> read_training_sets(const std::string& hdf5_pa
           x.insert(x.end(), f.begin(), f.end());
         }
         set.inputs.push_back(std::move(x));
-        set.actions.emplace_back(actions.begin() + k * kActionWidth, actions.begin() + (k + 1) * kActionWidth);
+        // The next chunk_steps actions of the demo (the last one repeats past its end).
+        std::vector<double> chunk;
+        for (int j = 0; j < std::max(1, card.chunk_steps); ++j) {
+          const size_t at = std::min(k + static_cast<size_t>(j), T - 1);
+          chunk.insert(chunk.end(), actions.begin() + at * kActionWidth, actions.begin() + (at + 1) * kActionWidth);
+        }
+        set.actions.push_back(std::move(chunk));
         set.demo.push_back(demo);
       }
     }

@@ -22,7 +22,7 @@ torch::Tensor to_tensor(const Rows& r) {
 }
 
 struct MlpNet : torch::nn::Module {
-  MlpNet(int in, const std::vector<int>& hidden, int out, double dropout) {
+  MlpNet(int in, const std::vector<int>& hidden, int out, double dropout, MlpActivation act) : activation(act) {
     int width = in;
     for (size_t i = 0; i < hidden.size(); ++i) {
       layers.push_back(register_module("hidden" + std::to_string(i), torch::nn::Linear(width, hidden[i])));
@@ -32,11 +32,13 @@ struct MlpNet : torch::nn::Module {
     drop = register_module("dropout", torch::nn::Dropout(dropout));
   }
   torch::Tensor forward(torch::Tensor x) {
-    for (size_t i = 0; i + 1 < layers.size(); ++i) x = drop(torch::relu(layers[i](x)));
+    for (size_t i = 0; i + 1 < layers.size(); ++i)
+      x = drop(activation == MlpActivation::kTanh ? torch::tanh(layers[i](x)) : torch::relu(layers[i](x)));
     return layers.back()(x);
   }
   std::vector<torch::nn::Linear> layers;
   torch::nn::Dropout drop{nullptr};
+  MlpActivation activation;
 };
 
 // OpenBLAS (the libblas.so.3 deploy/packages.txt installs) starts a thread per core for every
@@ -50,6 +52,7 @@ void single_threaded_blas() {
 MlpWeights export_weights(MlpNet& net) {
   torch::NoGradGuard no_grad;
   MlpWeights w;
+  w.activation = net.activation;
   for (auto& l : net.layers) {
     const torch::Tensor W = l->weight.contiguous(), b = l->bias.contiguous();
     MlpLayer out;
@@ -81,7 +84,7 @@ TorchMlpResult train_torch_mlp(const Rows& x, const Rows& y, const Rows& x_valid
   torch::set_num_threads(1);
   single_threaded_blas();
   torch::manual_seed(spec.seed);
-  MlpNet net(x.width, spec.hidden, y.width, spec.dropout);
+  MlpNet net(x.width, spec.hidden, y.width, spec.dropout, spec.activation);
   torch::optim::AdamW opt(net.parameters(), torch::optim::AdamWOptions(spec.learning_rate).weight_decay(spec.weight_decay));
   const torch::Tensor X = to_tensor(x), Y = to_tensor(y), XV = to_tensor(x_valid), YV = to_tensor(y_valid);
   const int64_t n = X.size(0), sub = std::min<int64_t>(n, spec.max_rows_for_train_loss);

@@ -13,9 +13,10 @@ namespace tether {
 
 struct TorchMlpSpec {
   std::vector<int> hidden = {256, 256};
-  double learning_rate = 1e-3;  // AdamW
-  double weight_decay = 1e-4;   // AdamW's decoupled decay
-  double dropout = 0.0;         // after each hidden ReLU, training only
+  MlpActivation activation = MlpActivation::kTanh;  // of the hidden layers
+  double learning_rate = 1e-3;                      // AdamW
+  double weight_decay = 1e-4;                       // AdamW's decoupled decay
+  double dropout = 0.0;                             // after each hidden ReLU, training only
   int batch_size = 256;
   int epochs = 100;
   int epochs_per_validation = 1;

@@ -112,6 +112,7 @@ void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingS
   const ExperimentCard& card = o.card;
   TorchMlpSpec spec;
   spec.hidden = card.hidden;
+  spec.activation = mlp_activation_from_name(card.activation);
   spec.learning_rate = card.learning_rate;
   spec.weight_decay = card.weight_decay;
   spec.dropout = card.dropout;
@@ -165,6 +166,9 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
   fs::create_directories(o.out_dir);
   TrainResult r;
   std::string model_file, library, backend;
+  if (card.chunk_steps > 1 && card.train_method != "adam")
+    throw std::runtime_error(o.card.source + ": model.chunk_steps = " + std::to_string(card.chunk_steps) +
+                             " needs train.method = \"adam\" (the ANN_MLP learner predicts one action)");
   if (card.train_method == "adam") {
     train_adam(o, train, valid, norm, progress, r);
     backend = "mlp";
