@@ -10,10 +10,11 @@ namespace tether {
 
 using P = process_status_t;
 
-namespace {
-bool is_up(int8_t s) {
-  return s == P::STATE_STARTING || s == P::STATE_RUNNING;
+bool process_is_up(int8_t state) {
+  return state == P::STATE_STARTING || state == P::STATE_RUNNING;
 }
+
+namespace {
 std::string fmt_s(double s) {
   char b[32];
   std::snprintf(b, sizeof b, "%.2f s", s);
@@ -26,7 +27,7 @@ std::string exit_text(int code) {
 
 process_status_v2_t status_message(const ServiceStatus& s, Micros now, const std::string& log_path) {
   process_status_v2_t m{};
-  const bool up = is_up(s.state);
+  const bool up = process_is_up(s.state);
   m.utime = now;
   m.service = s.spec->name;
   m.pid = up ? s.pid : 0;
@@ -110,7 +111,7 @@ bool Supervisor::deps_ready(size_t i) const {
 void Supervisor::request_stop(size_t i, Micros now, std::vector<SupervisorAction>& out) {
   auto& s = services_[i];
   auto& r = rt_[i];
-  if (!is_up(s.state)) {
+  if (!process_is_up(s.state)) {
     if (s.state == P::STATE_RESTARTING) set_state(i, P::STATE_STOPPED, "stopped while waiting to restart");
     return;
   }
@@ -142,7 +143,7 @@ std::string Supervisor::command(const std::string& line, Micros now) {
     return "ok stopping " + name + "\n";
   }
   if (verb == "start") {
-    if (is_up(s->state)) return "ok " + name + " is already " + process_state_name(s->state) + "\n";
+    if (process_is_up(s->state)) return "ok " + name + " is already " + process_state_name(s->state) + "\n";
     rt_[i].wanted = true;
     rt_[i].recent_restarts.clear();  // an operator start is a fresh budget
     if (s->state == P::STATE_FAILED || s->state == P::STATE_EXITED) set_state(i, P::STATE_STOPPED, "start requested");
@@ -150,7 +151,7 @@ std::string Supervisor::command(const std::string& line, Micros now) {
   }
   // restart: stop (if up), then start once it is down.
   rt_[i].recent_restarts.clear();
-  if (is_up(s->state)) {
+  if (process_is_up(s->state)) {
     rt_[i].wanted = false;
     restart_after_stop_.push_back(name);
   } else {
@@ -238,7 +239,7 @@ void Supervisor::on_exit(pid_t pid, int code, Micros now) {
 void Supervisor::on_heartbeat(const std::string& hb_service, const std::string& instance, int32_t pid, Micros now) {
   for (size_t i = 0; i < services_.size(); ++i) {
     auto& s = services_[i];
-    if (s.spec->heartbeat_service != hb_service || !is_up(s.state)) continue;
+    if (s.spec->heartbeat_service != hb_service || !process_is_up(s.state)) continue;
     if (pid != 0 && pid != s.pid) continue;  // someone else's process of the same name
     s.last_heartbeat_us = now;
     s.instance = instance;
@@ -255,7 +256,7 @@ std::vector<SupervisorAction> Supervisor::poll(Micros now) {
   for (size_t i = 0; i < services_.size(); ++i) {
     auto& s = services_[i];
     auto& r = rt_[i];
-    if (!is_up(s.state)) continue;
+    if (!process_is_up(s.state)) continue;
     if (r.stop_sent && !r.kill_sent && now >= r.stop_deadline) {
       r.kill_sent = true;
       out.push_back({SupervisorAction::Kind::kSignal, s.spec->name, SIGKILL});
@@ -279,7 +280,7 @@ std::vector<SupervisorAction> Supervisor::poll(Micros now) {
   if (stopping_all_) {
     // Reverse order, one at a time: the last started goes first; wait until it is down.
     for (size_t k = services_.size(); k-- > 0;) {
-      if (is_up(services_[k].state)) {
+      if (process_is_up(services_[k].state)) {
         request_stop(k, now, out);
         break;
       }
@@ -290,7 +291,7 @@ std::vector<SupervisorAction> Supervisor::poll(Micros now) {
   for (size_t i = 0; i < services_.size(); ++i) {
     auto& s = services_[i];
     auto& r = rt_[i];
-    if (!r.wanted && is_up(s.state)) {
+    if (!r.wanted && process_is_up(s.state)) {
       request_stop(i, now, out);
       continue;
     }
@@ -332,7 +333,7 @@ std::vector<std::string> Supervisor::take_events() {
 
 bool Supervisor::all_down() const {
   for (const auto& s : services_)
-    if (is_up(s.state)) return false;
+    if (process_is_up(s.state)) return false;
   return true;
 }
 
@@ -357,7 +358,7 @@ std::string Supervisor::table(Micros now) const {
                 "REASON");
   t << line;
   for (const auto& s : services_) {
-    const bool up = is_up(s.state);
+    const bool up = process_is_up(s.state);
     char hb[16] = "-";
     if (up && s.last_heartbeat_us >= 0) std::snprintf(hb, sizeof hb, "%.2f", to_seconds(now - s.last_heartbeat_us));
     std::snprintf(line, sizeof line, "%-14s %-10s %7d %4d %7.1fs %6s  %s%s\n", s.spec->name.c_str(), process_state_name(s.state),

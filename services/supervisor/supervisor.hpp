@@ -43,6 +43,9 @@ struct ServiceStatus {
 };
 
 // TETHER_PROCESS_V2 for a service at `now` (seq left 0; CPU and RSS are the host's to fill).
+// STARTING or RUNNING: a process exists for the service.
+bool process_is_up(int8_t state);
+
 process_status_v2_t status_message(const ServiceStatus& s, Micros now, const std::string& log_path);
 // The same as a TETHER_PROCESS (v1) message.
 process_status_t status_v1(const process_status_v2_t& v2);

@@ -25,10 +25,6 @@ std::vector<std::string> tail_lines(const std::string& path, size_t n) {
   return lines;
 }
 
-bool is_up(int8_t state) {
-  return state == process_status_t::STATE_STARTING || state == process_status_t::STATE_RUNNING;
-}
-
 }  // namespace
 
 SupervisorNode::SupervisorNode(const DeployFile& deploy, SupervisorNodeOptions options)
@@ -89,7 +85,7 @@ void SupervisorNode::tick(NodeContext& ctx, Micros now) {
     const ServiceStatus& st = *core_.find(name);
     publish_status(ctx, st, now);
     // A job's result is its last lines: show them here, not only in its log.
-    if (st.spec->job && !is_up(st.state))
+    if (st.spec->job && !process_is_up(st.state))
       for (const auto& line : tail_lines(log_path(name), 5)) std::cout << name << "| " << line << "\n";
   }
   int64_t restarts = 0;
@@ -173,7 +169,7 @@ void SupervisorNode::stop_everything_now(NodeContext& ctx) {
   for (size_t k = services.size(); k-- > 0;) {
     const ServiceStatus& s = services[k];
     const pid_t pid = s.pid;
-    if (!is_up(s.state) || pid <= 0) continue;
+    if (!process_is_up(s.state) || pid <= 0) continue;
     host_.signal(pid, s.spec->stop_signal);
     const auto deadline = Clock::now() + std::chrono::duration<double>(s.spec->stop_timeout_s);
     bool exited = false;
