@@ -235,6 +235,38 @@ TEST(Follower, DroppingTheCubeBesideTheGoalFails) {
   EXPECT_EQ(t.phase, +task_state_t::PHASE_DROPPED);
 }
 
+// A closed gripper holds the cube: a lifted cube held still for 10 s stays where the fingers hold
+// it. MuJoCo's default pyramidal friction cone lets a soft contact creep under load (measured:
+// 25 mm in these 10 s through a 6.6 N grasp), which made every demonstration's carry time part of the
+// task: a slower policy carried the cube until it slid out.
+TEST(Follower, AHeldCubeDoesNotSlipOutOfTheGrasp) {
+  for (const std::string robot : {"arm7", "arm6"}) {
+    MujocoFollower f(shipped_follower_config(robot));
+    f.reset(3, "ep", 0);
+    const task_state_t start = f.task(0);
+    const Eigen::Isometry3d cube = to_isometry(start.object_pose);
+    const double yaw = std::atan2(cube.linear()(1, 0), cube.linear()(0, 0));
+    const Eigen::Vector3d c = cube.translation();
+    ScriptedArm arm(f);
+    Micros now = 0;
+    arm.run({{{c.x(), c.y(), 0.15}, yaw, 1.0, 1.2},
+             {c, yaw, 1.0, 0.8},
+             {c, yaw, 0.0, 0.5},
+             {c, yaw, 0.0, 0.3},
+             {{c.x(), c.y(), 0.15}, yaw, 0.0, 0.8},
+             {{c.x(), c.y(), 0.15}, yaw, 0.0, 0.5}},
+            now);
+    const auto cube_below_tcp = [&] {
+      const task_state_t t = f.task(now);
+      return f.state(now).tcp_pose.position[2] - t.object_pose.position[2];
+    };
+    const double lifted = cube_below_tcp();
+    EXPECT_GT(f.task(now).object_pose.position[2], 0.1) << robot << ": the cube was not lifted";
+    arm.run({{{c.x(), c.y(), 0.15}, yaw, 0.0, 10.0}}, now);
+    EXPECT_NEAR(cube_below_tcp(), lifted, 0.0005) << robot << ": the cube slid in the closed fingers";
+  }
+}
+
 TEST(Follower, BadConfigsFailWithOneLineReasons) {
   auto error = [](FollowerConfig c) -> std::string {
     try {
