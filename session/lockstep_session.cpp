@@ -1,6 +1,7 @@
 #include "session/lockstep_session.hpp"
 
 #include <algorithm>
+#include <cstdio>
 
 #include "common/channels.hpp"
 #include "common/frames.hpp"
@@ -26,6 +27,14 @@ SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, co
                                        o.episode_timeout_s, 1, 3600);
   o.session_id = cfg.get_string({"session.id", "", "the session id in manifests and on `TETHER_EPISODE`"}, o.session_id);
   o.logger = LoggerOptions::from(cfg);
+  o.dart.sigma_m = cfg.get_double({"session.dart_sigma_m", "m",
+                                   "DART at collection: std of the smooth random offset added to the servo's target "
+                                   "(the recorded target stays clean); 0 = off"},
+                                  o.dart.sigma_m, 0, 0.05);
+  o.dart.tau_s = cfg.get_double({"session.dart_tau_s", "s", "correlation time of the DART offset"}, o.dart.tau_s, 0.01, 10);
+  o.dart.smooth_s = cfg.get_double({"session.dart_smooth_s", "s", "low pass of the DART offset"}, o.dart.smooth_s, 0.001, 10);
+  o.dart.fade_in_s = cfg.get_double(
+      {"session.dart_fade_in_s", "s", "the DART offset grows from 0 over this after a clutch engage"}, o.dart.fade_in_s, 0, 10);
   return o;
 }
 
@@ -88,6 +97,13 @@ LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extr
   if (options_.teleop) {
     mapper_ = std::make_unique<MapperNode>(options_.mapper);
     device_ = std::make_unique<DeviceSimNode>(options_.device);
+  }
+  if (options_.dart.enabled() && options_.teleop) {
+    dart_ = std::make_unique<DemoPerturbation>(options_.dart);
+    options_.servo.perturb_target = [this](target_t& t, Micros now) {
+      const Eigen::Vector3d d = dart_->offset(now, t.clutch_engaged);
+      for (int i = 0; i < 3; ++i) t.tcp_target.position[i] += d[i];
+    };
   }
   servo_ = std::make_unique<ServoNode>(options_.servo, read_scene_obstacles);
   // Every stage between the device and the servo is required for motion: a restarted mapper
@@ -205,6 +221,11 @@ EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& fail
   publish_episode(episode_event_t::KIND_RESET, id, seed, episode_event_t::OUTCOME_UNKNOWN, "",
                   failure == "none" ? "" : "failure=" + failure, 0);
   publish_episode(episode_event_t::KIND_START, id, seed, episode_event_t::OUTCOME_UNKNOWN, "", "", 0);
+  if (dart_) {  // the manifest's labels say how this episode's execution was perturbed
+    dart_->reset(static_cast<uint64_t>(seed));
+    publish_episode(episode_event_t::KIND_LABEL, id, seed, episode_event_t::OUTCOME_UNKNOWN, "",
+                    options_.dart.label(static_cast<uint64_t>(seed)), 0);
+  }
   if (!device_) throw std::logic_error("run_episode needs the teleop session (device-sim and mapper)");
   ScriptedOperator* op = device_->scripted_operator();
   const Micros timeout = from_seconds(options_.episode_timeout_s);
@@ -222,6 +243,13 @@ EpisodeResult LockstepSession::run_episode(int64_t seed, const std::string& fail
   } else {
     r.outcome = "timeout";
     r.failure_onset_us = ls_->now_us();
+  }
+  if (dart_) {
+    r.dart_rms_m = dart_->applied_rms_m();
+    r.dart_max_m = dart_->applied_max_m();
+    char applied[96];
+    std::snprintf(applied, sizeof applied, "dart applied rms_m=%.5f max_m=%.5f", r.dart_rms_m, r.dart_max_m);
+    publish_episode(episode_event_t::KIND_LABEL, id, seed, episode_event_t::OUTCOME_UNKNOWN, "", applied, 0);
   }
   const bool ok = r.outcome == "success";
   publish_episode(ok ? episode_event_t::KIND_STOP : episode_event_t::KIND_ABORT, id, seed,

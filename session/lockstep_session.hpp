@@ -16,6 +16,7 @@
 #include "services/logger/logger_node.hpp"
 #include "services/mapper/mapper_node.hpp"
 #include "services/servo/servo_node.hpp"
+#include "session/demo_perturbation.hpp"
 
 namespace tether {
 
@@ -29,6 +30,9 @@ struct SessionOptions {
   std::string session_id = "lockstep";
   std::string log_dir;  // record every episode with tether-logger there ("" = no logger)
   LoggerOptions logger;
+  // DART at collection (session.dart_*): the servo follows a perturbed target, the mapper's
+  // recorded target stays the operator's clean one. Off by default; teleop sessions only.
+  DemoPerturbationConfig dart;
   // false: no device-sim and no mapper; a leader among extra_nodes (tether-policy, a replay)
   // drives the loop, and run_episode() is not available (use start_episode/finish_episode).
   bool teleop = true;
@@ -62,6 +66,7 @@ struct EpisodeResult {
   int recenters = 0;
   int64_t motion_commands_while_revoked = 0;
   int64_t commands = 0;
+  double dart_rms_m = 0, dart_max_m = 0;  // the perturbation applied while engaged (0 without DART)
 };
 
 class LockstepSession {
@@ -111,6 +116,7 @@ class LockstepSession {
   std::unique_ptr<DeviceSimNode> device_;
   std::unique_ptr<LoggerNode> logger_;
   std::unique_ptr<Observer> observer_;
+  std::unique_ptr<DemoPerturbation> dart_;
   int episode_ = 0;
   int64_t episode_seq_ = 0;
 };

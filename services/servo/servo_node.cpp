@@ -45,7 +45,12 @@ void ServoNode::setup(NodeContext& ctx) {
   servo_ = std::make_unique<Servo>(*model_, collision_.get(), options_.servo, ctx.instance(), ctx.now_us());
   ctx.subscribe<follower_state_t>(channel::kState,
                                   [this](const follower_state_t& s, const ReceiveInfo& i) { servo_->on_state(s, i.now_us); });
-  ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) { servo_->on_target(t, i.now_us); });
+  ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) {
+    if (!options_.perturb_target) return servo_->on_target(t, i.now_us);
+    target_t perturbed = t;
+    options_.perturb_target(perturbed, i.now_us);
+    servo_->on_target(perturbed, i.now_us);
+  });
   ctx.subscribe<joint_target_t>(channel::kJointTarget,
                                 [this](const joint_target_t& t, const ReceiveInfo& i) { servo_->on_joint_target(t, i.now_us); });
   ctx.subscribe<authority_t>(channel::kAuthority,

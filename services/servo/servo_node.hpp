@@ -26,6 +26,9 @@ struct ServoNodeOptions {
   std::string scene;         // MJCF scene for static obstacles ("" = no scene collision)
   bool self_collision = true;
   ServoConfig servo;
+  // In-process only, never from a config file: a lockstep collection's demonstration perturbation
+  // (session/demo_perturbation.hpp) changes each target before the servo sees it. Empty = none.
+  std::function<void(target_t&, Micros now_us)> perturb_target;
   static ServoNodeOptions from(Config& cfg, const std::string& base_dir);
 };
 

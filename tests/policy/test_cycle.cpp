@@ -104,12 +104,17 @@ TEST(PolicyCycle, CollectDatasetTrainEvaluate) {
   for (const auto& s : plan.seeds) EXPECT_EQ(trained.count(s.seed), 0u) << "an eval seed was trained on";
   const EvalResult r = run_evaluation(plan, {});
   write_eval_report(r, (root / "eval").string());
-  int replays = 0;
+  int replays = 0, recorded_successes = 0, reproduced = 0;
   for (const auto& a : r.attempts) {
     EXPECT_EQ(a.motion_commands_while_revoked, 0) << a.mode << " seed " << a.seed;
     if (a.mode != "replay") continue;
     ++replays;
+    recorded_successes += a.recorded_outcome == "success";
+    reproduced += (a.recorded_outcome == "success") == a.success;
     for (const auto& s : plan.seeds) {
+      if (s.seed == a.seed) {
+        EXPECT_EQ(a.recorded_outcome, s.recorded_outcome);
+      }
       if (s.seed != a.seed || s.recorded_outcome != "success") continue;
       EXPECT_TRUE(a.success) << "replaying a recorded success in the same reset failed (seed " << a.seed << ": " << a.category
                              << ")";
@@ -122,6 +127,9 @@ TEST(PolicyCycle, CollectDatasetTrainEvaluate) {
   const auto j = nlohmann::json::parse(f);
   EXPECT_EQ(j["baselines"]["closed_loop"]["attempts"], 2);
   EXPECT_EQ(j["baselines"]["closed_loop"]["wilson95"].size(), 2u);
+  // A replay is judged against the demonstration's own outcome (a labelled failure must fail again).
+  EXPECT_EQ(j["baselines"]["replay"]["recorded_successes"], recorded_successes);
+  EXPECT_EQ(j["baselines"]["replay"]["outcomes_reproduced"], reproduced);
   EXPECT_TRUE(fs::exists(root / "eval" / "report.md"));
   EXPECT_TRUE(fs::exists(root / "eval" / "success_by_placement.png"));
   fs::remove_all(root);

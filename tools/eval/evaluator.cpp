@@ -377,6 +377,7 @@ EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const s
         r.episode_id = s.episode_id;
         r.seed = s.seed;
         r.condition = s.condition;
+        r.recorded_outcome = s.recorded_outcome;
         r.attempt = a;
         ShadowResult sh;
         sh.episode_id = s.episode_id;

@@ -51,6 +51,7 @@ EvalPlan make_plan(const std::string& checkpoint_dir, const std::string& dataset
 
 struct AttemptResult {
   std::string mode, episode_id, condition, category;
+  std::string recorded_outcome;  // the demonstration's own outcome ("success", "failure": a labelled scripted failure)
   int64_t seed = 0;
   int attempt = 0;
   bool success = false;

@@ -27,6 +27,9 @@ double percentile(const std::vector<double>& v, double p) {
 
 struct Tally {
   int n = 0, successes = 0, interventions = 0, revokes = 0, aborts = 0;
+  // A replay is faithful when it reproduces the demonstration's outcome: a labelled scripted failure
+  // (a missed grasp on purpose) must fail again, so it is not counted against the simulator.
+  int recorded_successes = 0, recorded_successes_reproduced = 0, outcomes_reproduced = 0;
   int64_t motion_commands = 0, motion_while_revoked = 0;
   std::map<std::string, int64_t> limits;
   std::map<std::string, int> categories;
@@ -34,6 +37,10 @@ struct Tally {
   void add(const AttemptResult& a) {
     ++n;
     successes += a.success;
+    const bool recorded_success = a.recorded_outcome == "success";
+    recorded_successes += recorded_success;
+    recorded_successes_reproduced += recorded_success && a.success;
+    outcomes_reproduced += recorded_success == a.success;
     interventions += a.interventions;
     revokes += a.revokes;
     aborts += a.aborted;
@@ -50,6 +57,9 @@ struct Tally {
                         {"successes", successes},
                         {"success_rate", n ? static_cast<double>(successes) / n : 0.0},
                         {"wilson95", {ci.low, ci.high}},
+                        {"recorded_successes", recorded_successes},
+                        {"recorded_successes_reproduced", recorded_successes_reproduced},
+                        {"outcomes_reproduced", outcomes_reproduced},
                         {"interventions", interventions},
                         {"revokes", revokes},
                         {"aborts", aborts},
@@ -192,9 +202,13 @@ void md_baselines(std::ostream& md, Tallies& t) {
   if (cl.n)
     md << "| closed loop (policy through the limits) | " << rate_cell(cl) << " | " << cl.interventions << " | " << cl.revokes
        << " | " << cl.aborts << " | " << cl.motion_while_revoked << " |\n";
-  if (rp.n)
-    md << "| replay of the recorded actions | " << rate_cell(rp) << " | " << rp.interventions << " | " << rp.revokes << " | "
-       << rp.aborts << " | " << rp.motion_while_revoked << " |\n";
+  if (rp.n) {
+    const Interval ci = wilson_interval(rp.recorded_successes_reproduced, rp.recorded_successes);
+    md << "| replay of the recorded actions | " << rate_cell(rp) << "; of the " << rp.recorded_successes << " recorded successes "
+       << rp.recorded_successes_reproduced << " (95% CI " << pct(ci.low) << "–" << pct(ci.high)
+       << "); recorded outcome reproduced " << rp.outcomes_reproduced << "/" << rp.n << " | " << rp.interventions << " | "
+       << rp.revokes << " | " << rp.aborts << " | " << rp.motion_while_revoked << " |\n";
+  }
   md << format(
       "| shadow (open-loop prediction beside the replay, no authority) | position RMSE %.1f mm, rotation RMSE %.1f°, "
       "gripper agreement %s over %lld predictions | – | – | – | – |\n\n",

@@ -48,6 +48,11 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 999999));
   app.add_option("--session-id", session_id, "session id (the episodes' subfolder; default: session.id or 'lockstep')");
   app.add_flag("--no-log", no_log, "do not record the episodes (summary.json only)");
+  double dart_sigma = -1;
+  app.add_option("--dart-sigma", dart_sigma,
+                 "[m] DART: perturb the executed target by a smooth random offset of this std; the recorded target "
+                 "stays the operator's clean one (default: session.dart_sigma_m, 0 = off)")
+      ->check(CLI::Range(0.0, 0.05));
   bool unsealed = false;
   app.add_flag("--unsealed-bus", unsealed,
                "measurement only: run the loop without sealing (to count what sealing costs, e.g. under callgrind)")
@@ -61,6 +66,7 @@ int main(int argc, char** argv) {
     cfg.finish();
     o.first_episode_index = first_episode;
     o.sealed_bus = !unsealed;
+    if (dart_sigma >= 0) o.dart.sigma_m = dart_sigma;
     if (!session_id.empty()) o.session_id = session_id;
     std::filesystem::create_directories(out);
     if (!no_log) o.log_dir = out + "/episodes";
@@ -68,6 +74,8 @@ int main(int argc, char** argv) {
     nlohmann::json summary;
     summary["robot"] = robot;
     summary["software_version"] = tether::software_version();
+    summary["dart"] = {
+        {"sigma_m", o.dart.sigma_m}, {"tau_s", o.dart.tau_s}, {"smooth_s", o.dart.smooth_s}, {"fade_in_s", o.dart.fade_in_s}};
     int successes = 0;
     for (int k = 0; k < episodes; ++k) {
       const auto r = session.run_episode(seed + k, failure_rate > 0 ? tether::failure_for_seed(seed + k, failure_rate) : failure);
@@ -88,7 +96,9 @@ int main(int argc, char** argv) {
                                      {"clutch_edges", r.clutch_edges},
                                      {"recenters", r.recenters},
                                      {"commands", r.commands},
-                                     {"motion_commands_while_revoked", r.motion_commands_while_revoked}});
+                                     {"motion_commands_while_revoked", r.motion_commands_while_revoked},
+                                     {"dart_rms_m", r.dart_rms_m},
+                                     {"dart_max_m", r.dart_max_m}});
     }
     summary["successes"] = successes;
     summary["episodes_dir"] = session.log_session_dir();
