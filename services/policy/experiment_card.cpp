@@ -53,6 +53,7 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   c.batch_epochs = static_cast<int>(cfg.get_int("train.epochs_per_validation", c.batch_epochs, 1, 1000));
   c.batch_size = static_cast<int>(cfg.get_int("train.batch_size", c.batch_size, 1, 65536));
   c.weight_decay = cfg.get_double("train.weight_decay", c.weight_decay, 0, 1);
+  c.keep_last_checkpoints = static_cast<int>(cfg.get_int("train.keep_last_checkpoints", c.keep_last_checkpoints, 0, 100));
   c.prohibited = cfg.get_strings("deployment.prohibited", c.prohibited);
   c.max_observation_age_s = cfg.get_double("deployment.max_observation_age_s", c.max_observation_age_s, 0.001, 10);
   c.max_speed_m_s = cfg.get_double("deployment.max_speed_m_s", c.max_speed_m_s, 0.001, 5);
@@ -113,7 +114,8 @@ nlohmann::json ExperimentCard::to_json() const {
             {"momentum", momentum},
             {"epochs_per_validation", batch_epochs},
             {"batch_size", batch_size},
-            {"weight_decay", weight_decay}}},
+            {"weight_decay", weight_decay},
+            {"keep_last_checkpoints", keep_last_checkpoints}}},
           {"deployment",
            {{"prohibited", prohibited},
             {"max_observation_age_s", max_observation_age_s},
@@ -169,6 +171,7 @@ ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
   c.batch_epochs = tr.at("epochs_per_validation");
   c.batch_size = tr.value("batch_size", c.batch_size);
   c.weight_decay = tr.value("weight_decay", c.weight_decay);
+  c.keep_last_checkpoints = tr.value("keep_last_checkpoints", 0);
   const auto& dep = j.at("deployment");
   c.prohibited = dep.at("prohibited").get<std::vector<std::string>>();
   c.max_observation_age_s = dep.at("max_observation_age_s");

@@ -16,6 +16,8 @@
 #include "tools/eval/evaluator.hpp"
 #include "session/lockstep_session.hpp"
 #include "tools/train/train.hpp"
+#include "services/policy/mlp_weights.hpp"
+#include "services/policy/policy_model.hpp"
 
 namespace tether {
 namespace {
@@ -132,6 +134,71 @@ TEST(PolicyCycle, CollectDatasetTrainEvaluate) {
   EXPECT_EQ(j["baselines"]["replay"]["outcomes_reproduced"], reproduced);
   EXPECT_TRUE(fs::exists(root / "eval" / "report.md"));
   EXPECT_TRUE(fs::exists(root / "eval" / "success_by_placement.png"));
+  fs::remove_all(root);
+}
+
+std::string file_bytes(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+// The shipped recipe's shape, small: the LibTorch learner with 5-step chunks and one-frame step
+// labels, trained on 24 demonstrations. Not a success-rate test: the checkpoint must reload to
+// the same bytes and the same actions, and its policy, through the authority and the servo
+// limits in lockstep, must take the cube somewhere (a policy that does nothing, or a checkpoint
+// that does not run, leaves it where it was).
+TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
+  const fs::path root = fs::temp_directory_path() / ("tether-chunked-cycle-" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  {
+    Config empty;
+    SessionOptions o = SessionOptions::from(empty, ".", "arm7");
+    o.log_dir = (root / "episodes").string();
+    o.session_id = "chunked";
+    LockstepSession s(o);
+    for (int64_t seed = 100; seed < 128; ++seed) s.run_episode(seed, "none");
+  }
+  ExperimentCard card;
+  card.eval_episodes = 4;
+  card.valid_fraction = 0.1;
+  card.train_method = "adam";
+  card.hidden = {128, 128};
+  card.learning_rate = 1e-3;
+  card.epochs = 40;
+  card.batch_epochs = 5;
+  card.step_horizon_s = 0.05;
+  card.chunk_steps = 5;
+  card.keep_last_checkpoints = 2;
+  card.episode_timeout_s = 20;
+  build_dataset((root / "episodes").string(), (root / "dataset").string(), card, AuditRules{}, {});
+  TrainOptions to;
+  to.dataset_dir = (root / "dataset").string();
+  to.out_dir = (root / "ckpt").string();
+  to.card = card;
+  const TrainResult tr = train_policy(to, {});
+  ASSERT_EQ(tr.last_checkpoint_jsons.size(), 2u);
+  EXPECT_EQ(tr.last_epochs, (std::vector<int>{35, 40}));
+  EXPECT_TRUE(fs::exists(fs::path(tr.last_checkpoint_jsons.back()).parent_path() / "mlp.bin"));
+
+  // Reload: the file read and written again is the same bytes; two loads give the same chunk.
+  const fs::path mlp = root / "ckpt" / "mlp.bin";
+  MlpWeights::load(mlp.string()).save((root / "again.bin").string());
+  EXPECT_EQ(file_bytes(mlp), file_bytes(root / "again.bin"));
+  const auto a = PolicyModel::load(tr.checkpoint_json), b = PolicyModel::load(tr.checkpoint_json);
+  std::vector<double> input(static_cast<size_t>(a->info().input_dim), 0.1);
+  const auto ca = a->act_chunk(input), cb = b->act_chunk(input);
+  ASSERT_EQ(ca.size(), 5u);
+  for (size_t k = 0; k < ca.size(); ++k) EXPECT_EQ(ca[k].to_vector(), cb[k].to_vector()) << "step " << k;
+
+  EvalPlan plan = make_plan(to.out_dir, to.dataset_dir, 4);
+  plan.baselines = {"closed_loop"};
+  const EvalResult r = run_evaluation(plan, {});
+  double moved = 0;
+  for (const auto& at : r.attempts) {
+    EXPECT_EQ(at.motion_commands_while_revoked, 0) << "seed " << at.seed;
+    moved = std::max(moved, at.max_cube_displacement_m);
+  }
+  EXPECT_GT(moved, 0.03) << "no attempt moved the cube 3 cm";
   fs::remove_all(root);
 }
 

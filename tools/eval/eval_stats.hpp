@@ -18,7 +18,8 @@ Interval wilson_interval(int successes, int n, double z = 1.96);
 struct AttemptHistory {
   bool success = false, ever_grasped = false, ever_lifted = false, ever_in_goal = false, ever_dropped = false;
   bool ended_revoked = false, ever_active = false;
-  bool released_on_table = false;  // last phase REACH after a grasp (the cube is back on the table, fingers off)
+  bool released_on_table = false;      // last phase REACH after a grasp (the cube is back on the table, fingers off)
+  double max_cube_displacement_m = 0;  // [m] farthest the cube got from where the attempt found it
 };
 std::string failure_category(const AttemptHistory& h);
 

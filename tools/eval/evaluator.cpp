@@ -162,6 +162,7 @@ class EvalObserver final : public Node {
     r_ = r;
     shadow_ = shadow;
     h_ = {};
+    have_cube_start_ = false;
     start_ = now;
     last_ack_ = -1;
     acks_ = 0;
@@ -210,6 +211,10 @@ class EvalObserver final : public Node {
     });
     ctx.subscribe<task_state_t>(channel::kTask, [this](const task_state_t& t, const ReceiveInfo& i) {
       if (!r_) return;
+      const Eigen::Vector3d cube(t.object_pose.position[0], t.object_pose.position[1], t.object_pose.position[2]);
+      if (!have_cube_start_) cube_start_ = cube;
+      have_cube_start_ = true;
+      h_.max_cube_displacement_m = std::max(h_.max_cube_displacement_m, (cube - cube_start_).norm());
       h_.ever_grasped |= t.grasp_detected != 0;
       h_.ever_lifted |= t.phase == task_state_t::PHASE_TRANSPORT;
       h_.ever_in_goal |= t.object_in_goal != 0;
@@ -279,6 +284,8 @@ class EvalObserver final : public Node {
   AttemptResult* r_ = nullptr;
   ShadowResult* shadow_ = nullptr;
   AttemptHistory h_;
+  Eigen::Vector3d cube_start_ = Eigen::Vector3d::Zero();
+  bool have_cube_start_ = false;
   Micros start_ = 0, last_ack_ = -1, leader_seen_since_ = -1;
   int acks_ = 0;
   int64_t ack_seq_ = 0;
@@ -399,6 +406,7 @@ EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const s
         if (replay) leader.load(nullptr);
         r.success = observer.success();
         r.category = failure_category(observer.history());
+        r.max_cube_displacement_m = observer.history().max_cube_displacement_m;
         r.duration_s = to_seconds(session.lockstep().now_us() - start);
         session.finish_episode(id, s.seed, r.success, r.category);
         if (progress)

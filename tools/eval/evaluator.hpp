@@ -56,6 +56,7 @@ struct AttemptResult {
   int attempt = 0;
   bool success = false;
   double duration_s = 0, time_to_success_s = -1;
+  double max_cube_displacement_m = 0;  // [m] farthest the cube got from its start in this attempt
   int revokes = 0, interventions = 0;
   bool aborted = false;
   int64_t commands = 0, motion_commands = 0, motion_commands_while_revoked = 0;

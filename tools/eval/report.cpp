@@ -150,6 +150,7 @@ nlohmann::json report_json(const EvalResult& r, Tallies& t) {
                              {"category", a.category},
                              {"duration_s", a.duration_s},
                              {"time_to_success_s", a.time_to_success_s},
+                             {"max_cube_displacement_m", a.max_cube_displacement_m},
                              {"revokes", a.revokes},
                              {"interventions", a.interventions},
                              {"aborted", a.aborted},

@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
     std::printf("tether-train: %lld train / %lld valid frames; best validation MSE %.5f at epoch %d; %s\n",
                 static_cast<long long>(r.train_rows), static_cast<long long>(r.valid_rows), r.best_valid_mse, r.best_epoch,
                 r.checkpoint_json.c_str());
+    for (const auto& c : r.last_checkpoint_jsons) std::printf("tether-train: kept %s\n", c.c_str());
     return 0;
   });
 }

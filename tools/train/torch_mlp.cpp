@@ -122,6 +122,10 @@ TorchMlpResult train_torch_mlp(const Rows& x, const Rows& y, const Rows& x_valid
       r.best = export_weights(net);
     }
     r.history.push_back(e);
+    if (spec.keep_last > 0) {
+      r.tail.emplace_back(epoch, export_weights(net));
+      if (static_cast<int>(r.tail.size()) > spec.keep_last) r.tail.erase(r.tail.begin());
+    }
     if (progress) progress(e, best);
   }
   r.last = export_weights(net);

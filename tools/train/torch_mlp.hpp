@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "services/policy/mlp_weights.hpp"
@@ -22,6 +23,7 @@ struct TorchMlpSpec {
   int epochs_per_validation = 1;
   uint64_t seed = 1;
   int max_rows_for_train_loss = 5000;  // the train MSE is measured on this many rows (speed)
+  int keep_last = 0;                   // validated epochs kept at the end (TorchMlpResult::tail)
 };
 
 // Row-major samples: rows x width.
@@ -39,6 +41,8 @@ struct TorchEpoch {
 struct TorchMlpResult {
   MlpWeights best;  // the weights at the lowest validation MSE
   MlpWeights last;  // the weights after the last epoch
+  // The weights of the last spec.keep_last validated epochs, oldest first, with their epoch.
+  std::vector<std::pair<int, MlpWeights>> tail;
   int best_epoch = 0;
   double best_valid_mse = 0;
   std::vector<TorchEpoch> history;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <numeric>
@@ -107,6 +108,12 @@ Rows to_rows(const std::vector<std::vector<double>>& rows, const Normalization* 
 }
 
 // LibTorch: minibatch AdamW on the same normalized rows; the exported weights are the checkpoint.
+fs::path last_checkpoint_dir(const std::string& out_dir, int epoch) {
+  char name[32];
+  std::snprintf(name, sizeof name, "epoch-%03d", epoch);
+  return fs::path(out_dir) / "last" / name;
+}
+
 void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingSet& valid, const Normalization& norm,
                 const Progress& progress, TrainResult& r) {
   const ExperimentCard& card = o.card;
@@ -121,6 +128,7 @@ void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingS
   spec.epochs_per_validation = card.batch_epochs;
   spec.seed = card.train_seed;
   spec.max_rows_for_train_loss = o.max_train_rows_for_loss;
+  spec.keep_last = card.keep_last_checkpoints;
   const Rows x = to_rows(train.inputs, &norm), y = to_rows(train.actions, nullptr);
   const Rows xv = to_rows(valid.inputs, &norm), yv = to_rows(valid.actions, nullptr);
   r.train_rows = static_cast<int64_t>(x.rows());
@@ -133,6 +141,12 @@ void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingS
   r.best_valid_mse = t.best_valid_mse;
   t.best.save((fs::path(o.out_dir) / "mlp.bin").string());
   t.last.save((fs::path(o.out_dir) / "mlp_last_epoch.bin").string());
+  for (const auto& [epoch, weights] : t.tail) {
+    const fs::path d = last_checkpoint_dir(o.out_dir, epoch);
+    fs::create_directories(d);
+    weights.save((d / "mlp.bin").string());
+    r.last_epochs.push_back(epoch);
+  }
 }
 
 }  // namespace
@@ -164,6 +178,7 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
                              "): rebuild the dataset with this card");
 
   fs::create_directories(o.out_dir);
+  fs::remove_all(fs::path(o.out_dir) / "last");  // kept epochs of an earlier run in this folder
   TrainResult r;
   std::string model_file, library, backend;
   if (card.chunk_steps > 1 && card.train_method != "adam")
@@ -213,6 +228,19 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
                 {"library", library}};
   r.checkpoint_json = (fs::path(o.out_dir) / "checkpoint.json").string();
   write_checkpoint_info(info, r.checkpoint_json);
+  // Each kept epoch is a whole checkpoint (the same card, data and hashes; its own model), so
+  // tether-eval runs it unchanged.
+  for (int epoch : r.last_epochs) {
+    const fs::path d = last_checkpoint_dir(o.out_dir, epoch);
+    CheckpointInfo tail = info;
+    tail.extra["chosen_by"] = "epoch " + std::to_string(epoch) + ": one of the last " + std::to_string(r.last_epochs.size()) +
+                              " validated epochs (train.keep_last_checkpoints)";
+    tail.extra["epoch"] = epoch;
+    tail.extra["model_hash"] = file_hash((d / model_file).string());
+    if (!o.card_path.empty()) fs::copy_file(o.card_path, d / "card.toml", fs::copy_options::overwrite_existing);
+    r.last_checkpoint_jsons.push_back((d / "checkpoint.json").string());
+    write_checkpoint_info(tail, r.last_checkpoint_jsons.back());
+  }
 
   plot::Series tr{"train MSE", {}, {}}, va{"validation MSE", {}, {}};
   for (const auto& h : r.history) {

@@ -34,6 +34,9 @@ struct TrainResult {
   double best_valid_mse = 0;
   int64_t train_rows = 0, valid_rows = 0;
   std::string checkpoint_json;
+  // The last train.keep_last_checkpoints validated epochs as checkpoints of their own, oldest first.
+  std::vector<std::string> last_checkpoint_jsons;
+  std::vector<int> last_epochs;  // their epochs (filled by the learner, written after the main checkpoint)
 };
 
 TrainResult train_policy(const TrainOptions& o, const std::function<void(const EpochStats&, bool best)>& progress);
