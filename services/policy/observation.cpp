@@ -28,8 +28,9 @@ Observation observation_from(const follower_state_t& s, const task_state_t& t) {
 }
 
 std::vector<FieldSpec> observation_fields(int num_joints) {
-  return {{"tcp_pos", 3},      {"tcp_quat", 4},      {"tcp_rot6d", 6},    {"gripper_opening", 1}, {"gripper_closed", 1},
-          {"cube_pos_rel", 3}, {"cube_quat_rel", 4}, {"cube_yaw_rel", 1}, {"goal_pos_rel", 3},    {"joint_pos", num_joints}};
+  return {{"tcp_pos", 3},        {"tcp_quat", 4},           {"tcp_rot6d", 6},     {"gripper_opening", 1},
+          {"gripper_closed", 1}, {"cube_pos_rel", 3},       {"cube_quat_rel", 4}, {"cube_yaw_rel", 1},
+          {"goal_pos_rel", 3},   {"joint_pos", num_joints}, {"target_pos_rel", 3}};
 }
 
 int field_width(const std::string& name, int num_joints) {
@@ -71,6 +72,7 @@ std::vector<double> field_values(const Observation& o, const std::string& name) 
     return {d.x(), d.y(), d.z()};
   }
   if (name == "joint_pos") return o.joints;
+  if (name == "target_pos_rel") return {o.target_rel.x(), o.target_rel.y(), o.target_rel.z()};
   throw std::invalid_argument("unknown observation field '" + name + "'");
 }
 

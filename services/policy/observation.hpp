@@ -12,7 +12,9 @@
 //   cube_pos_rel 3 [m] (cube minus TCP), cube_quat_rel 4 (cube in the TCP frame, w >= 0),
 //   cube_yaw_rel 1 [rad] (cube yaw minus TCP yaw, folded by the cube's 90-degree symmetry into
 //   [-pi/4, pi/4): the yaw the gripper still has to turn), goal_pos_rel 3 [m] (goal zone centre
-//   minus TCP), joint_pos N [rad].
+//   minus TCP), joint_pos N [rad], target_pos_rel 3 [m] (the leader's current TCP target minus the
+//   TCP: the mapper's target in a recording, the policy's own integrated target when it leads; the
+//   controller state a target_step label depends on and the TCP alone does not show).
 // Action (7): dpos 3 [m] (target minus TCP), drot 3 [rad] (rotation vector of target * TCP^-1),
 //   gripper 1 [0..1] (commanded opening). The target is the mapper's (or the policy's) TCP target,
 //   so an action is "where the TCP should be now", relative to where it is.
@@ -34,6 +36,7 @@ struct Observation {
   Eigen::Isometry3d cube = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d goal = Eigen::Isometry3d::Identity();  // goal zone centre (task state)
   std::vector<double> joints;
+  Eigen::Vector3d target_rel = Eigen::Vector3d::Zero();  // [m] the leader's current target minus the TCP
 };
 
 Observation observation_from(const follower_state_t& s, const task_state_t& t);

@@ -129,7 +129,15 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
   }
   skip_reason_.clear();
   skip_code_.clear();
-  const Observation obs = observation_from(*state_, *task_);
+  Observation obs = observation_from(*state_, *task_);
+  // The target this step starts from: the one a target_step model moves (below).
+  const bool leading = authority_ == authority_t::STATE_ACTIVE || authority_ == authority_t::STATE_DEGRADED;
+  Eigen::Isometry3d current = obs.tcp;
+  if (cfg_.shadow && leader_target_)
+    current = *leader_target_;
+  else if (!cfg_.shadow && leading && last_target_)
+    current = *last_target_;
+  obs.target_rel = current.translation() - obs.tcp.translation();
   history_.push_front(obs);
   while (static_cast<int>(history_.size()) > model_.info().input_horizon) history_.pop_back();
   std::vector<const Observation*> newest_first;
@@ -142,15 +150,9 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
   // The model's target, then the policy's own limits: lead over the TCP, speed between steps, the
   // workspace box. A target_step model moves its own last target (from the TCP when it starts
   // leading, so the grant edge never jumps); a tcp_delta model places the target off the TCP.
-  const bool leading = authority_ == authority_t::STATE_ACTIVE || authority_ == authority_t::STATE_DEGRADED;
   Eigen::Isometry3d raw;
   if (model_.info().card.action == "target_step") {
-    Eigen::Isometry3d base = obs.tcp;
-    if (cfg_.shadow && leader_target_)
-      base = *leader_target_;
-    else if (!cfg_.shadow && leading && last_target_)
-      base = *last_target_;
-    raw = target_from_action(out.action, base);
+    raw = target_from_action(out.action, current);
     const Eigen::Vector3d lead = raw.translation() - obs.tcp.translation();
     if (lead.norm() > cfg_.max_target_lead_m) {
       raw.translation() = obs.tcp.translation() + lead * (cfg_.max_target_lead_m / lead.norm());

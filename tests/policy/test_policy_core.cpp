@@ -257,6 +257,58 @@ TEST(PolicyCore, ChunksAreExecutedAsTheirTemporalEnsemble) {
   EXPECT_NEAR(out->action.dpos.x(), norm.action_offset[0] + norm.action_scale[0] * 0.40, 1e-12);
 }
 
+// A target_step model that sees where its own target is: records the raw target_pos_rel it is
+// given and always steps +1 cm in x.
+class TargetSeeingModel final : public PolicyModel {
+ public:
+  TargetSeeingModel() {
+    info_ = read_checkpoint_info(kFixture + "/checkpoint.json");
+    info_.card.action = "target_step";
+    info_.input_fields = {"target_pos_rel"};
+    info_.input_horizon = 1;
+    info_.input_dim = 3;
+    info_.norm.input_mean = {0, 0, 0};
+    info_.norm.input_std = {1, 1, 1};
+  }
+  std::vector<double> forward(const std::vector<double>& x) const override {
+    seen.push_back(x);
+    Action a;
+    a.dpos = {0.01, 0, 0};
+    a.gripper = 1;
+    return info_.norm.normalize_action(a);
+  }
+  mutable std::vector<std::vector<double>> seen;
+};
+
+// target_pos_rel is the policy's own current target minus the TCP: zero until it leads (its
+// target starts at the TCP), then the target it integrated so far, as the mapper's target is in
+// the recordings it was trained on.
+TEST(PolicyCore, TheTargetObservationIsThePolicysOwnTargetRelativeToTheTcp) {
+  TargetSeeingModel m;
+  PolicyConfig cfg;
+  cfg.max_speed_m_s = 100;
+  PolicyCore p(m, cfg);
+  const Eigen::Isometry3d tcp = gripper_down(0, {0.5, 0, 0.2});
+  Micros t = 1'000'000;
+  auto tick = [&](int8_t state) {
+    p.on_authority(authority(state));
+    p.on_state(state_at(t, tcp));  // the arm does not move: the lead grows by each step
+    p.on_task(task_at(t));
+    ASSERT_TRUE(p.tick(t + 1'000));
+    t += 50'000;
+  };
+  tick(authority_t::STATE_REVOKED);
+  tick(authority_t::STATE_ACTIVE);
+  tick(authority_t::STATE_ACTIVE);
+  tick(authority_t::STATE_ACTIVE);
+  ASSERT_EQ(m.seen.size(), 4u);
+  EXPECT_EQ(m.seen[0], (std::vector<double>{0, 0, 0})) << "not leading: the target is the TCP";
+  EXPECT_EQ(m.seen[1], (std::vector<double>{0, 0, 0})) << "the grant: the target starts at the TCP";
+  EXPECT_NEAR(m.seen[2][0], 0.01, 1e-12);
+  EXPECT_NEAR(m.seen[3][0], 0.02, 1e-12);
+  EXPECT_NEAR(m.seen[3][1], 0, 1e-12);
+}
+
 TEST(PolicyCore, LimitsTargetSpeedAndClampsToTheWorkspace) {
   ConstantModel m({1, 1, 1, 0, 0, 0, 1});
   PolicyConfig cfg;

@@ -106,6 +106,7 @@ void sample_frames(const EpisodeStreams& st, double rate_hz, RecordedEpisode& ep
     f.obs = observation_from(st.states[s].msg, st.tasks[k].msg);
     const target_t& tg = st.targets[g].msg;
     f.action = action_from_target(to_isometry(tg.tcp_target), tg.gripper_opening, f.obs.tcp);
+    f.obs.target_rel = f.action.dpos;  // the mapper's target at this frame, before its next step
     const int8_t auth = st.authority[a].msg.state;
     f.engaged = tg.clutch_engaged && (auth == authority_t::STATE_ACTIVE || auth == authority_t::STATE_DEGRADED);
     f.success = st.tasks[k].msg.success;
