@@ -203,3 +203,25 @@ TEST(DatasetSplits, ByEpisodeAndConditionWithEvalBlindToOutcome) {
 
 }  // namespace
 }  // namespace tether
+
+// A card is the experiment's whole declaration: a key it does not know (a typo, a key of another
+// version) is refused with the key's name rather than silently training with a default; the
+// shipped cards load.
+TEST(ExperimentCardFile, AnUnknownKeyIsRefusedByNameAndTheShippedCardsLoad) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("tether-card-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "card.toml").string();
+  std::ofstream(path) << "[train]\nmethod = \"adam\"\nepochz = 30\n";
+  try {
+    tether::ExperimentCard::load(path);
+    ADD_FAILURE() << "a card with an unknown key loaded";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("epochz"), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "one line: " << e.what();
+  }
+  std::filesystem::remove_all(dir);
+  for (const char* card : {"pick-place-bc.toml", "pick-place-bc-adam.toml"}) {
+    const tether::ExperimentCard c = tether::ExperimentCard::load(std::string(TETHER_SOURCE_DIR) + "/deploy/policy/" + card);
+    EXPECT_FALSE(c.observations.empty()) << card;
+  }
+}
