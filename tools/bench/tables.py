@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""The benchmark tables in docs/performance.md, rendered from the committed JSON, never typed.
+"""The measured tables in the docs, rendered from the committed JSON, never typed.
 
-  tools/bench/tables.py write [DOC]   rewrite the generated blocks of DOC (default docs/performance.md)
+  tools/bench/tables.py write [DOC]   rewrite the generated blocks of DOC (default: every doc below)
   tools/bench/tables.py check [DOC]   exit 1 if a block differs from what the JSON says (ctest runs this)
 
-Blocks: <!-- bench-results:begin/end --> from bench-results.json (tools/bench/run-all), and
-<!-- seal-compare:begin/end --> from bench-seal.json (tools/bench/seal-compare). Each JSON holds
-its rows (figure, value, target, met) as the bench that measured them judged them."""
+Blocks: <!-- bench-results:begin/end --> from bench-results.json (tools/bench/run-all) and
+<!-- seal-compare:begin/end --> from bench-seal.json (tools/bench/seal-compare), in
+docs/performance.md; each JSON holds its rows (figure, value, target, met) as the bench that
+measured them judged them. <!-- policy-spread:begin/end --> from docs/policy/spread.json
+(deploy/policy-cycle --runs 3, tools/eval/spread.py), in docs/guides/policy.md."""
 import json
 import os
 import sys
@@ -37,35 +39,50 @@ def seal_compare():
     return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
 
 
-BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare}
+def policy_spread():
+    sys.path.insert(0, os.path.join(ROOT, "tools", "eval"))
+    import spread  # the same renderer that wrote OUT/spread.md
+
+    return "\n".join(spread.markdown(json.load(open(os.path.join(ROOT, "docs", "policy", "spread.json")))))
 
 
-def render(text):
+BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "policy-spread": policy_spread}
+DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md")]
+
+
+def render(text, doc):
+    found = 0
     for name, make in BLOCKS.items():
         begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+        if begin not in text and end not in text:
+            continue
         if begin not in text or end not in text:
-            raise SystemExit(f"tables.py: no {begin} ... {end} block")
+            raise SystemExit(f"tables.py: {doc}: {begin} without its end, or the other way round")
+        found += 1
         head, rest = text.split(begin, 1)
         _, tail = rest.split(end, 1)
         text = head + begin + "\n" + make() + "\n" + end + tail
+    if not found:
+        raise SystemExit(f"tables.py: {doc} has no generated block")
     return text
 
 
 def main():
     if len(sys.argv) < 2 or sys.argv[1] not in ("write", "check"):
         raise SystemExit(__doc__)
-    doc = sys.argv[2] if len(sys.argv) > 2 else os.path.join(ROOT, "docs", "performance.md")
-    text = open(doc).read()
-    new = render(text)
-    if sys.argv[1] == "write":
-        if new != text:
-            open(doc, "w").write(new)
-        print(f"tables: {doc} current")
-        return
-    if new != text:
-        print(f"tables: {doc} differs from the JSON: run tools/bench/tables.py write")
-        sys.exit(1)
-    print(f"tables: {doc} matches bench-results.json and bench-seal.json")
-
+    failed = False
+    for doc in sys.argv[2:] or DOCS:
+        text = open(doc).read()
+        new = render(text, doc)
+        if sys.argv[1] == "write":
+            if new != text:
+                open(doc, "w").write(new)
+            print(f"tables: {doc} current")
+        elif new != text:
+            print(f"tables: {doc} differs from the JSON: run tools/bench/tables.py write")
+            failed = True
+        else:
+            print(f"tables: {doc} matches its JSON")
+    sys.exit(1 if failed else 0)
 
 main()
