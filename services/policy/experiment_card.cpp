@@ -53,6 +53,8 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   c.batch_epochs = static_cast<int>(cfg.get_int("train.epochs_per_validation", c.batch_epochs, 1, 1000));
   c.batch_size = static_cast<int>(cfg.get_int("train.batch_size", c.batch_size, 1, 65536));
   c.weight_decay = cfg.get_double("train.weight_decay", c.weight_decay, 0, 1);
+  c.lr_schedule = cfg.get_choice("train.lr_schedule", c.lr_schedule, {"constant", "cosine"});
+  c.final_lr_fraction = cfg.get_double("train.final_lr_fraction", c.final_lr_fraction, 0, 1);
   c.keep_last_checkpoints = static_cast<int>(cfg.get_int("train.keep_last_checkpoints", c.keep_last_checkpoints, 0, 100));
   c.prohibited = cfg.get_strings("deployment.prohibited", c.prohibited);
   c.max_observation_age_s = cfg.get_double("deployment.max_observation_age_s", c.max_observation_age_s, 0.001, 10);
@@ -115,6 +117,8 @@ nlohmann::json ExperimentCard::to_json() const {
             {"epochs_per_validation", batch_epochs},
             {"batch_size", batch_size},
             {"weight_decay", weight_decay},
+            {"lr_schedule", lr_schedule},
+            {"final_lr_fraction", final_lr_fraction},
             {"keep_last_checkpoints", keep_last_checkpoints}}},
           {"deployment",
            {{"prohibited", prohibited},
@@ -172,6 +176,8 @@ ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
   c.batch_size = tr.value("batch_size", c.batch_size);
   c.weight_decay = tr.value("weight_decay", c.weight_decay);
   c.keep_last_checkpoints = tr.value("keep_last_checkpoints", 0);
+  c.lr_schedule = tr.value("lr_schedule", std::string("constant"));
+  c.final_lr_fraction = tr.value("final_lr_fraction", c.final_lr_fraction);
   const auto& dep = j.at("deployment");
   c.prohibited = dep.at("prohibited").get<std::vector<std::string>>();
   c.max_observation_age_s = dep.at("max_observation_age_s");

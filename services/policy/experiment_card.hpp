@@ -79,6 +79,9 @@ struct ExperimentCard {
   int batch_epochs = 1;        // epochs per progress line / validation
   int batch_size = 256;        // adam: rows per step
   double weight_decay = 1e-4;  // adam: AdamW's decoupled weight decay
+  // adam: "constant" learning rate, or "cosine" down to learning_rate * final_lr_fraction.
+  std::string lr_schedule = "constant";
+  double final_lr_fraction = 0.01;
   // adam: the last this many validated epochs are also written as checkpoints of their own
   // (OUT/last/epoch-NNN/), so an evaluation can report their mean beside the validation-selected
   // one and the figure is not a best-of-training maximum. 0 = none.

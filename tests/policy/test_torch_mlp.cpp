@@ -188,3 +188,20 @@ TEST(MlpWeightsFile, ACheckpointWhoseNetworkDoesNotFitItsCardIsRefused) {
 
 }  // namespace
 }  // namespace tether
+
+// train.lr_schedule = "cosine": half a cosine from the card's rate at the first epoch to
+// rate x final_lr_fraction at the last, never rising; "constant" stays at the rate.
+TEST(TorchMlp, TheCosineScheduleFallsFromTheRateToItsFractionAndConstantStays) {
+  tether::TorchMlpSpec spec;
+  spec.learning_rate = 1e-3;
+  spec.epochs = 101;
+  EXPECT_EQ(tether::learning_rate_at(spec, 1), 1e-3);
+  EXPECT_EQ(tether::learning_rate_at(spec, 101), 1e-3);
+  spec.lr_schedule = "cosine";
+  spec.final_lr_fraction = 0.01;
+  EXPECT_NEAR(tether::learning_rate_at(spec, 1), 1e-3, 1e-15);
+  EXPECT_NEAR(tether::learning_rate_at(spec, 51), 1e-3 * (0.01 + 0.99 * 0.5), 1e-15);
+  EXPECT_NEAR(tether::learning_rate_at(spec, 101), 1e-5, 1e-15);
+  for (int e = 2; e <= 101; ++e)
+    EXPECT_LE(tether::learning_rate_at(spec, e), tether::learning_rate_at(spec, e - 1)) << "epoch " << e;
+}

@@ -75,6 +75,13 @@ double mse(MlpNet& net, const torch::Tensor& x, const torch::Tensor& y) {
 
 }  // namespace
 
+double learning_rate_at(const TorchMlpSpec& spec, int epoch) {
+  if (spec.lr_schedule != "cosine" || spec.epochs <= 1) return spec.learning_rate;
+  const double progress = static_cast<double>(epoch - 1) / (spec.epochs - 1);  // 0 at the first epoch, 1 at the last
+  const double f = spec.final_lr_fraction + (1 - spec.final_lr_fraction) * 0.5 * (1 + std::cos(M_PI * progress));
+  return spec.learning_rate * f;
+}
+
 TorchMlpResult train_torch_mlp(const Rows& x, const Rows& y, const Rows& x_valid, const Rows& y_valid, const TorchMlpSpec& spec,
                                const std::function<void(const TorchEpoch&, bool)>& progress) {
   if (x.rows() == 0 || x.rows() != y.rows()) throw std::runtime_error("train_torch_mlp: no rows, or inputs and targets differ");
@@ -101,6 +108,8 @@ TorchMlpResult train_torch_mlp(const Rows& x, const Rows& y, const Rows& x_valid
   net.train();
   for (int epoch = 1; epoch <= spec.epochs; ++epoch) {
     const auto t0 = std::chrono::steady_clock::now();
+    for (auto& group : opt.param_groups())
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate_at(spec, epoch));
     for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[splitmix64(rng) % i]);
     const torch::Tensor perm = torch::from_blob(order.data(), {n}, torch::kInt64);
     for (int64_t at = 0; at < n; at += spec.batch_size) {

@@ -16,8 +16,12 @@ struct TorchMlpSpec {
   std::vector<int> hidden = {256, 256};
   MlpActivation activation = MlpActivation::kTanh;  // of the hidden layers
   double learning_rate = 1e-3;                      // AdamW
-  double weight_decay = 1e-4;                       // AdamW's decoupled decay
-  double dropout = 0.0;                             // after each hidden ReLU, training only
+  // "constant", or "cosine": from learning_rate down to learning_rate * final_lr_fraction over
+  // the epochs (half a cosine), so the last epochs move little and agree with each other.
+  std::string lr_schedule = "constant";
+  double final_lr_fraction = 0.01;
+  double weight_decay = 1e-4;  // AdamW's decoupled decay
+  double dropout = 0.0;        // after each hidden ReLU, training only
   int batch_size = 256;
   int epochs = 100;
   int epochs_per_validation = 1;
@@ -47,6 +51,9 @@ struct TorchMlpResult {
   double best_valid_mse = 0;
   std::vector<TorchEpoch> history;
 };
+
+// The learning rate of an epoch (1-based) under the spec's schedule.
+double learning_rate_at(const TorchMlpSpec& spec, int epoch);
 
 TorchMlpResult train_torch_mlp(const Rows& x, const Rows& y, const Rows& x_valid, const Rows& y_valid, const TorchMlpSpec& spec,
                                const std::function<void(const TorchEpoch&, bool best)>& progress);

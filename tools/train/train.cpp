@@ -121,6 +121,8 @@ void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingS
   spec.hidden = card.hidden;
   spec.activation = mlp_activation_from_name(card.activation);
   spec.learning_rate = card.learning_rate;
+  spec.lr_schedule = card.lr_schedule;
+  spec.final_lr_fraction = card.final_lr_fraction;
   spec.weight_decay = card.weight_decay;
   spec.dropout = card.dropout;
   spec.batch_size = card.batch_size;
