@@ -25,11 +25,6 @@ void DemoPerturbation::reset(uint64_t seed) {
   count_ = 0;
 }
 
-double DemoPerturbation::normal() {  // Box-Muller, as the scripted operator's tremor
-  const double u1 = std::max(uniform01(rng_), 1e-300), u2 = uniform01(rng_);
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
-}
-
 Eigen::Vector3d DemoPerturbation::offset(Micros now, bool engaged) {
   if (!cfg_.enabled()) return Eigen::Vector3d::Zero();
   const double dt = last_us_ < 0 ? 0.0 : std::max(0.0, to_seconds(now - last_us_));
@@ -37,7 +32,7 @@ Eigen::Vector3d DemoPerturbation::offset(Micros now, bool engaged) {
   // Exact OU update for any step: the process stays stationary at sigma whatever the target rate.
   const double a = std::exp(-dt / cfg_.tau_s);
   const double b = cfg_.sigma_m * std::sqrt(std::max(0.0, 1.0 - a * a));
-  for (int i = 0; i < 3; ++i) ou_[i] = a * ou_[i] + b * normal();
+  for (int i = 0; i < 3; ++i) ou_[i] = a * ou_[i] + b * normal01(rng_);
   smooth_ += (ou_ - smooth_) * (1.0 - std::exp(-dt / cfg_.smooth_s));
   if (!engaged) {
     engaged_since_ = -1;

@@ -37,7 +37,6 @@ class DemoPerturbation {
   const DemoPerturbationConfig& config() const { return cfg_; }
 
  private:
-  double normal();
   DemoPerturbationConfig cfg_;
   uint64_t rng_ = 1;
   Eigen::Vector3d ou_ = Eigen::Vector3d::Zero(), smooth_ = Eigen::Vector3d::Zero();

@@ -26,8 +26,7 @@ RehearsalOperator::RehearsalOperator(RehearsalOperatorConfig config, Micros now)
 }
 
 double RehearsalOperator::normal() {
-  const double u1 = std::max(uniform01(rng_), 1e-12), u2 = uniform01(rng_);
-  return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
+  return normal01(rng_);
 }
 
 RehearsalOperator::Pose RehearsalOperator::step_pose(size_t i) const {

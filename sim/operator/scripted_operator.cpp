@@ -116,9 +116,8 @@ void ScriptedOperator::reset(uint64_t seed, const std::string& failure, Micros n
 double ScriptedOperator::uniform() {
   return uniform01(rng_);
 }
-double ScriptedOperator::normal() {  // Box-Muller
-  const double u1 = std::max(uniform(), 1e-300), u2 = uniform();
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+double ScriptedOperator::normal() {
+  return normal01(rng_);
 }
 
 void ScriptedOperator::observe_state(const follower_state_t& s, Micros now) {

@@ -24,17 +24,21 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Records lockstep episodes with seeds [first, end) under ROOT/episodes (ROOT emptied first); the
+// episode with seed failure_seed (if any) is a labelled missed grasp.
+void record_episodes(const fs::path& root, const std::string& session_id, int64_t first, int64_t end, int64_t failure_seed = -1) {
+  fs::remove_all(root);
+  Config empty;
+  SessionOptions o = SessionOptions::from(empty, ".", "arm7");
+  o.log_dir = (root / "episodes").string();
+  o.session_id = session_id;
+  LockstepSession s(o);
+  for (int64_t seed = first; seed < end; ++seed) s.run_episode(seed, seed == failure_seed ? "miss_grasp" : "none");
+}
+
 TEST(PolicyCycle, CollectDatasetTrainEvaluate) {
   const fs::path root = fs::temp_directory_path() / ("tether-cycle-" + std::to_string(::getpid()));
-  fs::remove_all(root);
-  {
-    Config empty;
-    SessionOptions o = SessionOptions::from(empty, ".", "arm7");
-    o.log_dir = (root / "episodes").string();
-    o.session_id = "cycle";
-    LockstepSession s(o);
-    for (int64_t seed = 1; seed <= 14; ++seed) s.run_episode(seed, seed == 6 ? "miss_grasp" : "none");
-  }
+  record_episodes(root, "cycle", 1, 15, 6);
   const std::string episodes = (root / "episodes").string();
 
   ExperimentCard card;
@@ -143,21 +147,13 @@ std::string file_bytes(const fs::path& p) {
 }
 
 // The shipped recipe's shape, small: the LibTorch learner with 5-step chunks and one-frame step
-// labels, trained on 24 demonstrations. Not a success-rate test: the checkpoint must reload to
+// labels, on 28 recorded demonstrations (4 held out for evaluation). Not a success-rate test: the checkpoint must reload to
 // the same bytes and the same actions, and its policy, through the authority and the servo
 // limits in lockstep, must take the cube somewhere (a policy that does nothing, or a checkpoint
 // that does not run, leaves it where it was).
 TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   const fs::path root = fs::temp_directory_path() / ("tether-chunked-cycle-" + std::to_string(::getpid()));
-  fs::remove_all(root);
-  {
-    Config empty;
-    SessionOptions o = SessionOptions::from(empty, ".", "arm7");
-    o.log_dir = (root / "episodes").string();
-    o.session_id = "chunked";
-    LockstepSession s(o);
-    for (int64_t seed = 100; seed < 128; ++seed) s.run_episode(seed, "none");
-  }
+  record_episodes(root, "chunked", 100, 128);
   ExperimentCard card;
   card.eval_episodes = 4;
   card.valid_fraction = 0.1;
