@@ -19,7 +19,7 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   c.observations = cfg.get_strings("data.observations", c.observations);
   for (const auto& f : c.observations) field_width(f, 7);  // throws for an unknown field
   if (c.observations.empty()) throw ConfigError(cfg.source() + ": data.observations is empty");
-  c.action = cfg.get_choice("data.action", c.action, {"target_step", "tcp_delta"});
+  c.action = cfg.get_choice("data.action", c.action, {"target_step", "tcp_delta", "target_ahead"});
   c.max_target_lead_m = cfg.get_double("data.max_target_lead_m", c.max_target_lead_m, 0.001, 1);
   c.gripper_lookahead_s = cfg.get_double("data.gripper_lookahead_s", c.gripper_lookahead_s, 0, 5);
   c.step_horizon_s = cfg.get_double("data.step_horizon_s", c.step_horizon_s, 0, 5);
@@ -43,7 +43,7 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   c.dropout = cfg.get_double("model.dropout", c.dropout, 0, 0.9);
   c.activation = cfg.get_choice("model.activation", c.activation, {"tanh", "relu"});
   c.chunk_steps = static_cast<int>(cfg.get_int("model.chunk_steps", c.chunk_steps, 1, 100));
-  c.ensemble_decay = cfg.get_double("model.ensemble_decay", c.ensemble_decay, 0, 10);
+  c.ensemble_decay = cfg.get_double("model.ensemble_decay", c.ensemble_decay, -10, 10);
   c.train_seed = static_cast<uint64_t>(cfg.get_int("train.seed", static_cast<int64_t>(c.train_seed), 0));
   c.train_method = cfg.get_choice("train.method", c.train_method, {"rprop", "backprop", "adam"});
   c.epochs = static_cast<int>(cfg.get_int("train.epochs", c.epochs, 1, 100000));

@@ -35,6 +35,10 @@ struct ExperimentCard {
   //   tcp_delta    the mapped target relative to the TCP (the HDF5's robomimic `actions`). It
   //                holds the operator's integrator state, so a stationary TCP with an error looks
   //                like "stay": a tcp_delta policy stalls short of the cube.
+  //   target_ahead the mapped targets of the next chunk_steps frames, each relative to this
+  //                frame's TCP (ACT's absolute chunks): the policy places targets off what it
+  //                sees instead of integrating its own, and a still TCP is not "stay" because the
+  //                chunk reaches past the pause. Needs chunk_steps > 1 to differ from tcp_delta.
   std::string action = "target_step";
   // target_step: the gripper label is the commanded opening this far ahead, so the decision to
   // close is a function of where the TCP is, not of a settle time the policy cannot see.
@@ -63,7 +67,8 @@ struct ExperimentCard {
   std::string activation = "tanh";
   // adam: the network predicts the next chunk_steps actions (action chunking); the policy
   // executes their temporal ensemble: every chunk that covers the current step, weighted
-  // exp(-ensemble_decay * i) with i = 0 for the oldest (ACT's scheme). 1 = one action per step.
+  // exp(-ensemble_decay * i) with i = 0 for the oldest (ACT's scheme; 0 = a plain mean, negative
+  // = the newest chunk counts most, a more reactive policy). chunk_steps 1 = one action per step.
   int chunk_steps = 1;
   double ensemble_decay = 0.1;
 

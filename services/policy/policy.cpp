@@ -72,15 +72,19 @@ void PolicyCore::on_authority(const authority_t& a) {
 
 // Temporal ensembling (ACT, Zhao et al. 2023): the action for this step is the weighted mean of
 // what every chunk still covering it predicted for it, weight exp(-ensemble_decay * i) with i = 0
-// the oldest chunk. One-step models pass through unchanged.
-Action PolicyCore::ensemble(std::vector<Action> chunk) {
+// the oldest chunk. One-step models pass through unchanged. A target_ahead chunk is a path of
+// targets fixed in the base frame when it was predicted (ACT's absolute actions), so each is
+// re-expressed relative to the TCP of now before averaging; the other actions are relative to
+// whatever they move and average as they are.
+Action PolicyCore::ensemble(std::vector<Action> chunk, const Eigen::Isometry3d& tcp) {
   const int64_t k = static_cast<int64_t>(chunk.size());
   if (k <= 1) {
     ++step_;
     return chunk.front();
   }
-  chunks_.emplace_back(step_, std::move(chunk));
-  while (!chunks_.empty() && chunks_.front().first + k <= step_) chunks_.pop_front();
+  const bool anchored = model_.info().card.action == "target_ahead";
+  chunks_.push_back({step_, tcp, std::move(chunk)});
+  while (!chunks_.empty() && chunks_.front().step + k <= step_) chunks_.pop_front();
   Action sum;
   sum.dpos.setZero();
   sum.drot.setZero();
@@ -88,7 +92,9 @@ Action PolicyCore::ensemble(std::vector<Action> chunk) {
   double total = 0;
   const double decay = model_.info().card.ensemble_decay;
   for (size_t i = 0; i < chunks_.size(); ++i) {
-    const Action& a = chunks_[i].second[static_cast<size_t>(step_ - chunks_[i].first)];
+    const Chunk& c = chunks_[i];
+    Action a = c.actions[static_cast<size_t>(step_ - c.step)];
+    if (anchored) a = action_from_target(target_from_action(a, c.tcp), a.gripper, tcp);
     const double w = std::exp(-decay * static_cast<double>(i));
     sum.dpos += w * a.dpos;
     sum.drot += w * a.drot;
@@ -143,7 +149,8 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
   std::vector<const Observation*> newest_first;
   for (const auto& o : history_) newest_first.push_back(&o);
   PolicyOutput out;
-  out.action = ensemble(model_.act_chunk(stacked_input(newest_first, model_.info().input_fields, model_.info().input_horizon)));
+  out.action =
+      ensemble(model_.act_chunk(stacked_input(newest_first, model_.info().input_fields, model_.info().input_horizon)), obs.tcp);
   counters_.add("actions");
   if (cfg_.gripper_binary) out.action.gripper = out.action.gripper >= 0.5 ? 1.0 : 0.0;
 
@@ -160,6 +167,11 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
     }
   } else {
     raw = target_from_action(out.action, obs.tcp);
+    const Eigen::Vector3d lead = raw.translation() - obs.tcp.translation();
+    if (model_.info().card.action == "target_ahead" && lead.norm() > cfg_.max_target_lead_m) {
+      raw.translation() = obs.tcp.translation() + lead * (cfg_.max_target_lead_m / lead.norm());
+      counters_.add("limit.lead");
+    }
   }
   Eigen::Isometry3d target = raw;
   if (!leading && !cfg_.shadow) target = obs.tcp;  // not ours to move: ask for where it is

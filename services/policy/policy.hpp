@@ -83,10 +83,18 @@ class PolicyCore {
   int64_t grant_epoch_ = -1;
   std::deque<Observation> history_;  // newest first, at the control rate
   // Action chunking: the chunks that still cover a step (oldest first), by the step they were
-  // predicted at; step_ counts the steps acted on since the last reset.
-  std::deque<std::pair<int64_t, std::vector<Action>>> chunks_;
+  // predicted at and the TCP they were predicted from; step_ counts the steps acted on since the
+  // last reset.
+  struct Chunk {
+    int64_t step;
+    Eigen::Isometry3d tcp;
+    std::vector<Action> actions;
+  };
+  std::deque<Chunk> chunks_;
   int64_t step_ = 0;
-  Action ensemble(std::vector<Action> chunk);
+  // tcp: this step's TCP. A target_ahead chunk's targets are relative to the TCP it was
+  // predicted from; they are re-expressed relative to this one before they are averaged.
+  Action ensemble(std::vector<Action> chunk, const Eigen::Isometry3d& tcp);
   std::optional<Eigen::Isometry3d> last_target_, leader_target_;
   int64_t seq_ = 0;
   std::string skip_reason_, skip_code_;

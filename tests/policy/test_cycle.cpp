@@ -146,11 +146,10 @@ std::string file_bytes(const fs::path& p) {
   return std::string(std::istreambuf_iterator<char>(f), {});
 }
 
-// The shipped recipe's shape, small: the LibTorch learner with 5-step chunks and one-frame step
-// labels, on 28 recorded demonstrations (4 held out for evaluation). Not a success-rate test: the checkpoint must reload to
-// the same bytes and the same actions, and its policy, through the authority and the servo
-// limits in lockstep, must take the cube somewhere (a policy that does nothing, or a checkpoint
-// that does not run, leaves it where it was).
+// The shipped recipe's shape, small: the LibTorch learner with 30-step target_ahead chunks (ACT's
+// absolute actions), on 28 recorded demonstrations (4 held out for evaluation). Not a success-rate test: the checkpoint must
+// reload to the same bytes and the same actions, and its policy, through the authority and the servo limits in lockstep, must
+// take the cube somewhere (a policy that does nothing, or a checkpoint that does not run, leaves it where it was).
 TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   const fs::path root = fs::temp_directory_path() / ("tether-chunked-cycle-" + std::to_string(::getpid()));
   record_episodes(root, "chunked", 100, 128);
@@ -162,11 +161,41 @@ TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   card.learning_rate = 1e-3;
   card.epochs = 40;
   card.batch_epochs = 5;
-  card.step_horizon_s = 0.05;
-  card.chunk_steps = 5;
+  card.action = "target_ahead";
+  card.gripper_lookahead_s = 0;
+  card.chunk_steps = 30;
   card.keep_last_checkpoints = 2;
   card.episode_timeout_s = 20;
-  build_dataset((root / "episodes").string(), (root / "dataset").string(), card, AuditRules{}, {});
+  const DatasetBuild built = build_dataset((root / "episodes").string(), (root / "dataset").string(), card, AuditRules{}, {});
+
+  // What the trainer reads back is, row by row, the normalized target_ahead chunk of its frame
+  // (the HDF5's actions_target_ahead, chunk_steps x 7 per frame); the first train demo is checked.
+  {
+    std::string file;
+    for (const auto& p : fs::recursive_directory_iterator(root / "episodes"))
+      if (p.path().filename() == built.splits.at("train").front() + ".lcmlog") file = p.path().string();
+    ASSERT_FALSE(file.empty());
+    const RecordedEpisode ep = read_episode(file, card.control_rate_hz, card.gripper_lookahead_s, card.step_horizon_s);
+    const TrainingSet train = read_training_sets(built.hdf5_path, card, ep.num_joints).at("train");
+    size_t row = 0;
+    for (size_t k = 0; k < ep.frames.size(); ++k) {
+      if (!ep.frames[k].engaged) continue;
+      ASSERT_LT(row, train.actions.size());
+      std::vector<double> want;
+      for (const Action& a : target_ahead_chunk(ep, k, card.chunk_steps, 0)) {
+        const auto y = built.norm.normalize_action(a);
+        want.insert(want.end(), y.begin(), y.end());
+      }
+      ASSERT_EQ(train.actions[row].size(), want.size());
+      for (size_t i = 0; i < want.size(); ++i)
+        ASSERT_NEAR(train.actions[row][i], want[i], 1e-9) << "frame " << k << " value " << i;
+      ++row;
+    }
+    EXPECT_GT(row, 100u);
+    // The action scale covers the farthest chunk position, so it exceeds the one-frame tcp_delta scale.
+    EXPECT_GT(built.norm.action_scale[1], built.hdf5_actions.action_scale[1]);
+  }
+
   TrainOptions to;
   to.dataset_dir = (root / "dataset").string();
   to.out_dir = (root / "ckpt").string();
@@ -183,7 +212,7 @@ TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   const auto a = PolicyModel::load(tr.checkpoint_json), b = PolicyModel::load(tr.checkpoint_json);
   std::vector<double> input(static_cast<size_t>(a->info().input_dim), 0.1);
   const auto ca = a->act_chunk(input), cb = b->act_chunk(input);
-  ASSERT_EQ(ca.size(), 5u);
+  ASSERT_EQ(ca.size(), 30u);
   for (size_t k = 0; k < ca.size(); ++k) EXPECT_EQ(ca[k].to_vector(), cb[k].to_vector()) << "step " << k;
 
   EvalPlan plan = make_plan(to.out_dir, to.dataset_dir, 4);

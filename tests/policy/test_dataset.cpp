@@ -147,6 +147,30 @@ TEST_F(DatasetTimeline, ClutchOpenFramesAreStatesNotZeroActions) {
   EXPECT_EQ(placement_condition(ep.cube_start, 0.5, 0.08), "near_left");
 }
 
+// target_ahead labels: element j is frame k+j's recorded target, relative to frame k's TCP (not
+// to frame k+j's), with the gripper commanded two frames later; past the end the last repeats.
+TEST_F(DatasetTimeline, TargetAheadLabelsAreTheNextTargetsRelativeToThisTcp) {
+  const RecordedEpisode ep = read_episode(path, 10);
+  ASSERT_EQ(ep.frames.size(), 25u);
+  const auto target_of = [&](size_t i) { return target_from_action(ep.frames[i].action, ep.frames[i].obs.tcp); };
+  for (size_t k : {size_t{3}, size_t{10}, size_t{22}}) {
+    const auto chunk = target_ahead_chunk(ep, k, 4, 2);
+    ASSERT_EQ(chunk.size(), 4u);
+    EXPECT_NEAR((chunk[0].dpos - ep.frames[k].action.dpos).norm(), 0, 1e-12) << "element 0 is the tcp_delta action";
+    for (size_t j = 0; j < 4; ++j) {
+      const size_t at = std::min(k + j, ep.frames.size() - 1);
+      const Eigen::Isometry3d label = target_from_action(chunk[j], ep.frames[k].obs.tcp);
+      EXPECT_NEAR((label.translation() - target_of(at).translation()).norm(), 0, 1e-12) << "k " << k << " j " << j;
+      EXPECT_NEAR(Eigen::AngleAxisd(label.linear() * target_of(at).linear().transpose()).angle(), 0, 1e-9);
+      EXPECT_EQ(chunk[j].gripper, ep.frames[std::min(k + j + 2, ep.frames.size() - 1)].action.gripper);
+    }
+    // The TCP moves 1 cm per frame here, so a label relative to frame k+j's TCP would be 1 cm short per step.
+    if (k + 3 < ep.frames.size()) {
+      EXPECT_NEAR(chunk[3].dpos.x() - chunk[0].dpos.x(), 0.03, 0.002);
+    }
+  }
+}
+
 TEST_F(DatasetTimeline, UnreadableOrIncompleteLogsSayWhy) {
   EXPECT_THROW(read_episode((dir / "nope.lcmlog").string(), 10), std::runtime_error);
   const std::string empty = (dir / "ep000001.lcmlog").string();

@@ -309,6 +309,61 @@ TEST(PolicyCore, TheTargetObservationIsThePolicysOwnTargetRelativeToTheTcp) {
   EXPECT_NEAR(m.seen[3][1], 0, 1e-12);
 }
 
+// A target_ahead model that always predicts the same path off the TCP it sees: the target for its
+// step n + j is (5 mm + 7 mm * j) ahead in x of the TCP at step n (inside the fixture's 3 cm scale).
+class PathAheadModel final : public PolicyModel {
+ public:
+  explicit PathAheadModel(int k) {
+    info_ = read_checkpoint_info(kFixture + "/checkpoint.json");
+    info_.card.action = "target_ahead";
+    info_.card.chunk_steps = k;
+    info_.card.ensemble_decay = 0.3;
+  }
+  std::vector<double> forward(const std::vector<double>&) const override {
+    std::vector<double> y;
+    for (int j = 0; j < chunk_steps(); ++j) {
+      Action a;
+      a.dpos = {0.005 + 0.007 * j, 0, 0};
+      a.gripper = 1;
+      const auto v = info_.norm.normalize_action(a);
+      y.insert(y.end(), v.begin(), v.end());
+    }
+    return y;
+  }
+};
+
+// target_ahead chunks are targets fixed in the base frame when they were predicted (ACT's
+// absolute actions): when the arm moves along the predicted path, every chunk covering a step
+// names the same point, so the ensemble is that point, 5 mm ahead of the TCP. Averaging the
+// chunks' offsets relative to the TCP of now instead (as for tcp_delta) would lead by up to 2.6 cm.
+TEST(PolicyCore, TargetAheadChunksAreAnchoredWhereTheyWerePredicted) {
+  PathAheadModel m(4);
+  PolicyConfig cfg;
+  cfg.max_speed_m_s = 100;
+  PolicyCore p(m, cfg);
+  p.on_authority(authority(authority_t::STATE_ACTIVE));
+  Micros t = 1'000'000;
+  for (int step = 0; step < 8; ++step, t += 50'000) {
+    const Eigen::Isometry3d tcp = gripper_down(0.2, {0.40 + 0.007 * step, 0.05, 0.2});  // follows the path exactly
+    p.on_state(state_at(t, tcp));
+    p.on_task(task_at(t));
+    const auto out = p.tick(t + 1'000);
+    ASSERT_TRUE(out);
+    const Eigen::Isometry3d target = to_isometry(out->target.tcp_target);
+    EXPECT_NEAR(target.translation().x() - tcp.translation().x(), 0.005, 1e-9) << "step " << step;
+    EXPECT_NEAR(target.translation().y(), 0.05, 1e-9);
+    EXPECT_NEAR(Eigen::AngleAxisd(target.linear() * tcp.linear().transpose()).angle(), 0, 1e-9) << "the orientation stays";
+  }
+  // The arm stalls: the chunks predicted before the stall still name points further along the
+  // path, so the target keeps leading (a still TCP is not "stay").
+  const Eigen::Isometry3d stalled = gripper_down(0.2, {0.40 + 0.007 * 7, 0.05, 0.2});
+  p.on_state(state_at(t, stalled));
+  p.on_task(task_at(t));
+  const auto out = p.tick(t + 1'000);
+  ASSERT_TRUE(out);
+  EXPECT_GT(to_isometry(out->target.tcp_target).translation().x() - stalled.translation().x(), 0.005 + 1e-6);
+}
+
 TEST(PolicyCore, LimitsTargetSpeedAndClampsToTheWorkspace) {
   ConstantModel m({1, 1, 1, 0, 0, 0, 1});
   PolicyConfig cfg;

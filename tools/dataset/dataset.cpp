@@ -65,6 +65,10 @@ void assign_splits(std::vector<EpisodeEntry>& entries, const ExperimentCard& car
   }
 }
 
+size_t gripper_ahead_frames(const ExperimentCard& card) {
+  return static_cast<size_t>(std::lround(card.gripper_lookahead_s * card.control_rate_hz));
+}
+
 std::vector<double> frame_input(const RecordedEpisode& ep, size_t k, const ExperimentCard& card) {
   std::vector<const Observation*> newest_first;
   for (int h = 0; h < card.input_horizon; ++h) newest_first.push_back(&ep.frames[k >= static_cast<size_t>(h) ? k - h : 0].obs);
@@ -79,6 +83,13 @@ Normalization compute_normalization(const std::vector<const RecordedEpisode*>& e
     for (size_t k = 0; k < ep->frames.size(); ++k) {
       if (!trains_on(ep->frames[k], action)) continue;
       inputs.push_back(frame_input(*ep, k, card));
+      if (action == "target_ahead") {  // the scale covers every chunk position, the farthest leads most
+        for (const Action& c : target_ahead_chunk(*ep, k, card.chunk_steps, gripper_ahead_frames(card))) {
+          const auto a = c.to_vector();
+          for (int i = 0; i < kActionWidth; ++i) actions[i].push_back(std::abs(a[i]));
+        }
+        continue;
+      }
       const auto a = training_action(ep->frames[k], action).to_vector();
       for (int i = 0; i < kActionWidth; ++i) actions[i].push_back(std::abs(a[i]));
     }
@@ -184,6 +195,7 @@ DatasetBuild build_dataset(const std::string& episodes_dir, const std::string& o
   b.hdf5_actions = compute_normalization(train, card, "tcp_delta");
   b.step_actions = compute_normalization(train, card, "target_step");
   b.norm = card.action == "target_step" ? b.step_actions : b.hdf5_actions;
+  if (card.action == "target_ahead") b.norm = compute_normalization(train, card, "target_ahead");
 
   fs::create_directories(out_dir);
   b.hdf5_path = (fs::path(out_dir) / "dataset.hdf5").string();
@@ -230,7 +242,7 @@ DatasetBuild build_dataset(const std::string& episodes_dir, const std::string& o
           }
           h5::write_doubles(obs.id(), f.name, v, T, f.width);
         }
-        std::vector<double> actions, raw, steps, steps_raw, rewards, dones, stamps;
+        std::vector<double> actions, raw, steps, steps_raw, ahead, rewards, dones, stamps;
         std::vector<uint8_t> engaged, step_valid;
         for (size_t k = 0; k < T; ++k) {
           const auto& fr = ep.frames[k];
@@ -243,6 +255,11 @@ DatasetBuild build_dataset(const std::string& episodes_dir, const std::string& o
           const auto sy = b.step_actions.normalize_action(fr.step);
           steps.insert(steps.end(), sy.begin(), sy.end());
           step_valid.push_back(fr.step_valid ? 1 : 0);
+          if (card.action == "target_ahead")
+            for (const Action& c : target_ahead_chunk(ep, k, card.chunk_steps, gripper_ahead_frames(card))) {
+              const auto cy = b.norm.normalize_action(c);
+              ahead.insert(ahead.end(), cy.begin(), cy.end());
+            }
           rewards.push_back(fr.success ? 1.0 : 0.0);
           dones.push_back(k + 1 == T ? 1.0 : 0.0);
           stamps.push_back(fr.t_s);
@@ -254,6 +271,9 @@ DatasetBuild build_dataset(const std::string& episodes_dir, const std::string& o
         h5::write_doubles(g.id(), "actions_target_step", steps, T, kActionWidth);
         h5::write_doubles(g.id(), "actions_target_step_raw", steps_raw, T, kActionWidth);
         h5::write_bytes(g.id(), "step_valid", step_valid);
+        // target_ahead: row k is the whole normalized chunk (chunk_steps x 7), see target_ahead_chunk.
+        if (card.action == "target_ahead")
+          h5::write_doubles(g.id(), "actions_target_ahead", ahead, T, kActionWidth * static_cast<size_t>(card.chunk_steps));
         h5::write_doubles(g.id(), "rewards", rewards, T, 0);
         h5::write_doubles(g.id(), "dones", dones, T, 0);
         h5::write_doubles(g.id(), "timestamps", stamps, T, 0);
@@ -313,11 +333,16 @@ std::map<std::string, TrainingSet> read_training_sets(const std::string& hdf5_pa
         for (size_t k = 0; k < rows; ++k)
           per_frame[k].insert(per_frame[k].end(), v.begin() + k * width, v.begin() + (k + 1) * width);
       }
-      const bool steps = card.action == "target_step";
-      const auto actions = h5::read_doubles(g.id(), steps ? "actions_target_step" : "actions", T, cols);
+      const bool steps = card.action == "target_step", ahead = card.action == "target_ahead";
+      const auto actions = h5::read_doubles(g.id(),
+                                            steps   ? "actions_target_step"
+                                            : ahead ? "actions_target_ahead"
+                                                    : "actions",
+                                            T, cols);
       size_t er = 0, ec = 0;
       const auto engaged = h5::read_doubles(g.id(), steps ? "step_valid" : "engaged", er, ec);
-      if (T != per_frame.size() || er != T || cols != kActionWidth)
+      const size_t row = ahead ? kActionWidth * static_cast<size_t>(card.chunk_steps) : kActionWidth;
+      if (T != per_frame.size() || er != T || cols != row)
         throw std::runtime_error(hdf5_path + ": " + demo + ": actions/engaged/obs lengths differ");
       for (size_t k = 0; k < T; ++k) {
         if (engaged[k] < 0.5) continue;  // clutch-open frames (and steps across them) are states, not actions
@@ -329,7 +354,8 @@ std::map<std::string, TrainingSet> read_training_sets(const std::string& hdf5_pa
         set.inputs.push_back(std::move(x));
         // The next chunk_steps actions of the demo (the last one repeats past its end).
         std::vector<double> chunk;
-        for (int j = 0; j < std::max(1, card.chunk_steps); ++j) {
+        if (ahead) chunk.assign(actions.begin() + static_cast<long>(k * row), actions.begin() + static_cast<long>((k + 1) * row));
+        for (int j = 0; !ahead && j < std::max(1, card.chunk_steps); ++j) {
           const size_t at = std::min(k + static_cast<size_t>(j), T - 1);
           chunk.insert(chunk.end(), actions.begin() + at * kActionWidth, actions.begin() + (at + 1) * kActionWidth);
         }

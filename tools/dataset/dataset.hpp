@@ -54,9 +54,12 @@ void assign_splits(std::vector<EpisodeEntry>& entries, const ExperimentCard& car
 
 // Statistics over the trained-on frames (trains_on) of the given episodes: z-score of the stacked
 // input, 99.5th percentile of |action| per dimension (gripper: offset 0.5, scale 0.5), for the
-// action kind given ("target_step" or "tcp_delta").
+// action kind given ("target_step", "tcp_delta", or "target_ahead": over every chunk position).
 Normalization compute_normalization(const std::vector<const RecordedEpisode*>& episodes, const ExperimentCard& card,
                                     const std::string& action);
+
+// The card's gripper_lookahead_s in frames at its control rate.
+size_t gripper_ahead_frames(const ExperimentCard& card);
 
 // Stacked inputs of frame k of an episode (the oldest frame repeats at the start, as in the policy).
 std::vector<double> frame_input(const RecordedEpisode& ep, size_t k, const ExperimentCard& card);

@@ -168,12 +168,24 @@ RecordedEpisode read_episode(const std::string& path, double rate_hz, double gri
   return ep;
 }
 
+std::vector<Action> target_ahead_chunk(const RecordedEpisode& ep, size_t k, int chunk_steps, size_t gripper_ahead_frames) {
+  std::vector<Action> chunk;
+  const size_t last = ep.frames.size() - 1;
+  const Eigen::Isometry3d& tcp = ep.frames[k].obs.tcp;
+  for (int j = 0; j < std::max(1, chunk_steps); ++j) {
+    const EpisodeFrame& later = ep.frames[std::min(last, k + static_cast<size_t>(j))];
+    const double gripper = ep.frames[std::min(last, k + static_cast<size_t>(j) + gripper_ahead_frames)].action.gripper;
+    chunk.push_back(action_from_target(target_from_action(later.action, later.obs.tcp), gripper, tcp));
+  }
+  return chunk;
+}
+
 const Action& training_action(const EpisodeFrame& f, const std::string& action) {
   return action == "target_step" ? f.step : f.action;
 }
 
 bool trains_on(const EpisodeFrame& f, const std::string& action) {
-  return action == "target_step" ? f.step_valid : f.engaged;
+  return action == "target_step" ? f.step_valid : f.engaged;  // tcp_delta, target_ahead
 }
 
 std::string placement_condition(const Eigen::Isometry3d& cube_start, double split_x_m, double split_y_m) {

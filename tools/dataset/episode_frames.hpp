@@ -43,6 +43,12 @@ struct RecordedEpisode {
 // step_horizon_s: each frame's step is the mean step over that span ahead (at least one frame).
 RecordedEpisode read_episode(const std::string& path, double rate_hz, double gripper_lookahead_s = 0, double step_horizon_s = 0);
 
+// target_ahead labels: the mapped targets of frames k, k+1, ... k+chunk_steps-1 (the last frame
+// repeats past the end) relative to frame k's TCP, each with the gripper commanded
+// gripper_ahead_frames later. Element 0 is frame k's tcp_delta target. Anchored to what the policy
+// sees at k, so executing a chunk never integrates the policy's own earlier outputs.
+std::vector<Action> target_ahead_chunk(const RecordedEpisode& ep, size_t k, int chunk_steps, size_t gripper_ahead_frames);
+
 // The card's training action of a frame, and whether the frame is trained on.
 const Action& training_action(const EpisodeFrame& f, const std::string& action);
 bool trains_on(const EpisodeFrame& f, const std::string& action);

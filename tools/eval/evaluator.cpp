@@ -345,7 +345,8 @@ EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const s
         const auto t0 = std::chrono::steady_clock::now();
         const Action a = model->act(x);
         result.inference_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
-        const Action& rec = training_action(ep.frames[k], card.action);
+        const Action rec = card.action == "target_ahead" ? target_ahead_chunk(ep, k, 1, gripper_ahead_frames(card)).front()
+                                                         : training_action(ep.frames[k], card.action);
         sq_pos += (a.dpos - rec.dpos).squaredNorm();
         const double rot = (a.drot - rec.drot).norm();
         sq_rot += rot * rot;
