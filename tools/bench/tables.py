@@ -8,7 +8,8 @@ Blocks: <!-- bench-results:begin/end --> from bench-results.json (tools/bench/ru
 <!-- seal-compare:begin/end --> from bench-seal.json (tools/bench/seal-compare), in
 docs/performance.md; each JSON holds its rows (figure, value, target, met) as the bench that
 measured them judged them. <!-- policy-spread:begin/end --> from docs/policy/spread.json
-(deploy/policy-cycle --runs 3, tools/eval/spread.py), in docs/guides/policy.md."""
+(deploy/policy-cycle --runs 3, tools/eval/spread.py) and <!-- policy-spread-target-step:begin/end -->
+from docs/policy/spread-target-step.json (the previous recipe's), in docs/guides/policy.md."""
 import json
 import os
 import sys
@@ -39,14 +40,20 @@ def seal_compare():
     return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
 
 
-def policy_spread():
-    sys.path.insert(0, os.path.join(ROOT, "tools", "eval"))
-    import spread  # the same renderer that wrote OUT/spread.md
+def policy_spread(name):
+    def make():
+        sys.path.insert(0, os.path.join(ROOT, "tools", "eval"))
+        import spread  # the same renderer that wrote OUT/spread.md
 
-    return "\n".join(spread.markdown(json.load(open(os.path.join(ROOT, "docs", "policy", "spread.json")))))
+        return "\n".join(spread.markdown(json.load(open(os.path.join(ROOT, "docs", "policy", name)))))
+
+    return make
 
 
-BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "policy-spread": policy_spread}
+BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare,
+          "policy-spread": policy_spread("spread.json"),
+          # the previous recipe's spread (5-step target_step chunks), kept as the baseline it was
+          "policy-spread-target-step": policy_spread("spread-target-step.json")}
 DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md")]
 
 
