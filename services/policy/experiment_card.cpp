@@ -44,6 +44,7 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   c.activation = cfg.get_choice("model.activation", c.activation, {"tanh", "relu"});
   c.chunk_steps = static_cast<int>(cfg.get_int("model.chunk_steps", c.chunk_steps, 1, 100));
   c.ensemble_decay = cfg.get_double("model.ensemble_decay", c.ensemble_decay, -10, 10);
+  c.gripper_from = cfg.get_choice("model.gripper_from", c.gripper_from, {"ensemble", "newest"});
   c.train_seed = static_cast<uint64_t>(cfg.get_int("train.seed", static_cast<int64_t>(c.train_seed), 0));
   c.train_method = cfg.get_choice("train.method", c.train_method, {"rprop", "backprop", "adam"});
   c.epochs = static_cast<int>(cfg.get_int("train.epochs", c.epochs, 1, 100000));
@@ -106,7 +107,8 @@ nlohmann::json ExperimentCard::to_json() const {
             {"dropout", dropout},
             {"activation", activation},
             {"chunk_steps", chunk_steps},
-            {"ensemble_decay", ensemble_decay}}},
+            {"ensemble_decay", ensemble_decay},
+            {"gripper_from", gripper_from}}},
           {"train",
            {{"seed", train_seed},
             {"method", train_method},
@@ -165,6 +167,7 @@ ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
   c.activation = m.value("activation", c.activation);
   c.chunk_steps = m.value("chunk_steps", 1);
   c.ensemble_decay = m.value("ensemble_decay", c.ensemble_decay);
+  c.gripper_from = m.value("gripper_from", std::string("ensemble"));
   const auto& tr = j.at("train");
   c.train_seed = tr.at("seed");
   c.train_method = tr.at("method");

@@ -71,6 +71,10 @@ struct ExperimentCard {
   // = the newest chunk counts most, a more reactive policy). chunk_steps 1 = one action per step.
   int chunk_steps = 1;
   double ensemble_decay = 0.1;
+  // Where a chunking policy's gripper command comes from: "ensemble" (the same weighted mean as
+  // the motion) or "newest" (the newest chunk's first step: the decision from the freshest
+  // observation, while the motion stays the ensemble's).
+  std::string gripper_from = "ensemble";
 
   // [train]
   uint64_t train_seed = 1;

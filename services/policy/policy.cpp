@@ -104,6 +104,7 @@ Action PolicyCore::ensemble(std::vector<Action> chunk, const Eigen::Isometry3d& 
   sum.dpos /= total;
   sum.drot /= total;
   sum.gripper /= total;
+  if (model_.info().card.gripper_from == "newest") sum.gripper = chunks_.back().actions.front().gripper;
   ++step_;
   return sum;
 }

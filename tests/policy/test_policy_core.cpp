@@ -257,6 +257,52 @@ TEST(PolicyCore, ChunksAreExecutedAsTheirTemporalEnsemble) {
   EXPECT_NEAR(out->action.dpos.x(), norm.action_offset[0] + norm.action_scale[0] * 0.40, 1e-12);
 }
 
+// A chunking model whose calls alternate between "open" (even calls) and "closed" (odd calls)
+// for every step of their chunk.
+class AlternatingGripperModel final : public PolicyModel {
+ public:
+  explicit AlternatingGripperModel(const std::string& gripper_from) {
+    info_ = read_checkpoint_info(kFixture + "/checkpoint.json");
+    info_.card.chunk_steps = 4;
+    info_.card.gripper_from = gripper_from;
+  }
+  std::vector<double> forward(const std::vector<double>&) const override {
+    std::vector<double> y(static_cast<size_t>(kActionWidth * chunk_steps()), 0.0);
+    for (int j = 0; j < chunk_steps(); ++j) y[static_cast<size_t>(j * kActionWidth + kActionWidth - 1)] = calls_ % 2 ? -1 : 1;
+    ++calls_;
+    return y;
+  }
+
+ private:
+  mutable int calls_ = 0;
+};
+
+// model.gripper_from = "newest": the gripper is the newest chunk's first step while the motion
+// stays the ensemble; "ensemble" averages the gripper like the motion.
+TEST(PolicyCore, TheGripperCanComeFromTheNewestChunk) {
+  for (const std::string from : {"newest", "ensemble"}) {
+    AlternatingGripperModel m(from);
+    PolicyConfig cfg;
+    cfg.gripper_binary = false;  // the raw mean, to tell the two apart
+    PolicyCore p(m, cfg);
+    const Eigen::Isometry3d tcp = gripper_down(0, {0.5, 0, 0.2});
+    Micros t = 1'000'000;
+    for (int step = 0; step < 6; ++step, t += 50'000) {
+      p.on_state(state_at(t, tcp));
+      p.on_task(task_at(t));
+      const auto out = p.tick(t + 1'000);
+      ASSERT_TRUE(out);
+      const double newest = step % 2 ? 0.0 : 1.0;
+      if (from == "newest") {
+        EXPECT_EQ(out->action.gripper, newest) << "step " << step;
+      } else if (step > 0) {
+        EXPECT_GT(out->action.gripper, 0.05) << "step " << step;
+        EXPECT_LT(out->action.gripper, 0.95) << "step " << step;
+      }
+    }
+  }
+}
+
 // A target_step model that sees where its own target is: records the raw target_pos_rel it is
 // given and always steps +1 cm in x.
 class TargetSeeingModel final : public PolicyModel {
