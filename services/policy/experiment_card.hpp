@@ -40,13 +40,14 @@ struct ExperimentCard {
   //                sees instead of integrating its own, and a still TCP is not "stay" because the
   //                chunk reaches past the pause. Needs chunk_steps > 1 to differ from tcp_delta.
   std::string action = "target_step";
-  // target_step: the gripper label is the commanded opening this far ahead, so the decision to
-  // close is a function of where the TCP is, not of a settle time the policy cannot see.
+  // target_step, target_ahead: the gripper label is the commanded opening this far ahead, so the
+  // decision to close is a function of where the TCP is, not of a settle time the policy cannot
+  // see (a target_ahead chunk looks ahead by itself; the shipped card uses 0).
   double gripper_lookahead_s = 0.5;  // [s]
   // target_step: the step label is the mean step over this span ahead, so a settle pause in the
   // demonstrations (which the policy cannot time) does not look like "stay here".
   double step_horizon_s = 0.3;       // [s] one frame (0.05 at 20 Hz) = the plain next step
-  double max_target_lead_m = 0.12;   // [m] target_step: the integrated target stays this close to the TCP
+  double max_target_lead_m = 0.12;   // [m] target_step, target_ahead: the executed target stays this close to the TCP
   std::string train_on = "success";  // success | all: which outcomes are demonstrations
 
   // [split]

@@ -157,22 +157,15 @@ std::optional<PolicyOutput> PolicyCore::tick(Micros now_us) {
 
   // The model's target, then the policy's own limits: lead over the TCP, speed between steps, the
   // workspace box. A target_step model moves its own last target (from the TCP when it starts
-  // leading, so the grant edge never jumps); a tcp_delta model places the target off the TCP.
-  Eigen::Isometry3d raw;
-  if (model_.info().card.action == "target_step") {
-    raw = target_from_action(out.action, current);
-    const Eigen::Vector3d lead = raw.translation() - obs.tcp.translation();
-    if (lead.norm() > cfg_.max_target_lead_m) {
-      raw.translation() = obs.tcp.translation() + lead * (cfg_.max_target_lead_m / lead.norm());
-      counters_.add("limit.lead");
-    }
-  } else {
-    raw = target_from_action(out.action, obs.tcp);
-    const Eigen::Vector3d lead = raw.translation() - obs.tcp.translation();
-    if (model_.info().card.action == "target_ahead" && lead.norm() > cfg_.max_target_lead_m) {
-      raw.translation() = obs.tcp.translation() + lead * (cfg_.max_target_lead_m / lead.norm());
-      counters_.add("limit.lead");
-    }
+  // leading, so the grant edge never jumps); a tcp_delta or target_ahead model places the target
+  // off the TCP (target_ahead: the ensemble is already relative to this TCP). The lead limit holds
+  // for the two kinds whose target can run away from the TCP.
+  const std::string& action = model_.info().card.action;
+  Eigen::Isometry3d raw = target_from_action(out.action, action == "target_step" ? current : obs.tcp);
+  const Eigen::Vector3d lead = raw.translation() - obs.tcp.translation();
+  if (action != "tcp_delta" && lead.norm() > cfg_.max_target_lead_m) {
+    raw.translation() = obs.tcp.translation() + lead * (cfg_.max_target_lead_m / lead.norm());
+    counters_.add("limit.lead");
   }
   Eigen::Isometry3d target = raw;
   if (!leading && !cfg_.shadow) target = obs.tcp;  // not ours to move: ask for where it is

@@ -408,6 +408,17 @@ TEST(PolicyCore, TargetAheadChunksAreAnchoredWhereTheyWerePredicted) {
   const auto out = p.tick(t + 1'000);
   ASSERT_TRUE(out);
   EXPECT_GT(to_isometry(out->target.tcp_target).translation().x() - stalled.translation().x(), 0.005 + 1e-6);
+
+  // The lead limit holds for target_ahead too: the first target is 5 mm ahead, the limit 3 mm.
+  cfg.max_target_lead_m = 0.003;
+  PolicyCore q(m, cfg);
+  q.on_authority(authority(authority_t::STATE_ACTIVE));
+  q.on_state(state_at(t, stalled));
+  q.on_task(task_at(t));
+  const auto limited = q.tick(t + 1'000);
+  ASSERT_TRUE(limited);
+  EXPECT_NEAR((to_isometry(limited->target.tcp_target).translation() - stalled.translation()).norm(), 0.003, 1e-9);
+  EXPECT_EQ(q.counters().get("limit.lead"), 1);
 }
 
 TEST(PolicyCore, LimitsTargetSpeedAndClampsToTheWorkspace) {

@@ -194,8 +194,9 @@ DatasetBuild build_dataset(const std::string& episodes_dir, const std::string& o
   for (const auto& id : b.splits["train"]) train.push_back(&recorded.at(id));
   b.hdf5_actions = compute_normalization(train, card, "tcp_delta");
   b.step_actions = compute_normalization(train, card, "target_step");
-  b.norm = card.action == "target_step" ? b.step_actions : b.hdf5_actions;
-  if (card.action == "target_ahead") b.norm = compute_normalization(train, card, "target_ahead");
+  b.norm = card.action == "target_step"    ? b.step_actions
+           : card.action == "target_ahead" ? compute_normalization(train, card, "target_ahead")
+                                           : b.hdf5_actions;
 
   fs::create_directories(out_dir);
   b.hdf5_path = (fs::path(out_dir) / "dataset.hdf5").string();
