@@ -45,6 +45,7 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   c.chunk_steps = static_cast<int>(cfg.get_int("model.chunk_steps", c.chunk_steps, 1, 100));
   c.ensemble_decay = cfg.get_double("model.ensemble_decay", c.ensemble_decay, -10, 10);
   c.gripper_from = cfg.get_choice("model.gripper_from", c.gripper_from, {"ensemble", "newest"});
+  c.members = static_cast<int>(cfg.get_int("model.members", c.members, 1, 16));
   c.train_seed = static_cast<uint64_t>(cfg.get_int("train.seed", static_cast<int64_t>(c.train_seed), 0));
   c.train_method = cfg.get_choice("train.method", c.train_method, {"rprop", "backprop", "adam"});
   c.epochs = static_cast<int>(cfg.get_int("train.epochs", c.epochs, 1, 100000));
@@ -108,7 +109,8 @@ nlohmann::json ExperimentCard::to_json() const {
             {"activation", activation},
             {"chunk_steps", chunk_steps},
             {"ensemble_decay", ensemble_decay},
-            {"gripper_from", gripper_from}}},
+            {"gripper_from", gripper_from},
+            {"members", members}}},
           {"train",
            {{"seed", train_seed},
             {"method", train_method},
@@ -168,6 +170,7 @@ ExperimentCard ExperimentCard::from_json(const nlohmann::json& j) {
   c.chunk_steps = m.value("chunk_steps", 1);
   c.ensemble_decay = m.value("ensemble_decay", c.ensemble_decay);
   c.gripper_from = m.value("gripper_from", std::string("ensemble"));
+  c.members = m.value("members", 1);
   const auto& tr = j.at("train");
   c.train_seed = tr.at("seed");
   c.train_method = tr.at("method");

@@ -76,6 +76,11 @@ struct ExperimentCard {
   // the motion) or "newest" (the newest chunk's first step: the decision from the freshest
   // observation, while the motion stays the ensemble's).
   std::string gripper_from = "ensemble";
+  // adam: a deep ensemble of this many networks, member m trained from seed train.seed + m on the
+  // same rows; the policy averages their normalized outputs before the temporal ensemble. The
+  // training seed alone moved one collection's closed loop from 73 to 92 of 100
+  // (docs/guides/policy.md); averaging the members takes that variance out of the policy.
+  int members = 1;
 
   // [train]
   uint64_t train_seed = 1;

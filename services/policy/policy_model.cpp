@@ -79,6 +79,7 @@ CheckpointInfo read_checkpoint_info(const std::string& path) {
     if (c.backend != "opencv_ann_mlp" && c.backend != "onnx" && c.backend != "mlp")
       throw std::runtime_error("unknown backend '" + c.backend + "' (opencv_ann_mlp, mlp, onnx)");
     c.model_file = j.at("model_file");
+    c.member_files = j.value("member_files", std::vector<std::string>{});
     c.card = ExperimentCard::from_json(j.at("card"));
     c.input_fields = j.at("input_fields").get<std::vector<std::string>>();
     c.input_horizon = j.at("input_horizon");
@@ -86,6 +87,11 @@ CheckpointInfo read_checkpoint_info(const std::string& path) {
     c.input_dim = j.at("input_dim");
     c.norm = Normalization::from_json(j.at("normalization"));
     c.extra = j.value("extra", nlohmann::json::object());
+    if (static_cast<int>(c.member_files.size()) + 1 != c.card.members)
+      throw std::runtime_error("the card's model.members is " + std::to_string(c.card.members) + " but the checkpoint names " +
+                               std::to_string(c.member_files.size() + 1) + " network file(s)");
+    if (c.card.members > 1 && c.backend != "mlp")
+      throw std::runtime_error("model.members > 1 (a deep ensemble) needs the \"mlp\" backend, not '" + c.backend + "'");
     int per_frame = 0;
     for (const auto& name : c.input_fields) per_frame += field_width(name, c.num_joints);
     if (per_frame * c.input_horizon != c.input_dim || static_cast<int>(c.norm.input_mean.size()) != c.input_dim)
@@ -111,6 +117,7 @@ void write_checkpoint_info(const CheckpointInfo& c, const std::string& path) {
                       {"normalization", c.norm.to_json()},
                       {"action_names", std::vector<std::string>(kActionNames, kActionNames + kActionWidth)},
                       {"extra", c.extra}};
+  if (!c.member_files.empty()) j["member_files"] = c.member_files;
   std::ofstream(path) << j.dump(2) << "\n";
 }
 
@@ -125,6 +132,23 @@ std::string file_hash(const std::string& path) {
       h *= 1099511628211ull;
     }
   }
+  char out[17];
+  std::snprintf(out, sizeof out, "%016llx", static_cast<unsigned long long>(h));
+  return out;
+}
+
+std::string model_hash(const CheckpointInfo& info, const std::string& dir) {
+  const std::string first = file_hash((std::filesystem::path(dir) / info.model_file).string());
+  if (info.member_files.empty()) return first;
+  uint64_t h = 1469598103934665603ull;
+  auto mix = [&](const std::string& s) {
+    for (unsigned char ch : s) {
+      h ^= ch;
+      h *= 1099511628211ull;
+    }
+  };
+  mix(first);
+  for (const auto& f : info.member_files) mix(file_hash((std::filesystem::path(dir) / f).string()));
   char out[17];
   std::snprintf(out, sizeof out, "%016llx", static_cast<unsigned long long>(h));
   return out;
@@ -172,29 +196,36 @@ class AnnMlpModel final : public PolicyModel {
   cv::Ptr<cv::ml::ANN_MLP> mlp_;
 };
 
-// tether-train's LibTorch MLP in its exported form (services/policy/mlp_weights.hpp), run with Eigen.
+// tether-train's LibTorch MLP in its exported form (services/policy/mlp_weights.hpp), run with
+// Eigen; a deep ensemble (model.members > 1) is several such networks whose outputs are averaged.
 class MlpModel final : public PolicyModel {
  public:
-  MlpModel(CheckpointInfo info, const std::string& file) : weights_(MlpWeights::load(file)) {
+  MlpModel(CheckpointInfo info, const std::vector<std::string>& files) {
     info_ = std::move(info);
-    if (weights_.activation != mlp_activation_from_name(info_.card.activation))
-      throw std::runtime_error(file + ": the network's activation is not the card's model.activation (" + info_.card.activation +
-                               ")");
     const int outputs = kActionWidth * chunk_steps();
-    if (weights_.input_dim() != info_.input_dim || weights_.output_dim() != outputs)
-      throw std::runtime_error(file + ": the network takes " + std::to_string(weights_.input_dim()) + " inputs and gives " +
-                               std::to_string(weights_.output_dim()) + " outputs; the checkpoint's card needs " +
-                               std::to_string(info_.input_dim) + " and " + std::to_string(outputs));
+    for (const auto& file : files) {
+      members_.push_back(MlpWeights::load(file));
+      const MlpWeights& w = members_.back();
+      if (w.activation != mlp_activation_from_name(info_.card.activation))
+        throw std::runtime_error(file + ": the network's activation is not the card's model.activation (" +
+                                 info_.card.activation + ")");
+      if (w.input_dim() != info_.input_dim || w.output_dim() != outputs)
+        throw std::runtime_error(file + ": the network takes " + std::to_string(w.input_dim()) + " inputs and gives " +
+                                 std::to_string(w.output_dim()) + " outputs; the checkpoint's card needs " +
+                                 std::to_string(info_.input_dim) + " and " + std::to_string(outputs));
+    }
   }
   std::vector<double> forward(const std::vector<double>& x) const override {
     Eigen::VectorXf in(static_cast<Eigen::Index>(x.size()));
     for (size_t i = 0; i < x.size(); ++i) in[static_cast<Eigen::Index>(i)] = static_cast<float>(x[i]);
-    const Eigen::VectorXf out = weights_.forward(in);
+    Eigen::VectorXf out = members_.front().forward(in);
+    for (size_t m = 1; m < members_.size(); ++m) out += members_[m].forward(in);
+    out /= static_cast<float>(members_.size());
     return std::vector<double>(out.data(), out.data() + out.size());
   }
 
  private:
-  MlpWeights weights_;
+  std::vector<MlpWeights> members_;
 };
 
 class OnnxModel final : public PolicyModel {
@@ -233,10 +264,13 @@ std::unique_ptr<PolicyModel> PolicyModel::load(const std::string& checkpoint) {
   std::filesystem::path p(checkpoint);
   if (std::filesystem::is_directory(p)) p /= "checkpoint.json";
   CheckpointInfo info = read_checkpoint_info(p.string());
-  const std::string file = (p.parent_path() / info.model_file).string();
-  if (!std::filesystem::exists(file)) throw std::runtime_error(file + ": model file named by the checkpoint is missing");
+  std::vector<std::string> files = {(p.parent_path() / info.model_file).string()};
+  for (const auto& f : info.member_files) files.push_back((p.parent_path() / f).string());
+  for (const auto& f : files)
+    if (!std::filesystem::exists(f)) throw std::runtime_error(f + ": model file named by the checkpoint is missing");
+  const std::string& file = files.front();
   if (info.backend == "onnx") return std::make_unique<OnnxModel>(std::move(info), file);
-  if (info.backend == "mlp") return std::make_unique<MlpModel>(std::move(info), file);
+  if (info.backend == "mlp") return std::make_unique<MlpModel>(std::move(info), files);
   return std::make_unique<AnnMlpModel>(std::move(info), file);
 }
 

@@ -30,6 +30,9 @@ struct Normalization {
 struct CheckpointInfo {
   std::string backend = "opencv_ann_mlp";  // or "onnx"
   std::string model_file;                  // relative to the checkpoint folder
+  // A deep ensemble's further networks (card model.members > 1, backend "mlp" only), relative
+  // like model_file, which is member 0.
+  std::vector<std::string> member_files;
   ExperimentCard card;
   std::vector<std::string> input_fields;  // = card.observations
   int input_horizon = 1;
@@ -69,5 +72,8 @@ void write_checkpoint_info(const CheckpointInfo& info, const std::string& checkp
 
 // FNV-1a 64 of a file's bytes as 16 hex digits: a content id for data and model files.
 std::string file_hash(const std::string& path);
+// The content id of a checkpoint's networks: model_file's file_hash, or for a deep ensemble the
+// FNV-1a 64 of every member's file_hash in order. `dir` is the checkpoint's folder.
+std::string model_hash(const CheckpointInfo& info, const std::string& dir);
 
 }  // namespace tether

@@ -147,9 +147,10 @@ std::string file_bytes(const fs::path& p) {
 }
 
 // The shipped recipe's shape, small: the LibTorch learner with 30-step target_ahead chunks (ACT's
-// absolute actions), on 28 recorded demonstrations (4 held out for evaluation). Not a success-rate test: the checkpoint must
-// reload to the same bytes and the same actions, and its policy, through the authority and the servo limits in lockstep, must
-// take the cube somewhere (a policy that does nothing, or a checkpoint that does not run, leaves it where it was).
+// absolute actions) and a deep ensemble of two, on 28 recorded demonstrations (4 held out for evaluation). Not a success-rate
+// test: the checkpoint must reload to the same bytes and the same actions, and its policy, through the authority and the servo
+// limits in lockstep, must take the cube somewhere (a policy that does nothing, or a checkpoint that does not run, leaves it
+// where it was).
 TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   const fs::path root = fs::temp_directory_path() / ("tether-chunked-cycle-" + std::to_string(::getpid()));
   record_episodes(root, "chunked", 100, 128);
@@ -166,6 +167,7 @@ TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   card.chunk_steps = 30;
   card.keep_last_checkpoints = 2;
   card.episode_timeout_s = 20;
+  card.members = 2;  // a deep ensemble, as the shipped card: two networks trained side by side
   const DatasetBuild built = build_dataset((root / "episodes").string(), (root / "dataset").string(), card, AuditRules{}, {});
 
   // What the trainer reads back is, row by row, the normalized target_ahead chunk of its frame
@@ -203,12 +205,18 @@ TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   const TrainResult tr = train_policy(to, {});
   ASSERT_EQ(tr.last_checkpoint_jsons.size(), 2u);
   EXPECT_EQ(tr.last_epochs, (std::vector<int>{35, 40}));
-  EXPECT_TRUE(fs::exists(fs::path(tr.last_checkpoint_jsons.back()).parent_path() / "mlp.bin"));
+  for (const char* f : {"mlp.bin", "mlp-member-1.bin"})
+    EXPECT_TRUE(fs::exists(fs::path(tr.last_checkpoint_jsons.back()).parent_path() / f)) << f;
+  EXPECT_EQ(read_checkpoint_info(tr.checkpoint_json).member_files, (std::vector<std::string>{"mlp-member-1.bin"}));
+  // The members are two networks (seeds train.seed and train.seed + 1), not one copied.
+  EXPECT_NE(file_bytes(root / "ckpt" / "mlp.bin"), file_bytes(root / "ckpt" / "mlp-member-1.bin"));
 
-  // Reload: the file read and written again is the same bytes; two loads give the same chunk.
-  const fs::path mlp = root / "ckpt" / "mlp.bin";
-  MlpWeights::load(mlp.string()).save((root / "again.bin").string());
-  EXPECT_EQ(file_bytes(mlp), file_bytes(root / "again.bin"));
+  // Reload: each file read and written again is the same bytes; two loads give the same chunk.
+  for (const char* f : {"mlp.bin", "mlp-member-1.bin"}) {
+    const fs::path mlp = root / "ckpt" / f;
+    MlpWeights::load(mlp.string()).save((root / "again.bin").string());
+    EXPECT_EQ(file_bytes(mlp), file_bytes(root / "again.bin")) << f;
+  }
   const auto a = PolicyModel::load(tr.checkpoint_json), b = PolicyModel::load(tr.checkpoint_json);
   std::vector<double> input(static_cast<size_t>(a->info().input_dim), 0.1);
   const auto ca = a->act_chunk(input), cb = b->act_chunk(input);

@@ -243,6 +243,16 @@ TEST(ExperimentCardFile, AnUnknownKeyIsRefusedByNameAndTheShippedCardsLoad) {
     EXPECT_NE(std::string(e.what()).find("epochz"), std::string::npos) << e.what();
     EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "one line: " << e.what();
   }
+  // A deep ensemble of no networks (or of more than the 16 a card may ask for) is refused by name.
+  for (const char* members : {"0", "17"}) {
+    std::ofstream(path) << "[model]\nmembers = " << members << "\n";
+    try {
+      tether::ExperimentCard::load(path);
+      ADD_FAILURE() << "model.members = " << members << " loaded";
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find("model.members"), std::string::npos) << e.what();
+    }
+  }
   std::filesystem::remove_all(dir);
   for (const char* card : {"pick-place-bc.toml", "pick-place-bc-adam.toml"}) {
     const tether::ExperimentCard c = tether::ExperimentCard::load(std::string(TETHER_SOURCE_DIR) + "/deploy/policy/" + card);

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <thread>
 
 #include "common/random.hpp"
 #include "services/policy/mlp_weights.hpp"
@@ -183,6 +184,95 @@ TEST(MlpWeightsFile, ACheckpointWhoseNetworkDoesNotFitItsCardIsRefused) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("activation"), std::string::npos) << e.what();
   }
+  fs::remove_all(d);
+}
+
+// model.members > 1: the checkpoint names every member's file, the policy runs their mean, and a
+// checkpoint whose files do not match its card's member count (or one whose member is missing)
+// is refused naming the problem.
+TEST(MlpWeightsFile, ADeepEnsembleRunsItsMembersMeanAndRefusesAMissingMember) {
+  const fs::path d = temp_dir("members");
+  CheckpointInfo info;
+  info.backend = "mlp";
+  info.model_file = "mlp.bin";
+  info.member_files = {"mlp-member-1.bin"};
+  info.card.members = 2;
+  info.input_fields = info.card.observations;
+  info.input_dim = 14;
+  info.norm.input_mean.assign(14, 0.0);
+  info.norm.input_std.assign(14, 1.0);
+  info.norm.action_offset.assign(kActionWidth, 0.0);
+  info.norm.action_scale.assign(kActionWidth, 1.0);
+  write_checkpoint_info(info, (d / "checkpoint.json").string());
+  auto net = [&](float weight, float bias, const std::string& file) {
+    MlpWeights w;
+    w.activation = MlpActivation::kTanh;
+    w.layers.push_back({Eigen::MatrixXf::Constant(8, 14, weight), Eigen::VectorXf::Zero(8)});
+    w.layers.push_back({Eigen::MatrixXf::Constant(kActionWidth, 8, 0.1f), Eigen::VectorXf::Constant(kActionWidth, bias)});
+    w.save((d / file).string());
+    return w;
+  };
+  const MlpWeights a = net(0.05f, 0.2f, "mlp.bin"), b = net(-0.03f, -0.1f, "mlp-member-1.bin");
+  std::vector<double> x(14);
+  for (size_t i = 0; i < x.size(); ++i) x[i] = 0.1 * static_cast<double>(i) - 0.5;
+  Eigen::VectorXf in(14);
+  for (int i = 0; i < 14; ++i) in[i] = static_cast<float>(x[static_cast<size_t>(i)]);
+  const Eigen::VectorXf want = (a.forward(in) + b.forward(in)) / 2;
+  const auto model = PolicyModel::load(d.string());
+  const std::vector<double> got = model->forward(x);
+  ASSERT_EQ(got.size(), static_cast<size_t>(kActionWidth));
+  for (int k = 0; k < kActionWidth; ++k) {
+    EXPECT_NEAR(got[static_cast<size_t>(k)], want[k], 1e-6) << "output " << k;
+    EXPECT_GT(std::abs(got[static_cast<size_t>(k)] - a.forward(in)[k]), 0.05) << "member 0 alone, not the mean";
+  }
+  // The hash covers every member: another member 1 is another model.
+  const std::string hash = model_hash(info, d.string());
+  EXPECT_NE(hash, file_hash((d / "mlp.bin").string()));
+  net(-0.03f, -0.2f, "mlp-member-1.bin");
+  EXPECT_NE(model_hash(info, d.string()), hash);
+
+  auto refusal = [&] {
+    try {
+      PolicyModel::load(d.string());
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  fs::remove(d / "mlp-member-1.bin");
+  EXPECT_NE(refusal().find("mlp-member-1.bin: model file named by the checkpoint is missing"), std::string::npos) << refusal();
+  net(-0.03f, -0.1f, "mlp-member-1.bin");
+  info.card.members = 3;  // the card says three, the checkpoint names two
+  write_checkpoint_info(info, (d / "checkpoint.json").string());
+  EXPECT_NE(refusal().find("model.members is 3 but the checkpoint names 2"), std::string::npos) << refusal();
+  info.card.members = 2;
+  info.backend = "onnx";  // only the project's own MLPs form ensembles
+  write_checkpoint_info(info, (d / "checkpoint.json").string());
+  EXPECT_NE(refusal().find("needs the \"mlp\" backend"), std::string::npos) << refusal();
+  fs::remove_all(d);
+}
+
+// Members of a deep ensemble train side by side on their own threads (tools/train/train.cpp):
+// each must be the same bytes as when it trains alone, whatever the other thread does.
+TEST(TorchMlp, MembersTrainedSideBySideAreTheBytesOfEachTrainedAlone) {
+  Rows x, y, xv, yv;
+  make_rows(1500, 7, x, y);
+  make_rows(200, 8, xv, yv);
+  TorchMlpSpec s5 = small_spec(), s6 = small_spec();
+  s5.epochs = s6.epochs = 5;
+  s6.seed = 6;
+  const fs::path d = temp_dir("side");
+  train_torch_mlp(x, y, xv, yv, s5, nullptr).best.save((d / "alone5.bin").string());
+  train_torch_mlp(x, y, xv, yv, s6, nullptr).best.save((d / "alone6.bin").string());
+  TorchMlpResult r5, r6;
+  std::thread t([&] { r6 = train_torch_mlp(x, y, xv, yv, s6, nullptr); });
+  r5 = train_torch_mlp(x, y, xv, yv, s5, nullptr);
+  t.join();
+  r5.best.save((d / "side5.bin").string());
+  r6.best.save((d / "side6.bin").string());
+  EXPECT_EQ(bytes_of((d / "alone5.bin").string()), bytes_of((d / "side5.bin").string()));
+  EXPECT_EQ(bytes_of((d / "alone6.bin").string()), bytes_of((d / "side6.bin").string()));
+  EXPECT_NE(bytes_of((d / "side5.bin").string()), bytes_of((d / "side6.bin").string()));
   fs::remove_all(d);
 }
 

@@ -75,7 +75,7 @@ EvalPlan make_plan(const std::string& checkpoint_dir, const std::string& dataset
   const auto manifest = nlohmann::json::parse(mf);
   EvalPlan p;
   p.checkpoint = fs::absolute(ckpt).string();
-  p.model_hash = file_hash((ckpt.parent_path() / info.model_file).string());
+  p.model_hash = model_hash(info, ckpt.parent_path().string());
   p.data_hash = manifest.at("data_hash");
   p.split_hash = file_hash((fs::path(dataset_dir) / "split.json").string());
   p.card_hash = info.extra.value("card_hash", "");
@@ -327,8 +327,8 @@ EvalResult run_evaluation(const EvalPlan& plan, const std::function<void(const s
   const CheckpointInfo info = read_checkpoint_info(plan.checkpoint);
   const ExperimentCard& card = info.card;
   const std::string ckpt_dir = fs::path(plan.checkpoint).parent_path().string();
-  if (file_hash((fs::path(ckpt_dir) / info.model_file).string()) != plan.model_hash)
-    throw std::runtime_error("the checkpoint's model file is not the one the plan declared (hash changed)");
+  if (model_hash(info, ckpt_dir) != plan.model_hash)
+    throw std::runtime_error("the checkpoint's model file(s) are not the ones the plan declared (hash changed)");
 
   std::vector<RecordedEpisode> recorded;
   for (const auto& s : plan.seeds)

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <fstream>
 #include <limits>
+#include <mutex>
 #include <numeric>
 #include <stdexcept>
 
@@ -88,10 +89,16 @@ TorchMlpResult train_torch_mlp(const Rows& x, const Rows& y, const Rows& x_valid
   if (x_valid.rows() != y_valid.rows()) throw std::runtime_error("train_torch_mlp: validation inputs and targets differ");
   if (spec.batch_size < 1 || spec.epochs < 1) throw std::runtime_error("train_torch_mlp: batch_size and epochs must be >= 1");
   // Deterministic for the seed: one thread (intra-op parallel reductions change the sums' order).
+  // (OpenMP's thread count is per thread: every caller's thread sets it.)
   torch::set_num_threads(1);
   single_threaded_blas();
+  // The initial weights come from torch's global generator: seeding and drawing them is one step
+  // even when several members train at once on their own threads (tools/train/train.cpp).
+  static std::mutex init_mutex;
+  std::unique_lock<std::mutex> init_lock(init_mutex);
   torch::manual_seed(spec.seed);
   MlpNet net(x.width, spec.hidden, y.width, spec.dropout, spec.activation);
+  init_lock.unlock();
   torch::optim::AdamW opt(net.parameters(), torch::optim::AdamWOptions(spec.learning_rate).weight_decay(spec.weight_decay));
   const torch::Tensor X = to_tensor(x), Y = to_tensor(y), XV = to_tensor(x_valid), YV = to_tensor(y_valid);
   const int64_t n = X.size(0), sub = std::min<int64_t>(n, spec.max_rows_for_train_loss);

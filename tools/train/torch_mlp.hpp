@@ -1,6 +1,8 @@
 #pragma once
 // The LibTorch learner behind train.method = "adam": an MLP (ReLU hidden layers, dropout, linear
-// output) trained by minibatch AdamW on MSE, deterministic for a seed (single-threaded). The
+// output) trained by minibatch AdamW on MSE, deterministic for a seed (single-threaded; several
+// may train at once on their own threads when dropout is 0, the only use of torch's global
+// generator after the initial weights). The
 // interface has no torch types, so torch/torch.h stays in torch_mlp.cpp alone (the 2-core build).
 #include <cstdint>
 #include <functional>

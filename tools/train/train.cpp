@@ -3,6 +3,7 @@
 #include <opencv2/ml.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -10,7 +11,9 @@
 #include <fstream>
 #include <numeric>
 #include <random>
+#include <mutex>
 #include <stdexcept>
+#include <thread>
 
 #include "common/version.hpp"
 #include "common/random.hpp"
@@ -114,6 +117,25 @@ fs::path last_checkpoint_dir(const std::string& out_dir, int epoch) {
   return fs::path(out_dir) / "last" / name;
 }
 
+std::string member_file(int m) {
+  return m == 0 ? "mlp.bin" : "mlp-member-" + std::to_string(m) + ".bin";
+}
+
+// The deep ensemble's validation MSE: the members' mean output against the labels.
+double ensemble_mse(const std::vector<const MlpWeights*>& members, const Rows& x, const Rows& y) {
+  if (x.rows() == 0) return 0;
+  double sum = 0;
+  for (size_t r = 0; r < x.rows(); ++r) {
+    const Eigen::Map<const Eigen::VectorXf> in(x.values.data() + r * static_cast<size_t>(x.width), x.width);
+    Eigen::VectorXf out = Eigen::VectorXf::Zero(y.width);
+    for (const MlpWeights* w : members) out += w->forward(in);
+    out /= static_cast<float>(members.size());
+    const Eigen::Map<const Eigen::VectorXf> label(y.values.data() + r * static_cast<size_t>(y.width), y.width);
+    sum += (out - label).squaredNorm();
+  }
+  return sum / static_cast<double>(x.rows() * static_cast<size_t>(y.width));
+}
+
 void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingSet& valid, const Normalization& norm,
                 const Progress& progress, TrainResult& r) {
   const ExperimentCard& card = o.card;
@@ -135,18 +157,74 @@ void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingS
   const Rows xv = to_rows(valid.inputs, &norm), yv = to_rows(valid.actions, nullptr);
   r.train_rows = static_cast<int64_t>(x.rows());
   r.valid_rows = static_cast<int64_t>(xv.rows());
-  const TorchMlpResult t = train_torch_mlp(x, y, xv, yv, spec, [&](const TorchEpoch& e, bool best) {
-    r.history.push_back({e.epoch, e.train_mse, e.valid_mse, e.seconds});
-    if (progress) progress(r.history.back(), best);
-  });
-  r.best_epoch = t.best_epoch;
-  r.best_valid_mse = t.best_valid_mse;
-  t.best.save((fs::path(o.out_dir) / "mlp.bin").string());
-  t.last.save((fs::path(o.out_dir) / "mlp_last_epoch.bin").string());
-  for (const auto& [epoch, weights] : t.tail) {
+
+  // model.members networks, member m from seed train.seed + m, each selected by its own
+  // validation MSE. Each trains single-threaded, so they run side by side (one per core) and the
+  // result does not depend on how many ran at once; dropout draws from torch's one global
+  // generator, so with dropout they run one after another.
+  const int members = card.members;
+  std::vector<TorchMlpResult> results(static_cast<size_t>(members));
+  std::vector<std::vector<EpochStats>> histories(static_cast<size_t>(members));
+  std::mutex mutex;
+  std::atomic<int> next{0};
+  std::exception_ptr failure;
+  auto worker = [&] {
+    for (int m; (m = next++) < members;) {
+      try {
+        TorchMlpSpec s = spec;
+        s.seed = card.train_seed + static_cast<uint64_t>(m);
+        results[static_cast<size_t>(m)] = train_torch_mlp(x, y, xv, yv, s, [&](const TorchEpoch& e, bool best) {
+          std::lock_guard<std::mutex> lock(mutex);
+          histories[static_cast<size_t>(m)].push_back({e.epoch, e.train_mse, e.valid_mse, e.seconds, m});
+          if (progress) progress(histories[static_cast<size_t>(m)].back(), best);
+        });
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (!failure) failure = std::current_exception();
+        next = members;
+      }
+    }
+  };
+  const int workers = card.dropout > 0 ? 1 : std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, members);
+  std::vector<std::thread> threads;
+  for (int i = 1; i < workers; ++i) threads.emplace_back(worker);
+  worker();
+  for (auto& t : threads) t.join();
+  if (failure) std::rethrow_exception(failure);
+
+  // The history is the members' mean per validated epoch (the loss plot); each member's own is in
+  // the checkpoint.
+  r.history = histories.front();
+  for (size_t i = 0; i < r.history.size(); ++i) {
+    for (int m = 1; m < members; ++m) {
+      const EpochStats& e = histories[static_cast<size_t>(m)][i];
+      r.history[i].train_mse += e.train_mse;
+      r.history[i].valid_mse += e.valid_mse;
+      r.history[i].seconds += e.seconds;
+    }
+    r.history[i].train_mse /= members;
+    r.history[i].valid_mse /= members;
+    r.history[i].member = -1;
+  }
+  std::vector<const MlpWeights*> best;
+  for (int m = 0; m < members; ++m) {
+    const TorchMlpResult& t = results[static_cast<size_t>(m)];
+    t.best.save((fs::path(o.out_dir) / member_file(m)).string());
+    best.push_back(&t.best);
+    r.members.push_back({{"member", m},
+                         {"seed", card.train_seed + static_cast<uint64_t>(m)},
+                         {"file", member_file(m)},
+                         {"best_epoch", t.best_epoch},
+                         {"best_valid_mse", t.best_valid_mse}});
+  }
+  results.front().last.save((fs::path(o.out_dir) / "mlp_last_epoch.bin").string());
+  r.best_epoch = results.front().best_epoch;
+  r.best_valid_mse = members == 1 ? results.front().best_valid_mse : ensemble_mse(best, xv, yv);
+  for (size_t i = 0; i < results.front().tail.size(); ++i) {
+    const int epoch = results.front().tail[i].first;
     const fs::path d = last_checkpoint_dir(o.out_dir, epoch);
     fs::create_directories(d);
-    weights.save((d / "mlp.bin").string());
+    for (int m = 0; m < members; ++m) results[static_cast<size_t>(m)].tail[i].second.save((d / member_file(m)).string());
     r.last_epochs.push_back(epoch);
   }
 }
@@ -183,6 +261,9 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
   fs::remove_all(fs::path(o.out_dir) / "last");  // kept epochs of an earlier run in this folder
   TrainResult r;
   std::string model_file, library, backend;
+  if (card.members > 1 && card.train_method != "adam")
+    throw std::runtime_error(o.card.source + ": model.members = " + std::to_string(card.members) +
+                             " needs train.method = \"adam\" (a deep ensemble of LibTorch MLPs)");
   if (card.chunk_steps > 1 && card.train_method != "adam")
     throw std::runtime_error(o.card.source + ": model.chunk_steps = " + std::to_string(card.chunk_steps) +
                              " needs train.method = \"adam\" (the ANN_MLP learner predicts one action)");
@@ -190,7 +271,8 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
     train_adam(o, train, valid, norm, progress, r);
     backend = "mlp";
     model_file = "mlp.bin";
-    library = torch_library_description() + "; minibatch AdamW, ReLU MLP";
+    library = torch_library_description() + "; minibatch AdamW, " + card.activation + " MLP" +
+              (card.members > 1 ? " x " + std::to_string(card.members) + " members" : "");
   } else {
     train_ann_mlp(o, train, valid, norm, input_dim, progress, r);
     backend = "opencv_ann_mlp";
@@ -201,6 +283,7 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
   CheckpointInfo info;
   info.backend = backend;
   info.model_file = model_file;
+  for (int m = 1; m < card.members; ++m) info.member_files.push_back(member_file(m));
   info.card = card;
   info.input_fields = card.observations;
   info.input_horizon = card.input_horizon;
@@ -215,7 +298,7 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
     fs::copy_file(o.card_path, fs::path(o.out_dir) / "card.toml", fs::copy_options::overwrite_existing);
     card_hash = file_hash(o.card_path);
   }
-  info.extra = {{"chosen_by", "lowest validation MSE"},
+  info.extra = {{"chosen_by", card.members > 1 ? "each member's lowest validation MSE" : "lowest validation MSE"},
                 {"best_epoch", r.best_epoch},
                 {"best_valid_mse", r.best_valid_mse},
                 {"train_rows", r.train_rows},
@@ -225,9 +308,13 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
                 {"dataset", fs::absolute(dir).string()},
                 {"split_hash", file_hash((dir / "split.json").string())},
                 {"card_hash", card_hash},
-                {"model_hash", file_hash((fs::path(o.out_dir) / model_file).string())},
+                {"model_hash", model_hash(info, o.out_dir)},
                 {"code_version", software_version()},
                 {"library", library}};
+  if (!r.members.empty() && card.members > 1) {
+    info.extra["members"] = r.members;
+    info.extra["best_valid_mse_is"] = "the members' mean output";
+  }
   r.checkpoint_json = (fs::path(o.out_dir) / "checkpoint.json").string();
   write_checkpoint_info(info, r.checkpoint_json);
   // Each kept epoch is a whole checkpoint (the same card, data and hashes; its own model), so
@@ -238,7 +325,7 @@ TrainResult train_policy(const TrainOptions& o, const std::function<void(const E
     tail.extra["chosen_by"] = "epoch " + std::to_string(epoch) + ": one of the last " + std::to_string(r.last_epochs.size()) +
                               " validated epochs (train.keep_last_checkpoints)";
     tail.extra["epoch"] = epoch;
-    tail.extra["model_hash"] = file_hash((d / model_file).string());
+    tail.extra["model_hash"] = model_hash(info, d.string());
     if (!o.card_path.empty()) fs::copy_file(o.card_path, d / "card.toml", fs::copy_options::overwrite_existing);
     r.last_checkpoint_jsons.push_back((d / "checkpoint.json").string());
     write_checkpoint_info(tail, r.last_checkpoint_jsons.back());

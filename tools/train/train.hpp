@@ -26,12 +26,14 @@ struct TrainOptions {
 struct EpochStats {
   int epoch;
   double train_mse, valid_mse, seconds;
+  int member = 0;  // which network of a deep ensemble (model.members); -1 = their mean
 };
 
 struct TrainResult {
   std::vector<EpochStats> history;
-  int best_epoch = 0;
-  double best_valid_mse = 0;
+  int best_epoch = 0;                                // member 0's
+  double best_valid_mse = 0;                         // a deep ensemble's: of the members' mean output
+  nlohmann::json members = nlohmann::json::array();  // per member: seed, file, best epoch and MSE
   int64_t train_rows = 0, valid_rows = 0;
   std::string checkpoint_json;
   // The last train.keep_last_checkpoints validated epochs as checkpoints of their own, oldest first.
