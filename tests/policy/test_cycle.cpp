@@ -208,8 +208,18 @@ TEST(PolicyCycle, AChunkedLibTorchPolicyReloadsBitIdenticallyAndMovesTheCube) {
   for (const char* f : {"mlp.bin", "mlp-member-1.bin"})
     EXPECT_TRUE(fs::exists(fs::path(tr.last_checkpoint_jsons.back()).parent_path() / f)) << f;
   EXPECT_EQ(read_checkpoint_info(tr.checkpoint_json).member_files, (std::vector<std::string>{"mlp-member-1.bin"}));
-  // The members are two networks (seeds train.seed and train.seed + 1), not one copied.
+  // The members are two networks (seeds train.seed and train.seed + 1), not one copied, each with
+  // its own history; the recorded validation MSE is their mean output's, which for a squared error
+  // is never above the mean of theirs.
   EXPECT_NE(file_bytes(root / "ckpt" / "mlp.bin"), file_bytes(root / "ckpt" / "mlp-member-1.bin"));
+  const nlohmann::json members = read_checkpoint_info(tr.checkpoint_json).extra.at("members");
+  ASSERT_EQ(members.size(), 2u);
+  EXPECT_EQ(members[1].at("seed").get<uint64_t>(), card.train_seed + 1);
+  EXPECT_EQ(members[1].at("history").size(), 8u);  // 40 epochs, validated every 5
+  const double mean_of_members =
+      (members[0].at("best_valid_mse").get<double>() + members[1].at("best_valid_mse").get<double>()) / 2;
+  EXPECT_LE(tr.best_valid_mse, mean_of_members * (1 + 1e-5));
+  EXPECT_GT(tr.best_valid_mse, 0);
 
   // Reload: each file read and written again is the same bytes; two loads give the same chunk.
   for (const char* f : {"mlp.bin", "mlp-member-1.bin"}) {

@@ -9,9 +9,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <numeric>
 #include <random>
-#include <mutex>
 #include <stdexcept>
 #include <thread>
 
@@ -211,11 +211,15 @@ void train_adam(const TrainOptions& o, const TrainingSet& train, const TrainingS
     const TorchMlpResult& t = results[static_cast<size_t>(m)];
     t.best.save((fs::path(o.out_dir) / member_file(m)).string());
     best.push_back(&t.best);
+    nlohmann::json history = nlohmann::json::array();
+    for (const auto& h : histories[static_cast<size_t>(m)])
+      history.push_back({{"epoch", h.epoch}, {"train_mse", h.train_mse}, {"valid_mse", h.valid_mse}});
     r.members.push_back({{"member", m},
                          {"seed", card.train_seed + static_cast<uint64_t>(m)},
                          {"file", member_file(m)},
                          {"best_epoch", t.best_epoch},
-                         {"best_valid_mse", t.best_valid_mse}});
+                         {"best_valid_mse", t.best_valid_mse},
+                         {"history", history}});
   }
   results.front().last.save((fs::path(o.out_dir) / "mlp_last_epoch.bin").string());
   r.best_epoch = results.front().best_epoch;
