@@ -8,8 +8,9 @@ Blocks: <!-- bench-results:begin/end --> from bench-results.json (tools/bench/ru
 <!-- seal-compare:begin/end --> from bench-seal.json (tools/bench/seal-compare), in
 docs/performance.md; each JSON holds its rows (figure, value, target, met) as the bench that
 measured them judged them. <!-- policy-spread:begin/end --> from docs/policy/spread.json
-(deploy/policy-cycle --runs 3, tools/eval/spread.py) and <!-- policy-spread-target-step:begin/end -->
-from docs/policy/spread-target-step.json (the previous recipe's), in docs/guides/policy.md."""
+(deploy/policy-cycle --runs 3, tools/eval/spread.py), <!-- policy-spread-one-network:begin/end --> from
+docs/policy/spread-one-network.json and <!-- policy-spread-target-step:begin/end --> from
+docs/policy/spread-target-step.json (the earlier recipes'), in docs/guides/policy.md."""
 import json
 import os
 import sys
@@ -52,7 +53,9 @@ def policy_spread(name):
 
 BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare,
           "policy-spread": policy_spread("spread.json"),
-          # the previous recipe's spread (5-step target_step chunks), kept as the baseline it was
+          # the earlier recipes' spreads, kept as the baselines they were: one network on 30-step
+          # target_ahead chunks (third pass), 5-step target_step chunks (second pass)
+          "policy-spread-one-network": policy_spread("spread-one-network.json"),
           "policy-spread-target-step": policy_spread("spread-target-step.json")}
 DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md")]
 
