@@ -121,37 +121,44 @@ void write_checkpoint_info(const CheckpointInfo& c, const std::string& path) {
   std::ofstream(path) << j.dump(2) << "\n";
 }
 
-std::string file_hash(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) throw std::runtime_error(path + ": cannot read to hash");
-  uint64_t h = 1469598103934665603ull;
-  char buf[1 << 16];
-  while (f.read(buf, sizeof buf) || f.gcount() > 0) {
-    for (std::streamsize i = 0; i < f.gcount(); ++i) {
-      h ^= static_cast<unsigned char>(buf[i]);
-      h *= 1099511628211ull;
-    }
+namespace {
+
+// FNV-1a 64: the one content hash behind file_hash and model_hash.
+constexpr uint64_t kFnvOffset = 1469598103934665603ull;
+uint64_t fnv1a(uint64_t h, const char* data, size_t n) {
+  for (size_t i = 0; i < n; ++i) {
+    h ^= static_cast<unsigned char>(data[i]);
+    h *= 1099511628211ull;
   }
+  return h;
+}
+
+std::string hex16(uint64_t h) {
   char out[17];
   std::snprintf(out, sizeof out, "%016llx", static_cast<unsigned long long>(h));
   return out;
 }
 
+}  // namespace
+
+std::string file_hash(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(path + ": cannot read to hash");
+  uint64_t h = kFnvOffset;
+  char buf[1 << 16];
+  while (f.read(buf, sizeof buf) || f.gcount() > 0) h = fnv1a(h, buf, static_cast<size_t>(f.gcount()));
+  return hex16(h);
+}
+
 std::string model_hash(const CheckpointInfo& info, const std::string& dir) {
   const std::string first = file_hash((std::filesystem::path(dir) / info.model_file).string());
   if (info.member_files.empty()) return first;
-  uint64_t h = 1469598103934665603ull;
-  auto mix = [&](const std::string& s) {
-    for (unsigned char ch : s) {
-      h ^= ch;
-      h *= 1099511628211ull;
-    }
-  };
-  mix(first);
-  for (const auto& f : info.member_files) mix(file_hash((std::filesystem::path(dir) / f).string()));
-  char out[17];
-  std::snprintf(out, sizeof out, "%016llx", static_cast<unsigned long long>(h));
-  return out;
+  uint64_t h = fnv1a(kFnvOffset, first.data(), first.size());
+  for (const auto& f : info.member_files) {
+    const std::string member = file_hash((std::filesystem::path(dir) / f).string());
+    h = fnv1a(h, member.data(), member.size());
+  }
+  return hex16(h);
 }
 
 Action PolicyModel::act(const std::vector<double>& raw_input) const {
