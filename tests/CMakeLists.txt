@@ -46,7 +46,8 @@ set_tests_properties(deploy.bus_check PROPERTIES ENVIRONMENT "TETHER_BUILD_DIR=$
                      PASS_REGULAR_EXPRESSION "200/200 messages came back")
 
 # Robot models: one generator writes URDF and MJCF; KDL and MuJoCo must agree.
-tether_gtest(test_sim unit sim/test_robot_models.cpp sim/test_follower.cpp sim/test_collision.cpp)
+tether_gtest(test_sim unit sim/test_robot_models.cpp sim/test_follower.cpp sim/test_collision.cpp
+             sim/test_primitive_distance.cpp)
 target_link_libraries(test_sim PRIVATE tether_follower)
 add_test(NAME sim.robot_files_are_generated_and_current
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/sim/models/generate_robots.py --check)

@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "common/random.hpp"
+#include "common/robot/primitive_distance.hpp"
 
 namespace tether {
 namespace {
@@ -17,71 +18,27 @@ fcl::Transform3d to_fcl(const Eigen::Isometry3d& T) {
 }
 }  // namespace
 
-namespace {
-
-// Smallest distance between segments [p0,p1] and [q0,q1] (Ericson, Real-Time Collision
-// Detection, 5.1.9).
-double segment_distance(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& q0,
-                        const Eigen::Vector3d& q1) {
-  const Eigen::Vector3d d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
-  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
-  double s = 0, t = 0;
-  constexpr double eps = 1e-12;
-  if (a <= eps && e <= eps) return r.norm();
-  if (a <= eps) {
-    t = std::clamp(f / e, 0.0, 1.0);
-  } else {
-    const double c = d1.dot(r);
-    if (e <= eps) {
-      s = std::clamp(-c / a, 0.0, 1.0);
-    } else {
-      const double b = d1.dot(d2), denom = a * e - b * b;
-      s = denom > eps ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
-      t = (b * s + f) / e;
-      if (t < 0) {
-        t = 0;
-        s = std::clamp(-c / a, 0.0, 1.0);
-      } else if (t > 1) {
-        t = 1;
-        s = std::clamp((b - c) / a, 0.0, 1.0);
-      }
-    }
+void CollisionChecker::count(QueryStats& stats, Answer::How how) {
+  switch (how) {
+    case Answer::How::kBounded:
+      ++stats.bounded;
+      break;
+    case Answer::How::kClosedForm:
+      ++stats.closed_form;
+      break;
+    case Answer::How::kFcl:
+      ++stats.fcl;
+      break;
+    case Answer::How::kNone:
+      break;
   }
-  return ((p0 + d1 * s) - (q0 + d2 * t)).norm();
-}
-
-}  // namespace
-
-// A capsule (segment + radius, in the shape's frame) that contains the shape: the cylinder's
-// axis with its radius, a box's longest axis with its cross-section half-diagonal, a sphere's
-// centre; anything else its local AABB's bounding sphere.
-CollisionChecker::Sphere CollisionChecker::bounding_capsule(fcl::CollisionGeometry<double>& g) {
-  if (auto* c = dynamic_cast<const fcl::Cylinderd*>(&g))
-    return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
-  if (auto* c = dynamic_cast<const fcl::Capsuled*>(&g))
-    return {Eigen::Vector3d(0, 0, -c->lz / 2), Eigen::Vector3d(0, 0, c->lz / 2), c->radius};
-  if (auto* s = dynamic_cast<const fcl::Sphered*>(&g)) return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), s->radius};
-  if (auto* b = dynamic_cast<const fcl::Boxd*>(&g)) {
-    const Eigen::Vector3d h = b->side / 2;
-    int axis = 0;
-    h.maxCoeff(&axis);
-    Eigen::Vector3d end = Eigen::Vector3d::Zero();
-    end[axis] = h[axis];
-    double r2 = 0;
-    for (int i = 0; i < 3; ++i)
-      if (i != axis) r2 += h[i] * h[i];
-    return {-end, end, std::sqrt(r2)};
-  }
-  g.computeLocalAABB();
-  return {g.aabb_center, g.aabb_center, g.aabb_radius};
 }
 
 CollisionChecker::CollisionChecker(const RobotModel& model, std::vector<Obstacle> obstacles, Options options)
     : model_(model), obstacles_(std::move(obstacles)) {
   const auto& shapes = model_.collision_shapes();
-  auto sphere = [](fcl::CollisionGeometry<double>& g) { return bounding_capsule(g); };
-  for (const auto& sh : shapes) shape_spheres_.push_back(sphere(*sh.geometry));
-  for (const auto& o : obstacles_) obstacle_spheres_.push_back(sphere(*o.geometry));
+  for (const auto& sh : shapes) shape_primitives_.push_back(primitive_of(*sh.geometry));
+  for (const auto& o : obstacles_) obstacle_primitives_.push_back(posed(primitive_of(*o.geometry), o.pose));
   const auto& links = model_.segment_links();
   for (const auto& s : shapes) {
     int seg = -1;
@@ -146,13 +103,21 @@ std::vector<Eigen::Isometry3d> CollisionChecker::shape_poses(const Eigen::Vector
 }
 
 double CollisionChecker::signed_distance(int a, const Eigen::Isometry3d& Ta, const fcl::CollisionGeometry<double>* gb,
-                                         const Eigen::Isometry3d& Tb) const {
+                                         const Eigen::Isometry3d& Tb, Eigen::Vector3d* normal) const {
   const auto* ga = model_.collision_shapes()[a].geometry.get();
   fcl::DistanceRequestd req;
   req.gjk_solver_type = fcl::GST_INDEP;
+  req.enable_nearest_points = normal != nullptr;
   fcl::DistanceResultd res;
   fcl::distance(ga, to_fcl(Ta), gb, to_fcl(Tb), req, res);
-  if (res.min_distance > 0) return res.min_distance;
+  if (res.min_distance > 0) {
+    if (normal) {  // FCL 0.6+ reports the nearest points in the world (here: base) frame
+      const Eigen::Vector3d gap = res.nearest_points[0] - res.nearest_points[1];
+      *normal = gap.norm() > 1e-12 ? Eigen::Vector3d(gap.normalized()) : Eigen::Vector3d::Zero();
+    }
+    return res.min_distance;
+  }
+  if (normal) normal->setZero();
   // In contact: the penetration depth from a contact query, as a negative distance.
   fcl::CollisionRequestd creq(1, true);
   fcl::CollisionResultd cres;
@@ -161,36 +126,113 @@ double CollisionChecker::signed_distance(int a, const Eigen::Isometry3d& Ta, con
   return -cres.getContact(0).penetration_depth;
 }
 
-double CollisionChecker::distance_at(const Pair& p, const std::vector<Eigen::Isometry3d>& poses) const {
-  if (p.scene) return signed_distance(p.a, poses[p.a], obstacles_[p.b].geometry.get(), obstacles_[p.b].pose);
-  return signed_distance(p.a, poses[p.a], model_.collision_shapes()[p.b].geometry.get(), poses[p.b]);
+double CollisionChecker::distance_at(const Pair& p, const std::vector<Eigen::Isometry3d>& poses, Eigen::Vector3d* normal) const {
+  if (p.scene) return signed_distance(p.a, poses[p.a], obstacles_[p.b].geometry.get(), obstacles_[p.b].pose, normal);
+  return signed_distance(p.a, poses[p.a], model_.collision_shapes()[p.b].geometry.get(), poses[p.b], normal);
 }
 
 double CollisionChecker::pair_distance(const Pair& p, const Eigen::VectorXd& q) const {
   return distance_at(p, shape_poses(q));
 }
 
-std::vector<double> CollisionChecker::distances(const Eigen::VectorXd& q, double exact_below_m) const {
+std::vector<Primitive> CollisionChecker::posed_shapes(const std::vector<Eigen::Isometry3d>& poses) const {
+  std::vector<Primitive> shapes;
+  shapes.reserve(poses.size());
+  for (size_t i = 0; i < poses.size(); ++i) shapes.push_back(posed(shape_primitives_[i], poses[i]));
+  return shapes;
+}
+
+CollisionChecker::Answer CollisionChecker::answer(const Pair& p, const std::vector<Primitive>& shapes,
+                                                  const std::vector<Eigen::Isometry3d>& poses, double exact_below_m,
+                                                  bool allow_fcl) const {
+  Answer out;
+  const Primitive& a = shapes[p.a];
+  const Primitive& b = other_primitive(p, shapes);
+  const PrimitiveDistance pd = primitive_distance(a, b, exact_below_m);
+  out.value = pd.value;             // a lower bound in every case, the answer unless one below replaces it
+  if (pd.value >= exact_below_m) {  // far: the bound is enough, and cheaper to trust than to refine
+    out.value = pd.value;
+    out.how = Answer::How::kBounded;
+  } else if (pd.exact) {
+    out.value = pd.value;
+    out.how = Answer::How::kClosedForm;
+    out.has_normal = true;
+    out.normal = pd.normal;
+  } else if (allow_fcl) {
+    out.how = Answer::How::kFcl;
+    Eigen::Vector3d n;
+    out.value = distance_at(p, poses, &n);
+    // Apart, and both shapes primitives: the separation along FCL's direction is the distance
+    // without GJK's stopping error (FCL stops above it, by up to a millimetre on parallel faces).
+    if (out.value > 0 && n.squaredNorm() > 0 && a.kind != Primitive::Kind::kOther && b.kind != Primitive::Kind::kOther) {
+      const double along = separation_along(a, b, n);
+      if (along > 0 && along <= out.value + 1e-9) {
+        out.value = std::max(along, pd.value);
+        out.has_normal = true;
+        out.normal = n;
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<double> CollisionChecker::distances(const Eigen::VectorXd& q, double exact_below_m, QueryStats* stats) const {
   const auto poses = shape_poses(q);
   std::vector<double> d;
   d.reserve(pairs_.size());
+  QueryStats local;
+  if (!stats) stats = &local;
+  stats->pairs += pairs_.size();
+  if (!std::isfinite(exact_below_m)) {  // the reference: FCL for every pair
+    stats->fcl += pairs_.size();
+    for (const auto& p : pairs_) d.push_back(distance_at(p, poses));
+    return d;
+  }
+  const auto shapes = posed_shapes(poses);
   for (const auto& p : pairs_) {
-    if (std::isfinite(exact_below_m)) {
-      // Bounding capsules first: a pair whose capsules are this far apart cannot be nearer, and
-      // FCL is not asked.
-      const Sphere& sa = shape_spheres_[p.a];
-      const Sphere& sb = p.scene ? obstacle_spheres_[p.b] : shape_spheres_[p.b];
-      const Eigen::Isometry3d& Tb = p.scene ? obstacles_[p.b].pose : poses[p.b];
-      const double bound =
-          segment_distance(poses[p.a] * sa.p0, poses[p.a] * sa.p1, Tb * sb.p0, Tb * sb.p1) - sa.radius - sb.radius;
-      if (bound >= exact_below_m) {
-        d.push_back(bound);
-        continue;
-      }
-    }
-    d.push_back(distance_at(p, poses));
+    const Answer x = answer(p, shapes, poses, exact_below_m, true);
+    count(*stats, x.how);
+    d.push_back(x.value);
   }
   return d;
+}
+
+CollisionChecker::NowAndNext CollisionChecker::distances_now_and_next(const Eigen::VectorXd& q, const Eigen::VectorXd& q_next,
+                                                                      double exact_below_m, QueryStats* stats) const {
+  const auto poses = shape_poses(q), poses_next = shape_poses(q_next);
+  const auto shapes = posed_shapes(poses), shapes_next = posed_shapes(poses_next);
+  QueryStats local;
+  if (!stats) stats = &local;
+  stats->pairs += 2 * pairs_.size();
+  NowAndNext out;
+  out.now.reserve(pairs_.size());
+  out.next.reserve(pairs_.size());
+  for (const auto& p : pairs_) {
+    const Answer now = answer(p, shapes, poses, exact_below_m, true);
+    count(*stats, now.how);
+    if (now.how == Answer::How::kBounded) {
+      // Far at q, and exact_below_m includes the step's motion (the servo's band does): far at
+      // q_next too, where no limit acts. The bound stands for both.
+      count(*stats, now.how);
+      out.now.push_back(now.value);
+      out.next.push_back(now.value);
+      continue;
+    }
+    Answer next = answer(p, shapes_next, poses_next, exact_below_m, !now.has_normal);
+    if (next.how == Answer::How::kNone) {
+      // No certificate at q_next (rare: the refinement did not close): the same separating
+      // direction a step later, or the best bound found, whichever is larger. Both are lower
+      // bounds; the first is exact to first order, but a step along the surface reads as an
+      // approach of O(step^2), which is why the refinement is tried first: the servo takes a
+      // change of more than 1e-7 m as approaching.
+      next.value = std::max(next.value, separation_along(shapes_next[p.a], other_primitive(p, shapes_next), now.normal));
+      next.how = Answer::How::kClosedForm;
+    }
+    count(*stats, next.how);
+    out.now.push_back(now.value);
+    out.next.push_back(next.value);
+  }
+  return out;
 }
 
 CollisionReport CollisionChecker::check(const Eigen::VectorXd& q) const {

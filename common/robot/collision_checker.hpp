@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "common/robot/primitive_distance.hpp"
 #include "common/robot/robot_model.hpp"
 
 namespace tether {
@@ -46,11 +47,32 @@ class CollisionChecker {
   CollisionChecker(const RobotModel& model, std::vector<Obstacle> obstacles)
       : CollisionChecker(model, std::move(obstacles), Options{}) {}
 
+  // How a bounded distances() query answered its pairs (added up over calls).
+  struct QueryStats {
+    size_t pairs = 0;        // pairs asked
+    size_t bounded = 0;      // answered by a lower bound >= exact_below_m (far apart)
+    size_t closed_form = 0;  // answered exactly without FCL (cylinder sides, box faces)
+    size_t fcl = 0;          // answered by FCL's GJK (what has no closed form)
+  };
+
   CollisionReport check(const Eigen::VectorXd& q) const;
-  // Signed distance of every checked pair at q, in pairs() order. With exact_below_m, a pair
-  // whose bounding capsules are at least that far apart gets the sphere distance instead (a lower
-  // bound >= exact_below_m, no FCL call): exact where it matters, cheap where it does not.
-  std::vector<double> distances(const Eigen::VectorXd& q, double exact_below_m = std::numeric_limits<double>::infinity()) const;
+  // Signed distance of every checked pair at q, in pairs() order. Without exact_below_m, every
+  // pair is FCL's exact answer (the reference). With it, a pair that a lower bound puts at least
+  // that far apart gets the bound instead (no FCL call), and a nearer pair gets its exact distance,
+  // in closed form where the nearest features allow one: exact where it matters, cheap where not.
+  std::vector<double> distances(const Eigen::VectorXd& q, double exact_below_m = std::numeric_limits<double>::infinity(),
+                                QueryStats* stats = nullptr) const;
+  // Every pair's distance at q and a prediction of it at q_next, for a limit that acts on the
+  // change (the servo: q_next is this cycle's step). Pairs near enough to be answered exactly at
+  // q get their next distance from the same separating direction at q_next when q_next has no
+  // closed form (a lower bound, and exact to first order), so FCL runs at most once a pair. A pair
+  // beyond exact_below_m at q keeps its bound for q_next: exact_below_m must include the step's
+  // motion (the servo's band adds it), so that pair is beyond every limit at both.
+  struct NowAndNext {
+    std::vector<double> now, next;
+  };
+  NowAndNext distances_now_and_next(const Eigen::VectorXd& q, const Eigen::VectorXd& q_next, double exact_below_m,
+                                    QueryStats* stats = nullptr) const;
   // Signed distance of one pair at q.
   double pair_distance(const Pair& p, const Eigen::VectorXd& q) const;
 
@@ -59,21 +81,33 @@ class CollisionChecker {
   const std::vector<std::string>& disabled() const { return disabled_; }
   const std::vector<Obstacle>& obstacles() const { return obstacles_; }
   std::string pair_name(const Pair& p) const;
+  // Every robot collision shape's pose at q, in the base frame (model.collision_shapes() order).
+  std::vector<Eigen::Isometry3d> shape_poses(const Eigen::VectorXd& q) const;
 
  private:
-  std::vector<Eigen::Isometry3d> shape_poses(const Eigen::VectorXd& q) const;
-  double distance_at(const Pair& p, const std::vector<Eigen::Isometry3d>& poses) const;
+  double distance_at(const Pair& p, const std::vector<Eigen::Isometry3d>& poses, Eigen::Vector3d* normal = nullptr) const;
+  // normal (when given and the shapes are apart): the unit direction from b's nearest point to a's.
   double signed_distance(int a, const Eigen::Isometry3d& Ta, const fcl::CollisionGeometry<double>* gb,
-                         const Eigen::Isometry3d& Tb) const;
+                         const Eigen::Isometry3d& Tb, Eigen::Vector3d* normal = nullptr) const;
+  struct Answer {
+    double value = 0;
+    enum class How { kBounded, kClosedForm, kFcl, kNone } how = How::kNone;
+    bool has_normal = false;
+    Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+  };
+  // One pair by the cheapest way that is good enough; kNone when that would be FCL and !allow_fcl.
+  Answer answer(const Pair& p, const std::vector<Primitive>& shapes, const std::vector<Eigen::Isometry3d>& poses,
+                double exact_below_m, bool allow_fcl) const;
+  static void count(QueryStats& stats, Answer::How how);
+  std::vector<Primitive> posed_shapes(const std::vector<Eigen::Isometry3d>& poses) const;
+  const Primitive& other_primitive(const Pair& p, const std::vector<Primitive>& shapes) const {
+    return p.scene ? obstacle_primitives_[p.b] : shapes[p.b];
+  }
   const RobotModel& model_;
   std::vector<Obstacle> obstacles_;
-  struct Sphere {  // a bounding capsule: segment p0-p1 in the shape's frame, radius
-    Eigen::Vector3d p0, p1;
-    double radius;
-  };
-  static Sphere bounding_capsule(fcl::CollisionGeometry<double>& g);
-  std::vector<Sphere> shape_spheres_, obstacle_spheres_;
-  std::vector<int> shape_segment_;  // -1 = base link
+  std::vector<Primitive> shape_primitives_;     // in each shape's frame
+  std::vector<Primitive> obstacle_primitives_;  // in the base frame (obstacles do not move)
+  std::vector<int> shape_segment_;              // -1 = base link
   std::vector<Pair> pairs_;
   std::vector<std::string> disabled_;
 };

@@ -376,16 +376,19 @@ std::optional<joint_command_t> Servo::step(Micros now) {
 }
 
 // Collision: direction-aware, per pair. Only pairs within the slow band (plus this cycle's motion)
-// can scale the motion: those are computed exactly; the rest get a cheaper lower bound that is
-// beyond the band anyway. This cycle's motion moves any point of the arm by at most
-// sum|dq_j| x reach (1.5 m bounds both shipped arms' reach), so the band grows with the step.
+// can scale the motion: those are computed exactly (in closed form where the nearest features
+// allow, FCL otherwise) and their distance after the step is predicted along the same separating
+// direction; the rest get a cheaper lower bound that is beyond the band anyway. This cycle's
+// motion moves any point of the arm by at most sum|dq_j| x reach (1.5 m bounds both shipped arms'
+// reach), so the band grows with the step.
 double Servo::collision_stage(const Eigen::VectorXd& dq, joint_command_t& c, int32_t& limiting) const {
   c.scale_collision = 1.0;
   if (!collision_ || collision_->pairs().empty()) return 1.0;
   const double band = std::max(cfg_.scene_stop_m, cfg_.self_stop_m) + cfg_.slow_band_m + cfg_.collision_exact_margin_m +
                       1.5 * dq.cwiseAbs().sum();
-  const auto d_now = collision_->distances(q_cmd_, band);
-  const auto d_next = collision_->distances(q_cmd_ + dq, band);
+  const auto d = collision_->distances_now_and_next(q_cmd_, q_cmd_ + dq, band);
+  const auto& d_now = d.now;
+  const auto& d_next = d.next;
   size_t nearest = 0;
   const double s_col = servo::collision_scale(d_now, d_next, pair_stop_m_, cfg_.slow_band_m, nearest);
   c.min_distance_m = d_now[nearest];

@@ -7,6 +7,7 @@
 
 #include "common/robot/collision_checker.hpp"
 #include "sim/follower/scene_obstacles.hpp"
+#include "tests/sim/brute_distance.hpp"
 #include "tests/sim/follower_fixture.hpp"
 #include "tests/support/pingpong.hpp"
 
@@ -145,7 +146,8 @@ TEST(CollisionChecker, BoundedDistancesAreExactInsideTheBandAndLowerBoundsOutsid
     CollisionChecker checker(s.model, static_obstacles(s.follower.model(), s.follower.data(), "base_link", s.robot_bodies()));
     uint64_t rng = 7;
     const double band = 0.13;
-    int exact = 0, bounded = 0;
+    int exact = 0, bounded = 0, refereed = 0;
+    double fcl_error = 0;
     for (int k = 0; k < 200; ++k) {
       Eigen::VectorXd q(s.model.num_joints());
       for (int i = 0; i < q.size(); ++i) {
@@ -158,7 +160,24 @@ TEST(CollisionChecker, BoundedDistancesAreExactInsideTheBandAndLowerBoundsOutsid
         EXPECT_LE(cheap[p], all[p] + 1e-9) << robot << " " << checker.pair_name(checker.pairs()[p])
                                            << ": a bound above the distance";
         if (all[p] < band) {
-          EXPECT_EQ(cheap[p], all[p]) << "inside the band the distance is exact";
+          // Exact: FCL's own answer, or a certified closed form (within 0.1 um, and never above
+          // FCL's, checked above). FCL's GJK stops above the distance (it reports two points on
+          // the shapes: an upper bound), here by up to 30 um, and by 1.03 mm for arm6's hand face
+          // parallel to link5's end cap; where the two disagree by more than 10 um, dense surface
+          // points referee (tests/sim/test_primitive_distance.cpp checks the closed forms alone).
+          const auto& pair = checker.pairs()[p];
+          if (std::abs(cheap[p] - all[p]) > 1e-5) {
+            const auto poses = checker.shape_poses(q);
+            const auto& shapes = s.model.collision_shapes();
+            const double ref =
+                brute_distance(shapes[pair.a].geometry.get(), poses[pair.a],
+                               pair.scene ? checker.obstacles()[pair.b].geometry.get() : shapes[pair.b].geometry.get(),
+                               pair.scene ? checker.obstacles()[pair.b].pose : poses[pair.b]);
+            EXPECT_NEAR(cheap[p], ref, 1e-5) << robot << " " << checker.pair_name(pair) << ": FCL " << all[p];
+            EXPECT_LE(cheap[p], ref + 1e-9);
+            ++refereed;
+            fcl_error = std::max(fcl_error, all[p] - ref);
+          }
           ++exact;
         } else if (cheap[p] != all[p]) {
           EXPECT_GE(cheap[p], band);
@@ -166,7 +185,56 @@ TEST(CollisionChecker, BoundedDistancesAreExactInsideTheBandAndLowerBoundsOutsid
         }
       }
     }
+    std::printf("%s: %d exact pair distances, %d refereed by brute force (FCL above it by up to %.1f um)\n", robot.c_str(), exact,
+                refereed, 1e6 * fcl_error);
     EXPECT_GT(exact, 100) << robot;
     EXPECT_GT(bounded, 1000) << robot << ": the bound should spare most FCL calls";
+  }
+}
+
+// The servo asks for every pair's distance twice a cycle; FCL's GJK costs 2-5 us a pair, so the
+// cheap paths must answer most pairs: a far pair by a lower bound that is really far (the table is
+// a large box, so a bounding capsule around it says nothing), a near pair of primitives whose
+// nearest features are a cylinder's side or a box's face by a closed form. FCL is left for what
+// has no closed form (edges against edges, cylinder rims), and the answers stay exact (above).
+TEST(CollisionChecker, TheBoundedQueryAsksFclForFewPairsAtHomeAndOverRandomPoses) {
+  for (const std::string robot : {"arm7", "arm6"}) {
+    Scene s(robot);
+    CollisionChecker checker(s.model, static_obstacles(s.follower.model(), s.follower.data(), "base_link", s.robot_bodies()));
+    const auto& home = s.follower.robot().home;
+    const Eigen::VectorXd q0 = Eigen::Map<const Eigen::VectorXd>(home.data(), static_cast<Eigen::Index>(home.size()));
+    CollisionChecker::QueryStats at_home;
+    const auto d = checker.distances(q0, 0.08, &at_home);
+    EXPECT_EQ(at_home.pairs, checker.pairs().size());
+    EXPECT_EQ(at_home.pairs, at_home.bounded + at_home.closed_form + at_home.fcl);
+    int near = 0;
+    for (double x : d) near += x < 0.08;
+    std::printf("%s at home: %zu pairs, %d within 8 cm: %zu bounded, %zu closed form, %zu FCL\n", robot.c_str(), at_home.pairs,
+                near, at_home.bounded, at_home.closed_form, at_home.fcl);
+    EXPECT_LE(at_home.bounded + at_home.closed_form + at_home.fcl, at_home.pairs);
+    EXPECT_GE(at_home.bounded, at_home.pairs - static_cast<size_t>(near)) << robot << ": every far pair is a bound";
+    EXPECT_LE(at_home.fcl, 3u) << robot << ": near pairs at home are cylinders side by side and faces";
+
+    // Random poses put links in contact (a penetration depth is FCL's to give) and side by side.
+    uint64_t rng = 11;
+    CollisionChecker::QueryStats random;
+    size_t touching = 0, near_apart = 0;
+    for (int k = 0; k < 300; ++k) {
+      Eigen::VectorXd q(s.model.num_joints());
+      for (int i = 0; i < q.size(); ++i) {
+        const auto& l = s.model.joint_limits()[i];
+        q[i] = l.lower + (l.upper - l.lower) * uniform01(rng);
+      }
+      checker.distances(q, 0.08, &random);
+      for (double x : checker.distances(q)) {
+        touching += x <= 0.001;
+        near_apart += x > 0.001 && x < 0.08;
+      }
+    }
+    std::printf(
+        "%s over 300 random poses: %zu pair queries (%zu within 1 mm, %zu apart within 8 cm): %zu bounded, "
+        "%zu closed form, %zu FCL\n",
+        robot.c_str(), random.pairs, touching, near_apart, random.bounded, random.closed_form, random.fcl);
+    EXPECT_LT(random.fcl, touching + near_apart / 10) << robot << ": apart, nine in ten near pairs need no FCL";
   }
 }

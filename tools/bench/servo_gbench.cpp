@@ -1,8 +1,10 @@
-// tether-bench-servo-cycle: one servo cycle (differential IK + every limit + FCL collision over
-// every checked pair) for both shipped arms, with Google Benchmark, beside a bare KDL
+// tether-bench-servo-cycle: one servo cycle (differential IK + every limit + collision over every
+// checked pair) for both shipped arms, with Google Benchmark, beside a bare KDL
 // ChainIkSolverVel_wdls solve of the same arm in the same run. The servo tracks a 5 cm circle so
-// every limit is evaluated. Standard Google Benchmark flags apply (--benchmark_format=json,
-// --benchmark_out=FILE, --benchmark_repetitions=N).
+// every limit is evaluated. The collision checker alone (every pair by FCL, and bounded as the
+// servo asks it) is measured beside it, with how many pairs each call sent to FCL. Standard
+// Google Benchmark flags apply (--benchmark_format=json, --benchmark_out=FILE,
+// --benchmark_repetitions=N).
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -112,11 +114,30 @@ void kdl_wdls(benchmark::State& state, const std::string& name) {
   }
 }
 
+// The checker alone at home: every pair by FCL (the reference), or bounded at the servo's band
+// (stop 0.02 + slow band 0.05 + margin 0.01 m), counting how each pair was answered per call.
 void collision_distances(benchmark::State& state, const std::string& name, bool bounded) {
   Arm& a = arm(name);
+  CollisionChecker::QueryStats stats;
   for (auto _ : state)
-    benchmark::DoNotOptimize(a.checker->distances(a.home, bounded ? 0.08 : std::numeric_limits<double>::infinity()));
+    benchmark::DoNotOptimize(a.checker->distances(a.home, bounded ? 0.08 : std::numeric_limits<double>::infinity(), &stats));
+  const double calls = static_cast<double>(state.iterations());
   state.counters["pairs"] = static_cast<double>(a.checker->pairs().size());
+  state.counters["fcl_per_call"] = static_cast<double>(stats.fcl) / calls;
+  state.counters["closed_form_per_call"] = static_cast<double>(stats.closed_form) / calls;
+}
+
+// What the servo asks each cycle: the distances at q and after this cycle's step, at its band.
+void collision_now_and_next(benchmark::State& state, const std::string& name) {
+  Arm& a = arm(name);
+  CollisionChecker::QueryStats stats;
+  const Eigen::VectorXd step = Eigen::VectorXd::Constant(a.home.size(), 1e-4);
+  const double band = 0.08 + 1.5 * step.cwiseAbs().sum();
+  for (auto _ : state) benchmark::DoNotOptimize(a.checker->distances_now_and_next(a.home, a.home + step, band, &stats));
+  const double calls = static_cast<double>(state.iterations());
+  state.counters["pairs"] = static_cast<double>(a.checker->pairs().size());
+  state.counters["fcl_per_call"] = static_cast<double>(stats.fcl) / calls;
+  state.counters["closed_form_per_call"] = static_cast<double>(stats.closed_form) / calls;
 }
 
 const bool registered = [] {
@@ -129,6 +150,8 @@ const bool registered = [] {
     benchmark::RegisterBenchmark(("collision_distances/" + name + "/all_exact").c_str(), collision_distances, name, false)
         ->Unit(benchmark::kMicrosecond);
     benchmark::RegisterBenchmark(("collision_distances/" + name + "/exact_below_band").c_str(), collision_distances, name, true)
+        ->Unit(benchmark::kMicrosecond);
+    benchmark::RegisterBenchmark(("collision_now_and_next/" + name).c_str(), collision_now_and_next, name)
         ->Unit(benchmark::kMicrosecond);
   }
   return true;
