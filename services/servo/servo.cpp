@@ -45,8 +45,9 @@ ServoConfig ServoConfig::from(Config& cfg) {
       cfg.get_double({"servo.slow_band_m", "m", "slowing starts this far before the stop distance"}, c.slow_band_m, 0.001, 1);
   c.collision_exact_margin_m =
       cfg.get_double({"servo.collision_exact_margin_m", "m",
-                      "pairs farther than stop + slow band + this (+ the cycle's motion) get a bounding-capsule lower bound "
-                      "instead of an FCL distance (they cannot scale the motion; `min_distance_m` is then a lower bound)"},
+                      "pairs a bound puts farther than stop + slow band + this (+ the cycle's motion) get that lower bound "
+                      "(bounding capsules, face planes) instead of an exact distance (they cannot scale the motion; "
+                      "`min_distance_m` is then a lower bound)"},
                      c.collision_exact_margin_m, 0, 10);
   c.target_max_age_s = cfg.get_double({"servo.target_max_age_s", "s", "older targets: HOLD"}, c.target_max_age_s, 0.001, 10);
   c.authority_timeout_s =
