@@ -112,11 +112,15 @@ void LoggerNode::on_event(const lcm::ReceiveBuffer* rb, const std::string& chann
   }
   queue_.push_back({std::move(filed), std::vector<uint8_t>(d, d + rb->data_size), rb->recv_utime});
   if (queue_.size() > max_queue_.load()) max_queue_ = queue_.size();
-  wake_.notify_one();
+  // Wake the writer for a batch, not for every message: a wake is a futex round trip between two
+  // threads, and per message it was 15 % of a lockstep run (perf). The writer's 20 ms timed wait
+  // picks up a smaller queue; sync() and shutdown wake it at once.
+  if (queue_.size() >= kWakeBatch) wake_.notify_one();
 }
 
 void LoggerNode::sync() {
   std::unique_lock<std::mutex> lock(mutex_);
+  wake_.notify_one();
   idle_.wait(lock, [this] { return queue_.empty() && !busy_; });
   if (file_ && !failed_.load()) std::fflush(file_->getFilePtr());
 }

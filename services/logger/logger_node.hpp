@@ -71,6 +71,7 @@ class LoggerNode final : public Node {
   // Shared between the bus thread and the writer.
   mutable std::mutex mutex_;
   std::condition_variable wake_, idle_;
+  static constexpr size_t kWakeBatch = 64;  // queued messages that wake the writer before its 20 ms timeout
   std::deque<Item> queue_;
   bool stop_ = false, busy_ = false;
   std::atomic<uint64_t> dropped_{0}, written_{0}, max_queue_{0};
