@@ -8,9 +8,11 @@ Blocks: <!-- bench-results:begin/end --> from bench-results.json (tools/bench/ru
 <!-- seal-compare:begin/end --> from bench-seal.json (tools/bench/seal-compare), in
 docs/performance.md; each JSON holds its rows (figure, value, target, met) as the bench that
 measured them judged them. <!-- policy-spread:begin/end --> from docs/policy/spread.json
-(deploy/policy-cycle --runs 3, tools/eval/spread.py), <!-- policy-spread-one-network:begin/end --> from
-docs/policy/spread-one-network.json and <!-- policy-spread-target-step:begin/end --> from
-docs/policy/spread-target-step.json (the earlier recipes'), in docs/guides/policy.md."""
+(deploy/policy-cycle --runs 3, tools/eval/spread.py), and the earlier recipes': <!--
+policy-spread-ensemble:begin/end --> from docs/policy/spread-ensemble.json, <!--
+policy-spread-one-network:begin/end --> from docs/policy/spread-one-network.json and <!--
+policy-spread-target-step:begin/end --> from docs/policy/spread-target-step.json, in
+docs/guides/policy.md."""
 import json
 import os
 import sys
@@ -53,8 +55,10 @@ def policy_spread(name):
 
 BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare,
           "policy-spread": policy_spread("spread.json"),
-          # the earlier recipes' spreads, kept as the baselines they were: one network on 30-step
-          # target_ahead chunks (third pass), 5-step target_step chunks (second pass)
+          # the earlier recipes' spreads, kept as the baselines they were: two members without
+          # goal_pos_rel (fourth pass), one network on 30-step target_ahead chunks (third pass),
+          # 5-step target_step chunks (second pass)
+          "policy-spread-ensemble": policy_spread("spread-ensemble.json"),
           "policy-spread-one-network": policy_spread("spread-one-network.json"),
           "policy-spread-target-step": policy_spread("spread-target-step.json")}
 DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md")]
