@@ -1,7 +1,9 @@
 // tether-bench-logger: the highest aggregate message rate tether-logger records with zero loss,
 // beside lcm-logger recording the same traffic in the same run. Per trial: small messages
 // (device samples, ~200 B) at the rate plus two camera streams at 15 Hz (30 KB each), for
-// --seconds; then every recorded event is counted against what was sent.
+// --seconds; then every recorded event is counted against what was sent. The traffic is sealed
+// with the bus key the spawned tether-logger reads ($TETHER_BUS_KEY or the default file), as a
+// deployment's is: unsealed, tether-logger would file every message under <CHANNEL>/REJECTED.
 #include <fcntl.h>
 #include <lcm/lcm-cpp.hpp>
 
@@ -12,6 +14,7 @@
 #include "common/cli.hpp"
 #include "common/decode.hpp"
 #include "common/runtime.hpp"
+#include "common/seal.hpp"
 #include "tools/bench/bench_util.hpp"
 
 namespace fs = std::filesystem;
@@ -55,6 +58,12 @@ nlohmann::json trial(double rate, double seconds, int port, int image_bytes, std
 
   auto lcm = open_lcm(url);
   SystemClock clock;
+  Sealer sealer(Keyring::load(bus_key_path_from_env()), "bench-logger@" + std::to_string(getpid()), clock.now_us());
+  std::vector<uint8_t> sealed;
+  auto publish = [&](const char* ch, const std::vector<uint8_t>& buf) {
+    sealer.seal(ch, buf.data(), buf.size(), clock.now_us(), sealed);
+    lcm->publish(ch, sealed.data(), static_cast<unsigned>(sealed.size()));
+  };
   device_sample_t s{};
   s.device_id = "bench";
   s.pose.orientation[0] = 1;
@@ -76,7 +85,7 @@ nlohmann::json trial(double rate, double seconds, int port, int image_bytes, std
       s.seq = sent_small;
       s.trace.utime_acquire = now;
       encode_into(s, sbuf);
-      lcm->publish(channel::kDevice, sbuf.data(), static_cast<unsigned>(sbuf.size()));
+      publish(channel::kDevice, sbuf);
     }
     if (now >= next_image) {
       for (const char* cam : {channel::kCameraFront, channel::kCameraWrist}) {
@@ -84,7 +93,7 @@ nlohmann::json trial(double rate, double seconds, int port, int image_bytes, std
         img.trace.utime_state = now;
         img.camera = cam;
         encode_into(img, ibuf);
-        lcm->publish(cam, ibuf.data(), static_cast<unsigned>(ibuf.size()));
+        publish(cam, ibuf);
         ++sent_images;
       }
       next_image += image_period;
