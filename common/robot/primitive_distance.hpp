@@ -2,7 +2,8 @@
 // Closed-form distances between the convex primitives robot and scene collision shapes are made of
 // (spheres, capsules, cylinders, boxes), for the cases whose nearest features have one, and a
 // lower bound for every case. The collision checker asks this first and FCL's GJK only when
-// neither settles a pair: the servo needs every pair twice a cycle, and GJK costs 2-5 us a pair.
+// neither settles a pair: the servo needs every pair twice a cycle, and GJK costs 1.2-1.9 us a pair
+// (tether-bench-servo-cycle, collision_distances/*/all_exact: 42 us for 36 pairs, 53 us for 28).
 //
 // Two certificates of exactness, both from separating planes and supporting points:
 //  - a face (a box face or a cylinder's end cap) whose plane separates the other shape, and whose

@@ -194,7 +194,7 @@ TEST(CollisionChecker, BoundedDistancesAreExactInsideTheBandAndLowerBoundsOutsid
   }
 }
 
-// The servo asks for every pair's distance twice a cycle; FCL's GJK costs 2-5 us a pair, so the
+// The servo asks for every pair's distance twice a cycle; FCL's GJK costs 1.2-1.9 us a pair, so the
 // cheap paths must answer most pairs: a far pair by a lower bound that is really far (the table is
 // a large box, so a bounding capsule around it says nothing), a near pair of primitives whose
 // nearest features are a cylinder's side or a box's face by a closed form. FCL is left for what
