@@ -19,6 +19,8 @@ const std::vector<ChannelSpec>& channel_table() {
       {channel::kCommand, "tether.joint_command_t", &joint_command_t::getHash, 500, 0.01, true, false,
        "follower joint command; one owner holds the lease"},
       {channel::kState, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false, "measured follower state"},
+      {channel::kStateUpstream, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false,
+       "follower states before a delay relay (tests/support/delay_relay.hpp delays them onto TETHER_STATE)"},
       {channel::kTask, "tether.task_state_t", &task_state_t::getHash, 50, 0.1, true, false,
        "object and task state, success predicate"},
       {channel::kCameraPrefix, "tether.image_t", &image_t::getHash, 15, 0.2, true, true,

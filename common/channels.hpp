@@ -57,6 +57,7 @@ inline constexpr const char* kDeviceUpstream = "TETHER_DEVICE_UPSTREAM";
 inline constexpr const char* kTarget = "TETHER_TARGET";
 inline constexpr const char* kCommand = "TETHER_COMMAND";
 inline constexpr const char* kState = "TETHER_STATE";
+inline constexpr const char* kStateUpstream = "TETHER_STATE_UPSTREAM";
 inline constexpr const char* kTask = "TETHER_TASK";
 inline constexpr const char* kCameraPrefix = "TETHER_CAMERA_";
 inline constexpr const char* kCameraFront = "TETHER_CAMERA_FRONT";

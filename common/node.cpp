@@ -22,10 +22,17 @@ NodeContext::~NodeContext() {
   for (auto* s : subscriptions_) lcm_.unsubscribe(s);
 }
 
-void NodeContext::add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn, Micros phase_us) {
+NodeContext::TimerId NodeContext::add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn, Micros phase_us) {
   if (period_us <= 0) throw std::invalid_argument("timer '" + name + "' needs a positive period");
   // next_us holds the phase until start() turns it into an absolute deadline.
   timers_.push_back(Timer{std::move(name), period_us, phase_us, std::move(fn)});
+  return timers_.size() - 1;
+}
+
+void NodeContext::restart_timer(TimerId id) {
+  Timer& t = timers_.at(id);
+  if (!node_) return;  // before start(): the first deadline is still to be set from the phase
+  t.next_us = clock_.now_us() + t.period_us;
 }
 
 void NodeContext::start(Micros start_us, Node& node) {

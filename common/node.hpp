@@ -103,8 +103,14 @@ class NodeContext {
   const Counters& counters() const { return counters_; }
 
   // Calls fn(now) at start + phase + k * period. Timers fire in order of deadline; ties in the
-  // order they were added. period must be positive.
-  void add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn, Micros phase_us = 0);
+  // order they were added. period must be positive. The id is for restart_timer.
+  using TimerId = size_t;
+  TimerId add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn, Micros phase_us = 0);
+  // Moves a timer's next deadline to now + its period: an event-driven stage that has just done
+  // the timer's work on an event (the servo commanding on a new target, the follower publishing
+  // its state after a command) keeps the timer only as the floor for when events stop. Call from
+  // a message handler, not from the timer's own callback (the runtime adds the period after it).
+  void restart_timer(TimerId id);
 
   // Subscribes to an exact channel name (or an LCM regex). fn only ever sees messages that
   // decoded and validated; everything else is counted as rx.<channel>.<reason>. A payload over

@@ -63,7 +63,7 @@ target_link_libraries(test_services PRIVATE tether_authority tether_mapper tethe
                       tether_device_sim_node tether_logger)
 
 # End to end: the whole loop in lockstep.
-tether_gtest(test_e2e lockstep e2e/test_lockstep_session.cpp e2e/test_demo_perturbation.cpp)
+tether_gtest(test_e2e lockstep e2e/test_lockstep_session.cpp e2e/test_demo_perturbation.cpp e2e/test_event_driven.cpp)
 target_link_libraries(test_e2e PRIVATE tether_session)
 
 # The same session as separate processes over UDP: the follower moves and the cube is placed.

@@ -42,7 +42,13 @@ AuthorityConfig AuthorityConfig::from(Config& cfg) {
                                          "services whose heartbeats motion needs: one stale or missing revokes "
                                          "(`required_service_stale`); the lockstep session requires servo and follower-sim"},
                                         c.required_services);
-  c.publish_rate_hz = cfg.get_double({"authority.publish_rate_hz", "Hz", "`TETHER_AUTHORITY`"}, c.publish_rate_hz, 1, 2000);
+  c.publish_rate_hz =
+      cfg.get_double({"authority.publish_rate_hz", "Hz", "`TETHER_AUTHORITY` when no device sample arrives (the floor)"},
+                     c.publish_rate_hz, 1, 2000);
+  c.publish_on_sample = cfg.get_bool({"authority.publish_on_sample", "",
+                                      "also publish `TETHER_AUTHORITY` on every device sample: its verdict on that sample, "
+                                      "which the servo waits for before it commands the sample's target at once"},
+                                     c.publish_on_sample);
   c.command_service = cfg.get_string(
       {"authority.command_service", "", "the service whose live instance is announced as the lease holder"}, c.command_service);
   c.lease_rate_hz = cfg.get_double(

@@ -42,7 +42,8 @@ struct AuthorityConfig {
   double degraded_scale = 0.5;                 // [0..1] motion scale while DEGRADED
   double heartbeat_timeout_s = 0.6;            // [s] a required service silent this long: REVOKED
   std::vector<std::string> required_services;  // e.g. {"servo", "follower-sim"}
-  double publish_rate_hz = 100;                // [Hz] TETHER_AUTHORITY
+  double publish_rate_hz = 100;                // [Hz] TETHER_AUTHORITY when no device sample arrives (the floor)
+  bool publish_on_sample = true;               // also publish the verdict on every device sample
   double lease_rate_hz = 10;                   // [Hz] TETHER_LEASE (also at once on a transition or a new holder)
   std::string command_service = "servo";       // the service whose live instance holds the command lease
   // A burst of sealed-channel forgeries on the authority's own inputs (bad MAC, unsealed,

@@ -8,7 +8,10 @@ void AuthorityNode::setup(NodeContext& ctx) {
   core_ = AuthorityMonitor(cfg_, ctx.now_us());
   ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
     core_.on_device(s, i.now_us);
-    publish_transitions(ctx);
+    // The verdict on this sample goes out now: the servo commands the sample's target only once
+    // it has heard a verdict at least as new as the sample (services/servo/servo_node.cpp).
+    if (!publish_transitions(ctx) && cfg_.publish_on_sample) publish_authority(ctx, i.now_us);
+    if (cfg_.publish_on_sample) ctx.restart_timer(authority_timer_);
   });
   ctx.on_reject([this, &ctx](const std::string& channel, const Reason& r) {
     if (is_seal_failure(r.code)) {  // never decoded: not the device's fault, but someone is forging
@@ -34,12 +37,10 @@ void AuthorityNode::setup(NodeContext& ctx) {
     core_.on_episode(e, i.now_us);
     publish_transitions(ctx);
   });
-  ctx.add_timer("authority", period_from_rate_hz(cfg_.publish_rate_hz), [this, &ctx](Micros now) {
+  authority_timer_ = ctx.add_timer("authority", period_from_rate_hz(cfg_.publish_rate_hz), [this, &ctx](Micros now) {
     core_.evaluate(now);
     publish_transitions(ctx);
-    authority_t a = core_.message(now);
-    a.seq = seq_++;
-    ctx.publish(channel::kAuthority, a);
+    publish_authority(ctx, now);
     if (core_.lease_holder(now) != last_holder_) publish_lease(ctx, now);  // news goes out at once
     ctx.counters().add("duplicate_service", core_.duplicates_detected() - ctx.counters().get("duplicate_service"));
   });
@@ -48,19 +49,26 @@ void AuthorityNode::setup(NodeContext& ctx) {
   ctx.add_timer("lease", period_from_rate_hz(cfg_.lease_rate_hz), [this, &ctx](Micros now) { publish_lease(ctx, now); });
 }
 
-void AuthorityNode::publish_transitions(NodeContext& ctx) {
+bool AuthorityNode::publish_transitions(NodeContext& ctx) {
+  bool any = false;
   for (const auto& t : core_.take_transitions()) {
+    any = true;
     ctx.publish(channel::kWatchdog, to_watchdog_event(t, event_seq_++));
     ctx.counters().add(std::string("transition.to_") + authority_state_name(t.to));
     // A transition is news: publish the new state now, not at the next tick.
     publish_state(ctx, t.utime);
   }
+  return any;
 }
 
-void AuthorityNode::publish_state(NodeContext& ctx, Micros now) {
+void AuthorityNode::publish_authority(NodeContext& ctx, Micros now) {
   authority_t a = core_.message(now);
   a.seq = seq_++;
   ctx.publish(channel::kAuthority, a);
+}
+
+void AuthorityNode::publish_state(NodeContext& ctx, Micros now) {
+  publish_authority(ctx, now);
   publish_lease(ctx, now);
 }
 

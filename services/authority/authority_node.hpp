@@ -1,7 +1,8 @@
 #pragma once
 // tether-authority on the bus: TETHER_DEVICE (and its rejects), TETHER_OPERATOR, TETHER_HEARTBEAT,
-// TETHER_EPISODE in; TETHER_AUTHORITY and TETHER_LEASE at its rate and every transition on
-// TETHER_WATCHDOG out.
+// TETHER_EPISODE in; TETHER_AUTHORITY on every device sample (its verdict on it) and at its rate
+// when none arrives, TETHER_LEASE at its rate, both at once on a transition, and every
+// transition on TETHER_WATCHDOG out.
 #include "common/node.hpp"
 #include "services/authority/authority.hpp"
 
@@ -16,13 +17,15 @@ class AuthorityNode final : public Node {
   const AuthorityMonitor& core() const { return core_; }
 
  private:
-  void publish_transitions(NodeContext& ctx);
-  void publish_state(NodeContext& ctx, Micros now);  // TETHER_AUTHORITY and TETHER_LEASE
+  bool publish_transitions(NodeContext& ctx);            // true when there was one (and the state went out)
+  void publish_authority(NodeContext& ctx, Micros now);  // TETHER_AUTHORITY
+  void publish_state(NodeContext& ctx, Micros now);      // TETHER_AUTHORITY and TETHER_LEASE
   void publish_lease(NodeContext& ctx, Micros now);
   AuthorityConfig cfg_;
   AuthorityMonitor core_;
   int64_t seq_ = 0, event_seq_ = 0, lease_seq_ = 0;
   std::string last_holder_;
+  NodeContext::TimerId authority_timer_ = 0;
 };
 
 }  // namespace tether

@@ -11,7 +11,12 @@ namespace tether {
 FollowerSimOptions FollowerSimOptions::from(Config& cfg, const std::string& base_dir) {
   FollowerSimOptions o;
   o.follower = FollowerConfig::from(cfg, base_dir);
-  o.state_rate_hz = cfg.get_double({"follower_sim.state_rate_hz", "Hz", "`TETHER_STATE`"}, o.state_rate_hz, 1, 5000);
+  o.state_rate_hz = cfg.get_double({"follower_sim.state_rate_hz", "Hz", "`TETHER_STATE` when no command arrives (the floor)"},
+                                   o.state_rate_hz, 1, 5000);
+  o.state_on_command = cfg.get_bool({"follower_sim.state_on_command", "",
+                                     "also publish `TETHER_STATE` right after every applied command (event-driven: the "
+                                     "servo hears the command's effect without waiting for the timer)"},
+                                    o.state_on_command);
   o.task_rate_hz = cfg.get_double({"follower_sim.task_rate_hz", "Hz", "`TETHER_TASK`"}, o.task_rate_hz, 1, 1000);
   o.camera_rate_hz = cfg.get_double({"follower_sim.camera_rate_hz", "Hz", "each camera"}, o.camera_rate_hz, 0.1, 120);
   o.image_width = static_cast<int>(
@@ -68,12 +73,8 @@ void FollowerSimNode::setup(NodeContext& ctx) {
   });
   ctx.subscribe<episode_event_t>(channel::kEpisode,
                                  [this](const episode_event_t& e, const ReceiveInfo& info) { on_episode(e, info.now_us); });
-  ctx.add_timer("state", period_from_rate_hz(options_.state_rate_hz), [this, &ctx](Micros now) {
-    core_->advance_to(now);
-    follower_state_t s = core_->state(now);
-    s.seq = state_seq_++;
-    ctx.publish(channel::kState, s);
-  });
+  state_timer_ =
+      ctx.add_timer("state", period_from_rate_hz(options_.state_rate_hz), [this, &ctx](Micros now) { publish_state(ctx, now); });
   ctx.add_timer("counters", kMicrosPerSecond / 5, [this, &ctx](Micros) {
     // Worker-side counts, folded into the node's counters for the heartbeat.
     auto& c = ctx.counters();
@@ -112,6 +113,19 @@ void FollowerSimNode::on_command(NodeContext& ctx, const joint_command_t& c, Mic
   } else if (v == CommandGate::Verdict::kTakeover) {
     ctx.log("command lease taken by '" + c.owner + "' (lease " + std::to_string(c.lease_id) + ")");
   }
+  // Only an applied command earns an early state: refused traffic (a flood, a forgery) cannot
+  // make the follower publish faster than its rate.
+  if (options_.state_on_command && (v == CommandGate::Verdict::kAccepted || v == CommandGate::Verdict::kTakeover)) {
+    publish_state(ctx, now);
+    ctx.restart_timer(state_timer_);
+  }
+}
+
+void FollowerSimNode::publish_state(NodeContext& ctx, Micros now) {
+  core_->advance_to(now);
+  follower_state_t s = core_->state(now);
+  s.seq = state_seq_++;
+  ctx.publish(options_.state_channel, s);
 }
 
 void FollowerSimNode::on_episode(const episode_event_t& e, Micros now) {

@@ -21,7 +21,11 @@ class OffscreenRenderer;
 
 struct FollowerSimOptions {
   FollowerConfig follower;
-  double state_rate_hz = 500;                             // [Hz] TETHER_STATE
+  double state_rate_hz = 500;    // [Hz] TETHER_STATE when no command arrives (the floor)
+  bool state_on_command = true;  // also publish TETHER_STATE after every applied command
+  // TETHER_STATE; a test's delay relay has the follower publish upstream of it (as device-sim's
+  // channel does for the fault relay).
+  std::string state_channel = "TETHER_STATE";             // channel::kState
   double task_rate_hz = 50;                               // [Hz] TETHER_TASK
   double camera_rate_hz = 15;                             // [Hz] each camera
   std::vector<std::string> cameras = {"front", "wrist"};  // MJCF camera names; empty = off
@@ -50,6 +54,7 @@ class FollowerSimNode final : public Node {
 
  private:
   void on_command(NodeContext& ctx, const joint_command_t& c, Micros now);
+  void publish_state(NodeContext& ctx, Micros now);
   void on_episode(const episode_event_t& e, Micros now);
   void publish_cameras(NodeContext& ctx, Micros now);
   void render_and_publish(lcm::LCM& lcm, mjData* snapshot, Micros now);
@@ -61,6 +66,7 @@ class FollowerSimNode final : public Node {
   std::unique_ptr<OffscreenRenderer> renderer_;
   std::vector<std::string> camera_channels_;
   int64_t state_seq_ = 0, task_seq_ = 0;
+  NodeContext::TimerId state_timer_ = 0;
   std::vector<int64_t> image_seq_;
 
   // Render worker (render_in_thread): one snapshot slot, handed over under mutex_.

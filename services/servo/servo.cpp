@@ -14,7 +14,13 @@ constexpr double kHalted = 0.01;  // a scale under 1% is reported as a halt
 
 ServoConfig ServoConfig::from(Config& cfg) {
   ServoConfig c;
-  c.rate_hz = cfg.get_double({"servo.rate_hz", "Hz", "command rate"}, c.rate_hz, 10, 5000);
+  c.rate_hz =
+      cfg.get_double({"servo.rate_hz", "Hz", "command rate when no new target arrives: holds, timeouts and the ramp (the floor)"},
+                     c.rate_hz, 10, 5000);
+  c.command_on_target = cfg.get_bool({"servo.command_on_target", "",
+                                      "also command at once on every new target or joint target (event-driven: no wait for "
+                                      "the timer); each step integrates over the time since the last, at most a period"},
+                                     c.command_on_target);
   c.linear_gain = cfg.get_double({"servo.linear_gain", "1/s", "pose error → twist"}, c.linear_gain, 0.1, 1000);
   c.angular_gain = cfg.get_double({"servo.angular_gain", "1/s", "pose error → twist"}, c.angular_gain, 0.1, 1000);
   c.joint_gain = cfg.get_double({"servo.joint_gain", "1/s",
@@ -121,6 +127,7 @@ void Servo::on_lease(const command_lease_t& l, Micros now) {
 }
 
 void Servo::on_target(const target_t& t, Micros now) {
+  input_is_news_ = !have_target_ || t.trace.utime_acquire <= 0 || t.trace.utime_acquire > target_.trace.utime_acquire;
   target_ = t;
   target_rx_ = now;
   have_target_ = true;
@@ -135,6 +142,7 @@ void Servo::on_joint_target(const joint_target_t& t, Micros now) {
         if (t.joint_names[static_cast<size_t>(k)] == names[static_cast<size_t>(i)])
           joint_target_index_[static_cast<size_t>(i)] = k;
   }
+  input_is_news_ = !have_joint_target_ || t.trace.utime_acquire <= 0 || t.trace.utime_acquire > joint_target_.trace.utime_acquire;
   joint_target_ = t;
   joint_target_rx_ = now;
   have_joint_target_ = true;
@@ -172,6 +180,12 @@ void Servo::on_command_heard(const joint_command_t& c, Micros now) {
   conflict_ = true;  // the authority named the other servo: stand by and say so
   conflict_owner_ = c.owner;
   conflict_seen_ = now;
+}
+
+Micros Servo::newest_input_acquire_us() const {
+  const bool joint = have_joint_target_ && (!have_target_ || joint_target_rx_ >= target_rx_);
+  if (joint) return joint_target_.trace.utime_acquire;
+  return have_target_ ? target_.trace.utime_acquire : 0;
 }
 
 int8_t Servo::effective_authority(Micros now) const {
@@ -313,6 +327,11 @@ std::optional<joint_command_t> Servo::step(Micros now) {
       return std::nullopt;
     conflict_ = false;  // the other servo's lease lapsed
   }
+  // The time this step integrates over: since the last step, never more than a period (a stalled
+  // process does not make one long step) and never zero.
+  const Micros period = cfg_.period_us();
+  const Micros dt_us = last_step_us_ < 0 ? period : std::clamp<Micros>(now - last_step_us_, 1, period);
+  last_step_us_ = now;
   const int8_t auth = effective_authority(now);
   if (auth == authority_t::STATE_REVOKED) {
     q_cmd_ = q_meas_;
@@ -339,7 +358,7 @@ std::optional<joint_command_t> Servo::step(Micros now) {
     return c;
   }
 
-  const double dt = to_seconds(cfg_.period_us());
+  const double dt = to_seconds(dt_us);
   const double ramp = cfg_.ramp_time_s > 0 ? std::clamp(to_seconds(now - ramp_start_) / cfg_.ramp_time_s, 0.0, 1.0) : 1.0;
   joint_command_t c = base_command(now, joint_command_t::MODE_POSITION, auth);
   int32_t limiting = 0;

@@ -31,7 +31,8 @@
 namespace tether {
 
 struct ServoConfig {
-  double rate_hz = 500;                    // [Hz] command rate
+  double rate_hz = 500;                    // [Hz] command rate when no new target arrives (the floor)
+  bool command_on_target = true;           // also command at once on every new target / joint target
   double linear_gain = 8.0;                // [1/s] position error -> linear velocity
   double angular_gain = 8.0;               // [1/s] rotation error -> angular velocity
   double joint_gain = 25.0;                // [1/s] joint error -> joint velocity (joint targets: a leader's
@@ -80,8 +81,22 @@ class Servo {
   void on_command_heard(const joint_command_t& c, Micros now_us);
 
   // The command for this cycle; nullopt while standing by (no follower state yet, or another
-  // servo holds the channel).
+  // servo holds the channel). Steps need not be periodic: each integrates over the time since the
+  // last one (at most one period), so a step on a target's arrival and the timer's floor mix.
   std::optional<joint_command_t> step(Micros now_us);
+  // When the last command was computed (-1: never); a second step at the same instant is pointless.
+  Micros last_step_us() const { return last_step_us_; }
+  // Whether the authority's last verdict was reached at or after `acquire_us` (a device sample's
+  // acquire stamp; <= 0: no device). The node commands a new target at once only then: a sample
+  // the authority revokes on must never move the arm because its target overtook the verdict.
+  bool verdict_covers(Micros acquire_us) const {
+    return acquire_us <= 0 || (authority_rx_ >= 0 && authority_.utime >= acquire_us);
+  }
+  // The acquire stamp of the input the next step follows (the fresher of target and joint target).
+  Micros newest_input_acquire_us() const;
+  // Whether the last target or joint target heard was sampled after the one before it (or has no
+  // device stamp): a repeated packet is no news and is not commanded at once.
+  bool last_input_is_news() const { return input_is_news_; }
   // What to send on the way out: HOLD at the commanded state.
   std::optional<joint_command_t> shutdown_command(Micros now_us);
 
@@ -150,6 +165,8 @@ class Servo {
   std::string conflict_owner_;
   Micros conflict_seen_ = 0;
   int64_t seq_ = 0;
+  Micros last_step_us_ = -1;
+  bool input_is_news_ = false;
 };
 
 }  // namespace tether

@@ -45,16 +45,24 @@ void ServoNode::setup(NodeContext& ctx) {
   servo_ = std::make_unique<Servo>(*model_, collision_.get(), options_.servo, ctx.instance(), ctx.now_us());
   ctx.subscribe<follower_state_t>(channel::kState,
                                   [this](const follower_state_t& s, const ReceiveInfo& i) { servo_->on_state(s, i.now_us); });
-  ctx.subscribe<target_t>(channel::kTarget, [this](const target_t& t, const ReceiveInfo& i) {
-    if (!options_.perturb_target) return servo_->on_target(t, i.now_us);
-    target_t perturbed = t;
-    options_.perturb_target(perturbed, i.now_us);
-    servo_->on_target(perturbed, i.now_us);
+  ctx.subscribe<target_t>(channel::kTarget, [this, &ctx](const target_t& t, const ReceiveInfo& i) {
+    if (!options_.perturb_target) {
+      servo_->on_target(t, i.now_us);
+    } else {
+      target_t perturbed = t;
+      options_.perturb_target(perturbed, i.now_us);
+      servo_->on_target(perturbed, i.now_us);
+    }
+    command_on_arrival(ctx, i.now_us);
   });
-  ctx.subscribe<joint_target_t>(channel::kJointTarget,
-                                [this](const joint_target_t& t, const ReceiveInfo& i) { servo_->on_joint_target(t, i.now_us); });
-  ctx.subscribe<authority_t>(channel::kAuthority,
-                             [this](const authority_t& a, const ReceiveInfo& i) { servo_->on_authority(a, i.now_us); });
+  ctx.subscribe<joint_target_t>(channel::kJointTarget, [this, &ctx](const joint_target_t& t, const ReceiveInfo& i) {
+    servo_->on_joint_target(t, i.now_us);
+    command_on_arrival(ctx, i.now_us);
+  });
+  ctx.subscribe<authority_t>(channel::kAuthority, [this, &ctx](const authority_t& a, const ReceiveInfo& i) {
+    servo_->on_authority(a, i.now_us);
+    if (awaiting_verdict_ && servo_->verdict_covers(servo_->newest_input_acquire_us())) command_on_arrival(ctx, i.now_us);
+  });
   ctx.subscribe<command_lease_t>(channel::kLease,
                                  [this](const command_lease_t& l, const ReceiveInfo& i) { servo_->on_lease(l, i.now_us); });
   ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& i) {
@@ -75,15 +83,37 @@ void ServoNode::setup(NodeContext& ctx) {
     c.add("state.stale_ignored", servo_->stale_states() - c.get("state.stale_ignored"));
     c.add("authority.stale_ignored", servo_->stale_authority() - c.get("authority.stale_ignored"));
   });
-  ctx.add_timer("command", options_.servo.period_us(), [this, &ctx](Micros now) {
-    if (auto c = servo_->step(now)) {
-      ctx.publish(channel::kCommand, *c);
-      for (int bit = 0; bit < 10; ++bit)
-        if (c->limiting & (1 << bit)) ctx.counters().add("limit.bit" + std::to_string(bit));
-    } else {
-      ctx.counters().add(servo_->in_conflict() ? "standby.conflict" : "standby.no_state");
-    }
-  });
+  command_timer_ = ctx.add_timer("command", options_.servo.period_us(), [this, &ctx](Micros now) { command(ctx, now); });
+}
+
+void ServoNode::command(NodeContext& ctx, Micros now) {
+  awaiting_verdict_ = false;
+  if (auto c = servo_->step(now)) {
+    ctx.publish(channel::kCommand, *c);
+    for (int bit = 0; bit < 10; ++bit)
+      if (c->limiting & (1 << bit)) ctx.counters().add(limit_keys_[static_cast<size_t>(bit)]);
+  } else {
+    ctx.counters().add(servo_->in_conflict() ? "standby.conflict" : "standby.no_state");
+  }
+}
+
+// Event-driven: a new target is commanded now, not up to a period later when the timer comes
+// round; the timer restarts, so it only fires when targets stop (holds, timeouts, the ramp) and
+// the command rate stays at most max(target rate, servo.rate_hz). A target the authority has not
+// judged yet (its sample is newer than the last verdict) waits for the verdict, which the
+// authority publishes on every sample: a revoking sample's target overtaking the revoke would
+// otherwise leave as a motion command (the follower would refuse it, but it must never leave).
+// A repeated packet (no newer acquire stamp) is no news and waits for the timer, as the verdict
+// that covers its stamp is the one before the repeat.
+void ServoNode::command_on_arrival(NodeContext& ctx, Micros now) {
+  if (!options_.servo.command_on_target || servo_->last_step_us() == now || !servo_->last_input_is_news()) return;
+  if (!servo_->verdict_covers(servo_->newest_input_acquire_us())) {
+    awaiting_verdict_ = true;  // the verdict's arrival commands it (or the timer does)
+    return;
+  }
+  ctx.counters().add("command.on_target");
+  command(ctx, now);
+  ctx.restart_timer(command_timer_);
 }
 
 void ServoNode::on_shutdown(NodeContext& ctx) {

@@ -1,9 +1,11 @@
 #pragma once
 // tether-servo on the bus: TETHER_TARGET, TETHER_STATE, TETHER_AUTHORITY and every
-// TETHER_COMMAND heard in; TETHER_COMMAND at its rate out (HOLD on shutdown). The robot model and
+// TETHER_COMMAND heard in; TETHER_COMMAND out on every new target (servo.command_on_target) and
+// at its rate when none arrives (HOLD on shutdown). The robot model and
 // the scene's obstacles come from files, so nothing is specific to one arm. The servo does not
 // know how a scene file is read: its obstacles come through an ObstacleReader (the MuJoCo one is
 // sim/follower/scene_obstacles.hpp's read_scene_obstacles), so the servo links no simulator.
+#include <array>
 #include <functional>
 #include <memory>
 #include <set>
@@ -44,11 +46,19 @@ class ServoNode final : public Node {
   const Servo& core() const { return *servo_; }
 
  private:
+  void command(NodeContext& ctx, Micros now);
+  void command_on_arrival(NodeContext& ctx, Micros now);
+
   ServoNodeOptions options_;
   std::unique_ptr<RobotModel> model_;
   std::unique_ptr<CollisionChecker> collision_;
   std::unique_ptr<Servo> servo_;
   std::string instance_;
+  NodeContext::TimerId command_timer_ = 0;
+  bool awaiting_verdict_ = false;  // a new target waits for the authority's verdict on its sample
+  // "limit.bit<k>", made once: the counter key is not rebuilt on every command.
+  std::array<std::string, 10> limit_keys_ = {"limit.bit0", "limit.bit1", "limit.bit2", "limit.bit3", "limit.bit4",
+                                             "limit.bit5", "limit.bit6", "limit.bit7", "limit.bit8", "limit.bit9"};
 };
 
 }  // namespace tether
