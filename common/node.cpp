@@ -29,10 +29,10 @@ NodeContext::TimerId NodeContext::add_timer(std::string name, Micros period_us, 
   return timers_.size() - 1;
 }
 
-void NodeContext::restart_timer(TimerId id) {
+void NodeContext::restart_timer(TimerId id, Micros delay_us) {
   Timer& t = timers_.at(id);
   if (!node_) return;  // before start(): the first deadline is still to be set from the phase
-  t.next_us = clock_.now_us() + t.period_us;
+  t.next_us = clock_.now_us() + (delay_us > 0 ? delay_us : t.period_us);
 }
 
 void NodeContext::start(Micros start_us, Node& node) {

@@ -110,7 +110,9 @@ class NodeContext {
   // the timer's work on an event (the servo commanding on a new target, the follower publishing
   // its state after a command) keeps the timer only as the floor for when events stop. Call from
   // a message handler, not from the timer's own callback (the runtime adds the period after it).
-  void restart_timer(TimerId id);
+  // delay_us > 0 sets the next deadline that far ahead instead of one period (a floor that must
+  // not fire just before an event that is merely a little late).
+  void restart_timer(TimerId id, Micros delay_us = 0);
 
   // Subscribes to an exact channel name (or an LCM regex). fn only ever sees messages that
   // decoded and validated; everything else is counted as rx.<channel>.<reason>. A payload over

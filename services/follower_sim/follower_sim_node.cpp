@@ -117,7 +117,9 @@ void FollowerSimNode::on_command(NodeContext& ctx, const joint_command_t& c, Mic
   // make the follower publish faster than its rate.
   if (options_.state_on_command && (v == CommandGate::Verdict::kAccepted || v == CommandGate::Verdict::kTakeover)) {
     publish_state(ctx, now);
-    ctx.restart_timer(state_timer_);
+    // The floor fires only after 1.5 periods without a command: commands at the state rate that
+    // arrive a little late (jitter) must not each be preceded by a timer state (twice the rate).
+    ctx.restart_timer(state_timer_, period_from_rate_hz(options_.state_rate_hz) * 3 / 2);
   }
 }
 

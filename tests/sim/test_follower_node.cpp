@@ -135,6 +135,19 @@ size_t count(const std::vector<RecordedMessage>& msgs, const std::string& channe
 
 }  // namespace
 
+TEST(FollowerSimNode, WithoutCommandsTheTimerPublishesAtTheStateRateAndARefusedCommandEarnsNoState) {
+  Lockstep ls;
+  FollowerSimNode follower(options(false));
+  Commander rogue("rogue", 1, follower.core().joint_names(), follower.core().robot().home, 0.3);  // never announced
+  Grant grant("servoA");
+  ls.add(grant);
+  ls.add(follower);
+  ls.add(rogue);
+  BusRecorder rec(ls.lcm());
+  ls.run_for(kMicrosPerSecond - 1);
+  EXPECT_EQ(count(rec.messages(), channel::kState), 500u) << "500 refused commands must not add states";
+}
+
 TEST(FollowerSimNode, LockstepPublishesAtItsRatesAndFollowsTheOwner) {
   Lockstep ls;
   FollowerSimNode follower(options(true));
@@ -146,7 +159,9 @@ TEST(FollowerSimNode, LockstepPublishesAtItsRatesAndFollowsTheOwner) {
   BusRecorder rec(ls.lcm());
   ls.run_for(kMicrosPerSecond - 1);  // ticks at 0 .. 998 ms
   const auto& msgs = rec.messages();
-  EXPECT_EQ(count(msgs, channel::kState), 500u);
+  // One state after each of the 500 applied commands, and the timer's only at 0 ms: it fired
+  // before the first command (node order), then every command restarted it 1.5 periods ahead.
+  EXPECT_EQ(count(msgs, channel::kState), 501u);
   EXPECT_EQ(count(msgs, channel::kTask), 50u);
   EXPECT_EQ(count(msgs, channel::kCameraFront), 15u);
   EXPECT_EQ(count(msgs, channel::kCameraWrist), 15u);
