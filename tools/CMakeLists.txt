@@ -80,7 +80,7 @@ target_link_libraries(tether-bench-lockstep PRIVATE tether_session)
 add_executable(tether-bench-seal-loop bench/seal_loop_bench.cpp)
 target_link_libraries(tether-bench-seal-loop PRIVATE tether_session)
 add_executable(tether-bench-cpu bench/cpu_bench.cpp)
-target_link_libraries(tether-bench-cpu PRIVATE tether_common)
+target_link_libraries(tether-bench-cpu PRIVATE tether_common tether_latency)
 add_dependencies(tether-bench-cpu tether-supervisor tether-episode tether-logger tether-follower-sim tether-authority tether-mapper
                  tether-servo tether-device-sim tether-feedback)
 

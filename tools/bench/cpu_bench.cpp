@@ -1,7 +1,8 @@
 // tether-bench-cpu: each service's CPU share at default rates, and the whole stack's: the
 // supervised session (deploy/sim-teleop.toml, cameras off unless --cameras) runs its episodes
 // for --seconds while this program averages the supervisor's TETHER_PROCESS_V2 cpu_percent per
-// service after a warm-up.
+// service after a warm-up. The same run's recorded episodes then give the process session's
+// latency at default rates (tools/latency: first-effect latencies and ages), side by side.
 #include <filesystem>
 #include <iostream>
 #include <map>
@@ -11,6 +12,7 @@
 #include "common/decode.hpp"
 #include "common/runtime.hpp"
 #include "tools/bench/bench_util.hpp"
+#include "tools/latency/latency.hpp"
 
 namespace {
 struct Cpu {
@@ -69,6 +71,9 @@ int main(int argc, char** argv) {
       }
     }
     bench::stop(sup, 20000);
+    LatencyAnalyzer latency;
+    if (fs::exists(dir)) latency.add_path(dir.string());
+    const nlohmann::json latency_json = latency.report().to_json();
     fs::remove_all(dir);
     nlohmann::json out = {
         {"benchmark", "cpu"}, {"cameras", cameras}, {"seconds", seconds}, {"services", nlohmann::json::object()}};
@@ -83,7 +88,15 @@ int main(int argc, char** argv) {
       std::printf("  %-14s %6.1f %%  (p95 %5.1f %%, RSS %5.1f MB)\n", svc.c_str(), s.mean(), s.quantile(0.95), c.rss[svc] / 1e6);
     }
     out["stack_cpu_percent"] = total;
-    std::printf("  %-14s %6.1f %%  (target < 50 %% with cameras off)\n", "whole stack", total);
+    std::printf("  %-14s %6.1f %%  (target <= 35 %% with cameras off)\n", "whole stack", total);
+    out["latency"] = latency_json;
+    std::printf("Latency of the same session, from its recorded episodes (all samples):\n");
+    for (const char* stage : {"acquire->first command", "acquire->first state", "mapped->command", "acquire->state"}) {
+      if (!latency_json["stages"].contains(stage)) continue;
+      const auto& a = latency_json["stages"][stage]["all"];
+      std::printf("  %-24s p50 %6.3f ms  p99 %6.3f ms  (n %lld)\n", stage, a["median_us"].get<double>() / 1e3,
+                  a["p99_us"].get<double>() / 1e3, a["count"].get<long long>());
+    }
     bench::write_json(json, out);
     return 0;
   });

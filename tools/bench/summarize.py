@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """Merges the benchmark JSON files of tools/bench/run-all into bench-results.json, with the
-machine they ran on and each target of issue 8 checked; prints the summary table (Markdown)."""
+machine they ran on and each target checked (issue 8's, tightened by issue 22); prints the summary
+table (Markdown). The pipeline ran --pipeline-runs times in a row (pipeline-1.json ...): a
+latency target counts as met only when it holds in every run."""
 import json
 import os
 import platform
@@ -25,23 +27,34 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
-results = {name: load(name) for name in ("pipeline", "servo", "logger", "lockstep", "cpu", "calibrate", "retarget")}
+results = {name: load(name) for name in ("servo", "logger", "lockstep", "cpu", "calibrate", "retarget")}
+pipeline_runs = []
+for i in range(1, 10):
+    if os.path.exists(os.path.join(tmp, f"pipeline-{i}.json")):
+        pipeline_runs.append(load(f"pipeline-{i}"))
+results["pipeline"] = pipeline_runs[0]
+results["pipeline_repeats"] = pipeline_runs
 mem_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
 machine = {"cpu": cpu_model(), "cores": os.cpu_count(), "memory_gib": round(mem_gib, 1), "kernel": platform.release(),
            "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "software": version, "elapsed_s": elapsed}
 
 rows = []  # (figure, value, target, met)
-for run in results["pipeline"]["runs"]:
-    st = run["stages"]
-    e2e, hop = st["acquire_state"], st["bare_hop"]
-    rate = int(run["rate_hz"])
-    rows.append((f"pipeline {rate} Hz: end-to-end p50 / p99 / max", f'{e2e["p50_ms"]:.3f} / {e2e["p99_ms"]:.3f} / {e2e["max_ms"]:.3f} ms',
-                 "p99 <= 1 ms at 1 kHz" if rate == 1000 else "-", (e2e["p99_ms"] <= 1.0) if rate == 1000 else None))
-    rows.append((f"pipeline {rate} Hz: stages p50 (acquire->mapped, mapped->command, command->state)",
+n_runs = len(pipeline_runs)
+for k, first in enumerate(results["pipeline"]["runs"]):
+    rate = int(first["rate_hz"])
+    runs = [r["runs"][k] for r in pipeline_runs]
+    e2e = [r["stages"]["acquire_state"] for r in runs]
+    ratios = [r["ratio_e2e_p50_to_3_hops"] for r in runs]
+    rows.append((f"pipeline {rate} Hz, {n_runs} runs: end-to-end p50 / p99 / max",
+                 "; ".join(f'{e["p50_ms"]:.3f} / {e["p99_ms"]:.3f} / {e["max_ms"]:.3f}' for e in e2e) + " ms",
+                 "p99 <= 1 ms in every run" if rate == 1000 else "-",
+                 all(e["p99_ms"] <= 1.0 for e in e2e) if rate == 1000 else None))
+    st = first["stages"]
+    rows.append((f"pipeline {rate} Hz: stages p50 (acquire->mapped, mapped->command, command->state), first run",
                  f'{st["acquire_mapped"]["p50_ms"]:.3f}, {st["mapped_command"]["p50_ms"]:.3f}, {st["command_state"]["p50_ms"]:.3f} ms', "-", None))
-    rows.append((f"pipeline {rate} Hz: bare LCM hop p50 / p99", f'{hop["p50_ms"]:.3f} / {hop["p99_ms"]:.3f} ms', "-", None))
-    rows.append((f"pipeline {rate} Hz: e2e p50 / (3 x bare hop p50)", f'{run["ratio_e2e_p50_to_3_hops"]:.2f}', "<= 1.5",
-                 run["ratio_e2e_p50_to_3_hops"] <= 1.5))
+    rows.append((f"pipeline {rate} Hz: bare LCM hop p50 / p99", "; ".join(f'{r["stages"]["bare_hop"]["p50_ms"]:.3f} / {r["stages"]["bare_hop"]["p99_ms"]:.3f}' for r in runs) + " ms", "-", None))
+    rows.append((f"pipeline {rate} Hz: e2e p50 / (3 x bare hop p50), each run", ", ".join(f"{x:.2f}" for x in ratios), "<= 1.5 in every run",
+                 all(x <= 1.5 for x in ratios)))
 servo = {}
 for b in results["servo"]["benchmarks"]:
     if b.get("aggregate_name") == "median":
@@ -49,8 +62,7 @@ for b in results["servo"]["benchmarks"]:
 for arm in ("arm7", "arm6"):
     c, n, k = servo.get(f"servo_cycle/{arm}/collision"), servo.get(f"servo_cycle/{arm}/no_collision"), servo.get(f"kdl_wdls_solve/{arm}")
     if c is not None:
-        rows.append((f"servo cycle {arm}, collision on (median)", f"{c:.1f} us", "<= 30 us (arm7)" if arm == "arm7" else "-",
-                     (c <= 30) if arm == "arm7" else None))
+        rows.append((f"servo cycle {arm}, collision on (median)", f"{c:.1f} us", "<= 30 us", c <= 30))
         rows.append((f"servo cycle {arm}, no collision / bare KDL wdls solve", f"{n:.1f} / {k:.1f} us", "-", None))
 lg = results["logger"]["zero_loss_max_rate_hz"]
 
@@ -72,13 +84,32 @@ rows.append(("logger: zero loss at every rate up to, tether-logger / lcm-logger"
              ">= 20000 and >= lcm-logger", strict["tether_logger"] >= 20000 and strict["tether_logger"] >= strict["lcm_logger"]))
 rows.append(("logger: messages lost per trial, tether-logger vs lcm-logger", losses, "-", None))
 ls = results["lockstep"]
-rows.append(("lockstep real-time factor, cameras off / on / bare mj_step",
-             f'{ls["cameras_off"]["real_time_factor"]:.1f} / {ls["cameras_on"]["real_time_factor"]:.1f} / {ls["bare_mj_step"]["real_time_factor"]:.0f} x',
-             ">= 20x cameras off", ls["cameras_off"]["real_time_factor"] >= 20))
+off, on, bare = (ls[k]["real_time_factor"] for k in ("cameras_off", "cameras_on", "bare_mj_step"))
+rows.append(("lockstep real-time factor, cameras off / on / bare mj_step", f"{off:.1f} / {on:.1f} / {bare:.0f} x", ">= 20x cameras off", off >= 20))
+rows.append(("lockstep cameras off / bare mj_step of the same scene, same run", f"{off / bare:.2f}", ">= 0.5", off / bare >= 0.5))
+rows.append(("lockstep cameras on", f"{on:.1f} x real time", ">= 8x", on >= 8))
 cpu = results["cpu"]
 per = ", ".join(f'{k} {v["cpu_percent_mean"]:.1f}' for k, v in sorted(cpu["services"].items()))
-rows.append(("CPU whole stack, cameras off (% of one core)", f'{cpu["stack_cpu_percent"]:.1f} %', "< 50 %", cpu["stack_cpu_percent"] < 50))
+rows.append(("CPU whole stack, cameras off (% of one core)", f'{cpu["stack_cpu_percent"]:.1f} %', "<= 35 %", cpu["stack_cpu_percent"] <= 35))
 rows.append(("CPU per service (%)", per, "-", None))
+# The same supervised session's recorded episodes (default rates: 90 Hz device, 500 Hz servo floor).
+lat = cpu.get("latency", {}).get("stages", {})
+
+
+def stage(name, q):
+    return lat[name]["all"][q] / 1e3 if name in lat else float("nan")
+
+
+if "acquire->first command" in lat:
+    rows.append(("process session, default rates: acquire -> first command carrying the sample, p50 / p99",
+                 f'{stage("acquire->first command", "median_us"):.3f} / {stage("acquire->first command", "p99_us"):.3f} ms', "p50 <= 0.5 ms",
+                 stage("acquire->first command", "median_us") <= 0.5))
+    rows.append(("process session, default rates: acquire -> first state carrying the sample, p50 / p99",
+                 f'{stage("acquire->first state", "median_us"):.3f} / {stage("acquire->first state", "p99_us"):.3f} ms', "p99 <= 3 ms",
+                 stage("acquire->first state", "p99_us") <= 3.0))
+    rows.append(("process session, default rates: age of every command / state (sample-and-hold of the 90 Hz device), p50 / p99",
+                 f'{stage("mapped->command", "median_us"):.2f} / {stage("mapped->command", "p99_us"):.2f}; '
+                 f'{stage("acquire->state", "median_us"):.2f} / {stage("acquire->state", "p99_us"):.2f} ms', "-", None))
 
 cal = results["calibrate"]
 shipped = next(a for a in cal["accuracy"] if a["noise_mm"] == 0.3 and a["capture_window_s"] == 0.5)

@@ -87,6 +87,8 @@ void LatencyAnalyzer::add_log(const std::string& path) {
       if (s.trace.utime_acquire > 0) {
         const double us = static_cast<double>(s.trace.utime_state - s.trace.utime_acquire);
         add("acquire->state", us);
+        if (s.trace.device_seq >= 0 && first_state_seen_.insert({s.trace.device_seq, s.trace.utime_acquire}).second)
+          add("acquire->first state", us);
         if (states_++ % 10 == 0) {
           e2e_.emplace_back(s.trace.utime_state, us * 1e-3);  // sorted in report(): files need not come in time order
         }
@@ -103,8 +105,12 @@ void LatencyAnalyzer::add_log(const std::string& path) {
         ++report_.undecodable;
         continue;
       }
-      if (c.mode == joint_command_t::MODE_POSITION && c.trace.utime_mapped > 0)
+      if (c.mode == joint_command_t::MODE_POSITION && c.trace.utime_mapped > 0) {
         add("mapped->command", static_cast<double>(c.trace.utime_command - c.trace.utime_mapped));
+        if (c.trace.utime_acquire > 0 && c.trace.device_seq >= 0 &&
+            first_command_seen_.insert({c.trace.device_seq, c.trace.utime_acquire}).second)
+          add("acquire->first command", static_cast<double>(c.trace.utime_command - c.trace.utime_acquire));
+      }
     }
   }
 }
@@ -143,7 +149,7 @@ std::string LatencyReport::to_text() const {
   std::ostringstream o;
   char b[256];
   o << files << " file(s), " << events << " events, " << undecodable << " undecodable\n\n";
-  std::snprintf(b, sizeof b, "%-16s %-10s %8s %9s %9s %9s %9s %9s\n", "stage", "segment", "count", "median", "p95", "p99", "max",
+  std::snprintf(b, sizeof b, "%-22s %-10s %8s %9s %9s %9s %9s %9s\n", "stage", "segment", "count", "median", "p95", "p99", "max",
                 "jitter");
   o << b;
   for (const auto& [stage, segs] : stages)
@@ -151,7 +157,7 @@ std::string LatencyReport::to_text() const {
       auto it = segs.find(seg);
       if (it == segs.end()) continue;
       const auto& s = it->second;
-      std::snprintf(b, sizeof b, "%-16s %-10s %8llu %7.2fms %7.2fms %7.2fms %7.2fms %7.2fms\n", stage.c_str(), seg,
+      std::snprintf(b, sizeof b, "%-22s %-10s %8llu %7.2fms %7.2fms %7.2fms %7.2fms %7.2fms\n", stage.c_str(), seg,
                     static_cast<unsigned long long>(s.count()), s.p50() / 1e3, s.p95() / 1e3, s.p99() / 1e3, s.max() / 1e3,
                     s.stddev() / 1e3);
       o << b;

@@ -2,9 +2,15 @@
 // Per-stage latency from recorded logs, reconstructed from the trace stamps every message
 // carries (never from LCM's receive time): acquire->mapped (TETHER_TARGET), mapped->command
 // (TETHER_COMMAND while moving under authority), command->state and acquire->state (TETHER_STATE
-// while following). Each for all samples and split into stationary and moving segments (arm
-// joint speed over 0.05 rad/s), plus per-channel effective rates, receive jitter and seq gaps.
+// while following). Those are ages: every command and state counts, so a command the servo's
+// timer sends between two device samples carries the older sample's trace, and at a 90 Hz device
+// the age runs up to a sample period. acquire->first command and acquire->first state count
+// each device sample once, at the first command or state that carries it: how long new input
+// takes to reach the arm (the pipeline's latency, not the device's sample-and-hold). Each for all samples and split into
+// stationary and moving segments (arm joint speed over 0.05 rad/s), plus per-channel effective rates, receive jitter and seq
+// gaps.
 #include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -54,6 +60,8 @@ class LatencyAnalyzer {
   bool moving_ = false;
   std::vector<std::pair<int64_t, double>> e2e_;
   uint64_t states_ = 0;
+  // (device_seq, utime_acquire) of the samples already counted: the pair is unique across files.
+  std::set<std::pair<int64_t, int64_t>> first_command_seen_, first_state_seen_;
 };
 
 }  // namespace tether
