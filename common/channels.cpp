@@ -20,7 +20,7 @@ const std::vector<ChannelSpec>& channel_table() {
        "follower joint command; one owner holds the lease"},
       {channel::kState, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false, "measured follower state"},
       {channel::kStateUpstream, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false,
-       "follower states before a delay relay (tests/support/delay_relay.hpp delays them onto TETHER_STATE)"},
+       "follower states before a delay relay (session/step_rig.cpp delays them onto TETHER_STATE: feedback delay)"},
       {channel::kTask, "tether.task_state_t", &task_state_t::getHash, 50, 0.1, true, false,
        "object and task state, success predicate"},
       {channel::kCameraPrefix, "tether.image_t", &image_t::getHash, 15, 0.2, true, true,

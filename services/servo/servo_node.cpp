@@ -98,8 +98,9 @@ void ServoNode::command(NodeContext& ctx, Micros now) {
 }
 
 // Event-driven: a new target is commanded now, not up to a period later when the timer comes
-// round; the timer restarts, so it only fires when targets stop (holds, timeouts, the ramp) and
-// the command rate stays at most max(target rate, servo.rate_hz). A target the authority has not
+// round; the timer restarts 1.5 periods ahead, so between targets it keeps commanding toward the
+// last one (holds, timeouts, the ramp, and the motion between 90 Hz samples) while the command
+// rate stays at most max(target rate, servo.rate_hz). A target the authority has not
 // judged yet (its sample is newer than the last verdict) waits for the verdict, which the
 // authority publishes on every sample: a revoking sample's target overtaking the revoke would
 // otherwise leave as a motion command (the follower would refuse it, but it must never leave).
@@ -113,7 +114,9 @@ void ServoNode::command_on_arrival(NodeContext& ctx, Micros now) {
   }
   ctx.counters().add("command.on_target");
   command(ctx, now);
-  ctx.restart_timer(command_timer_);
+  // 1.5 periods: targets at the servo's own rate that come a little late (jitter) must not each
+  // be preceded by a timer command on the previous target.
+  ctx.restart_timer(command_timer_, options_.servo.period_us() * 3 / 2);
 }
 
 void ServoNode::on_shutdown(NodeContext& ctx) {

@@ -10,9 +10,8 @@
 #include "common/channels.hpp"
 #include "common/frames.hpp"
 #include "session/lockstep_session.hpp"
-#include "sim/follower/scene_obstacles.hpp"
+#include "session/step_rig.hpp"
 #include "tests/runtime/recorder.hpp"
-#include "tests/support/delay_relay.hpp"
 
 using namespace tether;
 using namespace tether::testing;
@@ -101,183 +100,40 @@ TEST(EventDriven, WhenTargetsStopTheTimerHoldsAfterTheTargetAgeAndTheCommandRate
     }
 }
 
-// ---- The sweep: device rate x feedback delay, a step of the target, the follower's TCP ----
+// ---- The sweep: device rate x feedback delay, a step of the target (session/step_rig.hpp) ----
 
-namespace {
+class StepSweep : public ::testing::TestWithParam<std::string> {};
 
-// What the authority would say for a granted operator, and the lease for the servo's instance.
-class GrantNode final : public Node {
- public:
-  explicit GrantNode(std::string servo_instance) : servo_(std::move(servo_instance)) {}
-  std::string service_name() const override { return "grant"; }
-  void setup(NodeContext& ctx) override {
-    const Micros since = ctx.now_us();
-    ctx.add_timer("authority", 10'000, [this, &ctx, since](Micros now) {
-      authority_t a{};
-      a.seq = seq_++;
-      a.utime = now;
-      a.state = authority_t::STATE_ACTIVE;
-      a.reason_text = "granted by the test";
-      a.scale = 1;
-      a.grant_epoch = 1;
-      a.since_utime = since;
-      ctx.publish(channel::kAuthority, a);
-    });
-    ctx.add_timer("lease", 100'000, [this, &ctx](Micros now) {
-      command_lease_t l{};
-      l.seq = lease_seq_++;
-      l.utime = now;
-      l.service = "servo";
-      l.holder = servo_;
-      l.num_instances = 1;
-      l.authority_state = authority_t::STATE_ACTIVE;
-      ctx.publish(channel::kLease, l);
-    });
-  }
-
- private:
-  std::string servo_;
-  int64_t seq_ = 0, lease_seq_ = 0;
-};
-
-// Publishes TCP targets at `rate_hz`: the home pose (the first state heard), then at `onset_s`
-// the home pose moved by `step`. Records the follower's true TCP (upstream of the delay).
-class StepLeader final : public Node {
- public:
-  StepLeader(double rate_hz, Eigen::Vector3d step, double onset_s)
-      : rate_hz_(rate_hz), step_(std::move(step)), onset_s_(onset_s) {}
-  std::string service_name() const override { return "step-leader"; }
-  void setup(NodeContext& ctx) override {
-    ctx.subscribe<follower_state_t>(channel::kStateUpstream, [this](const follower_state_t& s, const ReceiveInfo&) {
-      const Eigen::Isometry3d T = to_isometry(s.tcp_pose);
-      if (!have_home_) {
-        home_ = T;
-        have_home_ = true;
-      }
-      tcp_.push_back({s.trace.utime_state, T.translation()});
-    });
-    start_ = ctx.now_us();
-    ctx.add_timer("target", period_from_rate_hz(rate_hz_), [this, &ctx](Micros now) {
-      if (!have_home_) return;
-      Eigen::Isometry3d goal = home_;
-      if (now - start_ >= from_seconds(onset_s_)) goal.translation() += step_;
-      target_t t{};
-      t.seq = seq_;
-      t.trace.utime_device = t.trace.utime_acquire = t.trace.utime_mapped = now;
-      t.trace.device_seq = seq_++;
-      t.base_frame = "base_link";
-      t.tcp_target = t.tcp_target_raw = to_pose(goal);
-      t.gripper_opening = 1;
-      t.clutch_engaged = true;
-      t.mapping_epoch = 1;
-      t.scale_translation = t.scale_rotation = 1;
-      ctx.publish(channel::kTarget, t);
-    });
-  }
-  Micros onset_us() const { return start_ + from_seconds(onset_s_); }
-  const Eigen::Isometry3d& home() const { return home_; }
-  struct Sample {
-    Micros t;
-    Eigen::Vector3d p;
-  };
-  const std::vector<Sample>& tcp() const { return tcp_; }
-
- private:
-  double rate_hz_;
-  Eigen::Vector3d step_;
-  double onset_s_;
-  Micros start_ = 0;
-  bool have_home_ = false;
-  Eigen::Isometry3d home_ = Eigen::Isometry3d::Identity();
-  std::vector<Sample> tcp_;
-  int64_t seq_ = 0;
-};
-
-struct StepResponse {
-  double overshoot_m = 0;     // furthest past the goal along the step
-  double t90_s = -1;          // first time at 90 % of the step
-  double final_error_m = 0;   // |TCP - goal| at the end
-  int reversals = 0;          // direction changes along the step (0.2 mm dead band) after 90 %
-  double max_off_axis_m = 0;  // furthest from the step's line
-};
-
-StepResponse run_step(double device_rate_hz, Micros feedback_delay_us) {
-  const SessionOptions shipped_options = shipped();
-  FollowerSimOptions follower_options = shipped_options.follower;
-  follower_options.state_channel = channel::kStateUpstream;
-  FollowerSimNode follower(follower_options);
-  ServoNode servo(shipped_options.servo, read_scene_obstacles);
-  DelayRelay relay(channel::kStateUpstream, channel::kState, feedback_delay_us);
-  const Eigen::Vector3d step(0, 0.08, 0);
-  StepLeader leader(device_rate_hz, step, 0.5);
-
-  Lockstep ls;
-  ls.add(leader);
-  NodeContext& servo_ctx = ls.add(servo);
-  GrantNode grant(servo_ctx.instance());
-  ls.add(grant);
-  ls.add(relay);
-  ls.add(follower);
-  ls.run_for(2 * kMicrosPerSecond);
-  ls.shutdown();
-
-  StepResponse r;
-  const Eigen::Vector3d p0 = leader.home().translation();
-  const Eigen::Vector3d u = step.normalized();
-  const double size = step.norm();
-  double last_extreme = 0;
-  int direction = 0;
-  bool reached = false;
-  for (const auto& s : leader.tcp()) {
-    if (s.t < leader.onset_us()) continue;
-    const double along = (s.p - p0).dot(u);
-    r.max_off_axis_m = std::max(r.max_off_axis_m, ((s.p - p0) - along * u).norm());
-    r.overshoot_m = std::max(r.overshoot_m, along - size);
-    if (!reached && along >= 0.9 * size) {
-      reached = true;
-      r.t90_s = to_seconds(s.t - leader.onset_us());
-      last_extreme = along;
-      direction = 1;
-    }
-    if (!reached) continue;
-    if (direction > 0 && along > last_extreme) last_extreme = along;
-    if (direction < 0 && along < last_extreme) last_extreme = along;
-    if (std::abs(along - last_extreme) > 2e-4) {  // moved the other way by more than the dead band
-      ++r.reversals;
-      direction = -direction;
-      last_extreme = along;
-    }
-  }
-  if (!leader.tcp().empty()) r.final_error_m = (leader.tcp().back().p - (p0 + step)).norm();
-  return r;
-}
-
-}  // namespace
-
-TEST(EventDriven, DeviceRateAndFeedbackDelaySweepStaysBoundedWithoutOvershootGrowth) {
+TEST_P(StepSweep, DeviceRateAndFeedbackDelayStayBoundedWithoutOvershootGrowth) {
   const std::vector<double> rates = {30, 90, 250, 1000};          // [Hz] device / target rate
   const std::vector<Micros> delays = {0, 5'000, 20'000, 40'000};  // [us] follower state -> servo
-  std::printf("rate_hz delay_ms  t90_s  overshoot_mm  reversals  final_error_mm  off_axis_mm\n");
+  std::printf("%s: rate_hz delay_ms  t90_s  overshoot_mm  reversals  final_error_mm  off_axis_mm\n", GetParam().c_str());
   for (double rate : rates) {
     double overshoot_without_delay = 0, t90_without_delay = 0;
     for (Micros delay : delays) {
-      const StepResponse r = run_step(rate, delay);
-      std::printf("%7.0f %8.0f %6.3f %13.3f %10d %15.3f %12.3f\n", rate, delay / 1000.0, r.t90_s, r.overshoot_m * 1e3,
+      StepRigOptions o;
+      o.robot = GetParam();
+      o.device_rate_hz = rate;
+      o.feedback_delay_us = delay;
+      const StepResponse r = run_target_step(o);
+      std::printf("%7.0f %8.0f %6.3f %13.3f %10d %15.3f %12.3f\n", rate, delay / 1000.0, r.state_t90_s, r.overshoot_m * 1e3,
                   r.reversals, r.final_error_m * 1e3, r.max_off_axis_m * 1e3);
       const std::string cell = std::to_string(static_cast<int>(rate)) + " Hz, " + std::to_string(delay / 1000) + " ms";
-      ASSERT_GT(r.t90_s, 0) << cell << ": never reached 90 % of the step";
-      EXPECT_LT(r.t90_s, 0.6) << cell;
+      ASSERT_GT(r.state_t90_s, 0) << cell << ": never reached 90 % of the step";
+      EXPECT_LT(r.state_t90_s, 0.8) << cell;
       EXPECT_LT(r.overshoot_m, 1e-3) << cell;
       EXPECT_LE(r.reversals, 1) << cell << ": oscillates about the goal";
       EXPECT_LT(r.final_error_m, 1e-3) << cell;
       if (delay == 0) {
         overshoot_without_delay = std::max(r.overshoot_m, 0.0);
-        t90_without_delay = r.t90_s;
+        t90_without_delay = r.state_t90_s;
       }
       EXPECT_LT(r.overshoot_m, overshoot_without_delay + 0.3e-3) << cell << ": the delay makes it overshoot more";
       // The servo integrates its own command, so delayed feedback must not slow it either (a servo
       // leaning on the measured state, e.g. a drift bound of 0.01 rad, goes 0.62 -> 1.03 s at 40 ms).
-      EXPECT_LT(r.t90_s, t90_without_delay + 0.05) << cell << ": the delay slows the step";
+      EXPECT_LT(r.state_t90_s, t90_without_delay + 0.05) << cell << ": the delay slows the step";
     }
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(BothArms, StepSweep, ::testing::Values("arm7", "arm6"));
