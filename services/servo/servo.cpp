@@ -19,7 +19,7 @@ ServoConfig ServoConfig::from(Config& cfg) {
                      c.rate_hz, 10, 5000);
   c.command_on_target = cfg.get_bool({"servo.command_on_target", "",
                                       "also command at once on every new target or joint target (event-driven: no wait for "
-                                      "the timer); each step integrates over the time since the last, at most a period"},
+                                      "the timer); each step integrates over the time since the last, at most 1.5 periods"},
                                      c.command_on_target);
   c.linear_gain = cfg.get_double({"servo.linear_gain", "1/s", "pose error → twist"}, c.linear_gain, 0.1, 1000);
   c.angular_gain = cfg.get_double({"servo.angular_gain", "1/s", "pose error → twist"}, c.angular_gain, 0.1, 1000);
@@ -49,6 +49,11 @@ ServoConfig ServoConfig::from(Config& cfg) {
   c.scene_stop_m = cfg.get_double({"servo.scene_stop_m", "m", "stop distances (MoveIt: 0.01, 0.02)"}, c.scene_stop_m, 0, 1);
   c.slow_band_m =
       cfg.get_double({"servo.slow_band_m", "m", "slowing starts this far before the stop distance"}, c.slow_band_m, 0.001, 1);
+  c.collision_approach_m_s = cfg.get_double(
+      {"servo.collision_approach_m_s", "m/s",
+       "how fast a pair may close at the slow band's edge; the allowed approach speed falls linearly to 0 at the stop "
+       "distance (a velocity damper: the distance converges to the stop, and motion that barely closes a pair is not slowed)"},
+      c.collision_approach_m_s, 0.001, 10);
   c.collision_exact_margin_m =
       cfg.get_double({"servo.collision_exact_margin_m", "m",
                       "pairs a bound puts farther than stop + slow band + this (+ the cycle's motion) get that lower bound "
@@ -327,10 +332,10 @@ std::optional<joint_command_t> Servo::step(Micros now) {
       return std::nullopt;
     conflict_ = false;  // the other servo's lease lapsed
   }
-  // The time this step integrates over: since the last step, never more than a period (a stalled
-  // process does not make one long step) and never zero.
+  // The time this step integrates over: since the last step, never more than 1.5 periods (the
+  // node's floor after an event step; a stalled process does not make one long step) and never zero.
   const Micros period = cfg_.period_us();
-  const Micros dt_us = last_step_us_ < 0 ? period : std::clamp<Micros>(now - last_step_us_, 1, period);
+  const Micros dt_us = last_step_us_ < 0 ? period : std::clamp<Micros>(now - last_step_us_, 1, period * 3 / 2);
   last_step_us_ = now;
   const int8_t auth = effective_authority(now);
   if (auth == authority_t::STATE_REVOKED) {
@@ -366,7 +371,7 @@ std::optional<joint_command_t> Servo::step(Micros now) {
   double s_vel = 1.0;
   Eigen::VectorXd dq = joint_ok ? joint_step(dt, ramp, c, limiting, s_vel) : cartesian_step(dt, ramp, c, limiting, s_vel);
 
-  dq *= collision_stage(dq, c, limiting);
+  dq *= collision_stage(dq, dt, c, limiting);
 
   const double s_jl = servo::joint_margin_stage(dq, q_cmd_, model_.joint_limits(), cfg_.joint_margin_rad);
   if (s_jl < 1.0) limiting |= joint_command_t::LIMIT_JOINT_POSITION;
@@ -401,7 +406,7 @@ std::optional<joint_command_t> Servo::step(Micros now) {
 // direction; the rest get a cheaper lower bound that is beyond the band anyway. This cycle's
 // motion moves any point of the arm by at most sum|dq_j| x reach (1.5 m bounds both shipped arms'
 // reach), so the band grows with the step.
-double Servo::collision_stage(const Eigen::VectorXd& dq, joint_command_t& c, int32_t& limiting) const {
+double Servo::collision_stage(const Eigen::VectorXd& dq, double dt, joint_command_t& c, int32_t& limiting) const {
   c.scale_collision = 1.0;
   if (!collision_ || collision_->pairs().empty()) return 1.0;
   const double band = std::max(cfg_.scene_stop_m, cfg_.self_stop_m) + cfg_.slow_band_m + cfg_.collision_exact_margin_m +
@@ -410,7 +415,8 @@ double Servo::collision_stage(const Eigen::VectorXd& dq, joint_command_t& c, int
   const auto& d_now = d.now;
   const auto& d_next = d.next;
   size_t nearest = 0;
-  const double s_col = servo::collision_scale(d_now, d_next, pair_stop_m_, cfg_.slow_band_m, nearest);
+  const double s_col =
+      servo::collision_scale(d_now, d_next, pair_stop_m_, cfg_.slow_band_m, cfg_.collision_approach_m_s * dt, nearest);
   c.min_distance_m = d_now[nearest];
   c.nearest_pair = collision_->pair_name(collision_->pairs()[nearest]);
   if (s_col < 1.0)

@@ -5,7 +5,8 @@
 //   -> limits, each reported as a reason bit with its scale in the command:
 //      acceleration (uniform), velocity (uniform, keeps the direction), singularity (only motion
 //      that raises the condition number is slowed: the arm can always leave), collision
-//      (direction-aware: approaching slows and stops at the stop distance, moving away is free),
+//      (direction-aware velocity damper: a pair's closing speed is limited, falling to zero at the
+//      stop distance; moving away is free),
 //      joint position margins (a joint slows in its margin and stops at its limit; motion out of
 //      the limit is free).
 // It integrates its own commanded state (never stale feedback) and keeps it within a drift bound
@@ -50,6 +51,7 @@ struct ServoConfig {
   double self_stop_m = 0.01;               // [m] self-collision stop distance (MoveIt: 0.01)
   double scene_stop_m = 0.02;              // [m] scene-collision stop distance (MoveIt: 0.02)
   double slow_band_m = 0.05;               // [m] slowing starts this far before the stop distance
+  double collision_approach_m_s = 0.5;     // [m/s] approach speed allowed at the band's edge (0 at the stop)
   double collision_exact_margin_m = 0.01;  // [m] beyond stop + slow band + this, pair distances are sphere bounds (no FCL)
   double target_max_age_s = 0.1;           // [s] older targets are ignored (HOLD)
   double authority_timeout_s = 0.1;        // [s] no TETHER_AUTHORITY this long = REVOKED
@@ -82,7 +84,7 @@ class Servo {
 
   // The command for this cycle; nullopt while standing by (no follower state yet, or another
   // servo holds the channel). Steps need not be periodic: each integrates over the time since the
-  // last one (at most one period), so a step on a target's arrival and the timer's floor mix.
+  // last one (at most 1.5 periods), so a step on a target's arrival and the timer's floor mix.
   std::optional<joint_command_t> step(Micros now_us);
   // When the last command was computed (-1: never); a second step at the same instant is pointless.
   Micros last_step_us() const { return last_step_us_; }
@@ -126,7 +128,7 @@ class Servo {
   Eigen::VectorXd probe_out_of_singularity(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, double cond,
                                            const Eigen::Isometry3d& target, double dt, double ramp,
                                            const Eigen::VectorXd& blocked) const;
-  double collision_stage(const Eigen::VectorXd& dq, joint_command_t& c, int32_t& limiting) const;
+  double collision_stage(const Eigen::VectorXd& dq, double dt, joint_command_t& c, int32_t& limiting) const;
 
   const RobotModel& model_;
   const CollisionChecker* collision_;

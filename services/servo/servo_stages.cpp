@@ -92,18 +92,20 @@ bool cap_joint_velocities(Eigen::VectorXd& v, const std::vector<JointLimits>& li
 }
 
 double collision_scale(const std::vector<double>& d_now, const std::vector<double>& d_next, const std::vector<double>& stop_m,
-                       double slow_band_m, size_t& nearest) {
+                       double slow_band_m, double edge_approach_m, size_t& nearest) {
   double s_col = 1.0;
   nearest = 0;
   for (size_t k = 0; k < d_now.size(); ++k) {
     if (d_now[k] < d_now[nearest]) nearest = k;
     // Moving away or parallel is free. The epsilon keeps a pair at constant distance (noise in the
     // last digits) from flickering into "approaching" and throttling every other cycle.
-    if (d_next[k] >= d_now[k] - 1e-7) continue;
-    const double stop = stop_m[k];
-    double s = std::clamp((d_now[k] - stop) / slow_band_m, 0.0, 1.0);
-    if (d_next[k] < stop && d_now[k] > stop) s = std::min(s, (d_now[k] - stop) / (d_now[k] - d_next[k]));
-    s_col = std::min(s_col, s);
+    const double approach = d_now[k] - d_next[k];
+    if (approach <= 1e-7) continue;
+    const double room = d_now[k] - stop_m[k];
+    if (room >= slow_band_m) continue;  // outside the band: free (the step's motion is inside the exact band)
+    // At most edge x room / band of approach this step: below the band's edge by the room left.
+    const double allowed = edge_approach_m * std::max(room, 0.0) / slow_band_m;
+    s_col = std::min(s_col, std::min(1.0, allowed / approach));
   }
   return s_col;
 }

@@ -49,12 +49,14 @@ double limit_velocity_uniformly(Eigen::VectorXd& v, const std::vector<JointLimit
 // the whole step down to its limit, and `scale` accumulates the factors. Returns whether any did.
 bool cap_joint_velocities(Eigen::VectorXd& v, const std::vector<JointLimits>& limits, double velocity_scale, double& scale);
 
-// Collision stage: for each pair its distance now, after the step, and its stop distance. Pairs
-// moving apart (or parallel, within 1e-7 m) are free; an approaching pair scales the step from
-// 1 at stop + slow_band down to 0 at stop, and never lets it cross stop in one step. Returns the
-// scale and the index of the nearest pair now.
+// Collision stage, a velocity damper: for each pair its distance now, after the step, and its
+// stop distance. Pairs moving apart (or parallel, within 1e-7 m) are free; inside the slow band an
+// approaching pair may close by at most edge_approach_m x (d - stop) / slow_band this step (the
+// allowed approach speed falls linearly to 0 at the stop, so the distance converges to the stop
+// and never crosses it); the step is scaled just enough for that. A motion that barely closes a
+// pair keeps its speed. Returns the scale and the index of the nearest pair now.
 double collision_scale(const std::vector<double>& d_now, const std::vector<double>& d_next, const std::vector<double>& stop_m,
-                       double slow_band_m, size_t& nearest);
+                       double slow_band_m, double edge_approach_m, size_t& nearest);
 
 // Joint position margins: a joint moving into its last `margin_rad` slows in proportion to the
 // room left, and no step passes a limit; moving out is free. Returns the smallest scale.

@@ -109,13 +109,36 @@ TEST(ServoStages, VelocityLimitsUniformKeepsDirectionPerJointCapAccumulates) {
 
 TEST(ServoStages, CollisionScaleFreesRecedingPairsSlowsApproachingOnesAndNeverCrossesTheStop) {
   size_t nearest = 99;
-  // pair 0 recedes from 1 cm; pair 1 approaches from stop + half the band; pair 2 is far.
-  EXPECT_NEAR(collision_scale({0.01, 0.025 + 0.005, 0.5}, {0.02, 0.029, 0.49}, {0.005, 0.005, 0.005}, 0.05, nearest), 0.5, 1e-12);
+  const double edge = 0.001;  // [m per step] approach allowed at the band's edge (0.5 m/s x 2 ms)
+  // pair 0 recedes from 1 cm; pair 1 approaches 1 mm a step from stop + half the band; pair 2 is far.
+  EXPECT_NEAR(collision_scale({0.01, 0.025 + 0.005, 0.5}, {0.02, 0.029, 0.49}, {0.005, 0.005, 0.005}, 0.05, edge, nearest), 0.5,
+              1e-12);
   EXPECT_EQ(nearest, 0u) << "the nearest pair is reported even when it is free";
-  // A step that would cross the stop distance is cut at it.
-  EXPECT_NEAR(collision_scale({0.0055}, {0.0045}, {0.005}, 0.05, nearest), std::min(0.01, 0.5), 1e-9);
+  // A step that would cross the stop distance is cut well before it.
+  EXPECT_NEAR(collision_scale({0.0055}, {0.0045}, {0.005}, 0.05, edge, nearest), 0.01, 1e-9);
   // Constant distance up to noise is not approaching.
-  EXPECT_EQ(collision_scale({0.006}, {0.006 - 1e-8}, {0.005}, 0.05, nearest), 1.0);
+  EXPECT_EQ(collision_scale({0.006}, {0.006 - 1e-8}, {0.005}, 0.05, edge, nearest), 1.0);
+}
+
+// The velocity damper: what is limited is the approach speed, to edge x (d - stop) / band, not
+// the whole motion. A motion that barely closes a pair (a wrist pair sitting in the band at
+// home, passed nearly parallel) keeps its speed; the old rule scaled it by (d - stop) / band
+// however slowly it approached (arm7's link5:link7 at 43 mm: every step slowed to 0.66,
+// tether-bench-step). Iterated at full request, the distance converges to the stop, never past.
+TEST(ServoStages, CollisionScaleLimitsTheApproachSpeedNotTheMotionAndConvergesToTheStop) {
+  size_t nearest = 0;
+  const double stop = 0.01, band = 0.05, edge = 0.001;
+  EXPECT_EQ(collision_scale({0.043}, {0.043 - 2e-6}, {stop}, band, edge, nearest), 1.0) << "1 mm/s of approach is not slowed";
+  for (double d : {0.011, 0.02, 0.035, 0.059})
+    for (double request : {1e-6, 1e-4, 1e-3, 5e-3}) {
+      const double s = collision_scale({d}, {d - request}, {stop}, band, edge, nearest);
+      EXPECT_LE(s * request, edge * (d - stop) / band + 1e-15) << d << " " << request;
+      EXPECT_TRUE(s == 1.0 || s * request >= edge * (d - stop) / band - 1e-15) << "slowed more than needed at " << d;
+    }
+  double d = 0.06;
+  for (int k = 0; k < 5000; ++k) d -= collision_scale({d}, {d - 0.004}, {stop}, band, edge, nearest) * 0.004;
+  EXPECT_GT(d, stop);
+  EXPECT_LT(d, stop + 1e-6) << "it must still get there";
 }
 
 TEST(ServoStages, JointMarginsSlowIntoALimitAndNeverPastItMovingOutIsFree) {

@@ -27,7 +27,7 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
-results = {name: load(name) for name in ("servo", "logger", "lockstep", "cpu", "calibrate", "retarget")}
+results = {name: load(name) for name in ("servo", "logger", "lockstep", "cpu", "calibrate", "retarget", "step")}
 pipeline_runs = []
 for i in range(1, 10):
     if os.path.exists(os.path.join(tmp, f"pipeline-{i}.json")):
@@ -111,6 +111,10 @@ if "acquire->first command" in lat:
                  f'{stage("mapped->command", "median_us"):.2f} / {stage("mapped->command", "p99_us"):.2f}; '
                  f'{stage("acquire->state", "median_us"):.2f} / {stage("acquire->state", "p99_us"):.2f} ms', "-", None))
 
+step = {r["variant"]: r for r in results["step"]["runs"]}
+rows.append((f'step response ({results["step"]["step_m"] * 1e3:.0f} mm, {results["step"]["robot"]}): follower 90 % shipped / all limits relaxed; servo command 90 %',
+             f'{step["shipped"]["state_t90_ms"]:.0f} / {step["all_relaxed"]["state_t90_ms"]:.0f} ms; {step["shipped"]["command_t90_ms"]:.0f} ms',
+             "-", None))
 cal = results["calibrate"]
 shipped = next(a for a in cal["accuracy"] if a["noise_mm"] == 0.3 and a["capture_window_s"] == 0.5)
 rows.append(("calibration at 0.3 mm tracker noise: translation / rotation error, max over stances",

@@ -12,7 +12,8 @@ measured them judged them. <!-- policy-spread:begin/end --> from docs/policy/spr
 policy-spread-ensemble:begin/end --> from docs/policy/spread-ensemble.json, <!--
 policy-spread-one-network:begin/end --> from docs/policy/spread-one-network.json and <!--
 policy-spread-target-step:begin/end --> from docs/policy/spread-target-step.json, in
-docs/guides/policy.md."""
+docs/guides/policy.md. <!-- step-response:begin/end --> from bench-results.json's "step" (tether-bench-step), in
+services/servo/README.md."""
 import json
 import os
 import sys
@@ -43,6 +44,20 @@ def seal_compare():
     return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
 
 
+def step_response():
+    d = json.load(open(os.path.join(ROOT, "bench-results.json")))
+    st = d["step"]
+    out = [f'`tether-bench-step` (in `tools/bench/run-all`, {d["machine"]["date"]}): a {st["step_m"] * 1e3:.0f} mm step of the '
+           f'target along y, {st["robot"]}, targets at {st["rate_hz"]:.0f} Hz, one limit relaxed at a time. Times to 50 % / 90 % '
+           "of the step [ms]; the limits set in the step's commands (share).", "",
+           "| variant | what | servo command 50 / 90 % | follower TCP 50 / 90 % | limits set |", "|---|---|---|---|---|"]
+    for r in st["runs"]:
+        limits = ", ".join(f"{k} {v * 100:.0f} %" for k, v in r["limit_share"].items() if v >= 0.01) or "none"
+        out.append(f'| {r["variant"]} | {r["what"]} | {r["command_t50_ms"]:.0f} / {r["command_t90_ms"]:.0f} | '
+                   f'{r["state_t50_ms"]:.0f} / {r["state_t90_ms"]:.0f} | {limits} |')
+    return "\n".join(out)
+
+
 def policy_spread(name):
     def make():
         sys.path.insert(0, os.path.join(ROOT, "tools", "eval"))
@@ -53,7 +68,7 @@ def policy_spread(name):
     return make
 
 
-BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare,
+BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-response": step_response,
           "policy-spread": policy_spread("spread.json"),
           # the earlier recipes' spreads, kept as the baselines they were: two members without
           # goal_pos_rel (fourth pass), one network on 30-step target_ahead chunks (third pass),
@@ -61,7 +76,8 @@ BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare,
           "policy-spread-ensemble": policy_spread("spread-ensemble.json"),
           "policy-spread-one-network": policy_spread("spread-one-network.json"),
           "policy-spread-target-step": policy_spread("spread-target-step.json")}
-DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md")]
+DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md"),
+        os.path.join(ROOT, "services", "servo", "README.md")]
 
 
 def render(text, doc):
