@@ -50,11 +50,12 @@ def step_response():
     out = [f'`tether-bench-step` (in `tools/bench/run-all`, {d["machine"]["date"]}): a {st["step_m"] * 1e3:.0f} mm step of the '
            f'target along y, {st["robot"]}, targets at {st["rate_hz"]:.0f} Hz, one limit relaxed at a time. Times to 50 % / 90 % '
            "of the step [ms]; the limits set in the step's commands (share).", "",
-           "| variant | what | servo command 50 / 90 % | follower TCP 50 / 90 % | limits set |", "|---|---|---|---|---|"]
+           "| variant | what | servo command 50 / 90 % | follower TCP 50 / 90 % | follower overshoot | limits set |",
+           "|---|---|---|---|---|---|"]
     for r in st["runs"]:
         limits = ", ".join(f"{k} {v * 100:.0f} %" for k, v in r["limit_share"].items() if v >= 0.01) or "none"
         out.append(f'| {r["variant"]} | {r["what"]} | {r["command_t50_ms"]:.0f} / {r["command_t90_ms"]:.0f} | '
-                   f'{r["state_t50_ms"]:.0f} / {r["state_t90_ms"]:.0f} | {limits} |')
+                   f'{r["state_t50_ms"]:.0f} / {r["state_t90_ms"]:.0f} | {r["overshoot_mm"]:.1f} mm | {limits} |')
     return "\n".join(out)
 
 
