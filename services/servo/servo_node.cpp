@@ -109,6 +109,7 @@ void ServoNode::command(NodeContext& ctx, Micros now) {
 void ServoNode::command_on_arrival(NodeContext& ctx, Micros now) {
   if (!options_.servo.command_on_target || servo_->last_step_us() == now || !servo_->last_input_is_news()) return;
   if (!servo_->verdict_covers(servo_->newest_input_acquire_us())) {
+    if (!awaiting_verdict_) ctx.counters().add("command.awaited_verdict");  // how often the authority came second
     awaiting_verdict_ = true;  // the verdict's arrival commands it (or the timer does)
     return;
   }

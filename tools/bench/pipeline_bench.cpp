@@ -89,6 +89,11 @@ struct Collector {
   std::unique_ptr<tether::Verifier> verifier;  // opens the sealed hop (null without a key)
   int64_t sealed_hop_refused = 0;
   tether::StreamingStats acquire_state_moving;
+  // Each device sample once, at the first state that carries it: its own latency. The per-command
+  // figure above also counts a command the servo's floor timer sent on the previous sample when
+  // a sample was late, whose state is that older sample's age.
+  tether::StreamingStats first_effect;
+  int64_t last_device_seq = -1;
   int64_t last_state_command_us = 0;
   int8_t authority = -1;
   bool task_success = false;
@@ -126,6 +131,10 @@ struct Collector {
     if (s.trace.utime_acquire > 0) {
       const double e2e = static_cast<double>(s.trace.utime_state - s.trace.utime_acquire);
       acquire_state.add(e2e);
+      if (s.trace.device_seq > last_device_seq) {
+        last_device_seq = s.trace.device_seq;
+        first_effect.add(e2e);
+      }
       keep(e2e_ms, e2e);
       if (s.mode == tether::follower_state_t::MODE_FOLLOWING && authority == tether::authority_t::STATE_ACTIVE)
         acquire_state_moving.add(e2e);
@@ -268,7 +277,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   table += head + bench::stats_header();
   table += bench::stats_row("acquire->mapped", c.acquire_mapped) + bench::stats_row("mapped->command", c.mapped_command) +
            bench::stats_row("command->state", c.command_state) + bench::stats_row("acquire->state (e2e)", c.acquire_state) +
-           bench::stats_row("  e2e while moving", c.acquire_state_moving) + bench::stats_row("bare LCM hop", c.hop) +
+           bench::stats_row("  e2e while moving", c.acquire_state_moving) +
+           bench::stats_row("e2e, each sample once", c.first_effect) + bench::stats_row("bare LCM hop", c.hop) +
            bench::stats_row("sealed LCM hop", c.sealed_hop);
   char r[200];
   std::snprintf(r, sizeof r,
@@ -284,6 +294,7 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
             {"command_state", bench::stats_json(c.command_state)},
             {"acquire_state", bench::stats_json(c.acquire_state)},
             {"acquire_state_moving", bench::stats_json(c.acquire_state_moving)},
+            {"acquire_first_state", bench::stats_json(c.first_effect)},
             {"bare_hop", bench::stats_json(c.hop)},
             {"sealed_hop", bench::stats_json(c.sealed_hop)}}},
           {"ratio_e2e_p50_to_3_hops", ratio},

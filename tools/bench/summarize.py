@@ -49,6 +49,12 @@ for k, first in enumerate(results["pipeline"]["runs"]):
                  "; ".join(f'{e["p50_ms"]:.3f} / {e["p99_ms"]:.3f} / {e["max_ms"]:.3f}' for e in e2e) + " ms",
                  "p99 <= 1 ms in every run" if rate == 1000 else "-",
                  all(e["p99_ms"] <= 1.0 for e in e2e) if rate == 1000 else None))
+    if all("acquire_first_state" in r["stages"] for r in runs):
+        fe = [r["stages"]["acquire_first_state"] for r in runs]
+        rows.append((f"pipeline {rate} Hz, {n_runs} runs: end-to-end of each sample once (its first state) p50 / p99",
+                     "; ".join(f'{e["p50_ms"]:.3f} / {e["p99_ms"]:.3f}' for e in fe) + " ms",
+                     "p99 <= 1 ms in every run" if rate == 1000 else "-",
+                     all(e["p99_ms"] <= 1.0 for e in fe) if rate == 1000 else None))
     st = first["stages"]
     rows.append((f"pipeline {rate} Hz: stages p50 (acquire->mapped, mapped->command, command->state), first run",
                  f'{st["acquire_mapped"]["p50_ms"]:.3f}, {st["mapped_command"]["p50_ms"]:.3f}, {st["command_state"]["p50_ms"]:.3f} ms', "-", None))
