@@ -140,6 +140,17 @@ struct Collector {
         acquire_state_moving.add(e2e);
     }
   }
+  // The servo's own counts from its heartbeat (cumulative): targets commanded at once, and
+  // targets that came before the authority's verdict on their sample and waited for it.
+  int64_t servo_on_target = 0, servo_awaited_verdict = 0;
+  void on_heartbeat(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::heartbeat_t h;
+    if (tether::decode_only(rb->data, rb->data_size, h) || h.service != "servo") return;
+    for (size_t i = 0; i < h.counter_names.size(); ++i) {
+      if (h.counter_names[i] == "command.on_target") servo_on_target = h.counter_values[i];
+      if (h.counter_names[i] == "command.awaited_verdict") servo_awaited_verdict = h.counter_values[i];
+    }
+  }
   void on_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
     tether::device_sample_t s;
     if (tether::decode_only(rb->data, rb->data_size, s) || !measuring) return;
@@ -205,7 +216,7 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   Collector c;
   if (auto keys = bench_keys()) c.verifier = std::make_unique<Verifier>(keys);
   for (const char* ch : {channel::kTarget, channel::kCommand, channel::kState, kHopChannel, kSealedHopChannel,
-                         channel::kAuthority, channel::kTask}) {
+                         channel::kAuthority, channel::kTask, channel::kHeartbeat}) {
     lcm::Subscription* s = nullptr;
     if (std::string(ch) == channel::kTarget) s = lcm->subscribe(ch, &Collector::on_target, &c);
     if (std::string(ch) == channel::kCommand) s = lcm->subscribe(ch, &Collector::on_command, &c);
@@ -214,6 +225,7 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
     if (std::string(ch) == kSealedHopChannel) s = lcm->subscribe(ch, &Collector::on_sealed_hop, &c);
     if (std::string(ch) == channel::kAuthority) s = lcm->subscribe(ch, &Collector::on_authority, &c);
     if (std::string(ch) == channel::kTask) s = lcm->subscribe(ch, &Collector::on_task, &c);
+    if (std::string(ch) == channel::kHeartbeat) s = lcm->subscribe(ch, &Collector::on_heartbeat, &c);
     s->setQueueCapacity(100000);
   }
   SystemClock clock;
@@ -285,6 +297,9 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
                 "ratio e2e p50 / (3 x bare hop p50) = %.2f   (target <= 1.5); e2e p99 %.3f ms (target <= 1 ms at 1 kHz)\n", ratio,
                 c.acquire_state.quantile(0.99) / 1e3);
   table += r;
+  std::snprintf(r, sizeof r, "servo: %lld targets commanded at once, %lld waited for the authority's verdict (whole run)\n",
+                static_cast<long long>(c.servo_on_target), static_cast<long long>(c.servo_awaited_verdict));
+  table += r;
   return {{"rate_hz", rate},
           {"seconds", seconds},
           {"robot", robot},
@@ -304,7 +319,9 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
             {"states", c.states},
             {"hops", c.hops},
             {"sealed_hops", c.sealed_hops},
-            {"sealed_hops_refused", c.sealed_hop_refused}}}};
+            {"sealed_hops_refused", c.sealed_hop_refused},
+            {"servo_commanded_on_target", c.servo_on_target},
+            {"servo_awaited_verdict", c.servo_awaited_verdict}}}};
 }
 
 }  // namespace
