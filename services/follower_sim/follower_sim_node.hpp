@@ -12,6 +12,7 @@
 #include <thread>
 #include <vector>
 
+#include "common/channels.hpp"
 #include "common/node.hpp"
 #include "sim/follower/follower.hpp"
 

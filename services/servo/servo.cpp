@@ -132,7 +132,7 @@ void Servo::on_lease(const command_lease_t& l, Micros now) {
 }
 
 void Servo::on_target(const target_t& t, Micros now) {
-  input_is_news_ = !have_target_ || t.trace.utime_acquire <= 0 || t.trace.utime_acquire > target_.trace.utime_acquire;
+  input_arrived(t.trace.utime_acquire, target_.trace.utime_acquire, !have_target_);
   target_ = t;
   target_rx_ = now;
   have_target_ = true;
@@ -147,7 +147,7 @@ void Servo::on_joint_target(const joint_target_t& t, Micros now) {
         if (t.joint_names[static_cast<size_t>(k)] == names[static_cast<size_t>(i)])
           joint_target_index_[static_cast<size_t>(i)] = k;
   }
-  input_is_news_ = !have_joint_target_ || t.trace.utime_acquire <= 0 || t.trace.utime_acquire > joint_target_.trace.utime_acquire;
+  input_arrived(t.trace.utime_acquire, joint_target_.trace.utime_acquire, !have_joint_target_);
   joint_target_ = t;
   joint_target_rx_ = now;
   have_joint_target_ = true;
@@ -185,6 +185,22 @@ void Servo::on_command_heard(const joint_command_t& c, Micros now) {
   conflict_ = true;  // the authority named the other servo: stand by and say so
   conflict_owner_ = c.owner;
   conflict_seen_ = now;
+}
+
+void Servo::input_arrived(Micros acquire_us, Micros previous_acquire_us, bool first) {
+  if (!cfg_.command_on_target) return;
+  const bool news = first || acquire_us <= 0 || acquire_us > previous_acquire_us;  // a repeated packet is not
+  if (!news) return;
+  step_pending_ = true;
+  if (!verdict_covers(acquire_us)) ++awaited_verdicts_;
+}
+
+bool Servo::verdict_covers(Micros acquire_us) const {
+  return acquire_us <= 0 || (authority_rx_ >= 0 && authority_.utime >= acquire_us);
+}
+
+bool Servo::step_due(Micros now) const {
+  return step_pending_ && last_step_us_ != now && verdict_covers(newest_input_acquire_us());
 }
 
 Micros Servo::newest_input_acquire_us() const {
@@ -332,11 +348,12 @@ std::optional<joint_command_t> Servo::step(Micros now) {
       return std::nullopt;
     conflict_ = false;  // the other servo's lease lapsed
   }
-  // The time this step integrates over: since the last step, never more than 1.5 periods (the
-  // node's floor after an event step; a stalled process does not make one long step) and never zero.
+  // The time this step integrates over: since the last step, never more than the floor (1.5
+  // periods: a stalled process does not make one long step) and never zero.
   const Micros period = cfg_.period_us();
-  const Micros dt_us = last_step_us_ < 0 ? period : std::clamp<Micros>(now - last_step_us_, 1, period * 3 / 2);
+  const Micros dt_us = last_step_us_ < 0 ? period : std::clamp<Micros>(now - last_step_us_, 1, cfg_.floor_us());
   last_step_us_ = now;
+  step_pending_ = false;
   const int8_t auth = effective_authority(now);
   if (auth == authority_t::STATE_REVOKED) {
     q_cmd_ = q_meas_;

@@ -63,6 +63,10 @@ struct ServoConfig {
 
   static ServoConfig from(Config& cfg);
   Micros period_us() const { return period_from_rate_hz(rate_hz); }
+  // The timer's floor after an event step, and the longest interval a step integrates over: 1.5
+  // periods, so a target at the servo's own rate that comes a little late is not preceded by a
+  // timer command on the previous one.
+  Micros floor_us() const { return period_us() * 3 / 2; }
 };
 
 class Servo {
@@ -86,19 +90,15 @@ class Servo {
   // servo holds the channel). Steps need not be periodic: each integrates over the time since the
   // last one (at most 1.5 periods), so a step on a target's arrival and the timer's floor mix.
   std::optional<joint_command_t> step(Micros now_us);
-  // When the last command was computed (-1: never); a second step at the same instant is pointless.
-  Micros last_step_us() const { return last_step_us_; }
-  // Whether the authority's last verdict was reached at or after `acquire_us` (a device sample's
-  // acquire stamp; <= 0: no device). The node commands a new target at once only then: a sample
-  // the authority revokes on must never move the arm because its target overtook the verdict.
-  bool verdict_covers(Micros acquire_us) const {
-    return acquire_us <= 0 || (authority_rx_ >= 0 && authority_.utime >= acquire_us);
-  }
-  // The acquire stamp of the input the next step follows (the fresher of target and joint target).
-  Micros newest_input_acquire_us() const;
-  // Whether the last target or joint target heard was sampled after the one before it (or has no
-  // device stamp): a repeated packet is no news and is not commanded at once.
-  bool last_input_is_news() const { return input_is_news_; }
+  // Event-driven stepping (servo.command_on_target): whether a step is due now, beside the timer.
+  // A new target or joint target makes one due; a repeated packet (no newer acquire stamp) does
+  // not. It stays pending until the authority's last verdict was reached at or after the input's
+  // sample was acquired: a sample the authority revokes on must never move the arm because its
+  // target overtook the verdict (the authority publishes a verdict per sample). Never twice at
+  // one instant; any step clears it.
+  bool step_due(Micros now_us) const;
+  // Inputs that arrived before the authority's verdict on their sample and waited for it.
+  int64_t awaited_verdicts() const { return awaited_verdicts_; }
   // What to send on the way out: HOLD at the commanded state.
   std::optional<joint_command_t> shutdown_command(Micros now_us);
 
@@ -167,8 +167,12 @@ class Servo {
   std::string conflict_owner_;
   Micros conflict_seen_ = 0;
   int64_t seq_ = 0;
+  bool verdict_covers(Micros acquire_us) const;
+  Micros newest_input_acquire_us() const;  // the fresher of target and joint target
+  void input_arrived(Micros acquire_us, Micros previous_acquire_us, bool first);
   Micros last_step_us_ = -1;
-  bool input_is_news_ = false;
+  bool step_pending_ = false;
+  int64_t awaited_verdicts_ = 0;
 };
 
 }  // namespace tether

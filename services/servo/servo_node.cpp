@@ -53,15 +53,15 @@ void ServoNode::setup(NodeContext& ctx) {
       options_.perturb_target(perturbed, i.now_us);
       servo_->on_target(perturbed, i.now_us);
     }
-    command_on_arrival(ctx, i.now_us);
+    command_if_due(ctx, i.now_us);
   });
   ctx.subscribe<joint_target_t>(channel::kJointTarget, [this, &ctx](const joint_target_t& t, const ReceiveInfo& i) {
     servo_->on_joint_target(t, i.now_us);
-    command_on_arrival(ctx, i.now_us);
+    command_if_due(ctx, i.now_us);
   });
   ctx.subscribe<authority_t>(channel::kAuthority, [this, &ctx](const authority_t& a, const ReceiveInfo& i) {
     servo_->on_authority(a, i.now_us);
-    if (awaiting_verdict_ && servo_->verdict_covers(servo_->newest_input_acquire_us())) command_on_arrival(ctx, i.now_us);
+    command_if_due(ctx, i.now_us);  // the verdict a waiting target needed
   });
   ctx.subscribe<command_lease_t>(channel::kLease,
                                  [this](const command_lease_t& l, const ReceiveInfo& i) { servo_->on_lease(l, i.now_us); });
@@ -82,12 +82,12 @@ void ServoNode::setup(NodeContext& ctx) {
     c.add("state.foreign_ignored", servo_->foreign_states() - c.get("state.foreign_ignored"));
     c.add("state.stale_ignored", servo_->stale_states() - c.get("state.stale_ignored"));
     c.add("authority.stale_ignored", servo_->stale_authority() - c.get("authority.stale_ignored"));
+    c.add("command.awaited_verdict", servo_->awaited_verdicts() - c.get("command.awaited_verdict"));
   });
   command_timer_ = ctx.add_timer("command", options_.servo.period_us(), [this, &ctx](Micros now) { command(ctx, now); });
 }
 
 void ServoNode::command(NodeContext& ctx, Micros now) {
-  awaiting_verdict_ = false;
   if (auto c = servo_->step(now)) {
     ctx.publish(channel::kCommand, *c);
     for (int bit = 0; bit < 10; ++bit)
@@ -97,27 +97,16 @@ void ServoNode::command(NodeContext& ctx, Micros now) {
   }
 }
 
-// Event-driven: a new target is commanded now, not up to a period later when the timer comes
-// round; the timer restarts 1.5 periods ahead, so between targets it keeps commanding toward the
-// last one (holds, timeouts, the ramp, and the motion between 90 Hz samples) while the command
-// rate stays at most max(target rate, servo.rate_hz). A target the authority has not
-// judged yet (its sample is newer than the last verdict) waits for the verdict, which the
-// authority publishes on every sample: a revoking sample's target overtaking the revoke would
-// otherwise leave as a motion command (the follower would refuse it, but it must never leave).
-// A repeated packet (no newer acquire stamp) is no news and waits for the timer, as the verdict
-// that covers its stamp is the one before the repeat.
-void ServoNode::command_on_arrival(NodeContext& ctx, Micros now) {
-  if (!options_.servo.command_on_target || servo_->last_step_us() == now || !servo_->last_input_is_news()) return;
-  if (!servo_->verdict_covers(servo_->newest_input_acquire_us())) {
-    if (!awaiting_verdict_) ctx.counters().add("command.awaited_verdict");  // how often the authority came second
-    awaiting_verdict_ = true;  // the verdict's arrival commands it (or the timer does)
-    return;
-  }
+// Event-driven: a new target is commanded now (once the core says a step is due: the authority's
+// verdict on its sample is in), not up to a period later when the timer comes round; the timer
+// restarts at the floor, so between targets it keeps commanding toward the last one (holds,
+// timeouts, the ramp, and the motion between 90 Hz samples) while the command rate stays at most
+// max(target rate, servo.rate_hz).
+void ServoNode::command_if_due(NodeContext& ctx, Micros now) {
+  if (!servo_->step_due(now)) return;
   ctx.counters().add("command.on_target");
   command(ctx, now);
-  // 1.5 periods: targets at the servo's own rate that come a little late (jitter) must not each
-  // be preceded by a timer command on the previous target.
-  ctx.restart_timer(command_timer_, options_.servo.period_us() * 3 / 2);
+  ctx.restart_timer(command_timer_, options_.servo.floor_us());
 }
 
 void ServoNode::on_shutdown(NodeContext& ctx) {

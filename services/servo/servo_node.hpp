@@ -47,7 +47,7 @@ class ServoNode final : public Node {
 
  private:
   void command(NodeContext& ctx, Micros now);
-  void command_on_arrival(NodeContext& ctx, Micros now);
+  void command_if_due(NodeContext& ctx, Micros now);
 
   ServoNodeOptions options_;
   std::unique_ptr<RobotModel> model_;
@@ -55,7 +55,6 @@ class ServoNode final : public Node {
   std::unique_ptr<Servo> servo_;
   std::string instance_;
   NodeContext::TimerId command_timer_ = 0;
-  bool awaiting_verdict_ = false;  // a new target waits for the authority's verdict on its sample
   // "limit.bit<k>", made once: the counter key is not rebuilt on every command.
   std::array<std::string, 10> limit_keys_ = {"limit.bit0", "limit.bit1", "limit.bit2", "limit.bit3", "limit.bit4",
                                              "limit.bit5", "limit.bit6", "limit.bit7", "limit.bit8", "limit.bit9"};

@@ -341,6 +341,46 @@ TEST(Servo, JointLimitSweepStopsAtTheLimitAndReleasesAtOnce) {
   EXPECT_LT(l.q[6], upper - 0.05);
 }
 
+// Event-driven stepping: a new target makes a step due only once the authority's verdict is at
+// least as new as the target's sample, so a sample the authority revokes on cannot overtake the
+// revoke; a repeated packet is no news; never twice at one instant; the timer's step clears it.
+TEST(Servo, ATargetIsDueAtOnceOnlyAfterTheAuthoritysVerdictOnItsSampleAndARepeatIsNoNews) {
+  Loop l("arm7");
+  auto target_sampled_at = [&](Micros acquire) {
+    target_t t = l.last_target;
+    t.trace.utime_acquire = acquire;
+    t.trace.utime_mapped = l.now;
+    t.tcp_target = t.tcp_target_raw = to_pose(l.tcp());
+    t.gripper_opening = 1;
+    t.clutch_engaged = true;
+    l.servo.on_target(t, l.now);
+  };
+  l.now += 1000;
+  target_sampled_at(l.now);  // the last verdict was reached before this sample
+  EXPECT_FALSE(l.servo.step_due(l.now)) << "commanded before the authority judged its sample";
+  EXPECT_EQ(l.servo.awaited_verdicts(), 1);
+  l.servo.on_authority(stamped(l.auth, l.now), l.now);  // the verdict on it
+  EXPECT_TRUE(l.servo.step_due(l.now));
+  ASSERT_TRUE(l.servo.step(l.now).has_value());
+  EXPECT_FALSE(l.servo.step_due(l.now)) << "a step clears it";
+  l.now += 1000;
+  target_sampled_at(l.now - 1000);  // the same sample again: a repeated packet
+  EXPECT_FALSE(l.servo.step_due(l.now)) << "a repeat is no news";
+  target_sampled_at(l.now);
+  l.servo.on_authority(stamped(l.auth, l.now), l.now);
+  EXPECT_TRUE(l.servo.step_due(l.now));
+  l.servo.step(l.now);
+  target_sampled_at(l.now);  // news, covered, but a step was made at this instant already
+  EXPECT_FALSE(l.servo.step_due(l.now));
+  ServoConfig timer_only;
+  timer_only.command_on_target = false;
+  Loop t("arm7", false, timer_only);
+  t.now += 1000;
+  t.target(t.tcp());
+  t.servo.on_authority(stamped(t.auth, t.now), t.now);
+  EXPECT_FALSE(t.servo.step_due(t.now)) << "command_on_target = false leaves it to the timer";
+}
+
 TEST(Servo, ApproachIntoTheTableStopsAtTheHardDistanceAndRetreatIsFree) {
   Loop l("arm7", true);
   Eigen::Isometry3d down = l.tcp();
