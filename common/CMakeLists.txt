@@ -16,6 +16,8 @@ add_library(tether_common
   wire_names.cpp
   decode.cpp
   bus_filter.cpp
+  transport/lcm_bus.cpp
+  transport/udpm_bus.cpp
   hmac_sha256.cpp
   seal.cpp)
 target_include_directories(tether_common PUBLIC ${PROJECT_SOURCE_DIR})

@@ -97,18 +97,13 @@ std::string with_recv_buf_size(const std::string& lcm_url, int64_t bytes) {
   return lcm_url + (lcm_url.find('?') == std::string::npos ? "?" : "&") + "recv_buf_size=" + std::to_string(bytes);
 }
 
-int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector<std::string>>& channels, std::string* why,
-                     const std::set<ino_t>& others) {
-  const int port = port_of(lcm_url);
-  if (port < 0) {
-    if (why) *why = "no kernel channel filter (" + lcm_url + " is not udpm://)";
-    return 0;
-  }
+namespace {
+// The program for channels, or none (*refused says why) when it must read everything.
+bool filter_program(const std::optional<std::vector<std::string>>& channels, std::vector<sock_filter>& program,
+                    std::string& refused) {
   bool filter = channels.has_value();
   if (filter)
     for (const auto& c : *channels) filter = filter && !is_channel_pattern(c);
-  std::vector<sock_filter> program;
-  std::string refused;
   if (filter) {
     try {
       program = lcm_channel_filter(*channels);
@@ -117,19 +112,55 @@ int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector
       refused = std::string(" (") + e.what() + ")";
     }
   }
-  sock_fprog prog{static_cast<unsigned short>(program.size()), program.data()};
+  return filter;
+}
+
+bool set_filter(int fd, bool filter, const std::vector<sock_filter>& program) {
+  sock_fprog prog{static_cast<unsigned short>(program.size()), const_cast<sock_filter*>(program.data())};
+  const int unused = 0;  // SO_DETACH_FILTER takes no value, but the kernel wants an int's length
+  const int rc = filter ? setsockopt(fd, SOL_SOCKET, SO_ATTACH_FILTER, &prog, sizeof prog)
+                        : setsockopt(fd, SOL_SOCKET, SO_DETACH_FILTER, &unused, sizeof unused);
+  return rc == 0 || (!filter && errno == ENOENT);  // ENOENT: there was no filter to detach
+}
+
+std::string filter_line(bool filter, const std::optional<std::vector<std::string>>& channels, int port, int changed,
+                        const std::string& refused) {
+  return filter ? "kernel channel filter: " + std::to_string(channels->size()) + " channels on port " + std::to_string(port) +
+                      " (" + std::to_string(changed) + " socket" + (changed == 1 ? "" : "s") + ")"
+                : "no kernel channel filter (this process may read any channel)" + refused;
+}
+}  // namespace
+
+int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector<std::string>>& channels, std::string* why,
+                     const std::set<ino_t>& others) {
+  const int port = port_of(lcm_url);
+  if (port < 0) {
+    if (why) *why = "no kernel channel filter (" + lcm_url + " is not udpm://)";
+    return 0;
+  }
+  std::vector<sock_filter> program;
+  std::string refused;
+  const bool filter = filter_program(channels, program, refused);
   int changed = 0;
   for (const auto& [fd, ino] : sockets_on_port(port)) {
     if (others.count(ino)) continue;
-    const int unused = 0;  // SO_DETACH_FILTER takes no value, but the kernel wants an int's length
-    const int rc = filter ? setsockopt(fd, SOL_SOCKET, SO_ATTACH_FILTER, &prog, sizeof prog)
-                          : setsockopt(fd, SOL_SOCKET, SO_DETACH_FILTER, &unused, sizeof unused);
-    if (rc == 0 || (!filter && errno == ENOENT)) ++changed;  // ENOENT: there was no filter to detach
+    changed += set_filter(fd, filter, program);
   }
-  if (why)
-    *why = filter ? "kernel channel filter: " + std::to_string(channels->size()) + " channels on port " + std::to_string(port) +
-                        " (" + std::to_string(changed) + " socket" + (changed == 1 ? "" : "s") + ")"
-                  : "no kernel channel filter (this process may read any channel)" + refused;
+  if (why) *why = filter_line(filter, channels, port, changed, refused);
+  return changed;
+}
+
+int attach_channel_filter(int fd, const std::optional<std::vector<std::string>>& channels, std::string* why,
+                          const std::string& lcm_url) {
+  if (fd < 0) {
+    if (why) *why = "no kernel channel filter (no receive socket yet)";
+    return 0;
+  }
+  std::vector<sock_filter> program;
+  std::string refused;
+  const bool filter = filter_program(channels, program, refused);
+  const int changed = set_filter(fd, filter, program) ? 1 : 0;
+  if (why) *why = filter_line(filter, channels, port_of(lcm_url), changed, refused);
   return changed;
 }
 

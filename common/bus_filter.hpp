@@ -37,6 +37,10 @@ bool is_channel_pattern(const std::string& name);
 // left alone: a socket inherited from a parent is the parent's too, and so would be its filter.
 int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector<std::string>>& channels,
                      std::string* why = nullptr, const std::set<ino_t>& others = {});
+// The same on one socket the caller owns (common/transport/udpm_bus.hpp); lcm_url only names the
+// port in *why.
+int attach_channel_filter(int fd, const std::optional<std::vector<std::string>>& channels, std::string* why,
+                          const std::string& lcm_url);
 // The inode numbers of the process's UDP sockets on the URL's port now.
 std::set<ino_t> bus_sockets(const std::string& lcm_url);
 

@@ -8,9 +8,9 @@
 
 namespace tether {
 
-NodeContext::NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service, std::string instance, int32_t pid,
+NodeContext::NodeContext(Bus& bus, const Clock& clock, std::string service, std::string instance, int32_t pid,
                          NodeOptions options)
-    : lcm_(lcm),
+    : bus_(bus),
       clock_(clock),
       service_(std::move(service)),
       instance_(std::move(instance)),
@@ -19,7 +19,7 @@ NodeContext::NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service,
       seal_(options_.keys, instance_, options_.seal_epoch, options_.seal_max_age_us, options_.sealing) {}
 
 NodeContext::~NodeContext() {
-  for (auto* s : subscriptions_) lcm_.unsubscribe(s);
+  for (auto* s : subscriptions_) bus_.unsubscribe(s);
 }
 
 NodeContext::TimerId NodeContext::add_timer(std::string name, Micros period_us, std::function<void(Micros)> fn, Micros phase_us) {
@@ -72,7 +72,7 @@ void NodeContext::publish_raw(const std::string& channel, const void* data, size
 
 void NodeContext::publish_wire(const std::string& channel, const void* data, size_t size) {
   tx_key_.assign("tx.").append(channel);
-  if (lcm_.publish(channel, data, static_cast<unsigned>(size)) != 0) tx_key_.append(".failed");
+  if (bus_.publish(channel, data, static_cast<unsigned>(size)) != 0) tx_key_.append(".failed");
   counters_.add(tx_key_);
 }
 

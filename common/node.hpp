@@ -2,8 +2,9 @@
 // The node runtime (docs/design.md §3). A Node binds a pure core to the bus: in setup() it subscribes
 // (decode-and-validate included) and adds periodic timers; the runtime owns the LCM instance,
 // the clock and the schedule. The same node runs
-//   - in real time: one process, UDP multicast, SystemClock (run_realtime), or
-//   - in lockstep: many nodes in one process on memq://, ManualClock (Lockstep).
+//   - in real time: one process, UDP multicast (common/transport/udpm_bus.hpp), SystemClock
+//     (run_realtime), or
+//   - in lockstep: many nodes in one process on one in-process bus, ManualClock (Lockstep).
 // Nodes never read a clock themselves and never sleep.
 #include <lcm/lcm-cpp.hpp>
 
@@ -23,6 +24,7 @@
 #include "common/counters.hpp"
 #include "common/decode.hpp"
 #include "common/seal.hpp"
+#include "common/transport/bus.hpp"
 
 namespace tether {
 
@@ -90,8 +92,7 @@ struct NodeOptions {
 
 class NodeContext {
  public:
-  NodeContext(lcm::LCM& lcm, const Clock& clock, std::string service, std::string instance, int32_t pid,
-              NodeOptions options = {});
+  NodeContext(Bus& bus, const Clock& clock, std::string service, std::string instance, int32_t pid, NodeOptions options = {});
   NodeContext(const NodeContext&) = delete;
   NodeContext& operator=(const NodeContext&) = delete;
   ~NodeContext();
@@ -170,18 +171,19 @@ class NodeContext {
   std::vector<Timer>& timers() { return timers_; }
   void start(Micros start_us, Node& node);  // sets the first deadlines, adds the heartbeat
   void publish_heartbeat(Micros now_us, int8_t status, const std::string& text);
-  // The raw LCM handle (the logger, the fault relay, camera frames). Taking it means this
-  // process may read any channel, so the kernel's channel filter comes off (common/bus_filter.hpp).
-  lcm::LCM& lcm() {
-    if (!raw_lcm_) {
-      raw_lcm_ = true;
+  // The raw bus (the logger, the fault relay, camera frames): bytes as they are on the wire, no
+  // seal opened, nothing counted. Taking it means this process may read any channel, so the
+  // kernel's channel filter comes off (common/bus_filter.hpp).
+  Bus& bus() {
+    if (!raw_bus_) {
+      raw_bus_ = true;
       if (subscriptions_changed_) subscriptions_changed_();
     }
-    return lcm_;
+    return bus_;
   }
-  // The channels the typed subscriptions name, or nullopt once lcm() was taken.
+  // The channels the typed subscriptions name, or nullopt once bus() was taken.
   std::optional<std::vector<std::string>> subscribed_channels() const {
-    if (raw_lcm_) return std::nullopt;
+    if (raw_bus_) return std::nullopt;
     return subscribed_;
   }
   // Called after every change of subscribed_channels() (run_realtime re-applies the filter).
@@ -200,7 +202,7 @@ class NodeContext {
   void count_reject(const std::string& channel, const Reason& reason);
 
  private:
-  lcm::LCM& lcm_;
+  Bus& bus_;
   const Clock& clock_;
   std::string service_, instance_;
   int32_t pid_;
@@ -208,9 +210,9 @@ class NodeContext {
   Counters counters_;
   std::vector<Timer> timers_;
   std::vector<std::unique_ptr<RawHandler>> handlers_;
-  std::vector<lcm::Subscription*> subscriptions_;
+  std::vector<BusSubscription*> subscriptions_;
   std::vector<std::string> subscribed_;
-  bool raw_lcm_ = false;
+  bool raw_bus_ = false;
   std::function<void()> subscriptions_changed_;
   std::function<void(const std::string&, const Reason&)> reject_hook_;
   std::vector<uint8_t> tx_buffer_;
@@ -272,9 +274,10 @@ void NodeContext::subscribe(const std::string& channel, std::function<void(const
   h->ctx = this;
   h->fn = std::move(fn);
   h->max_bytes = max_payload_bytes(channel);
-  lcm::Subscription* s = lcm_.subscribe(channel, &RawHandler::handle, static_cast<RawHandler*>(h.get()));
-  if (!s) throw std::runtime_error("cannot subscribe to " + channel);
-  s->setQueueCapacity(queue_capacity_for(channel, queue_capacity));
+  RawHandler* raw = h.get();
+  BusSubscription* s = bus_.subscribe(
+      channel, [raw](const lcm::ReceiveBuffer* rbuf, const std::string& ch) { raw->handle(rbuf, ch); },
+      queue_capacity_for(channel, queue_capacity));
   subscriptions_.push_back(s);
   handlers_.push_back(std::move(h));
   subscribed_.push_back(channel);

@@ -1,6 +1,8 @@
 #include "common/runtime.hpp"
 
 #include "common/bus_filter.hpp"
+#include "common/transport/lcm_bus.hpp"
+#include "common/transport/udpm_bus.hpp"
 
 #include <fcntl.h>
 #include <poll.h>
@@ -19,6 +21,15 @@ namespace tether {
 std::string default_lcm_url() {
   const char* env = std::getenv("TETHER_LCM_URL");
   return env && *env ? env : kTetherDefaultLcmUrl;
+}
+
+std::unique_ptr<Bus> open_bus(const std::string& url) {
+  const char* transport = std::getenv("TETHER_TRANSPORT");
+  const std::string t = transport ? transport : "";
+  if (!t.empty() && t != "lcm" && t != "direct")
+    throw std::runtime_error("TETHER_TRANSPORT='" + t + "': expected 'direct' (the default) or 'lcm'");
+  if (url.rfind("udpm://", 0) == 0 && t != "lcm") return std::make_unique<UdpmBus>(url);
+  return std::make_unique<LcmBus>(url);
 }
 
 std::unique_ptr<lcm::LCM> open_lcm(const std::string& url) {
@@ -85,6 +96,7 @@ std::shared_ptr<Keyring> load_bus_keys(const std::string& key_file) {
 }
 
 constexpr int kNodeRecvBufBytes = 2 << 20;
+constexpr int kMessagesPerWake = 64;
 
 int run_realtime(Node& node, const RealtimeOptions& options) {
   install_stop_handlers();
@@ -93,23 +105,21 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
   node_options.sealing = true;  // a process always seals: the switch is for lockstep tests
   if (!node_options.keys) node_options.keys = load_bus_keys(options.key_file);
   node_options.seal_epoch = wall_epoch_us();
-  const std::set<ino_t> inherited = bus_sockets(options.lcm_url);  // not ours to filter
   // A receive buffer of kNodeRecvBufBytes unless the URL names one: the kernel's default 208 KB
   // is ~10 ms of a 20k msg/s flood on a channel this node reads, and a node that misses that
   // much of its own inputs degrades (capped by net.core.rmem_max; the logger asks for more).
   const std::string url = with_recv_buf_size(options.lcm_url, kNodeRecvBufBytes);
-  auto lcm = open_lcm(url);
+  auto bus = open_bus(url);
   const Micros start = clock.now_us();
-  NodeContext ctx(*lcm, clock, node.service_name(), process_instance_name(node.service_name(), start),
+  NodeContext ctx(*bus, clock, node.service_name(), process_instance_name(node.service_name(), start),
                   static_cast<int32_t>(getpid()), node_options);
   node.setup(ctx);
   ctx.start(start, node);
-  const int lcm_fd = lcm->getFileno();  // LCM's receive socket exists from here on
   // The kernel drops the channels this node does not read (common/bus_filter.hpp); again on
   // every change of its subscriptions.
-  auto filter = [&ctx, &inherited, url, said = std::string()]() mutable {
+  auto filter = [&ctx, &bus, said = std::string()]() mutable {
     std::string why;
-    apply_bus_filter(url, ctx.subscribed_channels(), &why, inherited);
+    bus->filter_channels(ctx.subscribed_channels(), &why);
     if (why != said) std::fprintf(stderr, "%s: %s\n", ctx.service().c_str(), why.c_str());
     said = why;
   };
@@ -119,6 +129,8 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
   // Every way out of the loop (a signal, a stop request, a handler or timer that threw) goes
   // through on_shutdown, so the servo always sends its HOLD.
   int stopped_by_signal = 0;
+  std::vector<int64_t> drops_seen(bus->drops().size(), 0);
+  int64_t drops_total = 0;
   while (!ctx.stop_requested() && !ctx.has_pending_error()) {
     if (const int sig = g_stop_signal.exchange(0)) {
       char drain[64];
@@ -153,7 +165,8 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
       }
       continue;
     }
-    pollfd fds[2] = {{lcm_fd, POLLIN, 0}, {g_stop_pipe[0], POLLIN, 0}};
+    // The bus's descriptor is read each time: a subscription made later opens its socket.
+    pollfd fds[2] = {{bus->fileno(), POLLIN, 0}, {g_stop_pipe[0], POLLIN, 0}};
     timespec timeout{};
     timespec* timeout_ptr = nullptr;
     if (next) {
@@ -167,7 +180,22 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
       ctx.hold_error(std::make_exception_ptr(std::runtime_error(std::string("ppoll: ") + std::strerror(errno))));
       break;
     }
-    if (n > 0 && (fds[0].revents & POLLIN)) lcm->handle();
+    // A burst is delivered in one go, but bounded, so a flood cannot starve the timers.
+    if (n > 0 && (fds[0].revents & POLLIN)) {
+      if (bus->handle_ready(kMessagesPerWake) < 0) {
+        ctx.hold_error(
+            std::make_exception_ptr(std::runtime_error("the bus failed to receive: " + std::string(std::strerror(errno)))));
+        break;
+      }
+      if (bus->drops_total() == drops_total) continue;
+      drops_total = bus->drops_total();
+      const auto drops = bus->drops();  // what the transport refused: bus.dropped.<reason>
+      for (size_t i = 0; i < drops.size(); ++i) {
+        if (drops[i].second == drops_seen[i]) continue;
+        ctx.counters().add(std::string("bus.dropped.") + drops[i].first, drops[i].second - drops_seen[i]);
+        drops_seen[i] = drops[i].second;
+      }
+    }
   }
 
   std::exception_ptr failed = ctx.take_pending_error();
@@ -188,7 +216,8 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
 // ---------------------------------------------------------------------------------------------
 // Lockstep
 
-Lockstep::Lockstep(LockstepOptions options) : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")) {
+Lockstep::Lockstep(LockstepOptions options)
+    : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")), bus_(std::make_unique<LcmBus>(*lcm_, "memq://")) {
   // Lockstep seals too, with a fixed key and epoch: determinism tests cover the sealed path.
   if (!options_.node.keys) options_.node.keys = Keyring::lockstep();
 }
@@ -203,7 +232,7 @@ NodeContext& Lockstep::add(Node& node) {
   for (const auto& e : entries_) same += e.node->service_name() == node.service_name();
   std::string instance = node.service_name() + "@lockstep";
   if (same) instance.append("+").append(std::to_string(same));
-  auto ctx = std::make_unique<NodeContext>(*lcm_, clock_, node.service_name(), instance, 0, options_.node);
+  auto ctx = std::make_unique<NodeContext>(*bus_, clock_, node.service_name(), instance, 0, options_.node);
   entries_.push_back(Entry{&node, std::move(ctx)});
   return *entries_.back().ctx;
 }
@@ -252,7 +281,7 @@ void Lockstep::resume(const Node& node) {
 void Lockstep::replace(const Node& old_node, Node& new_node) {
   Entry& e = entry(old_node);
   e.ctx.reset();  // unsubscribes the old node
-  e.ctx = std::make_unique<NodeContext>(*lcm_, clock_, new_node.service_name(),
+  e.ctx = std::make_unique<NodeContext>(*bus_, clock_, new_node.service_name(),
                                         new_node.service_name() + "@lockstep#" + std::to_string(++restarts_), 0, options_.node);
   e.node = &new_node;
   e.suspended = false;

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "common/node.hpp"
+#include "common/transport/bus.hpp"
 
 namespace tether {
 
@@ -18,6 +19,10 @@ std::string default_lcm_url();
 
 // Opens an LCM instance; throws std::runtime_error with a one-line reason when it cannot.
 std::unique_ptr<lcm::LCM> open_lcm(const std::string& url);
+// The bus a real-time process's node talks through: udpm:// received on the node's own thread
+// (common/transport/udpm_bus.hpp), unless TETHER_TRANSPORT=lcm asks for LCM's receive thread;
+// any other URL through lcm::LCM. Throws one line when it cannot.
+std::unique_ptr<Bus> open_bus(const std::string& url);
 
 struct RealtimeOptions {
   std::string lcm_url = default_lcm_url();
@@ -106,6 +111,7 @@ class Lockstep {
   void shutdown();
 
   lcm::LCM& lcm() { return *lcm_; }
+  Bus& bus() { return *bus_; }  // what the nodes talk through
   ManualClock& clock() { return clock_; }
   const std::shared_ptr<Keyring>& keys() const { return options_.node.keys; }  // what the nodes seal with
   Micros now_us() const { return clock_.now_us(); }
@@ -118,6 +124,7 @@ class Lockstep {
   LockstepOptions options_;
   ManualClock clock_;
   std::unique_ptr<lcm::LCM> lcm_;
+  std::unique_ptr<Bus> bus_;
   struct Entry {
     Node* node;
     std::unique_ptr<NodeContext> ctx;

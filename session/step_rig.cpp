@@ -55,12 +55,11 @@ class StateDelay final : public Node {
   std::string service_name() const override { return "state-delay"; }
   void setup(NodeContext& ctx) override {
     ctx_ = &ctx;
-    sub_ = ctx.lcm().subscribe(channel::kStateUpstream, &StateDelay::on_state, this);
-    sub_->setQueueCapacity(10000);
+    sub_ = ctx.bus().subscribe(channel::kStateUpstream, &StateDelay::on_state, this, 10000);
     ctx.add_timer("release", 250, [this, &ctx](Micros now) { release(ctx, now); });
   }
   void on_shutdown(NodeContext& ctx) override {
-    if (sub_) ctx.lcm().unsubscribe(sub_);
+    if (sub_) ctx.bus().unsubscribe(sub_);
     sub_ = nullptr;
   }
 
@@ -78,7 +77,7 @@ class StateDelay final : public Node {
   }
   Micros delay_us_;
   NodeContext* ctx_ = nullptr;
-  lcm::Subscription* sub_ = nullptr;
+  tether::BusSubscription* sub_ = nullptr;
   std::deque<std::pair<Micros, std::vector<uint8_t>>> held_;
 };
 

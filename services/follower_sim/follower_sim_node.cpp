@@ -93,7 +93,7 @@ void FollowerSimNode::setup(NodeContext& ctx) {
   if (!camera_channels_.empty()) {
     if (options_.render_in_thread) {
       snapshot_ = mj_makeData(core_->model());
-      worker_ = std::thread(&FollowerSimNode::render_worker, this, &ctx.lcm());
+      worker_ = std::thread(&FollowerSimNode::render_worker, this, &ctx.bus());
     } else {
       renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height);
     }
@@ -139,7 +139,7 @@ void FollowerSimNode::on_episode(const episode_event_t& e, Micros now) {
 void FollowerSimNode::publish_cameras(NodeContext& ctx, Micros now) {
   core_->advance_to(now);
   if (!options_.render_in_thread) {
-    render_and_publish(ctx.lcm(), core_->data(), now);
+    render_and_publish(ctx.bus(), core_->data(), now);
     return;
   }
   {
@@ -155,7 +155,7 @@ void FollowerSimNode::publish_cameras(NodeContext& ctx, Micros now) {
   wake_.notify_one();
 }
 
-void FollowerSimNode::render_worker(lcm::LCM* lcm) {
+void FollowerSimNode::render_worker(Bus* bus) {
   try {  // the GL context belongs to this thread
     renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height);
   } catch (const std::exception& e) {
@@ -172,7 +172,7 @@ void FollowerSimNode::render_worker(lcm::LCM* lcm) {
     snapshot_ready_ = false;
     const Micros t = snapshot_time_;
     lock.unlock();
-    render_and_publish(*lcm, snapshot_, t);  // snapshot_ is not touched by the main thread while busy
+    render_and_publish(*bus, snapshot_, t);  // snapshot_ is not touched by the main thread while busy
     lock.lock();
     worker_busy_ = false;
   }
@@ -180,7 +180,7 @@ void FollowerSimNode::render_worker(lcm::LCM* lcm) {
 }
 
 // LCM's publish is thread-safe; NodeContext's publish is not, so this encodes on its own.
-void FollowerSimNode::render_and_publish(lcm::LCM& lcm, mjData* data, Micros now) {
+void FollowerSimNode::render_and_publish(Bus& bus, mjData* data, Micros now) {
   RenderedImage img;
   std::vector<uint8_t> wire;
   for (size_t i = 0; i < camera_channels_.size(); ++i) {
@@ -196,7 +196,7 @@ void FollowerSimNode::render_and_publish(lcm::LCM& lcm, mjData* data, Micros now
     msg.data = encode_image(img, "jpeg", options_.jpeg_quality);
     msg.size = static_cast<int32_t>(msg.data.size());
     encode_into(msg, wire);
-    lcm.publish(camera_channels_[i], wire.data(), static_cast<unsigned>(wire.size()));
+    bus.publish(camera_channels_[i], wire.data(), static_cast<unsigned>(wire.size()));
     ++frames_published_;
   }
 }

@@ -58,8 +58,8 @@ class FollowerSimNode final : public Node {
   void publish_state(NodeContext& ctx, Micros now);
   void on_episode(const episode_event_t& e, Micros now);
   void publish_cameras(NodeContext& ctx, Micros now);
-  void render_and_publish(lcm::LCM& lcm, mjData* snapshot, Micros now);
-  void render_worker(lcm::LCM* lcm);
+  void render_and_publish(Bus& bus, mjData* snapshot, Micros now);
+  void render_worker(Bus* bus);
   void stop_worker();
 
   FollowerSimOptions options_;

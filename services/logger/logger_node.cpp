@@ -67,8 +67,9 @@ LoggerNode::~LoggerNode() {
 
 void LoggerNode::setup(NodeContext& ctx) {
   ctx_ = &ctx;
-  sub_ = ctx.lcm().subscribe(options_.include, &LoggerNode::on_event, this);
-  sub_->setQueueCapacity(static_cast<int>(std::min<int64_t>(options_.queue_events, 1'000'000)));
+  sub_ = ctx.bus().subscribe(
+      options_.include, [this](const lcm::ReceiveBuffer* rb, const std::string& channel) { on_event(rb, channel); },
+      static_cast<int>(std::min<int64_t>(options_.queue_events, 1'000'000)));
   last_flush_ = std::chrono::steady_clock::now();
   thread_ = std::thread(&LoggerNode::writer, this);
   ctx.add_timer("report", 200'000, [this, &ctx](Micros now) {

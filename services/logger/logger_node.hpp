@@ -65,7 +65,7 @@ class LoggerNode final : public Node {
   struct ExcludeFilter;  // the compiled exclude regex (<regex> stays in the .cpp)
   std::unique_ptr<ExcludeFilter> exclude_;
   std::string session_dir_;
-  lcm::Subscription* sub_ = nullptr;
+  tether::BusSubscription* sub_ = nullptr;
   NodeContext* ctx_ = nullptr;  // the seal is checked on the runtime's thread, before queueing
 
   // Shared between the bus thread and the writer.

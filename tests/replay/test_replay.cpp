@@ -61,8 +61,10 @@ Recorded read_log(const std::string& path, const std::set<std::string>& channels
   return r;
 }
 
-struct Bus {
-  explicit Bus(const std::string& url) : lcm(open_lcm(url)) { lcm->subscribe(".*", &Bus::on, this)->setQueueCapacity(1000000); }
+struct TestBus {
+  explicit TestBus(const std::string& url) : lcm(open_lcm(url)) {
+    lcm->subscribe(".*", &TestBus::on, this)->setQueueCapacity(1000000);
+  }
   void on(const lcm::ReceiveBuffer* rb, const std::string& channel) {
     const auto* d = static_cast<const uint8_t*>(rb->data);
     events.emplace_back(channel, std::vector<uint8_t>(d, d + rb->data_size));
@@ -109,7 +111,7 @@ struct LogClock {
 // Runs lcm-logplayer to completion while the bus is pumped, starting it when the services'
 // clocks read the log's first stamp (10 ms early: the player takes a few ms to start, and a
 // stamp slightly ahead of now is no fault, one behind by the soft budget would be).
-void play(Bus& bus, const std::string& url, const std::string& regex, const LogClock& clock) {
+void play(TestBus& bus, const std::string& url, const std::string& regex, const LogClock& clock) {
   SystemClock now;
   bus.pump_until([&] { return now.now_us() >= clock.play_at_us - 10'000; }, 30);
   ASSERT_GE(now.now_us(), clock.play_at_us - 10'000) << "the services were not up before the log's start";
@@ -139,7 +141,7 @@ struct Service {
 TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
   use_fixture_key();
   const std::string url = tether::testing::unique_test_lcm_url();
-  Bus bus(url);
+  TestBus bus(url);
   const LogClock clock = LogClock::plan(5.0);
   Service authority{tether::testing::spawn(clock.wrap({TETHER_AUTHORITY_BIN, "--lcm-url", url, "--config", kConfig}))};
   Service mapper{tether::testing::spawn(clock.wrap({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig}))};
@@ -197,7 +199,7 @@ TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
 TEST(Replay, LiveMapperAndServoReproduceTheRecordedOutputsFieldByField) {
   use_fixture_key();
   const std::string url = tether::testing::unique_test_lcm_url();
-  Bus bus(url);
+  TestBus bus(url);
   const LogClock clock = LogClock::plan(5.0);
   Service mapper{tether::testing::spawn(clock.wrap({TETHER_MAPPER_BIN, "--lcm-url", url, "--config", kConfig}))};
   Service servo{tether::testing::spawn(clock.wrap({TETHER_SERVO_BIN, "--lcm-url", url, "--config", kConfig}))};

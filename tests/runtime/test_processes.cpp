@@ -4,7 +4,10 @@
 #include <signal.h>
 #include <sys/wait.h>
 
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 
 #include <chrono>
 #include <cstdio>
@@ -14,6 +17,7 @@
 #include "common/channels.hpp"
 #include "common/process_spawn.hpp"
 #include "common/runtime.hpp"
+#include "common/transport/udpm_bus.hpp"
 #include "tests/runtime/recorder.hpp"
 #include "tests/support/pingpong.hpp"
 #include "tests/support/process.hpp"
@@ -43,7 +47,8 @@ bool has_heartbeat_from(const BusRecorder& rec, const std::string& service) {
 
 }  // namespace
 
-TEST(Processes, PingPongOverUdpExchangesTheLockstepSequence) {
+// The exchange between two processes on the transport TETHER_TRANSPORT names (unset: direct).
+static void ping_pong_matches_lockstep() {
   constexpr int64_t kPings = 100;
   constexpr uint64_t kSeed = 42;
 
@@ -90,6 +95,54 @@ TEST(Processes, PingPongOverUdpExchangesTheLockstepSequence) {
   pump_until(
       *lcm, [&] { return stopping() >= 2; }, 2000);
   EXPECT_EQ(stopping(), 2);
+}
+
+TEST(Processes, PingPongOverUdpExchangesTheLockstepSequence) {
+  ping_pong_matches_lockstep();
+}
+
+// The same through LCM's own receive thread (TETHER_TRANSPORT=lcm): the fallback transport works
+// between processes, and the two transports are the same wire (the recorder here is lcm::LCM).
+TEST(Processes, PingPongOverLcmsReceiveThreadExchangesTheSameSequence) {
+  setenv("TETHER_TRANSPORT", "lcm", 1);
+  ping_pong_matches_lockstep();
+  unsetenv("TETHER_TRANSPORT");
+}
+
+// Datagrams the transport refuses (here LC03 fragments with impossible headers, which the
+// kernel filter lets through) are counted in the node's heartbeat as bus.dropped.bad_header,
+// and the node keeps running.
+TEST(Processes, MalformedPacketsAreCountedInTheHeartbeatAndTheNodeRunsOn) {
+  const std::string url = unique_test_lcm_url();
+  auto lcm = open_lcm(url);
+  BusRecorder rec(*lcm);
+  const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count", "0"});
+  ASSERT_TRUE(pump_until(
+      *lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000));
+  const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+  const unsigned char ttl = 0;
+  setsockopt(fd, IPPROTO_IP, IP_MULTICAST_TTL, &ttl, sizeof ttl);
+  const UdpmAddress a = parse_udpm_url(url);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_addr = a.group;
+  to.sin_port = htons(a.port);
+  // "LC03", seqno, msg_size 10, offset 0, fragment 5 of 2: impossible.
+  const uint8_t bad[] = {0x4c, 0x43, 0x30, 0x33, 0, 0, 0, 1, 0, 0, 0, 10, 0, 0, 0, 0, 0, 5, 0, 2, 'X', 0, 1};
+  for (int i = 0; i < 5; ++i) sendto(fd, bad, sizeof bad, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+  close(fd);
+  auto dropped = [&] {
+    int64_t n = 0;
+    for (const auto& h : rec.decoded<heartbeat_t>(channel::kHeartbeat))
+      for (size_t i = 0; i < h.counter_names.size(); ++i)
+        if (h.service == "pong" && h.counter_names[i] == "bus.dropped.bad_header") n = h.counter_values[i];
+    return n;
+  };
+  EXPECT_TRUE(pump_until(
+      *lcm, [&] { return dropped() == 5; }, 3000))
+      << "bus.dropped.bad_header = " << dropped();
+  kill(pong, SIGTERM);
+  EXPECT_EQ(wait_exit(pong, 3000), 0);
 }
 
 TEST(Processes, SigtermStopsANodeCleanlyWithAStoppingHeartbeat) {

@@ -32,7 +32,7 @@ nlohmann::json manifest_of(const std::string& log_path) {
   return nlohmann::json::parse(in);
 }
 
-struct Bus {
+struct TestBus {
   Lockstep ls;
   tether::testing::SealedPublisher sealed{ls};
   template <class Msg>
@@ -74,7 +74,7 @@ TEST(Logger, OneFilePerEpisodeWithSessionFilesBetweenAndManifestsThatMatch) {
   o.out_dir = fresh_dir("episodes");
   o.session_id = "s1";
   o.exclude = "TETHER_CAMERA_.*";
-  Bus b;
+  TestBus b;
   LoggerNode logger(o);
   b.ls.add(logger);
   b.ls.run_for(0);
@@ -136,7 +136,7 @@ TEST(Logger, ARestartNeverOverwritesAndKeepsOldFilesByteIdentical) {
   o.session_id = "same";
   int64_t seq = 0;
   auto run = [&](int n) {
-    Bus b;
+    TestBus b;
     LoggerNode logger(o);
     b.ls.add(logger);
     b.ls.run_for(0);

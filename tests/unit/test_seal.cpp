@@ -16,6 +16,7 @@
 #include "common/hmac_sha256.hpp"
 #include "common/runtime.hpp"
 #include "common/seal.hpp"
+#include "common/transport/lcm_bus.hpp"
 
 using namespace tether;
 namespace fs = std::filesystem;
@@ -389,10 +390,10 @@ TEST(SealedRuntime, NodesTalkSealedAndAPlainForgeryIsCountedNotDelivered) {
 }
 
 TEST(SealedRuntime, ANodeWithoutAKeyCannotSubscribeOrPublishASealedChannel) {
-  lcm::LCM lcm("memq://");
+  LcmBus bus("memq://");
   ManualClock clock(1000);
   NodeOptions no_key;
-  NodeContext ctx(lcm, clock, "x", "x@1", 0, no_key);
+  NodeContext ctx(bus, clock, "x", "x@1", 0, no_key);
   EXPECT_THROW(ctx.subscribe<joint_command_t>(channel::kCommand, [](const joint_command_t&, const ReceiveInfo&) {}),
                std::runtime_error);
   EXPECT_THROW(ctx.publish(channel::kCommand, joint_command_t{}), std::runtime_error);

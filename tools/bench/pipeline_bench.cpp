@@ -2,11 +2,14 @@
 // (plus authority) as separate processes over UDP multicast at each rate (device, servo and
 // follower state all at that rate), for --seconds each: per-stage and end-to-end p50/p95/p99/max
 // from the trace stamps. In the same run, on the same bus, a bare LCM hop between two trivial
-// processes at the same rate: the ratio end-to-end / (3 hops x bare hop) at p50 says what the
+// processes at the same rate, on the transport the services use (common/transport: direct udpm
+// unless TETHER_TRANSPORT=lcm): the ratio end-to-end / (3 hops x bare hop) at p50 says what the
 // stack adds beyond the transport. Beside it, the same hop sealed (common/seal.hpp: seal before
-// send, MAC, freshness and replay window before the stamp is read), alternating with the bare
-// one every period, so the difference is what sealing adds to one hop under the same load.
+// send, MAC, freshness and replay window before the stamp is read), and the same hop through
+// lcm::LCM at both ends (LCM's receive thread), in rotating order every period, so the
+// differences are what sealing adds and what LCM's own receive path costs, under the same load.
 #include <fcntl.h>
+#include <poll.h>
 
 #include <filesystem>
 #include <iostream>
@@ -24,6 +27,7 @@ namespace {
 
 constexpr const char* kHopChannel = "BENCH_HOP";
 constexpr const char* kSealedHopChannel = "BENCH_HOP_SEALED";
+constexpr const char* kLcmHopChannel = "BENCH_HOP_LCM";
 volatile sig_atomic_t g_stop = 0;
 
 // The bus key the services use ($TETHER_BUS_KEY or the default file), or null: no sealed hop.
@@ -36,9 +40,10 @@ std::shared_ptr<tether::Keyring> bench_keys() {
   }
 }
 
-// --role hop: publish a stamped sample at the rate (the bare hop's sender), and the same sample
-// sealed on a second channel, the two in alternating order.
+// --role hop: publish a stamped sample at the rate (the bare hop's sender), the same sample sealed
+// on a second channel, and through lcm::LCM on a third, in rotating order.
 int run_hop_sender(const std::string& url, double rate_hz, double seconds) {
+  auto bus = tether::open_bus(url);
   auto lcm = tether::open_lcm(url);
   tether::SystemClock clock;
   auto keys = bench_keys();
@@ -59,21 +64,30 @@ int run_hop_sender(const std::string& url, double rate_hz, double seconds) {
     auto bare = [&] {
       s.trace.utime_acquire = s.trace.utime_device = clock.now_us();
       tether::encode_into(s, buf);
-      lcm->publish(kHopChannel, buf.data(), static_cast<unsigned>(buf.size()));
+      bus->publish(kHopChannel, buf.data(), static_cast<unsigned>(buf.size()));
+    };
+    auto through_lcm = [&] {
+      s.trace.utime_acquire = s.trace.utime_device = clock.now_us();
+      tether::encode_into(s, buf);
+      lcm->publish(kLcmHopChannel, buf.data(), static_cast<unsigned>(buf.size()));
     };
     auto seal = [&] {
       if (!sealer) return;
       s.trace.utime_acquire = s.trace.utime_device = clock.now_us();
       tether::encode_into(s, buf);
       sealer->seal(kSealedHopChannel, buf.data(), buf.size(), clock.now_us(), sealed);
-      lcm->publish(kSealedHopChannel, sealed.data(), static_cast<unsigned>(sealed.size()));
+      bus->publish(kSealedHopChannel, sealed.data(), static_cast<unsigned>(sealed.size()));
     };
-    if (s.seq % 2) {
-      bare();
-      seal();
-    } else {
-      seal();
-      bare();
+    switch (s.seq % 3) {
+      case 0:
+        bare(), seal(), through_lcm();
+        break;
+      case 1:
+        seal(), through_lcm(), bare();
+        break;
+      default:
+        through_lcm(), bare(), seal();
+        break;
     }
     next += period;
     const tether::Micros wait = next - clock.now_us();
@@ -85,7 +99,7 @@ int run_hop_sender(const std::string& url, double rate_hz, double seconds) {
 struct Collector {
   tether::SystemClock clock;
   bool measuring = false;
-  tether::StreamingStats acquire_mapped, mapped_command, command_state, acquire_state, hop, sealed_hop;
+  tether::StreamingStats acquire_mapped, mapped_command, command_state, acquire_state, hop, sealed_hop, lcm_hop;
   std::unique_ptr<tether::Verifier> verifier;  // opens the sealed hop (null without a key)
   int64_t sealed_hop_refused = 0;
   tether::StreamingStats acquire_state_moving;
@@ -98,9 +112,9 @@ struct Collector {
   int8_t authority = -1;
   bool task_success = false;
   std::string episode;
-  int64_t targets = 0, commands = 0, states = 0, hops = 0, sealed_hops = 0;
+  int64_t targets = 0, commands = 0, states = 0, hops = 0, sealed_hops = 0, lcm_hops = 0;
   // Raw samples [ms] for the histogram (capped: the stats above see everything).
-  std::vector<double> e2e_ms, mapped_command_ms, command_state_ms, hop_ms, sealed_hop_ms;
+  std::vector<double> e2e_ms, mapped_command_ms, command_state_ms, hop_ms, sealed_hop_ms, lcm_hop_ms;
   static void keep(std::vector<double>& v, double us) {
     if (v.size() < 500000) v.push_back(us / 1e3);
   }
@@ -159,6 +173,14 @@ struct Collector {
     hop.add(us);
     keep(hop_ms, us);
   }
+  void on_lcm_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
+    tether::device_sample_t s;
+    if (tether::decode_only(rb->data, rb->data_size, s) || !measuring) return;
+    ++lcm_hops;
+    const double us = static_cast<double>(clock.now_us() - s.trace.utime_acquire);
+    lcm_hop.add(us);
+    keep(lcm_hop_ms, us);
+  }
   void on_sealed_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
     if (!verifier) return;
     tether::SealedView v;
@@ -212,22 +234,20 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   start({self, "--role", "hop", "--lcm-url", url, "--rate", std::to_string(rate), "--seconds", std::to_string(seconds + 5)},
         "hop");
 
+  // Everything through the services' transport, except the LCM hop (lcm::LCM at both ends).
+  auto bus = open_bus(url);
   auto lcm = open_lcm(url);
   Collector c;
   if (auto keys = bench_keys()) c.verifier = std::make_unique<Verifier>(keys);
-  for (const char* ch : {channel::kTarget, channel::kCommand, channel::kState, kHopChannel, kSealedHopChannel,
-                         channel::kAuthority, channel::kTask, channel::kHeartbeat}) {
-    lcm::Subscription* s = nullptr;
-    if (std::string(ch) == channel::kTarget) s = lcm->subscribe(ch, &Collector::on_target, &c);
-    if (std::string(ch) == channel::kCommand) s = lcm->subscribe(ch, &Collector::on_command, &c);
-    if (std::string(ch) == channel::kState) s = lcm->subscribe(ch, &Collector::on_state, &c);
-    if (std::string(ch) == kHopChannel) s = lcm->subscribe(ch, &Collector::on_hop, &c);
-    if (std::string(ch) == kSealedHopChannel) s = lcm->subscribe(ch, &Collector::on_sealed_hop, &c);
-    if (std::string(ch) == channel::kAuthority) s = lcm->subscribe(ch, &Collector::on_authority, &c);
-    if (std::string(ch) == channel::kTask) s = lcm->subscribe(ch, &Collector::on_task, &c);
-    if (std::string(ch) == channel::kHeartbeat) s = lcm->subscribe(ch, &Collector::on_heartbeat, &c);
-    s->setQueueCapacity(100000);
-  }
+  bus->subscribe(channel::kTarget, &Collector::on_target, &c, 100000);
+  bus->subscribe(channel::kCommand, &Collector::on_command, &c, 100000);
+  bus->subscribe(channel::kState, &Collector::on_state, &c, 100000);
+  bus->subscribe(kHopChannel, &Collector::on_hop, &c, 100000);
+  bus->subscribe(kSealedHopChannel, &Collector::on_sealed_hop, &c, 100000);
+  bus->subscribe(channel::kAuthority, &Collector::on_authority, &c, 100000);
+  bus->subscribe(channel::kTask, &Collector::on_task, &c, 100000);
+  bus->subscribe(channel::kHeartbeat, &Collector::on_heartbeat, &c, 100000);
+  lcm->subscribe(kLcmHopChannel, &Collector::on_lcm_hop, &c)->setQueueCapacity(100000);
   SystemClock clock;
   int64_t ep = 0, eseq = 0;
   std::vector<uint8_t> buf;
@@ -241,7 +261,7 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
       e.session_id = "bench";
       e.seed = ep + 1;
       encode_into(e, buf);
-      lcm->publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
+      bus->publish(channel::kEpisode, buf.data(), static_cast<unsigned>(buf.size()));
     }
     c.episode = "bench" + std::to_string(ep++);
     c.task_success = false;
@@ -250,7 +270,11 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   Micros episode_at = t0 + kMicrosPerSecond, end = t0 + from_seconds(2 + seconds), last_progress = t0;
   bool started = false;
   while (clock.now_us() < end) {
-    lcm->handleTimeout(20);
+    pollfd fds[2] = {{bus->fileno(), POLLIN, 0}, {lcm->getFileno(), POLLIN, 0}};
+    if (poll(fds, 2, 20) > 0) {
+      if (fds[0].revents & POLLIN) bus->handle_ready(256);
+      if (fds[1].revents & POLLIN) lcm->handle();
+    }
     const Micros now = clock.now_us();
     if (now >= episode_at || (started && c.task_success)) {
       new_episode();
@@ -277,8 +301,9 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
                         {{"acquire->state (end to end)", {}, c.e2e_ms},
                          {"mapped->command", {}, c.mapped_command_ms},
                          {"command->state", {}, c.command_state_ms},
-                         {"bare LCM hop", {}, c.hop_ms},
-                         {"sealed LCM hop", {}, c.sealed_hop_ms}},
+                         {"bare hop", {}, c.hop_ms},
+                         {"sealed hop", {}, c.sealed_hop_ms},
+                         {"lcm::LCM hop", {}, c.lcm_hop_ms}},
                         80, std::max(1.0, 1.5 * c.acquire_state.quantile(0.99) / 1e3));
     std::cerr << "wrote " << path << "\n";
   }
@@ -290,8 +315,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
   table += bench::stats_row("acquire->mapped", c.acquire_mapped) + bench::stats_row("mapped->command", c.mapped_command) +
            bench::stats_row("command->state", c.command_state) + bench::stats_row("acquire->state (e2e)", c.acquire_state) +
            bench::stats_row("  e2e while moving", c.acquire_state_moving) +
-           bench::stats_row("e2e, each sample once", c.first_effect) + bench::stats_row("bare LCM hop", c.hop) +
-           bench::stats_row("sealed LCM hop", c.sealed_hop);
+           bench::stats_row("e2e, each sample once", c.first_effect) + bench::stats_row("bare hop", c.hop) +
+           bench::stats_row("sealed hop", c.sealed_hop) + bench::stats_row("lcm::LCM hop (reference)", c.lcm_hop);
   char r[200];
   std::snprintf(r, sizeof r,
                 "ratio e2e p50 / (3 x bare hop p50) = %.2f   (target <= 1.5); e2e p99 %.3f ms (target <= 1 ms at 1 kHz)\n", ratio,
@@ -311,7 +336,9 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
             {"acquire_state_moving", bench::stats_json(c.acquire_state_moving)},
             {"acquire_first_state", bench::stats_json(c.first_effect)},
             {"bare_hop", bench::stats_json(c.hop)},
-            {"sealed_hop", bench::stats_json(c.sealed_hop)}}},
+            {"sealed_hop", bench::stats_json(c.sealed_hop)},
+            {"lcm_hop", bench::stats_json(c.lcm_hop)}}},
+          {"transport", std::getenv("TETHER_TRANSPORT") ? std::getenv("TETHER_TRANSPORT") : "direct"},
           {"ratio_e2e_p50_to_3_hops", ratio},
           {"messages",
            {{"targets", c.targets},
@@ -319,6 +346,7 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
             {"states", c.states},
             {"hops", c.hops},
             {"sealed_hops", c.sealed_hops},
+            {"lcm_hops", c.lcm_hops},
             {"sealed_hops_refused", c.sealed_hop_refused},
             {"servo_commanded_on_target", c.servo_on_target},
             {"servo_awaited_verdict", c.servo_awaited_verdict}}}};
@@ -327,7 +355,8 @@ nlohmann::json run_rate(double rate, double seconds, int port, const std::string
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app("Live pipeline latency per stage and end to end, beside a bare LCM hop in the same run.", "tether-bench-pipeline");
+  CLI::App app("Live pipeline latency per stage and end to end, beside a bare hop on the same transport in the same run.",
+               "tether-bench-pipeline");
   std::vector<double> rates = {500, 1000};
   double seconds = 30;
   std::string robot = "arm7", json, role, url, png_dir;

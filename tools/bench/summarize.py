@@ -58,9 +58,19 @@ for k, first in enumerate(results["pipeline"]["runs"]):
     st = first["stages"]
     rows.append((f"pipeline {rate} Hz: stages p50 (acquire->mapped, mapped->command, command->state), first run",
                  f'{st["acquire_mapped"]["p50_ms"]:.3f}, {st["mapped_command"]["p50_ms"]:.3f}, {st["command_state"]["p50_ms"]:.3f} ms', "-", None))
-    rows.append((f"pipeline {rate} Hz: bare LCM hop p50 / p99", "; ".join(f'{r["stages"]["bare_hop"]["p50_ms"]:.3f} / {r["stages"]["bare_hop"]["p99_ms"]:.3f}' for r in runs) + " ms", "-", None))
-    rows.append((f"pipeline {rate} Hz: e2e p50 / (3 x bare hop p50), each run", ", ".join(f"{x:.2f}" for x in ratios), "<= 1.5 in every run",
-                 all(x <= 1.5 for x in ratios)))
+    if all("lcm_hop" in r["stages"] for r in runs):
+        # Since the direct transport (common/transport/udpm_bus.hpp) the bare hop is Tether's own;
+        # the issue's comparator, a raw LCM hop (lcm::LCM at both ends), is measured beside it.
+        rows.append((f"pipeline {rate} Hz: raw LCM hop (lcm::LCM both ends) p50 / p99", "; ".join(f'{r["stages"]["lcm_hop"]["p50_ms"]:.3f} / {r["stages"]["lcm_hop"]["p99_ms"]:.3f}' for r in runs) + " ms", "-", None))
+        lcm_ratios = [r["stages"]["acquire_state"]["p50_ms"] / (3 * r["stages"]["lcm_hop"]["p50_ms"]) for r in runs]
+        rows.append((f"pipeline {rate} Hz: e2e p50 / (3 x raw LCM hop p50), each run", ", ".join(f"{x:.2f}" for x in lcm_ratios), "<= 1.5 in every run",
+                     all(x <= 1.5 for x in lcm_ratios)))
+        rows.append((f"pipeline {rate} Hz: bare hop on the services' transport (direct udpm) p50 / p99", "; ".join(f'{r["stages"]["bare_hop"]["p50_ms"]:.3f} / {r["stages"]["bare_hop"]["p99_ms"]:.3f}' for r in runs) + " ms", "-", None))
+        rows.append((f"pipeline {rate} Hz: e2e p50 / (3 x bare hop p50 on the same transport), each run (stricter)", ", ".join(f"{x:.2f}" for x in ratios), "-", None))
+    else:
+        rows.append((f"pipeline {rate} Hz: bare LCM hop p50 / p99", "; ".join(f'{r["stages"]["bare_hop"]["p50_ms"]:.3f} / {r["stages"]["bare_hop"]["p99_ms"]:.3f}' for r in runs) + " ms", "-", None))
+        rows.append((f"pipeline {rate} Hz: e2e p50 / (3 x bare hop p50), each run", ", ".join(f"{x:.2f}" for x in ratios), "<= 1.5 in every run",
+                     all(x <= 1.5 for x in ratios)))
 servo = {}
 for b in results["servo"]["benchmarks"]:
     if b.get("aggregate_name") == "median":
@@ -98,6 +108,9 @@ cpu = results["cpu"]
 per = ", ".join(f'{k} {v["cpu_percent_mean"]:.1f}' for k, v in sorted(cpu["services"].items()))
 rows.append(("CPU whole stack, cameras off (% of one core)", f'{cpu["stack_cpu_percent"]:.1f} %', "<= 35 %", cpu["stack_cpu_percent"] <= 35))
 rows.append(("CPU per service (%)", per, "-", None))
+if "lcm_reference" in cpu:
+    ref = cpu["lcm_reference"]
+    rows.append(("CPU whole stack, the same session on LCM's receive thread (TETHER_TRANSPORT=lcm), same run", f'{ref["stack_cpu_percent"]:.1f} %', "-", None))
 # The same supervised session's recorded episodes (default rates: 90 Hz device, 500 Hz servo floor).
 lat = cpu.get("latency", {}).get("stages", {})
 

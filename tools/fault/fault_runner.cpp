@@ -101,11 +101,9 @@ void FaultRunner::setup(NodeContext& ctx) {
   // on what it gets, bad messages included (a NaN pose must reach the authority as the device
   // sent it, not be filtered here); only the seal is checked, and the relay reseals as itself.
   ctx_ = &ctx;
-  relay_sub_ = ctx.lcm().subscribe(channel::kDeviceUpstream, &FaultRunner::on_upstream, this);
-  relay_sub_->setQueueCapacity(kDefaultQueueCapacity);
+  relay_sub_ = ctx.bus().subscribe(channel::kDeviceUpstream, &FaultRunner::on_upstream, this, kDefaultQueueCapacity);
   if (std::any_of(sc_.steps.begin(), sc_.steps.end(), [](const FaultStep& st) { return st.action == "replay_bus"; })) {
-    record_sub_ = ctx.lcm().subscribe("TETHER_.*", &FaultRunner::on_record, this);
-    record_sub_->setQueueCapacity(kDefaultQueueCapacity);
+    record_sub_ = ctx.bus().subscribe("TETHER_.*", &FaultRunner::on_record, this, kDefaultQueueCapacity);
   }
   ctx.add_timer("fault", kTick_us, [this, &ctx](Micros now) { tick(ctx, now); });
 }
@@ -393,7 +391,7 @@ void FaultRunner::inject(NodeContext& ctx, size_t i, Micros now) {
     } else if (st.action == "replay_bus") {
       // Replay what was recorded in the first duration_s of the run (or all of it), from now on.
       if (record_sub_) {
-        ctx.lcm().unsubscribe(record_sub_);
+        ctx.bus().unsubscribe(record_sub_);
         record_sub_ = nullptr;
       }
       const Micros from = recording_.empty() ? now : recording_.front().t;
@@ -486,11 +484,11 @@ void FaultRunner::on_record(const lcm::ReceiveBuffer* rb, const std::string& cha
 
 void FaultRunner::on_shutdown(NodeContext& ctx) {
   if (record_sub_) {
-    ctx.lcm().unsubscribe(record_sub_);
+    ctx.bus().unsubscribe(record_sub_);
     record_sub_ = nullptr;
   }
   if (relay_sub_) {
-    ctx.lcm().unsubscribe(relay_sub_);
+    ctx.bus().unsubscribe(relay_sub_);
     relay_sub_ = nullptr;
   }
   for (size_t i = 0; i < sc_.steps.size(); ++i)

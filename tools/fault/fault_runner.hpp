@@ -91,7 +91,7 @@ class FaultRunner final : public Node {
   std::vector<std::pair<Micros, Bytes>> delayed_;
   std::unique_ptr<Bytes> held_;  // relay_reorder: waits for the next one
   NodeContext* ctx_ = nullptr;
-  lcm::Subscription* relay_sub_ = nullptr;
+  tether::BusSubscription* relay_sub_ = nullptr;
   uint64_t rng_ = 0x5eed;
   // Flood and rogue owner.
   struct Emitter {
@@ -122,7 +122,7 @@ class FaultRunner final : public Node {
   std::vector<Recorded> recording_;
   std::vector<Recorded> replay_queue_;  // with their release times
   size_t replay_next_ = 0;
-  lcm::Subscription* record_sub_ = nullptr;
+  tether::BusSubscription* record_sub_ = nullptr;
   void on_record(const lcm::ReceiveBuffer* rb, const std::string& channel);
   // Forged copies are numbered from INT64_MAX down; the servo's never get near.
   static constexpr int64_t forged_seq_floor() { return int64_t{1} << 40; }

@@ -23,10 +23,9 @@ struct LogWriter final : tether::Node {
   std::string service_name() const override { return "replay-recorder"; }
   void setup(tether::NodeContext& ctx) override {
     context = &ctx;
-    sub = ctx.lcm().subscribe(".*", &LogWriter::on, this);
-    sub->setQueueCapacity(1000000);
+    sub = ctx.bus().subscribe(".*", &LogWriter::on, this, 1000000);
   }
-  lcm::Subscription* sub = nullptr;
+  tether::BusSubscription* sub = nullptr;
   tether::NodeContext* context = nullptr;
   lcm::LogFile* log = nullptr;
   std::regex keep;
@@ -102,7 +101,7 @@ int main(int argc, char** argv) {
     tether::LockstepSession session(so, {&w});
     session.start_episode(seed);
     session.lockstep().run_for(tether::from_seconds(seconds));
-    session.lockstep().lcm().unsubscribe(w.sub);
+    session.lockstep().bus().unsubscribe(w.sub);
     std::cout << path << ": " << w.events << " events, " << std::filesystem::file_size(path) / 1024 << " KiB (seed " << seed
               << ", " << seconds << " s of " << robot << ")\n";
     return 0;

@@ -19,12 +19,11 @@ class SpyTap final : public tether::Node {
   void setup(tether::NodeContext& ctx) override {
     ctx_ = &ctx;
     mirror_ = tether::open_lcm(mirror_url_);
-    sub_ = ctx.lcm().subscribe("TETHER_.*", &SpyTap::on_message, this);
-    sub_->setQueueCapacity(tether::kDefaultQueueCapacity);
+    sub_ = ctx.bus().subscribe("TETHER_.*", &SpyTap::on_message, this, tether::kDefaultQueueCapacity);
     ctx.log("mirroring the opened messages of the control bus onto " + mirror_url_);
   }
   void on_shutdown(tether::NodeContext& ctx) override {
-    if (sub_) ctx.lcm().unsubscribe(sub_);
+    if (sub_) ctx.bus().unsubscribe(sub_);
     sub_ = nullptr;
   }
 
@@ -41,7 +40,7 @@ class SpyTap final : public tether::Node {
   }
   std::string mirror_url_;
   std::unique_ptr<lcm::LCM> mirror_;
-  lcm::Subscription* sub_ = nullptr;
+  tether::BusSubscription* sub_ = nullptr;
   tether::NodeContext* ctx_ = nullptr;
 };
 
