@@ -25,6 +25,9 @@ FollowerSimOptions FollowerSimOptions::from(Config& cfg, const std::string& base
       {"follower_sim.image_height", "px", "at most the scene's offscreen buffer (640×480)"}, o.image_height, 16, 480));
   o.jpeg_quality = static_cast<int>(
       cfg.get_int({"follower_sim.jpeg_quality", "", "JPEG quality of the camera frames"}, o.jpeg_quality, 1, 100));
+  o.camera_quality = cfg.get_choice({"follower_sim.camera_quality", "",
+                                     "`fast`: no shadows, no multisampling (1.4 ms a frame pair here); `full`: both (7.5 ms)"},
+                                    o.camera_quality, {"fast", "full"});
   o.cameras = cfg.get_strings({"follower_sim.cameras", "", "MJCF camera names; `[]` turns cameras off"},
                               o.cameras);  // [] turns cameras off
   return o;
@@ -95,7 +98,8 @@ void FollowerSimNode::setup(NodeContext& ctx) {
       snapshot_ = mj_makeData(core_->model());
       worker_ = std::thread(&FollowerSimNode::render_worker, this, &ctx.bus());
     } else {
-      renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height);
+      renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height,
+                                                      RenderQuality::named(options_.camera_quality));
     }
     ctx.add_timer("cameras", period_from_rate_hz(options_.camera_rate_hz),
                   [this, &ctx](Micros now) { publish_cameras(ctx, now); });
@@ -157,7 +161,8 @@ void FollowerSimNode::publish_cameras(NodeContext& ctx, Micros now) {
 
 void FollowerSimNode::render_worker(Bus* bus) {
   try {  // the GL context belongs to this thread
-    renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height);
+    renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height,
+                                                    RenderQuality::named(options_.camera_quality));
   } catch (const std::exception& e) {
     std::lock_guard<std::mutex> lock(mutex_);
     render_error_ = e.what();

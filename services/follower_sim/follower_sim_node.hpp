@@ -32,6 +32,10 @@ struct FollowerSimOptions {
   std::vector<std::string> cameras = {"front", "wrist"};  // MJCF camera names; empty = off
   int image_width = 320, image_height = 240;              // [px]
   int jpeg_quality = 85;                                  // [0..100]
+  // fast: no shadows, no multisampling (1.4 ms a pair of 320x240 frames on llvmpipe here);
+  // full: shadows and the scene's 4x multisampling (7.5 ms). The same in lockstep and live, so a
+  // policy sees in deployment what it was trained on.
+  std::string camera_quality = "fast";
   // Real time: render on a worker thread from a state snapshot, so a 13 ms frame never delays
   // the 2 ms state loop (a frame that is still busy is skipped and counted). Lockstep renders
   // synchronously, which keeps it deterministic.

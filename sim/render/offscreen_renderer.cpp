@@ -21,7 +21,14 @@ EGLDisplay surfaceless_display() {
 
 }  // namespace
 
-OffscreenRenderer::OffscreenRenderer(const mjModel* m, int width, int height) : width_(width), height_(height) {
+RenderQuality RenderQuality::named(const std::string& name) {
+  if (name == "fast") return fast();
+  if (name == "full") return full();
+  throw std::invalid_argument("render quality '" + name + "': expected fast or full");
+}
+
+OffscreenRenderer::OffscreenRenderer(const mjModel* m, int width, int height, RenderQuality quality)
+    : width_(width), height_(height), quality_(quality) {
   if (width > m->vis.global.offwidth || height > m->vis.global.offheight)
     throw std::runtime_error("render size " + std::to_string(width) + "x" + std::to_string(height) +
                              " exceeds the model's offscreen buffer " + std::to_string(m->vis.global.offwidth) + "x" +
@@ -59,7 +66,15 @@ OffscreenRenderer::OffscreenRenderer(const mjModel* m, int width, int height) : 
   mjv_defaultOption(&opt_);
   mjr_defaultContext(&con_);
   mjv_makeScene(m, &scn_, 2000);
-  mjr_makeContext(m, &con_, mjFONTSCALE_100);
+  {
+    // The multisample count is read from the model when the context is made; the caller's model
+    // is left as it was (the field is restored at once, and nothing else reads it meanwhile).
+    auto* mm = const_cast<mjModel*>(m);
+    const int samples = mm->vis.quality.offsamples;
+    if (!quality_.multisampling) mm->vis.quality.offsamples = 0;
+    mjr_makeContext(m, &con_, mjFONTSCALE_100);
+    mm->vis.quality.offsamples = samples;
+  }
   mjr_setBuffer(mjFB_OFFSCREEN, &con_);
   if (con_.currentBuffer != mjFB_OFFSCREEN) throw std::runtime_error("MuJoCo: offscreen buffer unavailable");
   buffer_.resize(static_cast<size_t>(3) * width * height);
@@ -81,6 +96,7 @@ void OffscreenRenderer::draw(const mjModel* m, mjData* d, const std::string& cam
   cam_.type = mjCAMERA_FIXED;
   cam_.fixedcamid = cam;
   mjv_updateScene(m, d, &opt_, nullptr, &cam_, mjCAT_ALL, &scn_);
+  scn_.flags[mjRND_SHADOW] = quality_.shadows && !segmentation;
   scn_.flags[mjRND_SEGMENT] = segmentation;
   scn_.flags[mjRND_IDCOLOR] = segmentation;
   const mjrRect viewport = {0, 0, width_, height_};

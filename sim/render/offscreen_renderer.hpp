@@ -14,11 +14,22 @@ struct RenderedImage {
   std::vector<uint8_t> rgb;  // row 0 = top, 3 bytes per pixel
 };
 
+// What llvmpipe spends its time on (320x240 here, front + wrist camera of the pick-place scene):
+// "full" (shadows, the model's 4x multisampling) 7.5 ms a pair; "fast" (neither) 1.4 ms.
+struct RenderQuality {
+  bool shadows = false;
+  bool multisampling = false;  // the model's <quality offsamples>, else none
+  static RenderQuality fast() { return {}; }
+  static RenderQuality full() { return {true, true}; }
+  // "fast" or "full"; throws std::invalid_argument otherwise.
+  static RenderQuality named(const std::string& name);
+};
+
 class OffscreenRenderer {
  public:
   // Throws std::runtime_error when EGL or the MuJoCo context cannot be made (a one-line reason).
   // width/height must fit the model's <visual><global offwidth/offheight>.
-  OffscreenRenderer(const mjModel* m, int width, int height);
+  OffscreenRenderer(const mjModel* m, int width, int height, RenderQuality quality = RenderQuality::full());
   ~OffscreenRenderer();
   OffscreenRenderer(const OffscreenRenderer&) = delete;
   OffscreenRenderer& operator=(const OffscreenRenderer&) = delete;
@@ -33,6 +44,7 @@ class OffscreenRenderer {
  private:
   void draw(const mjModel* m, mjData* d, const std::string& camera, bool segmentation);
   int width_, height_;
+  RenderQuality quality_;
   void* egl_display_ = nullptr;
   void* egl_context_ = nullptr;
   mjvScene scn_;

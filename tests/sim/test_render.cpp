@@ -3,6 +3,7 @@
 // build/test-artifacts/ for a person to look at.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -76,4 +77,44 @@ TEST(Render, SizeBeyondTheOffscreenBufferIsAClearError) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("exceeds the model's offscreen buffer"), std::string::npos);
   }
+}
+
+// The follower's camera quality: "fast" drops the shadows (the table under the arm is no darker
+// than elsewhere) and the multisampling, "full" keeps both; the caller's model is unchanged; the
+// same scene with either quality gives the same geometry (segmentation ids).
+TEST(Render, FastQualityDropsShadowsAndMultisamplingAndLeavesTheModelAlone) {
+  MujocoFollower f(shipped_follower_config("arm7"));
+  f.reset(5, "ep", 0);
+  const int samples = f.model()->vis.quality.offsamples;
+  RenderedImage fast, full;
+  std::vector<int> ids_fast, ids_full;
+  {
+    OffscreenRenderer r(f.model(), 320, 240, RenderQuality::fast());
+    r.render(f.model(), f.data(), "front", fast);
+    r.render_geom_ids(f.model(), f.data(), "front", ids_fast);
+  }
+  EXPECT_EQ(f.model()->vis.quality.offsamples, samples);
+  {
+    OffscreenRenderer r(f.model(), 320, 240, RenderQuality::full());
+    r.render(f.model(), f.data(), "front", full);
+    r.render_geom_ids(f.model(), f.data(), "front", ids_full);
+  }
+  EXPECT_EQ(ids_fast, ids_full);
+  // Table pixels: with shadows some are much darker than the table's typical brightness.
+  const int table = mj_name2id(f.model(), mjOBJ_GEOM, "table");
+  auto dark_table_px = [&](const RenderedImage& img) {
+    std::vector<int> lum;
+    for (size_t i = 0; i < ids_fast.size(); ++i)
+      if (ids_fast[i] == table) lum.push_back(img.rgb[3 * i] + img.rgb[3 * i + 1] + img.rgb[3 * i + 2]);
+    std::sort(lum.begin(), lum.end());
+    const int median = lum[lum.size() / 2];
+    return std::count_if(lum.begin(), lum.end(), [&](int v) { return v < median * 7 / 10; });
+  };
+  const auto dark_fast = dark_table_px(fast), dark_full = dark_table_px(full);
+  std::printf("table pixels much darker than the table's median: fast %ld, full %ld\n", static_cast<long>(dark_fast),
+              static_cast<long>(dark_full));
+  EXPECT_GT(dark_full, 200);            // the arm's shadow
+  EXPECT_LT(dark_fast * 4, dark_full);  // what stays dark without shadows: the table's edges and far side
+  EXPECT_THROW(RenderQuality::named("ultra"), std::invalid_argument);
+  write_file(std::string(TETHER_BUILD_DIR) + "/test-artifacts/front_arm7_fast.png", encode_image(fast, "png"));
 }
