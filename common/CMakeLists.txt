@@ -18,6 +18,8 @@ add_library(tether_common
   bus_filter.cpp
   transport/lcm_bus.cpp
   transport/udpm_bus.cpp
+  transport/inprocess_bus.cpp
+  transport/subscription_table.cpp
   hmac_sha256.cpp
   seal.cpp)
 target_include_directories(tether_common PUBLIC ${PROJECT_SOURCE_DIR})

@@ -1,6 +1,7 @@
 #include "common/runtime.hpp"
 
 #include "common/bus_filter.hpp"
+#include "common/transport/inprocess_bus.hpp"
 #include "common/transport/lcm_bus.hpp"
 #include "common/transport/udpm_bus.hpp"
 
@@ -216,8 +217,26 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
 // ---------------------------------------------------------------------------------------------
 // Lockstep
 
-Lockstep::Lockstep(LockstepOptions options)
-    : options_(options), clock_(options.start_us), lcm_(open_lcm("memq://")), bus_(std::make_unique<LcmBus>(*lcm_, "memq://")) {
+BusClient::BusClient(lcm::LCM& lcm, const Clock& clock, std::shared_ptr<Keyring> keys, std::string sender, int64_t epoch)
+    : owned_(std::make_unique<LcmBus>(lcm, "")),
+      bus_(owned_.get()),
+      clock_(clock),
+      seal_(std::move(keys), std::move(sender), epoch) {}
+
+namespace {
+// TETHER_LOCKSTEP_BUS=memq runs lockstep on LCM's memq:// provider instead (the A/B of
+// tether-bench-lockstep); anything else but unset or "inprocess" is an error.
+std::unique_ptr<Bus> lockstep_bus() {
+  const char* env = std::getenv("TETHER_LOCKSTEP_BUS");
+  const std::string b = env ? env : "";
+  if (b == "memq") return std::make_unique<LcmBus>("memq://");
+  if (!b.empty() && b != "inprocess")
+    throw std::runtime_error("TETHER_LOCKSTEP_BUS='" + b + "': expected 'inprocess' (the default) or 'memq'");
+  return std::make_unique<InProcessBus>();
+}
+}  // namespace
+
+Lockstep::Lockstep(LockstepOptions options) : options_(options), clock_(options.start_us), bus_(lockstep_bus()) {
   // Lockstep seals too, with a fixed key and epoch: determinism tests cover the sealed path.
   if (!options_.node.keys) options_.node.keys = Keyring::lockstep();
 }
@@ -247,7 +266,7 @@ void Lockstep::start() {
 
 size_t Lockstep::drain() {
   size_t delivered = 0;
-  while (lcm_->handleTimeout(0) > 0) {
+  while (bus_->handle_ready(1) > 0) {
     if (++delivered > options_.max_messages_per_drain)
       throw std::runtime_error("lockstep: more than " + std::to_string(options_.max_messages_per_drain) +
                                " messages in one drain: nodes are echoing each other");

@@ -1,8 +1,8 @@
 #pragma once
 // The two runtimes that drive nodes (docs/design.md §3): real time (one process, UDP multicast, host
-// clock, sleeps until the next timer or message) and lockstep (many nodes, one memq:// bus, manual
-// clock, timers in deadline order, the bus drained between ticks: deterministic and faster than
-// real time). The node code is the same in both.
+// clock, sleeps until the next timer or message) and lockstep (many nodes, one in-process bus,
+// manual clock, timers in deadline order, the bus drained between ticks: deterministic and faster
+// than real time). The node code is the same in both.
 #include <memory>
 #include <string>
 #include <vector>
@@ -52,8 +52,11 @@ int64_t wall_epoch_us();
 // tool, tests): publishes and receives by the channel table's seal, as NodeContext does.
 class BusClient {
  public:
-  BusClient(lcm::LCM& lcm, const Clock& clock, std::shared_ptr<Keyring> keys, std::string sender, int64_t epoch = wall_epoch_us())
-      : lcm_(lcm), clock_(clock), seal_(std::move(keys), std::move(sender), epoch) {}
+  BusClient(Bus& bus, const Clock& clock, std::shared_ptr<Keyring> keys, std::string sender, int64_t epoch = wall_epoch_us())
+      : bus_(&bus), clock_(clock), seal_(std::move(keys), std::move(sender), epoch) {}
+  // Over an lcm::LCM the caller keeps alive (the supervisor, the viewer, the process tests).
+  BusClient(lcm::LCM& lcm, const Clock& clock, std::shared_ptr<Keyring> keys, std::string sender,
+            int64_t epoch = wall_epoch_us());
   // 0 on success (lcm's return). Throws on a sealed channel without a key.
   template <class Msg>
   int publish(const std::string& channel, const Msg& msg) {
@@ -62,7 +65,7 @@ class BusClient {
   }
   int publish_raw(const std::string& channel, const void* data, size_t size) {
     const auto [wire, n] = seal_.wire(channel, static_cast<const uint8_t*>(data), size, clock_.now_us());
-    return lcm_.publish(channel, wire, static_cast<unsigned>(n));
+    return bus_->publish(channel, wire, static_cast<unsigned>(n));
   }
   // Opens the seal (on a sealed channel), then decodes and validates the inner message.
   template <class Msg>
@@ -75,7 +78,8 @@ class BusClient {
   BusSeal& seal() { return seal_; }
 
  private:
-  lcm::LCM& lcm_;
+  std::unique_ptr<Bus> owned_;  // the LcmBus over a caller's lcm::LCM
+  Bus* bus_;
   const Clock& clock_;
   BusSeal seal_;
   std::vector<uint8_t> buffer_;
@@ -110,8 +114,9 @@ class Lockstep {
   // on_shutdown for every node, then a final drain. Idempotent.
   void shutdown();
 
-  lcm::LCM& lcm() { return *lcm_; }
-  Bus& bus() { return *bus_; }  // what the nodes talk through
+  // What the nodes talk through: tests and tools publish and subscribe here (raw bytes, as on the
+  // wire; BusClient seals).
+  Bus& bus() { return *bus_; }
   ManualClock& clock() { return clock_; }
   const std::shared_ptr<Keyring>& keys() const { return options_.node.keys; }  // what the nodes seal with
   Micros now_us() const { return clock_.now_us(); }
@@ -123,7 +128,6 @@ class Lockstep {
   void start();
   LockstepOptions options_;
   ManualClock clock_;
-  std::unique_ptr<lcm::LCM> lcm_;
   std::unique_ptr<Bus> bus_;
   struct Entry {
     Node* node;

@@ -40,12 +40,11 @@ SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, co
 
 // Watches the bus for what the summary reports.
 struct LockstepSession::Observer {
-  explicit Observer(lcm::LCM& lcm) {
-    subs.push_back(lcm.subscribe(channel::kTarget, &Observer::on_target, this));
-    subs.push_back(lcm.subscribe(channel::kWatchdog, &Observer::on_watchdog, this));
-    subs.push_back(lcm.subscribe(channel::kAuthority, &Observer::on_authority, this));
-    subs.push_back(lcm.subscribe(channel::kCommand, &Observer::on_command, this));
-    for (auto* s : subs) s->setQueueCapacity(100000);
+  explicit Observer(Bus& bus) {
+    subs.push_back(bus.subscribe(channel::kTarget, &Observer::on_target, this));
+    subs.push_back(bus.subscribe(channel::kWatchdog, &Observer::on_watchdog, this));
+    subs.push_back(bus.subscribe(channel::kAuthority, &Observer::on_authority, this));
+    subs.push_back(bus.subscribe(channel::kCommand, &Observer::on_command, this));
   }
   void on_target(const lcm::ReceiveBuffer* rb, const std::string&) {
     target_t t;
@@ -79,7 +78,7 @@ struct LockstepSession::Observer {
     if (authority_state == authority_t::STATE_REVOKED && c.mode == joint_command_t::MODE_POSITION)
       ++result->motion_commands_while_revoked;
   }
-  std::vector<lcm::Subscription*> subs;
+  std::vector<BusSubscription*> subs;
   EpisodeResult* result = nullptr;
   EpisodeResult scratch;
   target_t last_target{};
@@ -131,7 +130,7 @@ LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extr
   if (logger_) ls_->add(*logger_);
   for (Node* n : extra_nodes) ls_->add(*n);
   episode_ = options_.first_episode_index;
-  observer_ = std::make_unique<Observer>(ls_->lcm());
+  observer_ = std::make_unique<Observer>(ls_->bus());
   observer_->result = &observer_->scratch;
   ls_->run_for(0);
 }
@@ -153,7 +152,7 @@ void LockstepSession::publish_episode(int8_t kind, const std::string& id, int64_
   e.failure_reason = reason;
   e.failure_onset_utime = onset;
   e.label = label;
-  if (!director_) director_ = std::make_unique<BusClient>(ls_->lcm(), ls_->clock(), ls_->keys(), "episode@lockstep", 1);
+  if (!director_) director_ = std::make_unique<BusClient>(ls_->bus(), ls_->clock(), ls_->keys(), "episode@lockstep", 1);
   director_->publish(channel::kEpisode, e);
   ls_->drain();
 }

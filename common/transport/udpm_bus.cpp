@@ -109,15 +109,6 @@ UdpmAddress parse_udpm_url(const std::string& url) {
   return a;
 }
 
-struct UdpmBus::Sub final : BusSubscription {
-  std::string pattern;
-  bool exact = true;
-  std::regex regex;
-  Handler fn;
-  bool dead = false;
-  bool matches(const std::string& channel) const { return exact ? channel == pattern : std::regex_match(channel, regex); }
-};
-
 struct UdpmBus::Partial {
   std::string channel;
   std::vector<uint8_t> data;
@@ -260,54 +251,15 @@ int UdpmBus::publish(const std::string& channel, const void* data, unsigned size
 
 BusSubscription* UdpmBus::add_subscription(const std::string& channel, Handler fn, int /*queue_capacity*/) {
   if (recv_fd_ < 0) open_receive_socket();
-  auto s = std::make_unique<Sub>();
-  s->pattern = channel;
-  s->exact = !is_channel_pattern(channel);
-  if (!s->exact) {
-    try {
-      s->regex = std::regex(channel, std::regex::ECMAScript | std::regex::optimize);
-    } catch (const std::regex_error& e) {
-      throw std::runtime_error("cannot subscribe to '" + channel + "': not a regular expression (" + e.what() + ")");
-    }
-  }
-  s->fn = std::move(fn);
-  subs_.push_back(std::move(s));
-  by_channel_.clear();
-  return subs_.back().get();
+  return subs_.add(channel, std::move(fn));
 }
 
 void UdpmBus::unsubscribe(BusSubscription* s) {
-  for (auto& p : subs_)
-    if (p.get() == s) p->dead = true;
-  by_channel_.clear();
-  reap_pending_ = true;
-  if (!dispatching_) reap();
-}
-
-void UdpmBus::reap() {
-  subs_.erase(std::remove_if(subs_.begin(), subs_.end(), [](const auto& p) { return p->dead; }), subs_.end());
-  reap_pending_ = false;
-}
-
-const std::vector<UdpmBus::Sub*>& UdpmBus::subscribers_of(const std::string& channel) {
-  auto it = by_channel_.find(channel);
-  if (it != by_channel_.end()) return it->second;
-  std::vector<Sub*> list;
-  for (auto& s : subs_)
-    if (!s->dead && s->matches(channel)) list.push_back(s.get());
-  return by_channel_.emplace(channel, std::move(list)).first->second;
+  subs_.remove(s);
 }
 
 void UdpmBus::dispatch(const std::string& channel, void* data, uint32_t size, int64_t recv_utime) {
-  // A handler may subscribe or unsubscribe (the fault relay does): the receivers are copied into
-  // a reused list first, and one unsubscribed meanwhile is skipped, its object kept until the
-  // dispatch ends.
-  lcm::ReceiveBuffer rbuf{data, size, recv_utime};
-  ++dispatching_;
-  receivers_ = subscribers_of(channel);
-  for (Sub* s : receivers_)
-    if (!s->dead) s->fn(&rbuf, channel);
-  if (--dispatching_ == 0 && reap_pending_) reap();
+  subs_.dispatch(channel, lcm::ReceiveBuffer{data, size, recv_utime});
 }
 
 void UdpmBus::on_fragment(const uint8_t* p, size_t size, const sockaddr_in& from, int64_t recv_utime) {

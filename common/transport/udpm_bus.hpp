@@ -17,10 +17,9 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <regex>
-#include <unordered_map>
 
 #include "common/transport/bus.hpp"
+#include "common/transport/subscription_table.hpp"
 
 namespace tether {
 
@@ -65,13 +64,10 @@ class UdpmBus final : public Bus {
   BusSubscription* add_subscription(const std::string& channel, Handler fn, int queue_capacity) override;
 
  private:
-  struct Sub;
   struct Partial;
   void open_receive_socket();
   void dispatch(const std::string& channel, void* data, uint32_t size, int64_t recv_utime);
-  const std::vector<Sub*>& subscribers_of(const std::string& channel);
   void on_fragment(const uint8_t* packet, size_t size, const sockaddr_in& from, int64_t recv_utime);
-  void reap();
 
   std::string url_;
   UdpmAddress address_;
@@ -80,11 +76,7 @@ class UdpmBus final : public Bus {
   std::mutex send_mutex_;  // one sequence number per message, fragments of one message together
   uint32_t seqno_ = 0;
 
-  std::vector<std::unique_ptr<Sub>> subs_;
-  std::unordered_map<std::string, std::vector<Sub*>> by_channel_;  // cleared on every (un)subscribe
-  std::vector<Sub*> receivers_;                                    // of the message being dispatched
-  int dispatching_ = 0;                                            // > 0 inside handlers
-  bool reap_pending_ = false;
+  SubscriptionTable subs_;
   std::string channel_;  // reused per message
 
   struct Batch;

@@ -125,7 +125,7 @@ TEST(MapperCalibration, OnlyANewerEpochOfTheRightHandednessIsAdopted) {
       if (!decode_only(rb->data, rb->data_size, c)) out->push_back(c);
     }
   } listener{&heard};
-  ls.lcm().subscribe(channel::kCalibration, &Listener::on, &listener);
+  ls.bus().subscribe(channel::kCalibration, &Listener::on, &listener);
   ls.run_for(1'500'000);
   // The loaded record (epoch 2) goes out once a second, with its own creation time.
   ASSERT_GE(heard.size(), 1u);

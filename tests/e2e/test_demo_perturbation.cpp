@@ -83,7 +83,7 @@ Tracking run(double sigma, int64_t seed) {
   SessionOptions o = SessionOptions::from(cfg, ".", "arm7");
   o.dart.sigma_m = sigma;
   LockstepSession session(o);
-  BusRecorder rec(session.lockstep().lcm(), "TETHER_(STATE|TARGET)");
+  BusRecorder rec(session.lockstep().bus(), "TETHER_(STATE|TARGET)");
   Tracking t;
   t.result = session.run_episode(seed);
   DemoPerturbation replica(o.dart);

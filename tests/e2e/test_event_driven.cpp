@@ -28,7 +28,7 @@ SessionOptions shipped(const std::string& robot = "arm7") {
 
 TEST(EventDriven, ATargetIsCommandedInTheTickItArrivesAndTheStateFollowsTheCommandAtOnce) {
   LockstepSession session(shipped());
-  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|STATE|TARGET)");
+  BusRecorder rec(session.lockstep().bus(), "TETHER_(COMMAND|STATE|TARGET)");
   const EpisodeResult r = session.run_episode(3);
   ASSERT_EQ(r.outcome, "success");
   const auto targets = rec.decoded<target_t>(channel::kTarget);
@@ -83,7 +83,7 @@ TEST(EventDriven, WhenTargetsStopTheTimerHoldsAfterTheTargetAgeAndTheCommandRate
   LockstepSession session(shipped());
   session.start_episode(3);
   session.lockstep().run_for(4 * kMicrosPerSecond);  // engaged and moving by now
-  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|TARGET)");
+  BusRecorder rec(session.lockstep().bus(), "TETHER_(COMMAND|TARGET)");
   const Micros stop = session.lockstep().now_us();
   session.suspend_service("mapper");
   session.lockstep().run_for(400'000);

@@ -62,7 +62,7 @@ TEST(Session, ScriptedFailuresAreLabelled) {
 TEST(Session, LockstepSessionsAreDeterministic) {
   auto run = [] {
     LockstepSession session(options());
-    BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|STATE|TARGET|AUTHORITY)");
+    BusRecorder rec(session.lockstep().bus(), "TETHER_(COMMAND|STATE|TARGET|AUTHORITY)");
     const auto r = session.run_episode(5);
     EXPECT_EQ(r.outcome, "success");
     return rec.messages();
@@ -90,7 +90,7 @@ TEST_P(SessionFaults, RevokeWithTheirReasonAndNoMotionCommandLeavesWhileRevoked)
   o.device.fault.value = GetParam().value;
   o.episode_timeout_s = 25;
   LockstepSession session(o);
-  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|AUTHORITY|WATCHDOG|FAULT)");
+  BusRecorder rec(session.lockstep().bus(), "TETHER_(COMMAND|AUTHORITY|WATCHDOG|FAULT)");
   const auto r = session.run_episode(2);
   const auto events = rec.decoded<watchdog_event_t>(channel::kWatchdog);
   const auto faults = rec.decoded<fault_event_t>(channel::kFault);
@@ -151,7 +151,7 @@ INSTANTIATE_TEST_SUITE_P(
 
 TEST(Session, AnOperatorStopRevokesAndNoMotionCommandLeavesUntilReArmed) {
   LockstepSession session(options());
-  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|WATCHDOG)");
+  BusRecorder rec(session.lockstep().bus(), "TETHER_(COMMAND|WATCHDOG)");
   Micros stop_at = 0;
   const auto r = session.run_episode(4, "none", [&](Micros elapsed) {
     if (stop_at == 0 && elapsed >= 5'000'000) {
@@ -191,7 +191,7 @@ TEST(Session, ARequiredServiceWithoutAHeartbeatKeepsAuthorityRevokedAndTheArmSti
   o.authority.required_services = {"servo", "follower-sim", "logger"};  // no logger runs here
   o.episode_timeout_s = 8;
   LockstepSession session(o);
-  BusRecorder rec(session.lockstep().lcm(), "TETHER_(COMMAND|AUTHORITY)");
+  BusRecorder rec(session.lockstep().bus(), "TETHER_(COMMAND|AUTHORITY)");
   const auto r = session.run_episode(1);
   EXPECT_EQ(r.outcome, "timeout");
   int motion = 0;

@@ -1,6 +1,9 @@
 #pragma once
-// Records every message on an LCM instance (channel + raw bytes), in arrival order.
+// Records every message on a bus (channel + raw bytes), in arrival order: lockstep's in-process
+// bus, or an lcm::LCM instance on a live one.
 #include <lcm/lcm-cpp.hpp>
+
+#include "common/transport/bus.hpp"
 
 #include <string>
 #include <vector>
@@ -16,9 +19,9 @@ struct RecordedMessage {
 class BusRecorder {
  public:
   explicit BusRecorder(lcm::LCM& lcm, const std::string& regex = ".*") {
-    sub_ = lcm.subscribe(regex, &BusRecorder::on, this);
-    sub_->setQueueCapacity(100000);
+    lcm.subscribe(regex, &BusRecorder::on, this)->setQueueCapacity(100000);
   }
+  explicit BusRecorder(Bus& bus, const std::string& regex = ".*") { bus.subscribe(regex, &BusRecorder::on, this, 100000); }
   const std::vector<RecordedMessage>& messages() const { return messages_; }
   template <class Msg>
   std::vector<Msg> decoded(const std::string& channel) const;
@@ -28,7 +31,6 @@ class BusRecorder {
     const auto* d = static_cast<const uint8_t*>(rb->data);
     messages_.push_back({channel, std::vector<uint8_t>(d, d + rb->data_size)});
   }
-  lcm::Subscription* sub_;
   std::vector<RecordedMessage> messages_;
 };
 
@@ -55,7 +57,7 @@ inline std::vector<RecordedMessage> lockstep_pingpong(uint64_t seed, int64_t pin
   PingNode ping(seed, pings, 10'000);
   ls.add(pong);
   ls.add(ping);
-  BusRecorder rec(ls.lcm());
+  BusRecorder rec(ls.bus());
   ls.run_for(1000 * kMicrosPerSecond);
   ls.shutdown();
   return rec.messages();

@@ -63,7 +63,7 @@ TEST(Lockstep, TiesFireInNodeOrderSoSummariesCountExactly) {
   PingNode ping(1, 1000, 10'000);
   ls.add(pong);
   ls.add(ping);
-  BusRecorder rec(ls.lcm());
+  BusRecorder rec(ls.bus());
   ls.run_for(900'000);
   const auto summaries = rec.decoded<heartbeat_t>(kPongSummaryChannel);
   ASSERT_EQ(summaries.size(), 31u);  // t = 0, 30, ..., 900 ms

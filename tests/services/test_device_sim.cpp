@@ -23,7 +23,7 @@ TEST(DeviceSim, TrajectoryFileIsPlayedAtItsTimes) {
   Lockstep ls;
   DeviceSimNode dev(o);
   ls.add(dev);
-  BusRecorder rec(ls.lcm(), "TETHER_DEVICE");
+  BusRecorder rec(ls.bus(), "TETHER_DEVICE");
   ls.run_for(1'000'000);
   const auto s = rec.decoded<device_sample_t>(channel::kDevice);
   ASSERT_GE(s.size(), 89u);
@@ -75,7 +75,7 @@ TEST(DeviceSim, ReplaysTheDeviceSamplesOfARecordedLog) {
   Lockstep ls;
   DeviceSimNode dev(o);
   ls.add(dev);
-  BusRecorder rec(ls.lcm(), "TETHER_DEVICE");
+  BusRecorder rec(ls.bus(), "TETHER_DEVICE");
   ls.run_for(500'000);
   const auto s = rec.decoded<device_sample_t>(channel::kDevice);
   ASSERT_FALSE(s.empty());
@@ -92,7 +92,7 @@ TEST(DeviceSim, ExitFaultStopsTheProcessWithItsReason) {
   Lockstep ls;
   DeviceSimNode dev(o);
   ls.add(dev);
-  BusRecorder rec(ls.lcm(), "TETHER_FAULT");
+  BusRecorder rec(ls.bus(), "TETHER_FAULT");
   EXPECT_FALSE(ls.run_for(1'000'000));
   EXPECT_EQ(ls.stopped_by()->exit_code(), 3);
   EXPECT_EQ(ls.stopped_by()->stop_reason(), "fault drill: exit");

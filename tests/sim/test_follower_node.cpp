@@ -143,7 +143,7 @@ TEST(FollowerSimNode, WithoutCommandsTheTimerPublishesAtTheStateRateAndARefusedC
   ls.add(grant);
   ls.add(follower);
   ls.add(rogue);
-  BusRecorder rec(ls.lcm());
+  BusRecorder rec(ls.bus());
   ls.run_for(kMicrosPerSecond - 1);
   EXPECT_EQ(count(rec.messages(), channel::kState), 500u) << "500 refused commands must not add states";
 }
@@ -156,7 +156,7 @@ TEST(FollowerSimNode, LockstepPublishesAtItsRatesAndFollowsTheOwner) {
   ls.add(grant);
   ls.add(follower);
   ls.add(cmd);
-  BusRecorder rec(ls.lcm());
+  BusRecorder rec(ls.bus());
   ls.run_for(kMicrosPerSecond - 1);  // ticks at 0 .. 998 ms
   const auto& msgs = rec.messages();
   // One state after each of the 500 applied commands, and the timer's only at 0 ms: it fired
@@ -193,7 +193,7 @@ TEST(FollowerSimNode, ASecondServoOnTheBusIsRejectedAndCounted) {
   NodeContext& fctx = ls.add(follower);
   ls.add(a);
   ls.add(b);
-  BusRecorder rec(ls.lcm());
+  BusRecorder rec(ls.bus());
   ls.run_for(500'000);
   const auto states = rec.decoded<follower_state_t>(channel::kState);
   EXPECT_EQ(states.back().accepted_owner, "servoA");
@@ -216,7 +216,7 @@ TEST(FollowerSimNode, ACopyOfTheLiveLeaseWithAHugeSeqNeitherMovesTheArmNorLocksT
   NodeContext& fctx = ls.add(follower);
   ls.add(a);
   ls.add(forger);
-  BusRecorder rec(ls.lcm(), "TETHER_STATE");
+  BusRecorder rec(ls.bus(), "TETHER_STATE");
   ls.run_for(500'000);
   ASSERT_GT(forger.sent_, 200);
   const auto states = rec.decoded<follower_state_t>(channel::kState);
@@ -237,7 +237,7 @@ TEST(FollowerSimNode, WithoutActiveAuthorityTheOwnersPositionCommandsAreRefused)
   ls.add(grant);
   NodeContext& fctx = ls.add(follower);
   ls.add(a);
-  BusRecorder rec(ls.lcm(), "TETHER_STATE");
+  BusRecorder rec(ls.bus(), "TETHER_STATE");
   ls.run_for(300'000);
   const double home = follower.core().robot().home[0];
   auto states = rec.decoded<follower_state_t>(channel::kState);
@@ -257,7 +257,7 @@ TEST(FollowerSimNode, LockstepIsDeterministicAndResetsBySeed) {
     Commander cmd("servoA", 1, follower.core().joint_names(), follower.core().robot().home, 0.2);
     ls.add(follower);
     ls.add(cmd);
-    BusRecorder rec(ls.lcm(), "TETHER_(STATE|TASK)");
+    BusRecorder rec(ls.bus(), "TETHER_(STATE|TASK)");
     ls.run_for(100'000);
     episode_event_t e{};
     e.kind = episode_event_t::KIND_RESET;

@@ -8,7 +8,7 @@ namespace tether::testing {
 class SealedPublisher {
  public:
   explicit SealedPublisher(Lockstep& ls, std::string sender = "test@lockstep")
-      : bus_(ls.lcm(), ls.clock(), ls.keys(), std::move(sender), 1) {}
+      : bus_(ls.bus(), ls.clock(), ls.keys(), std::move(sender), 1) {}
   template <class Msg>
   void publish(const std::string& channel, const Msg& msg) {
     bus_.publish(channel, msg);

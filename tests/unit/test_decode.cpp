@@ -185,7 +185,7 @@ TEST(Subscription, BadPayloadsAreCountedByReasonAndNeverDelivered) {
       if (!decode_only(rb->data, rb->data_size, h)) out->push_back(h);
     }
   } hbrec{&heartbeats};
-  ls.lcm().subscribe(channel::kHeartbeat, &HbRec::on, &hbrec);
+  ls.bus().subscribe(channel::kHeartbeat, &HbRec::on, &hbrec);
   std::vector<std::string> hooked;
   ctx.on_reject([&](const std::string& channel, const Reason& r) { hooked.push_back(channel + ":" + r.code); });
   ls.run_for(0);  // setup

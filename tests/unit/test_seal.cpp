@@ -379,10 +379,10 @@ TEST(SealedRuntime, NodesTalkSealedAndAPlainForgeryIsCountedNotDelivered) {
   const size_t heard = sink.seqs.size();
   // A forger without the key: a plain command, and one sealed with another key.
   const auto plain = command_payload();
-  ls.lcm().publish(channel::kCommand, plain.data(), static_cast<unsigned>(plain.size()));
+  ls.bus().publish(channel::kCommand, plain.data(), static_cast<unsigned>(plain.size()));
   Sealer forger(Keyring::from_keys({key_with(1, 0x77)}), "source@lockstep", 1);
   const auto forged = sealed_bytes(forger, channel::kCommand, plain, ls.now_us());
-  ls.lcm().publish(channel::kCommand, forged.data(), static_cast<unsigned>(forged.size()));
+  ls.bus().publish(channel::kCommand, forged.data(), static_cast<unsigned>(forged.size()));
   ls.drain();
   EXPECT_EQ(sink.seqs.size(), heard);
   EXPECT_EQ(sink_ctx.counters().get("rx.TETHER_COMMAND.unsealed"), 1);

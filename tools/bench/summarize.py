@@ -104,6 +104,8 @@ off, on, bare = (ls[k]["real_time_factor"] for k in ("cameras_off", "cameras_on"
 rows.append(("lockstep real-time factor, cameras off / on / bare mj_step", f"{off:.1f} / {on:.1f} / {bare:.0f} x", ">= 20x cameras off", off >= 20))
 rows.append(("lockstep cameras off / bare mj_step of the same scene, same run", f"{off / bare:.2f}", ">= 0.5", off / bare >= 0.5))
 rows.append(("lockstep cameras on", f"{on:.1f} x real time", ">= 8x", on >= 8))
+if "cameras_off_memq" in ls:
+    rows.append(("lockstep cameras off on LCM's memq:// bus (TETHER_LOCKSTEP_BUS=memq), same run", f'{ls["cameras_off_memq"]["real_time_factor"]:.1f} x', "-", None))
 cpu = results["cpu"]
 per = ", ".join(f'{k} {v["cpu_percent_mean"]:.1f}' for k, v in sorted(cpu["services"].items()))
 rows.append(("CPU whole stack, cameras off (% of one core)", f'{cpu["stack_cpu_percent"]:.1f} %', "<= 35 %", cpu["stack_cpu_percent"] <= 35))
