@@ -345,7 +345,9 @@ int UdpmBus::handle_ready(int max_messages) {
     const int n = recvmmsg(recv_fd_, batch_->msgs.data(), static_cast<unsigned>(want), MSG_DONTWAIT, nullptr);
     if (n < 0) {
       if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) break;
-      return delivered > 0 ? delivered : -1;
+      if (errno == EBADF || errno == ENOTSOCK || errno == EFAULT) return delivered > 0 ? delivered : -1;  // not ours to fix
+      ++drops_.receive_error;  // transient (ENOMEM, a pending ICMP error): counted, the node runs on, as with LCM
+      break;
     }
     for (int i = 0; i < n; ++i) {
       const uint8_t* p = batch_->data[i].data();

@@ -50,15 +50,18 @@ class UdpmBus final : public Bus {
   const std::string& url() const override { return url_; }
 
   // What the receive path dropped: not LCM packets, bad headers, fragments of messages that never
-  // completed (a lost datagram), for the heartbeat's counters.
+  // completed (a lost datagram), failed receives, for the heartbeat's counters.
   struct Drops {
-    int64_t not_lcm = 0, bad_header = 0, incomplete = 0;
+    int64_t not_lcm = 0, bad_header = 0, incomplete = 0, receive_error = 0;
   };
   const Drops& drop_counts() const { return drops_; }
   std::vector<std::pair<const char*, int64_t>> drops() const override {
-    return {{"not_lcm", drops_.not_lcm}, {"bad_header", drops_.bad_header}, {"incomplete", drops_.incomplete}};
+    return {{"not_lcm", drops_.not_lcm},
+            {"bad_header", drops_.bad_header},
+            {"incomplete", drops_.incomplete},
+            {"receive_error", drops_.receive_error}};
   }
-  int64_t drops_total() const override { return drops_.not_lcm + drops_.bad_header + drops_.incomplete; }
+  int64_t drops_total() const override { return drops_.not_lcm + drops_.bad_header + drops_.incomplete + drops_.receive_error; }
 
  protected:
   BusSubscription* add_subscription(const std::string& channel, Handler fn, int queue_capacity) override;
