@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The forgery drills live: deploy/drill.toml under tether-supervisor on a private port (sealed
 # with the suite's key), then tether-fault --live with forged-command-next (a copied command
-# with the servo's next seq, plain LCM) and a 10,000 msg/s flood of wrong-key commands from a
-# process of its own (`tether-fault flood`, beside the bad-mac-flood-live scenario; 20,000 is
-# the lockstep drill's rate and passes here only in some runs, see docs/safety.md),
+# with the servo's next seq, plain LCM) and a 20,000 msg/s flood of wrong-key commands from a
+# process of its own (`tether-fault flood`, beside the bad-mac-flood-live scenario: the lockstep
+# drill's rate, counted in full live since the direct transport, see docs/safety.md),
 # then a recording of those drills (tether-logger's own files) replayed onto the same live bus
 # with lcm-logplayer during the logplayer-replay scenario. Passes only if every scenario passes
 # (no forged command applied, judged from the follower's own states; the loop ACTIVE through
@@ -28,7 +28,7 @@ rotation=$!
 run "$src/deploy/faults/forged-command-next.toml" forged-command-next
 wait $rotation
 # The flood from a process of its own, 2.5 s into a scenario that only watches.
-( sleep 3.5; "$build/bin/tether-fault" flood --lcm-url "$url" --rate 10000 --seconds 1 --seal wrong_key ) &
+( sleep 3.5; "$build/bin/tether-fault" flood --lcm-url "$url" --rate 20000 --seconds 1 --seal wrong_key ) &
 flooder=$!
 run "$src/tests/deploy/bad-mac-flood-live.toml" bad-mac-flood-live
 wait $flooder
