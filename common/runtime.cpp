@@ -33,12 +33,6 @@ std::unique_ptr<Bus> open_bus(const std::string& url) {
   return std::make_unique<LcmBus>(url);
 }
 
-std::unique_ptr<lcm::LCM> open_lcm(const std::string& url) {
-  auto lcm = std::make_unique<lcm::LCM>(url);
-  if (!lcm->good()) throw std::runtime_error("cannot open the LCM bus '" + url + "' (is multicast routed? run deploy/bus-check)");
-  return lcm;
-}
-
 // ---------------------------------------------------------------------------------------------
 // Real time
 

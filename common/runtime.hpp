@@ -9,6 +9,7 @@
 
 #include "common/node.hpp"
 #include "common/transport/bus.hpp"
+#include "common/transport/lcm_bus.hpp"  // open_lcm
 
 namespace tether {
 
@@ -17,8 +18,6 @@ namespace tether {
 inline constexpr const char* kTetherDefaultLcmUrl = "udpm://239.255.76.67:7670?ttl=0";
 std::string default_lcm_url();
 
-// Opens an LCM instance; throws std::runtime_error with a one-line reason when it cannot.
-std::unique_ptr<lcm::LCM> open_lcm(const std::string& url);
 // The bus a real-time process's node talks through: udpm:// received on the node's own thread
 // (common/transport/udpm_bus.hpp), unless TETHER_TRANSPORT=lcm asks for LCM's receive thread;
 // any other URL through lcm::LCM. Throws one line when it cannot.

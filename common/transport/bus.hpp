@@ -62,8 +62,6 @@ class Bus {
   // exact channels given, or everything (nullopt). *why gets one line for the log.
   virtual void filter_channels(const std::optional<std::vector<std::string>>& channels, std::string* why) = 0;
 
-  virtual const std::string& url() const = 0;
-
   // Datagrams the transport itself dropped, by reason (not LCM, a bad header, a message whose
   // fragments never completed), cumulative: the runtime shows them as bus.dropped.<reason>.
   virtual std::vector<std::pair<const char*, int64_t>> drops() const { return {}; }

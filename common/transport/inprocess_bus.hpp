@@ -22,7 +22,6 @@ class InProcessBus final : public Bus {
   void filter_channels(const std::optional<std::vector<std::string>>&, std::string* why) override {
     if (why) *why = "no kernel channel filter (in-process bus)";
   }
-  const std::string& url() const override { return url_; }
   size_t queued() const;
 
  protected:
@@ -36,7 +35,6 @@ class InProcessBus final : public Bus {
     std::vector<uint8_t> data;
     int64_t recv_utime = 0;
   };
-  std::string url_ = "inprocess://";
   SubscriptionTable subs_;
   mutable std::mutex mutex_;    // publish is allowed from any thread
   std::deque<Message> queue_;   // published, not yet delivered

@@ -13,15 +13,13 @@ struct LcmBus::Sub final : BusSubscription {
   void on(const lcm::ReceiveBuffer* rbuf, const std::string& channel) { fn(rbuf, channel); }
 };
 
-namespace {
-std::unique_ptr<lcm::LCM> open_checked(const std::string& url) {
+std::unique_ptr<lcm::LCM> open_lcm(const std::string& url) {
   auto lcm = std::make_unique<lcm::LCM>(url);
   if (!lcm->good()) throw std::runtime_error("cannot open the LCM bus '" + url + "' (is multicast routed? run deploy/bus-check)");
   return lcm;
 }
-}  // namespace
 
-LcmBus::LcmBus(const std::string& url) : owned_(open_checked(url)), lcm_(*owned_), url_(url), inherited_(bus_sockets(url)) {}
+LcmBus::LcmBus(const std::string& url) : owned_(open_lcm(url)), lcm_(*owned_), url_(url), inherited_(bus_sockets(url)) {}
 
 LcmBus::LcmBus(lcm::LCM& lcm, std::string url) : lcm_(lcm), url_(std::move(url)), inherited_(bus_sockets(url_)) {}
 

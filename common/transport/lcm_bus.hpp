@@ -9,6 +9,9 @@
 
 namespace tether {
 
+// Opens an LCM instance; throws std::runtime_error with a one-line reason when it cannot.
+std::unique_ptr<lcm::LCM> open_lcm(const std::string& url);
+
 class LcmBus final : public Bus {
  public:
   // Opens the URL; throws one line when LCM cannot.
@@ -22,7 +25,6 @@ class LcmBus final : public Bus {
   int fileno() override;
   int handle_ready(int max_messages) override;
   void filter_channels(const std::optional<std::vector<std::string>>& channels, std::string* why) override;
-  const std::string& url() const override { return url_; }
   lcm::LCM& lcm() { return lcm_; }
 
  protected:

@@ -47,7 +47,6 @@ class UdpmBus final : public Bus {
   int fileno() override { return recv_fd_; }
   int handle_ready(int max_messages) override;
   void filter_channels(const std::optional<std::vector<std::string>>& channels, std::string* why) override;
-  const std::string& url() const override { return url_; }
 
   // What the receive path dropped: not LCM packets, bad headers, fragments of messages that never
   // completed (a lost datagram), failed receives, for the heartbeat's counters.

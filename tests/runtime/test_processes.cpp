@@ -45,6 +45,19 @@ bool has_heartbeat_from(const BusRecorder& rec, const std::string& service) {
   return false;
 }
 
+// A pong process (it answers nothing: --count 0) on a test bus of its own, up and subscribed (its
+// first heartbeat seen), with a recorder on the same bus.
+struct PongProcess {
+  std::string url = unique_test_lcm_url();
+  std::unique_ptr<lcm::LCM> lcm = open_lcm(url);
+  BusRecorder rec{*lcm};
+  pid_t pid = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count", "0"});
+  bool up() {
+    return pump_until(
+        *lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000);
+  }
+};
+
 }  // namespace
 
 // The exchange between two processes on the transport TETHER_TRANSPORT names (unset: direct).
@@ -113,12 +126,12 @@ TEST(Processes, PingPongOverLcmsReceiveThreadExchangesTheSameSequence) {
 // kernel filter lets through) are counted in the node's heartbeat as bus.dropped.bad_header,
 // and the node keeps running.
 TEST(Processes, MalformedPacketsAreCountedInTheHeartbeatAndTheNodeRunsOn) {
-  const std::string url = unique_test_lcm_url();
-  auto lcm = open_lcm(url);
-  BusRecorder rec(*lcm);
-  const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count", "0"});
-  ASSERT_TRUE(pump_until(
-      *lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000));
+  PongProcess p;
+  ASSERT_TRUE(p.up());
+  auto& lcm = p.lcm;
+  auto& rec = p.rec;
+  const pid_t pong = p.pid;
+  const std::string& url = p.url;
   const int fd = socket(AF_INET, SOCK_DGRAM, 0);
   const unsigned char ttl = 0;
   setsockopt(fd, IPPROTO_IP, IP_MULTICAST_TTL, &ttl, sizeof ttl);
@@ -146,12 +159,11 @@ TEST(Processes, MalformedPacketsAreCountedInTheHeartbeatAndTheNodeRunsOn) {
 }
 
 TEST(Processes, SigtermStopsANodeCleanlyWithAStoppingHeartbeat) {
-  const std::string url = unique_test_lcm_url();
-  auto lcm = open_lcm(url);
-  BusRecorder rec(*lcm);
-  const pid_t pong = spawn({TETHER_PINGPONG_BIN, "--role", "pong", "--lcm-url", url, "--count", "0"});
-  ASSERT_TRUE(pump_until(
-      *lcm, [&] { return has_heartbeat_from(rec, "pong"); }, 5000));
+  PongProcess p;
+  ASSERT_TRUE(p.up());
+  auto& lcm = p.lcm;
+  auto& rec = p.rec;
+  const pid_t pong = p.pid;
   kill(pong, SIGTERM);
   EXPECT_EQ(wait_exit(pong, 3000), 0);
   ASSERT_TRUE(pump_until(

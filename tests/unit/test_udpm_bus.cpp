@@ -17,6 +17,7 @@
 #include "common/runtime.hpp"
 #include "common/transport/lcm_bus.hpp"
 #include "common/transport/udpm_bus.hpp"
+#include "tests/support/test_bus.hpp"
 
 using namespace tether;
 
@@ -89,7 +90,7 @@ std::vector<uint8_t> text(const std::string& s, bool nul = true) {
 
 TEST(UdpmBus, LcmAndTheDirectBusReadEachOtherShortAndFragmented) {
   // Room in both sockets for the burst (3 x 200 KB each way; the kernel's default is 208 KB).
-  const std::string u = url(7760) + "&recv_buf_size=4194304";
+  const std::string u = url(tether::testing::unique_test_port()) + "&recv_buf_size=4194304";
   UdpmBus direct(u);
   auto lcm = open_lcm(u);
   Heard at_direct, at_lcm;
@@ -115,7 +116,7 @@ TEST(UdpmBus, LcmAndTheDirectBusReadEachOtherShortAndFragmented) {
 }
 
 TEST(UdpmBus, PatternsMatchWholeNamesAndAHandlerMayUnsubscribeItself) {
-  const std::string u = url(7761);
+  const std::string u = url(tether::testing::unique_test_port());
   UdpmBus bus(u);
   Heard exact, pat;
   int once = 0;
@@ -138,7 +139,7 @@ TEST(UdpmBus, PatternsMatchWholeNamesAndAHandlerMayUnsubscribeItself) {
 }
 
 TEST(UdpmBus, WhatIsNotAGoodLcmPacketIsCountedAndNeverDelivered) {
-  const int port = 7762;
+  const int port = tether::testing::unique_test_port();
   UdpmBus bus(url(port));
   Heard h;
   bus.subscribe(".*", &Heard::on, &h);
@@ -161,7 +162,7 @@ TEST(UdpmBus, WhatIsNotAGoodLcmPacketIsCountedAndNeverDelivered) {
 }
 
 TEST(UdpmBus, FragmentsOfMessagesThatNeverCompleteAreEvicted) {
-  const int port = 7763;
+  const int port = tether::testing::unique_test_port();
   UdpmBus bus(url(port));
   Heard h;
   bus.subscribe(".*", &Heard::on, &h);
@@ -176,14 +177,15 @@ TEST(UdpmBus, FragmentsOfMessagesThatNeverCompleteAreEvicted) {
 }
 
 TEST(UdpmBus, TheKernelFilterWorksOnItsSocketAndABurstIsDeliveredInBoundedSlices) {
-  const std::string u = url(7764);
+  const int port = tether::testing::unique_test_port();
+  const std::string u = url(port);
   UdpmBus bus(u);
   Heard h;
   bus.subscribe("KEEP", &Heard::on, &h);
   bus.subscribe("DROP", &Heard::on, &h);
   std::string why;
   bus.filter_channels(std::vector<std::string>{"KEEP"}, &why);
-  EXPECT_NE(why.find("1 channels on port 7764 (1 socket)"), std::string::npos) << why;
+  EXPECT_NE(why.find("1 channels on port " + std::to_string(port) + " (1 socket)"), std::string::npos) << why;
   const uint8_t b = 1;
   for (int i = 0; i < 40; ++i) {
     bus.publish("KEEP", &b, 1);
@@ -222,11 +224,12 @@ TEST(UdpmBus, UrlsAreLcmsSyntaxAndAnythingElseIsOneClearLine) {
 }
 
 TEST(UdpmBus, TheRuntimeChoosesItForUdpmUnlessTetherTransportSaysLcm) {
-  EXPECT_NE(dynamic_cast<UdpmBus*>(open_bus(url(7765)).get()), nullptr);
+  const std::string u = tether::testing::unique_test_lcm_url();
+  EXPECT_NE(dynamic_cast<UdpmBus*>(open_bus(u).get()), nullptr);
   EXPECT_NE(dynamic_cast<LcmBus*>(open_bus("memq://").get()), nullptr);
   setenv("TETHER_TRANSPORT", "lcm", 1);
-  EXPECT_NE(dynamic_cast<LcmBus*>(open_bus(url(7765)).get()), nullptr);
+  EXPECT_NE(dynamic_cast<LcmBus*>(open_bus(u).get()), nullptr);
   setenv("TETHER_TRANSPORT", "carrier-pigeon", 1);
-  EXPECT_THROW(open_bus(url(7765)), std::runtime_error);
+  EXPECT_THROW(open_bus(u), std::runtime_error);
   unsetenv("TETHER_TRANSPORT");
 }

@@ -165,22 +165,17 @@ struct Collector {
       if (h.counter_names[i] == "command.awaited_verdict") servo_awaited_verdict = h.counter_values[i];
     }
   }
-  void on_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
+  // A plain hop sample's age on arrival, into that hop's figures.
+  void record_hop(const lcm::ReceiveBuffer* rb, int64_t& count, tether::StreamingStats& stats, std::vector<double>& ms) {
     tether::device_sample_t s;
     if (tether::decode_only(rb->data, rb->data_size, s) || !measuring) return;
-    ++hops;
+    ++count;
     const double us = static_cast<double>(clock.now_us() - s.trace.utime_acquire);
-    hop.add(us);
-    keep(hop_ms, us);
+    stats.add(us);
+    keep(ms, us);
   }
-  void on_lcm_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
-    tether::device_sample_t s;
-    if (tether::decode_only(rb->data, rb->data_size, s) || !measuring) return;
-    ++lcm_hops;
-    const double us = static_cast<double>(clock.now_us() - s.trace.utime_acquire);
-    lcm_hop.add(us);
-    keep(lcm_hop_ms, us);
-  }
+  void on_hop(const lcm::ReceiveBuffer* rb, const std::string&) { record_hop(rb, hops, hop, hop_ms); }
+  void on_lcm_hop(const lcm::ReceiveBuffer* rb, const std::string&) { record_hop(rb, lcm_hops, lcm_hop, lcm_hop_ms); }
   void on_sealed_hop(const lcm::ReceiveBuffer* rb, const std::string&) {
     if (!verifier) return;
     tether::SealedView v;
