@@ -219,8 +219,7 @@ double Servo::condition_number(const Eigen::VectorXd& q) const {
   jq.data = q;
   KDL::Jacobian J(n_);
   jac_->JntToJac(jq, J);
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(J.data);
-  return servo::condition_number(svd.singularValues());
+  return servo::condition_number(servo::JacobianGram(J.data, false).singular_values());
 }
 
 joint_command_t Servo::base_command(Micros now, int8_t mode, int8_t authority) {
@@ -267,9 +266,9 @@ Eigen::VectorXd Servo::cartesian_step(double dt, double ramp, joint_command_t& c
   jq.data = q_cmd_;
   KDL::Jacobian J(n_);
   jac_->JntToJac(jq, J);
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(J.data, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  Eigen::VectorXd dq = servo::damped_least_squares(svd, twist * dt, cfg_.damping_min, cfg_.damping_max, cfg_.damping_sigma);
-  const double cond = servo::condition_number(svd.singularValues());
+  const servo::JacobianGram gram(J.data);
+  Eigen::VectorXd dq = gram.damped_least_squares(twist * dt, cfg_.damping_min, cfg_.damping_max, cfg_.damping_sigma);
+  const double cond = servo::condition_number(gram.singular_values());
   c.condition_number = cond;
 
   Eigen::VectorXd vq = dq / dt;
@@ -277,7 +276,11 @@ Eigen::VectorXd Servo::cartesian_step(double dt, double ramp, joint_command_t& c
   dq = vq * dt;
 
   dq = singularity_stage(dq, cond, T_tgt, limiting, c);
-  if (dq.norm() < 1e-9 && cond > cfg_.singularity_slow) dq = probe_out_of_singularity(svd, cond, T_tgt, dt, ramp, dq);
+  if (dq.norm() < 1e-9 && cond > cfg_.singularity_slow) {
+    // Rare (blocked at a singularity): the joint-space null directions come from the full SVD.
+    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J.data, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    dq = probe_out_of_singularity(svd, cond, T_tgt, dt, ramp, dq);
+  }
   return dq;
 }
 

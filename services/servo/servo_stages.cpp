@@ -5,6 +5,19 @@
 
 namespace tether::servo {
 
+namespace {
+// lambda^2 of the damped least squares: damping_min^2, plus up to damping_max^2 as the smallest
+// singular value falls under damping_sigma.
+double damping_squared(double smin, double damping_min, double damping_max, double damping_sigma) {
+  double lambda2 = damping_min * damping_min;
+  if (smin < damping_sigma) {
+    const double r = smin / damping_sigma;
+    lambda2 += (1.0 - r * r) * damping_max * damping_max;
+  }
+  return lambda2;
+}
+}  // namespace
+
 Twist pose_error_twist(const Eigen::Isometry3d& tcp, const Eigen::Isometry3d& target, double linear_gain, double angular_gain,
                        double max_linear_m_s, double max_angular_rad_s) {
   Eigen::Vector3d v = linear_gain * (target.translation() - tcp.translation());
@@ -29,15 +42,39 @@ double condition_number(const Eigen::VectorXd& s) {
 Eigen::VectorXd damped_least_squares(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, const Twist& dx, double damping_min,
                                      double damping_max, double damping_sigma) {
   const Eigen::VectorXd sig = svd.singularValues();
-  const double smin = sig[sig.size() - 1];
-  double lambda2 = damping_min * damping_min;
-  if (smin < damping_sigma) {
-    const double r = smin / damping_sigma;
-    lambda2 += (1.0 - r * r) * damping_max * damping_max;
-  }
+  const double lambda2 = damping_squared(sig[sig.size() - 1], damping_min, damping_max, damping_sigma);
   Eigen::VectorXd sinv(sig.size());
   for (int i = 0; i < sig.size(); ++i) sinv[i] = sig[i] / (sig[i] * sig[i] + lambda2);
   return svd.matrixV() * sinv.asDiagonal() * svd.matrixU().transpose() * dx;
+}
+
+JacobianGram::JacobianGram(const Eigen::MatrixXd& J, bool with_vectors) : J_(J), wide_(J.cols() >= 6) {
+  const int k = wide_ ? 6 : static_cast<int>(J.cols());
+  const int options = with_vectors ? Eigen::ComputeEigenvectors : Eigen::EigenvaluesOnly;
+  if (wide_) {
+    using Matrix6d = Eigen::Matrix<double, 6, 6>;
+    const Matrix6d G = J * J.transpose();
+    Eigen::SelfAdjointEigenSolver<Matrix6d> es(G, options);
+    lambda_ = es.eigenvalues();
+    if (with_vectors) vectors_ = es.eigenvectors();
+  } else {
+    const Eigen::MatrixXd G = J.transpose() * J;
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(G, options);
+    lambda_ = es.eigenvalues();
+    if (with_vectors) vectors_ = es.eigenvectors();
+  }
+  sigma_.resize(k);
+  for (int i = 0; i < k; ++i) sigma_[i] = std::sqrt(std::max(lambda_[k - 1 - i], 0.0));
+}
+
+// With J = U S V^T: V S (S^2 + l^2)^-1 U^T dx = J^T U (S^2 + l^2)^-1 U^T dx (wide), or
+// V (S^2 + l^2)^-1 V^T J^T dx (narrow); the SVD's answer without the SVD.
+Eigen::VectorXd JacobianGram::damped_least_squares(const Twist& dx, double damping_min, double damping_max,
+                                                   double damping_sigma) const {
+  const double lambda2 = damping_squared(sigma_[sigma_.size() - 1], damping_min, damping_max, damping_sigma);
+  const Eigen::VectorXd inv = (lambda_.array() + lambda2).inverse();
+  if (wide_) return J_.transpose() * (vectors_ * (inv.asDiagonal() * (vectors_.transpose() * dx)));
+  return vectors_ * (inv.asDiagonal() * (vectors_.transpose() * (J_.transpose() * dx)));
 }
 
 double singularity_scale(double condition, double slow, double halt) {

@@ -30,6 +30,26 @@ double condition_number(const Eigen::VectorXd& singular_values);
 Eigen::VectorXd damped_least_squares(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, const Twist& dx, double damping_min,
                                      double damping_max, double damping_sigma);
 
+// The same singular values and the same damped least squares as a Jacobi SVD of the 6 x n
+// Jacobian, from one fixed-size symmetric eigen-decomposition of its Gram matrix (J J^T, 6 x 6;
+// J^T J when the arm has fewer than 6 joints): the servo's every cycle. The squared singular
+// values lose nothing the servo uses (it damps below 0.05 and halts at a condition of 30); the
+// probe out of an exact singularity, which needs the joint-space null directions, keeps the SVD.
+class JacobianGram {
+ public:
+  explicit JacobianGram(const Eigen::MatrixXd& J, bool with_vectors = true);
+  // Descending, min(6, n) of them, as JacobiSVD::singularValues().
+  const Eigen::VectorXd& singular_values() const { return sigma_; }
+  Eigen::VectorXd damped_least_squares(const Twist& dx, double damping_min, double damping_max, double damping_sigma) const;
+
+ private:
+  Eigen::MatrixXd J_;        // a copy: KDL's 6 x n Jacobian binds to a temporary MatrixXd
+  bool wide_;                // n >= 6: the Gram matrix is J J^T
+  Eigen::VectorXd lambda_;   // its eigenvalues, ascending
+  Eigen::MatrixXd vectors_;  // and eigenvectors (columns)
+  Eigen::VectorXd sigma_;
+};
+
 // The singularity stage's scale: 1 below `slow`, 0 at `halt`, linear between.
 double singularity_scale(double condition, double slow, double halt);
 

@@ -2,6 +2,9 @@
 // comment says on inputs chosen so that a wrong stage gives a different number.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
+
 #include "services/servo/servo_stages.hpp"
 
 using namespace tether;
@@ -171,4 +174,49 @@ TEST(ServoStages, TheCommandFollowsAMeasuredJumpNoFasterThanTheVelocityLimit) {
   Eigen::VectorXd ahead = vec({0.0});
   drift_bounded_update(ahead, vec({0.002}), vec({-0.0495}), limits(1), 0.5, 0.05, 0.002);
   EXPECT_NEAR(ahead[0], 0.0005, 1e-12) << "no further than the drift bound ahead of the measured state";
+}
+
+// The servo's per-cycle decomposition must give what the Jacobi SVD gives: singular values and the
+// damped least-squares step, for wide (7 joints), square (6) and narrow (5) arms, well
+// conditioned and one direction from lost, damped and not.
+TEST(ServoStages, TheGramDecompositionAgreesWithTheJacobiSvd) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n01;
+  for (int n : {7, 6, 5}) {
+    for (int trial = 0; trial < 200; ++trial) {
+      Eigen::MatrixXd J(6, n);
+      for (int r = 0; r < 6; ++r)
+        for (int c = 0; c < n; ++c) J(r, c) = n01(rng);
+      if (trial % 2) {  // nearly singular: shrink the least singular direction to 1e-3 .. 1e-6
+        Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeFullU | Eigen::ComputeFullV);
+        Eigen::VectorXd s = svd.singularValues();
+        s[s.size() - 1] = std::pow(10.0, -3 - trial % 4);
+        Eigen::MatrixXd S = Eigen::MatrixXd::Zero(6, n);
+        for (int i = 0; i < s.size(); ++i) S(i, i) = s[i];
+        J = svd.matrixU() * S * svd.matrixV().transpose();
+      }
+      Twist dx;
+      for (int i = 0; i < 6; ++i) dx[i] = n01(rng) * 0.01;
+      Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
+      const JacobianGram gram(J);
+      ASSERT_EQ(gram.singular_values().size(), svd.singularValues().size());
+      for (int i = 0; i < svd.singularValues().size(); ++i)
+        EXPECT_NEAR(gram.singular_values()[i], svd.singularValues()[i], 1e-9 * svd.singularValues()[0]) << n << " joints";
+      // Squaring costs relative precision in the least singular value (1e-9 absolute above): the
+      // condition number is exact where the servo reads it (it halts at 30) and far past that
+      // only needs to stay far past it.
+      const double want_cond = condition_number(svd.singularValues());
+      if (want_cond < 1e4)
+        EXPECT_NEAR(condition_number(gram.singular_values()), want_cond, 1e-6 * want_cond);
+      else
+        EXPECT_GT(condition_number(gram.singular_values()), 1e3);
+      for (double damping_min : {0.0, 0.005}) {
+        const Eigen::VectorXd want = damped_least_squares(svd, dx, damping_min, 0.08, 0.05);
+        const Eigen::VectorXd got = gram.damped_least_squares(dx, damping_min, 0.08, 0.05);
+        EXPECT_LT((got - want).norm(), 1e-9 * (1 + want.norm())) << n << " joints, trial " << trial;
+      }
+      const JacobianGram values_only(J, false);
+      EXPECT_NEAR(values_only.singular_values()[0], svd.singularValues()[0], 1e-9 * svd.singularValues()[0]);
+    }
+  }
 }
