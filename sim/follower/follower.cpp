@@ -3,6 +3,7 @@
 #include <mujoco/mujoco.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <stdexcept>
@@ -197,7 +198,11 @@ void MujocoFollower::step_once() {
   slew_control();
   if (cfg_.gravity_compensation)  // bias forces of the current state (computed by the last step)
     for (int dof : dof_adr_) d_->qfrc_applied[dof] = d_->qfrc_bias[dof];
+  if (step_observer_) step_observer_(m_, d_);
+  const auto t_step = std::chrono::steady_clock::now();
   mj_step(m_, d_);
+  mj_step_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_step).count();
+  ++mj_steps_total_;
   ++steps_;
   update_task();
 }

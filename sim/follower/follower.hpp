@@ -3,6 +3,7 @@
 // current owner, holding by itself when commands go stale, and judging the task. Time is passed
 // in (host microseconds); physics advances in fixed steps to the time it is given, so the same
 // seed and command stream give a bitwise-identical state stream. No LCM, no threads, no clock.
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -92,6 +93,13 @@ class MujocoFollower {
   int64_t clamped_steps() const { return clamped_steps_; }
   int64_t refused_no_authority() const { return refused_no_authority_; }
   Micros physics_period_us() const { return dt_us_; }
+  // Wall time spent inside mj_step since construction, and how many steps: the physics share of
+  // a run (tether-bench-lockstep compares the loop with the physics of the same episodes).
+  double mj_step_seconds() const { return mj_step_s_; }
+  int64_t mj_steps_total() const { return mj_steps_total_; }
+  // Called with the model and the data just before every mj_step (controls and applied forces
+  // set): a benchmark records the run's inputs to replay the same physics bare. Empty = none.
+  void set_step_observer(std::function<void(const mjModel*, const mjData*)> f) { step_observer_ = std::move(f); }
   std::vector<double> measured_positions() const;
 
  private:
@@ -123,6 +131,9 @@ class MujocoFollower {
   bool measured_hold_latched_ = false;  // MODE_HOLD_MEASURED latched its pose already
   trace_t last_trace_{};
   int64_t rejected_ = 0, stale_holds_ = 0, clamped_steps_ = 0, refused_no_authority_ = 0, stale_authority_ = 0;
+  double mj_step_s_ = 0;  // two steady-clock reads a step: about 60 ns of a 15-30 us step
+  int64_t mj_steps_total_ = 0;
+  std::function<void(const mjModel*, const mjData*)> step_observer_;
   int8_t authority_state_ = 0;  // authority_t::STATE_REVOKED until heard
   Micros authority_rx_ = -1, lease_rx_ = -1;
   std::string lease_holder_;

@@ -102,7 +102,18 @@ rows.append(("logger: messages lost per trial, tether-logger vs lcm-logger", los
 ls = results["lockstep"]
 off, on, bare = (ls[k]["real_time_factor"] for k in ("cameras_off", "cameras_on", "bare_mj_step"))
 rows.append(("lockstep real-time factor, cameras off / on / bare mj_step", f"{off:.1f} / {on:.1f} / {bare:.0f} x", ">= 20x cameras off", off >= 20))
-rows.append(("lockstep cameras off / bare mj_step of the same scene, same run", f"{off / bare:.2f}", ">= 0.5", off / bare >= 0.5))
+if "bare_mj_step_same_episodes" in ls:
+    same = ls["bare_mj_step_same_episodes"]
+    ok = same["identical_to_loop"]
+    rows.append(("lockstep cameras off / bare mj_step of the same episodes (their recorded controls replayed), same run",
+                 f'{off / same["real_time_factor"]:.2f} (bare {same["real_time_factor"]:.0f} x; replay {"identical to" if ok else "DIVERGED from"} the loop)',
+                 ">= 0.5", ok and off / same["real_time_factor"] >= 0.5))
+    rows.append(("lockstep cameras off / bare mj_step of the scene at rest, same run", f"{off / bare:.2f}", "-", None))
+    rows.append(("lockstep cameras off: mj_step inside the loop, share of its wall time",
+                 f'{ls["cameras_off"]["mj_step_in_loop_s"] / ls["cameras_off"]["wall_s"] * 100:.0f} % '
+                 f'({ls["cameras_off"]["mj_step_in_loop_s"] / same["wall_s"]:.2f}x the bare replay of the same steps)', "-", None))
+else:
+    rows.append(("lockstep cameras off / bare mj_step of the same scene, same run", f"{off / bare:.2f}", ">= 0.5", off / bare >= 0.5))
 rows.append(("lockstep cameras on", f"{on:.1f} x real time", ">= 8x", on >= 8))
 if "cameras_off_memq" in ls:
     rows.append(("lockstep cameras off on LCM's memq:// bus (TETHER_LOCKSTEP_BUS=memq), same run", f'{ls["cameras_off_memq"]["real_time_factor"]:.1f} x', "-", None))
