@@ -60,11 +60,11 @@ bool is_channel_pattern(const std::string& name) {
   return name.find_first_of(".*+?[](){}|^$\\") != std::string::npos;
 }
 
-std::vector<sock_filter> lcm_channel_filter(const std::vector<std::string>& channels) {
+std::vector<sock_filter> lcm_channel_filter(const std::vector<std::string>& channels, bool accept_fragments) {
   std::vector<sock_filter> p;
   p.push_back(BPF_STMT(BPF_LD | BPF_W | BPF_ABS, kUdpHeader));           // A = magic
-  p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmFragment, 0, 1));  // fragment: accept
-  p.push_back(BPF_STMT(BPF_RET | BPF_K, kAccept));
+  p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmFragment, 0, 1));  // fragment: accept (or drop)
+  p.push_back(BPF_STMT(BPF_RET | BPF_K, accept_fragments ? kAccept : 0));
   p.push_back(BPF_JUMP(BPF_JMP | BPF_JEQ | BPF_K, kLcmShort, 1, 0));  // not LCM: drop
   p.push_back(BPF_STMT(BPF_RET | BPF_K, 0));
   for (const auto& ch : channels) {
@@ -100,13 +100,13 @@ std::string with_recv_buf_size(const std::string& lcm_url, int64_t bytes) {
 namespace {
 // The program for channels, or none (*refused says why) when it must read everything.
 bool filter_program(const std::optional<std::vector<std::string>>& channels, std::vector<sock_filter>& program,
-                    std::string& refused) {
+                    std::string& refused, bool accept_fragments = true) {
   bool filter = channels.has_value();
   if (filter)
     for (const auto& c : *channels) filter = filter && !is_channel_pattern(c);
   if (filter) {
     try {
-      program = lcm_channel_filter(*channels);
+      program = lcm_channel_filter(*channels, accept_fragments);
     } catch (const std::invalid_argument& e) {  // a name the program cannot hold: read everything
       filter = false;
       refused = std::string(" (") + e.what() + ")";
@@ -151,14 +151,14 @@ int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector
 }
 
 int attach_channel_filter(int fd, const std::optional<std::vector<std::string>>& channels, std::string* why,
-                          const std::string& lcm_url) {
+                          const std::string& lcm_url, bool accept_fragments) {
   if (fd < 0) {
     if (why) *why = "no kernel channel filter (no receive socket yet)";
     return 0;
   }
   std::vector<sock_filter> program;
   std::string refused;
-  const bool filter = filter_program(channels, program, refused);
+  const bool filter = filter_program(channels, program, refused, accept_fragments);
   const int changed = set_filter(fd, filter, program) ? 1 : 0;
   if (why) *why = filter_line(filter, channels, port_of(lcm_url), changed, refused);
   return changed;

@@ -23,7 +23,9 @@ namespace tether {
 // channel is one of channels (exact names); drops everything else. Offsets are from the UDP
 // header, as a UDP socket's filter sees the packet. Throws std::invalid_argument for a channel
 // too long for the program's jumps (over 120 bytes) or more than 4096 instructions.
-std::vector<sock_filter> lcm_channel_filter(const std::vector<std::string>& channels);
+// Without accept_fragments, LC03 packets are dropped too (a socket that takes only one-datagram
+// messages: UdpmBus's latest-value socket).
+std::vector<sock_filter> lcm_channel_filter(const std::vector<std::string>& channels, bool accept_fragments = true);
 
 // True when a subscription name is an LCM regular expression rather than one channel.
 bool is_channel_pattern(const std::string& name);
@@ -40,7 +42,7 @@ int apply_bus_filter(const std::string& lcm_url, const std::optional<std::vector
 // The same on one socket the caller owns (common/transport/udpm_bus.hpp); lcm_url only names the
 // port in *why.
 int attach_channel_filter(int fd, const std::optional<std::vector<std::string>>& channels, std::string* why,
-                          const std::string& lcm_url);
+                          const std::string& lcm_url, bool accept_fragments = true);
 // The inode numbers of the process's UDP sockets on the URL's port now.
 std::set<ino_t> bus_sockets(const std::string& lcm_url);
 

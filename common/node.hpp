@@ -125,6 +125,13 @@ class NodeContext {
   template <class Msg>
   void subscribe(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn,
                  int queue_capacity = kDefaultQueueCapacity);
+  // The latest value of an exact channel, for state this node only samples when it acts
+  // (Bus::subscribe_latest): live, the channel never wakes the node; before each of its timers and
+  // deliveries fn gets the newest message that arrived (the newest that opens and decodes: a
+  // forgery does not hide the state behind it). Rejects are counted as for subscribe. In lockstep
+  // fn gets every message in order, so fn must only store what it is given.
+  template <class Msg>
+  void subscribe_latest(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn);
 
   // Called (after counting) for every message that failed decode or validation, with the channel
   // and the reason: for nodes that must act on bad input (the authority revokes on a NaN pose).
@@ -192,10 +199,15 @@ class NodeContext {
  private:
   struct RawHandler {
     virtual ~RawHandler() = default;
-    virtual void handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) = 0;
+    // true when the message reached the node's handler (or a suspended node swallowed it).
+    virtual bool handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) = 0;
   };
   template <class Msg>
   struct TypedHandler;
+  // A typed handler for channel, owned by the context (its key checked first).
+  template <class Msg>
+  RawHandler* add_handler(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn);
+  void remember(const std::string& channel, BusSubscription* s);
 
  public:
   // Counts rx.<channel>.<reason.code>, logs the first and every power of ten, calls on_reject.
@@ -233,15 +245,15 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
   Msg msg;  // reused: no allocation per message once arrays have grown
   std::string ok_key;
   size_t max_bytes = 0;  // the channel table's bound
-  void handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) override {
+  bool handle(const lcm::ReceiveBuffer* rbuf, const std::string& channel) override {
     if (ctx->suspended_) {
       ctx->counters_.add("rx." + channel + ".suspended");
-      return;
+      return true;
     }
     if (rbuf->data_size > max_bytes) {  // refused before the decoder sees it
       ctx->count_reject(channel, Reason{"too_large", std::to_string(rbuf->data_size) + " bytes is over the channel's " +
                                                          std::to_string(max_bytes) + "-byte bound"});
-      return;
+      return false;
     }
     // The seal is checked before any decoder runs; the inner message is decoded in place.
     const uint8_t* data = nullptr;
@@ -249,11 +261,11 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
     std::string_view sender;
     if (auto r = ctx->open(channel, rbuf->data, rbuf->data_size, data, size, &sender)) {
       ctx->count_reject(channel, *r);
-      return;
+      return false;
     }
     if (auto r = decode_plain_and_validate(data, size, msg)) {
       ctx->count_reject(channel, *r);
-      return;
+      return false;
     }
     if (ok_key.empty()) ok_key = "rx." + channel + ".ok";  // built once: no allocation per message
     ctx->counters_.add(ok_key);
@@ -263,23 +275,41 @@ struct NodeContext::TypedHandler final : NodeContext::RawHandler {
       ctx->counters_.add("rx." + channel + ".handler_error");
       ctx->hold_error(std::current_exception());
     }
+    return true;
   }
 };
 
 template <class Msg>
 void NodeContext::subscribe(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn,
                             int queue_capacity) {
+  RawHandler* raw = add_handler<Msg>(channel, std::move(fn));
+  remember(channel, bus_.subscribe(
+                        channel, [raw](const lcm::ReceiveBuffer* rbuf, const std::string& ch) { raw->handle(rbuf, ch); },
+                        queue_capacity_for(channel, queue_capacity)));
+}
+
+template <class Msg>
+void NodeContext::subscribe_latest(const std::string& channel, std::function<void(const Msg&, const ReceiveInfo&)> fn) {
+  RawHandler* raw = add_handler<Msg>(channel, std::move(fn));
+  // Listed with the others: the bus itself keeps it off the main socket's filter.
+  remember(channel, bus_.subscribe_latest(
+                        channel, [raw](const lcm::ReceiveBuffer* rbuf, const std::string& ch) { return raw->handle(rbuf, ch); }));
+}
+
+template <class Msg>
+NodeContext::RawHandler* NodeContext::add_handler(const std::string& channel,
+                                                  std::function<void(const Msg&, const ReceiveInfo&)> fn) {
   seal_.require_key_for(channel, "subscribe to");
   auto h = std::make_unique<TypedHandler<Msg>>();
   h->ctx = this;
   h->fn = std::move(fn);
   h->max_bytes = max_payload_bytes(channel);
-  RawHandler* raw = h.get();
-  BusSubscription* s = bus_.subscribe(
-      channel, [raw](const lcm::ReceiveBuffer* rbuf, const std::string& ch) { raw->handle(rbuf, ch); },
-      queue_capacity_for(channel, queue_capacity));
-  subscriptions_.push_back(s);
   handlers_.push_back(std::move(h));
+  return handlers_.back().get();
+}
+
+inline void NodeContext::remember(const std::string& channel, BusSubscription* s) {
+  subscriptions_.push_back(s);
   subscribed_.push_back(channel);
   if (subscriptions_changed_) subscriptions_changed_();
 }

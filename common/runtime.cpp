@@ -93,6 +93,16 @@ std::shared_ptr<Keyring> load_bus_keys(const std::string& key_file) {
 constexpr int kNodeRecvBufBytes = 2 << 20;
 constexpr int kMessagesPerWake = 64;
 
+namespace {
+// The latest-value subscriptions' newest messages, before the node acts (a timer, a delivery).
+bool take_latest(Bus& bus, NodeContext& ctx) {
+  if (bus.handle_latest() >= 0) return true;
+  ctx.hold_error(std::make_exception_ptr(
+      std::runtime_error("the bus failed to receive (latest values): " + std::string(std::strerror(errno)))));
+  return false;
+}
+}  // namespace
+
 int run_realtime(Node& node, const RealtimeOptions& options) {
   install_stop_handlers();
   SystemClock clock;
@@ -146,6 +156,7 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
     Timer* next = earliest(ctx.timers());
     const Micros now = clock.now_us();
     if (next && now >= next->next_us) {
+      if (!take_latest(*bus, ctx)) break;  // what the timer reads, as fresh as it arrived
       try {
         next->fire(now);
       } catch (...) {
@@ -177,6 +188,7 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
     }
     // A burst is delivered in one go, but bounded, so a flood cannot starve the timers.
     if (n > 0 && (fds[0].revents & POLLIN)) {
+      if (!take_latest(*bus, ctx)) break;
       if (bus->handle_ready(kMessagesPerWake) < 0) {
         ctx.hold_error(
             std::make_exception_ptr(std::runtime_error("the bus failed to receive: " + std::string(std::strerror(errno)))));

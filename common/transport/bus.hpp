@@ -12,8 +12,11 @@
 
 #include <functional>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "common/bus_filter.hpp"
 
 namespace tether {
 
@@ -48,6 +51,24 @@ class Bus {
     return add_subscription(
         channel, [obj, method](const lcm::ReceiveBuffer* r, const std::string& c) { (obj->*method)(r, c); }, queue_capacity);
   }
+  // Latest-value delivery, for state a node only samples when it acts (ZeroMQ's CONFLATE, a ROS
+  // queue of one): messages on channel (an exact name) never wake the node by themselves. At each
+  // handle_latest() (the runtime calls it before every timer and every delivery) fn gets the
+  // newest message that arrived since the last call; if fn refuses it (returns false: a forgery, a
+  // message that did not decode) the one before it, until one is taken, so a flood of forgeries
+  // cannot hide the genuine state. A transport that cannot hold messages back (lockstep's
+  // in-process bus, LCM's) delivers every message as it comes: fn must only store what it gets.
+  // Throws std::invalid_argument for an LCM pattern.
+  using LatestHandler = std::function<bool(const lcm::ReceiveBuffer* rbuf, const std::string& channel)>;
+  BusSubscription* subscribe_latest(const std::string& channel, LatestHandler fn) {
+    if (is_channel_pattern(channel))
+      throw std::invalid_argument("a latest-value subscription names one channel, not a pattern: '" + channel + "'");
+    return add_latest_subscription(channel, std::move(fn));
+  }
+  // Hands the latest-value subscriptions the newest message each, without blocking; returns how
+  // many were taken (< 0 on an error of the transport). Nothing to do on transports without them.
+  virtual int handle_latest() { return 0; }
+
   // Safe from inside a handler (also the handler's own subscription).
   virtual void unsubscribe(BusSubscription* s) = 0;
 
@@ -69,6 +90,11 @@ class Bus {
 
  protected:
   virtual BusSubscription* add_subscription(const std::string& channel, Handler fn, int queue_capacity) = 0;
+  // Transports that deliver every message: a latest-value subscription is an ordinary one.
+  virtual BusSubscription* add_latest_subscription(const std::string& channel, LatestHandler fn) {
+    return add_subscription(
+        channel, [fn = std::move(fn)](const lcm::ReceiveBuffer* r, const std::string& c) { fn(r, c); }, 0);
+  }
 };
 
 }  // namespace tether

@@ -154,12 +154,23 @@ UdpmBus::UdpmBus(const std::string& url) : url_(url) {
   }
 }
 
+struct UdpmBus::LatestSub final : BusSubscription {
+  std::string channel;
+  LatestHandler fn;
+  bool removed = false;
+};
+
 UdpmBus::~UdpmBus() {
   if (recv_fd_ >= 0) close(recv_fd_);
+  if (latest_fd_ >= 0) close(latest_fd_);
   if (send_fd_ >= 0) close(send_fd_);
 }
 
 void UdpmBus::open_receive_socket() {
+  recv_fd_ = open_socket();
+}
+
+int UdpmBus::open_socket() {
   const std::string fail = "cannot receive on the LCM bus '" + url_ + "': ";
   const int fd = socket(AF_INET, SOCK_DGRAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
   if (fd < 0) throw std::runtime_error(fail + errno_text("socket"));
@@ -187,15 +198,17 @@ void UdpmBus::open_receive_socket() {
     close(fd);
     throw std::runtime_error(fail + why);
   }
-  recv_fd_ = fd;
-  batch_ = std::make_unique<Batch>();
-  for (int i = 0; i < kBatch; ++i) {
-    batch_->iov[i] = iovec{batch_->data[i].data(), kDatagram};
-    mmsghdr& m = batch_->msgs[i];
-    m = mmsghdr{};
-    m.msg_hdr.msg_iov = &batch_->iov[i];
-    m.msg_hdr.msg_iovlen = 1;
+  if (!batch_) {
+    batch_ = std::make_unique<Batch>();
+    for (int i = 0; i < kBatch; ++i) {
+      batch_->iov[i] = iovec{batch_->data[i].data(), kDatagram};
+      mmsghdr& m = batch_->msgs[i];
+      m = mmsghdr{};
+      m.msg_hdr.msg_iov = &batch_->iov[i];
+      m.msg_hdr.msg_iovlen = 1;
+    }
   }
+  return fd;
 }
 
 int UdpmBus::publish(const std::string& channel, const void* data, unsigned size) {
@@ -254,8 +267,53 @@ BusSubscription* UdpmBus::add_subscription(const std::string& channel, Handler f
   return subs_.add(channel, std::move(fn));
 }
 
+BusSubscription* UdpmBus::add_latest_subscription(const std::string& channel, LatestHandler fn) {
+  if (latest_fd_ < 0) {
+    latest_fd_ = open_socket();
+    // Until its filter is on, the new socket takes everything: a drain before then only skips
+    // what no latest subscription names.
+  }
+  auto sub = std::make_unique<LatestSub>();
+  sub->channel = channel;
+  sub->fn = std::move(fn);
+  latest_.push_back(std::move(sub));
+  apply_filters();
+  return latest_.back().get();
+}
+
 void UdpmBus::unsubscribe(BusSubscription* s) {
+  for (auto it = latest_.begin(); it != latest_.end(); ++it) {
+    if (it->get() != s) continue;
+    if (in_latest_) {
+      (*it)->removed = true;  // handle_latest reaps it
+    } else {
+      latest_.erase(it);
+    }
+    apply_filters();
+    return;
+  }
   subs_.remove(s);
+}
+
+// The main socket takes what the runtime asked for less the latest-value channels; the latest
+// socket only those, one datagram each.
+void UdpmBus::apply_filters(std::string* why) {
+  std::vector<std::string> latest;
+  for (const auto& l : latest_)
+    if (!l->removed) latest.push_back(l->channel);
+  if (latest_fd_ >= 0) attach_channel_filter(latest_fd_, latest, nullptr, url_, /*accept_fragments=*/false);
+  if (!wanted_set_) return;
+  std::optional<std::vector<std::string>> main = wanted_;
+  if (main) {
+    std::vector<std::string> kept;
+    for (const auto& c : *main)
+      if (std::find(latest.begin(), latest.end(), c) == latest.end()) kept.push_back(c);
+    main = std::move(kept);
+  }
+  attach_channel_filter(recv_fd_, main, why, url_);
+  if (why && !latest.empty())
+    *why += "; " + std::to_string(latest.size()) + " latest-value channel" + (latest.size() == 1 ? "" : "s") +
+            " on a socket of their own";
 }
 
 void UdpmBus::dispatch(const std::string& channel, void* data, uint32_t size, int64_t recv_utime) {
@@ -329,26 +387,77 @@ void UdpmBus::on_fragment(const uint8_t* p, size_t size, const sockaddr_in& from
   dispatch(done->channel, done->data.data(), static_cast<uint32_t>(done->data.size()), recv_utime);
 }
 
+// Up to want datagrams from fd into the batch: how many; 0 when none is waiting (or a transient
+// error, counted); -1 on an error that is not ours to fix.
+int UdpmBus::receive_batch(int fd, int want) {
+  for (int i = 0; i < want; ++i) {
+    msghdr& h = batch_->msgs[i].msg_hdr;
+    h.msg_name = &batch_->from[i];
+    h.msg_namelen = sizeof(sockaddr_in);
+    h.msg_control = batch_->control[i].data();
+    h.msg_controllen = batch_->control[i].size();
+    h.msg_flags = 0;
+  }
+  const int n = recvmmsg(fd, batch_->msgs.data(), static_cast<unsigned>(want), MSG_DONTWAIT, nullptr);
+  if (n >= 0) return n;
+  if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return 0;
+  if (errno == EBADF || errno == ENOTSOCK || errno == EFAULT) return -1;
+  ++drops_.receive_error;  // transient (ENOMEM, a pending ICMP error): counted, the node runs on, as with LCM
+  return 0;
+}
+
+int UdpmBus::handle_latest() {
+  if (latest_fd_ < 0) return 0;
+  latest_bytes_.clear();
+  pending_.clear();
+  // Everything waiting (the socket's buffer bounds it), kept in arrival order.
+  for (;;) {
+    const int n = receive_batch(latest_fd_, kBatch);
+    if (n < 0) return -1;
+    for (int i = 0; i < n; ++i) {
+      const uint8_t* p = batch_->data[i].data();
+      const size_t size = batch_->msgs[i].msg_len;
+      if (size < kShortHeader || be32(p) != kMagicShort) continue;  // the main socket counts what is not LCM
+      const void* nul = std::memchr(p + kShortHeader, 0, std::min(size - kShortHeader, kMaxChannel + 1));
+      if (!nul) continue;
+      const char* channel = reinterpret_cast<const char*>(p + kShortHeader);
+      LatestSub* sub = nullptr;
+      for (const auto& l : latest_)
+        if (!l->removed && l->channel == channel) sub = l.get();
+      if (!sub) continue;  // not a latest-value channel (the filter was not on yet)
+      const size_t offset = kShortHeader + std::strlen(channel) + 1;
+      pending_.push_back({latest_bytes_.size(), static_cast<uint32_t>(size - offset), recv_stamp(batch_->msgs[i].msg_hdr), sub});
+      latest_bytes_.insert(latest_bytes_.end(), p + offset, p + size);
+    }
+    if (n < kBatch) break;
+  }
+  // Per subscription, newest first, until its handler takes one.
+  int taken = 0;
+  in_latest_ = true;
+  for (size_t s = 0; s < latest_.size(); ++s) {
+    LatestSub* sub = latest_[s].get();
+    for (auto it = pending_.rbegin(); it != pending_.rend() && !sub->removed; ++it) {
+      if (it->sub != sub) continue;
+      lcm::ReceiveBuffer rbuf{latest_bytes_.data() + it->offset, it->size, it->recv_utime};
+      if (sub->fn(&rbuf, sub->channel)) {
+        ++taken;
+        break;
+      }
+    }
+  }
+  in_latest_ = false;
+  latest_.erase(std::remove_if(latest_.begin(), latest_.end(), [](const auto& l) { return l->removed; }), latest_.end());
+  return taken;
+}
+
 int UdpmBus::handle_ready(int max_messages) {
   if (recv_fd_ < 0) return 0;
   int delivered = 0;
   while (delivered < max_messages) {
     const int want = std::min(kBatch, max_messages - delivered);
-    for (int i = 0; i < want; ++i) {
-      msghdr& h = batch_->msgs[i].msg_hdr;
-      h.msg_name = &batch_->from[i];
-      h.msg_namelen = sizeof(sockaddr_in);
-      h.msg_control = batch_->control[i].data();
-      h.msg_controllen = batch_->control[i].size();
-      h.msg_flags = 0;
-    }
-    const int n = recvmmsg(recv_fd_, batch_->msgs.data(), static_cast<unsigned>(want), MSG_DONTWAIT, nullptr);
-    if (n < 0) {
-      if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) break;
-      if (errno == EBADF || errno == ENOTSOCK || errno == EFAULT) return delivered > 0 ? delivered : -1;  // not ours to fix
-      ++drops_.receive_error;  // transient (ENOMEM, a pending ICMP error): counted, the node runs on, as with LCM
-      break;
-    }
+    const int n = receive_batch(recv_fd_, want);
+    if (n < 0) return delivered > 0 ? delivered : -1;
+    if (n == 0) break;
     for (int i = 0; i < n; ++i) {
       const uint8_t* p = batch_->data[i].data();
       const size_t size = batch_->msgs[i].msg_len;
@@ -382,7 +491,9 @@ int UdpmBus::handle_ready(int max_messages) {
 }
 
 void UdpmBus::filter_channels(const std::optional<std::vector<std::string>>& channels, std::string* why) {
-  attach_channel_filter(recv_fd_, channels, why, url_);
+  wanted_ = channels;
+  wanted_set_ = true;
+  apply_filters(why);
 }
 
 }  // namespace tether

@@ -132,10 +132,12 @@ void DeviceSimNode::setup(NodeContext& ctx) {
   start_us_ = ctx.now_us();
   if (op_) {
     op_->reset(options_.op.seed, options_.op.failure, start_us_);
-    ctx.subscribe<follower_state_t>(channel::kState,
-                                    [this](const follower_state_t& s, const ReceiveInfo& i) { op_->observe_state(s, i.now_us); });
-    ctx.subscribe<task_state_t>(channel::kTask,
-                                [this](const task_state_t& t, const ReceiveInfo& i) { op_->observe_task(t, i.now_us); });
+    // The scripted operator looks at the arm and the task when it acts (its tick, a verdict): the
+    // newest state will do, and 500 Hz of states need not wake it.
+    ctx.subscribe_latest<follower_state_t>(
+        channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { op_->observe_state(s, i.now_us); });
+    ctx.subscribe_latest<task_state_t>(channel::kTask,
+                                       [this](const task_state_t& t, const ReceiveInfo& i) { op_->observe_task(t, i.now_us); });
     ctx.subscribe<authority_t>(channel::kAuthority,
                                [this](const authority_t& a, const ReceiveInfo& i) { op_->observe_authority(a, i.now_us); });
     // A reset starts a new attempt; its label may ask for a failure ("failure=miss_grasp").

@@ -6,7 +6,9 @@
 namespace tether {
 
 void MapperNode::setup(NodeContext& ctx) {
-  ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo&) {
+  // The measured TCP is read when a sample comes (the clutch's re-seed): the newest will do, and
+  // 500 Hz of states need not wake the mapper.
+  ctx.subscribe_latest<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo&) {
     core_.on_state(to_isometry(s.tcp_pose), s.gripper_opening);
   });
   ctx.subscribe<authority_t>(channel::kAuthority, [this](const authority_t& a, const ReceiveInfo&) {

@@ -7,6 +7,7 @@
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -232,4 +233,74 @@ TEST(UdpmBus, TheRuntimeChoosesItForUdpmUnlessTetherTransportSaysLcm) {
   setenv("TETHER_TRANSPORT", "carrier-pigeon", 1);
   EXPECT_THROW(open_bus(u), std::runtime_error);
   unsetenv("TETHER_TRANSPORT");
+}
+
+// A latest-value subscription: 500 Hz of state must not wake a node that samples it. Its channel
+// never makes the bus's descriptor readable (nor reaches the main socket's handlers), and one
+// handle_latest() hands over only the newest of everything that arrived.
+TEST(UdpmBus, ALatestValueChannelNeverWakesTheNodeAndOnlyItsNewestIsDelivered) {
+  const int port = tether::testing::unique_test_port();
+  UdpmBus bus(url(port));
+  Heard every;
+  bus.subscribe("EVERY", &Heard::on, &every);
+  std::vector<uint8_t> got;
+  int calls = 0;
+  bus.subscribe_latest("STATE", [&](const lcm::ReceiveBuffer* rb, const std::string& ch) {
+    EXPECT_EQ(ch, "STATE");
+    ++calls;
+    const auto* p = static_cast<const uint8_t*>(rb->data);
+    got.assign(p, p + rb->data_size);
+    return true;
+  });
+  std::string why;
+  bus.filter_channels(std::vector<std::string>{"EVERY", "STATE"}, &why);
+  EXPECT_NE(why.find("1 channels on port"), std::string::npos) << why;  // STATE is not the main socket's
+  EXPECT_NE(why.find("1 latest-value channel"), std::string::npos) << why;
+  for (uint8_t i = 0; i < 50; ++i) bus.publish("STATE", &i, 1);
+  usleep(100'000);
+  pollfd pfd{bus.fileno(), POLLIN, 0};
+  EXPECT_EQ(poll(&pfd, 1, 0), 0) << "a latest-value channel woke the node";
+  EXPECT_EQ(bus.handle_ready(1000), 0);
+  EXPECT_EQ(bus.handle_latest(), 1);
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(got, std::vector<uint8_t>{49}) << "not the newest";
+  EXPECT_EQ(bus.handle_latest(), 0) << "nothing new arrived";
+  EXPECT_EQ(calls, 1);
+  const uint8_t b = 7;
+  bus.publish("EVERY", &b, 1);  // the main socket still wakes for its own channels
+  usleep(50'000);
+  EXPECT_EQ(poll(&pfd, 1, 0), 1);
+  pump(bus);
+  EXPECT_EQ(every.n["EVERY"], 1);
+  EXPECT_EQ(every.n["STATE"], 0);
+}
+
+// The newest is not simply taken: when the handler refuses it (a forged or undecodable message)
+// the one before it is offered, so a flood of forgeries cannot hide the genuine state behind it.
+TEST(UdpmBus, ARefusedNewestMessageDoesNotHideTheGenuineOneBeforeIt) {
+  const int port = tether::testing::unique_test_port();
+  UdpmBus bus(url(port));
+  std::vector<uint8_t> taken;
+  int offered = 0;
+  bus.subscribe_latest("STATE", [&](const lcm::ReceiveBuffer* rb, const std::string&) {
+    ++offered;
+    const auto* p = static_cast<const uint8_t*>(rb->data);
+    if (p[0] == 0xff) return false;  // "does not open"
+    taken.assign(p, p + rb->data_size);
+    return true;
+  });
+  bus.filter_channels(std::vector<std::string>{"STATE"}, nullptr);
+  for (uint8_t genuine : {uint8_t{1}, uint8_t{2}}) bus.publish("STATE", &genuine, 1);
+  const uint8_t forged = 0xff;
+  for (int i = 0; i < 200; ++i) bus.publish("STATE", &forged, 1);
+  usleep(100'000);
+  EXPECT_EQ(bus.handle_latest(), 1);
+  EXPECT_EQ(taken, std::vector<uint8_t>{2});
+  EXPECT_EQ(offered, 201) << "every forgery newer than the genuine state, then the genuine state";
+  for (int i = 0; i < 5; ++i) bus.publish("STATE", &forged, 1);
+  usleep(50'000);
+  EXPECT_EQ(bus.handle_latest(), 0) << "only forgeries arrived: nothing is taken, the node keeps what it had";
+  EXPECT_EQ(taken, std::vector<uint8_t>{2});
+  EXPECT_THROW(bus.subscribe_latest("STATE.*", [](const lcm::ReceiveBuffer*, const std::string&) { return true; }),
+               std::invalid_argument);
 }
