@@ -49,6 +49,7 @@ void use_fixture_key() {
 
 struct Recorded {
   std::vector<std::pair<std::string, std::vector<uint8_t>>> events;
+  std::vector<Micros> stamps;  // the log's, per event
 };
 Recorded read_log(const std::string& path, const std::set<std::string>& channels) {
   Recorded r;
@@ -57,8 +58,21 @@ Recorded read_log(const std::string& path, const std::set<std::string>& channels
     if (channels.count(e->channel)) {
       const auto* d = static_cast<const uint8_t*>(e->data);
       r.events.emplace_back(e->channel, std::vector<uint8_t>(d, d + e->datalen));
+      r.stamps.push_back(e->timestamp);
     }
   return r;
+}
+
+// The largest gap between two consecutive stamps of one channel.
+Micros largest_gap(const std::vector<std::pair<std::string, std::vector<uint8_t>>>& events, const std::vector<Micros>& stamps,
+                   const std::string& channel) {
+  Micros gap = 0, last = -1;
+  for (size_t i = 0; i < events.size(); ++i) {
+    if (events[i].first != channel) continue;
+    if (last >= 0) gap = std::max(gap, stamps[i] - last);
+    last = stamps[i];
+  }
+  return gap;
 }
 
 struct TestBus {
@@ -68,6 +82,7 @@ struct TestBus {
   void on(const lcm::ReceiveBuffer* rb, const std::string& channel) {
     const auto* d = static_cast<const uint8_t*>(rb->data);
     events.emplace_back(channel, std::vector<uint8_t>(d, d + rb->data_size));
+    arrivals.push_back(SystemClock().now_us());
     if (channel == channel::kHeartbeat) {
       heartbeat_t h;
       if (!decode_only(rb->data, rb->data_size, h)) heartbeats[h.service] = h;
@@ -78,7 +93,12 @@ struct TestBus {
     while (Steady::now() < end && !done()) lcm->handleTimeout(20);
   }
   std::unique_ptr<lcm::LCM> lcm;
+  void clear() {
+    events.clear();
+    arrivals.clear();
+  }
   std::vector<std::pair<std::string, std::vector<uint8_t>>> events;
+  std::vector<Micros> arrivals;  // this process's clock, per event
   std::map<std::string, heartbeat_t> heartbeats;
 };
 
@@ -138,7 +158,13 @@ struct Service {
 
 }  // namespace
 
-TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
+// The authority's decisions depend on when samples arrive (a sample 33 ms late is DEGRADED, as
+// it must be). On this shared host lcm-logplayer or the test itself is sometimes descheduled for
+// longer than that, and then the replay's input is not the recording's. The test measures that:
+// a replay whose device samples arrived with a gap 25 ms over the recording's largest is not
+// compared but run once more with fresh services; two such replays in a row fail the test.
+struct ReplayStalled {};
+void replay_device_into_authority_and_mapper(bool last_attempt) {
   use_fixture_key();
   const std::string url = tether::testing::unique_test_lcm_url();
   TestBus bus(url);
@@ -148,11 +174,22 @@ TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
   bus.pump_until([&] { return bus.heartbeats.count("authority") && bus.heartbeats.count("mapper"); }, 10);
   ASSERT_TRUE(bus.heartbeats.count("authority") && bus.heartbeats.count("mapper"));
   bus.pump_until([&] { return SystemClock().now_us() >= clock.play_at_us - 200'000; }, 30);
-  bus.events.clear();
+  bus.clear();
   play(bus, url, "^TETHER_(DEVICE|OPERATOR|EPISODE)$", clock);
 
-  // Stamps intact: the replayed device samples are the recorded ones, byte for byte, in order.
   const Recorded rec = read_log(kFixture, {channel::kDevice, channel::kWatchdog});
+  const Micros recorded_gap = largest_gap(rec.events, rec.stamps, channel::kDevice);
+  const Micros replayed_gap = largest_gap(bus.events, bus.arrivals, channel::kDevice);
+  if (replayed_gap > recorded_gap + 25'000) {
+    ASSERT_FALSE(last_attempt) << "twice in a row the replay's device samples arrived with a gap of " << replayed_gap / 1000
+                               << " ms (the recording's largest: " << recorded_gap / 1000
+                               << " ms): the host stalls the player; the authority's decisions cannot be compared";
+    std::fprintf(stderr, "replay stalled (a %lld ms gap against %lld ms recorded): once more\n",
+                 static_cast<long long>(replayed_gap / 1000), static_cast<long long>(recorded_gap / 1000));
+    throw ReplayStalled{};
+  }
+
+  // Stamps intact: the replayed device samples are the recorded ones, byte for byte, in order.
   std::vector<std::vector<uint8_t>> rec_dev, rep_dev;
   for (const auto& [c, b] : rec.events)
     if (c == channel::kDevice) rec_dev.push_back(b);
@@ -196,6 +233,14 @@ TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
   EXPECT_EQ(targets, 0);
 }
 
+TEST(Replay, DeviceReplayIntoTheAuthorityAndMapperKeepsStampsAndValidity) {
+  try {
+    replay_device_into_authority_and_mapper(false);
+  } catch (const ReplayStalled&) {  // the first replay's input was not the recording's (measured)
+    replay_device_into_authority_and_mapper(true);
+  }
+}
+
 TEST(Replay, LiveMapperAndServoReproduceTheRecordedOutputsFieldByField) {
   use_fixture_key();
   const std::string url = tether::testing::unique_test_lcm_url();
@@ -206,7 +251,7 @@ TEST(Replay, LiveMapperAndServoReproduceTheRecordedOutputsFieldByField) {
   bus.pump_until([&] { return bus.heartbeats.count("servo") && bus.heartbeats.count("mapper"); }, 10);
   ASSERT_TRUE(bus.heartbeats.count("servo") && bus.heartbeats.count("mapper"));
   bus.pump_until([&] { return SystemClock().now_us() >= clock.play_at_us - 200'000; }, 30);
-  bus.events.clear();
+  bus.clear();
   play(bus, url, "^TETHER_(DEVICE|OPERATOR|STATE|AUTHORITY|CALIBRATION|EPISODE)$", clock);
   ReplayOutputs replayed;
   for (const auto& [c, b] : bus.events) replayed.add(c, b.data(), b.size());
