@@ -4,6 +4,7 @@ add_library(tether_common
   cli.cpp
   data_dir.cpp
   clock.cpp
+  clock_offset.cpp
   config.cpp
   fingerprint_lock.cpp
   calibration_record.cpp

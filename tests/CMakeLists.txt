@@ -31,7 +31,7 @@ endfunction()
 
 tether_gtest(test_common unit unit/test_frames.cpp unit/test_config.cpp unit/test_stats.cpp
              unit/test_decode.cpp unit/test_schema.cpp unit/test_seal.cpp unit/test_bus_filter.cpp
-             unit/test_udpm_bus.cpp unit/test_inprocess_bus.cpp)
+             unit/test_udpm_bus.cpp unit/test_inprocess_bus.cpp unit/test_clock_offset.cpp)
 tether_gtest(test_runtime process runtime/test_lockstep.cpp runtime/test_processes.cpp)
 add_dependencies(test_runtime tether-test-pingpong)
 
