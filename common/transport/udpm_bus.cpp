@@ -54,6 +54,15 @@ std::string errno_text(const char* what) {
   return std::string(what) + ": " + std::strerror(errno);
 }
 
+// An LC02 datagram's channel (NUL-terminated, at most kMaxChannel) and where its payload starts;
+// nullptr when the channel's terminator is missing.
+const char* short_message_channel(const uint8_t* p, size_t size, size_t* payload_at) {
+  if (!std::memchr(p + kShortHeader, 0, std::min(size - kShortHeader, kMaxChannel + 1))) return nullptr;
+  const char* channel = reinterpret_cast<const char*>(p + kShortHeader);
+  *payload_at = kShortHeader + std::strlen(channel) + 1;
+  return channel;
+}
+
 int64_t recv_stamp(msghdr& h) {
   for (cmsghdr* c = CMSG_FIRSTHDR(&h); c; c = CMSG_NXTHDR(&h, c))
     if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_TIMESTAMP) {
@@ -166,10 +175,6 @@ UdpmBus::~UdpmBus() {
   if (send_fd_ >= 0) close(send_fd_);
 }
 
-void UdpmBus::open_receive_socket() {
-  recv_fd_ = open_socket();
-}
-
 int UdpmBus::open_socket() {
   const std::string fail = "cannot receive on the LCM bus '" + url_ + "': ";
   const int fd = socket(AF_INET, SOCK_DGRAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
@@ -263,7 +268,7 @@ int UdpmBus::publish(const std::string& channel, const void* data, unsigned size
 }
 
 BusSubscription* UdpmBus::add_subscription(const std::string& channel, Handler fn, int /*queue_capacity*/) {
-  if (recv_fd_ < 0) open_receive_socket();
+  if (recv_fd_ < 0) recv_fd_ = open_socket();
   return subs_.add(channel, std::move(fn));
 }
 
@@ -418,14 +423,13 @@ int UdpmBus::handle_latest() {
       const uint8_t* p = batch_->data[i].data();
       const size_t size = batch_->msgs[i].msg_len;
       if (size < kShortHeader || be32(p) != kMagicShort) continue;  // the main socket counts what is not LCM
-      const void* nul = std::memchr(p + kShortHeader, 0, std::min(size - kShortHeader, kMaxChannel + 1));
-      if (!nul) continue;
-      const char* channel = reinterpret_cast<const char*>(p + kShortHeader);
+      size_t offset = 0;
+      const char* channel = short_message_channel(p, size, &offset);
+      if (!channel) continue;
       LatestSub* sub = nullptr;
       for (const auto& l : latest_)
         if (!l->removed && l->channel == channel) sub = l.get();
       if (!sub) continue;  // not a latest-value channel (the filter was not on yet)
-      const size_t offset = kShortHeader + std::strlen(channel) + 1;
       pending_.push_back({latest_bytes_.size(), static_cast<uint32_t>(size - offset), recv_stamp(batch_->msgs[i].msg_hdr), sub});
       latest_bytes_.insert(latest_bytes_.end(), p + offset, p + size);
     }
@@ -468,14 +472,13 @@ int UdpmBus::handle_ready(int max_messages) {
       }
       const uint32_t magic = be32(p);
       if (magic == kMagicShort) {
-        const size_t room = std::min(size - kShortHeader, kMaxChannel + 1);
-        const void* nul = std::memchr(p + kShortHeader, 0, room);
-        if (!nul) {
+        size_t offset = 0;
+        const char* channel = short_message_channel(p, size, &offset);
+        if (!channel) {
           ++drops_.bad_header;
           continue;
         }
-        channel_.assign(reinterpret_cast<const char*>(p + kShortHeader));
-        const size_t offset = kShortHeader + channel_.size() + 1;
+        channel_.assign(channel, offset - kShortHeader - 1);
         dispatch(channel_, const_cast<uint8_t*>(p + offset), static_cast<uint32_t>(size - offset), stamp);
         ++delivered;
       } else if (magic == kMagicLong) {

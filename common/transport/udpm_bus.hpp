@@ -85,7 +85,6 @@ class UdpmBus final : public Bus {
     LatestSub* sub;
   };
   int open_socket();
-  void open_receive_socket();
   void apply_filters(std::string* why = nullptr);
   int receive_batch(int fd, int want);
   void dispatch(const std::string& channel, void* data, uint32_t size, int64_t recv_utime);

@@ -39,15 +39,6 @@ double condition_number(const Eigen::VectorXd& s) {
   return s[s.size() - 1] > 1e-12 ? s[0] / s[s.size() - 1] : 1e12;
 }
 
-Eigen::VectorXd damped_least_squares(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, const Twist& dx, double damping_min,
-                                     double damping_max, double damping_sigma) {
-  const Eigen::VectorXd sig = svd.singularValues();
-  const double lambda2 = damping_squared(sig[sig.size() - 1], damping_min, damping_max, damping_sigma);
-  Eigen::VectorXd sinv(sig.size());
-  for (int i = 0; i < sig.size(); ++i) sinv[i] = sig[i] / (sig[i] * sig[i] + lambda2);
-  return svd.matrixV() * sinv.asDiagonal() * svd.matrixU().transpose() * dx;
-}
-
 JacobianGram::JacobianGram(const Eigen::MatrixXd& J, bool with_vectors) : J_(J), wide_(J.cols() >= 6) {
   const int k = wide_ ? 6 : static_cast<int>(J.cols());
   const int options = with_vectors ? Eigen::ComputeEigenvectors : Eigen::EigenvaluesOnly;

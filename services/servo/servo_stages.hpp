@@ -25,16 +25,12 @@ double task_error(const Eigen::Isometry3d& target, const Eigen::Isometry3d& tcp)
 // The condition number from singular values (largest / smallest); 1e12 when the smallest is 0.
 double condition_number(const Eigen::VectorXd& singular_values);
 
-// Damped least squares through the Jacobian's SVD: the damping grows from damping_min as the
-// smallest singular value falls under damping_sigma (to damping_max at 0).
-Eigen::VectorXd damped_least_squares(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, const Twist& dx, double damping_min,
-                                     double damping_max, double damping_sigma);
-
-// The same singular values and the same damped least squares as a Jacobi SVD of the 6 x n
-// Jacobian, from one fixed-size symmetric eigen-decomposition of its Gram matrix (J J^T, 6 x 6;
-// J^T J when the arm has fewer than 6 joints): the servo's every cycle. The squared singular
-// values lose nothing the servo uses (it damps below 0.05 and halts at a condition of 30); the
-// probe out of an exact singularity, which needs the joint-space null directions, keeps the SVD.
+// Damped least squares: the damping grows from damping_min as the smallest singular value falls
+// under damping_sigma (to damping_max at 0). The singular values and the step a Jacobi SVD of the
+// 6 x n Jacobian would give (the test holds it to one), from one fixed-size symmetric eigen-decomposition of its Gram matrix (J
+// J^T, 6 x 6; J^T J when the arm has fewer than 6 joints): the servo's every cycle. The squared singular values lose nothing the
+// servo uses (it damps below 0.05 and halts at a condition of 30); the probe out of an exact singularity, which needs the
+// joint-space null directions, keeps the SVD.
 class JacobianGram {
  public:
   explicit JacobianGram(const Eigen::MatrixXd& J, bool with_vectors = true);

@@ -55,11 +55,9 @@ TEST(ServoStages, ConditionNumberAndTheDampingThatGrowsNearASingularity) {
   Eigen::MatrixXd J = Eigen::MatrixXd::Identity(6, 6);
   Twist dx;
   dx << 1, 2, 3, 4, 5, 6;
-  Eigen::JacobiSVD<Eigen::MatrixXd> well(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  EXPECT_NEAR((damped_least_squares(well, dx, 0, 0.08, 0.05) - dx).norm(), 0, 1e-12) << "no damping: the exact inverse";
+  EXPECT_NEAR((JacobianGram(J).damped_least_squares(dx, 0, 0.08, 0.05) - dx).norm(), 0, 1e-12) << "no damping: the exact inverse";
   J(5, 5) = 1e-4;  // one direction nearly lost
-  Eigen::JacobiSVD<Eigen::MatrixXd> near(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Eigen::VectorXd dq = damped_least_squares(near, dx, 0.005, 0.08, 0.05);
+  const Eigen::VectorXd dq = JacobianGram(J).damped_least_squares(dx, 0.005, 0.08, 0.05);
   EXPECT_LT(std::abs(dq[5]), 0.2) << "the undamped answer would be 60000";
   EXPECT_NEAR(dq[0], 1.0 / (1 + 0.005 * 0.005 + (1 - 4e-6) * 0.0064), 1e-6) << "the damping applies to every direction";
 }
@@ -176,6 +174,22 @@ TEST(ServoStages, TheCommandFollowsAMeasuredJumpNoFasterThanTheVelocityLimit) {
   EXPECT_NEAR(ahead[0], 0.0005, 1e-12) << "no further than the drift bound ahead of the measured state";
 }
 
+namespace {
+// The textbook form, for reference: V S / (S^2 + l^2) U^T dx through a Jacobi SVD, with the
+// servo's damping law written out again.
+Eigen::VectorXd svd_damped_least_squares(const Eigen::MatrixXd& J, const Twist& dx, double damping_min, double damping_max,
+                                         double damping_sigma) {
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXd sig = svd.singularValues();
+  const double smin = sig[sig.size() - 1];
+  double lambda2 = damping_min * damping_min;
+  if (smin < damping_sigma) lambda2 += (1.0 - (smin / damping_sigma) * (smin / damping_sigma)) * damping_max * damping_max;
+  Eigen::VectorXd sinv(sig.size());
+  for (int i = 0; i < sig.size(); ++i) sinv[i] = sig[i] / (sig[i] * sig[i] + lambda2);
+  return svd.matrixV() * sinv.asDiagonal() * svd.matrixU().transpose() * dx;
+}
+}  // namespace
+
 // The servo's per-cycle decomposition must give what the Jacobi SVD gives: singular values and the
 // damped least-squares step, for wide (7 joints), square (6) and narrow (5) arms, well
 // conditioned and one direction from lost, damped and not.
@@ -211,7 +225,7 @@ TEST(ServoStages, TheGramDecompositionAgreesWithTheJacobiSvd) {
       else
         EXPECT_GT(condition_number(gram.singular_values()), 1e3);
       for (double damping_min : {0.0, 0.005}) {
-        const Eigen::VectorXd want = damped_least_squares(svd, dx, damping_min, 0.08, 0.05);
+        const Eigen::VectorXd want = svd_damped_least_squares(J, dx, damping_min, 0.08, 0.05);
         const Eigen::VectorXd got = gram.damped_least_squares(dx, damping_min, 0.08, 0.05);
         EXPECT_LT((got - want).norm(), 1e-9 * (1 + want.norm())) << n << " joints, trial " << trial;
       }

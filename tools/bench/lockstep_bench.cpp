@@ -145,7 +145,8 @@ int main(int argc, char** argv) {
       return nlohmann::json{{"simulated_s", sim_s},         {"wall_s", wall},       {"real_time_factor", sim_s / wall},
                             {"mj_step_in_loop_s", physics}, {"episodes", episodes}, {"successes", ok}};
     };
-    // The recording is on in the cameras-off run: its appends (about 0.1 us a step) are loop time.
+    // The recording is on in the cameras-off run: its appends (ctrl, qfrc_applied and qpos, about
+    // 40 doubles a step; not timed apart) count as loop time, which only makes the ratio harder.
     out["cameras_off"] = session_rtf(false, false, true);
     out["cameras_on"] = session_rtf(true);
     out["cameras_off_memq"] = session_rtf(false, true);
