@@ -5,6 +5,7 @@ add_library(tether_common
   data_dir.cpp
   clock.cpp
   clock_offset.cpp
+  host_clocks.cpp
   config.cpp
   fingerprint_lock.cpp
   calibration_record.cpp

@@ -56,6 +56,12 @@ const std::vector<ChannelSpec>& channel_table() {
        "a dexterous hand's joint target from tether-retarget, with its hold state and per-feature retargeting error"},
       {channel::kHandState, "tether.follower_state_t", &follower_state_t::getHash, 100, 0.05, true, false,
        "the dexterous hand's measured joints (tether-hand-sim, or a real hand's driver)"},
+      {channel::kClockExchange, "tether.clock_exchange_t", &clock_exchange_t::getHash, 50, 2.0, true, false,
+       "four-timestamp clock exchanges: the reference host's requests, every other host's replies (tether-clock)",
+       ChannelSpec{}.max_bytes, /*sealed=*/true, /*freshness_in_message=*/true},
+      {channel::kClock, "tether.clock_offset_t", &clock_offset_t::getHash, 10, 1.0, true, false,
+       "each remote host's clock offset to the reference host, its uncertainty and drift (tether-clock)", ChannelSpec{}.max_bytes,
+       /*sealed=*/true, /*freshness_in_message=*/true},
   };
   return table;
 }
@@ -72,6 +78,11 @@ size_t max_payload_bytes(std::string_view channel) {
 int queue_capacity_for(std::string_view channel, int requested) {
   const size_t by_bytes = std::max<size_t>(1, kMaxQueueBytes / max_payload_bytes(channel));
   return static_cast<int>(std::min<size_t>(static_cast<size_t>(std::max(requested, 1)), by_bytes));
+}
+
+bool is_freshness_in_message(std::string_view channel) {
+  const ChannelSpec* c = find_channel(channel);
+  return c && c->freshness_in_message;
 }
 
 bool is_sealed_channel(std::string_view channel) {

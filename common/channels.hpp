@@ -24,6 +24,10 @@ struct ChannelSpec {
   // before decoding. Every channel that can cause or permit motion, or feeds the supervisor or
   // the authority, is sealed; camera frames are not (nothing in the motion path reads them).
   bool sealed = true;
+  // The seal's send stamp is not held to the receiver's clock (common/seal.hpp): the clock
+  // channels, which must cross hosts before any offset is known, carry their own freshness
+  // (the exchange's t1 nonce; the estimate's remote stamp). Their MAC and replay window still apply.
+  bool freshness_in_message = false;
 };
 
 // Subscription queues are bounded by bytes as well as by count: at most this much payload may
@@ -46,6 +50,9 @@ inline constexpr const char* kRejectedSuffix = "/REJECTED";
 
 // Whether messages on this channel must be sealed (a channel outside the table is not).
 bool is_sealed_channel(std::string_view channel);
+
+// Whether a sealed channel's freshness is the message's own business (ChannelSpec::freshness_in_message).
+bool is_freshness_in_message(std::string_view channel);
 
 // Exact match first, then prefix entries (TETHER_CAMERA_FRONT -> TETHER_CAMERA_). nullptr if none.
 const ChannelSpec* find_channel(std::string_view channel);
@@ -77,6 +84,8 @@ inline constexpr const char* kJointTarget = "TETHER_JOINT_TARGET";
 inline constexpr const char* kHand = "TETHER_HAND";
 inline constexpr const char* kHandTarget = "TETHER_HAND_TARGET";
 inline constexpr const char* kHandState = "TETHER_HAND_STATE";
+inline constexpr const char* kClockExchange = "TETHER_CLOCK_EXCHANGE";
+inline constexpr const char* kClock = "TETHER_CLOCK";
 }  // namespace channel
 
 }  // namespace tether

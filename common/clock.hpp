@@ -50,6 +50,20 @@ class ManualClock final : public Clock {
   Micros now_us_;
 };
 
+// Another host's clock in lockstep: the scheduler's clock plus that host's offset (which a test
+// may step, as a host's clock can be stepped).
+class OffsetClock final : public Clock {
+ public:
+  OffsetClock(const Clock& base, Micros offset_us) : base_(base), offset_us_(offset_us) {}
+  Micros now_us() const override { return base_.now_us() + offset_us_; }
+  Micros offset_us() const { return offset_us_; }
+  void set_offset_us(Micros offset_us) { offset_us_ = offset_us; }
+
+ private:
+  const Clock& base_;
+  Micros offset_us_;
+};
+
 // Wall-clock time for humans (manifests, file names): "2026-12-13T07:09:04Z".
 std::string wall_clock_iso8601();
 

@@ -11,28 +11,48 @@ ClockOffsetEstimator::ClockOffsetEstimator(ClockOffsetConfig config) : cfg_(conf
 ClockOffsetEstimator::Drift ClockOffsetEstimator::drift() const {
   Drift d{0, cfg_.drift_prior_ppm * 1e-6};
   if (window_.size() < 3 || window_.back().at_us - window_.front().at_us < cfg_.min_drift_span_s * 1e6) return d;
-  // Least squares of the exchanges' midpoints against time: their asymmetry is noise around the
-  // line, and over seconds the slope is the rate difference.
-  const double n = static_cast<double>(window_.size());
+  // The slope of the bounds' envelope, not of every midpoint: the window is cut into kDriftBins
+  // spans of time, and each span's tightest upper and lower bound give one midpoint. A tightest
+  // bound is within the quickest delay's excess of the truth (tens of microseconds over a few
+  // hundred exchanges), a single midpoint within half its round trip's asymmetry (milliseconds),
+  // so the line through the spans' midpoints is ten times steadier than a fit of all midpoints.
+  const double t0 = window_.front().at_us, span = window_.back().at_us - t0;
+  struct Bin {
+    double low = -std::numeric_limits<double>::infinity(), high = std::numeric_limits<double>::infinity();
+    double t_low = 0, t_high = 0;
+    int n = 0;
+  };
+  Bin bins[kDriftBins];
+  for (const Sample& s : window_) {
+    Bin& b = bins[std::min(kDriftBins - 1, static_cast<int>((s.at_us - t0) / span * kDriftBins))];
+    ++b.n;
+    if (s.low_us > b.low) b.low = s.low_us, b.t_low = s.at_us;
+    if (s.high_us < b.high) b.high = s.high_us, b.t_high = s.at_us;
+  }
+  double t[kDriftBins], m[kDriftBins];
+  int k = 0;
+  for (const Bin& b : bins) {
+    if (b.n < 3) continue;  // too few exchanges for a tight envelope
+    t[k] = 0.5 * (b.t_low + b.t_high);
+    m[k] = 0.5 * (b.low + b.high);
+    ++k;
+  }
+  if (k < 4) return d;
   double tm = 0, mm = 0;
-  for (const Sample& s : window_) {
-    tm += s.at_us / n;
-    mm += 0.5 * (s.low_us + s.high_us) / n;
-  }
+  for (int i = 0; i < k; ++i) tm += t[i] / k, mm += m[i] / k;
   double stt = 0, stm = 0;
-  for (const Sample& s : window_) {
-    stt += (s.at_us - tm) * (s.at_us - tm);
-    stm += (s.at_us - tm) * (0.5 * (s.low_us + s.high_us) - mm);
-  }
+  for (int i = 0; i < k; ++i) stt += (t[i] - tm) * (t[i] - tm), stm += (t[i] - tm) * (m[i] - mm);
   if (stt <= 0) return d;
   d.rate = stm / stt;
   double ss = 0;
-  for (const Sample& s : window_) {
-    const double r = 0.5 * (s.low_us + s.high_us) - mm - d.rate * (s.at_us - tm);
+  for (int i = 0; i < k; ++i) {
+    const double r = m[i] - mm - d.rate * (t[i] - tm);
     ss += r * r;
   }
-  const double slope_se = std::sqrt(ss / (n - 2) / stt);
-  d.error = std::max(cfg_.drift_floor_ppm * 1e-6, 3 * slope_se);
+  // Few points: the standard error is itself uncertain, so the bound is four of them (Student's
+  // t at 8 degrees of freedom puts 99.5 % inside 3.4).
+  const double slope_se = std::sqrt(ss / (k - 2) / stt);
+  d.error = std::max(cfg_.drift_floor_ppm * 1e-6, 4 * slope_se);
   return d;
 }
 

@@ -81,6 +81,7 @@ class ClockOffsetEstimator {
   struct Drift {
     double rate = 0, error = 0;  // dimensionless
   };
+  static constexpr int kDriftBins = 10;  // spans of the window whose envelopes give the drift
   Drift drift() const;
   // The intersection moved to now_us; false if empty.
   bool intersect(double now_us, const Drift& drift, double* low, double* high) const;

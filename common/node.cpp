@@ -16,7 +16,10 @@ NodeContext::NodeContext(Bus& bus, const Clock& clock, std::string service, std:
       instance_(std::move(instance)),
       pid_(pid),
       options_(options),
-      seal_(options_.keys, instance_, options_.seal_epoch, options_.seal_max_age_us, options_.sealing) {}
+      clocks_(std::string(host_of_instance(instance_))),
+      seal_(options_.keys, instance_, options_.seal_epoch, options_.seal_max_age_us, options_.sealing) {
+  seal_.set_clocks(&clocks_);
+}
 
 NodeContext::~NodeContext() {
   for (auto* s : subscriptions_) bus_.unsubscribe(s);
@@ -61,6 +64,13 @@ void NodeContext::start(Micros start_us, Node& node) {
                 log("bus keys reloaded: sealing with key id " + std::to_string(sealing) + ", accepting " + std::to_string(held) +
                     " key" + (held == 1 ? "" : "s"));
               });
+  }
+  // Every node reads the other hosts' clocks (a handful of messages a second; none on one host).
+  if (seal_.has_key() || !options_.sealing) {
+    subscribe<clock_offset_t>(channel::kClock, [this](const clock_offset_t& m, const ReceiveInfo& i) {
+      std::string why;
+      if (!clocks_.on_offset(m, i.now_us, &why)) count_reject(channel::kClock, Reason{"clock_refused", why});
+    });
   }
   for (auto& t : timers_) t.next_us = start_us + t.next_us;
 }
@@ -123,9 +133,7 @@ void NodeContext::log(const std::string& line) const {
 }
 
 std::string process_instance_name(const std::string& service, Micros start_us) {
-  char host[256] = "host";
-  gethostname(host, sizeof host - 1);
-  return service + "@" + host + ":" + std::to_string(getpid()) + ":" + std::to_string(start_us);
+  return service + "@" + this_host() + ":" + std::to_string(getpid()) + ":" + std::to_string(start_us);
 }
 
 }  // namespace tether

@@ -23,6 +23,7 @@
 #include "common/clock.hpp"
 #include "common/counters.hpp"
 #include "common/decode.hpp"
+#include "common/host_clocks.hpp"
 #include "common/seal.hpp"
 #include "common/transport/bus.hpp"
 
@@ -156,6 +157,24 @@ class NodeContext {
   Check open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload, size_t& payload_size,
              std::string_view* sender = nullptr);
 
+  // The clocks of the other hosts, as TETHER_CLOCK describes them (common/host_clocks.hpp). Every
+  // node with a bus key follows that channel from start(), and its seal holds a sender on another
+  // host to the freshness bound through it.
+  const HostClocks& clocks() const { return clocks_; }
+  // A stamp a message carries, taken on the sending instance's host (info.sender), on this host's
+  // clock; nullopt (and *why) when that host's clock is not measured. Exact on one host.
+  std::optional<LocalStamp> to_local(Micros stamp_us, const ReceiveInfo& info, std::string* why = nullptr) const {
+    return clocks_.to_local(stamp_us, host_of_instance(info.sender), info.now_us, why);
+  }
+  // The message came from an instance on another host (its stamps need to_local / localize).
+  bool from_other_host(const ReceiveInfo& info) const {
+    const std::string_view host = host_of_instance(info.sender);
+    return !host.empty() && host != clocks_.own_host();
+  }
+  bool localize(trace_t& trace, const ReceiveInfo& info, std::string* why = nullptr) const {
+    return clocks_.localize(trace, host_of_instance(info.sender), info.now_us, why);
+  }
+
   // Ask the runtime to stop after the current callback, with an exit code and a reason.
   void request_stop(int exit_code, std::string reason);
   bool stop_requested() const { return stop_requested_; }
@@ -228,6 +247,7 @@ class NodeContext {
   std::function<void()> subscriptions_changed_;
   std::function<void(const std::string&, const Reason&)> reject_hook_;
   std::vector<uint8_t> tx_buffer_;
+  HostClocks clocks_;
   BusSeal seal_;
   std::string tx_key_;  // reused for "tx.<channel>": no allocation per publish
   int64_t heartbeat_seq_ = 0;

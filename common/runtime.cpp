@@ -10,6 +10,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstdlib>
@@ -249,24 +250,36 @@ Lockstep::Lockstep(LockstepOptions options) : options_(options), clock_(options.
 
 Lockstep::~Lockstep() = default;
 
-NodeContext& Lockstep::add(Node& node) {
+NodeContext& Lockstep::add(Node& node, const LockstepHost& host) {
   if (started_) throw std::logic_error("Lockstep::add after the first run");
+  if (host.name.empty() || host.name.find_first_of("@:+#") != std::string::npos)
+    throw std::invalid_argument("lockstep host name '" + host.name + "' is empty or has one of @:+#");
   // Two nodes of one service (a drill's second servo) get distinct instance names, as two
   // processes would.
   int same = 0;
   for (const auto& e : entries_) same += e.node->service_name() == node.service_name();
-  std::string instance = node.service_name() + "@lockstep";
+  std::string instance = node.service_name() + "@" + host.name;
   if (same) instance.append("+").append(std::to_string(same));
-  auto ctx = std::make_unique<NodeContext>(*bus_, clock_, node.service_name(), instance, 0, options_.node);
-  entries_.push_back(Entry{&node, std::move(ctx)});
+  auto clock = std::make_unique<OffsetClock>(clock_, host.clock_offset_us);
+  auto ctx = std::make_unique<NodeContext>(*bus_, *clock, node.service_name(), instance, 0, options_.node);
+  entries_.push_back(Entry{&node, std::move(ctx), false, host, std::move(clock)});
   return *entries_.back().ctx;
+}
+
+void Lockstep::step_host_clock(const std::string& host, Micros step_us) {
+  for (auto& e : entries_) {
+    if (e.host.name != host) continue;
+    e.host.clock_offset_us += step_us;
+    e.clock->set_offset_us(e.host.clock_offset_us);
+    for (auto& t : e.ctx->timers()) t.next_us += step_us;
+  }
 }
 
 void Lockstep::start() {
   if (started_) return;
   started_ = true;
   for (auto& e : entries_) e.node->setup(*e.ctx);
-  for (auto& e : entries_) e.ctx->start(clock_.now_us(), *e.node);
+  for (auto& e : entries_) e.ctx->start(e.clock->now_us(), *e.node);
   drain();
 }
 
@@ -300,19 +313,20 @@ void Lockstep::resume(const Node& node) {
   e.suspended = false;
   e.ctx->set_suspended(false);
   for (auto& t : e.ctx->timers())
-    if (t.next_us < clock_.now_us()) t.next_us = clock_.now_us();
+    if (t.next_us < e.clock->now_us()) t.next_us = e.clock->now_us();
 }
 
 void Lockstep::replace(const Node& old_node, Node& new_node) {
   Entry& e = entry(old_node);
   e.ctx.reset();  // unsubscribes the old node
-  e.ctx = std::make_unique<NodeContext>(*bus_, clock_, new_node.service_name(),
-                                        new_node.service_name() + "@lockstep#" + std::to_string(++restarts_), 0, options_.node);
+  e.ctx = std::make_unique<NodeContext>(*bus_, *e.clock, new_node.service_name(),
+                                        new_node.service_name() + "@" + e.host.name + "#" + std::to_string(++restarts_), 0,
+                                        options_.node);
   e.node = &new_node;
   e.suspended = false;
   if (started_) {
     new_node.setup(*e.ctx);
-    e.ctx->start(clock_.now_us(), new_node);
+    e.ctx->start(e.clock->now_us(), new_node);
   }
 }
 
@@ -326,14 +340,18 @@ bool Lockstep::run_until(Micros t_end_us) {
   start();
   drain();  // what was published from outside the nodes is delivered at the current time
   while (!stopped_by()) {
+    // Deadlines are on each node's host clock; the schedule is on the scheduler's.
     Timer* best = nullptr;
+    Micros best_at = 0;
     for (auto& e : entries_) {
       if (e.suspended) continue;
-      for (auto& t : e.ctx->timers())
-        if (!best || t.next_us < best->next_us) best = &t;  // strict <: ties keep insertion order
+      for (auto& t : e.ctx->timers()) {
+        const Micros at = t.next_us - e.host.clock_offset_us;
+        if (!best || at < best_at) best = &t, best_at = at;  // strict <: ties keep insertion order
+      }
     }
-    if (!best || best->next_us > t_end_us) break;
-    clock_.set_us(best->next_us);
+    if (!best || best_at > t_end_us) break;
+    clock_.set_us(std::max(best_at, clock_.now_us()));
     best->fire(best->next_us);
     best->next_us += best->period_us;
     ++ticks_;

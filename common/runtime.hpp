@@ -84,13 +84,24 @@ class BusClient {
   std::vector<uint8_t> buffer_;
 };
 
+// Where a lockstep node runs: one host by default. A node on another host has its own clock,
+// the scheduler's plus clock_offset_us (its timers are kept on it), and its instance name says the
+// host, as a process's does: two hosts' stamps then disagree as they would between machines.
+struct LockstepHost {
+  std::string name = "lockstep";
+  Micros clock_offset_us = 0;
+};
+
 class Lockstep {
  public:
   explicit Lockstep(LockstepOptions options = {});
   ~Lockstep();
 
   // Adds a node (not owned; must outlive the scheduler). Only before the first run.
-  NodeContext& add(Node& node);
+  NodeContext& add(Node& node, const LockstepHost& host = {});
+  // Steps the clock of every node on host by step_us (the host's clock was set): their timers
+  // keep their next deadlines in elapsed time, as a process's sleeps would.
+  void step_host_clock(const std::string& host, Micros step_us);
 
   // Fires every timer whose deadline is <= t_end_us, in deadline order (ties: node order, then
   // timer order), setting the clock to each deadline and draining the bus after each. Leaves the
@@ -132,6 +143,8 @@ class Lockstep {
     Node* node;
     std::unique_ptr<NodeContext> ctx;
     bool suspended = false;
+    LockstepHost host;
+    std::unique_ptr<OffsetClock> clock;  // the host's clock: the scheduler's plus its offset
   };
   Entry& entry(const Node& node);
   int restarts_ = 0;

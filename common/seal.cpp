@@ -1,5 +1,7 @@
 #include "common/seal.hpp"
 
+#include <cmath>
+
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -316,16 +318,27 @@ Verifier::Verifier(std::shared_ptr<Keyring> keys, Micros max_age_us) : keys_(std
   if (!keys_) throw std::invalid_argument("Verifier needs a keyring");
 }
 
-Check Verifier::open(std::string_view channel, const uint8_t* data, size_t size, Micros now_us, SealedView& v) {
+Check Verifier::open(std::string_view channel, const uint8_t* data, size_t size, Micros now_us, SealedView& v,
+                     bool check_freshness) {
   if (auto r = parse_sealed(data, size, v)) return r;
   if (!keys_->find(v.key_id) && now_us - last_reload_us_ >= kMicrosPerSecond) {
     last_reload_us_ = now_us;  // a sender may have rotated first: look again, at most once a second
     keys_->reload_if_changed();
   }
   if (auto r = check_mac(*keys_, channel, data, size, v)) return r;
-  if (!stamp_fresh(v.utime, now_us, max_age_us_))
-    return Reason{"stale", "sealed at " + std::to_string(v.utime) + " us, " + std::to_string(now_us - v.utime) +
-                               " us from now (bound " + std::to_string(max_age_us_) + ")"};
+  if (check_freshness) {
+    Micros stamp = v.utime, bound = max_age_us_;
+    if (clocks_) {  // the sender's stamp on this host's clock, and how far off that may be
+      std::string why;
+      const auto local = clocks_->to_local(v.utime, host_of_instance(v.sender), now_us, &why);
+      if (!local) return Reason{"clock_unmeasured", std::string(v.sender) + ": " + why};
+      stamp = local->us;
+      bound += static_cast<Micros>(std::ceil(local->uncertainty_us));
+    }
+    if (!stamp_fresh(stamp, now_us, bound))
+      return Reason{"stale", "sealed at " + std::to_string(stamp) + " us, " + std::to_string(now_us - stamp) +
+                                 " us from now (bound " + std::to_string(bound) + ")"};
+  }
   // Only authentic, fresh messages reach the window: a forger cannot fill the table.
   auto it = windows_.find(v.sender);
   if (it == windows_.end()) {
@@ -376,13 +389,17 @@ BusSeal::BusSeal(std::shared_ptr<Keyring> keys, std::string sender, int64_t epoc
   verifier_ = std::make_unique<Verifier>(keys_, max_age_us);
 }
 
+const BusSeal::ChannelSeal& BusSeal::lookup(const std::string& channel) {
+  for (const auto& c : cache_)
+    if (c.name == channel) return c;
+  ChannelSeal c{channel, is_sealed_channel(channel), is_freshness_in_message(channel)};
+  if (cache_.size() >= 64) cache_.erase(cache_.begin());
+  cache_.push_back(std::move(c));
+  return cache_.back();
+}
+
 bool BusSeal::sealed(const std::string& channel) {
-  if (!sealing_) return false;
-  for (const auto& [name, is_sealed] : cache_)
-    if (name == channel) return is_sealed;
-  const bool is_sealed = is_sealed_channel(channel);
-  if (cache_.size() < 64) cache_.emplace_back(channel, is_sealed);
-  return is_sealed;
+  return sealing_ && lookup(channel).sealed;
 }
 
 void BusSeal::require_key_for(const std::string& channel, const char* what) const {
@@ -402,10 +419,12 @@ Check BusSeal::open(const std::string& channel, const uint8_t* data, size_t size
                     size_t& payload_size, std::string_view* sender) {
   payload = data;
   payload_size = size;
-  if (!sealed(channel)) return std::nullopt;
+  if (!sealing_) return std::nullopt;
+  const ChannelSeal& c = lookup(channel);
+  if (!c.sealed) return std::nullopt;
   if (!verifier_) return Reason{"no_key", "a sealed channel and this process has no bus key"};
   SealedView v;
-  if (auto r = verifier_->open(channel, data, size, now_us, v)) return r;
+  if (auto r = verifier_->open(channel, data, size, now_us, v, !c.freshness_in_message)) return r;
   payload = v.payload;
   payload_size = v.payload_size;
   if (sender) *sender = v.sender;

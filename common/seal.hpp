@@ -27,6 +27,7 @@
 
 #include "common/clock.hpp"
 #include "common/hmac_sha256.hpp"
+#include "common/host_clocks.hpp"
 #include "common/validate.hpp"
 
 namespace tether {
@@ -135,12 +136,20 @@ Check check_mac(const Keyring& keys, std::string_view channel, const uint8_t* da
 
 // Verifies sealed messages for one receiver: layout, key id, MAC, freshness, then the sender's
 // replay window (highest seq and a 64-bit bitmap below it, per sender and epoch). Reason codes
-// are the counter names: unsealed, malformed_seal, unknown_sender, bad_mac, stale, replayed.
+// are the counter names: unsealed, malformed_seal, unknown_sender, bad_mac, stale, replayed, and
+// clock_unmeasured (authentic, but sent from a host whose clock no estimate relates to this one:
+// its freshness cannot be known; not a forgery).
 class Verifier {
  public:
   explicit Verifier(std::shared_ptr<Keyring> keys, Micros max_age_us = kSealMaxAge_us);
-  // On success view.payload/payload_size is the inner message (inside data).
-  Check open(std::string_view channel, const uint8_t* data, size_t size, Micros now_us, SealedView& view);
+  // A sender on another host (its instance name says which) is held to the freshness bound on
+  // this host's clock, through clocks, widened by the estimate's uncertainty. Without a table
+  // (tools outside a node) every stamp is compared raw, as on one host.
+  void set_clocks(const HostClocks* clocks) { clocks_ = clocks; }
+  // On success view.payload/payload_size is the inner message (inside data). check_freshness =
+  // false for the channels that carry their own (ChannelSpec::freshness_in_message).
+  Check open(std::string_view channel, const uint8_t* data, size_t size, Micros now_us, SealedView& view,
+             bool check_freshness = true);
 
  private:
   struct Window {
@@ -152,6 +161,7 @@ class Verifier {
   bool accept_seq(Window& w, int64_t epoch, int64_t seq);
   std::shared_ptr<Keyring> keys_;
   Micros max_age_us_;
+  const HostClocks* clocks_ = nullptr;
   Micros last_reload_us_ = 0;
   // Looked up by the envelope's string_view: no allocation per message for a known sender.
   struct SenderHash {
@@ -170,6 +180,9 @@ class BusSeal {
   BusSeal(std::shared_ptr<Keyring> keys, std::string sender, int64_t epoch, Micros max_age_us = kSealMaxAge_us,
           bool sealing = true);
   bool has_key() const { return static_cast<bool>(sealer_); }
+  void set_clocks(const HostClocks* clocks) {
+    if (verifier_) verifier_->set_clocks(clocks);
+  }
   const std::shared_ptr<Keyring>& keys() const { return keys_; }
   bool sealed(const std::string& channel);  // the table's answer, cached per name
   // Throws std::runtime_error (one line) for a sealed channel without a key.
@@ -185,7 +198,12 @@ class BusSeal {
   std::unique_ptr<Sealer> sealer_;
   std::unique_ptr<Verifier> verifier_;
   std::vector<uint8_t> buffer_;
-  std::vector<std::pair<std::string, bool>> cache_;  // a few channels per sender: a short scan
+  struct ChannelSeal {
+    std::string name;
+    bool sealed, freshness_in_message;
+  };
+  const ChannelSeal& lookup(const std::string& channel);
+  std::vector<ChannelSeal> cache_;  // a few channels per sender: a short scan
   bool sealing_ = true;
 };
 

@@ -272,4 +272,30 @@ Check validate(const fault_event_t& m) {
   return std::nullopt;
 }
 
+Check validate(const clock_exchange_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  TETHER_TRY(enum_ok(m.kind, clock_exchange_t::KIND_REQUEST, clock_exchange_t::KIND_REPLY, "kind"));
+  if (m.reference.empty() || m.reference_host.empty()) return bad("empty", "reference or reference_host is empty");
+  if (m.t1 <= 0) return bad("out_of_range", "t1 = " + std::to_string(m.t1) + " is not a stamp");
+  if (m.kind == clock_exchange_t::KIND_REPLY) {
+    if (m.remote_host.empty()) return bad("empty", "a reply without remote_host");
+    if (m.t2 <= 0 || m.t3 < m.t2)
+      return bad("out_of_range",
+                 "reply stamps t2 = " + std::to_string(m.t2) + ", t3 = " + std::to_string(m.t3) + " (t3 before t2, or no stamp)");
+  }
+  return std::nullopt;
+}
+
+Check validate(const clock_offset_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  if (m.reference_host.empty() || m.remote_host.empty()) return bad("empty", "reference_host or remote_host is empty");
+  for (double v : {m.offset_us, m.drift_ppm})
+    if (!std::isfinite(v)) return bad("non_finite", "offset_us or drift_ppm is not finite");
+  TETHER_TRY(nonnegative_finite(m.uncertainty_us, "uncertainty_us"));
+  TETHER_TRY(nonnegative_finite(m.drift_error_ppm, "drift_error_ppm"));
+  TETHER_TRY(nonnegative_finite(m.min_round_trip_us, "min_round_trip_us"));
+  if (m.exchanges < 0 || m.steps < 0 || m.refused < 0) return bad("out_of_range", "a negative count");
+  return std::nullopt;
+}
+
 }  // namespace tether

@@ -31,7 +31,8 @@ endfunction()
 
 tether_gtest(test_common unit unit/test_frames.cpp unit/test_config.cpp unit/test_stats.cpp
              unit/test_decode.cpp unit/test_schema.cpp unit/test_seal.cpp unit/test_bus_filter.cpp
-             unit/test_udpm_bus.cpp unit/test_inprocess_bus.cpp unit/test_clock_offset.cpp)
+             unit/test_udpm_bus.cpp unit/test_inprocess_bus.cpp unit/test_clock_offset.cpp
+             unit/test_host_clocks.cpp)
 tether_gtest(test_runtime process runtime/test_lockstep.cpp runtime/test_processes.cpp)
 add_dependencies(test_runtime tether-test-pingpong)
 
@@ -59,9 +60,9 @@ target_link_libraries(test_follower_node PRIVATE tether_follower_sim_node)
 add_dependencies(test_follower_node tether-follower-sim)
 tether_gtest(test_services unit services/test_authority.cpp services/test_mapper.cpp services/test_servo.cpp
              services/test_feedback.cpp services/test_device_sim.cpp services/test_logger.cpp services/test_servo_node.cpp
-             services/test_servo_stages.cpp)
+             services/test_servo_stages.cpp services/test_clock.cpp)
 target_link_libraries(test_services PRIVATE tether_authority tether_mapper tether_servo tether_servo_node tether_feedback
-                      tether_device_sim_node tether_logger)
+                      tether_device_sim_node tether_logger tether_authority_node tether_clock_service)
 
 # End to end: the whole loop in lockstep.
 tether_gtest(test_e2e lockstep e2e/test_lockstep_session.cpp e2e/test_demo_perturbation.cpp e2e/test_event_driven.cpp)
@@ -195,3 +196,11 @@ foreach(t IN LISTS tether_script_tests)
     set_property(TEST ${t} PROPERTY LABELS unit)
   endif()
 endforeach()
+
+# Two hosts (issue 23): the link's model, the rig's namespaces, and the clock exchange across it.
+tether_gtest(test_link unit tools/test_link_impairment.cpp)
+target_link_libraries(test_link PRIVATE tether_link)
+add_test(NAME deploy.two_host_clock
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_two_host_clock.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7731)
+set_tests_properties(deploy.two_host_clock PROPERTIES TIMEOUT 90 SKIP_RETURN_CODE 77 PASS_REGULAR_EXPRESSION "two-host clock: PASS"
+                     ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")

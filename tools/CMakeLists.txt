@@ -126,3 +126,11 @@ add_library(tether_hand_report hand_report/hand_report.cpp)
 target_link_libraries(tether_hand_report PUBLIC tether_hand tether_plot)
 add_executable(tether-hand-report hand_report/main.cpp)
 target_link_libraries(tether-hand-report PRIVATE tether_hand_report)
+
+# The two-host rig (deploy/two-host): a time namespace with a fractional offset, and the link
+# between the hosts' namespaces with its impairments (the netem this kernel lacks).
+add_library(tether_link two_host/link_impairment.cpp)
+target_include_directories(tether_link PUBLIC ${PROJECT_SOURCE_DIR})
+tether_tool(link two_host/link_main.cpp)
+target_link_libraries(tether-link PRIVATE tether_link)
+tether_tool(timens two_host/timens.cpp)

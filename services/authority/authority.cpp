@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "common/host_clocks.hpp"
 #include "common/validate.hpp"
 #include "common/wire_names.hpp"
 
@@ -42,6 +43,11 @@ AuthorityConfig AuthorityConfig::from(Config& cfg) {
                                          "services whose heartbeats motion needs: one stale or missing revokes "
                                          "(`required_service_stale`); the lockstep session requires servo and follower-sim"},
                                         c.required_services);
+  c.per_host_services = cfg.get_strings(
+      {"authority.per_host_services", "",
+       "services that run once on every host: two instances on two hosts are not a duplicate (every other service is one "
+       "in the cell)"},
+      c.per_host_services);
   c.publish_rate_hz =
       cfg.get_double({"authority.publish_rate_hz", "Hz", "`TETHER_AUTHORITY` when no device sample arrives (the floor)"},
                      c.publish_rate_hz, 1, 2000);
@@ -102,6 +108,8 @@ constexpr ReasonName kReasonNames[] = {
     {W::REASON_TRACKING_LIMITED, "tracking_limited"},
     {W::REASON_DUPLICATE_SERVICE, "duplicate_service"},
     {W::REASON_BUS_FORGERY, "bus_forgery"},
+    {W::REASON_CLOCK_UNMEASURED, "clock_unmeasured"},
+    {W::REASON_CLOCK_STEP, "clock_step"},
 };
 }  // namespace
 
@@ -204,6 +212,12 @@ int AuthorityMonitor::missed_in_window(Micros now) const {
   for (const auto& [when, missed] : gaps_)
     if (now - when <= from_seconds(cfg_.missed_window_s)) n += missed;
   return static_cast<int>(n);
+}
+
+void AuthorityMonitor::on_unmeasured_clock(const std::string& text, bool step, Micros now_us) {
+  clock_refused_at_ = now_us;
+  clock_refusal_ = {step ? W::REASON_CLOCK_STEP : W::REASON_CLOCK_UNMEASURED, text};
+  revoke(clock_refusal_.first, text, now_us);
 }
 
 void AuthorityMonitor::on_invalid_device(const std::string& code, Micros now) {
@@ -404,9 +418,13 @@ std::vector<std::string> AuthorityMonitor::live_instances(const std::string& ser
 void AuthorityMonitor::check_duplicates(const std::string& service, Micros now) {
   const auto live = live_instances(service, now);
   const auto& seen = seen_[service];
+  // Every service is one in the whole cell, but those that run once on every host (the clock).
+  const bool one_per_cell =
+      std::find(cfg_.per_host_services.begin(), cfg_.per_host_services.end(), service) == cfg_.per_host_services.end();
   std::string a, b;
   for (size_t i = 0; i < live.size() && a.empty(); ++i)
     for (size_t j = i + 1; j < live.size(); ++j) {
+      if (!one_per_cell && host_of_instance(live[i]) != host_of_instance(live[j])) continue;
       const InstanceSeen& x = seen.at(live[i]);
       const InstanceSeen& y = seen.at(live[j]);
       if (x.last > y.first && y.last > x.first) {
@@ -460,8 +478,12 @@ void AuthorityMonitor::evaluate(Micros now) {
     char b[96];
     std::snprintf(b, sizeof b, "newest sample %.0f ms old (hard budget %.0f ms)", age / 1e3, cfg_.hard_age_us() / 1e3);
     // While the device is silent every evaluation is fault evidence: an ACK given during the
-    // silence does not re-arm a device that comes back (it needs one after it is back).
-    revoke(W::REASON_AGE_HARD, b, now);
+    // silence does not re-arm a device that comes back (it needs one after it is back). Samples
+    // that arrive but are refused for their clock are not silence: the reason stays the clock's.
+    if (clock_refused_at_ > 0 && now - clock_refused_at_ <= cfg_.hard_age_us())
+      revoke(clock_refusal_.first, clock_refusal_.second, now);
+    else
+      revoke(W::REASON_AGE_HARD, b, now);
     fresh_valid_ = 0;
   } else if (age > cfg_.soft_age_us() && state_ == A::STATE_ACTIVE) {
     char b[96];

@@ -7,11 +7,15 @@
 //   ACTIVE --(age > soft, confidence < soft floor, tracking limited, missed samples)--> DEGRADED
 //   DEGRADED --(N good samples in a row)--> ACTIVE
 //   any --(age > hard, frozen device stamp, repeated/backwards seq, tracking lost, NaN/invalid,
-//          confidence < hard floor, required heartbeat lost, two live instances of one service,
+//          confidence < hard floor, required heartbeat lost, two live instances of one service (in the cell;
+//          per_host_services: on one host),
 //          operator stop)--> REVOKED
 // Sample age is now - utime_acquire (the device's acquire stamp on this host's clock) as well as
 // the time since the last arrival: a relay that delivers every sample late by a constant delay
-// is as stale as a silent device.
+// is as stale as a silent device. A device on another host has its acquire stamp read through
+// the measured clock offset (the node does it, common/host_clocks.hpp), made older by the
+// offset's uncertainty; a host whose clock is not measured, or stepped, revokes
+// (clock_unmeasured, clock_step).
 // It also names the one live instance of the command service (the servo) that may hold the
 // follower's lease (TETHER_LEASE): none while two are heard.
 #include <cstdint>
@@ -42,10 +46,13 @@ struct AuthorityConfig {
   double degraded_scale = 0.5;                 // [0..1] motion scale while DEGRADED
   double heartbeat_timeout_s = 0.6;            // [s] a required service silent this long: REVOKED
   std::vector<std::string> required_services;  // e.g. {"servo", "follower-sim"}
-  double publish_rate_hz = 100;                // [Hz] TETHER_AUTHORITY when no device sample arrives (the floor)
-  bool publish_on_sample = true;               // also publish the verdict on every device sample
-  double lease_rate_hz = 10;                   // [Hz] TETHER_LEASE (also at once on a transition or a new holder)
-  std::string command_service = "servo";       // the service whose live instance holds the command lease
+  // Services that run once on every host (two hosts, two instances: no duplicate). Supervisors
+  // are "supervisor-<deploy name>": one name per deploy file already.
+  std::vector<std::string> per_host_services = {"clock"};
+  double publish_rate_hz = 100;           // [Hz] TETHER_AUTHORITY when no device sample arrives (the floor)
+  bool publish_on_sample = true;          // also publish the verdict on every device sample
+  double lease_rate_hz = 10;              // [Hz] TETHER_LEASE (also at once on a transition or a new holder)
+  std::string command_service = "servo";  // the service whose live instance holds the command lease
   // A burst of sealed-channel forgeries on the authority's own inputs (bad MAC, unsealed,
   // replayed, stale, unknown key) revokes: someone without the key is acting on the control bus.
   int forgery_burst = 10;         // this many within the window: REVOKED (bus_forgery)
@@ -74,6 +81,10 @@ class AuthorityMonitor {
   explicit AuthorityMonitor(AuthorityConfig config, Micros now_us = 0);
 
   void on_device(const device_sample_t& s, Micros now_us);
+  // A device sample from a host whose clock is not measured against this one (no estimate, an
+  // invalid or stale one), or whose clock stepped (step): its stamps are not timing evidence, so
+  // it is not a sample. Revokes (clock_unmeasured / clock_step); arming needs measured samples.
+  void on_unmeasured_clock(const std::string& text, bool step, Micros now_us);
   // A device message that failed decode or validation (its reason code, e.g. "non_finite").
   void on_invalid_device(const std::string& code, Micros now_us);
   // A message on an authority input that failed its seal (code: bad_mac, unsealed, replayed,
@@ -132,8 +143,10 @@ class AuthorityMonitor {
   bool prev_ack_button_ = false, prev_stop_button_ = false;
   int fresh_valid_ = 0, good_run_ = 0;
   bool acked_ = false;
-  std::vector<std::pair<Micros, int64_t>> gaps_;  // (when, how many missed)
-  std::vector<Micros> forgeries_;                 // seal failures inside forgery_window_s
+  std::vector<std::pair<Micros, int64_t>> gaps_;   // (when, how many missed)
+  std::vector<Micros> forgeries_;                  // seal failures inside forgery_window_s
+  Micros clock_refused_at_ = 0;                    // the newest sample refused for its host's clock
+  std::pair<int16_t, std::string> clock_refusal_;  // its reason and text
   std::map<std::string, Micros> heartbeats_;
   std::map<std::string, std::string> instances_;  // last heartbeat instance per service
   struct InstanceSeen {

@@ -1,5 +1,7 @@
 #include "services/authority/authority_node.hpp"
 
+#include <cmath>
+
 #include "common/channels.hpp"
 
 namespace tether {
@@ -7,7 +9,12 @@ namespace tether {
 void AuthorityNode::setup(NodeContext& ctx) {
   core_ = AuthorityMonitor(cfg_, ctx.now_us());
   ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
-    core_.on_device(s, i.now_us);
+    const device_sample_t* local = on_local_clock(ctx, s, i);
+    if (!local) {
+      publish_transitions(ctx);
+      return;
+    }
+    core_.on_device(*local, i.now_us);
     // The verdict on this sample goes out now: the servo commands the sample's target only once
     // it has heard a verdict at least as new as the sample (services/servo/servo_node.cpp).
     if (!publish_transitions(ctx) && cfg_.publish_on_sample) publish_authority(ctx, i.now_us);
@@ -16,6 +23,9 @@ void AuthorityNode::setup(NodeContext& ctx) {
   ctx.on_reject([this, &ctx](const std::string& channel, const Reason& r) {
     if (is_seal_failure(r.code)) {  // never decoded: not the device's fault, but someone is forging
       core_.on_seal_failure(channel, r.code, ctx.now_us());
+    } else if (r.code == "clock_unmeasured") {  // authentic, from a host whose clock is not measured
+      if (channel == channel::kDevice)
+        core_.on_unmeasured_clock(r.text, r.text.find(kClockStepText) != std::string::npos, ctx.now_us());
     } else if (channel == channel::kDevice) {
       core_.on_invalid_device(r.code, ctx.now_us());
     }
@@ -47,6 +57,31 @@ void AuthorityNode::setup(NodeContext& ctx) {
   // Every message on the bus wakes every process on it: the lease, which rarely changes, goes
   // at 10 Hz (and on change), not with every 100 Hz authority message.
   ctx.add_timer("lease", period_from_rate_hz(cfg_.lease_rate_hz), [this, &ctx](Micros now) { publish_lease(ctx, now); });
+}
+
+const device_sample_t* AuthorityNode::on_local_clock(NodeContext& ctx, const device_sample_t& s, const ReceiveInfo& i) {
+  const std::string_view host = host_of_instance(i.sender);
+  if (host.empty() || host == ctx.clocks().own_host()) return &s;  // one host: its stamps are ours
+  // A step the reference saw on that host since the last sample: none of its stamps can be trusted
+  // until the operator re-arms on a clock measured again.
+  const int64_t steps = ctx.clocks().steps(host);
+  auto [seen, first] = clock_steps_seen_.try_emplace(std::string(host), steps);
+  if (steps > seen->second) {
+    seen->second = steps;
+    core_.on_unmeasured_clock(ctx.clocks().step_text(host), /*step=*/true, i.now_us);
+    return nullptr;
+  }
+  if (s.trace.utime_acquire <= 0) return &s;  // no acquire stamp: only its arrival counts
+  std::string why;
+  const auto stamp = ctx.to_local(s.trace.utime_acquire, i, &why);
+  if (!stamp) {
+    core_.on_unmeasured_clock(why, /*step=*/false, i.now_us);
+    return nullptr;
+  }
+  // Read on this host's clock, and as old as the offset's uncertainty allows: the conservative age.
+  local_sample_ = s;
+  local_sample_.trace.utime_acquire = stamp->us - static_cast<Micros>(std::ceil(stamp->uncertainty_us));
+  return &local_sample_;
 }
 
 bool AuthorityNode::publish_transitions(NodeContext& ctx) {

@@ -38,7 +38,17 @@ void MapperNode::setup(NodeContext& ctx) {
                   [this, &ctx](Micros) { ctx.publish(channel::kCalibration, record_->to_message(calibration_seq_++)); });
   }
   ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
-    if (auto t = core_.on_device(s, i.now_us)) {
+    const device_sample_t* in = &s;
+    if (ctx.from_other_host(i)) {  // from here on the trace is this host's clock (lcmtypes/README.md)
+      std::string why;
+      remote_sample_ = s;
+      if (!ctx.localize(remote_sample_.trace, i, &why)) {
+        ctx.count_reject(channel::kDevice, Reason{"clock_unmeasured", why});
+        return;
+      }
+      in = &remote_sample_;
+    }
+    if (auto t = core_.on_device(*in, i.now_us)) {
       t->seq = seq_++;
       ctx.publish(channel::kTarget, *t);
     }

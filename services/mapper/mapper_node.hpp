@@ -3,7 +3,9 @@
 // TETHER_CALIBRATION in; one TETHER_TARGET per device sample out. A calibration record is
 // adopted only when its epoch is newer than the one in use (an older or equal epoch is a
 // republish, or a stale publisher) and its handedness is the one the mapper reads with. A record
-// loaded from a file is republished on TETHER_CALIBRATION at 1 Hz.
+// loaded from a file is republished on TETHER_CALIBRATION at 1 Hz. A sample from another host has
+// its trace read on this host's clock first (common/host_clocks.hpp): from the mapper on, every
+// trace stamp is the robot host's clock.
 #include "common/node.hpp"
 #include "services/mapper/mapper.hpp"
 
@@ -21,6 +23,7 @@ class MapperNode final : public Node {
   std::optional<CalibrationRecord> record_;  // republished while in use
   int64_t seq_ = 0, calibration_seq_ = 0, calibration_epoch_ = 0;
   std::string handedness_;
+  device_sample_t remote_sample_;  // a sample from the operator's host, its trace read on this host's clock
 };
 
 }  // namespace tether

@@ -118,11 +118,13 @@ struct LogClock {
     c.play_at_us = log0 - c.offset_s * kMicrosPerSecond;
     return c;
   }
-  // argv run in a time namespace whose monotonic clock is ours + offset.
+  // argv run in a time namespace whose monotonic clock is ours + offset: the recording's clock.
+  // The recording was sealed by "<service>@lockstep" instances, so the services say they are on
+  // that host (TETHER_HOST): its stamps are theirs, which the time namespace makes true.
   std::vector<std::string> wrap(std::vector<std::string> argv) const {
     std::vector<std::string> w = {"/usr/bin/unshare"};
     if (geteuid() != 0) w.insert(w.end(), {"--user", "--map-root-user"});
-    w.insert(w.end(), {"--time", "--monotonic=" + std::to_string(offset_s), "--"});
+    w.insert(w.end(), {"--time", "--monotonic=" + std::to_string(offset_s), "--", "/usr/bin/env", "TETHER_HOST=lockstep"});
     w.insert(w.end(), argv.begin(), argv.end());
     return w;
   }

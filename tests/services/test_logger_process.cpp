@@ -49,7 +49,8 @@ std::map<std::string, int> count_dir(const std::string& dir, std::vector<int64_t
 
 // Sealed with the suite's key (TETHER_BUS_KEY), as tether-logger's own check demands.
 struct Publisher {
-  explicit Publisher(lcm::LCM& l) : lcm(l), bus(l, clock, load_bus_keys(bus_key_path_from_env()), "test@process") {}
+  explicit Publisher(lcm::LCM& l)
+      : lcm(l), bus(l, clock, load_bus_keys(bus_key_path_from_env()), process_instance_name("test", 1)) {}
   void device() {
     device_sample_t s{};
     s.seq = seq++;

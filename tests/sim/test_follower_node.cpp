@@ -295,7 +295,7 @@ TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
   const double start = q[0];
   SystemClock clock;
   // Sealed with the suite's key (TETHER_BUS_KEY), as the follower process demands.
-  BusClient bus(*lcm, clock, load_bus_keys(bus_key_path_from_env()), "test@process");
+  BusClient bus(*lcm, clock, load_bus_keys(bus_key_path_from_env()), process_instance_name("test", 1));
   auto next = std::chrono::steady_clock::now();
   for (int k = 0; k < 500; ++k) {
     if (k % 5 == 0) {  // the authority's side at 100 Hz

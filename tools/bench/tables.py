@@ -13,7 +13,8 @@ policy-spread-ensemble:begin/end --> from docs/policy/spread-ensemble.json, <!--
 policy-spread-one-network:begin/end --> from docs/policy/spread-one-network.json and <!--
 policy-spread-target-step:begin/end --> from docs/policy/spread-target-step.json, in
 docs/guides/policy.md. <!-- step-response:begin/end --> from bench-results.json's "step" (tether-bench-step), in
-services/servo/README.md."""
+services/servo/README.md. <!-- two-host:begin/end --> from bench-two-host.json (tools/bench/two-host-clock), in
+docs/performance.md and services/clock/README.md."""
 import json
 import os
 import sys
@@ -44,6 +45,14 @@ def seal_compare():
     return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
 
 
+def two_host():
+    d = json.load(open(os.path.join(ROOT, "bench-two-host.json")))
+    intro = (f'`tools/bench/two-host-clock`, {d["date"]}, {d["runs"]} runs of {d["seconds"]} s on the two-host rig '
+             f'(the operator\'s clock {d["truth_us"] / 1e6:.4f} s ahead, `{d["impairment"]}` each way), binaries of '
+             f'{d["software"]}; JSON: `bench-two-host.json`.')
+    return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
+
+
 def step_response():
     d = json.load(open(os.path.join(ROOT, "bench-results.json")))
     st = d["step"]
@@ -70,6 +79,7 @@ def policy_spread(name):
 
 
 BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-response": step_response,
+          "two-host": two_host,
           "policy-spread": policy_spread("spread.json"),
           # the earlier recipes' spreads, kept as the baselines they were: two members without
           # goal_pos_rel (fourth pass), one network on 30-step target_ahead chunks (third pass),
@@ -78,7 +88,7 @@ BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-re
           "policy-spread-one-network": policy_spread("spread-one-network.json"),
           "policy-spread-target-step": policy_spread("spread-target-step.json")}
 DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md"),
-        os.path.join(ROOT, "services", "servo", "README.md")]
+        os.path.join(ROOT, "services", "servo", "README.md"), os.path.join(ROOT, "services", "clock", "README.md")]
 
 
 def render(text, doc):
