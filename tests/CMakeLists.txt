@@ -204,3 +204,8 @@ add_test(NAME deploy.two_host_clock
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_two_host_clock.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7731)
 set_tests_properties(deploy.two_host_clock PROPERTIES TIMEOUT 90 SKIP_RETURN_CODE 77 PASS_REGULAR_EXPRESSION "two-host clock: PASS"
                      ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
+# The authority drill and the two-host scenarios live across the rig's two hosts (timing: alone).
+add_test(NAME fault.two_host_drills_live
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_two_host_drill.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7733)
+set_tests_properties(fault.two_host_drills_live PROPERTIES TIMEOUT 240 RUN_SERIAL TRUE SKIP_RETURN_CODE 77
+                     PASS_REGULAR_EXPRESSION "two-host drill: PASS" ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")

@@ -46,7 +46,7 @@ target_link_libraries(tether-review PRIVATE tether_review)
 
 # Fault drills: scenarios in deploy/faults, lockstep or live against tether-supervisor.
 add_library(tether_fault fault/scenario.cpp fault/fault_runner.cpp fault/fault_judge.cpp fault/process_control.cpp fault/run.cpp)
-target_link_libraries(tether_fault PUBLIC tether_session tether_feedback tether_supervisor)
+target_link_libraries(tether_fault PUBLIC tether_session tether_feedback tether_supervisor tether_link)
 add_executable(tether-fault fault/main.cpp)
 target_link_libraries(tether-fault PRIVATE tether_fault)
 
@@ -129,7 +129,7 @@ target_link_libraries(tether-hand-report PRIVATE tether_hand_report)
 
 # The two-host rig (deploy/two-host): a time namespace with a fractional offset, and the link
 # between the hosts' namespaces with its impairments (the netem this kernel lacks).
-add_library(tether_link two_host/link_impairment.cpp)
+add_library(tether_link two_host/link_impairment.cpp two_host/link_control.cpp)
 target_include_directories(tether_link PUBLIC ${PROJECT_SOURCE_DIR})
 tether_tool(link two_host/link_main.cpp)
 target_link_libraries(tether-link PRIVATE tether_link)

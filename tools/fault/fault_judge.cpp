@@ -190,8 +190,17 @@ void judge_step(const Scenario& sc, size_t i, const FaultObservations& obs, Micr
     return;
   }
   if (!obs.step_errors[i].empty()) out.add("injected", "yes", obs.step_errors[i], false);
-  if (st.expect_transitions.empty()) return;
   const Micros t_next = i + 1 < sc.steps.size() && obs.injected[i + 1] >= 0 ? obs.injected[i + 1] : obs.t_end;
+  if (!st.expect_never.empty()) {
+    const int never = authority_state_from_name(st.expect_never);
+    std::string seen;
+    for (const auto& t : obs.transitions)
+      if (t.t >= t_in && t.t < t_next && t.to == never)
+        seen += (seen.empty() ? "" : ", ") + std::string(authority_state_name(t.from)) + "->" + authority_state_name(t.to) + ":" +
+                watchdog_reason_name(t.reason) + "@+" + fmt(to_seconds(t.t - t_in), "%.3f") + "s";
+    out.add("never " + st.expect_never, "no transition into it", seen.empty() ? "none" : seen, seen.empty());
+  }
+  if (st.expect_transitions.empty()) return;
   const Transition* first = check_transitions(st, obs, t_in, t_next, out);
   if (!first) return;
   const double took = to_seconds(first->t - t_in);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <sstream>
 
@@ -11,6 +12,7 @@
 #include "common/channels.hpp"
 #include "common/random.hpp"
 #include "services/authority/authority.hpp"
+#include "tools/two_host/link_control.hpp"
 
 namespace tether {
 
@@ -340,6 +342,7 @@ void FaultRunner::publish_fault(NodeContext& ctx, const FaultStep& st, const std
   e.phase = phase;
   nlohmann::json p = {{"action", st.action}, {"at_s", st.at_s}, {"duration_s", st.duration_s}, {"value", st.value}};
   if (st.action == "relay_delay") p["delay_s"] = st.delay_s;
+  if (st.action == "link") p["link"] = phase == fault_event_t::PHASE_INJECT ? st.link : st.link_clear;
   if (st.action == "flood" || st.action == "rogue_command" || st.action.rfind("forged_", 0) == 0) p["rate_hz"] = st.rate_hz;
   if (st.action == "flood" || st.action == "rogue_command" || st.action.rfind("forged_", 0) == 0 ||
       st.action == "impostor_service")
@@ -405,6 +408,8 @@ void FaultRunner::inject(NodeContext& ctx, size_t i, Micros now) {
       err = processes_.stop(st.target, st, now);
     } else if (st.action == "restart_service") {
       err = processes_.restart(st.target, now);
+    } else if (st.action == "link") {
+      err = link_command(st.link);
     }
   }
   obs_.step_errors[i] = err;
@@ -433,16 +438,46 @@ void FaultRunner::clear(NodeContext& ctx, size_t i, Micros now) {
     const std::string err = processes_.resume(st.target, now);
     if (!err.empty()) ctx.log("resume " + st.target + ": " + err);
   }
+  if (st.action == "link") {
+    const std::string err = link_command(st.link_clear);
+    if (!err.empty()) ctx.log("link: " + err);
+  }
+}
+
+std::string FaultRunner::link_command(const std::string& command) {
+  const char* sock = std::getenv(kLinkControlEnv);
+  if (!sock || !*sock)
+    return std::string("a link step runs live on the two-host rig only (") + kLinkControlEnv + " names its link)";
+  std::string answer;
+  const std::string err = send_link_command(sock, command, &answer);
+  if (err.empty()) ctx_->log("link: " + command + ": " + answer);
+  return err;
 }
 
 void FaultRunner::on_upstream(const lcm::ReceiveBuffer* rb, const std::string& channel) {
   const uint8_t* d = nullptr;
   size_t n = 0;
-  if (auto r = ctx_->open(channel, rb->data, rb->data_size, d, n)) {  // only what device-sim sealed is relayed
+  std::string_view sender;
+  if (auto r = ctx_->open(channel, rb->data, rb->data_size, d, n, &sender)) {  // only what device-sim sealed is relayed
     ctx_->count_reject(channel, *r);
     return;
   }
   last_upstream_.assign(d, d + n);
+  // A device on another host (the two-host rig): the relay reseals as itself, on this host, so the
+  // sample's stamps must be this host's clock first, as the mapper would read them. A sample that
+  // does not decode goes on as it came (the authority must see it bad); its stamps mean nothing.
+  const ReceiveInfo info{channel, ctx_->now_us(), rb->recv_utime, rb->data_size, sender};
+  if (ctx_->from_other_host(info)) {
+    device_sample_t s;
+    if (s.decode(d, 0, static_cast<int>(n)) == static_cast<int>(n)) {
+      std::string why;
+      if (!ctx_->localize(s.trace, info, &why)) {
+        ctx_->count_reject(channel, Reason{"clock_unmeasured", why});
+        return;
+      }
+      encode_into(s, last_upstream_);
+    }
+  }
   relay(*ctx_, last_upstream_, ctx_->now_us());
 }
 

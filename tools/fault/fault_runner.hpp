@@ -53,6 +53,8 @@ class FaultRunner final : public Node {
   void tick(NodeContext& ctx, Micros now);
   void start(NodeContext& ctx, Micros now);
   void inject(NodeContext& ctx, size_t i, Micros now);
+  // One command to the two-host rig's link; "" or why it failed.
+  std::string link_command(const std::string& command);
   void clear(NodeContext& ctx, size_t i, Micros now);
   void publish_fault(NodeContext& ctx, const FaultStep& st, const std::string& fault, const std::string& target, int8_t phase,
                      Micros now);

@@ -20,7 +20,9 @@ const std::vector<std::string> kFaultActions = {
     // forgeries of the authority's and the supervisor's inputs (with seal = "none" | "wrong_key")
     "forged_authority", "forged_ack", "forged_calibration", "forged_episode", "forged_heartbeat",
     // processes
-    "kill_service", "stop_service", "restart_service"};
+    "kill_service", "stop_service", "restart_service",
+    // the network between two hosts (live, on the two-host rig)
+    "link"};
 
 std::string device_fault_kind(const std::string& a) {
   if (a == "release_clutch") return "clutch_release";
@@ -112,6 +114,10 @@ Scenario load_scenario(Config& cfg) {
     st.payload = cfg.get_choice(k + "payload", st.payload, {"garbage", "copy"});
     st.seal = cfg.get_choice(k + "seal", st.seal, {"key", "none", "wrong_key"});
     st.forge_seq = cfg.get_choice(k + "forge_seq", st.forge_seq, {"max", "next"});
+    st.link = cfg.get_string(k + "link", "");
+    st.link_clear = cfg.get_string(k + "link_clear", st.link.find("down") != std::string::npos ? "both up" : "both clear");
+    if (st.action == "link" && st.link.empty())
+      throw ConfigError(where + ": a link step needs link = \"<both|to_robot|to_operator> <impairment>\"");
     st.restart_after_s = cfg.get_double(k + "restart_after_s", st.restart_after_s, 0, 60);
     st.hang_timeout_s = cfg.get_double(k + "hang_timeout_s", st.hang_timeout_s, 0.1, 60);
     for (const auto& t : cfg.get_strings(k + "expect_transitions", {})) {
@@ -125,6 +131,9 @@ Scenario load_scenario(Config& cfg) {
     st.expect_output = cfg.get_choice(k + "expect_output", "", {"", "position", "hold", "hold_measured"});
     st.expect_indication = cfg.get_string(k + "expect_indication", "");
     st.max_travel_m = cfg.get_double(k + "max_travel_m", -1, -1, 10);
+    st.expect_never = cfg.get_string(k + "expect_never", "");
+    if (!st.expect_never.empty() && authority_state_from_name(st.expect_never) < 0)
+      throw ConfigError(where + ": expect_never \"" + st.expect_never + "\": one of REVOKED, HOLD, ACTIVE, DEGRADED");
     st.label = cfg.get_string(k + "label", st.action);
     const bool process = st.action == "kill_service" || st.action == "stop_service" || st.action == "restart_service";
     if (process && st.target.empty()) throw ConfigError(where + ": " + st.action + " needs a target service");

@@ -33,8 +33,12 @@ struct FaultStep {
   // send), "wrong_key" (sealed with a key that is not the bus key).
   std::string seal = "key";
   std::string forge_seq = "max";  // forged_command: "max" (INT64_MAX down) | "next" (the servo's next seq)
-  double restart_after_s = 0.5;   // [s] lockstep only: a killed service comes back (the supervisor's backoff)
-  double hang_timeout_s = 2.0;    // [s] lockstep only: a stopped service is killed and restarted after this
+  // link (live, on the two-host rig: tether-link's control socket, $TETHER_LINK_CONTROL): the
+  // command at injection, e.g. "both down" or "to_robot delay_ms=20 jitter_ms=5 loss=0.05", and
+  // the one when duration_s is over (default "both up" after a "down", else "both clear").
+  std::string link, link_clear;
+  double restart_after_s = 0.5;  // [s] lockstep only: a killed service comes back (the supervisor's backoff)
+  double hang_timeout_s = 2.0;   // [s] lockstep only: a stopped service is killed and restarted after this
 
   // What must follow it (all optional):
   std::vector<TransitionPattern> expect_transitions;  // in this order, before the next step
@@ -42,6 +46,7 @@ struct FaultStep {
   std::string expect_output;                          // position | hold | hold_measured: every command in the state entered
   std::string expect_indication;                      // the operator's status line says this
   double max_travel_m = -1;                           // [m] TCP travel in the state entered (-1: not checked)
+  std::string expect_never;                           // a state no transition may enter before the next step ("REVOKED")
   std::string label;                                  // for the report (default: the action)
 };
 

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# The authority drill across two hosts (deploy/two-host): the robot's half of the loop under one
+# supervisor in the rig's robot namespace, the device, status line and clock responder under
+# another in the operator's, 1000.3725 s apart in CLOCK_MONOTONIC, joined only by tether-link
+# (5 ms +- 2 ms each way). tether-fault runs on the robot's host; it plays the shipped authority
+# drill, then the two-host scenarios of deploy/two-host/faults (partition, a slow lossy link).
+# Passes only if every scenario passes and both supervisors stop clean; the rig is torn down
+# whatever happens.
+#   tests/deploy/test_two_host_drill.sh SOURCE_DIR BUILD_DIR PORT
+set -uo pipefail
+src=$1 build=$2 port=$3
+[ "$(id -u)" -eq 0 ] || { echo "SKIP: needs root (namespaces)"; exit 77; }
+rig=$src/deploy/two-host/rig.sh
+name=td$port
+dir=$build/test-artifacts/two-host-drill
+rm -rf "$dir"; mkdir -p "$dir"
+export TETHER_BUILD_DIR=$build
+cleanup() {
+  [ -n "${robot_sup:-}" ] && kill -INT "$robot_sup" 2>/dev/null
+  [ -n "${op_sup:-}" ] && kill -INT "$op_sup" 2>/dev/null
+  wait 2>/dev/null
+  "$rig" down "$name" "$dir"
+}
+trap cleanup EXIT
+"$rig" up "$name" "$port" "$dir" "delay_ms=5 jitter_ms=2" || exit 1
+export TETHER_RIG_LCM_URL=$(cat "$dir/lcm-url") TETHER_LINK_CONTROL=$dir/link.sock
+url=$TETHER_RIG_LCM_URL
+"$rig" exec "$name" robot "$build/bin/tether-supervisor" run "$src/deploy/two-host/robot-drill.toml" --build-dir "$build" \
+  --lcm-url "$url" --log-dir "$dir/robot" --socket "$dir/robot.sock" --quiet >"$dir/robot-supervisor.out" 2>&1 &
+robot_sup=$!
+"$rig" exec "$name" operator "$build/bin/tether-supervisor" run "$src/deploy/two-host/operator-drill.toml" --build-dir "$build" \
+  --lcm-url "$url" --log-dir "$dir/operator" --socket "$dir/operator.sock" --quiet >"$dir/operator-supervisor.out" 2>&1 &
+op_sup=$!
+failed=0
+# The drill restarts device-sim, which the operator's supervisor runs: tether-fault talks to that one.
+for scenario in "$src/deploy/faults/authority-drill.toml" "$src/deploy/two-host/faults/"*.toml; do
+  n=$(basename "$scenario" .toml)
+  echo "two-host drill: $n"
+  "$rig" exec "$name" robot "$build/bin/tether-fault" run "$scenario" --live --socket "$dir/operator.sock" --lcm-url "$url" \
+    --json "$dir/$n.json" >"$dir/$n.out" 2>"$dir/$n.err"
+  rc=$?
+  tail -1 "$dir/$n.out"
+  if [ $rc -ne 0 ] || ! grep -q '"pass": true' "$dir/$n.json"; then
+    failed=1
+    grep -E "FAIL" "$dir/$n.out" | head -10
+  fi
+done
+kill -INT "$robot_sup"; wait "$robot_sup"; robot_rc=$?
+kill -INT "$op_sup"; wait "$op_sup"; op_rc=$?
+robot_sup= op_sup=
+[ $robot_rc -eq 0 ] && [ $op_rc -eq 0 ] || { echo "supervisors exited $robot_rc (robot), $op_rc (operator)"; failed=1; }
+if [ $failed -ne 0 ]; then
+  echo "two-host drill: FAIL (logs in $dir)"
+  exit 1
+fi
+echo "two-host drill: PASS"
