@@ -3,7 +3,8 @@
 # supervisor in the rig's robot namespace, the device, status line and clock responder under
 # another in the operator's, 1000.3725 s apart in CLOCK_MONOTONIC, joined only by tether-link
 # (5 ms +- 2 ms each way). tether-fault runs on the robot's host; it plays the shipped authority
-# drill, then the two-host scenarios of deploy/two-host/faults (partition, a slow lossy link).
+# drill, then the two-host scenarios of deploy/two-host/faults (partition, a slow lossy link), and
+# with the operator's host restarted without its clock responder, no-clock.
 # Passes only if every scenario passes and both supervisors stop clean; the rig is torn down
 # whatever happens.
 #   tests/deploy/test_two_host_drill.sh SOURCE_DIR BUILD_DIR PORT
@@ -33,7 +34,8 @@ robot_sup=$!
 op_sup=$!
 failed=0
 # The drill restarts device-sim, which the operator's supervisor runs: tether-fault talks to that one.
-for scenario in "$src/deploy/faults/authority-drill.toml" "$src/deploy/two-host/faults/"*.toml; do
+for scenario in "$src/deploy/faults/authority-drill.toml" "$src/deploy/two-host/faults/partition.toml" \
+  "$src/deploy/two-host/faults/delay-loss.toml"; do
   n=$(basename "$scenario" .toml)
   echo "two-host drill: $n"
   "$rig" exec "$name" robot "$build/bin/tether-fault" run "$scenario" --live --socket "$dir/operator.sock" --lcm-url "$url" \
@@ -45,9 +47,26 @@ for scenario in "$src/deploy/faults/authority-drill.toml" "$src/deploy/two-host/
     grep -E "FAIL" "$dir/$n.out" | head -10
   fi
 done
-kill -INT "$robot_sup"; wait "$robot_sup"; robot_rc=$?
 kill -INT "$op_sup"; wait "$op_sup"; op_rc=$?
+# An operator's host that never answers the clock exchange: its device straight onto TETHER_DEVICE.
+"$rig" exec "$name" operator "$build/bin/tether-supervisor" run "$src/deploy/two-host/operator-no-clock.toml" --build-dir "$build" \
+  --lcm-url "$url" --log-dir "$dir/operator-no-clock" --socket "$dir/operator-no-clock.sock" --quiet \
+  >"$dir/operator-no-clock-supervisor.out" 2>&1 &
+op_sup=$!
+sleep 3  # the robot's clock estimate of the old operator host goes stale (2 s) first
+echo "two-host drill: no-clock"
+"$rig" exec "$name" robot "$build/bin/tether-fault" run "$src/deploy/two-host/faults/no-clock.toml" --live \
+  --socket "$dir/operator-no-clock.sock" --lcm-url "$url" --json "$dir/no-clock.json" >"$dir/no-clock.out" 2>"$dir/no-clock.err"
+rc=$?
+tail -1 "$dir/no-clock.out"
+if [ $rc -ne 0 ] || ! grep -q '"pass": true' "$dir/no-clock.json"; then
+  failed=1
+  grep -E "FAIL" "$dir/no-clock.out" | head -10
+fi
+kill -INT "$op_sup"; wait "$op_sup"; op2_rc=$?
+kill -INT "$robot_sup"; wait "$robot_sup"; robot_rc=$?
 robot_sup= op_sup=
+[ $op2_rc -eq 0 ] || { echo "the no-clock operator supervisor exited $op2_rc"; failed=1; }
 [ $robot_rc -eq 0 ] && [ $op_rc -eq 0 ] || { echo "supervisors exited $robot_rc (robot), $op_rc (operator)"; failed=1; }
 if [ $failed -ne 0 ]; then
   echo "two-host drill: FAIL (logs in $dir)"
