@@ -98,6 +98,17 @@ std::optional<LocalStamp> HostClocks::to_local(Micros stamp_us, std::string_view
   return LocalStamp{static_cast<Micros>(std::llround(local)), remote->uncertainty_us + mine->uncertainty_us};
 }
 
+std::optional<double> HostClocks::uncertainty_now(std::string_view host, Micros now_us, std::string* why) const {
+  if (host.empty() || host == own_) return 0.0;
+  // now on host's clock, near enough to evaluate the drift terms where they belong
+  double there = static_cast<double>(now_us);
+  if (auto it = by_host_.find(host); it != by_host_.end()) there += it->second.offset_us;
+  if (auto it = by_host_.find(own_); it != by_host_.end() && own_ != reference_) there -= it->second.offset_us;
+  const auto local = to_local(static_cast<Micros>(std::llround(there)), host, now_us, why);
+  if (!local) return std::nullopt;
+  return local->uncertainty_us;
+}
+
 bool HostClocks::localize(trace_t& trace, std::string_view host, Micros now_us, std::string* why) const {
   if (host.empty() || host == own_) return true;
   for (int64_t* stamp : {&trace.utime_acquire, &trace.utime_mapped, &trace.utime_command, &trace.utime_state}) {

@@ -51,6 +51,9 @@ class HostClocks {
   // combined and their uncertainties added. nullopt with *why when either host's clock is not
   // measured (never, invalid, or stale).
   std::optional<LocalStamp> to_local(Micros stamp_us, std::string_view host, Micros now_us, std::string* why = nullptr) const;
+  // How well host's clock is known at this host's now_us: the uncertainty a stamp from it taken
+  // now would get, or nullopt (and *why) when it is not measured.
+  std::optional<double> uncertainty_now(std::string_view host, Micros now_us, std::string* why = nullptr) const;
   // Every host-clock stamp of a trace (all but utime_device, the device's own clock; 0 stays 0)
   // read from host's clock onto this one, each made older by the offset's uncertainty: ages
   // computed from it are never smaller than the truth. false (and *why) when not measured.

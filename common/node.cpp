@@ -66,7 +66,7 @@ void NodeContext::start(Micros start_us, Node& node) {
               });
   }
   // Every node reads the other hosts' clocks (a handful of messages a second; none on one host).
-  if (seal_.has_key() || !options_.sealing) {
+  if ((seal_.has_key() || !options_.sealing) && !clocks_from_raw_) {
     subscribe<clock_offset_t>(channel::kClock, [this](const clock_offset_t& m, const ReceiveInfo& i) {
       std::string why;
       if (!clocks_.on_offset(m, i.now_us, &why)) count_reject(channel::kClock, Reason{"clock_refused", why});
@@ -89,6 +89,13 @@ void NodeContext::publish_wire(const std::string& channel, const void* data, siz
 Check NodeContext::open(const std::string& channel, const void* data, size_t size, const uint8_t*& payload, size_t& payload_size,
                         std::string_view* sender) {
   return seal_.open(channel, static_cast<const uint8_t*>(data), size, clock_.now_us(), payload, payload_size, sender);
+}
+
+void NodeContext::on_clock_payload(const uint8_t* payload, size_t size) {
+  clock_offset_t m;
+  if (auto r = decode_plain_and_validate(payload, size, m)) return count_reject(channel::kClock, *r);
+  std::string why;
+  if (!clocks_.on_offset(m, clock_.now_us(), &why)) count_reject(channel::kClock, Reason{"clock_refused", why});
 }
 
 void NodeContext::publish_heartbeat(Micros now_us, int8_t status, const std::string& text) {

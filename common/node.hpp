@@ -166,6 +166,12 @@ class NodeContext {
   std::optional<LocalStamp> to_local(Micros stamp_us, const ReceiveInfo& info, std::string* why = nullptr) const {
     return clocks_.to_local(stamp_us, host_of_instance(info.sender), info.now_us, why);
   }
+  // For a node that opens every channel itself (the logger's raw subscription): it hands the
+  // TETHER_CLOCK messages it opened here, and the context does not subscribe to them as well
+  // (a second open of one message would be refused as a replay). Call in setup().
+  void feed_clocks_from_raw() { clocks_from_raw_ = true; }
+  // An opened TETHER_CLOCK payload (feed_clocks_from_raw); refused ones are counted.
+  void on_clock_payload(const uint8_t* payload, size_t size);
   // The message came from an instance on another host (its stamps need to_local / localize).
   bool from_other_host(const ReceiveInfo& info) const {
     const std::string_view host = host_of_instance(info.sender);
@@ -248,6 +254,7 @@ class NodeContext {
   std::function<void(const std::string&, const Reason&)> reject_hook_;
   std::vector<uint8_t> tx_buffer_;
   HostClocks clocks_;
+  bool clocks_from_raw_ = false;
   BusSeal seal_;
   std::string tx_key_;  // reused for "tx.<channel>": no allocation per publish
   int64_t heartbeat_seq_ = 0;

@@ -83,6 +83,21 @@ nlohmann::json EpisodeLog::manifest(const std::string& software_version, uint64_
                 {"seq_backwards", c.seq.backwards()}};
   }
   m["channels"] = ch;
+  // Which clocks the episode's stamps are on: this host's, and every other host a message came
+  // from, with how its offset was known (tether-audit holds an episode to a clock budget).
+  nlohmann::json hosts = nlohmann::json::array();
+  std::string reference;
+  for (const auto& [host, c] : clocks_) {
+    if (!c.reference_host.empty()) reference = c.reference_host;
+    hosts.push_back({{"host", host},
+                     {"method", c.method},
+                     {"messages", c.messages},
+                     {"unmeasured_messages", c.unmeasured},
+                     {"worst_uncertainty_us", c.worst_uncertainty_us},
+                     {"offset_us", c.offset_us},
+                     {"steps", c.steps_first < 0 ? 0 : c.steps_last - c.steps_first}});
+  }
+  m["clocks"] = {{"host", own_host_}, {"reference_host", reference}, {"remote_hosts", hosts}};
   return m;
 }
 
@@ -93,6 +108,21 @@ std::string free_log_name(const std::string& dir, const std::string& name) {
     std::error_code ec;
     if (!std::filesystem::exists(p, ec) && !std::filesystem::exists(dir + "/" + stem + ".manifest.json", ec)) return p;
   }
+}
+
+void EpisodeLog::note_clock(const ClockNote& n) {
+  HostClock& c = clocks_[n.host];
+  ++c.messages;
+  if (!n.measured) {
+    ++c.unmeasured;
+  } else {
+    c.worst_uncertainty_us = std::max(c.worst_uncertainty_us, n.uncertainty_us);
+    c.offset_us = n.offset_us;
+  }
+  if (!n.method.empty()) c.method = n.method;
+  if (!n.reference_host.empty()) c.reference_host = n.reference_host;
+  if (c.steps_first < 0) c.steps_first = n.steps;
+  c.steps_last = n.steps;
 }
 
 }  // namespace tether

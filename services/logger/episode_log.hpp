@@ -24,6 +24,19 @@ struct ChannelLog {
   SeqTracker seq;                             // Tether types carry seq right after the fingerprint
 };
 
+// What the logger knew of the sending host's clock when a message from another host arrived
+// (common/host_clocks.hpp): the manifest's "clocks" say, per episode and host, how it was
+// measured, the worst uncertainty, and how many messages came while it was not measured.
+struct ClockNote {
+  std::string host;            // "" = this host
+  bool measured = false;       // a valid, fresh estimate related it to this host's clock
+  double uncertainty_us = 0;   // of that estimate, when measured
+  double offset_us = 0;        // host - reference
+  std::string method;          // "exchange", "chrony", "ptp"; "" when never measured
+  std::string reference_host;  // the host offsets are measured against
+  int64_t steps = 0;           // clock steps the reference has seen on it
+};
+
 class EpisodeLog {
  public:
   EpisodeLog(std::string kind, std::string id, std::string session_id, std::string file);
@@ -39,6 +52,9 @@ class EpisodeLog {
   }
   bool knows_robot() const { return !robot_.empty(); }
   bool knows_device() const { return !device_.empty(); }
+  // A message from another host, and how well its clock was known when it arrived.
+  void note_clock(const ClockNote& c);
+  void set_hosts(std::string own_host) { own_host_ = std::move(own_host); }
   void note_label(int64_t utime, const std::string& source, const std::string& label);
   void note_intervention(int64_t utime, bool start, const std::string& source);
   void finish(const std::string& outcome, const std::string& failure_reason, int64_t failure_onset_utime);
@@ -49,6 +65,13 @@ class EpisodeLog {
   uint64_t events() const { return events_; }
 
  private:
+  struct HostClock {
+    int64_t messages = 0, unmeasured = 0, steps_first = -1, steps_last = 0;
+    double worst_uncertainty_us = 0, offset_us = 0;
+    std::string method, reference_host;
+  };
+  std::string own_host_;
+  std::map<std::string, HostClock> clocks_;
   std::string kind_, id_, session_id_, file_;
   std::map<std::string, ChannelLog> channels_;
   std::set<int64_t> calibration_epochs_;

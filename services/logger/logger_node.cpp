@@ -67,6 +67,9 @@ LoggerNode::~LoggerNode() {
 
 void LoggerNode::setup(NodeContext& ctx) {
   ctx_ = &ctx;
+  // This node opens every message it records; TETHER_CLOCK among them is handed to the context
+  // rather than opened a second time by its own subscription (a replay, to the seal).
+  if (std::regex_match(std::string(channel::kClock), std::regex(options_.include))) ctx.feed_clocks_from_raw();
   sub_ = ctx.bus().subscribe(
       options_.include, [this](const lcm::ReceiveBuffer* rb, const std::string& channel) { on_event(rb, channel); },
       static_cast<int>(std::min<int64_t>(options_.queue_events, 1'000'000)));
@@ -94,7 +97,10 @@ void LoggerNode::setup(NodeContext& ctx) {
 }
 
 void LoggerNode::on_event(const lcm::ReceiveBuffer* rb, const std::string& channel) {
-  if (exclude_ && std::regex_match(channel, exclude_->regex)) return;
+  // The clock estimates are opened here even when excluded from the file: this node's seal and
+  // the manifest's "clocks" need them (feed_clocks_from_raw).
+  const bool excluded = exclude_ && std::regex_match(channel, exclude_->regex);
+  if (excluded && channel != channel::kClock) return;
   const auto* d = static_cast<const uint8_t*>(rb->data);
   // What was on the wire is recorded as it was. A message that fails its seal (a forgery, a
   // replay) is recorded too, but under <CHANNEL>/REJECTED, so the evidence stays and no offline
@@ -102,16 +108,37 @@ void LoggerNode::on_event(const lcm::ReceiveBuffer* rb, const std::string& chann
   std::string filed = channel;
   const uint8_t* inner = nullptr;
   size_t inner_size = 0;
-  if (auto r = ctx_->open(channel, d, rb->data_size, inner, inner_size)) {
+  std::string_view sender;
+  ClockNote clock;
+  if (auto r = ctx_->open(channel, d, rb->data_size, inner, inner_size, &sender)) {
     ctx_->count_reject(channel, *r);
     filed.append(kRejectedSuffix);
+    SealedView v;  // authentic but from a host whose clock is not measured: whose it was
+    if (r->code == "clock_unmeasured" && !parse_sealed(d, rb->data_size, v)) clock.host = host_of_instance(v.sender);
+  } else {
+    if (channel == channel::kClock) ctx_->on_clock_payload(inner, inner_size);  // opened once, here
+    if (const std::string_view host = host_of_instance(sender); !host.empty() && host != ctx_->clocks().own_host())
+      clock.host = host;
+  }
+  if (excluded) return;
+  if (!clock.host.empty()) {  // from another host: how well its clock was known now
+    const HostClocks& hc = ctx_->clocks();
+    const auto uncertainty = hc.uncertainty_now(clock.host, ctx_->now_us());
+    clock.measured = uncertainty.has_value();
+    clock.uncertainty_us = uncertainty.value_or(0);
+    clock.reference_host = hc.reference_host();
+    if (const clock_offset_t* e = hc.estimate(clock.host)) {
+      clock.offset_us = e->offset_us;
+      clock.method = e->method;
+      clock.steps = e->steps;
+    }
   }
   std::lock_guard<std::mutex> lock(mutex_);
   if (static_cast<int64_t>(queue_.size()) >= options_.queue_events) {
     ++dropped_;  // the writer cannot keep up: count, never block the bus
     return;
   }
-  queue_.push_back({std::move(filed), std::vector<uint8_t>(d, d + rb->data_size), rb->recv_utime});
+  queue_.push_back({std::move(filed), std::vector<uint8_t>(d, d + rb->data_size), rb->recv_utime, std::move(clock)});
   if (queue_.size() > max_queue_.load()) max_queue_ = queue_.size();
   // Wake the writer for a batch, not for every message: a wake is a futex round trip between two
   // threads, and per message it was 15 % of a lockstep run (perf). The writer's 20 ms timed wait
@@ -147,6 +174,7 @@ void LoggerNode::open(const std::string& kind, const std::string& id) {
   if (!f->good()) return fail("cannot open " + path + ": " + std::strerror(errno));
   file_ = std::move(f);
   log_ = std::make_unique<EpisodeLog>(kind, id, options_.session_id, path);
+  log_->set_hosts(ctx_->clocks().own_host());  // fixed at the node's start: safe from this thread
   event_number_ = 0;
 }
 
@@ -192,6 +220,7 @@ void LoggerNode::write_item(const Item& it) {
   if (file_->writeEvent(&e) != 0) return fail(std::string("cannot write ") + log_->file() + ": " + std::strerror(errno));
   ++written_;
   log_->add(it.channel, it.data.data(), it.data.size(), it.utime);
+  if (!it.clock.host.empty()) log_->note_clock(it.clock);
 
   // What the manifest needs beyond counts.
   if (it.channel == channel::kCalibration) {

@@ -53,6 +53,7 @@ class LoggerNode final : public Node {
     std::string channel;
     std::vector<uint8_t> data;
     int64_t utime;
+    ClockNote clock;  // a message from another host: its clock as this host knew it (host "" otherwise)
   };
   void on_event(const lcm::ReceiveBuffer* rb, const std::string& channel);
   void writer();

@@ -2,11 +2,18 @@
 // authority refusing a device on a host whose clock is not measured (issue 23).
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
 #include <functional>
+
+#include <nlohmann/json.hpp>
 
 #include "common/runtime.hpp"
 #include "services/authority/authority_node.hpp"
 #include "services/clock/clock_node.hpp"
+#include "services/logger/logger_node.hpp"
 
 using namespace tether;
 using A = authority_t;
@@ -193,4 +200,41 @@ TEST(ClockService, AnOperatorHostThatStopsAnsweringTheClockLosesMotion) {
   const authority_t a = h.authority.core().message(h.step.now_us());
   EXPECT_EQ(a.reason, +W::REASON_CLOCK_UNMEASURED) << a.reason_text;
   EXPECT_NE(a.reason_text.find("answered no clock request"), std::string::npos) << a.reason_text;
+}
+
+TEST(ClockService, TheLoggersManifestSaysHowEachRemoteHostsClockWasKnown) {
+  LoggerOptions o;
+  o.out_dir = "/tmp/tether_clock_logger_" + std::to_string(getpid());
+  o.session_id = "s";
+  std::filesystem::remove_all(o.out_dir);
+  {
+    Lockstep step;
+    LoggerNode logger(o);
+    ClockNode reference(role("reference")), responder(role("responder"));
+    ScriptedDevice device;
+    step.add(logger, LockstepHost{"robot", 0});
+    step.add(reference, LockstepHost{"robot", 0});
+    step.add(responder, LockstepHost{"operator", kOffset_us});
+    step.add(device, LockstepHost{"operator", kOffset_us});
+    step.run_for(from_seconds(2));
+    step.shutdown();
+    logger.sync();
+  }
+  std::ifstream in(o.out_dir + "/s/session.manifest.json");
+  ASSERT_TRUE(in) << "no session manifest";
+  const auto m = nlohmann::json::parse(in);
+  const auto& c = m.at("clocks");
+  EXPECT_EQ(c.at("host"), "robot");
+  EXPECT_EQ(c.at("reference_host"), "robot");
+  ASSERT_EQ(c.at("remote_hosts").size(), 1u);
+  const auto& h = c.at("remote_hosts")[0];
+  EXPECT_EQ(h.at("host"), "operator");
+  EXPECT_EQ(h.at("method"), "exchange");
+  EXPECT_GT(h.at("messages").get<int64_t>(), 180);  // 2 s of 90 Hz samples, heartbeats, replies
+  // Before the first estimate (4 exchanges and the next publish, ~0.1 s) nothing related the clocks.
+  EXPECT_GE(h.at("unmeasured_messages").get<int64_t>(), 1);
+  EXPECT_LE(h.at("unmeasured_messages").get<int64_t>(), 30);
+  EXPECT_LT(h.at("worst_uncertainty_us").get<double>(), 20.0);  // no delay: the 100 ppm drift prior over ~0.1 s
+  EXPECT_NEAR(h.at("offset_us").get<double>(), static_cast<double>(kOffset_us), 1e-3);
+  std::filesystem::remove_all(o.out_dir);
 }

@@ -213,6 +213,40 @@ TEST_F(Audit, ASlowCommandRateIsExcludedWithItsReasonAndKept) {
   EXPECT_TRUE(fs::exists(dir + "/s/ep000000.lcmlog")) << "excluded episodes are kept";
 }
 
+TEST_F(Audit, ARemoteHostsClockNeverMeasuredBlocksAndALooseOneExcludes) {
+  // The manifest of ep000000 says device samples came from another host (tether-logger's "clocks").
+  auto with_clock = [&](const std::string& name, int64_t unmeasured, double uncertainty_us, int64_t steps) {
+    const std::string dir = crafted(name, {});
+    const std::string path = dir + "/s/ep000000.manifest.json";
+    nlohmann::json m = nlohmann::json::parse(std::ifstream(path));
+    m["clocks"] = {{"host", "robot"},
+                   {"reference_host", "robot"},
+                   {"remote_hosts",
+                    {{{"host", "operator"},
+                      {"method", unmeasured == 900 ? "" : "exchange"},
+                      {"messages", 900},
+                      {"unmeasured_messages", unmeasured},
+                      {"worst_uncertainty_us", uncertainty_us},
+                      {"offset_us", 1000.3725e6},
+                      {"steps", steps}}}}};
+    std::ofstream(path) << m.dump(2);
+    return ep0(audit_folder(dir, "", {}));
+  };
+  const EpisodeAudit fine = with_clock("clock_fine", 0, 3100, 0);
+  EXPECT_TRUE(fine.blockers.empty() && fine.exclusions.empty());
+  EXPECT_EQ(fine.remote_hosts, std::vector<std::string>{"operator"});
+  EXPECT_NEAR(fine.clock_uncertainty_ms, 3.1, 1e-9);
+  EXPECT_TRUE(has(with_clock("clock_never", 900, 0, 0), "clock_unmeasured:operator"));
+  const EpisodeAudit loose = with_clock("clock_loose", 0, 15'000, 0);
+  ASSERT_EQ(loose.exclusions.size(), 1u);
+  EXPECT_NE(loose.exclusions[0].find("+-15.0 ms > 10 ms"), std::string::npos) << loose.exclusions[0];
+  const EpisodeAudit part = with_clock("clock_part", 40, 3100, 1);
+  ASSERT_EQ(part.exclusions.size(), 2u);
+  EXPECT_NE(part.exclusions[0].find("40 of 900"), std::string::npos) << part.exclusions[0];
+  EXPECT_NE(part.exclusions[1].find("clock step on operator"), std::string::npos) << part.exclusions[1];
+  EXPECT_TRUE(part.blockers.empty());
+}
+
 TEST_F(Audit, AFolderWithoutEpisodesIsAOneLineError) {
   EXPECT_THROW(audit_folder("/nonexistent", "", {}), std::runtime_error);
   const std::string empty = "/tmp/tether_audit_empty_" + std::to_string(getpid());

@@ -90,6 +90,11 @@ TEST(HostClocks, EveryHostReadsEveryOtherThroughTheReferencesEstimates) {
   ASSERT_TRUE(hs);
   EXPECT_EQ(hs->us, now_robot - 10'000 - 250'000);
   EXPECT_NEAR(hs->uncertainty_us, 2'900 + 1'100, 1);
+  // How well each knows the other now: the uncertainty a stamp taken now would get.
+  EXPECT_NEAR(*robot.uncertainty_now("operator", now_robot), 2'900, 1);
+  EXPECT_NEAR(*headset.uncertainty_now("operator", now_robot - 250'000), 2'900 + 1'100, 1);
+  EXPECT_EQ(*robot.uncertainty_now("robot", now_robot), 0);
+  EXPECT_FALSE(HostClocks("robot").uncertainty_now("operator", now_robot));
   // A trace is read stamp by stamp; the device's own clock and unknown stamps are left alone.
   trace_t t{};
   t.utime_device = 77;

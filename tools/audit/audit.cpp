@@ -160,7 +160,38 @@ double episode_duration_s(const EpisodeScan& scan) {
 }
 
 // The manifest beside the log: present, readable, and counting the events the log holds.
-void check_manifest(const std::string& path, const EpisodeScan& scan, EpisodeAudit& a) {
+// The clocks the episode's stamps were on (tether-logger's "clocks"; a manifest without them is
+// from one host). A host never measured blocks; one measured only part of the time, too loosely,
+// or across a step excludes.
+void check_clocks(const nlohmann::json& m, const AuditRules& rules, EpisodeAudit& a) {
+  if (!m.contains("clocks")) return;
+  for (const auto& h : m["clocks"].value("remote_hosts", nlohmann::json::array())) {
+    const std::string host = h.value("host", "?");
+    const int64_t messages = h.value("messages", int64_t{0}), unmeasured = h.value("unmeasured_messages", int64_t{0});
+    if (messages <= 0) continue;
+    a.remote_hosts.push_back(host);
+    const double unc_ms = h.value("worst_uncertainty_us", 0.0) * 1e-3;
+    a.clock_uncertainty_ms = std::max(a.clock_uncertainty_ms, unc_ms);
+    char b[160];
+    if (unmeasured == messages) {
+      a.blockers.push_back("clock_unmeasured:" + host);
+      continue;
+    }
+    if (unmeasured > 0) {
+      std::snprintf(b, sizeof b, "clock of %s unmeasured for %lld of %lld messages", host.c_str(),
+                    static_cast<long long>(unmeasured), static_cast<long long>(messages));
+      a.exclusions.push_back(b);
+    }
+    if (unc_ms > rules.max_clock_uncertainty_s * 1e3) {
+      std::snprintf(b, sizeof b, "clock of %s known to +-%.1f ms > %.0f ms", host.c_str(), unc_ms,
+                    rules.max_clock_uncertainty_s * 1e3);
+      a.exclusions.push_back(b);
+    }
+    if (h.value("steps", int64_t{0}) > 0) a.exclusions.push_back("clock step on " + host + " during the episode");
+  }
+}
+
+void check_manifest(const std::string& path, const EpisodeScan& scan, const AuditRules& rules, EpisodeAudit& a) {
   const std::string manifest_path = path.substr(0, path.size() - 7) + ".manifest.json";
   std::ifstream in(manifest_path);
   const auto m = in ? nlohmann::json::parse(in, nullptr, false) : nlohmann::json(nlohmann::json::value_t::discarded);
@@ -176,6 +207,7 @@ void check_manifest(const std::string& path, const EpisodeScan& scan, EpisodeAud
   for (const auto& [name, c] : scan.ch)
     if (!m["channels"].contains(name) || m["channels"][name].value("events", 0ull) != c.events) agrees = false;
   if (!agrees) a.blockers.push_back("manifest_mismatch");
+  check_clocks(m, rules, a);
 }
 
 // Per channel: required streams, schema, stamp order, gaps against the channel's max age, seq gaps.
@@ -265,7 +297,7 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
     return a;
   }
   a.duration_s = episode_duration_s(scan);
-  check_manifest(path, scan, a);
+  check_manifest(path, scan, rules, a);
   check_streams(scan, rules, a);
   check_consistency(scan, a);
   check_acceptance(scan, rules, a);
@@ -332,6 +364,8 @@ nlohmann::json AuditResult::to_json() const {
                              {"duration_s", e.duration_s},
                              {"command_rate_hz", e.command_rate_hz},
                              {"p99_acquire_to_state_ms", e.p99_latency_ms},
+                             {"remote_hosts", e.remote_hosts},
+                             {"clock_uncertainty_ms", e.clock_uncertainty_ms},
                              {"max_gap_s", e.max_gap_s},
                              {"max_gap_channel", e.max_gap_channel},
                              {"calibration_epochs", e.calibration_epochs},

@@ -7,6 +7,8 @@
 //     runs), non_monotonic_stamps:<CH>, clutch_relabelled (motion commands while authority was
 //     HOLD/REVOKED: clutch periods must stay states, not become zero actions),
 //     raw_mapped_inconsistent (targets are not one per device sample), mapped_without_commands
+//     clock_unmeasured:<host> (a host whose messages are in the episode and whose clock was never
+//     measured against this one),
 //   acceptance rules (kept, marked excluded with the reason): command rate under 84% of nominal
 //   (ALOHA's 42-of-50 Hz), p99 acquire->state latency over budget, a gap over the channel's max
 //   age (over twice it is a blocker)
@@ -24,6 +26,9 @@ namespace tether {
 struct AuditRules {
   double min_command_rate_fraction = 0.84;  // of the channel table's nominal rate
   double max_p99_latency_s = 0.05;          // [s] acquire->state
+  // [s] a remote host's clock (the manifest's "clocks", tether-clock's estimate) known no better
+  // than this in the episode: excluded. Never measured: a blocker (its stamps are not evidence).
+  double max_clock_uncertainty_s = 0.01;
   std::vector<std::string> required_channels = {"TETHER_DEVICE", "TETHER_TARGET", "TETHER_COMMAND",
                                                 "TETHER_STATE",  "TETHER_TASK",   "TETHER_AUTHORITY"};
 };
@@ -32,6 +37,8 @@ struct EpisodeAudit {
   std::string id, file, outcome, failure_reason;
   int64_t seed = -1;
   double duration_s = 0, command_rate_hz = 0, p99_latency_ms = 0;
+  double clock_uncertainty_ms = 0;  // the worst of any remote host's clock in the episode (0: one host)
+  std::vector<std::string> remote_hosts;
   double max_gap_s = 0;         // the gap closest to its channel's max age ...
   std::string max_gap_channel;  // ... and its channel
   std::set<int64_t> calibration_epochs;

@@ -16,6 +16,8 @@ int main(int argc, char** argv) {
   app.add_option("--split", split, "split file: JSON {\"train\": [episode ids], \"valid\": [...]}");
   app.add_option("--min-command-rate-fraction", rules.min_command_rate_fraction, "of nominal (default 0.84)");
   app.add_option("--max-p99-latency-s", rules.max_p99_latency_s, "acquire->state p99 budget (default 0.05)");
+  app.add_option("--max-clock-uncertainty-s", rules.max_clock_uncertainty_s,
+                 "a remote host's clock known no better than this excludes the episode (default 0.01)");
   app.add_flag("--json", json, "print JSON");
   app.add_option("--report", report, "write the collection report (Markdown + PNG) into this folder");
   app.set_version_flag("--version", std::string(tether::software_version()));
