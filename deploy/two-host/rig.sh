@@ -65,20 +65,7 @@ case "$cmd" in
     ;;
   link)
     name=$1 dir=$2; shift 2
-    exec python3 - "$dir/link.sock" "$*" <<'PY'
-import os, socket, sys
-s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-me = "%s.%d" % (sys.argv[1], os.getpid())
-s.bind(me)
-try:
-    s.settimeout(2)
-    s.sendto(sys.argv[2].encode(), sys.argv[1])
-    answer = s.recv(512).decode()
-finally:
-    os.unlink(me)
-print(answer)
-sys.exit(0 if answer.startswith("ok") else 1)
-PY
+    exec "$build/bin/tether-link" --control "$dir/link.sock" --send "$*"
     ;;
   down)
     name=$1 dir=${2:-}

@@ -61,8 +61,8 @@ bool ClockReference::on_reply(const clock_exchange_t& r, Micros now_us, std::str
   if (!std::binary_search(outstanding_.begin(), outstanding_.end(), r.t1) || now_us - r.t1 > from_seconds(cfg_.request_timeout_s))
     return say("t1 = " + std::to_string(r.t1) + " was not sent, or is older than the request timeout (replayed or late)");
   Remote& h = remotes_[r.remote_host];
-  if (!h.answered.emplace(r.t1, true).second) return say("a second reply from " + r.remote_host + " to one request");
-  while (!h.answered.empty() && now_us - h.answered.begin()->first > from_seconds(cfg_.request_timeout_s))
+  if (!h.answered.insert(r.t1).second) return say("a second reply from " + r.remote_host + " to one request");
+  while (!h.answered.empty() && now_us - *h.answered.begin() > from_seconds(cfg_.request_timeout_s))
     h.answered.erase(h.answered.begin());
   std::string reason;
   const auto verdict = h.estimator.add(ClockExchange{r.t1, r.t2, r.t3, now_us}, &reason);

@@ -4,6 +4,7 @@
 // other host's half answers. Pure: messages and time in, messages out.
 #include <deque>
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -43,7 +44,7 @@ class ClockReference {
     Micros last_t3_us = 0;     // remote clock
     int64_t steps = 0;
     std::string step_text;
-    std::map<Micros, bool> answered;  // t1s this host answered (a duplicate reply is refused)
+    std::set<Micros> answered;  // t1s this host answered (a duplicate reply is refused)
   };
   ClockServiceConfig cfg_;
   std::string instance_, host_;

@@ -58,12 +58,12 @@ void ServoNode::setup(NodeContext& ctx) {
   ctx.subscribe<joint_target_t>(channel::kJointTarget, [this, &ctx](const joint_target_t& t, const ReceiveInfo& i) {
     if (ctx.from_other_host(i)) {  // a leader arm on the operator's host: its stamps read on ours
       std::string why;
-      joint_target_t local = t;
-      if (!ctx.localize(local.trace, i, &why)) {
+      remote_joint_target_ = t;  // a member: its arrays keep their capacity
+      if (!ctx.localize(remote_joint_target_.trace, i, &why)) {
         ctx.count_reject(channel::kJointTarget, Reason{"clock_unmeasured", why});
         return;
       }
-      servo_->on_joint_target(local, i.now_us);
+      servo_->on_joint_target(remote_joint_target_, i.now_us);
       command_if_due(ctx, i.now_us);
       return;
     }

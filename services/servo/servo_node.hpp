@@ -46,6 +46,7 @@ class ServoNode final : public Node {
   const Servo& core() const { return *servo_; }
 
  private:
+  joint_target_t remote_joint_target_;  // a leader arm on another host: its trace read on this host's clock
   void command(NodeContext& ctx, Micros now);
   void command_if_due(NodeContext& ctx, Micros now);
 

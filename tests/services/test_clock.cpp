@@ -142,16 +142,11 @@ TEST(ClockService, AnOperatorHostWhoseClockIsNotMeasuredNeverGetsMotion) {
   TwoHosts h(/*with_clock=*/false, /*operator_offset_us=*/25'000);
   h.step.run_for(from_seconds(2));
   EXPECT_EQ(h.authority.core().state(), +A::STATE_REVOKED);
-  bool named = false;
-  for (const auto& e : h.events) {
-    EXPECT_NE(e.to_state, +A::STATE_ACTIVE) << "motion on samples whose clock nobody measured";
-    named |= e.reason == W::REASON_CLOCK_UNMEASURED;
-  }
+  for (const auto& e : h.events) EXPECT_NE(e.to_state, +A::STATE_ACTIVE) << "motion on samples whose clock nobody measured";
   // REVOKED from the start: the reason is the authority's current one.
   const authority_t a = h.authority.core().message(h.step.now_us());
   EXPECT_EQ(a.reason, +W::REASON_CLOCK_UNMEASURED) << a.reason_text;
   EXPECT_NE(a.reason_text.find("operator"), std::string::npos) << a.reason_text;
-  (void)named;
 }
 
 TEST(ClockService, AMeasuredOperatorHostArmsAndItsSamplesAgeOnTheRobotsClock) {

@@ -29,6 +29,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/cli.hpp"
+#include "tools/two_host/link_control.hpp"
 #include "tools/two_host/link_impairment.hpp"
 
 using namespace tether;
@@ -98,15 +99,27 @@ int main(int argc, char** argv) {
   std::string operator_if, robot_if, group = "239.255.76.67", control, json_path, initial;
   int port = 0;
   uint64_t seed = 1;
-  app.add_option("--operator-if", operator_if, "the interface towards the operator's host (in this namespace)")->required();
-  app.add_option("--robot-if", robot_if, "the interface towards the robot's host")->required();
+  auto* op_opt = app.add_option("--operator-if", operator_if, "the interface towards the operator's host (in this namespace)");
+  auto* robot_opt = app.add_option("--robot-if", robot_if, "the interface towards the robot's host");
   app.add_option("--group", group, "the LCM multicast group")->capture_default_str();
-  app.add_option("--port", port, "the LCM port")->required()->check(CLI::Range(1, 65535));
+  auto* port_opt = app.add_option("--port", port, "the LCM port")->check(CLI::Range(1, 65535));
   app.add_option("--impair", initial, "both directions from the start, e.g. \"delay_ms=5 jitter_ms=2\"");
   app.add_option("--control", control, "a unix datagram socket path for impairment commands while running");
   app.add_option("--json", json_path, "write the counts here on exit");
   app.add_option("--seed", seed, "the impairment's random generator")->capture_default_str();
+  std::string send;
+  app.add_option("--send", send, "client: send this one command to --control and print the answer (no relay)");
   CLI11_PARSE(app, argc, argv);
+  if (!send.empty()) {  // the same client tether-fault's link step uses
+    std::string answer;
+    const std::string err = send_link_command(control, send, &answer);
+    std::printf("%s\n", err.empty() ? answer.c_str() : err.c_str());
+    return err.empty() ? 0 : 1;
+  }
+  if (!*op_opt || !*robot_opt || !*port_opt) {
+    std::fprintf(stderr, "tether-link: --operator-if, --robot-if and --port are required (or --send)\n");
+    return 2;
+  }
 
   LinkDirection dirs[2] = {LinkDirection(seed * 2 + 1), LinkDirection(seed * 2 + 2)};  // [0] to_operator, [1] to_robot
   const char* dir_name[2] = {"to_operator", "to_robot"};
