@@ -11,6 +11,7 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <time.h>
@@ -168,6 +169,7 @@ int main(int argc, char** argv) {
   }
   signal(SIGTERM, on_signal);
   signal(SIGINT, on_signal);
+  prctl(PR_SET_TIMERSLACK, 1000UL);  // wake within ~1 us of a departure, not the default 50 us
   std::fprintf(stderr, "tether-link: %s <-> %s, %s:%d, both ways: %s\n", operator_if.c_str(), robot_if.c_str(), group.c_str(),
                port, describe(dirs[0].impairment()).c_str());
 
@@ -181,11 +183,14 @@ int main(int argc, char** argv) {
       sendto(tx[p.to], p.bytes.data(), p.bytes.size(), 0, reinterpret_cast<const sockaddr*>(&dest), sizeof dest);
       queue.pop();
     }
-    int timeout_ms = 100;
-    if (!queue.empty()) timeout_ms = static_cast<int>(std::max<int64_t>(0, (queue.top().at_us - t) / 1000));
+    int64_t wait_us = 100'000;
+    if (!queue.empty()) wait_us = std::max<int64_t>(0, queue.top().at_us - t);
     pollfd fds[2] = {{rx, POLLIN, 0}, {ctl, POLLIN, 0}};
-    // Sub-millisecond waits: poll rounds down to 0 and spins until the departure (it is short).
-    const int n = poll(fds, ctl >= 0 ? 2 : 1, timeout_ms);
+    // ppoll, not poll: its timeout is in nanoseconds, so a departure 0.3 ms away is a 0.3 ms sleep.
+    // poll's milliseconds rounded it to 0, and with thousands of datagrams a second in flight the
+    // relay spun (47 % of a core in a session, enough to stall the follower on two cores).
+    const timespec ts{static_cast<time_t>(wait_us / 1'000'000), static_cast<long>(wait_us % 1'000'000) * 1000};
+    const int n = ppoll(fds, ctl >= 0 ? 2 : 1, &ts, nullptr);
     if (n < 0 && errno != EINTR) fail("poll");
     if (n <= 0) continue;
     if (fds[0].revents & POLLIN) {
