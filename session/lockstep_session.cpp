@@ -121,18 +121,32 @@ LockstepSession::LockstepSession(SessionOptions options, std::vector<Node*> extr
     authority_ = options_.make_authority(options_.authority);
   else
     authority_ = std::make_unique<AuthorityNode>(options_.authority);
+  // One host by default; with an operator's host, the device there and the rest on the robot's.
+  const LockstepHost robot = options_.operator_host ? LockstepHost{"robot", 0} : LockstepHost{};
+  const LockstepHost operator_host = options_.operator_host.value_or(robot);
+  if (options_.operator_host) {
+    ClockServiceConfig reference, responder;
+    reference.role = "reference";
+    responder.role = "responder";
+    clock_reference_ = std::make_unique<ClockNode>(reference);
+    clock_responder_ = std::make_unique<ClockNode>(responder);
+  }
   // Order breaks ties at equal deadlines: the sensor side first, the follower last.
-  if (device_) ls_->add(*device_);
-  if (mapper_) ls_->add(*mapper_);
-  ls_->add(*authority_);
-  ls_->add(*servo_);
-  ls_->add(*follower_);
-  if (logger_) ls_->add(*logger_);
-  for (Node* n : extra_nodes) ls_->add(*n);
+  if (clock_reference_) ls_->add(*clock_reference_, robot);
+  if (clock_responder_) ls_->add(*clock_responder_, operator_host);
+  if (device_) ls_->add(*device_, operator_host);
+  if (mapper_) ls_->add(*mapper_, robot);
+  ls_->add(*authority_, robot);
+  ls_->add(*servo_, robot);
+  ls_->add(*follower_, robot);
+  if (logger_) ls_->add(*logger_, robot);
+  for (Node* n : extra_nodes) ls_->add(*n, robot);
   episode_ = options_.first_episode_index;
   observer_ = std::make_unique<Observer>(ls_->bus());
   observer_->result = &observer_->scratch;
-  ls_->run_for(0);
+  // Two hosts: the operator's clock is measured, and its first messages heard, before the first
+  // episode, as a live session's supervisors bring the clock service up first.
+  ls_->run_for(options_.operator_host ? SessionOptions::kTwoHostSettle_us : 0);
 }
 
 LockstepSession::~LockstepSession() {
@@ -152,7 +166,9 @@ void LockstepSession::publish_episode(int8_t kind, const std::string& id, int64_
   e.failure_reason = reason;
   e.failure_onset_utime = onset;
   e.label = label;
-  if (!director_) director_ = std::make_unique<BusClient>(ls_->bus(), ls_->clock(), ls_->keys(), "episode@lockstep", 1);
+  if (!director_)  // on the robot's host when there are two: its stamps are the robot's clock
+    director_ = std::make_unique<BusClient>(ls_->bus(), ls_->clock(), ls_->keys(),
+                                            options_.operator_host ? "episode@robot" : "episode@lockstep", 1);
   director_->publish(channel::kEpisode, e);
   ls_->drain();
 }

@@ -6,11 +6,13 @@
 // benchmarks and the tests (session/README.md).
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "common/runtime.hpp"
 #include "services/authority/authority_node.hpp"
+#include "services/clock/clock_node.hpp"
 #include "services/device_sim/device_sim_node.hpp"
 #include "services/follower_sim/follower_sim_node.hpp"
 #include "services/logger/logger_node.hpp"
@@ -47,6 +49,12 @@ struct SessionOptions {
   // Tests only: builds the authority node instead of AuthorityNode (a deliberately broken
   // watchdog, to prove a drill can fail).
   std::function<std::unique_ptr<Node>(const AuthorityConfig&)> make_authority;
+  // Two hosts (issue 23): the device (device-sim) runs on this host, on its clock; every other
+  // node, the episode director included, on host "robot" at offset 0, and tether-clock's
+  // reference (robot) and responder (here) measure the offset, as deploy/two-host runs it live.
+  // Unset: one host, every stamp on one clock.
+  std::optional<LockstepHost> operator_host;
+  static constexpr Micros kTwoHostSettle_us = 1'500'000;  // run before the first episode, two hosts only
 
   // The shipped defaults for a robot (arm7 or arm6), cameras off; then [sections] of cfg on top.
   static SessionOptions from(Config& cfg, const std::string& base_dir, const std::string& robot);
@@ -115,6 +123,7 @@ class LockstepSession {
   std::unique_ptr<ServoNode> servo_;
   std::unique_ptr<DeviceSimNode> device_;
   std::unique_ptr<LoggerNode> logger_;
+  std::unique_ptr<ClockNode> clock_reference_, clock_responder_;  // two hosts only
   std::unique_ptr<Observer> observer_;
   std::unique_ptr<DemoPerturbation> dart_;
   int episode_ = 0;

@@ -65,8 +65,9 @@ target_link_libraries(test_services PRIVATE tether_authority tether_mapper tethe
                       tether_device_sim_node tether_logger tether_authority_node tether_clock_service)
 
 # End to end: the whole loop in lockstep.
-tether_gtest(test_e2e lockstep e2e/test_lockstep_session.cpp e2e/test_demo_perturbation.cpp e2e/test_event_driven.cpp)
-target_link_libraries(test_e2e PRIVATE tether_session)
+tether_gtest(test_e2e lockstep e2e/test_lockstep_session.cpp e2e/test_demo_perturbation.cpp e2e/test_event_driven.cpp
+             e2e/test_two_host_session.cpp)
+target_link_libraries(test_e2e PRIVATE tether_session tether_audit tether_latency)
 
 # The same session as separate processes over UDP: the follower moves and the cube is placed.
 add_test(NAME e2e.process_session_places_the_cube
@@ -204,8 +205,13 @@ add_test(NAME deploy.two_host_clock
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_two_host_clock.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7731)
 set_tests_properties(deploy.two_host_clock PROPERTIES TIMEOUT 90 SKIP_RETURN_CODE 77 PASS_REGULAR_EXPRESSION "two-host clock: PASS"
                      ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
+# The two-host teleoperation session as one command, recorded and accepted by tether-audit.
+add_test(NAME deploy.two_host_session
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_two_host_session.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7735)
+set_tests_properties(deploy.two_host_session PROPERTIES TIMEOUT 150 RUN_SERIAL TRUE SKIP_RETURN_CODE 77
+                     PASS_REGULAR_EXPRESSION "two-host session: PASS" ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
 # The authority drill and the two-host scenarios live across the rig's two hosts (timing: alone).
 add_test(NAME fault.two_host_drills_live
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_two_host_drill.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7733)
-set_tests_properties(fault.two_host_drills_live PROPERTIES TIMEOUT 240 RUN_SERIAL TRUE SKIP_RETURN_CODE 77
+set_tests_properties(fault.two_host_drills_live PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE SKIP_RETURN_CODE 77
                      PASS_REGULAR_EXPRESSION "two-host drill: PASS" ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")

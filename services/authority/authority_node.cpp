@@ -32,6 +32,21 @@ void AuthorityNode::setup(NodeContext& ctx) {
     publish_transitions(ctx);
   });
   ctx.subscribe<operator_event_t>(channel::kOperator, [this, &ctx](const operator_event_t& e, const ReceiveInfo& i) {
+    if (ctx.from_other_host(i) && e.utime > 0) {
+      // An ACK from the operator's host is fresh or stale on this host's clock, read as old as the
+      // offset's uncertainty allows; its seal let it through, so that clock is measured.
+      std::string why;
+      const auto stamp = ctx.to_local(e.utime, i, &why);
+      if (!stamp) {
+        ctx.counters().add("operator_event.clock_unmeasured");
+        return;
+      }
+      operator_event_t local = e;
+      local.utime = stamp->us - static_cast<Micros>(std::ceil(stamp->uncertainty_us));
+      core_.on_operator(local, i.now_us);
+      publish_transitions(ctx);
+      return;
+    }
     core_.on_operator(e, i.now_us);
     publish_transitions(ctx);
   });

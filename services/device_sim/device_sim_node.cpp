@@ -128,6 +128,23 @@ DeviceSimNode::DeviceSimNode(DeviceSimOptions options) : options_(std::move(opti
   }
 }
 
+Micros DeviceSimNode::local_stamp(const NodeContext& ctx, Micros stamp, const ReceiveInfo& i) {
+  if (stamp <= 0 || !ctx.from_other_host(i)) return stamp;
+  // The simulated person reacts on this host's clock. A stamp from the robot's host is read through
+  // the measured offset (its best estimate: a reaction time is not a safety bound); when that
+  // clock is not measured (the seal lets nothing through then), the arrival stands in for it.
+  const auto local = ctx.to_local(stamp, i);
+  return local ? local->us : i.now_us;
+}
+
+const authority_t& DeviceSimNode::on_local_clock(const NodeContext& ctx, const authority_t& a, const ReceiveInfo& i) {
+  if (!ctx.from_other_host(i)) return a;
+  local_authority_ = a;
+  local_authority_.utime = local_stamp(ctx, a.utime, i);
+  local_authority_.since_utime = local_stamp(ctx, a.since_utime, i);
+  return local_authority_;
+}
+
 void DeviceSimNode::setup(NodeContext& ctx) {
   start_us_ = ctx.now_us();
   if (op_) {
@@ -138,8 +155,9 @@ void DeviceSimNode::setup(NodeContext& ctx) {
         channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) { op_->observe_state(s, i.now_us); });
     ctx.subscribe_latest<task_state_t>(channel::kTask,
                                        [this](const task_state_t& t, const ReceiveInfo& i) { op_->observe_task(t, i.now_us); });
-    ctx.subscribe<authority_t>(channel::kAuthority,
-                               [this](const authority_t& a, const ReceiveInfo& i) { op_->observe_authority(a, i.now_us); });
+    ctx.subscribe<authority_t>(channel::kAuthority, [this, &ctx](const authority_t& a, const ReceiveInfo& i) {
+      op_->observe_authority(on_local_clock(ctx, a, i), i.now_us);
+    });
     // A reset starts a new attempt; its label may ask for a failure ("failure=miss_grasp").
     ctx.subscribe<episode_event_t>(channel::kEpisode, [this](const episode_event_t& e, const ReceiveInfo& i) {
       if (e.kind != episode_event_t::KIND_RESET) return;
@@ -150,16 +168,20 @@ void DeviceSimNode::setup(NodeContext& ctx) {
   }
   if (options_.source == "rehearsal") {
     rehearsal_ = std::make_unique<RehearsalOperator>(options_.rehearsal, start_us_);
-    ctx.subscribe<authority_t>(
-        channel::kAuthority, [this](const authority_t& a, const ReceiveInfo& i) { rehearsal_->observe_authority(a, i.now_us); });
-    ctx.subscribe<calibration_t>(channel::kCalibration, [this](const calibration_t& c, const ReceiveInfo& i) {
-      rehearsal_->observe_calibration(c, i.now_us);
+    ctx.subscribe<authority_t>(channel::kAuthority, [this, &ctx](const authority_t& a, const ReceiveInfo& i) {
+      rehearsal_->observe_authority(on_local_clock(ctx, a, i), i.now_us);
+    });
+    ctx.subscribe<calibration_t>(channel::kCalibration, [this, &ctx](const calibration_t& c, const ReceiveInfo& i) {
+      calibration_t local = c;
+      local.utime = local_stamp(ctx, c.utime, i);
+      rehearsal_->observe_calibration(local, i.now_us);
     });
   }
   if (options_.source == "hand") {
     hand_ = std::make_unique<HandOperator>(options_.hand, start_us_);
-    ctx.subscribe<authority_t>(channel::kAuthority,
-                               [this](const authority_t& a, const ReceiveInfo& i) { hand_->observe_authority(a, i.now_us); });
+    ctx.subscribe<authority_t>(channel::kAuthority, [this, &ctx](const authority_t& a, const ReceiveInfo& i) {
+      hand_->observe_authority(on_local_clock(ctx, a, i), i.now_us);
+    });
   }
   ctx.subscribe<fault_event_t>(channel::kFault,
                                [this, &ctx](const fault_event_t& e, const ReceiveInfo& i) { on_fault_event(ctx, e, i.now_us); });

@@ -67,6 +67,10 @@ class DeviceSimNode final : public Node {
     device_sample_t s;
   };
   void tick(NodeContext& ctx, Micros now);
+  // A message from the robot's host with its stamps on this host's clock (two hosts, issue 23).
+  static Micros local_stamp(const NodeContext& ctx, Micros stamp, const ReceiveInfo& i);
+  const authority_t& on_local_clock(const NodeContext& ctx, const authority_t& a, const ReceiveInfo& i);
+  authority_t local_authority_{};
   bool apply_fault(NodeContext& ctx, device_sample_t& s, Micros now);
   void on_fault_event(NodeContext& ctx, const fault_event_t& e, Micros now);
   void start_fault(NodeContext& ctx, const std::string& kind, double value, Micros until_us);

@@ -11,6 +11,7 @@
 
 #include "common/channels.hpp"
 #include "common/decode.hpp"
+#include "common/seal.hpp"
 #include "tools/audit/audit.hpp"
 #include "session/lockstep_session.hpp"
 
@@ -125,6 +126,39 @@ TEST_F(Audit, AGapLongerThanTheChannelsMaxAgeIsABlocker) {
   EXPECT_TRUE(has(ep0(r), "manifest_mismatch")) << "the manifest no longer matches the log";
   EXPECT_TRUE(ep0(r).excluded());
   EXPECT_NEAR(ep0(r).max_gap_s, 0.5, 0.01);
+}
+
+// Heartbeats of every service share one channel: each is stamped by its own process, and two
+// processes' messages reach the logger in the order they were sent, not stamped. Order is a
+// property of one sender's stream (a live one-host session hit this: a mapper preempted between
+// stamping and sending); two hosts' streams are on two clocks altogether.
+std::optional<std::vector<uint8_t>> shift_heartbeat(const std::vector<uint8_t>& d, const std::string& service, Micros by_us,
+                                                    int only_number = -1) {
+  static int seen = 0;
+  const auto [inner, n] = inner_message(d.data(), d.size());
+  heartbeat_t h;
+  if (decode_only(inner, n, h) || h.service != service) return d;
+  if (only_number >= 0 && seen++ != only_number) return d;
+  h.utime += by_us;
+  std::vector<uint8_t> moved;
+  encode_into(h, moved);
+  std::vector<uint8_t> out = d;  // the payload in place (same size): the offline audit reads no MAC
+  std::copy(moved.begin(), moved.end(), out.begin() + (inner - d.data()));
+  return out;
+}
+
+TEST_F(Audit, HeartbeatsOfTwoSendersOutOfStampOrderAreNotABlockerButOneSendersAre) {
+  const auto interleaved =
+      crafted("hb_interleaved", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        return ch == channel::kHeartbeat ? shift_heartbeat(d, "mapper", -3'000) : d;
+      });
+  const auto r = audit_folder(interleaved, "", {});
+  EXPECT_FALSE(has(ep0(r), "non_monotonic_stamps:TETHER_HEARTBEAT")) << "the mapper's own stream is in order";
+  const auto backwards =
+      crafted("hb_backwards", [](const std::string& ch, const std::vector<uint8_t>& d) -> std::optional<std::vector<uint8_t>> {
+        return ch == channel::kHeartbeat ? shift_heartbeat(d, "mapper", -500'000, 5) : d;
+      });
+  EXPECT_TRUE(has(ep0(audit_folder(backwards, "", {})), "non_monotonic_stamps:TETHER_HEARTBEAT"));
 }
 
 TEST_F(Audit, TargetsThatAreNotOnePerDeviceSampleAreABlocker) {

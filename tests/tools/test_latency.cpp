@@ -68,7 +68,7 @@ TEST(Latency, StageAgesSegmentsRatesAndGapsFromTheTraceStamps) {
   EXPECT_EQ(r.stages.at("acquire->state").at("moving").count(), 100u);
   EXPECT_EQ(r.stages.at("acquire->state").at("stationary").count(), 100u);
   EXPECT_NEAR(r.channels.at("TETHER_STATE").rate_hz(), 100.0, 0.1);
-  EXPECT_EQ(r.channels.at("TETHER_TARGET").seq.missing(), 3u);
+  EXPECT_EQ(r.channels.at("TETHER_TARGET").seq_missing(), 3u);
   EXPECT_EQ(r.to_json()["channels"]["TETHER_TARGET"]["seq_missing"], 3);
   EXPECT_NE(r.to_text().find("acquire->state"), std::string::npos);
   std::filesystem::remove(path);

@@ -10,6 +10,8 @@
 
 #include "common/channels.hpp"
 #include "common/decode.hpp"
+#include "common/host_clocks.hpp"
+#include "common/seal.hpp"
 #include "common/stats.hpp"
 #include "tools/plot/plot.hpp"
 
@@ -18,12 +20,28 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// One sender host's events on a channel: their own stamps are on that host's clock, so gaps are
+// only measured among them (two hosts' heartbeats share a channel, not a clock).
+struct HostStream {
+  uint64_t events = 0;
+  int64_t first = 0, last = 0;
+};
+
+// One sender instance's stream: its sequence numbers and its stamps' order. Two processes'
+// messages reach the logger in the order they were sent, not stamped (one stamps, is preempted,
+// another stamps and sends first): order is a property of one sender.
+struct SenderStream {
+  SeqTracker seq;
+  int64_t last_stamp = -1;
+};
+
 struct ChannelScan {
   uint64_t events = 0, missing = 0;
-  SeqTracker seq;
-  int64_t first = 0, last = 0, max_gap = 0;
+  std::map<std::string, SenderStream, std::less<>> senders;
+  std::map<std::string, HostStream, std::less<>> hosts;
+  int64_t first = 0, last = 0, max_gap = 0;  // first and last: of the first host heard (the robot's, for state)
+  std::string first_host;
   std::set<uint64_t> fingerprints;
-  int64_t last_stamp = -1;
   bool backwards = false;
 };
 
@@ -79,21 +97,35 @@ struct EpisodeScan {
   uint64_t events(const std::string& channel) const { return has(channel) ? ch.at(channel).events : 0; }
 };
 
-// Stamps, gaps, fingerprints and sequence gaps of one event on its channel.
-void scan_timing(ChannelScan& c, const std::string& channel, const uint8_t* d, size_t n, int64_t receive_time) {
+// Stamps, gaps, fingerprints and sequence gaps of one event on its channel, from sender (the
+// seal's instance, "" unsealed).
+void scan_timing(ChannelScan& c, const std::string& channel, std::string_view sender, const uint8_t* d, size_t n,
+                 int64_t receive_time) {
   const int64_t own = own_stamp(channel, d, n);
   const int64_t t = own > 0 ? own : receive_time;
-  if (own > 0 && own < c.last_stamp) c.backwards = true;
-  if (own > 0) c.last_stamp = own;
-  if (c.events++ == 0)
-    c.first = t;
+  const std::string_view host = host_of_instance(sender);
+  auto h = c.hosts.find(host);
+  if (h == c.hosts.end()) h = c.hosts.emplace(std::string(host), HostStream{}).first;
+  HostStream& s = h->second;
+  auto q = c.senders.find(sender);
+  if (q == c.senders.end()) q = c.senders.emplace(std::string(sender), SenderStream{}).first;
+  if (own > 0 && own < q->second.last_stamp) c.backwards = true;
+  if (own > 0) q->second.last_stamp = own;
+  if (s.events++ == 0)
+    s.first = t;
   else
-    c.max_gap = std::max(c.max_gap, t - c.last);
-  c.last = std::max(c.last, t);
+    c.max_gap = std::max(c.max_gap, t - s.last);
+  s.last = std::max(s.last, t);
+  if (c.events++ == 0) {
+    c.first = t;
+    c.first_host = host;
+  }
+  if (host == c.first_host) c.last = std::max(c.last, t);
   if (n >= 8) c.fingerprints.insert(static_cast<uint64_t>(wire_fingerprint(d)));
   if (n >= 16 && find_channel(channel)) {
-    c.seq.observe(wire_fingerprint(d + 8));
-    c.missing = c.seq.missing();
+    const uint64_t before = q->second.seq.missing();
+    q->second.seq.observe(wire_fingerprint(d + 8));
+    c.missing += q->second.seq.missing() - before;
   }
 }
 
@@ -139,7 +171,10 @@ bool scan_log(const std::string& path, EpisodeScan& scan, EpisodeAudit& a) {
   if (!log.good()) return false;
   while (const lcm::LogEvent* e = log.readNextEvent()) {
     const auto [d, n] = inner_message(e->data, static_cast<size_t>(e->datalen));  // a sealed log's inner messages
-    scan_timing(scan.ch[e->channel], e->channel, d, n, e->timestamp);
+    SealedView v;
+    const std::string_view sender =
+        parse_sealed(static_cast<const uint8_t*>(e->data), static_cast<size_t>(e->datalen), v) ? std::string_view() : v.sender;
+    scan_timing(scan.ch[e->channel], e->channel, sender, d, n, e->timestamp);
     scan_contents(e->channel, d, n, scan, a);
   }
   return true;

@@ -12,6 +12,7 @@
 #include "common/channels.hpp"
 #include "common/clock.hpp"
 #include "common/decode.hpp"
+#include "common/seal.hpp"
 
 namespace tether {
 
@@ -26,6 +27,36 @@ void LatencyAnalyzer::add(const std::string& stage, double us) {
 std::vector<double> LatencyAnalyzer::samples_ms(const std::string& stage) const {
   auto it = samples_ms_.find(stage);
   return it == samples_ms_.end() ? std::vector<double>{} : it->second;
+}
+
+uint64_t ChannelRate::seq_missing() const {
+  uint64_t n = 0;
+  for (const auto& [sender, t] : seq) n += t.missing();
+  return n;
+}
+
+std::optional<double> LatencyAnalyzer::add_from_acquire(const std::string& stage, const trace_t& trace, int64_t end_us,
+                                                        std::string_view msg_host) {
+  auto remote = remote_samples_.find(trace.device_seq);
+  if (remote == remote_samples_.end() || remote->second.host == msg_host) {
+    const double us = static_cast<double>(end_us - trace.utime_acquire);
+    add(stage, us);
+    return us;
+  }
+  CrossHostStage& x = report_.cross_host[stage];
+  x.hosts = remote->second.host + "->" + std::string(msg_host);
+  // Only the reference's own stamps can be read here: the log's offsets are all against it.
+  const auto local = clocks_ && clocks_->own_host() == msg_host
+                         ? clocks_->to_local(remote->second.utime_acquire, remote->second.host, end_us)
+                         : std::nullopt;
+  if (!local) {
+    ++x.unmeasured;
+    return std::nullopt;
+  }
+  x.uncertainty_us.add(local->uncertainty_us);
+  const double us = static_cast<double>(end_us - local->us);
+  add(stage, us);
+  return us;
 }
 
 void LatencyAnalyzer::add_path(const std::string& path) {
@@ -73,8 +104,28 @@ void LatencyAnalyzer::add_log(const std::string& path) {
       r.intervals_us.add(static_cast<double>(e->timestamp - r.file_last));
     }
     r.file_last = e->timestamp;
-    if (n >= 16 && find_channel(e->channel)) r.seq.observe(wire_fingerprint(d + 8));
-    if (e->channel == channel::kState) {
+    SealedView v;
+    const std::string_view sender =
+        parse_sealed(static_cast<const uint8_t*>(e->data), static_cast<size_t>(e->datalen), v) ? std::string_view() : v.sender;
+    const std::string_view host = host_of_instance(sender);
+    if (n >= 16 && find_channel(e->channel)) {
+      auto q = r.seq.find(sender);
+      if (q == r.seq.end()) q = r.seq.emplace(std::string(sender), SeqTracker{}).first;
+      q->second.observe(wire_fingerprint(d + 8));
+    }
+    if (e->channel == channel::kClock) {
+      clock_offset_t m;
+      if (decode_only(d, n, m)) {
+        ++report_.undecodable;
+        continue;
+      }
+      if (!clocks_) clocks_.emplace(m.reference_host);
+      clocks_->on_offset(m, m.utime);  // read as the reference read it when it published
+    } else if (e->channel == channel::kDevice) {
+      device_sample_t m;
+      if (!host.empty() && !decode_only(d, n, m) && m.trace.device_seq >= 0)
+        remote_samples_[m.trace.device_seq] = {std::string(host), m.trace.utime_acquire};
+    } else if (e->channel == channel::kState) {
       if (decode_only(d, n, s)) {
         ++report_.undecodable;
         continue;
@@ -84,13 +135,12 @@ void LatencyAnalyzer::add_log(const std::string& path) {
       moving_ = vmax > kMovingJointSpeed;
       if (s.mode != follower_state_t::MODE_FOLLOWING) continue;
       if (s.trace.utime_command > 0) add("command->state", static_cast<double>(s.trace.utime_state - s.trace.utime_command));
-      if (s.trace.utime_acquire > 0) {
-        const double us = static_cast<double>(s.trace.utime_state - s.trace.utime_acquire);
-        add("acquire->state", us);
+      if (const auto us =
+              s.trace.utime_acquire > 0 ? add_from_acquire("acquire->state", s.trace, s.trace.utime_state, host) : std::nullopt) {
         if (s.trace.device_seq >= 0 && first_state_seen_.insert({s.trace.device_seq, s.trace.utime_acquire}).second)
-          add("acquire->first state", us);
+          add_from_acquire("acquire->first state", s.trace, s.trace.utime_state, host);
         if (states_++ % 10 == 0) {
-          e2e_.emplace_back(s.trace.utime_state, us * 1e-3);  // sorted in report(): files need not come in time order
+          e2e_.emplace_back(s.trace.utime_state, *us * 1e-3);  // sorted in report(): files need not come in time order
         }
       }
     } else if (e->channel == channel::kTarget) {
@@ -99,7 +149,7 @@ void LatencyAnalyzer::add_log(const std::string& path) {
         continue;
       }
       if (t.clutch_engaged && t.trace.utime_acquire > 0 && t.trace.utime_mapped > 0)
-        add("acquire->mapped", static_cast<double>(t.trace.utime_mapped - t.trace.utime_acquire));
+        add_from_acquire("acquire->mapped", t.trace, t.trace.utime_mapped, host);
     } else if (e->channel == channel::kCommand) {
       if (decode_only(d, n, c)) {
         ++report_.undecodable;
@@ -109,7 +159,7 @@ void LatencyAnalyzer::add_log(const std::string& path) {
         add("mapped->command", static_cast<double>(c.trace.utime_command - c.trace.utime_mapped));
         if (c.trace.utime_acquire > 0 && c.trace.device_seq >= 0 &&
             first_command_seen_.insert({c.trace.device_seq, c.trace.utime_acquire}).second)
-          add("acquire->first command", static_cast<double>(c.trace.utime_command - c.trace.utime_acquire));
+          add_from_acquire("acquire->first command", c.trace, c.trace.utime_command, host);
       }
     }
   }
@@ -135,13 +185,18 @@ nlohmann::json LatencyReport::to_json() const {
     for (const auto& [seg, st] : segs)
       j["stages"][stage][seg] = {{"count", st.count()}, {"median_us", st.p50()}, {"p95_us", st.p95()},      {"p99_us", st.p99()},
                                  {"max_us", st.max()},  {"mean_us", st.mean()},  {"jitter_us", st.stddev()}};
+  for (const auto& [stage, x] : cross_host)
+    j["cross_host"][stage] = {{"hosts", x.hosts},
+                              {"samples", x.uncertainty_us.count()},
+                              {"unmeasured", x.unmeasured},
+                              {"clock_uncertainty_median_us", x.uncertainty_us.p50()},
+                              {"clock_uncertainty_max_us", x.uncertainty_us.max()}};
   for (const auto& [name, r] : channels)
     j["channels"][name] = {{"events", r.events},
                            {"rate_hz", r.rate_hz()},
                            {"receive_jitter_us", r.intervals_us.stddev()},
                            {"max_gap_us", r.intervals_us.max()},
-                           {"seq_missing", r.seq.missing()},
-                           {"seq_gap_events", r.seq.gap_events()}};
+                           {"seq_missing", r.seq_missing()}};
   return j;
 }
 
@@ -162,13 +217,23 @@ std::string LatencyReport::to_text() const {
                     s.stddev() / 1e3);
       o << b;
     }
+  if (!cross_host.empty()) {
+    o << "\nacross hosts (from the raw stamp through the recorded clock offset; each stage known to +- the offset's "
+         "uncertainty):\n";
+    for (const auto& [stage, x] : cross_host) {
+      std::snprintf(b, sizeof b, "%-22s %-16s +-%.2fms median, +-%.2fms max; %llu sample(s) on an unmeasured clock left out\n",
+                    stage.c_str(), x.hosts.c_str(), x.uncertainty_us.p50() / 1e3, x.uncertainty_us.max() / 1e3,
+                    static_cast<unsigned long long>(x.unmeasured));
+      o << b;
+    }
+  }
   o << "\n";
   std::snprintf(b, sizeof b, "%-22s %8s %9s %11s %11s %8s\n", "channel", "events", "rate", "rx jitter", "max gap", "missing");
   o << b;
   for (const auto& [name, r] : channels) {
     std::snprintf(b, sizeof b, "%-22s %8llu %7.1fHz %9.2fms %9.1fms %8llu\n", name.c_str(),
                   static_cast<unsigned long long>(r.events), r.rate_hz(), r.intervals_us.stddev() / 1e3,
-                  r.intervals_us.max() / 1e3, static_cast<unsigned long long>(r.seq.missing()));
+                  r.intervals_us.max() / 1e3, static_cast<unsigned long long>(r.seq_missing()));
     o << b;
   }
   return o.str();

@@ -9,12 +9,21 @@
 // takes to reach the arm (the pipeline's latency, not the device's sample-and-hold). Each for all samples and split into
 // stationary and moving segments (arm joint speed over 0.05 rad/s), plus per-channel effective rates, receive jitter and seq
 // gaps.
+//
+// Across hosts (issue 23): a sample from the operator's host reaches the robot's processes with its
+// stamps already read onto the robot's clock, each made older by the offset's uncertainty (the
+// loop's conservative age). Here a stage that starts at such a sample's acquire stamp is measured
+// instead from the raw stamp (TETHER_DEVICE) through the recorded offset (TETHER_CLOCK): the best
+// estimate, with the offset's uncertainty reported beside it; a sample whose host's clock was not
+// measured is not timing evidence and is counted, not measured.
 #include <map>
+#include <optional>
 #include <set>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "common/host_clocks.hpp"
 #include "common/stats.hpp"
 
 namespace tether {
@@ -26,15 +35,24 @@ struct ChannelRate {
   double active_s = 0;          // sum over files of the channel's span
   int64_t file_first = 0, file_last = 0;
   bool in_file = false;
-  SeqTracker seq;
+  std::map<std::string, SeqTracker, std::less<>> seq;  // per sender instance: each counts its own
+  uint64_t seq_missing() const;
   double rate_hz() const { return active_s > 0 ? static_cast<double>(intervals_us.count()) / active_s : 0.0; }
+};
+
+// A stage whose two stamps were taken on different hosts.
+struct CrossHostStage {
+  std::string hosts;              // "operator->robot"
+  StreamingStats uncertainty_us;  // the offset's, per sample: the stage is known to +- this
+  uint64_t unmeasured = 0;        // samples from a host whose clock was not measured (left out)
 };
 
 struct LatencyReport {
   // stage -> segment ("all", "stationary", "moving") -> microseconds
   std::map<std::string, std::map<std::string, StreamingStats>> stages;
   std::map<std::string, ChannelRate> channels;
-  std::vector<double> e2e_t_s, e2e_ms;  // acquire->state over time (every 10th state)
+  std::map<std::string, CrossHostStage> cross_host;  // stage -> its hosts and clock uncertainty
+  std::vector<double> e2e_t_s, e2e_ms;               // acquire->state over time (every 10th state)
   uint64_t files = 0, events = 0, undecodable = 0;
 
   nlohmann::json to_json() const;
@@ -55,6 +73,17 @@ class LatencyAnalyzer {
 
  private:
   void add(const std::string& stage, double us);
+  // A stage from a sample's acquire stamp to end_us (a stamp of msg_host's clock): from the raw
+  // stamp through the recorded offset when the sample came from another host. The value [us], or
+  // nullopt: left out (that host's clock was not measured).
+  std::optional<double> add_from_acquire(const std::string& stage, const trace_t& trace, int64_t end_us,
+                                         std::string_view msg_host);
+  std::optional<HostClocks> clocks_;  // the reference's view, from the log's TETHER_CLOCK
+  struct RemoteSample {
+    std::string host;
+    int64_t utime_acquire;  // on that host's clock, as sent
+  };
+  std::map<int64_t, RemoteSample> remote_samples_;  // device_seq -> the raw sample (another host's)
   LatencyReport report_;
   std::map<std::string, std::vector<double>> samples_ms_;
   bool moving_ = false;
