@@ -63,6 +63,19 @@ std::vector<std::pair<pid_t, int>> ProcessHost::reap() {
   return out;
 }
 
+pid_t ProcessHost::parent(pid_t pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
+  std::string text;
+  if (!f || !std::getline(f, text)) return 0;
+  const size_t close = text.rfind(')');  // after the command name, which may hold spaces
+  if (close == std::string::npos) return 0;
+  std::istringstream in(text.substr(close + 2));
+  std::string state;
+  pid_t ppid = 0;
+  in >> state >> ppid;  // fields 3 and 4
+  return in ? ppid : 0;
+}
+
 std::optional<ProcessHost::Usage> ProcessHost::usage(pid_t pid) {
   std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
   std::string text;

@@ -33,6 +33,8 @@ class ProcessHost {
     int64_t rss_bytes = 0;
   };
   static std::optional<Usage> usage(pid_t pid);
+  // The parent of pid (/proc/PID/stat), or 0 when it cannot be read.
+  static pid_t parent(pid_t pid);
 };
 
 class ControlServer {

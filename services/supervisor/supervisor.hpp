@@ -65,6 +65,13 @@ class Supervisor {
   // exit_code: the code, or -signal when killed. Unknown pids are ignored.
   void on_exit(pid_t pid, int exit_code, Micros now);
   // A heartbeat from a process of ours (pid must match a running service; 0 in tests = any).
+  // A service started through a wrapper that forks (tether-timens) heartbeats with the child's
+  // pid: the node passes the parent's when the child's is not one of ours (spawned()).
+  bool spawned(pid_t pid) const {
+    for (const auto& s : services_)
+      if (pid > 0 && s.pid == pid) return true;
+    return false;
+  }
   void on_heartbeat(const std::string& heartbeat_service, const std::string& instance, int32_t pid, Micros now);
 
   // What to do now: starts whose time has come, kills of hung services, stop escalation.

@@ -41,7 +41,11 @@ void SupervisorNode::setup(NodeContext& ctx) {
   ctx.subscribe<heartbeat_t>(
       channel::kHeartbeat,
       [this](const heartbeat_t& h, const ReceiveInfo& i) {
-        if (h.status != heartbeat_t::STATUS_STOPPING) core_.on_heartbeat(h.service, h.instance, h.pid, i.now_us);
+        if (h.status == heartbeat_t::STATUS_STOPPING) return;
+        int32_t pid = h.pid;  // through a forking wrapper (tether-timens): the process we spawned is its parent
+        if (pid > 0 && !core_.spawned(pid))
+          if (const pid_t p = ProcessHost::parent(pid); core_.spawned(p)) pid = p;
+        core_.on_heartbeat(h.service, h.instance, pid, i.now_us);
       },
       10000);
   ctx.add_timer("supervise", options_.tick_us, [this, &ctx](Micros now) { tick(ctx, now); });

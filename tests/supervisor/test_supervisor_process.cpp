@@ -338,6 +338,39 @@ stop_timeout_s = 0.5
   EXPECT_FALSE(log.empty()) << "each service's output is captured in its own log";
 }
 
+// A service started through a wrapper that forks (tether-timens, the two-host rig's clock
+// per service; a shell here) heartbeats with its own pid, the wrapper's child: it is still ours,
+// becomes ready, and what depends on it starts.
+TEST(SupervisorProcess, AServiceBehindAForkingWrapperBecomesReady) {
+  const std::string deploy = R"(
+[supervisor]
+name = "test"
+[vars]
+config = ""
+[defaults]
+backoff_s = 0.2
+heartbeat_timeout_s = 1.0
+ready_timeout_s = 4
+stop_timeout_s = 3
+[[service]]
+name = "feedback"
+command = "/bin/sh"
+args = ["-c", "${bin}/tether-feedback; exit $?"]
+[[service]]
+name = "clock"
+command = "${bin}/tether-clock"
+args = ["--role", "responder"]
+depends_on = ["feedback"]
+)";
+  SupervisedRun run("wrapper", deploy);
+  LiveBus& bus = *run.bus;
+  EXPECT_TRUE(bus.wait_for([&] { return bus.state_is("clock", process_status_t::STATE_RUNNING); }, 15))
+      << "the wrapped service never became ready\n"
+      << run.log("feedback");
+  EXPECT_TRUE(bus.state_is("feedback", process_status_t::STATE_RUNNING));
+  EXPECT_EQ(bus.status("feedback")->restarts, 0) << "killed as never ready: its heartbeats were taken for someone else's";
+}
+
 TEST(SupervisorProcess, CtlStopsAndStartsOneService) {
   SupervisedRun run("ctl", kStack);
   LiveBus& bus = *run.bus;

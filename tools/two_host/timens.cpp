@@ -1,7 +1,12 @@
-// tether-timens: runs a command in a new time namespace whose CLOCK_MONOTONIC is this one's plus
+// tether-timens: runs a command in a new time namespace whose CLOCK_MONOTONIC is the machine's plus
 // an offset with a fractional part (util-linux's unshare --monotonic takes whole seconds). The
 // two-host rig (deploy/two-host) starts each host's process group under one, so the hosts
 // disagree about time by a known, non-integer amount. Needs CAP_SYS_ADMIN (root).
+// The kernel reads the offsets against the initial time namespace's clock, also when this runs
+// inside another time namespace (measured: --monotonic 5 inside --monotonic 100 reads the
+// machine's + 5). --monotonic-file reads the offset when the command starts, so a service its
+// supervisor restarts comes back on whatever clock the file says then: a host's clock stepping
+// under its running software, as the rig's clock-step drill makes it.
 #include <sched.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -35,9 +40,22 @@ int main(int argc, char** argv) {
       "tether-timens");
   double seconds = 0;
   std::vector<std::string> command;
-  app.add_option("--monotonic", seconds, "offset of CLOCK_MONOTONIC [s], e.g. 1000.3725")->required();
+  std::string offset_file;
+  auto* given = app.add_option("--monotonic", seconds, "offset of CLOCK_MONOTONIC from the machine's [s], e.g. 1000.3725");
+  app.add_option("--monotonic-file", offset_file, "read the offset [s] from this file (one number) at start instead")
+      ->excludes(given);
   app.add_option("command", command, "the command and its arguments (after --)")->required();
   CLI11_PARSE(app, argc, argv);
+  if (!offset_file.empty()) {
+    std::ifstream in(offset_file);
+    if (!(in >> seconds)) {
+      std::fprintf(stderr, "tether-timens: %s: no offset in seconds in it\n", offset_file.c_str());
+      return 2;
+    }
+  } else if (given->count() == 0) {
+    std::fprintf(stderr, "tether-timens: give --monotonic SECONDS or --monotonic-file FILE\n");
+    return 2;
+  }
   if (!std::isfinite(seconds) || std::abs(seconds) > 1e9) {
     std::fprintf(stderr, "tether-timens: --monotonic %g is not a usable offset\n", seconds);
     return 2;
