@@ -14,7 +14,9 @@ policy-spread-one-network:begin/end --> from docs/policy/spread-one-network.json
 policy-spread-target-step:begin/end --> from docs/policy/spread-target-step.json, in
 docs/guides/policy.md. <!-- step-response:begin/end --> from bench-results.json's "step" (tether-bench-step), in
 services/servo/README.md. <!-- two-host:begin/end --> from bench-two-host.json (tools/bench/two-host-clock), in
-docs/performance.md and services/clock/README.md."""
+docs/performance.md and services/clock/README.md. <!-- two-host-session:begin/end --> from
+bench-two-host-session.json (tools/bench/two-host-session), in docs/performance.md and
+deploy/two-host/README.md."""
 import json
 import os
 import sys
@@ -53,6 +55,14 @@ def two_host():
     return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
 
 
+def two_host_session():
+    d = json.load(open(os.path.join(ROOT, "bench-two-host-session.json")))
+    intro = (f'`tools/bench/two-host-session`, {d["date"]}, {d["runs"]} runs of {d["episodes"]} episodes each way '
+             f'(seeds from {d["seed"]}, cameras off; the link `{d["link"]}` each way), binaries of {d["software"]}; '
+             'JSON: `bench-two-host-session.json`.')
+    return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
+
+
 def step_response():
     d = json.load(open(os.path.join(ROOT, "bench-results.json")))
     st = d["step"]
@@ -79,7 +89,7 @@ def policy_spread(name):
 
 
 BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-response": step_response,
-          "two-host": two_host,
+          "two-host": two_host, "two-host-session": two_host_session,
           "policy-spread": policy_spread("spread.json"),
           # the earlier recipes' spreads, kept as the baselines they were: two members without
           # goal_pos_rel (fourth pass), one network on 30-step target_ahead chunks (third pass),
@@ -88,7 +98,8 @@ BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-re
           "policy-spread-one-network": policy_spread("spread-one-network.json"),
           "policy-spread-target-step": policy_spread("spread-target-step.json")}
 DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md"),
-        os.path.join(ROOT, "services", "servo", "README.md"), os.path.join(ROOT, "services", "clock", "README.md")]
+        os.path.join(ROOT, "services", "servo", "README.md"), os.path.join(ROOT, "services", "clock", "README.md"),
+        os.path.join(ROOT, "deploy", "two-host", "README.md")]
 
 
 def render(text, doc):
