@@ -144,8 +144,8 @@ struct SupervisedRun {
   pid_t pid = -1;
 };
 
-// The loop without cameras and logger: the scripted operator drives it to ACTIVE by itself.
-const char* kStack = R"(
+// What every test's deploy file starts with.
+const std::string kHeader = R"(
 [supervisor]
 name = "test"
 [vars]
@@ -155,6 +155,10 @@ backoff_s = 0.2
 max_restarts = 3
 heartbeat_timeout_s = 1.0
 stop_timeout_s = 3
+)";
+
+// The loop without cameras and logger: the scripted operator drives it to ACTIVE by itself.
+const std::string kStack = kHeader + R"(
 [[service]]
 name = "follower-sim"
 command = "${bin}/tether-follower-sim"
@@ -342,16 +346,8 @@ stop_timeout_s = 0.5
 // per service; a shell here) heartbeats with its own pid, the wrapper's child: it is still ours,
 // becomes ready, and what depends on it starts.
 TEST(SupervisorProcess, AServiceBehindAForkingWrapperBecomesReady) {
-  const std::string deploy = R"(
-[supervisor]
-name = "test"
-[vars]
-config = ""
-[defaults]
-backoff_s = 0.2
-heartbeat_timeout_s = 1.0
+  const std::string deploy = kHeader + R"(
 ready_timeout_s = 4
-stop_timeout_s = 3
 [[service]]
 name = "feedback"
 command = "/bin/sh"
