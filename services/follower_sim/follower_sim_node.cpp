@@ -96,6 +96,8 @@ void FollowerSimNode::setup(NodeContext& ctx) {
   if (!camera_channels_.empty()) {
     if (options_.render_in_thread) {
       snapshot_ = mj_makeData(core_->model());
+      mj_copyData(snapshot_, core_->model(), core_->data());  // the scene the worker warms up on
+      worker_busy_ = true;                                     // until it has: the camera timer skips
       worker_ = std::thread(&FollowerSimNode::render_worker, this, &ctx.bus());
     } else {
       renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height,
@@ -169,7 +171,15 @@ void FollowerSimNode::render_worker(Bus* bus) {
     ++render_errors_;
     return;
   }
+  // The renderer's first draw takes a quarter of a second here (shaders, buffers): done once on
+  // the initial scene and thrown away, so the first published frames come at the camera rate
+  // (a frame that slow left a 250-320 ms gap at the start of a session's first episode).
+  {
+    RenderedImage warm_up;
+    for (const auto& camera : options_.cameras) renderer_->render(core_->model(), snapshot_, camera, warm_up);
+  }
   std::unique_lock<std::mutex> lock(mutex_);
+  worker_busy_ = false;
   while (true) {
     wake_.wait(lock, [this] { return snapshot_ready_ || stop_worker_; });
     if (stop_worker_) break;

@@ -345,6 +345,29 @@ TEST(FollowerSimProcess, FollowsOverUdpThenHoldsWhenCommandsStop) {
   // commands stopped is one of the two.
 }
 
+// The cameras' first frames come at the camera rate like the rest. The render worker's first
+// frame used to take a quarter of a second (the renderer's first draw), and the frames the camera
+// timer offered meanwhile were skipped: a 250-320 ms gap at the start of the first episode of
+// every process session (tether-audit excludes an episode for a camera gap over 200 ms).
+TEST(FollowerSimProcess, TheFirstCameraFramesComeAtTheCameraRate) {
+  const std::string url = unique_test_lcm_url();
+  auto lcm = open_lcm(url);
+  BusRecorder rec(*lcm, "TETHER_CAMERA_FRONT|TETHER_HEARTBEAT");
+  const pid_t pid = spawn({TETHER_FOLLOWER_SIM_BIN, "--lcm-url", url});
+  ASSERT_GT(pid, 0);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (rec.decoded<image_t>("TETHER_CAMERA_FRONT").size() < 12 && std::chrono::steady_clock::now() < deadline)
+    lcm->handleTimeout(10);
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, 10'000), 0);
+  const auto frames = rec.decoded<image_t>("TETHER_CAMERA_FRONT");
+  ASSERT_GE(frames.size(), 12u) << "the front camera published too few frames";
+  EXPECT_EQ(frames.front().seq, 0) << "the first frame was not heard";
+  for (size_t i = 1; i < frames.size(); ++i)
+    EXPECT_LE(frames[i].trace.utime_state - frames[i - 1].trace.utime_state, 2 * 66'667 + 20'000)
+        << "frames " << frames[i - 1].seq << " -> " << frames[i].seq << " (15 Hz: 67 ms apart)";
+}
+
 // Stopping the follower with its render worker running must exit cleanly: the worker publishes
 // on the runtime's LCM instance, which used to be destroyed while the worker was still in it
 // (SIGSEGV on exit, 1 in 4 supervised session stops).
