@@ -97,7 +97,7 @@ void FollowerSimNode::setup(NodeContext& ctx) {
     if (options_.render_in_thread) {
       snapshot_ = mj_makeData(core_->model());
       mj_copyData(snapshot_, core_->model(), core_->data());  // the scene the worker warms up on
-      worker_busy_ = true;                                     // until it has: the camera timer skips
+      worker_busy_ = true;                                    // until it has: the camera timer skips
       worker_ = std::thread(&FollowerSimNode::render_worker, this, &ctx.bus());
     } else {
       renderer_ = std::make_unique<OffscreenRenderer>(core_->model(), options_.image_width, options_.image_height,
