@@ -115,7 +115,7 @@ bool HostClocks::localize(trace_t& trace, std::string_view host, Micros now_us, 
     if (*stamp <= 0) continue;
     const auto local = to_local(*stamp, host, now_us, why);
     if (!local) return false;
-    *stamp = local->us - static_cast<Micros>(std::ceil(local->uncertainty_us));
+    *stamp = local->oldest();
   }
   return true;
 }

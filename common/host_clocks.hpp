@@ -9,6 +9,7 @@
 // A host is named by the instance that sent the message ("service@host:pid:start", the seal's
 // sender); lockstep's "service@lockstep" is one host. TETHER_HOST overrides gethostname() (two
 // network namespaces share one UTS name).
+#include <cmath>
 #include <cstdint>
 #include <map>
 #include <optional>
@@ -33,6 +34,8 @@ inline constexpr std::string_view kClockStepText = "clock step on host ";
 struct LocalStamp {
   Micros us = 0;              // the stamp on this host's clock
   double uncertainty_us = 0;  // +- (0 on the same host)
+  // As old as the uncertainty allows: an age computed from it is never smaller than the truth.
+  Micros oldest() const { return us - static_cast<Micros>(std::ceil(uncertainty_us)); }
 };
 
 class HostClocks {

@@ -32,22 +32,20 @@ void AuthorityNode::setup(NodeContext& ctx) {
     publish_transitions(ctx);
   });
   ctx.subscribe<operator_event_t>(channel::kOperator, [this, &ctx](const operator_event_t& e, const ReceiveInfo& i) {
+    const operator_event_t* event = &e;
     if (ctx.from_other_host(i) && e.utime > 0) {
       // An ACK from the operator's host is fresh or stale on this host's clock, read as old as the
       // offset's uncertainty allows; its seal let it through, so that clock is measured.
-      std::string why;
-      const auto stamp = ctx.to_local(e.utime, i, &why);
+      const auto stamp = ctx.to_local(e.utime, i);
       if (!stamp) {
         ctx.counters().add("operator_event.clock_unmeasured");
         return;
       }
-      operator_event_t local = e;
-      local.utime = stamp->us - static_cast<Micros>(std::ceil(stamp->uncertainty_us));
-      core_.on_operator(local, i.now_us);
-      publish_transitions(ctx);
-      return;
+      local_event_ = e;
+      local_event_.utime = stamp->oldest();
+      event = &local_event_;
     }
-    core_.on_operator(e, i.now_us);
+    core_.on_operator(*event, i.now_us);
     publish_transitions(ctx);
   });
   ctx.subscribe<heartbeat_t>(channel::kHeartbeat, [this, &ctx](const heartbeat_t& h, const ReceiveInfo& i) {
@@ -95,7 +93,7 @@ const device_sample_t* AuthorityNode::on_local_clock(NodeContext& ctx, const dev
   }
   // Read on this host's clock, and as old as the offset's uncertainty allows: the conservative age.
   local_sample_ = s;
-  local_sample_.trace.utime_acquire = stamp->us - static_cast<Micros>(std::ceil(stamp->uncertainty_us));
+  local_sample_.trace.utime_acquire = stamp->oldest();
   return &local_sample_;
 }
 

@@ -34,6 +34,7 @@ class AuthorityNode final : public Node {
   NodeContext::TimerId authority_timer_ = 0;
   device_sample_t local_sample_;                     // a remote host's sample, its stamps made ours
   std::map<std::string, int64_t> clock_steps_seen_;  // per remote host
+  operator_event_t local_event_{};                   // an operator event from another host, its stamp on this host's clock
 };
 
 }  // namespace tether

@@ -63,29 +63,29 @@ std::vector<std::pair<pid_t, int>> ProcessHost::reap() {
   return out;
 }
 
-pid_t ProcessHost::parent(pid_t pid) {
+namespace {
+// The fields of /proc/PID/stat from field 3 (state) on: after the ")" that closes the command
+// name, which may hold spaces. Empty when the process is gone.
+std::vector<std::string> stat_fields(pid_t pid) {
   std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
   std::string text;
-  if (!f || !std::getline(f, text)) return 0;
-  const size_t close = text.rfind(')');  // after the command name, which may hold spaces
-  if (close == std::string::npos) return 0;
-  std::istringstream in(text.substr(close + 2));
-  std::string state;
-  pid_t ppid = 0;
-  in >> state >> ppid;  // fields 3 and 4
-  return in ? ppid : 0;
-}
-
-std::optional<ProcessHost::Usage> ProcessHost::usage(pid_t pid) {
-  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
-  std::string text;
-  if (!f || !std::getline(f, text)) return std::nullopt;
-  // Fields after the ")" that closes the command name (which may hold spaces).
+  if (!f || !std::getline(f, text)) return {};
   const size_t close = text.rfind(')');
-  if (close == std::string::npos) return std::nullopt;
+  if (close == std::string::npos || close + 2 > text.size()) return {};
   std::istringstream in(text.substr(close + 2));
   std::vector<std::string> fields;
   for (std::string w; in >> w;) fields.push_back(w);
+  return fields;
+}
+}  // namespace
+
+pid_t ProcessHost::parent(pid_t pid) {
+  const auto fields = stat_fields(pid);
+  return fields.size() > 1 ? static_cast<pid_t>(std::stol(fields[1])) : 0;  // field 4: ppid
+}
+
+std::optional<ProcessHost::Usage> ProcessHost::usage(pid_t pid) {
+  const auto fields = stat_fields(pid);
   // fields[0] is field 3 (state): utime = field 14, stime = 15, rss = 24 (pages).
   if (fields.size() < 22) return std::nullopt;
   const double ticks = static_cast<double>(sysconf(_SC_CLK_TCK));

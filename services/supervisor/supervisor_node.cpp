@@ -40,10 +40,12 @@ void SupervisorNode::setup(NodeContext& ctx) {
   // like any input: a forged or replayed heartbeat never keeps a dead service "alive".
   ctx.subscribe<heartbeat_t>(
       channel::kHeartbeat,
-      [this](const heartbeat_t& h, const ReceiveInfo& i) {
+      [this, &ctx](const heartbeat_t& h, const ReceiveInfo& i) {
         if (h.status == heartbeat_t::STATUS_STOPPING) return;
-        int32_t pid = h.pid;  // through a forking wrapper (tether-timens): the process we spawned is its parent
-        if (pid > 0 && !core_.spawned(pid))
+        // Through a forking wrapper (tether-timens) the process we spawned is the sender's parent.
+        // Only this host's pids are ours to look up: another host's pid names another process.
+        int32_t pid = h.pid;
+        if (pid > 0 && !core_.spawned(pid) && !ctx.from_other_host(i))
           if (const pid_t p = ProcessHost::parent(pid); core_.spawned(p)) pid = p;
         core_.on_heartbeat(h.service, h.instance, pid, i.now_us);
       },

@@ -40,27 +40,29 @@ def bench_results():
     return intro + "\n\n" + table(d["summary"], ("yes", "**no**"))
 
 
+def bench_json_table(name, intro):
+    """A bench's own JSON (rows judged by the bench that measured them) under its intro line."""
+    d = json.load(open(os.path.join(ROOT, name)))
+    return intro(d) + f"; JSON: `{name}`.\n\n" + table(d["rows"], ("met", "**not met**"))
+
+
 def seal_compare():
-    d = json.load(open(os.path.join(ROOT, "bench-seal.json")))
-    intro = (f'`tools/bench/seal-compare`, {d["date"]}, {d["rounds"]} alternating rounds, sealed ({d["software"]}) '
-             f'beside the loop before sealing ({d["base"]}); JSON: `bench-seal.json`.')
-    return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
+    return bench_json_table("bench-seal.json", lambda d: (
+        f'`tools/bench/seal-compare`, {d["date"]}, {d["rounds"]} alternating rounds, sealed ({d["software"]}) '
+        f'beside the loop before sealing ({d["base"]})'))
 
 
 def two_host():
-    d = json.load(open(os.path.join(ROOT, "bench-two-host.json")))
-    intro = (f'`tools/bench/two-host-clock`, {d["date"]}, {d["runs"]} runs of {d["seconds"]} s on the two-host rig '
-             f'(the operator\'s clock {d["truth_us"] / 1e6:.4f} s ahead, `{d["impairment"]}` each way), binaries of '
-             f'{d["software"]}; JSON: `bench-two-host.json`.')
-    return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
+    return bench_json_table("bench-two-host.json", lambda d: (
+        f'`tools/bench/two-host-clock`, {d["date"]}, {d["runs"]} runs of {d["seconds"]} s on the two-host rig '
+        f'(the operator\'s clock {d["truth_us"] / 1e6:.4f} s ahead, `{d["impairment"]}` each way), binaries of '
+        f'{d["software"]}'))
 
 
 def two_host_session():
-    d = json.load(open(os.path.join(ROOT, "bench-two-host-session.json")))
-    intro = (f'`tools/bench/two-host-session`, {d["date"]}, {d["runs"]} runs of {d["episodes"]} episodes each way '
-             f'(seeds from {d["seed"]}, cameras off; the link `{d["link"]}` each way), binaries of {d["software"]}; '
-             'JSON: `bench-two-host-session.json`.')
-    return intro + "\n\n" + table(d["rows"], ("met", "**not met**"))
+    return bench_json_table("bench-two-host-session.json", lambda d: (
+        f'`tools/bench/two-host-session`, {d["date"]}, {d["runs"]} runs of {d["episodes"]} episodes each way '
+        f'(seeds from {d["seed"]}, cameras off; the link `{d["link"]}` each way), binaries of {d["software"]}'))
 
 
 def step_response():

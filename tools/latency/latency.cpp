@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 #include "common/channels.hpp"
 #include "common/clock.hpp"
@@ -35,20 +36,30 @@ uint64_t ChannelRate::seq_missing() const {
   return n;
 }
 
+void LatencyAnalyzer::remember_remote_sample(int64_t device_seq, std::string_view host, int64_t utime_acquire) {
+  if (remote_samples_.size() >= kSampleGeneration) older_remote_samples_ = std::exchange(remote_samples_, {});
+  remote_samples_[device_seq] = {std::string(host), utime_acquire};
+}
+
+const LatencyAnalyzer::RemoteSample* LatencyAnalyzer::remote_sample(int64_t device_seq) const {
+  for (const auto* generation : {&remote_samples_, &older_remote_samples_})
+    if (auto it = generation->find(device_seq); it != generation->end()) return &it->second;
+  return nullptr;
+}
+
 std::optional<double> LatencyAnalyzer::add_from_acquire(const std::string& stage, const trace_t& trace, int64_t end_us,
                                                         std::string_view msg_host) {
-  auto remote = remote_samples_.find(trace.device_seq);
-  if (remote == remote_samples_.end() || remote->second.host == msg_host) {
+  const RemoteSample* remote = remote_sample(trace.device_seq);
+  if (!remote || remote->host == msg_host) {
     const double us = static_cast<double>(end_us - trace.utime_acquire);
     add(stage, us);
     return us;
   }
   CrossHostStage& x = report_.cross_host[stage];
-  x.hosts = remote->second.host + "->" + std::string(msg_host);
+  if (x.hosts.empty()) x.hosts = remote->host + "->" + std::string(msg_host);
   // Only the reference's own stamps can be read here: the log's offsets are all against it.
-  const auto local = clocks_ && clocks_->own_host() == msg_host
-                         ? clocks_->to_local(remote->second.utime_acquire, remote->second.host, end_us)
-                         : std::nullopt;
+  const auto local =
+      clocks_ && clocks_->own_host() == msg_host ? clocks_->to_local(remote->utime_acquire, remote->host, end_us) : std::nullopt;
   if (!local) {
     ++x.unmeasured;
     return std::nullopt;
@@ -124,7 +135,7 @@ void LatencyAnalyzer::add_log(const std::string& path) {
     } else if (e->channel == channel::kDevice) {
       device_sample_t m;
       if (!host.empty() && !decode_only(d, n, m) && m.trace.device_seq >= 0)
-        remote_samples_[m.trace.device_seq] = {std::string(host), m.trace.utime_acquire};
+        remember_remote_sample(m.trace.device_seq, host, m.trace.utime_acquire);
     } else if (e->channel == channel::kState) {
       if (decode_only(d, n, s)) {
         ++report_.undecodable;

@@ -83,7 +83,13 @@ class LatencyAnalyzer {
     std::string host;
     int64_t utime_acquire;  // on that host's clock, as sent
   };
-  std::map<int64_t, RemoteSample> remote_samples_;  // device_seq -> the raw sample (another host's)
+  // device_seq -> the raw sample and the host that took it, in two generations so memory stays bounded
+  // over hours of logs: the newest kSampleGeneration samples at least are always found (a trace
+  // names a sample a few periods old, perhaps in the previous episode's file).
+  std::map<int64_t, RemoteSample> remote_samples_, older_remote_samples_;
+  static constexpr size_t kSampleGeneration = 65536;
+  void remember_remote_sample(int64_t device_seq, std::string_view host, int64_t utime_acquire);
+  const RemoteSample* remote_sample(int64_t device_seq) const;
   LatencyReport report_;
   std::map<std::string, std::vector<double>> samples_ms_;
   bool moving_ = false;
