@@ -136,6 +136,7 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
   // through on_shutdown, so the servo always sends its HOLD.
   int stopped_by_signal = 0;
   std::vector<int64_t> drops_seen(bus->drops().size(), 0);
+  std::vector<pollfd> fds;
   int64_t drops_total = 0;
   while (!ctx.stop_requested() && !ctx.has_pending_error()) {
     if (const int sig = g_stop_signal.exchange(0)) {
@@ -173,7 +174,8 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
       continue;
     }
     // The bus's descriptor is read each time: a subscription made later opens its socket.
-    pollfd fds[2] = {{bus->fileno(), POLLIN, 0}, {g_stop_pipe[0], POLLIN, 0}};
+    fds.assign({{bus->fileno(), POLLIN, 0}, {g_stop_pipe[0], POLLIN, 0}});
+    for (const auto& w : options.watch) fds.push_back({w.fd, POLLIN, 0});
     timespec timeout{};
     timespec* timeout_ptr = nullptr;
     if (next) {
@@ -182,11 +184,20 @@ int run_realtime(Node& node, const RealtimeOptions& options) {
       timeout.tv_nsec = (wait % kMicrosPerSecond) * 1000;
       timeout_ptr = &timeout;
     }
-    const int n = ppoll(fds, 2, timeout_ptr, nullptr);
+    const int n = ppoll(fds.data(), fds.size(), timeout_ptr, nullptr);
     if (n < 0 && errno != EINTR) {
       ctx.hold_error(std::make_exception_ptr(std::runtime_error(std::string("ppoll: ") + std::strerror(errno))));
       break;
     }
+    for (size_t i = 0; n > 0 && i < options.watch.size(); ++i) {
+      if (!(fds[2 + i].revents & (POLLIN | POLLERR | POLLHUP))) continue;
+      try {
+        options.watch[i].on_readable(ctx, clock.now_us());
+      } catch (...) {
+        ctx.hold_error(std::current_exception());
+      }
+    }
+    if (ctx.has_pending_error()) break;
     // A burst is delivered in one go, but bounded, so a flood cannot starve the timers.
     if (n > 0 && (fds[0].revents & POLLIN)) {
       if (!take_latest(*bus, ctx)) break;

@@ -3,6 +3,7 @@
 // clock, sleeps until the next timer or message) and lockstep (many nodes, one in-process bus,
 // manual clock, timers in deadline order, the bus drained between ticks: deterministic and faster
 // than real time). The node code is the same in both.
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -29,6 +30,14 @@ struct RealtimeOptions {
   // when node.keys is already set.
   std::string key_file = bus_key_path_from_env();
   NodeOptions node;
+  // Descriptors the runtime polls beside the bus, for a node whose input is not on the bus (a
+  // device's own server thread: tether-device-webxr). on_readable runs on the node's thread, as a
+  // handler does, whenever fd is readable; it must drain what made it readable. Live only.
+  struct WatchedFd {
+    int fd = -1;
+    std::function<void(NodeContext& ctx, Micros now_us)> on_readable;
+  };
+  std::vector<WatchedFd> watch;
 };
 
 // Loads the key file for a real-time process; throws one line when there is none or it is refused.

@@ -1,5 +1,6 @@
 #include "common/wire_names.hpp"
 
+#include <tether/authority_t.hpp>
 #include <tether/process_status_t.hpp>
 
 namespace tether {
@@ -18,6 +19,20 @@ const char* process_state_name(int8_t s) {
       return "FAILED";
     case process_status_t::STATE_STOPPED:
       return "STOPPED";
+  }
+  return "?";
+}
+
+const char* authority_state_name(int8_t s) {
+  switch (s) {
+    case authority_t::STATE_REVOKED:
+      return "REVOKED";
+    case authority_t::STATE_HOLD:
+      return "HOLD";
+    case authority_t::STATE_ACTIVE:
+      return "ACTIVE";
+    case authority_t::STATE_DEGRADED:
+      return "DEGRADED";
   }
   return "?";
 }

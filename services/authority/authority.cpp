@@ -131,20 +131,6 @@ int8_t authority_state_from_name(const std::string& name) {
   return -1;
 }
 
-const char* authority_state_name(int8_t s) {
-  switch (s) {
-    case A::STATE_REVOKED:
-      return "REVOKED";
-    case A::STATE_HOLD:
-      return "HOLD";
-    case A::STATE_ACTIVE:
-      return "ACTIVE";
-    case A::STATE_DEGRADED:
-      return "DEGRADED";
-  }
-  return "?";
-}
-
 watchdog_event_t to_watchdog_event(const AuthorityTransition& t, int64_t seq) {
   watchdog_event_t e{};
   e.seq = seq;

@@ -29,6 +29,7 @@
 
 #include "common/clock.hpp"
 #include "common/config.hpp"
+#include "common/wire_names.hpp"
 
 namespace tether {
 
@@ -161,7 +162,7 @@ class AuthorityMonitor {
   Micros start_us_;
 };
 
-const char* authority_state_name(int8_t s);
+// authority_state_name (the state as a word) is in common/wire_names.hpp.
 // watchdog_event_t::REASON_* as a word ("tracking_lost"), and back (-1 when unknown).
 const char* watchdog_reason_name(int16_t reason);
 int16_t watchdog_reason_from_name(const std::string& name);
