@@ -3,6 +3,7 @@
 #   <tree>/bin/tether-*           every shipped binary (CMAKE_RUNTIME_OUTPUT_DIRECTORY)
 #   <tree>/share/tether/sim/models, sim/scenes, deploy   robot models, scenes, configs, drills
 #   <tree>/share/tether/java/tether_lcmtypes.jar          the types lcm-spy loads
+#   <tree>/share/tether/webxr     the WebXR page tether-device-webxr serves (services/device_webxr/www)
 # In the build tree share/tether/ holds links to the source folders; `cmake --install` copies.
 # Benchmarks (tether-bench-*) and the test suite stay in the build tree: they read the tests'
 # fixtures and are not part of an installed Tether.
@@ -15,6 +16,7 @@ function(tether_link_build_data)
     file(MAKE_DIRECTORY ${parent})
     file(CREATE_LINK ${PROJECT_SOURCE_DIR}/${folder} ${PROJECT_BINARY_DIR}/share/tether/${folder} SYMBOLIC)
   endforeach()
+  file(CREATE_LINK ${PROJECT_SOURCE_DIR}/services/device_webxr/www ${PROJECT_BINARY_DIR}/share/tether/webxr SYMBOLIC)
 endfunction()
 
 # Every executable target defined under the given folders, recursively.
@@ -52,6 +54,7 @@ function(tether_install)
   # deploy/: the configs, deploy files, drills, device maps and cards; not the build scripts.
   install(DIRECTORY deploy DESTINATION share/tether
           FILES_MATCHING PATTERN "*.toml" PATTERN "*.json" PATTERN "*.md")
+  install(DIRECTORY services/device_webxr/www/ DESTINATION share/tether/webxr)
   if(TARGET tether_lcmtypes_jar)
     install(FILES ${PROJECT_BINARY_DIR}/lcmtypes/tether_lcmtypes.jar DESTINATION share/tether/java OPTIONAL)
   endif()

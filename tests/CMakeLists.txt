@@ -149,8 +149,19 @@ add_test(NAME calibrate.live_rehearsal_deploy
 set_tests_properties(calibrate.live_rehearsal_deploy PROPERTIES TIMEOUT 180 PASS_REGULAR_EXPRESSION "live calibration: PASS")
 
 # Input devices (issue 11): evdev streams through files and pipes, and the gamepad in the loop.
-tether_gtest(test_devices process devices/test_evdev.cpp devices/test_keyboard_device.cpp devices/test_leader.cpp)
-target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer tether_leader)
+tether_gtest(test_devices process devices/test_evdev.cpp devices/test_keyboard_device.cpp devices/test_leader.cpp
+             devices/test_webxr.cpp)
+target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer tether_leader tether_device_webxr)
+# A WebXR headset emulated in a real browser (issue 24): Chromium and IWER from npm, installed
+# into build/webxr-test by deploy/setup-browser-tests.sh (or TETHER_WEBXR_NODE_MODULES); alone, because its revoke deadlines are
+# live (about 45 s).
+add_executable(test_webxr_browser devices/test_webxr_browser.cpp)
+target_link_libraries(test_webxr_browser PRIVATE tether_common GTest::gtest_main)
+target_compile_options(test_webxr_browser PRIVATE -include ${CMAKE_CURRENT_SOURCE_DIR}/support/paths.hpp)
+add_dependencies(test_webxr_browser tether-device-webxr tether-supervisor tether-logger tether-follower-sim tether-authority
+                 tether-mapper tether-servo tether-feedback)
+gtest_discover_tests(test_webxr_browser DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 180 LABELS process RUN_SERIAL TRUE
+                     ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
 add_dependencies(test_devices tether-device-evdev)
 # tether-viewer under Xvfb: playback of the replay fixture, and live driven by a synthetic script.
 add_test(NAME viewer.xvfb_playback_and_live_drive
