@@ -39,6 +39,7 @@ DeviceSimOptions DeviceSimOptions::from(Config& cfg, const std::string& base_dir
   if (o.source == "rehearsal") {
     auto& r = o.rehearsal;
     r.base_from_device = o.op.base_from_device;
+    if (o.op.device_frame == "webxr") r.device_id = "webxr_right";  // the record is for the headset's controller
     r.plan = RehearsalPlan::from(cfg);
     r.convention = cfg.get_choice({"device_sim.rehearsal.convention", "",
                                    "a classic mistake for the simulated device: `swapped_axes`, `sign_flip`, `left_handed`, "

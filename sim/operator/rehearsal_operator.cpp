@@ -112,7 +112,13 @@ device_sample_t RehearsalOperator::sample(Micros now) {
       } else {
         // The runtime re-origins its tracking frame on RECENTER: the device frame moves in the base.
         Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
-        shift.linear() = Eigen::AngleAxisd(cfg_.recenter_yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+        // A yaw about the world's vertical: the device axis that is the base's +z (z itself for
+        // a z-up runtime, y for WebXR).
+        const Eigen::Vector3d tilted_up = base_from_device_.linear().transpose() * Eigen::Vector3d::UnitZ();
+        Eigen::Index axis = 0;
+        tilted_up.cwiseAbs().maxCoeff(&axis);
+        const Eigen::Vector3d up = Eigen::Vector3d::Unit(axis) * (tilted_up[axis] < 0 ? -1.0 : 1.0);
+        shift.linear() = Eigen::AngleAxisd(cfg_.recenter_yaw_rad, up).toRotationMatrix();
         shift.translation() = Eigen::Vector3d(cfg_.recenter_shift_m, 0, 0);
         base_from_device_ = base_from_device_ * shift;
         phase_ = Phase::kRehearse;

@@ -23,10 +23,17 @@ Eigen::Matrix3d pointing_down(double yaw) {
 
 }  // namespace
 
-Eigen::Isometry3d OperatorConfig::default_base_from_device() {
+Eigen::Isometry3d OperatorConfig::default_base_from_device(const std::string& device_frame) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  if (device_frame == "webxr") {
+    // local-floor: WebXR -z (forward) = base +x, x (right) = base -y, y (up) = base +z; the hand
+    // at (0, 1.1, -0.3) is the home TCP (deploy/calibration/webxr_local_floor.json is this stance).
+    T.linear() << 0, 0, -1, -1, 0, 0, 0, 1, 0;
+    T.translation() = Eigen::Vector3d(0.15, 0.0, -0.85);
+    return T;
+  }
   // The person stands at the robot's left, facing it (device x = base +y ... device frame yawed
   // +90 degrees), with the tracking origin on the floor; the chest (0, 0, 1.1) maps to the home TCP.
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.linear() = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   T.translation() = Eigen::Vector3d(0.45, 0.0, -0.85);
   return T;
@@ -34,6 +41,13 @@ Eigen::Isometry3d OperatorConfig::default_base_from_device() {
 
 OperatorConfig OperatorConfig::from(Config& cfg) {
   OperatorConfig c;
+  c.device_frame = cfg.get_choice({"operator.device_frame", "",
+                                   "the tracking frame's convention: `z_up`, or `webxr` (local-floor: y up, -z forward; "
+                                   "the person behind the robot)"},
+                                  c.device_frame, {"z_up", "webxr"});
+  c.base_from_device = default_base_from_device(c.device_frame);
+  if (c.device_frame == "webxr")  // the home TCP in that frame, before the stance moves (z_up keeps its exact (0, 0, 1.1))
+    c.chest = c.base_from_device.inverse() * Eigen::Vector3d(0.45, 0.0, 0.25);
   // Where the person really stands, off the default stance: what a calibration must find.
   const double yaw = cfg.get_double({"operator.stance_yaw_deg", "deg",
                                      "where the person really stands, off the default stance (what a calibration must find)"},
@@ -89,7 +103,7 @@ const char* ScriptedOperator::phase_name(Phase p) {
   return "?";
 }
 
-ScriptedOperator::ScriptedOperator(OperatorConfig config) : cfg_(std::move(config)) {
+ScriptedOperator::ScriptedOperator(OperatorConfig config) : cfg_(std::move(config)), chest_(cfg_.chest) {
   reset(cfg_.seed, cfg_.failure, 0);
 }
 

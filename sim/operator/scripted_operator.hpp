@@ -18,7 +18,12 @@
 namespace tether {
 
 struct OperatorConfig {
+  // The tracking frame's convention: "z_up" (a runtime whose frame is z up, the person at the
+  // robot's left facing it) or "webxr" (a WebXR local-floor space: y up, -z forward, the person
+  // behind the robot facing its +x; the frame tether-device-webxr publishes).
+  std::string device_frame = "z_up";
   Eigen::Isometry3d base_from_device = default_base_from_device();  // where the person stands
+  Eigen::Vector3d chest = Eigen::Vector3d(0, 0, 1.1);               // device frame: where the hand rests (the home TCP)
   double scale_translation = 1.0;                                   // the mapper's scales (the person has learned them)
   double scale_rotation = 1.0;
   double reaction_delay_s = 0.15;       // [s] what it sees is this old
@@ -33,7 +38,7 @@ struct OperatorConfig {
   bool auto_ack = true;          // acknowledge faults by itself (false: a drill sends the ACKs)
   uint64_t seed = 1;
 
-  static Eigen::Isometry3d default_base_from_device();
+  static Eigen::Isometry3d default_base_from_device(const std::string& device_frame = "z_up");
   static OperatorConfig from(Config& cfg);
 };
 
@@ -84,7 +89,7 @@ class ScriptedOperator {
   bool have_authority_ = false;
   Phase phase_ = Phase::kArm;
   Micros phase_since_ = 0, in_tolerance_since_ = -1, last_us_ = 0, last_ack_us_ = -1;
-  Eigen::Vector3d chest_ = Eigen::Vector3d(0, 0, 1.1);  // device frame: where the hand rests
+  Eigen::Vector3d chest_;  // device frame: where the hand rests
   Eigen::Isometry3d hand_ = Eigen::Isometry3d::Identity();
   Eigen::Vector3d tremor_ = Eigen::Vector3d::Zero();
   bool clutch_ = false, recentering_ = false;

@@ -195,5 +195,37 @@ TEST(CalibrateLockstep, AMistakenDeviceWritesNoRecordAndNothingMoves) {
   std::filesystem::remove_all(dir);
 }
 
+// A WebXR headset's frame (tether-device-webxr publishes local-floor: y up, -z forward): the
+// rehearsal finds the stance the same way, the record names the headset's controller, and the
+// classic WebXR mistake (a page that writes x, y, z, w where w, x, y, z is read) is named.
+std::string webxr_rig(const std::string& convention) {
+  std::string s = rig(convention, 2, "\"initial\", \"recenter\"");
+  s.insert(s.find("[operator]\n") + 11, "device_frame = \"webxr\"\n");
+  s.insert(s.find("[calibration]\n") + 14, "nominal.orientation_wxyz = [0.5, 0.5, -0.5, -0.5]\n");
+  return s;
+}
+
+TEST(CalibrateLockstep, AWebxrLocalFloorFrameIsRehearsedAndItsMistakeNamed) {
+  const std::string dir = temp_dir("webxr");
+  const Outcome o = run_rig(webxr_rig("correct"), dir);
+  ASSERT_EQ(o.exit_code, 0) << dump(o);
+  // The truth is y up: WebXR's up is the base's +z, its forward (-z) about the base's +x (4 deg yawed).
+  EXPECT_GT((o.truth.linear() * Eigen::Vector3d::UnitY()).z(), 0.999);
+  EXPECT_GT((o.truth.linear() * -Eigen::Vector3d::UnitZ()).x(), 0.99);
+  const CalibrationRecord r = CalibrationRecord::load(dir + "/record.json");
+  EXPECT_EQ(r.device_id, "webxr_right");
+  EXPECT_LT((r.base_from_device.translation() - o.truth.translation()).norm(), 0.001);
+  EXPECT_LT(Eigen::AngleAxisd(r.base_from_device.linear() * o.truth.linear().transpose()).angle() * 180 / M_PI, 0.1);
+  ASSERT_TRUE(o.step.has_value()) << dump(o);
+  EXPECT_TRUE(o.step->known_axis_ok) << o.step->to_text();
+  for (const auto& s : o.step->steps) EXPECT_LT(truth_angle_deg(s, o.truth), 1.0) << s.axis;
+
+  const Outcome m = run_rig(webxr_rig("xyzw_as_wxyz"), dir);
+  EXPECT_EQ(m.exit_code, 1);
+  ASSERT_TRUE(m.fit.has_value() && !m.fit->mistakes.empty()) << dump(m);
+  EXPECT_EQ(m.fit->mistakes[0].code, "xyzw_as_wxyz");
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace tether
