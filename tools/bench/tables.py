@@ -16,7 +16,8 @@ docs/guides/policy.md. <!-- step-response:begin/end --> from bench-results.json'
 services/servo/README.md. <!-- two-host:begin/end --> from bench-two-host.json (tools/bench/two-host-clock), in
 docs/performance.md and services/clock/README.md. <!-- two-host-session:begin/end --> from
 bench-two-host-session.json (tools/bench/two-host-session), in docs/performance.md and
-deploy/two-host/README.md."""
+deploy/two-host/README.md. <!-- webxr:begin/end --> from bench-webxr.json (tools/bench/webxr), in
+docs/performance.md and services/device_webxr/README.md."""
 import json
 import os
 import sys
@@ -65,6 +66,12 @@ def two_host_session():
         f'(seeds from {d["seed"]}, cameras off; the link `{d["link"]}` each way), binaries of {d["software"]}'))
 
 
+def webxr():
+    return bench_json_table("bench-webxr.json", lambda d: (
+        f'`tools/bench/webxr`, {d["date"]}, {d["runs"]} runs of {d["seconds"]:.0f} s of frames from headless Chromium '
+        f'with IWER (an emulated Quest 3) on loopback, binaries of {d["software"]}'))
+
+
 def step_response():
     d = json.load(open(os.path.join(ROOT, "bench-results.json")))
     st = d["step"]
@@ -91,7 +98,7 @@ def policy_spread(name):
 
 
 BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-response": step_response,
-          "two-host": two_host, "two-host-session": two_host_session,
+          "two-host": two_host, "two-host-session": two_host_session, "webxr": webxr,
           "policy-spread": policy_spread("spread.json"),
           # the earlier recipes' spreads, kept as the baselines they were: two members without
           # goal_pos_rel (fourth pass), one network on 30-step target_ahead chunks (third pass),
@@ -101,7 +108,7 @@ BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-re
           "policy-spread-target-step": policy_spread("spread-target-step.json")}
 DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md"),
         os.path.join(ROOT, "services", "servo", "README.md"), os.path.join(ROOT, "services", "clock", "README.md"),
-        os.path.join(ROOT, "deploy", "two-host", "README.md")]
+        os.path.join(ROOT, "deploy", "two-host", "README.md"), os.path.join(ROOT, "services", "device_webxr", "README.md")]
 
 
 def render(text, doc):
