@@ -39,6 +39,8 @@ int main(int argc, char** argv) {
                  "certificate is made)");
   app.add_flag("--no-tls", no_tls, "plain HTTP (a secure context only on localhost, e.g. through adb reverse)");
   app.add_option("--www", server.www_dir, "the page's folder (default: <data>/webxr)");
+  app.add_option("--pairing-code", server.pairing_code,
+                 "the code a page must present (default: a new random one each start, printed)");
   std::string stats_path;
   app.add_option("--stats", stats_path, "at exit, write what the frames measured (ages, clock, rate) as JSON here");
   return tether::run_main(app, argc, argv, [&] {
@@ -61,7 +63,7 @@ int main(int argc, char** argv) {
     tether::WebxrServer web(server, clock);
     std::cerr << "tether-device-webxr: open " << (server.tls ? "https" : "http") << "://"
               << (server.bind == "0.0.0.0" ? "<this host's address>" : server.bind) << ":" << server.port
-              << "/ in the headset's browser (lead hand " << options.core.lead_hand << ")\n";
+              << "/?pair=" << web.pairing_code() << " in the headset's browser (lead hand " << options.core.lead_hand << ")\n";
     tether::WebxrNode node(std::move(options), web);
     tether::RealtimeOptions rt;
     if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;

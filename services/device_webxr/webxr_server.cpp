@@ -35,7 +35,9 @@ const lws_protocols kProtocols[] = {
 };
 }  // namespace
 
-WebxrServer::WebxrServer(WebxrServerOptions options, const Clock& clock) : options_(std::move(options)), clock_(clock) {
+WebxrServer::WebxrServer(WebxrServerOptions options, const Clock& clock)
+    : options_(std::move(options)), clock_(clock), gate_(options_.pairing_code) {
+  gate_.set_tls(options_.tls);
   lws_set_log_level(LLL_ERR | LLL_WARN, log_line);
   event_fd_ = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (event_fd_ < 0) throw std::runtime_error(std::string("eventfd: ") + std::strerror(errno));
@@ -127,12 +129,22 @@ void WebxrServer::send_ping() {
 
 int WebxrServer::on_callback(lws* wsi, int reason, void* in, size_t len) {
   switch (reason) {
-    case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION:
+    case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
+      char origin[256] = "", host[256] = "", pair[64] = "";
+      lws_hdr_copy(wsi, origin, sizeof origin, WSI_TOKEN_ORIGIN);
+      lws_hdr_copy(wsi, host, sizeof host, WSI_TOKEN_HOST);
+      const char* code = lws_get_urlarg_by_name(wsi, "pair=", pair, sizeof pair);
+      const std::string refused = gate_.admit(origin, host, code ? code : "", clock_.now_us());
+      if (!refused.empty()) {
+        push({WebxrInbound::Kind::kRefused, refused, clock_.now_us()});
+        return -1;
+      }
       if (page_) {
         push({WebxrInbound::Kind::kRefused, "a second page tried to connect while one is connected: refused", clock_.now_us()});
         return -1;
       }
       return 0;
+    }
     case LWS_CALLBACK_ESTABLISHED:
       page_ = wsi;
       partial_.clear();

@@ -7,8 +7,10 @@
 // they are written, and each message is stamped on receipt of its last fragment, so neither the
 // node's scheduling nor the queue is inside a clock exchange.
 //
-// One page at a time: a second WebSocket while one is open is refused (two pages streaming two
-// controllers into one device stream would interleave them: a jump at every frame).
+// Who may connect is the pairing gate's (pairing.hpp): the server's own page, with the pairing
+// code, and guessing bounded. One page at a time: a second WebSocket while one is open is refused
+// (two pages streaming two controllers into one device stream would interleave them: a jump at
+// every frame).
 #include <atomic>
 #include <deque>
 #include <memory>
@@ -18,6 +20,7 @@
 #include <vector>
 
 #include "common/clock.hpp"
+#include "services/device_webxr/pairing.hpp"
 
 struct lws_context;
 struct lws;
@@ -30,7 +33,8 @@ struct WebxrServerOptions {
   bool tls = true;       // WebXR needs a secure context: https, unless the page is on localhost
   std::string cert_pem;  // TLS certificate and key files (tls_cert.hpp makes them)
   std::string key_pem;
-  std::string www_dir;  // the page's files
+  std::string www_dir;       // the page's files
+  std::string pairing_code;  // "" = a random one (pairing.hpp)
 };
 
 struct WebxrInbound {
@@ -54,6 +58,7 @@ class WebxrServer {
   void send(std::string text);                // to the connected page (dropped when none)
   void send_ping();                           // {"type":"ping","t1":<host us when written>}
   bool connected() const { return connected_.load(); }
+  const std::string& pairing_code() const { return gate_.code(); }
   const WebxrServerOptions& options() const { return options_; }
 
   // The libwebsockets callback (a static trampoline calls it).
@@ -70,7 +75,8 @@ class WebxrServer {
   int event_fd_ = -1;
   std::thread thread_;
   std::atomic<bool> stop_{false}, connected_{false};
-  // Server thread only.
+  // Server thread only (after construction).
+  PairingGate gate_;
   lws* page_ = nullptr;
   std::string partial_;
   // Shared, under mutex_.

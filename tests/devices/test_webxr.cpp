@@ -11,6 +11,7 @@
 #include <cmath>
 
 #include "common/calibration_record.hpp"
+#include "services/device_webxr/pairing.hpp"
 #include "services/device_webxr/tls_cert.hpp"
 #include "services/device_webxr/webxr_core.hpp"
 
@@ -263,6 +264,37 @@ TEST(WebxrTls, TheSelfSignedCertificateIsMadeOnceAndKeptWithAPrivateKey) {
   const TlsFiles again = ensure_self_signed(dir, {"localhost"});
   EXPECT_FALSE(again.created);
   EXPECT_EQ(certificate_fingerprint(again.cert_pem), fp);  // a headset told to trust it still does
+}
+
+TEST(WebxrPairing, OnlyThisServersOwnPageWithTheCodeIsAdmittedAndGuessingIsBounded) {
+  PairingGate gate("K7P2M9QX");
+  const std::string host = "192.168.1.20:8443", own = "https://192.168.1.20:8443";
+  Micros t = 1'000'000;
+  EXPECT_EQ(gate.admit(own, host, "K7P2M9QX", t), "");
+  EXPECT_NE(gate.admit(own, host, "K7P2M9QY", t).find("wrong pairing code"), std::string::npos);
+  EXPECT_NE(gate.admit(own, host, "", t).find("no pairing code"), std::string::npos);
+  EXPECT_NE(gate.admit(own, host, "K7P2M9Q", t).find("wrong pairing code"), std::string::npos);  // a prefix
+  // Another site open in the headset's browser, with the right code: not ours.
+  EXPECT_NE(gate.admit("https://evil.example", host, "K7P2M9QX", t).find("not this server's own"), std::string::npos);
+  EXPECT_NE(gate.admit("http://192.168.1.20:8443", host, "K7P2M9QX", t).find("not this server's own"), std::string::npos);
+  EXPECT_NE(gate.admit("", host, "K7P2M9QX", t).find("not this server's own"),
+            std::string::npos);  // no Origin: not a browser page
+  // 10 wrong attempts within a minute: everything is refused, the right code too, until they age out.
+  for (int i = 0; i < 4; ++i) gate.admit(own, host, "GUESS" + std::to_string(i), t + i);
+  EXPECT_NE(gate.admit(own, host, "K7P2M9QX", t + 10).find("locked"), std::string::npos);
+  EXPECT_NE(gate.admit(own, host, "K7P2M9QX", t + 59'000'000).find("locked"), std::string::npos);
+  EXPECT_EQ(gate.admit(own, host, "K7P2M9QX", t + 61'000'000), "");
+  // Without --tls the page is http://.
+  PairingGate plain("K7P2M9QX");
+  plain.set_tls(false);
+  EXPECT_EQ(plain.admit("http://localhost:8443", "localhost:8443", "K7P2M9QX", t), "");
+  EXPECT_NE(plain.admit("https://localhost:8443", "localhost:8443", "K7P2M9QX", t), "");
+  // Random codes: 8 letters of the unambiguous alphabet, and not the same twice.
+  const std::string a = PairingGate::random_code(), b = PairingGate::random_code();
+  EXPECT_EQ(a.size(), 8u);
+  EXPECT_NE(a, b);
+  for (char c : a) EXPECT_NE(std::string("ABCDEFGHJKLMNPQRSTUVWXYZ23456789").find(c), std::string::npos) << a;
+  EXPECT_EQ(PairingGate().code().size(), 8u);
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 //   - the controller lost while clutched and moving, and the page's thread frozen for 1.2 s,
 //     each revoke, with no position command from the servo and no position applied by the
 //     follower while REVOKED; an ACK re-arms after each;
+//   - a wrong pairing code, and the right one from another origin, are refused at the handshake;
 //   - the page ran at the XR frame rate, and its screenshot (the overlay) is kept.
 #include <gtest/gtest.h>
 #include <netinet/in.h>
@@ -97,6 +98,8 @@ double tcp_travel(const Recorded& r, Micros from, Micros to) {  // the farthest 
   return d;
 }
 
+constexpr const char* kPair = "TETHER24";
+
 struct Window {
   size_t first = 0, last = 0;  // sample indices with the clutch held
 };
@@ -118,7 +121,7 @@ TEST(WebxrBrowser, AnEmulatedQuestDrivesTheArmAndLossOrAFrozenPageRevokeWithNoMo
   const pid_t supervisor =
       spawn_process({testing::bin("tether-supervisor"), "run", std::string(TETHER_SOURCE_DIR) + "/deploy/webxr.toml",
                      "--build-dir", TETHER_BUILD_DIR, "--lcm-url", lcm_url, "--log-dir", dir + "/logs", "--quiet", "--var",
-                     "port=" + std::to_string(port), "--var", "webxr_args=--tls-dir " + dir + "/tls"},
+                     "port=" + std::to_string(port), "--var", "webxr_args=--tls-dir " + dir + "/tls --pairing-code " + kPair},
                     quiet);
   for (int i = 0; i < 300 && !port_open(port); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   ASSERT_TRUE(port_open(port)) << "tether-device-webxr never listened on " << port << "; see " << dir;
@@ -129,15 +132,24 @@ TEST(WebxrBrowser, AnEmulatedQuestDrivesTheArmAndLossOrAFrozenPageRevokeWithNoMo
   SpawnOptions driver_out;
   driver_out.log_path = dir + "/drive.jsonl";
   driver_out.stdin_from_dev_null = true;
-  const pid_t driver = spawn_process(
-      {"/usr/bin/env", "node", std::string(TETHER_SOURCE_DIR) + "/tests/webxr/drive.mjs", "--url",
-       "https://127.0.0.1:" + std::to_string(port) + "/", "--modules", modules, "--screenshot", artifacts + "/webxr-page.png"},
-      driver_out);
+  const pid_t driver = spawn_process({"/usr/bin/env", "node", std::string(TETHER_SOURCE_DIR) + "/tests/webxr/drive.mjs", "--url",
+                                      "https://127.0.0.1:" + std::to_string(port) + "/?pair=" + kPair, "--modules", modules,
+                                      "--screenshot", artifacts + "/webxr-page.png"},
+                                     driver_out);
   const int driven = wait_exit(driver, 120'000);
   stop_process(supervisor, 30'000, SIGINT);
   std::ifstream drive_log(dir + "/drive.jsonl");
   const std::string steps((std::istreambuf_iterator<char>(drive_log)), std::istreambuf_iterator<char>());
   ASSERT_EQ(driven, 0) << "the browser's script failed:\n" << steps;
+
+  // Who may connect: a wrong pairing code and the right code from another origin were refused
+  // at the handshake, each with its reason in the service's log.
+  EXPECT_NE(steps.find(R"("step":"wrong_pair","result":"refused")"), std::string::npos) << steps;
+  EXPECT_NE(steps.find(R"("step":"cross_origin","result":"refused")"), std::string::npos) << steps;
+  std::ifstream device_log(dir + "/logs/device-webxr.log");
+  const std::string device_lines((std::istreambuf_iterator<char>(device_log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(device_lines.find("refused: a wrong pairing code"), std::string::npos) << device_lines;
+  EXPECT_NE(device_lines.find("not this server's own"), std::string::npos) << device_lines;
 
   std::string log_path;
   for (const auto& e : fs::recursive_directory_iterator(dir + "/logs/episodes"))

@@ -60,6 +60,30 @@ try {
   page.on('console', (m) => { if (m.type() === 'error' && !m.text().includes('GL Driver')) step('console', { text: m.text() }); });
   page.on('pageerror', (e) => step('pageerror', { text: String(e) }));
   await page.addInitScript(iwer + helpers);
+  // Who may connect: a wrong pairing code, and the right one from another origin (a page on
+  // https://localhost:PORT asking for wss://127.0.0.1:PORT), must both be refused. A WebSocket
+  // refused at the handshake closes without ever opening.
+  const url = new URL(args.url);
+  const attempt = (p, wsUrl) => p.evaluate((u) => new Promise((done) => {
+    const ws = new WebSocket(u, 'tether-webxr');
+    ws.onopen = () => { ws.close(); done('opened'); };
+    ws.onclose = () => done('refused');
+  }), wsUrl);
+  if (args.scenario !== 'stream') {
+    const probe = await browser.newPage();
+    await probe.goto(url.origin + '/index.html?probe').catch(() => {});
+    // before the page (with its script) is loaded: run the probes from a blank document of the same origin
+    await probe.evaluate(() => { document.open(); document.close(); });
+    const ws = (pair, host = url.host) => `wss://${host}/?pair=${pair}`;
+    step('wrong_pair', { result: await attempt(probe, ws('WRONGCOD')) });
+    const other = url.host.replace('127.0.0.1', 'localhost');
+    const foreign = await browser.newPage();
+    await foreign.goto(`https://${other}/index.html?foreign`).catch(() => {});
+    await foreign.evaluate(() => { document.open(); document.close(); });
+    step('cross_origin', { result: await attempt(foreign, ws(url.searchParams.get('pair'))) });
+    await probe.close();
+    await foreign.close();
+  }
   await page.goto(args.url);
   await page.waitForSelector('#enter-vr:not([disabled])', { timeout: 10000 });
   const H = [0.0, 1.1, -0.3];  // the lead hand at rest: chest height, 30 cm in front (local-floor)

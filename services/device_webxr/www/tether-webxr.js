@@ -40,8 +40,23 @@
     overlay.className = authorityState;
   }
 
+  // The pairing code the service printed (?pair=CODE in the address it printed), kept for reloads
+  // of this tab; without one the page asks for it.
+  function pairingCode() {
+    const given = new URLSearchParams(location.search).get('pair');
+    if (given) sessionStorage.setItem('tether-pair', given.toUpperCase());
+    return sessionStorage.getItem('tether-pair') || '';
+  }
+
   function connect() {
-    ws = new WebSocket((location.protocol === 'https:' ? 'wss://' : 'ws://') + location.host + '/', 'tether-webxr');
+    const pair = pairingCode();
+    if (!pair) {
+      document.getElementById('pairing').hidden = false;
+      overlay.textContent = 'enter the pairing code tether-device-webxr printed';
+      return;
+    }
+    ws = new WebSocket((location.protocol === 'https:' ? 'wss://' : 'ws://') + location.host + '/?pair=' +
+                       encodeURIComponent(pair), 'tether-webxr');
     ws.onmessage = (ev) => {
       const t2 = nowUs();
       const m = JSON.parse(ev.data);
@@ -53,10 +68,18 @@
       }
     };
     ws.onopen = () => {
+      opened = true;
       send({ type: 'hello', agent: navigator.userAgent, session: session ? session.mode : null });
       show();
     };
+    let opened = false;
     ws.onclose = () => {
+      if (!opened) {  // refused before it opened: a wrong code (or another page connected); ask, do not guess on
+        sessionStorage.removeItem('tether-pair');
+        document.getElementById('pairing').hidden = false;
+        overlay.textContent = 'the robot refused this page: check the pairing code (or close the other page)';
+        return;
+      }
       show();
       setTimeout(connect, 1000);
     };
@@ -124,6 +147,11 @@
   document.addEventListener('visibilitychange', () => {
     if (document.visibilityState === 'hidden') send({ type: 'state', state: 'hidden' });
   });
+  document.getElementById('pair-go').onclick = () => {
+    sessionStorage.setItem('tether-pair', document.getElementById('pair-code').value.trim().toUpperCase());
+    document.getElementById('pairing').hidden = true;
+    connect();
+  };
   document.getElementById('enter-vr').onclick = () => start('immersive-vr').catch((e) => (overlay.textContent = 'VR: ' + e));
   document.getElementById('enter-ar').onclick = () => start('immersive-ar').catch((e) => (overlay.textContent = 'AR: ' + e));
   if (navigator.xr) {
