@@ -159,7 +159,7 @@ add_executable(test_webxr_browser devices/test_webxr_browser.cpp)
 target_link_libraries(test_webxr_browser PRIVATE tether_common GTest::gtest_main)
 target_compile_options(test_webxr_browser PRIVATE -include ${CMAKE_CURRENT_SOURCE_DIR}/support/paths.hpp)
 add_dependencies(test_webxr_browser tether-device-webxr tether-supervisor tether-logger tether-follower-sim tether-authority
-                 tether-mapper tether-servo tether-feedback)
+                 tether-mapper tether-servo tether-feedback tether-review)
 gtest_discover_tests(test_webxr_browser DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 180 LABELS process RUN_SERIAL TRUE
                      ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
 add_dependencies(test_devices tether-device-evdev)

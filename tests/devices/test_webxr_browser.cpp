@@ -12,7 +12,8 @@
 //     each revoke, with no position command from the servo and no position applied by the
 //     follower while REVOKED; an ACK re-arms after each;
 //   - a wrong pairing code, and the right one from another origin, are refused at the handshake;
-//   - the page ran at the XR frame rate, and its screenshot (the overlay) is kept.
+//   - the page ran at the XR frame rate; its screenshot (the overlay) and the session's
+//     tether-review page are kept in build/test-artifacts.
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
@@ -285,6 +286,12 @@ TEST(WebxrBrowser, AnEmulatedQuestDrivesTheArmAndLossOrAFrozenPageRevokeWithNoMo
   EXPECT_GE(first_state_after(last.trace.utime_acquire, authority_t::STATE_REVOKED, 200'000), 0)
       << "the disconnect did not revoke";
   EXPECT_TRUE(fs::exists(artifacts + "/webxr-page.png"));
+  // The session on one page (tether-review: the hand, target against TCP, commands, ages, clutch
+  // and authority), kept beside the page's screenshot.
+  EXPECT_EQ(
+      wait_exit(spawn_process({testing::bin("tether-review"), log_path, "-o", artifacts + "/webxr-session.png"}, quiet), 30'000),
+      0);
+  EXPECT_TRUE(fs::exists(artifacts + "/webxr-session.png"));
   EXPECT_NE(steps.find("authority HOLD"), std::string::npos) << "the page's overlay shows the authority:\n" << steps;
   fs::remove_all(dir);
 }
