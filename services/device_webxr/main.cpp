@@ -1,6 +1,7 @@
 // tether-device-webxr: a WebXR headset's controllers, through the headset's browser, as a tracked
 // 6-DoF device.
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 
@@ -49,6 +50,8 @@ int main(int argc, char** argv) {
     tether::accept_other_service_sections(cfg, {"webxr"});
     cfg.finish();
     if (server.www_dir.empty()) server.www_dir = tether::data_path("webxr");
+    if (!std::filesystem::exists(server.www_dir + "/index.html"))
+      throw tether::ConfigError("--www " + server.www_dir + ": no index.html there (the page this service serves)");
     server.tls = !no_tls;
     if (server.tls) {
       std::vector<std::string> names{"localhost", "127.0.0.1"};
