@@ -154,7 +154,7 @@ tether_gtest(test_devices process devices/test_evdev.cpp devices/test_keyboard_d
 target_link_libraries(test_devices PRIVATE tether_device_evdev tether_session tether_viewer tether_leader tether_device_webxr)
 # A WebXR headset emulated in a real browser (issue 24): Chromium and IWER from npm, installed
 # into build/webxr-test by deploy/setup-browser-tests.sh (or TETHER_WEBXR_NODE_MODULES); alone, because its revoke deadlines are
-# live (about 45 s).
+# live (about 30 s).
 add_executable(test_webxr_browser devices/test_webxr_browser.cpp)
 target_link_libraries(test_webxr_browser PRIVATE tether_common GTest::gtest_main)
 target_compile_options(test_webxr_browser PRIVATE -include ${CMAKE_CURRENT_SOURCE_DIR}/support/paths.hpp)

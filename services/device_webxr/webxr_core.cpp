@@ -1,6 +1,7 @@
 #include "services/device_webxr/webxr_core.hpp"
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 
 #include "common/frames.hpp"
 #include "common/wire_names.hpp"
@@ -17,6 +18,39 @@ bool read_doubles(const nlohmann::json& j, const char* key, size_t n, double* ou
   }
   return true;
 }
+std::optional<WebxrFrame> parse_frame(const nlohmann::json& j, std::string* why) {
+  auto fail = [why](const std::string& w) {
+    if (why) *why = w;
+    return std::nullopt;
+  };
+  WebxrFrame f;
+  if (!j.contains("t") || !j["t"].is_number()) return fail("a frame without its time t");
+  const double t = j["t"].get<double>();
+  if (!std::isfinite(t) || t <= 0 || t > 9e15) return fail("a frame time t that is not a clock reading");
+  f.page_us = static_cast<Micros>(std::llround(t));
+  if (!j.contains("controllers") || !j["controllers"].is_array()) return fail("a frame without its controllers array");
+  for (const auto& c : j["controllers"]) {
+    if (!c.is_object() || !c.contains("hand") || !c["hand"].is_string()) return fail("a controller without its hand");
+    WebxrController k;
+    k.hand = c["hand"].get<std::string>();
+    if (c.contains("p") && !c["p"].is_null()) {
+      if (!read_doubles(c, "p", 3, k.position) || !read_doubles(c, "q", 4, k.orientation_xyzw))
+        return fail("a controller pose that is not p[3] and q[4] numbers");
+      k.has_pose = true;
+      k.emulated = c.value("emulated", false);
+    }
+    if (c.contains("buttons")) {
+      if (!c["buttons"].is_array()) return fail("buttons that are not an array");
+      for (const auto& b : c["buttons"]) {
+        if (!b.is_number()) return fail("a button value that is not a number");
+        k.buttons.push_back(b.get<double>());
+      }
+    }
+    f.controllers.push_back(std::move(k));
+  }
+  return f;
+}
+
 }  // namespace
 
 WebxrButton WebxrButton::parse(const std::string& text) {
@@ -71,60 +105,11 @@ WebxrConfig WebxrConfig::from(Config& cfg) {
 
 WebxrCore::WebxrCore(WebxrConfig config) : cfg_(std::move(config)), device_id_(cfg_.resolved_device_id()), clock_(cfg_.clock) {}
 
-void WebxrCore::add(const std::string& name, int64_t n) {
-  for (auto& c : counts_)
-    if (c.first == name) {
-      c.second += n;
-      return;
-    }
-  counts_.emplace_back(name, n);
-}
-
-int64_t WebxrCore::count(const std::string& name) const {
-  for (const auto& c : counts_)
-    if (c.first == name) return c.second;
-  return 0;
-}
-
 void WebxrCore::on_connect() {
   clock_ = ClockOffsetEstimator(cfg_.clock);  // another page, another clock origin
   ack_ = stop_ = recenter_ = ep_start_ = ep_stop_ = false;
   clutch_blocked_ = true;  // a squeeze held through a reconnection is not a clutch
-  last_sample_us_ = 0;
-}
-
-std::optional<WebxrFrame> WebxrCore::parse_frame(const nlohmann::json& j, std::string* why) {
-  auto fail = [why](const std::string& w) {
-    if (why) *why = w;
-    return std::nullopt;
-  };
-  WebxrFrame f;
-  if (!j.contains("t") || !j["t"].is_number()) return fail("a frame without its time t");
-  const double t = j["t"].get<double>();
-  if (!std::isfinite(t) || t <= 0 || t > 9e15) return fail("a frame time t that is not a clock reading");
-  f.page_us = static_cast<Micros>(std::llround(t));
-  if (j.contains("seq") && j["seq"].is_number_integer()) f.page_seq = j["seq"].get<int64_t>();
-  if (!j.contains("controllers") || !j["controllers"].is_array()) return fail("a frame without its controllers array");
-  for (const auto& c : j["controllers"]) {
-    if (!c.is_object() || !c.contains("hand") || !c["hand"].is_string()) return fail("a controller without its hand");
-    WebxrController k;
-    k.hand = c["hand"].get<std::string>();
-    if (c.contains("p") && !c["p"].is_null()) {
-      if (!read_doubles(c, "p", 3, k.position) || !read_doubles(c, "q", 4, k.orientation_xyzw))
-        return fail("a controller pose that is not p[3] and q[4] numbers");
-      k.has_pose = true;
-      k.emulated = c.value("emulated", false);
-    }
-    if (c.contains("buttons")) {
-      if (!c["buttons"].is_array()) return fail("buttons that are not an array");
-      for (const auto& b : c["buttons"]) {
-        if (!b.is_number()) return fail("a button value that is not a number");
-        k.buttons.push_back(b.get<double>());
-      }
-    }
-    f.controllers.push_back(std::move(k));
-  }
-  return f;
+  last_page_us_ = 0;
 }
 
 device_sample_t WebxrCore::blank(Micros now_us) const {
@@ -204,7 +189,7 @@ device_sample_t WebxrCore::from_frame(const WebxrFrame& f, Micros now_us) {
   s.pose.orientation[2] = lead->orientation_xyzw[1];
   s.pose.orientation[3] = lead->orientation_xyzw[2];
   if (const Check bad = check_pose(s.pose, "grip pose")) {
-    add("frames.bad_pose." + bad->code);
+    counts_.add("frames.bad_pose." + bad->code);
     s.pose = pose_t{{0, 0, 0}, {1, 0, 0, 0}};
     return lost(s, bad->text);
   }
@@ -221,7 +206,7 @@ device_sample_t WebxrCore::from_frame(const WebxrFrame& f, Micros now_us) {
 
 std::optional<device_sample_t> WebxrCore::on_message(const std::string& text, Micros now_us, std::string* why) {
   auto refuse = [&](const std::string& counter, const std::string& w) -> std::optional<device_sample_t> {
-    add(counter);
+    counts_.add(counter);
     if (why) *why = w;
     return std::nullopt;
   };
@@ -243,50 +228,50 @@ std::optional<device_sample_t> WebxrCore::on_message(const std::string& text, Mi
     std::string w;
     switch (clock_.add(x, &w)) {
       case ClockOffsetEstimator::Verdict::kAccepted:
-        add("pongs");
-        if (round_trips_us_.size() < 1'000'000) round_trips_us_.push_back(static_cast<double>((x.t4 - x.t1) - (x.t3 - x.t2)));
+        counts_.add("pongs");
+        if (last_page_us_ != 0) round_trips_us_.add(static_cast<double>((x.t4 - x.t1) - (x.t3 - x.t2)));
         break;
       case ClockOffsetEstimator::Verdict::kRefused:
         return refuse("pongs.refused", "a clock exchange refused: " + w);
       case ClockOffsetEstimator::Verdict::kStep:
-        add("clock.steps");
+        counts_.add("clock.steps");
         if (why) *why = "the headset's clock stepped: " + w;
         break;
     }
     return std::nullopt;
   }
   if (type == "hello") {  // the page introduces itself (its user agent): nothing to publish
-    add("page.hello");
+    counts_.add("page.hello");
     return std::nullopt;
   }
   if (type == "state") {  // the page says it cannot send frames (hidden, session ended)
     const std::string what = j.value("state", std::string("?"));
     if (what == "visible" || what == "session") return std::nullopt;
     if (what == "reset") {  // the reference space moved: a new frame, so a new clutch
-      add("page.reset");
+      counts_.add("page.reset");
       clutch_blocked_ = true;
       bool was = false;
       edge(true, was, operator_event_t::KIND_RECENTER, "reference space reset", now_us);
       return std::nullopt;
     }
-    add("lost.page_" + what);
+    counts_.add("lost.page_" + what);
     device_sample_t s = blank(now_us);
     s.seq = seq_++;
     s.trace.device_seq = s.seq;
-    s.trace.utime_device = last_sample_us_;  // no new measurement
+    s.trace.utime_device = last_page_us_;  // no new measurement
     return lost(s, "the page is " + what);
   }
   if (type != "frame") return refuse("frames.malformed", "an unknown message type \"" + type + "\"");
   std::string w;
   const auto frame = parse_frame(j, &w);
   if (!frame) return refuse("frames.malformed", w);
-  add("frames");
+  counts_.add("frames");
 
   const ClockOffset offset = clock_.estimate(now_us);
   device_sample_t s;
   if (!offset.valid) {
     s = lost(from_frame(*frame, now_us), "the headset's clock is not measured yet (clock_unmeasured)");
-    add("frames.clock_unmeasured");
+    counts_.add("frames.clock_unmeasured");
   } else {
     double uncertainty = 0;
     const Micros on_host = clock_.to_reference(frame->page_us, now_us, &uncertainty);
@@ -296,22 +281,22 @@ std::optional<device_sample_t> WebxrCore::on_message(const std::string& text, Mi
     if (last_age_us_ > cfg_.max_frame_age_s * 1e6)
       return refuse("frames.stale", "a frame " + std::to_string(static_cast<int>(last_age_us_ / 1000)) +
                                         " ms old on receipt (over max_frame_age_s)");
-    if (frame->page_us <= last_sample_us_ && last_sample_us_ != 0)
+    if (frame->page_us <= last_page_us_ && last_page_us_ != 0)
       return refuse("frames.out_of_order", "a frame not newer than the last one (its time went back)");
     s = from_frame(*frame, now_us);
   }
-  last_sample_us_ = frame->page_us;
+  last_page_us_ = frame->page_us;
   s.seq = seq_++;
   s.trace.device_seq = s.seq;
   return s;
 }
 
 device_sample_t WebxrCore::on_disconnect(Micros now_us, const std::string& why) {
-  add("lost.disconnect");
+  counts_.add("lost.disconnect");
   device_sample_t s = blank(now_us);
   s.seq = seq_++;
   s.trace.device_seq = s.seq;
-  s.trace.utime_device = last_sample_us_;
+  s.trace.utime_device = last_page_us_;
   return lost(s, "the page disconnected: " + why);
 }
 

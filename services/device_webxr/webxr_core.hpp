@@ -29,7 +29,6 @@
 // uncertainty, an upper bound of its true age; over max_frame_age_s it is refused as stale (a
 // network stall delivering old frames in a burst reads as the silence it was), and until the
 // offset is measured every frame reads LOST (clock_unmeasured).
-#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -39,6 +38,8 @@
 #include "common/clock.hpp"
 #include "common/clock_offset.hpp"
 #include "common/config.hpp"
+#include "common/counters.hpp"
+#include "common/stats.hpp"
 
 namespace tether {
 
@@ -78,7 +79,6 @@ struct WebxrController {
 };
 
 struct WebxrFrame {
-  int64_t page_seq = -1;
   Micros page_us = 0;  // the page's clock
   std::vector<WebxrController> controllers;
 };
@@ -106,10 +106,10 @@ class WebxrCore {
 
   std::vector<operator_event_t> take_events();
   const WebxrConfig& config() const { return cfg_; }
-  // frames, frames.malformed, frames.stale, frames.bad_pose, frames.clock_unmeasured, pongs,
-  // pongs.refused, clock.steps, lost.<why>
-  const std::vector<std::pair<std::string, int64_t>>& counts() const { return counts_; }
-  int64_t count(const std::string& name) const;
+  // frames, frames.malformed, frames.stale, frames.out_of_order, frames.bad_pose.<code>,
+  // frames.clock_unmeasured, pongs, pongs.refused, clock.steps, page.hello, page.reset, lost.<why>
+  const Counters& counts() const { return counts_; }
+  int64_t count(const std::string& name) const { return counts_.get(name); }
   // Why the newest sample was LOST ("" when it was not).
   const std::string& lost_reason() const { return lost_reason_; }
   // The newest sample's age bound at receipt [us] (receipt - stamp on the host clock + uncertainty).
@@ -117,11 +117,9 @@ class WebxrCore {
   // The newest frame's stamp on the host clock, and that reading's uncertainty [us] (0 before a frame).
   Micros last_frame_on_host_us() const { return last_on_host_us_; }
   double last_uncertainty_us() const { return last_uncertainty_us_; }
-  // Every accepted exchange's round trip less the page's turnaround [us], oldest first (bounded).
-  const std::vector<double>& round_trips_us() const { return round_trips_us_; }
-
-  // Parses one frame message (exposed for tests); nullopt and *why when malformed.
-  static std::optional<WebxrFrame> parse_frame(const nlohmann::json& j, std::string* why);
+  // The accepted exchanges' round trips less the page's turnaround [us], from the first accepted
+  // frame on (the page's start-up is not the transport).
+  const StreamingStats& round_trips_us() const { return round_trips_us_; }
 
  private:
   device_sample_t blank(Micros now_us) const;
@@ -129,12 +127,11 @@ class WebxrCore {
   device_sample_t from_frame(const WebxrFrame& f, Micros now_us);
   bool pressed(const WebxrFrame& f, const WebxrButton& b) const;
   void edge(bool now, bool& was, int8_t kind, const std::string& label, Micros now_us);
-  void add(const std::string& name, int64_t n = 1);
 
   WebxrConfig cfg_;
   std::string device_id_;
   ClockOffsetEstimator clock_;
-  std::vector<std::pair<std::string, int64_t>> counts_;
+  Counters counts_;
   std::vector<operator_event_t> events_;
   int64_t seq_ = 0, event_seq_ = 0;
   bool clutch_blocked_ = true;  // until the squeeze is released (a new connection, a reset)
@@ -142,8 +139,8 @@ class WebxrCore {
   std::string lost_reason_;
   double last_age_us_ = 0, last_uncertainty_us_ = 0;
   Micros last_on_host_us_ = 0;
-  std::vector<double> round_trips_us_;
-  Micros last_sample_us_ = 0;
+  StreamingStats round_trips_us_;
+  Micros last_page_us_ = 0;  // the newest accepted frame's stamp (the page's clock)
   authority_t authority_{};
   bool have_authority_ = false;
   pose_t tcp_{};

@@ -1,6 +1,5 @@
 #include "services/device_webxr/webxr_node.hpp"
 
-#include <algorithm>
 #include <nlohmann/json.hpp>
 
 #include "common/channels.hpp"
@@ -75,10 +74,12 @@ void WebxrNode::on_server(NodeContext& ctx) {
         const Micros on_host_before = core_.last_frame_on_host_us();
         if (auto s = core_.on_message(in.text, in.recv_us, &why)) {
           publish(ctx, *s);
-          if (core_.last_frame_on_host_us() != on_host_before && published_age_us_.size() < 1'000'000) {
-            published_age_us_.push_back(static_cast<double>(ctx.now_us() - core_.last_frame_on_host_us()));
-            uncertainty_us_.push_back(core_.last_uncertainty_us());
-            if (!first_frame_us_) first_frame_us_ = in.recv_us, exchanges_before_frames_ = core_.round_trips_us().size();
+          if (core_.last_frame_on_host_us() != on_host_before) {  // a sample from a frame, not a LOST one
+            const double age = static_cast<double>(ctx.now_us() - core_.last_frame_on_host_us());
+            published_age_us_.add(age);
+            age_bound_us_.add(age + core_.last_uncertainty_us());
+            uncertainty_us_.add(core_.last_uncertainty_us());
+            if (!first_frame_us_) first_frame_us_ = in.recv_us;
             last_frame_us_ = in.recv_us;
           }
         } else if (!why.empty()) {
@@ -91,31 +92,23 @@ void WebxrNode::on_server(NodeContext& ctx) {
 }
 
 namespace {
-nlohmann::json quantiles(std::vector<double> v) {
-  if (v.empty()) return nullptr;
-  std::sort(v.begin(), v.end());
-  auto q = [&v](double p) { return v[std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())))]; };
-  return {{"count", v.size()}, {"p50", q(0.5)}, {"p99", q(0.99)}, {"max", v.back()}, {"min", v.front()}};
+nlohmann::json quantiles(const StreamingStats& v) {  // 1 % relative error (common/stats.hpp)
+  if (!v.count()) return nullptr;
+  return {{"count", v.count()}, {"p50", v.p50()}, {"p99", v.p99()}, {"max", v.max()}, {"min", v.min()}};
 }
 }  // namespace
 
 std::string WebxrNode::stats_json() const {
-  std::vector<double> bound(published_age_us_.size());
-  for (size_t i = 0; i < bound.size(); ++i) bound[i] = published_age_us_[i] + uncertainty_us_[i];
   const double span_s = to_seconds(last_frame_us_ - first_frame_us_);
   nlohmann::json counts = nlohmann::json::object();
-  for (const auto& [name, n] : core_.counts()) counts[name] = n;
-  return nlohmann::json{
-      {"samples_from_frames", published_age_us_.size()},
-      {"rate_hz", span_s > 0 ? static_cast<double>(published_age_us_.size() - 1) / span_s : 0.0},
-      {"age_at_publish_us", quantiles(published_age_us_)},
-      {"age_bound_at_publish_us", quantiles(bound)},
-      {"clock_uncertainty_us", quantiles(uncertainty_us_)},
-      {"exchange_round_trip_us",  // from the first frame on: the page's start-up is not the transport
-       quantiles({core_.round_trips_us().begin() +
-                      static_cast<std::ptrdiff_t>(std::min(exchanges_before_frames_, core_.round_trips_us().size())),
-                  core_.round_trips_us().end()})},
-      {"counts", counts}}
+  for (const auto& [name, n] : core_.counts().all()) counts[name] = n;
+  return nlohmann::json{{"samples_from_frames", published_age_us_.count()},
+                        {"rate_hz", span_s > 0 ? static_cast<double>(published_age_us_.count() - 1) / span_s : 0.0},
+                        {"age_at_publish_us", quantiles(published_age_us_)},
+                        {"age_bound_at_publish_us", quantiles(age_bound_us_)},
+                        {"clock_uncertainty_us", quantiles(uncertainty_us_)},
+                        {"exchange_round_trip_us", quantiles(core_.round_trips_us())},
+                        {"counts", counts}}
       .dump(2);
 }
 

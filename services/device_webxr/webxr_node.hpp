@@ -41,9 +41,8 @@ class WebxrNode final : public Node {
   WebxrServer& server_;
   WebxrCore core_;
   std::string last_lost_, last_refusal_;
-  std::vector<double> published_age_us_, uncertainty_us_;  // per sample from a frame (bounded)
+  StreamingStats published_age_us_, age_bound_us_, uncertainty_us_;  // per sample from a frame
   Micros first_frame_us_ = 0, last_frame_us_ = 0;
-  size_t exchanges_before_frames_ = 0;
 };
 
 }  // namespace tether

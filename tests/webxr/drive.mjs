@@ -70,16 +70,14 @@ try {
     ws.onclose = () => done('refused');
   }), wsUrl);
   if (args.scenario !== 'stream') {
-    const probe = await browser.newPage();
-    await probe.goto(url.origin + '/index.html?probe').catch(() => {});
-    // before the page (with its script) is loaded: run the probes from a blank document of the same origin
-    await probe.evaluate(() => { document.open(); document.close(); });
+    // From documents without the page's script (a 404 of each origin), so no other socket holds
+    // the one-page slot: a refusal here is the gate's, not "a second page".
     const ws = (pair, host = url.host) => `wss://${host}/?pair=${pair}`;
+    const probe = await browser.newPage();
+    await probe.goto(url.origin + '/no-such-page').catch(() => {});
     step('wrong_pair', { result: await attempt(probe, ws('WRONGCOD')) });
-    const other = url.host.replace('127.0.0.1', 'localhost');
     const foreign = await browser.newPage();
-    await foreign.goto(`https://${other}/index.html?foreign`).catch(() => {});
-    await foreign.evaluate(() => { document.open(); document.close(); });
+    await foreign.goto(`https://${url.host.replace('127.0.0.1', 'localhost')}/no-such-page`).catch(() => {});
     step('cross_origin', { result: await attempt(foreign, ws(url.searchParams.get('pair'))) });
     await probe.close();
     await foreign.close();
