@@ -62,6 +62,11 @@ const std::vector<ChannelSpec>& channel_table() {
       {channel::kClock, "tether.clock_offset_t", &clock_offset_t::getHash, 10, 1.0, true, false,
        "each remote host's clock offset to the reference host, its uncertainty and drift (tether-clock)", ChannelSpec{}.max_bytes,
        /*sealed=*/true, /*freshness_in_message=*/true},
+      {channel::kPlanRequest, "tether.plan_request_t", &plan_request_t::getHash, 0, 0, true, false,
+       "requests for planned global motion: home, a joint posture, a TCP pose (pre-grasp), cancel (tether-planner)"},
+      {channel::kPlan, "tether.plan_status_t", &plan_status_t::getHash, 10, 0.35, true, false,
+       "tether-planner's state, failure reason and plan figures (10 Hz and on change); EXECUTING/PAUSED: the planner "
+       "leads the servo and the mapper yields"},
   };
   return table;
 }

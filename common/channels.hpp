@@ -86,6 +86,8 @@ inline constexpr const char* kHandTarget = "TETHER_HAND_TARGET";
 inline constexpr const char* kHandState = "TETHER_HAND_STATE";
 inline constexpr const char* kClockExchange = "TETHER_CLOCK_EXCHANGE";
 inline constexpr const char* kClock = "TETHER_CLOCK";
+inline constexpr const char* kPlanRequest = "TETHER_PLAN_REQUEST";
+inline constexpr const char* kPlan = "TETHER_PLAN";
 }  // namespace channel
 
 }  // namespace tether

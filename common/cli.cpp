@@ -29,7 +29,7 @@ void add_common_flags(CLI::App& app, CommonFlags& flags, bool with_lcm) {
 void accept_other_service_sections(Config& cfg, const std::vector<std::string>& own) {
   static const char* kSections[] = {"authority",  "mapper",      "servo",    "follower", "follower_sim", "operator",
                                     "device_sim", "calibration", "session",  "feedback", "logger",       "lockstep",
-                                    "policy",     "leader",      "retarget", "hand_sim", "webxr"};
+                                    "policy",     "leader",      "retarget", "hand_sim", "webxr",        "planner"};
   for (const char* s : kSections)
     if (std::find(own.begin(), own.end(), s) == own.end()) cfg.accept_subtree(s);
 }

@@ -298,4 +298,26 @@ Check validate(const clock_offset_t& m) {
   return std::nullopt;
 }
 
+Check validate(const plan_request_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  TETHER_TRY(enum_ok(m.kind, plan_request_t::KIND_HOME, plan_request_t::KIND_CANCEL, "kind"));
+  if (m.num_joints < 0) return bad("bad_size", "num_joints is negative");
+  // Only a joint goal's arrays are read (lcm-gen's decode leaves a reused message's arrays as they
+  // were when num_joints is 0, so they are not compared for the other kinds).
+  if (m.kind == plan_request_t::KIND_JOINTS) {
+    if (m.num_joints == 0) return bad("bad_size", "a joint goal needs its joints");
+    TETHER_TRY(joint_positions_ok(m.position, "position"));
+  }
+  if (m.kind == plan_request_t::KIND_POSE) TETHER_TRY(validate(m.tcp_goal));  // finite, unit quaternion
+  return std::nullopt;
+}
+
+Check validate(const plan_status_t& m) {
+  TETHER_TRY(seq_ok(m.seq));
+  TETHER_TRY(enum_ok(m.state, plan_status_t::STATE_IDLE, plan_status_t::STATE_ABORTED, "state"));
+  TETHER_TRY(enum_ok(m.failure, plan_status_t::FAILURE_NONE, plan_status_t::FAILURE_BUSY, "failure"));
+  TETHER_TRY(in_unit_interval(m.progress, "progress"));
+  return std::nullopt;
+}
+
 }  // namespace tether

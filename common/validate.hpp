@@ -31,5 +31,7 @@ Check validate(const process_status_v2_t& m);
 Check validate(const fault_event_t& m);
 Check validate(const clock_exchange_t& m);
 Check validate(const clock_offset_t& m);
+Check validate(const plan_request_t& m);
+Check validate(const plan_status_t& m);
 
 }  // namespace tether

@@ -226,3 +226,9 @@ add_test(NAME fault.two_host_drills_live
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_two_host_drill.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} 7733)
 set_tests_properties(fault.two_host_drills_live PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE SKIP_RETURN_CODE 77
                      PASS_REGULAR_EXPRESSION "two-host drill: PASS" ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
+
+# tether-planner: the pure parts (unit) and planned motion through the whole loop (lockstep).
+tether_gtest(test_planner unit planner/test_motion_planner.cpp)
+target_link_libraries(test_planner PRIVATE tether_planner tether_follower)
+tether_gtest(test_planned_motion lockstep planner/test_planned_motion.cpp)
+target_link_libraries(test_planned_motion PRIVATE tether_session tether_planner_node)

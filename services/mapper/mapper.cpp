@@ -129,6 +129,11 @@ void Mapper::set_calibration(const Eigen::Isometry3d& base_from_device, int64_t 
   engaged_ = false;
 }
 
+void Mapper::set_yielded(bool yielded) {
+  if (yielded_ && !yielded) reseed_after_plan_ = true;
+  yielded_ = yielded;
+}
+
 Eigen::Isometry3d Mapper::device_in_base(const device_sample_t& s) const {
   return cfg_.base_from_device * device_pose_as_read(s.pose, reads_xyzw_, left_handed_);
 }
@@ -271,7 +276,23 @@ std::optional<target_t> Mapper::on_device(const device_sample_t& s, Micros now) 
   const bool moving = authority_ == authority_t::STATE_ACTIVE || authority_ == authority_t::STATE_DEGRADED;
   const bool clutch = s.buttons & device_sample_t::BUTTON_CLUTCH;
   const bool recenter = s.buttons & device_sample_t::BUTTON_RECENTER;
-  const bool engaged = clutch && moving;
+  if (yielded_) {  // the planner leads: nothing from here, and the next engage starts afresh
+    engaged_ = false;
+    return std::nullopt;
+  }
+  if (reseed_after_plan_) {
+    // The arm is where the plan left it: the target is its measured TCP from now on (the old
+    // target is where the arm was before the plan), held until the deadman clutch is released;
+    // engaging again is a new origin at this target, so neither edge jumps.
+    target_ = raw_target_ = measured_tcp_;
+    intent_ = target_.translation();
+    saturated_ = false;
+    saturation_m_ = 0;
+    reseed_after_plan_ = false;
+    wait_release_ = true;
+  }
+  if (wait_release_ && !clutch) wait_release_ = false;
+  const bool engaged = clutch && moving && !wait_release_;
   const bool new_origin = engaged && (!engaged_ || grant_epoch_ != origin_grant_epoch_ || (recenter && !prev_recenter_));
   prev_recenter_ = recenter;
 

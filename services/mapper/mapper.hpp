@@ -61,6 +61,11 @@ class Mapper {
   void on_state(const Eigen::Isometry3d& measured_tcp, double gripper_opening);
   void on_authority(int8_t state, double scale, int64_t grant_epoch);
   void set_calibration(const Eigen::Isometry3d& base_from_device, int64_t epoch);
+  // Planned motion (tether-planner) leads the servo: no target while it does. When it ends, the
+  // target becomes the measured TCP (where the plan left the arm), held until the operator
+  // releases the clutch they held as the deadman; the next engage is a new mapping epoch there.
+  void set_yielded(bool yielded);
+  bool yielded() const { return yielded_; }
 
   // One target per device sample with a valid pose or a valid twist; nullopt before the first
   // follower state or for a sample with neither.
@@ -96,6 +101,7 @@ class Mapper {
   double authority_scale_ = 0;
   int64_t grant_epoch_ = -1, origin_grant_epoch_ = -1;
   bool revoked_since_origin_ = true;
+  bool yielded_ = false, reseed_after_plan_ = false, wait_release_ = false;
 
   bool have_target_ = false, engaged_ = false, prev_recenter_ = false;
   int32_t epoch_ = 0;

@@ -37,7 +37,23 @@ void MapperNode::setup(NodeContext& ctx) {
     ctx.add_timer("calibration", kMicrosPerSecond,
                   [this, &ctx](Micros) { ctx.publish(channel::kCalibration, record_->to_message(calibration_seq_++)); });
   }
+  ctx.subscribe<plan_status_t>(channel::kPlan, [this](const plan_status_t& p, const ReceiveInfo& i) {
+    planner_leading_ = p.state == plan_status_t::STATE_PLANNING || p.state == plan_status_t::STATE_EXECUTING ||
+                       p.state == plan_status_t::STATE_PAUSED;
+    planner_heard_us_ = i.now_us;
+    core_.set_yielded(planner_leading_);
+  });
   ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
+    // A planner that went silent while leading no longer leads (its status's max age).
+    if (core_.yielded() && i.now_us - planner_heard_us_ > from_seconds(find_channel(channel::kPlan)->max_age_s)) {
+      core_.set_yielded(false);
+      ctx.log("the planner went silent while leading: teleoperation resumes after a clutch release");
+    }
+    if (core_.yielded()) {
+      ctx.counters().add("target.yielded_to_planner");
+      core_.on_device(s, i.now_us);  // keeps the clutch's edge state; publishes nothing
+      return;
+    }
     const device_sample_t* in = &s;
     if (ctx.from_other_host(i)) {  // from here on the trace is this host's clock (lcmtypes/README.md)
       std::string why;
