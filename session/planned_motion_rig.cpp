@@ -105,6 +105,12 @@ double PlannedMotionRig::progress_of_new_plan() const {
   return s.plan_id > plans_before_ ? s.progress : 0.0;
 }
 
+bool PlannedMotionRig::new_plan_finished() const {
+  const plan_status_t s = core().status(0);
+  return s.plan_id > plans_before_ && (s.state == plan_status_t::STATE_SUCCEEDED || s.state == plan_status_t::STATE_FAILED ||
+                                       s.state == plan_status_t::STATE_ABORTED);
+}
+
 void PlannedMotionRig::request_joints(const Eigen::VectorXd& q, const std::string& label) {
   plan_request_t r{};
   r.kind = plan_request_t::KIND_JOINTS;
@@ -163,9 +169,14 @@ PlannedMotionRig::CommandPeaks PlannedMotionRig::command_peaks() const {
         if (k >= 2)
           out.velocity_ratio =
               std::max(out.velocity_ratio, std::abs(grid[k - 1][jj] - grid[k - 2][jj]) / hs / (lim[j].velocity * vscale));
-        if (k >= 3)
-          out.acceleration =
-              std::max(out.acceleration, std::abs(grid[k - 1][jj] - 2 * grid[k - 2][jj] + grid[k - 3][jj]) / (hs * hs));
+        if (k >= 3) {
+          const double acc = std::abs(grid[k - 1][jj] - 2 * grid[k - 2][jj] + grid[k - 3][jj]) / (hs * hs);
+          if (acc > out.acceleration) {
+            out.acceleration = acc;
+            out.limiting_at_peak = c.limiting | a.limiting;
+            out.peak_at_us = next - h;
+          }
+        }
       }
     }
   }

@@ -31,6 +31,8 @@ struct PlannedMotionRig {
   bool run_until_state(int8_t state, double seconds);
   // The progress of the plan asked for last (0 until the planner has taken the request).
   double progress_of_new_plan() const;
+  // The plan asked for last has ended (succeeded, failed or aborted).
+  bool new_plan_finished() const;
   void request_joints(const Eigen::VectorXd& q, const std::string& label);
   void request_home();
 
@@ -50,6 +52,8 @@ struct PlannedMotionRig {
   struct CommandPeaks {
     double velocity_ratio = 0, acceleration = 0;
     int64_t motion_commands = 0;
+    int32_t limiting_at_peak = 0;  // the servo's limit bits on the command at the acceleration peak
+    Micros peak_at_us = 0;
   };
   CommandPeaks command_peaks() const;
   void reset_judge();

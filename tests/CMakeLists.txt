@@ -74,7 +74,17 @@ add_test(NAME e2e.process_session_places_the_cube
          COMMAND ${PROJECT_SOURCE_DIR}/deploy/session.sh --episodes 1 --seed 3 --no-cameras
                  --lcm-url "udpm://239.255.76.67:7702?ttl=0" --log-dir ${PROJECT_BINARY_DIR}/test-artifacts/process-session)
 set_tests_properties(e2e.process_session_places_the_cube PROPERTIES TIMEOUT 150
-                     ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "episodes: 1/1 succeeded")
+                     ENVIRONMENT "TETHER_BUILD_DIR=${PROJECT_BINARY_DIR}" PASS_REGULAR_EXPRESSION "episodes: 1/1 succeeded"
+                     FIXTURES_SETUP process_session_log)
+# That episode ends with the planned return home (tether-episode --home): recorded inside the
+# episode, labelled by TETHER_PLAN, and accepted by tether-audit (no blocker: the device samples
+# the mapper did not map while the planner led are not an inconsistency).
+add_test(NAME e2e.process_session_planned_home_is_recorded_and_audited
+         COMMAND /bin/sh -c "${PROJECT_BINARY_DIR}/bin/tether-audit \"$(ls -d ${PROJECT_BINARY_DIR}/test-artifacts/process-session/episodes/*/ | tail -1)\""
+         )
+set_tests_properties(e2e.process_session_planned_home_is_recorded_and_audited PROPERTIES TIMEOUT 60 LABELS process
+                     FIXTURES_REQUIRED process_session_log
+                     PASS_REGULAR_EXPRESSION "1 planned motion segment.*no blockers" FAIL_REGULAR_EXPRESSION "BLOCKER")
 
 tether_gtest(test_logger_process process services/test_logger_process.cpp)
 add_dependencies(test_logger_process tether-logger)

@@ -134,3 +134,7 @@ target_include_directories(tether_link PUBLIC ${PROJECT_SOURCE_DIR})
 tether_tool(link two_host/link_main.cpp)
 target_link_libraries(tether-link PRIVATE tether_link)
 tether_tool(timens two_host/timens.cpp)
+
+# Issue 25: planned motion around the pillar, executed in lockstep and judged by MuJoCo.
+add_executable(tether-bench-planner bench/planner_bench.cpp)
+target_link_libraries(tether-bench-planner PRIVATE tether_session)

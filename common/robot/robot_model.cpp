@@ -52,6 +52,51 @@ void add_shapes(const urdf::Link& link, std::vector<CollisionShape>& out) {
   }
 }
 
+// The shapes of a link that hangs off the chain, in its chain parent's frame: through a fixed
+// joint as they are; through a prismatic joint as their envelope over its travel (a box along
+// one of its own axes grows exactly; any other shape is repeated every 1 cm of the travel).
+void add_off_chain_shapes(const urdf::Joint& j, const urdf::Link& child, const std::string& parent,
+                          std::vector<CollisionShape>& out) {
+  std::vector<CollisionShape> own;
+  add_shapes(child, own);
+  const Eigen::Isometry3d parent_from_joint = to_eigen(j.parent_to_joint_origin_transform);
+  for (auto& sh : own) {
+    sh.link = parent;
+    sh.description += " (" + child.name + ")";
+    if (j.type == urdf::Joint::FIXED) {
+      sh.link_from_shape = parent_from_joint * sh.link_from_shape;
+      out.push_back(sh);
+      continue;
+    }
+    const double lo = j.limits ? j.limits->lower : 0, hi = j.limits ? j.limits->upper : 0;
+    const Eigen::Vector3d axis(j.axis.x, j.axis.y, j.axis.z);
+    // The box case: the travel along one of the box's axes lengthens it and moves its centre.
+    if (auto* box = dynamic_cast<fcl::Boxd*>(sh.geometry.get())) {
+      const Eigen::Vector3d a_shape = sh.link_from_shape.linear().transpose() * axis;
+      for (int k = 0; k < 3; ++k) {
+        if (std::abs(std::abs(a_shape[k]) - 1.0) > 1e-9) continue;
+        Eigen::Vector3d side = box->side;
+        side[k] += (hi - lo);
+        CollisionShape grown = sh;
+        grown.geometry = std::make_shared<fcl::Boxd>(side);
+        grown.link_from_shape = parent_from_joint * Eigen::Translation3d(axis * 0.5 * (lo + hi)) * sh.link_from_shape;
+        grown.description += " over its travel";
+        out.push_back(grown);
+        box = nullptr;
+        break;
+      }
+      if (!box) continue;
+    }
+    const int copies = std::max(2, static_cast<int>(std::ceil((hi - lo) / 0.01)) + 1);
+    for (int c = 0; c < copies; ++c) {
+      CollisionShape at = sh;
+      const double x = lo + (hi - lo) * c / (copies - 1);
+      at.link_from_shape = parent_from_joint * Eigen::Translation3d(axis * x) * sh.link_from_shape;
+      out.push_back(at);
+    }
+  }
+}
+
 }  // namespace
 
 Eigen::Isometry3d to_eigen(const KDL::Frame& f) {
@@ -117,6 +162,15 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
     }
     add_shapes(link, m.shapes_);
   }
+  if (options.off_chain_envelopes)
+    for (const auto& on_chain : path)
+      for (const auto& j : on_chain->child_joints) {
+        const auto child = urdf->getLink(j->child_link_name);
+        const bool on_path = std::any_of(path.begin(), path.end(), [&](const auto& l) { return l->name == j->child_link_name; });
+        if (!child || on_path) continue;
+        if (j->type == urdf::Joint::FIXED || j->type == urdf::Joint::PRISMATIC)
+          add_off_chain_shapes(*j, *child, on_chain->name, m.shapes_);
+      }
   // Links that hang off the chain (e.g. fingers) are collision bodies of their chain parent's
   // neighbourhood; they move with joints outside the chain and are handled by their owners.
   if (!options.tip_offset.matrix().isIdentity()) {

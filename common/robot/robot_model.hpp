@@ -37,6 +37,11 @@ struct RobotModelOptions {
   std::string base_link = "base_link";
   std::string tip_link = "tcp";
   Eigen::Isometry3d tip_offset = Eigen::Isometry3d::Identity();  // extra TCP offset after the tip
+  // Also give each chain link the collision shapes of links that hang off it by a fixed or a
+  // prismatic joint (a gripper's fingers), as their envelope over the joint's travel. The servo
+  // leaves them out on purpose (fingers must reach around an object on the table); the planner
+  // needs them (a finger must not sweep through an obstacle on the way home).
+  bool off_chain_envelopes = false;
 };
 
 class RobotModel {

@@ -159,6 +159,8 @@ void DeviceSimNode::setup(NodeContext& ctx) {
     ctx.subscribe<authority_t>(channel::kAuthority, [this, &ctx](const authority_t& a, const ReceiveInfo& i) {
       op_->observe_authority(on_local_clock(ctx, a, i), i.now_us);
     });
+    ctx.subscribe<plan_status_t>(channel::kPlan,
+                                 [this](const plan_status_t& p, const ReceiveInfo& i) { op_->observe_plan(p, i.now_us); });
     // A reset starts a new attempt; its label may ask for a failure ("failure=miss_grasp").
     ctx.subscribe<episode_event_t>(channel::kEpisode, [this](const episode_event_t& e, const ReceiveInfo& i) {
       if (e.kind != episode_event_t::KIND_RESET) return;

@@ -118,10 +118,13 @@ struct Certifier {
         return false;
     return true;
   }
-  std::vector<double> distances(const Eigen::VectorXd& q) const {
+  // band: pairs a bound puts farther get the bound (no exact distance); the walk wants a wide band
+  // (a pair's slack sets its step), a yes/no validity check only the clearance.
+  std::vector<double> distances(const Eigen::VectorXd& q, double within = -1) const {
     ++checks;
-    return collision->distances(q, band);
+    return collision->distances(q, within < 0 ? band : within);
   }
+  double max_clearance() const { return *std::max_element(clearance.begin(), clearance.end()); }
   // The certified walk: every pair above clearance at each check, and above clearance - tolerance
   // in between. lower receives the certified lower bound of the margin-free clearance.
   bool segment(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double* lower) const {
@@ -161,7 +164,7 @@ class ValidityChecker : public ob::StateValidityChecker {
   bool isValid(const ob::State* s) const override {
     const Eigen::VectorXd q = to_q(s);
     if (!c_.in_limits(q)) return false;
-    const auto d = c_.distances(q);
+    const auto d = c_.distances(q, c_.max_clearance());
     for (size_t p = 0; p < d.size(); ++p)
       if (d[p] < c_.clearance[p]) return false;
     return true;
@@ -482,7 +485,7 @@ std::optional<Eigen::VectorXd> MotionPlanner::solve_ik(const Eigen::VectorXd& se
   }
   uint64_t rng = cfg_.seed * 0x9e3779b97f4a7c15ull + 17;
   std::optional<Eigen::VectorXd> best;
-  int reachable = 0;
+  int reachable = 0, valid_found = 0;
   std::string last_why = "KDL's LMA did not converge";
   for (int attempt = 0; attempt < cfg_.ik_attempts; ++attempt) {
     KDL::JntArray init(static_cast<unsigned>(n)), out(static_cast<unsigned>(n));
@@ -504,7 +507,8 @@ std::optional<Eigen::VectorXd> MotionPlanner::solve_ik(const Eigen::VectorXd& se
       continue;
     }
     if (!best || (q - seed).norm() < (*best - seed).norm()) best = q;
-    if (attempt >= 4 && best) break;  // a few restarts, then the nearest valid one
+    // The solution from the seed itself is the operator's branch; otherwise the nearest of a few.
+    if (attempt == 0 || ++valid_found >= 6) break;
   }
   if (!best && why)
     *why = reachable == 0 ? "the pose is not reachable (KDL Newton-Raphson, " + std::to_string(cfg_.ik_attempts) + " restarts)"

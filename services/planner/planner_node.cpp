@@ -23,7 +23,12 @@ PlannerNodeOptions PlannerNodeOptions::from(Config& cfg, const std::string& base
 
 PlannerNode::PlannerNode(PlannerNodeOptions options, const ObstacleReader& read_obstacles) : options_(std::move(options)) {
   const RobotDescription robot = RobotDescription::load(options_.robot_config);
-  model_ = std::make_unique<RobotModel>(RobotModel::load_urdf_file(robot.urdf, {robot.base_link, robot.tip_link}));
+  // The fingers count here (the servo leaves them out so they can reach around an object).
+  RobotModelOptions mo;
+  mo.base_link = robot.base_link;
+  mo.tip_link = robot.tip_link;
+  mo.off_chain_envelopes = true;
+  model_ = std::make_unique<RobotModel>(RobotModel::load_urdf_file(robot.urdf, mo));
   std::vector<Obstacle> obstacles;
   if (!options_.scene.empty()) {
     if (!read_obstacles) throw std::runtime_error(options_.scene + ": no reader for scene files was given to the planner");

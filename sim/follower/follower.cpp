@@ -62,6 +62,10 @@ FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
   c.max_speed_factor = cfg.get_double(
       {"follower.max_speed_factor", "", "the control target moves at most this × the URDF velocity limit per physics step"},
       c.max_speed_factor, 0.1, 10);
+  c.reset_arm = cfg.get_bool({"follower.reset_arm", "",
+                              "an episode reset puts the arm at home (a teleport); false: only the object and the gripper "
+                              "are reset, the arm stays where it is (it went home by a planned path: `tether-episode --home`)"},
+                             c.reset_arm);
   c.gravity_compensation =
       cfg.get_bool({"follower.gravity_compensation", "", "arm joints get MuJoCo's bias forces"}, c.gravity_compensation);
   c.cube_x_min_m = cfg.get_double({"follower.cube_x_min_m", "m", "cube start region (base frame)"}, c.cube_x_min_m);
@@ -135,13 +139,18 @@ MujocoFollower::~MujocoFollower() {
 }
 
 void MujocoFollower::reset(int64_t seed, const std::string& episode_id, Micros now_us) {
+  // reset_arm = false: the arm stays where it is (a real arm cannot teleport: it went home by a
+  // planned path); only the object and the gripper are reset.
+  std::vector<double> arm = robot_.home;
+  if (!cfg_.reset_arm && steps_ > 0)
+    for (size_t i = 0; i < qpos_adr_.size(); ++i) arm[i] = d_->qpos[qpos_adr_[i]];
   mj_resetData(m_, d_);
   measured_hold_latched_ = false;
   for (size_t i = 0; i < qpos_adr_.size(); ++i) {
-    d_->qpos[qpos_adr_[i]] = robot_.home[i];
-    d_->ctrl[actuator_[i]] = robot_.home[i];
+    d_->qpos[qpos_adr_[i]] = arm[i];
+    d_->ctrl[actuator_[i]] = arm[i];
   }
-  goal_ = robot_.home;
+  goal_ = arm;
   // Gripper open; a joint coupled to it by an equality (the mimic finger) opens with it.
   const int gj = mj_name2id(m_, mjOBJ_JOINT, robot_.gripper_joint.c_str());
   d_->qpos[gripper_qpos_] = robot_.gripper_travel_m;

@@ -33,6 +33,7 @@ struct FollowerConfig {
   double max_speed_factor = 1.5;     // [-] the control target moves at most this x the URDF
                                      //     velocity limit per physics step (a far command is slewed)
   bool gravity_compensation = true;  // arm joints get qfrc_bias, as a real arm's controller does
+  bool reset_arm = true;             // a reset teleports the arm home; false: only the object and gripper
   // Cube start region in the base frame (uniform), yaw uniform in [-yaw, yaw].
   double cube_x_min_m = 0.42, cube_x_max_m = 0.58;
   double cube_y_min_m = -0.02, cube_y_max_m = 0.18;

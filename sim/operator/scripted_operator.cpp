@@ -149,6 +149,12 @@ void ScriptedOperator::observe_authority(const authority_t& a, Micros) {
   have_authority_ = true;
 }
 
+void ScriptedOperator::observe_plan(const plan_status_t& p, Micros now) {
+  planner_leading_ = p.state == plan_status_t::STATE_PLANNING || p.state == plan_status_t::STATE_EXECUTING ||
+                     p.state == plan_status_t::STATE_PAUSED;
+  plan_seen_us_ = now;
+}
+
 std::vector<operator_event_t> ScriptedOperator::take_events() {
   std::vector<operator_event_t> e;
   e.swap(events_);
@@ -305,6 +311,13 @@ device_sample_t ScriptedOperator::sample(Micros now) {
       want_clutch = phase_ != Phase::kDone;
     }
   }
+  // Planned motion: hold the deadman, hand still (a silent planner no longer leads: 0.35 s).
+  const bool deadman = planner_leading_ && plan_seen_us_ >= 0 && now - plan_seen_us_ <= 350'000 && have_authority_ &&
+                       authority_.state != authority_t::STATE_REVOKED;
+  if (deadman) {
+    want_clutch = true;
+    recentering_ = false;
+  }
 
   // Recentre: when the hand is at the edge of its reach, let go, bring it back, grab again.
   if (want_clutch && !recentering_ && (hand_.translation() - chest_).norm() > cfg_.comfort_radius_m) recentering_ = true;
@@ -332,7 +345,7 @@ device_sample_t ScriptedOperator::sample(Micros now) {
   clutch_ = want_clutch;
 
   // Close the loop on the seen TCP while the clutch is held (the robot moves with the hand).
-  if (clutch_ && authority_.state != authority_t::STATE_HOLD) {
+  if (clutch_ && !deadman && authority_.state != authority_t::STATE_HOLD) {
     const Eigen::Matrix3d R_db = cfg_.base_from_device.linear().transpose();
     Eigen::Vector3d v = R_db * (cfg_.gain * (goal_p_ - view_.tcp.translation())) / cfg_.scale_translation;
     if (v.norm() > cfg_.max_hand_speed_m_s) v *= cfg_.max_hand_speed_m_s / v.norm();

@@ -54,6 +54,9 @@ class ScriptedOperator {
   void observe_state(const follower_state_t& s, Micros now_us);
   void observe_task(const task_state_t& t, Micros now_us);
   void observe_authority(const authority_t& a, Micros now_us);
+  // tether-planner's status: while it leads (planning, executing, paused), the operator holds the
+  // clutch as the deadman and keeps the hand still; it lets go when the plan ends.
+  void observe_plan(const plan_status_t& p, Micros now_us);
 
   // The next device sample (pose in the device frame, buttons, trigger), at the device rate.
   device_sample_t sample(Micros now_us);
@@ -87,6 +90,8 @@ class ScriptedOperator {
   task_state_t task_{};
   authority_t authority_{};
   bool have_authority_ = false;
+  bool planner_leading_ = false;
+  Micros plan_seen_us_ = -1;
   Phase phase_ = Phase::kArm;
   Micros phase_since_ = 0, in_tolerance_since_ = -1, last_us_ = 0, last_ack_us_ = -1;
   Eigen::Vector3d chest_;  // device frame: where the hand rests

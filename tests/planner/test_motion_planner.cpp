@@ -25,7 +25,7 @@ struct Arm {
   CollisionChecker collision;
   explicit Arm(const std::string& name)
       : robot(RobotDescription::load(std::string(TETHER_SOURCE_DIR) + "/sim/models/" + name + "/" + name + ".toml")),
-        model(RobotModel::load_urdf_file(robot.urdf, {robot.base_link, robot.tip_link})),
+        model(RobotModel::load_urdf_file(robot.urdf, {robot.base_link, robot.tip_link, Eigen::Isometry3d::Identity(), true})),
         collision(model, obstacles(model, robot, pillar_scene(name))) {}
   static std::vector<Obstacle> obstacles(const RobotModel& m, const RobotDescription& r, const std::string& scene) {
     std::set<std::string> bodies(m.segment_links().begin(), m.segment_links().end());

@@ -123,6 +123,46 @@ TEST_F(DatasetTimeline, FramesStartAtTheGrantAndUseOnlyThePast) {
   }
 }
 
+// Planned motion (tether-planner) inside an episode: while TETHER_PLAN says the planner leads, the
+// mapper publishes no target and the newest one is the operator's last, still engaged; the
+// authority stays ACTIVE (the operator holds the deadman). Those frames are not teleoperation.
+TEST_F(DatasetTimeline, APlannedSegmentIsNotTeleoperationData) {
+  // Rewrite the episode with a planned segment 2.4-2.8 s: no targets in it, plan status at 10 Hz.
+  const std::string planned = (dir / "ep000001.lcmlog").string();
+  {
+    lcm::LogFile in(path, "r"), out(planned, "w");
+    while (const lcm::LogEvent* e = in.readNextEvent()) {
+      if (std::string(e->channel) == channel::kTarget && e->timestamp >= 2'400'000 && e->timestamp < 2'800'000) continue;
+      lcm::LogEvent copy = *e;
+      out.writeEvent(&copy);
+    }
+    for (Micros t = 2'300'000; t <= 3'000'000; t += 100'000) {
+      plan_status_t p{};
+      p.seq = t / 100'000;
+      p.utime = t;
+      p.label = "home";
+      p.state = t < 2'400'000   ? plan_status_t::STATE_IDLE
+                : t < 2'800'000 ? plan_status_t::STATE_EXECUTING
+                                : plan_status_t::STATE_SUCCEEDED;
+      put(out, channel::kPlan, p, t);
+    }
+  }
+  const RecordedEpisode ep = read_episode(planned, 10);
+  int in_plan = 0;
+  for (const auto& f : ep.frames) {
+    const double t = 0.507 + f.t_s;
+    const bool during = t >= 2.4 && t < 2.8;
+    EXPECT_EQ(f.planned, during) << "frame at " << t << " s";
+    if (during) {
+      ++in_plan;
+      EXPECT_FALSE(f.engaged) << "a planned frame counted as teleoperation at " << t << " s";
+      EXPECT_FALSE(f.step_valid);
+    }
+  }
+  EXPECT_EQ(in_plan, 4);
+  EXPECT_EQ(ep.planned_frames, 4);
+}
+
 TEST_F(DatasetTimeline, ClutchOpenFramesAreStatesNotZeroActions) {
   const RecordedEpisode ep = read_episode(path, 10);
   int disengaged = 0;

@@ -93,6 +93,10 @@ struct EpisodeScan {
   std::map<std::string, ChannelScan> ch;
   StreamingStats latency_us;  // acquire -> state while following
   int64_t relabelled = 0, engaged_targets = 0, saturated_targets = 0, motion_commands = 0;
+  // Planned motion (tether-planner leads; TETHER_PLAN): the mapper yields, so device samples then
+  // have no target, by design.
+  bool planner_leading = false;
+  int64_t device_while_planned = 0, planned_segments = 0;
   bool has(const std::string& channel) const { return ch.count(channel) > 0; }
   uint64_t events(const std::string& channel) const { return has(channel) ? ch.at(channel).events : 0; }
 };
@@ -157,6 +161,16 @@ void scan_contents(const std::string& channel, const uint8_t* d, size_t n, Episo
       ++scan.engaged_targets;
       scan.saturated_targets += m.saturated;
     }
+  } else if (channel == channel::kPlan) {
+    plan_status_t m;
+    if (!decode_only(d, n, m)) {
+      const bool leading = m.state == plan_status_t::STATE_PLANNING || m.state == plan_status_t::STATE_EXECUTING ||
+                           m.state == plan_status_t::STATE_PAUSED;
+      scan.planned_segments += leading && !scan.planner_leading;
+      scan.planner_leading = leading;
+    }
+  } else if (channel == channel::kDevice) {
+    scan.device_while_planned += scan.planner_leading;
   } else if (channel == channel::kTask && a.seed < 0) {
     task_state_t m;
     if (!decode_only(d, n, m) && !m.episode_id.empty()) a.seed = m.seed;
@@ -283,7 +297,7 @@ void check_streams(const EpisodeScan& scan, const AuditRules& rules, EpisodeAudi
 void check_consistency(const EpisodeScan& scan, EpisodeAudit& a) {
   if (a.calibration_epochs.size() > 1) a.blockers.push_back("mixed_calibration_epochs");
   if (scan.has(channel::kDevice) && scan.has(channel::kTarget)) {
-    const double dev = static_cast<double>(scan.events(channel::kDevice)),
+    const double dev = static_cast<double>(scan.events(channel::kDevice) - static_cast<uint64_t>(scan.device_while_planned)),
                  tgt = static_cast<double>(scan.events(channel::kTarget));
     if (std::abs(dev - tgt) > 0.05 * dev + 5) a.blockers.push_back("raw_mapped_inconsistent");
   }
@@ -320,6 +334,9 @@ void add_outcome_warnings(EpisodeAudit& a) {
     a.warnings.push_back("outcome " + a.outcome + (a.failure_reason.empty() ? "" : " (" + a.failure_reason + ")"));
   for (const auto& l : a.labels) a.warnings.push_back("label " + l);
   if (a.interventions) a.warnings.push_back(std::to_string(a.interventions) + " interventions");
+  if (a.planned_segments)
+    a.warnings.push_back(std::to_string(a.planned_segments) +
+                         " planned motion segment(s) (tether-planner, labelled on TETHER_PLAN: not teleoperation)");
 }
 
 EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
@@ -334,6 +351,7 @@ EpisodeAudit audit_episode(const std::string& path, const AuditRules& rules) {
   a.duration_s = episode_duration_s(scan);
   check_manifest(path, scan, rules, a);
   check_streams(scan, rules, a);
+  a.planned_segments = scan.planned_segments;
   check_consistency(scan, a);
   check_acceptance(scan, rules, a);
   add_outcome_warnings(a);

@@ -43,6 +43,7 @@ struct EpisodeAudit {
   std::string max_gap_channel;  // ... and its channel
   std::set<int64_t> calibration_epochs;
   int watchdog_events = 0, interventions = 0;
+  int64_t planned_segments = 0;      // stretches tether-planner led (TETHER_PLAN), labelled, not teleoperation
   double saturated_fraction = 0;     // targets flagged saturated / targets while engaged
   std::vector<double> action_speed;  // |commanded joint velocity| [rad/s], every 10th motion command
   std::vector<std::string> labels, blockers, warnings, exclusions;

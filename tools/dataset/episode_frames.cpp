@@ -40,7 +40,8 @@ struct EpisodeStreams {
   std::vector<Stamped<task_state_t>> tasks;
   std::vector<Stamped<target_t>> targets;
   std::vector<Stamped<authority_t>> authority;
-  int64_t seed = -1;  // from the episode's reset or start event
+  std::vector<Stamped<plan_status_t>> plans;  // tether-planner's status (none in a log without it)
+  int64_t seed = -1;                          // from the episode's reset or start event
 };
 
 EpisodeStreams read_streams(const std::string& path) {
@@ -63,6 +64,9 @@ EpisodeStreams read_streams(const std::string& path) {
     } else if (ch == channel::kAuthority) {
       authority_t a;
       if (!decode_and_validate(d, n, a)) st.authority.push_back({a.utime, a});
+    } else if (ch == channel::kPlan) {
+      plan_status_t p;
+      if (!decode_and_validate(d, n, p)) st.plans.push_back({p.utime, std::move(p)});
     } else if (ch == channel::kEpisode) {
       episode_event_t ev;
       if (!decode_and_validate(d, n, ev) && (ev.kind == episode_event_t::KIND_RESET || ev.kind == episode_event_t::KIND_START))
@@ -77,6 +81,7 @@ EpisodeStreams read_streams(const std::string& path) {
   sort_by_stamp(st.tasks);
   sort_by_stamp(st.targets);
   sort_by_stamp(st.authority);
+  sort_by_stamp(st.plans);
   return st;
 }
 
@@ -96,7 +101,7 @@ void read_manifest(const std::string& path, RecordedEpisode& ep) {
 // or before each tick (a tick before all four exist is skipped).
 void sample_frames(const EpisodeStreams& st, double rate_hz, RecordedEpisode& ep) {
   const Micros period = static_cast<Micros>(1e6 / rate_hz);
-  size_t cs = 0, ct = 0, cg = 0, ca = 0;
+  size_t cs = 0, ct = 0, cg = 0, ca = 0, cp = 0;
   for (Micros t = ep.first_active_us; t <= st.states.back().t; t += period) {
     const long s = newest_at(st.states, t, cs), k = newest_at(st.tasks, t, ct), g = newest_at(st.targets, t, cg),
                a = newest_at(st.authority, t, ca);
@@ -108,7 +113,16 @@ void sample_frames(const EpisodeStreams& st, double rate_hz, RecordedEpisode& ep
     f.action = action_from_target(to_isometry(tg.tcp_target), tg.gripper_opening, f.obs.tcp);
     f.obs.target_rel = f.action.dpos;  // the mapper's target at this frame, before its next step
     const int8_t auth = st.authority[a].msg.state;
-    f.engaged = tg.clutch_engaged && (auth == authority_t::STATE_ACTIVE || auth == authority_t::STATE_DEGRADED);
+    // Planned motion led the arm (the mapper yielded; the newest target is the operator's last):
+    // labelled, and never teleoperation data.
+    const long p = st.plans.empty() ? -1 : newest_at(st.plans, t, cp);
+    if (p >= 0) {
+      const int8_t ps = st.plans[static_cast<size_t>(p)].msg.state;
+      f.planned =
+          ps == plan_status_t::STATE_PLANNING || ps == plan_status_t::STATE_EXECUTING || ps == plan_status_t::STATE_PAUSED;
+    }
+    ep.planned_frames += f.planned;
+    f.engaged = !f.planned && tg.clutch_engaged && (auth == authority_t::STATE_ACTIVE || auth == authority_t::STATE_DEGRADED);
     f.success = st.tasks[k].msg.success;
     f.task_phase = st.tasks[k].msg.phase;
     ep.frames.push_back(std::move(f));

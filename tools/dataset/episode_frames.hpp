@@ -22,6 +22,7 @@ struct EpisodeFrame {
   Action step;    // the next frame's target relative to this frame's (target_step)
   bool engaged = false;
   bool step_valid = false;  // engaged here and at the next frame
+  bool planned = false;     // tether-planner led the arm (TETHER_PLAN: planning, executing, paused): not teleoperation
   bool success = false;     // the task's success predicate at this frame
   int8_t task_phase = 0;
 };
@@ -34,6 +35,7 @@ struct RecordedEpisode {
   Eigen::Isometry3d cube_start = Eigen::Isometry3d::Identity();  // object pose at the first task message
   std::vector<EpisodeFrame> frames;
   Micros first_active_us = 0;  // first ACTIVE authority stamp (0 = never armed)
+  int planned_frames = 0;      // frames tether-planner led (labelled, never engaged)
 };
 
 // Reads path (and its .manifest.json beside it for the outcome). Frames run from the first

@@ -31,6 +31,15 @@ struct Watch {
       have_task = true;
     }
   }
+  tether::plan_status_t plan{};
+  bool have_plan = false;
+  void on_plan(const lcm::ReceiveBuffer* rb, const std::string& ch) {
+    tether::plan_status_t p;
+    if (!bus->receive(ch, rb->data, rb->data_size, p)) {
+      plan = p;
+      have_plan = true;
+    }
+  }
   void on_operator(const lcm::ReceiveBuffer* rb, const std::string& ch) {
     tether::operator_event_t e;
     if (!bus->receive(ch, rb->data, rb->data_size, e) && e.kind == tether::operator_event_t::KIND_LABEL) {
@@ -61,6 +70,12 @@ int main(int argc, char** argv) {
                  "act as the supervising operator of a leader that cannot ACK (tether-policy): send an ACK 1 s after each "
                  "reset, and again every 2 s while authority is REVOKED, at most this many times per episode")
       ->check(CLI::Range(0, 100));
+  bool home = false;
+  double home_timeout_s = 30;
+  app.add_flag("--home", home,
+               "after each success, send the arm home by a planned path (tether-planner) before the episode stops: "
+               "the planned segment is inside the episode, labelled by TETHER_PLAN");
+  app.add_option("--home-timeout", home_timeout_s, "seconds the planned return home may take")->check(CLI::Range(1.0, 600.0));
   app.add_option("--count", count, "episodes to run, seeds seed, seed+1, ...; exit 0 only if all succeed")
       ->check(CLI::Range(1, 100000));
   return tether::run_main(app, argc, argv, [&] {
@@ -73,6 +88,39 @@ int main(int argc, char** argv) {
     lcm->subscribe(tether::channel::kTask, &Watch::on_task, &w)->setQueueCapacity(1000);
     lcm->subscribe(tether::channel::kOperator, &Watch::on_operator, &w)->setQueueCapacity(1000);
     lcm->subscribe(tether::channel::kAuthority, &Watch::on_authority, &w)->setQueueCapacity(1000);
+    lcm->subscribe(tether::channel::kPlan, &Watch::on_plan, &w)->setQueueCapacity(1000);
+    int64_t request_seq = 0;
+    // The planned return home: a request, then TETHER_PLAN until that plan has ended. The episode
+    // keeps its task outcome either way; a failed return is a label and a line.
+    auto go_home = [&]() {
+      const int64_t before = w.have_plan ? w.plan.plan_id : 0;
+      tether::plan_request_t r{};
+      r.seq = request_seq++;
+      r.utime = clock.now_us();
+      r.source = "episode_director";
+      r.kind = tether::plan_request_t::KIND_HOME;
+      r.label = "home";
+      bus.publish(tether::channel::kPlanRequest, r);
+      const auto asked = std::chrono::steady_clock::now();
+      while (std::chrono::duration<double>(std::chrono::steady_clock::now() - asked).count() < home_timeout_s) {
+        lcm->handleTimeout(50);
+        if (!w.have_plan || w.plan.plan_id <= before) continue;
+        const int8_t st = w.plan.state;
+        if (st == tether::plan_status_t::STATE_SUCCEEDED) {
+          std::cerr << "episode " << id << ": home by a planned path (" << w.plan.waypoints << " waypoints, " << w.plan.duration_s
+                    << " s)\n";
+          return std::string();
+        }
+        if (st == tether::plan_status_t::STATE_FAILED || st == tether::plan_status_t::STATE_ABORTED)
+          return "home_failed: " + w.plan.reason;
+      }
+      tether::plan_request_t cancel = r;
+      cancel.seq = request_seq++;
+      cancel.utime = clock.now_us();
+      cancel.kind = tether::plan_request_t::KIND_CANCEL;
+      bus.publish(tether::channel::kPlanRequest, cancel);
+      return std::string(w.have_plan ? "home_failed: timeout" : "home_failed: no tether-planner on the bus");
+    };
     int64_t ack_seq = 0;
     auto ack = [&] {
       tether::operator_event_t e{};
@@ -129,7 +177,12 @@ int main(int argc, char** argv) {
           std::cerr << "episode " << id << ": task phase " << static_cast<int>(w.task.phase) << "\n";
         }
         if (w.task.episode_id == id && w.task.success) {
-          publish(tether::episode_event_t::KIND_STOP, tether::episode_event_t::OUTCOME_SUCCESS, "", "");
+          std::string home_label;
+          if (home) {
+            home_label = go_home();
+            if (!home_label.empty()) std::cerr << "episode " << id << ": " << home_label << "\n";
+          }
+          publish(tether::episode_event_t::KIND_STOP, tether::episode_event_t::OUTCOME_SUCCESS, "", home_label);
           std::cout << id << " seed " << seed << ": success, cube at " << w.task.object_pose.position[0] << ", "
                     << w.task.object_pose.position[1] << "\n";
           return true;
