@@ -13,13 +13,21 @@ namespace tether {
 
 // Every motion command, as the judge reads them.
 struct PlannedMotionRig::Recorder {
-  explicit Recorder(Bus& bus) { sub = bus.subscribe(channel::kCommand, &Recorder::on, this, 100000); }
+  explicit Recorder(Bus& bus) {
+    sub = bus.subscribe(channel::kCommand, &Recorder::on, this, 100000);
+    sub_targets = bus.subscribe(channel::kJointTarget, &Recorder::on_target, this, 100000);
+  }
   void on(const lcm::ReceiveBuffer* rb, const std::string&) {
     joint_command_t c;
     if (!decode_only(rb->data, rb->data_size, c)) commands.push_back(std::move(c));
   }
-  BusSubscription* sub = nullptr;
+  void on_target(const lcm::ReceiveBuffer* rb, const std::string&) {
+    joint_target_t t;
+    if (!decode_only(rb->data, rb->data_size, t)) targets.push_back(std::move(t));
+  }
+  BusSubscription *sub = nullptr, *sub_targets = nullptr;
   std::vector<joint_command_t> commands;
+  std::vector<joint_target_t> targets;
 };
 
 PlannedMotionRig::PlannedMotionRig(Options o) {
@@ -54,6 +62,7 @@ PlannedMotionRig::~PlannedMotionRig() {
   // The last messages are delivered at shutdown: before the recorder they would reach goes.
   session->lockstep().shutdown();
   session->lockstep().bus().unsubscribe(commands_->sub);
+  session->lockstep().bus().unsubscribe(commands_->sub_targets);
 }
 
 Eigen::VectorXd PlannedMotionRig::measured() {
@@ -134,6 +143,7 @@ void PlannedMotionRig::reset_judge() {
   contacts = 0;
   first_contact.clear();
   commands_->commands.clear();
+  commands_->targets.clear();
 }
 
 PlannedMotionRig::CommandPeaks PlannedMotionRig::command_peaks() const {
@@ -178,6 +188,16 @@ PlannedMotionRig::CommandPeaks PlannedMotionRig::command_peaks() const {
           }
         }
       }
+    }
+  }
+  // The targets: consecutive ones 2 ms apart while a plan runs; second differences over 10 ms.
+  const auto& targets = commands_->targets;
+  for (size_t i = 10; i < targets.size(); ++i) {
+    const auto &a = targets[i - 10], &b = targets[i - 5], &c = targets[i];
+    if (c.trace.utime_mapped - a.trace.utime_mapped != 2 * h) continue;
+    for (size_t j = 0; j < lim.size(); ++j) {
+      const double acc = std::abs(c.position[j] - 2 * b.position[j] + a.position[j]) / (hs * hs);
+      out.target_acceleration = std::max(out.target_acceleration, acc);
     }
   }
   return out;

@@ -54,6 +54,7 @@ struct PlannedMotionRig {
     int64_t motion_commands = 0;
     int32_t limiting_at_peak = 0;  // the servo's limit bits on the command at the acceleration peak
     Micros peak_at_us = 0;
+    double target_acceleration = 0;  // the planner's joint targets read the same way (what the servo was asked)
   };
   CommandPeaks command_peaks() const;
   void reset_judge();

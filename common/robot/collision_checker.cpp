@@ -197,6 +197,23 @@ std::vector<double> CollisionChecker::distances(const Eigen::VectorXd& q, double
   return d;
 }
 
+std::vector<double> CollisionChecker::distances(const Eigen::VectorXd& q, double exact_below_m, const std::vector<char>& which,
+                                                QueryStats* stats) const {
+  const auto poses = shape_poses(q);
+  const auto shapes = posed_shapes(poses);
+  std::vector<double> d(pairs_.size(), std::numeric_limits<double>::quiet_NaN());
+  QueryStats local;
+  if (!stats) stats = &local;
+  for (size_t i = 0; i < pairs_.size(); ++i) {
+    if (i >= which.size() || !which[i]) continue;
+    ++stats->pairs;
+    const Answer x = answer(pairs_[i], shapes, poses, exact_below_m, true);
+    count(*stats, x.how);
+    d[i] = x.value;
+  }
+  return d;
+}
+
 CollisionChecker::NowAndNext CollisionChecker::distances_now_and_next(const Eigen::VectorXd& q, const Eigen::VectorXd& q_next,
                                                                       double exact_below_m, QueryStats* stats) const {
   const auto poses = shape_poses(q), poses_next = shape_poses(q_next);

@@ -68,6 +68,10 @@ class CollisionChecker {
   // closed form (a lower bound, and exact to first order), so FCL runs at most once a pair. A pair
   // beyond exact_below_m at q keeps its bound for q_next: exact_below_m must include the step's
   // motion (the servo's band adds it), so that pair is beyond every limit at both.
+  // The same for the pairs whose flag in `which` is set (pairs() order); the others get NaN. The
+  // planner's certified walk asks only the pairs whose certified interval has run out.
+  std::vector<double> distances(const Eigen::VectorXd& q, double exact_below_m, const std::vector<char>& which,
+                                QueryStats* stats = nullptr) const;
   struct NowAndNext {
     std::vector<double> now, next;
   };

@@ -244,12 +244,18 @@ Eigen::Isometry3d RobotModel::forward_kinematics(const Eigen::VectorXd& q) const
 }
 
 std::vector<Eigen::Isometry3d> RobotModel::link_poses(const Eigen::VectorXd& q) const {
-  KDL::JntArray jq(num_joints());
-  jq.data = q;
+  // One pass down the chain, the same products in the same order as KDL's JntToCart does for each
+  // segment (bit-identical), instead of one JntToCart per segment (quadratic in the segments).
   std::vector<Eigen::Isometry3d> out;
+  out.reserve(chain_.getNrOfSegments());
+  KDL::Frame f = KDL::Frame::Identity();
+  unsigned j = 0;
   for (unsigned s = 0; s < chain_.getNrOfSegments(); ++s) {
-    KDL::Frame f;
-    fk_->JntToCart(jq, f, static_cast<int>(s) + 1);
+    const KDL::Segment& seg = chain_.getSegment(s);
+    if (seg.getJoint().getType() != KDL::Joint::Fixed)
+      f = f * seg.pose(q[j++]);
+    else
+      f = f * seg.pose(0.0);
     out.push_back(to_eigen(f));
   }
   return out;

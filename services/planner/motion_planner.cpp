@@ -126,33 +126,42 @@ struct Certifier {
   }
   double max_clearance() const { return *std::max_element(clearance.begin(), clearance.end()); }
   // The certified walk: every pair above clearance at each check, and above clearance - tolerance
-  // in between. lower receives the certified lower bound of the margin-free clearance.
+  // in between. Each pair is certified on its own interval (its slack over its rate): at a check
+  // only the pairs whose interval has run out are asked again, so a far pair is computed a few
+  // times per segment and the near ones set the pace. lower receives the certified lower bound.
   bool segment(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double* lower) const {
     const Eigen::VectorXd delta = b - a;
     const Eigen::VectorXd dabs = delta.cwiseAbs();
-    std::vector<double> rate(weights->size());  // per pair: how fast its distance can change per unit of u
-    for (size_t p = 0; p < weights->size(); ++p) rate[p] = dabs.dot((*weights)[p]);
-    double u = 0;
-    double lo = std::numeric_limits<double>::infinity();
+    const size_t np = weights->size();
+    std::vector<double> rate(np), until(np, 0.0), since(np, 0.0), at(np, 0.0);
+    for (size_t p = 0; p < np; ++p) rate[p] = dabs.dot((*weights)[p]);
+    std::vector<char> ask(np, 1);
+    double u = 0, lo = std::numeric_limits<double>::infinity();
     while (true) {
       const Eigen::VectorXd q = a + u * delta;
-      const std::vector<double> d = distances(q);
-      double step = std::numeric_limits<double>::infinity();
-      for (size_t p = 0; p < d.size(); ++p) {
-        if (d[p] < clearance[p]) return false;
-        if (rate[p] <= 0) {
-          lo = std::min(lo, d[p]);
-          continue;
+      ++checks;
+      const std::vector<double> d = collision->distances(q, band, ask);
+      double next = 1.0;
+      for (size_t p = 0; p < np; ++p) {
+        if (ask[p]) {
+          if (d[p] < clearance[p]) return false;
+          at[p] = d[p];
+          since[p] = u;
+          until[p] = rate[p] > 0 ? u + std::max(d[p] - clearance[p], tolerance) / rate[p] : 2.0;
         }
-        const double slack = std::max(d[p] - clearance[p], tolerance);
-        step = std::min(step, slack / rate[p]);
+        next = std::min(next, until[p]);
       }
-      // Until the next check, each pair stays above d - rate * step.
-      const double du = std::min(step, 1.0 - u);
-      for (size_t p = 0; p < d.size(); ++p) lo = std::min(lo, d[p] - rate[p] * du);
       if (u >= 1.0) break;
-      u = std::min(1.0, u + step);
+      // At the end every pair is asked (the goal posture keeps the full clearance).
+      // Pairs that would run out within another step like this one are asked now too: one
+      // forward kinematics serves them all.
+      const double step = (next >= 1.0 ? 1.0 : next) - u;
+      u = next >= 1.0 ? 1.0 : next;
+      for (size_t p = 0; p < np; ++p) ask[p] = u >= 1.0 || until[p] <= u + step + 1e-12;
+      for (size_t p = 0; p < np; ++p)
+        if (ask[p]) lo = std::min(lo, at[p] - rate[p] * (std::min(until[p], 1.0) - since[p]));
     }
+    for (size_t p = 0; p < np; ++p) lo = std::min(lo, at[p]);
     if (lower) *lower = lo;
     return true;
   }
@@ -443,8 +452,10 @@ PlanOutcome MotionPlanner::plan(const Eigen::VectorXd& start_in, const Eigen::Ve
     // Every segment of what is executed passes the certified walk again (and gives the bound).
     lower = std::numeric_limits<double>::infinity();
     for (size_t i = 0; i + 1 < path.size(); ++i) {
+      // Either direction certifies the segment (OMPL may have checked it from its other end: the
+      // two walks put their checks at other places, and each guarantees clearance - tolerance).
       double seg = 0;
-      if (!cert.segment(path[i], path[i + 1], &seg)) {
+      if (!cert.segment(path[i], path[i + 1], &seg) && !cert.segment(path[i + 1], path[i], &seg)) {
         out.checks = cert.checks;
         return fail(PlanOutcome::Failure::kNoPath,
                     "the simplified path failed its own certification (segment " + std::to_string(i) + "): refused");

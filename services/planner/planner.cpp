@@ -90,6 +90,7 @@ bool Planner::authorized(Micros now) const {
 }
 
 void Planner::finish(int8_t state, int8_t failure, std::string reason) {
+  if (state != plan_status_t::STATE_SUCCEEDED) last_goal_.reset();  // a new plan, a failure or an abort: measured
   state_ = state;
   failure_ = failure;
   reason_ = std::move(reason);
@@ -113,6 +114,14 @@ Eigen::VectorXd Planner::goal_of(const plan_request_t& r, std::string* why) cons
       return goal;
     }
   return goal;
+}
+
+// Where a plan starts: the measured posture; or, right after a plan that reached its goal, that
+// goal when the arm is there within the goal tolerance (it is the servo's last target: starting
+// from the measured posture instead would step the target back by the arm's last millirad).
+Eigen::VectorXd Planner::start_posture() const {
+  if (last_goal_ && (*last_goal_ - q_meas_).cwiseAbs().maxCoeff() <= cfg_.goal_tolerance_rad) return *last_goal_;
+  return q_meas_;
 }
 
 void Planner::on_request(const plan_request_t& r, Micros now) {
@@ -150,7 +159,7 @@ void Planner::on_request(const plan_request_t& r, Micros now) {
              "the pose goal is not finite or its quaternion is not unit length");
       return;
     }
-    plan_ = motion_.plan_to_pose(q_meas_, to_isometry(r.tcp_goal));
+    plan_ = motion_.plan_to_pose(start_posture(), to_isometry(r.tcp_goal));
   } else if (r.kind == plan_request_t::KIND_HOME || r.kind == plan_request_t::KIND_JOINTS) {
     std::string why;
     const Eigen::VectorXd goal = goal_of(r, &why);
@@ -158,7 +167,7 @@ void Planner::on_request(const plan_request_t& r, Micros now) {
       finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_BAD_REQUEST, why);
       return;
     }
-    plan_ = motion_.plan(q_meas_, goal);
+    plan_ = motion_.plan(start_posture(), goal);
   } else {
     finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_BAD_REQUEST, "unknown request kind " + std::to_string(r.kind));
     return;
@@ -168,6 +177,7 @@ void Planner::on_request(const plan_request_t& r, Micros now) {
     return;
   }
   gripper_hold_ = gripper_meas_;
+  clock_rate_ = 0;
   last_step_ = now;
   run_since_ = now;
   moved_at_ = now;
@@ -197,12 +207,15 @@ std::optional<joint_target_t> Planner::step(Micros now) {
     return std::nullopt;
   }
   const bool go = authorized(now);
-  if (!go && state_ == plan_status_t::STATE_EXECUTING)
+  if (!go && state_ == plan_status_t::STATE_EXECUTING) {
     finish(plan_status_t::STATE_PAUSED, plan_status_t::FAILURE_NONE, "paused: authority HOLD (clutch released)");
+    clock_rate_ = 0;  // the servo holds at once (HOLD); the clock restarts from rest
+  }
   if (go && state_ == plan_status_t::STATE_PAUSED) {
     finish(plan_status_t::STATE_EXECUTING, plan_status_t::FAILURE_NONE, "");
     run_since_ = now;
     moved_at_ = now;
+    clock_rate_ = 0;
   }
   auto gap_to = [&](const Eigen::VectorXd& q) { return (q - q_meas_).cwiseAbs().maxCoeff(); };
   if (state_ == plan_status_t::STATE_EXECUTING) {
@@ -212,9 +225,17 @@ std::optional<joint_target_t> Planner::step(Micros now) {
     // (half the track bound and beyond) and stops at the bound, so a follower that cannot keep up
     // sets the pace without the servo's drift bound clamping joints one by one (which would bend
     // the executed path off the planned line).
-    const double gap_now = gap_to(traj.at(tau_).position);
+    const Trajectory::Sample here = traj.at(tau_);
+    const double gap_now = gap_to(here.position);
     const double governor = std::clamp((cfg_.track_bound_rad - gap_now) / (0.5 * cfg_.track_bound_rad), 0.0, 1.0);
-    double next = std::min(traj.duration(), tau_ + dt * ramp * scale * governor);
+    // The clock's rate moves toward what the ramp, the authority's scale and the governor ask at
+    // most as fast as keeps the target's extra acceleration (rate' x velocity) within the plan's
+    // acceleration limit: a governor that bites does not jerk the arm.
+    const double want = ramp * scale * governor;
+    const double speed = here.velocity.cwiseAbs().maxCoeff();
+    const double max_change = speed > 1e-9 ? cfg_.motion.acceleration_rad_s2 * dt / speed : 1.0;
+    clock_rate_ += std::clamp(want - clock_rate_, -max_change, max_change);
+    double next = std::min(traj.duration(), tau_ + dt * clock_rate_);
     // At rest at every vertex until the arm is there: no corner is cut.
     const auto& points = traj.waypoints();
     for (int i = 0; i < traj.segments(); ++i) {
@@ -233,8 +254,10 @@ std::optional<joint_target_t> Planner::step(Micros now) {
     if (tau_ >= traj.duration()) {
       // Done when the arm is there; this step still sends the goal, then the servo's input goes
       // quiet and it holds.
-      if (gap_to(points.back()) <= cfg_.goal_tolerance_rad)
+      if (gap_to(points.back()) <= cfg_.goal_tolerance_rad) {
         finish(plan_status_t::STATE_SUCCEEDED, plan_status_t::FAILURE_NONE, "");
+        last_goal_ = points.back();
+      }
     }
     if (state_ == plan_status_t::STATE_EXECUTING && now - moved_at_ > from_seconds(cfg_.stall_timeout_s)) {
       std::ostringstream why;

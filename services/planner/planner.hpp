@@ -31,7 +31,7 @@ struct PlannerConfig {
   double state_max_age_s = 0.05;        // [s] the measured state a plan starts from is at most this old
   double track_bound_rad = 0.1;         // [rad] the clock slows from half this gap (target - measured) and stops at it
   double vertex_tolerance_rad = 0.001;  // [rad] at each vertex the arm is this close before the next segment
-  double goal_tolerance_rad = 0.005;    // [rad] success: every joint this close to the goal
+  double goal_tolerance_rad = 0.001;    // [rad] success: every joint this close to the goal (a next plan starts there)
   double resume_ramp_s = 0.3;           // [s] the trajectory clock's rate ramps 0 -> 1 after every (re)start
   double stall_timeout_s = 3.0;         // [s] authorized but the clock has not moved: FAILED (tracking)
   double authority_timeout_s = 0.1;     // [s] no TETHER_AUTHORITY this long = REVOKED
@@ -73,6 +73,7 @@ class Planner {
   void finish(int8_t state, int8_t failure, std::string reason);
   bool authorized(Micros now) const;
   Eigen::VectorXd goal_of(const plan_request_t& r, std::string* why) const;
+  Eigen::VectorXd start_posture() const;
 
   const MotionPlanner& motion_;
   PlannerConfig cfg_;
@@ -94,10 +95,12 @@ class Planner {
   int64_t plan_id_ = 0, request_seq_ = -1, target_seq_ = 0;
   PlanOutcome plan_;
   double gripper_hold_ = 1.0;
-  double tau_ = 0;         // trajectory time executed [s]
-  Micros last_step_ = -1;  // the previous step's time
-  Micros run_since_ = -1;  // the clock's last (re)start, for the rate ramp
-  Micros moved_at_ = -1;   // the last time tau advanced (stall detection)
+  double tau_ = 0;                            // trajectory time executed [s]
+  double clock_rate_ = 0;                     // d tau / dt now: ramp, scale and governor, slew-limited
+  std::optional<Eigen::VectorXd> last_goal_;  // the goal of the plan that just succeeded
+  Micros last_step_ = -1;                     // the previous step's time
+  Micros run_since_ = -1;                     // the clock's last (re)start, for the rate ramp
+  Micros moved_at_ = -1;                      // the last time tau advanced (stall detection)
 };
 
 }  // namespace tether

@@ -195,7 +195,7 @@ TEST_P(PlannerArms, APoseGoalIsSolvedCollisionFreeAndAnUnreachableOneRefused) {
 TEST_P(PlannerArms, NoPathWithinTheBudgetIsAFailureNotAPartialPath) {
   Arm arm(GetParam());
   MotionPlannerConfig cfg;
-  cfg.time_budget_s = 1e-5;
+  cfg.time_budget_s = 0;  // no time for a single iteration (a fast search may connect in 10 us)
   MotionPlanner planner(arm.model, arm.collision, cfg);
   const auto far = MotionPlanner(arm.model, arm.collision, {}).solve_ik(arm.home(), tcp_down_at(0.40, -0.36, 0.12));
   ASSERT_TRUE(far.has_value());
@@ -310,6 +310,43 @@ TEST(PlanExecutor, RunsToTheGoalAndSucceedsOnlyWhenTheArmIsThere) {
   EXPECT_EQ(+rig.planner->state(), +plan_status_t::STATE_SUCCEEDED) << rig.planner->reason();
   EXPECT_LT((rig.q - rig.arm.home()).cwiseAbs().maxCoeff(), rig.cfg.goal_tolerance_rad);
   EXPECT_FALSE(rig.tick(authority_t::STATE_ACTIVE)) << "after success the planner no longer leads";
+}
+
+TEST(PlanExecutor, APlanRightAfterASuccessStartsAtThatGoalNotAMilliradBehindIt) {
+  ExecutorRig rig;
+  rig.authority(authority_t::STATE_ACTIVE);
+  rig.state();
+  rig.request_home();
+  int ticks = 0;
+  while (rig.planner->state() == plan_status_t::STATE_EXECUTING && ticks++ < 3000) rig.tick(authority_t::STATE_ACTIVE);
+  ASSERT_EQ(+rig.planner->state(), +plan_status_t::STATE_SUCCEEDED);
+  // The arm settles within the goal tolerance, not onto the goal: start from the goal (the
+  // servo's last target), so the first target does not step back.
+  rig.q += Eigen::VectorXd::Constant(rig.q.size(), 0.5 * rig.cfg.goal_tolerance_rad);
+  rig.state();
+  plan_request_t r{};
+  r.seq = 2;
+  r.source = "test";
+  r.kind = plan_request_t::KIND_JOINTS;
+  r.joint_names = rig.arm.model.joint_names();
+  r.num_joints = static_cast<int16_t>(r.joint_names.size());
+  const Eigen::VectorXd goal = rig.arm.home() + Eigen::VectorXd::Constant(rig.q.size(), 0.05);
+  r.position.assign(goal.data(), goal.data() + goal.size());
+  rig.planner->on_request(r, rig.now);
+  ASSERT_TRUE(rig.planner->leading()) << rig.planner->reason();
+  EXPECT_EQ((rig.planner->last_plan().waypoints.front() - rig.arm.home()).norm(), 0.0);
+  // Farther than the tolerance (the arm was pushed): from the measured posture.
+  plan_request_t cancel{};
+  cancel.seq = 3;
+  cancel.source = "test";
+  cancel.kind = plan_request_t::KIND_CANCEL;
+  rig.planner->on_request(cancel, rig.now);
+  rig.q = rig.arm.home() + Eigen::VectorXd::Constant(rig.q.size(), 0.02);
+  rig.state();
+  r.seq = 4;
+  rig.planner->on_request(r, rig.now);
+  ASSERT_TRUE(rig.planner->leading()) << rig.planner->reason();
+  EXPECT_LT((rig.planner->last_plan().waypoints.front() - rig.q).norm(), 1e-12);
 }
 
 TEST(PlanExecutor, NeverRunsAheadOfAStuckArmAndFailsAfterTheStallTimeout) {

@@ -162,8 +162,9 @@ int main(int argc, char** argv) {
         fmt("%.2f", quantile(r.length_ratio, 0.5)) + " / " + fmt("%.2f", quantile(r.length_ratio, 0.9)), "-", nullptr);
     row(r.robot + ": vertices per path p50 / max (the arm rests at each)",
         fmt("%.0f", quantile(r.waypoints, 0.5)) + " / " + fmt("%.0f", quantile(r.waypoints, 1.0)), "-", nullptr);
-    row(r.robot + ": certified clearance of the planned paths, smallest", fmt("%.1f mm", clear_min * 1000),
-        ">= 27 mm (30 - the 3 mm tolerance; a start closer than 30 may keep its own)", nullptr);
+    row(r.robot + ": certified clearance of the planned paths, smallest over every pair (scene and self)",
+        fmt("%.1f mm", clear_min * 1000),
+        "clearance - 3 mm: 27 mm to the scene, 12 mm between links (a start closer may keep its own)", nullptr);
     row(r.robot + ": contacts MuJoCo found along the executed motion (robot with anything else)",
         std::to_string(r.contacts) + (r.contacts ? " (first: " + r.first_contact + ")" : ""), "0", r.contacts == 0);
     row(r.robot + ": executed commands, peak joint velocity / its limit", fmt("%.2f", r.peaks.velocity_ratio), "<= 1",
@@ -188,8 +189,9 @@ int main(int argc, char** argv) {
                        {"failures", failures},
                        {"sim_s", r.sim_s},
                        {"wall_s", r.wall_s}});
-    std::fprintf(stderr, "%s: %.0f s simulated in %.0f s; acceleration peak at %.3f s, servo limits %d\n", r.robot.c_str(),
-                 r.sim_s, r.wall_s, to_seconds(r.peaks.peak_at_us), r.peaks.limiting_at_peak);
+    std::fprintf(stderr, "%s: %.0f s simulated in %.0f s; acceleration peak at %.3f s, servo limits %d; targets' peak %.1f\n",
+                 r.robot.c_str(), r.sim_s, r.wall_s, to_seconds(r.peaks.peak_at_us), r.peaks.limiting_at_peak,
+                 r.peaks.target_acceleration);
   }
   if (!json_path.empty()) {
     char date[32];

@@ -17,7 +17,8 @@ services/servo/README.md. <!-- two-host:begin/end --> from bench-two-host.json (
 docs/performance.md and services/clock/README.md. <!-- two-host-session:begin/end --> from
 bench-two-host-session.json (tools/bench/two-host-session), in docs/performance.md and
 deploy/two-host/README.md. <!-- webxr:begin/end --> from bench-webxr.json (tools/bench/webxr), in
-docs/performance.md and services/device_webxr/README.md."""
+docs/performance.md and services/device_webxr/README.md. <!-- planner:begin/end --> from bench-planner.json
+(tether-bench-planner), in docs/performance.md and services/planner/README.md."""
 import json
 import os
 import sys
@@ -72,6 +73,12 @@ def webxr():
         f'with IWER (an emulated Quest 3) on loopback, binaries of {d["software"]}'))
 
 
+def planner():
+    return bench_json_table("bench-planner.json", lambda d: (
+        f'`tether-bench-planner`, {d["date"]}, {d["pairs"]} random start/goal pairs per arm around the pillar '
+        f'(seed {d["seed"]}), planned and executed in lockstep, judged by MuJoCo, binaries of {d["software"]}'))
+
+
 def step_response():
     d = json.load(open(os.path.join(ROOT, "bench-results.json")))
     st = d["step"]
@@ -98,7 +105,7 @@ def policy_spread(name):
 
 
 BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-response": step_response,
-          "two-host": two_host, "two-host-session": two_host_session, "webxr": webxr,
+          "two-host": two_host, "two-host-session": two_host_session, "webxr": webxr, "planner": planner,
           "policy-spread": policy_spread("spread.json"),
           # the earlier recipes' spreads, kept as the baselines they were: two members without
           # goal_pos_rel (fourth pass), one network on 30-step target_ahead chunks (third pass),
@@ -108,7 +115,8 @@ BLOCKS = {"bench-results": bench_results, "seal-compare": seal_compare, "step-re
           "policy-spread-target-step": policy_spread("spread-target-step.json")}
 DOCS = [os.path.join(ROOT, "docs", "performance.md"), os.path.join(ROOT, "docs", "guides", "policy.md"),
         os.path.join(ROOT, "services", "servo", "README.md"), os.path.join(ROOT, "services", "clock", "README.md"),
-        os.path.join(ROOT, "deploy", "two-host", "README.md"), os.path.join(ROOT, "services", "device_webxr", "README.md")]
+        os.path.join(ROOT, "deploy", "two-host", "README.md"), os.path.join(ROOT, "services", "device_webxr", "README.md"),
+        os.path.join(ROOT, "services", "planner", "README.md")]
 
 
 def render(text, doc):
