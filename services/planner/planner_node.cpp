@@ -29,13 +29,7 @@ PlannerNode::PlannerNode(PlannerNodeOptions options, const ObstacleReader& read_
   mo.tip_link = robot.tip_link;
   mo.off_chain_envelopes = true;
   model_ = std::make_unique<RobotModel>(RobotModel::load_urdf_file(robot.urdf, mo));
-  std::vector<Obstacle> obstacles;
-  if (!options_.scene.empty()) {
-    if (!read_obstacles) throw std::runtime_error(options_.scene + ": no reader for scene files was given to the planner");
-    std::set<std::string> robot_bodies(model_->segment_links().begin(), model_->segment_links().end());
-    robot_bodies.insert(model_->base_link());
-    obstacles = read_obstacles(options_.scene, robot.base_link, robot_bodies);
-  }
+  const std::vector<Obstacle> obstacles = scene_obstacles_for(*model_, options_.scene, read_obstacles, "planner");
   // The same checker (pairs, allowed-collision matrix, obstacles) as the servo builds.
   collision_ = std::make_unique<CollisionChecker>(*model_, obstacles);
   motion_ = std::make_unique<MotionPlanner>(*model_, *collision_, options_.planner.motion);

@@ -25,16 +25,19 @@ ServoNodeOptions ServoNodeOptions::from(Config& cfg, const std::string& base_dir
   return o;
 }
 
+std::vector<Obstacle> scene_obstacles_for(const RobotModel& model, const std::string& scene, const ObstacleReader& read,
+                                          const std::string& who) {
+  if (scene.empty()) return {};
+  if (!read) throw std::runtime_error(scene + ": no reader for scene files was given to the " + who);
+  std::set<std::string> robot_bodies(model.segment_links().begin(), model.segment_links().end());
+  robot_bodies.insert(model.base_link());
+  return read(scene, model.base_link(), robot_bodies);
+}
+
 ServoNode::ServoNode(ServoNodeOptions options, const ObstacleReader& read_obstacles) : options_(std::move(options)) {
   const RobotDescription robot = RobotDescription::load(options_.robot_config);
   model_ = std::make_unique<RobotModel>(RobotModel::load_urdf_file(robot.urdf, {robot.base_link, robot.tip_link}));
-  std::vector<Obstacle> obstacles;
-  if (!options_.scene.empty()) {
-    if (!read_obstacles) throw std::runtime_error(options_.scene + ": no reader for scene files was given to the servo");
-    std::set<std::string> robot_bodies(model_->segment_links().begin(), model_->segment_links().end());
-    robot_bodies.insert(model_->base_link());
-    obstacles = read_obstacles(options_.scene, robot.base_link, robot_bodies);
-  }
+  const std::vector<Obstacle> obstacles = scene_obstacles_for(*model_, options_.scene, read_obstacles, "servo");
   if (options_.self_collision || !obstacles.empty()) collision_ = std::make_unique<CollisionChecker>(*model_, obstacles);
 }
 

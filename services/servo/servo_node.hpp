@@ -23,6 +23,11 @@ namespace tether {
 using ObstacleReader = std::function<std::vector<Obstacle>(const std::string& scene, const std::string& base_body,
                                                            const std::set<std::string>& robot_bodies)>;
 
+// The obstacles of `scene` for this robot (its own bodies left out); none when scene is "".
+// Throws when a scene is named but no reader was given. The servo and the planner read theirs so.
+std::vector<Obstacle> scene_obstacles_for(const RobotModel& model, const std::string& scene, const ObstacleReader& read,
+                                          const std::string& who);
+
 struct ServoNodeOptions {
   std::string robot_config;  // sim/models/<robot>/<robot>.toml
   std::string scene;         // MJCF scene for static obstacles ("" = no scene collision)
