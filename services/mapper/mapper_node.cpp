@@ -45,7 +45,7 @@ void MapperNode::setup(NodeContext& ctx) {
   });
   ctx.subscribe<device_sample_t>(channel::kDevice, [this, &ctx](const device_sample_t& s, const ReceiveInfo& i) {
     // A planner that went silent while leading no longer leads (its status's max age).
-    if (core_.yielded() && i.now_us - planner_heard_us_ > from_seconds(find_channel(channel::kPlan)->max_age_s)) {
+    if (core_.yielded() && i.now_us - planner_heard_us_ > plan_max_age_us_) {
       core_.set_yielded(false);
       ctx.log("the planner went silent while leading: teleoperation resumes after a clutch release");
     }

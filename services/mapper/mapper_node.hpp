@@ -7,6 +7,7 @@
 // loaded from a file is republished on TETHER_CALIBRATION at 1 Hz. A sample from another host has
 // its trace read on this host's clock first (common/host_clocks.hpp): from the mapper on, every
 // trace stamp is the robot host's clock.
+#include "common/channels.hpp"
 #include "common/node.hpp"
 #include "services/mapper/mapper.hpp"
 
@@ -27,7 +28,10 @@ class MapperNode final : public Node {
   device_sample_t remote_sample_;
   // The planner leads while its fresh TETHER_PLAN says PLANNING, EXECUTING or PAUSED.
   bool planner_leading_ = false;
-  Micros planner_heard_us_ = -1;  // a sample from the operator's host, its trace read on this host's clock
+  Micros planner_heard_us_ = -1;
+  Micros plan_max_age_us_ = from_seconds(
+      find_channel(channel::kPlan)
+          ->max_age_s);  // read once, not per sample  // a sample from the operator's host, its trace read on this host's clock
 };
 
 }  // namespace tether

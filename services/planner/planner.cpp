@@ -67,6 +67,12 @@ Planner::Planner(const MotionPlanner& motion, PlannerConfig config, std::vector<
                              std::to_string(n_));
   home_ = Eigen::Map<const Eigen::VectorXd>(home.data(), n_);
   q_meas_ = Eigen::VectorXd::Zero(n_);
+  target_.trace.device_seq = -1;  // no device sample behind it: the planner is the leader
+  target_.num_joints = static_cast<int16_t>(n_);
+  target_.joint_names = joint_names_;
+  target_.position.assign(static_cast<size_t>(n_), 0.0);
+  target_.engaged = true;
+  target_.gate = joint_target_t::GATE_TRACKING;
 }
 
 void Planner::on_state(const follower_state_t& s, Micros now) {
@@ -124,12 +130,12 @@ Eigen::VectorXd Planner::start_posture() const {
   return q_meas_;
 }
 
-void Planner::on_request(const plan_request_t& r, Micros now) {
+std::string Planner::on_request(const plan_request_t& r, Micros now) {
   if (r.kind == plan_request_t::KIND_CANCEL) {
     if (leading()) finish(plan_status_t::STATE_ABORTED, plan_status_t::FAILURE_CANCELLED, "cancelled by " + r.source);
-    return;
+    return "";
   }
-  if (leading()) return;  // one plan at a time: cancel first (the node counts and logs the refusal)
+  if (leading()) return "a plan is executing (cancel it first)";  // one plan at a time
   ++plan_id_;
   request_seq_ = r.seq;
   label_ = r.label.empty() ? (r.kind == plan_request_t::KIND_HOME ? "home" : "goal") : r.label;
@@ -142,13 +148,13 @@ void Planner::on_request(const plan_request_t& r, Micros now) {
     finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_NO_STATE,
            "no follower state within " + std::to_string(static_cast<int>(cfg_.state_max_age_s * 1000)) +
                " ms: nothing to plan from");
-    return;
+    return "";
   }
   if (authority_rx_ < 0 || now - authority_rx_ > from_seconds(cfg_.authority_timeout_s) ||
       authority_.state == authority_t::STATE_REVOKED) {
     finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_REVOKED,
            "motion authority is REVOKED: acknowledge, hold the clutch, then ask again");
-    return;
+    return "";
   }
   if (r.kind == plan_request_t::KIND_POSE) {
     const auto& o = r.tcp_goal.orientation;
@@ -157,7 +163,7 @@ void Planner::on_request(const plan_request_t& r, Micros now) {
     if (!std::isfinite(norm) || std::abs(norm - 1.0) > 1e-3 || !std::isfinite(p[0] + p[1] + p[2])) {
       finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_BAD_REQUEST,
              "the pose goal is not finite or its quaternion is not unit length");
-      return;
+      return "";
     }
     plan_ = motion_.plan_to_pose(start_posture(), to_isometry(r.tcp_goal));
   } else if (r.kind == plan_request_t::KIND_HOME || r.kind == plan_request_t::KIND_JOINTS) {
@@ -165,16 +171,16 @@ void Planner::on_request(const plan_request_t& r, Micros now) {
     const Eigen::VectorXd goal = goal_of(r, &why);
     if (!why.empty()) {
       finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_BAD_REQUEST, why);
-      return;
+      return "";
     }
     plan_ = motion_.plan(start_posture(), goal);
   } else {
     finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_BAD_REQUEST, "unknown request kind " + std::to_string(r.kind));
-    return;
+    return "";
   }
   if (!plan_.ok()) {
     finish(plan_status_t::STATE_FAILED, failure_code(plan_.failure), plan_.reason);
-    return;
+    return "";
   }
   gripper_hold_ = gripper_meas_;
   clock_rate_ = 0;
@@ -184,6 +190,7 @@ void Planner::on_request(const plan_request_t& r, Micros now) {
   const bool go = authorized(now);
   finish(go ? plan_status_t::STATE_EXECUTING : plan_status_t::STATE_PAUSED, plan_status_t::FAILURE_NONE,
          go ? "" : "waiting for ACTIVE authority (hold the clutch)");
+  return "";
 }
 
 bool Planner::transition_due(Micros now) const {
@@ -193,8 +200,8 @@ bool Planner::transition_due(Micros now) const {
   return revoked || authorized(now) != (state_ == plan_status_t::STATE_EXECUTING);
 }
 
-std::optional<joint_target_t> Planner::step(Micros now) {
-  if (state_ != plan_status_t::STATE_EXECUTING && state_ != plan_status_t::STATE_PAUSED) return std::nullopt;
+const joint_target_t* Planner::step(Micros now) {
+  if (state_ != plan_status_t::STATE_EXECUTING && state_ != plan_status_t::STATE_PAUSED) return nullptr;
   const Trajectory& traj = *plan_.trajectory;
   const double dt = last_step_ < 0 ? 0 : std::max(0.0, to_seconds(now - last_step_));
   last_step_ = now;
@@ -204,7 +211,7 @@ std::optional<joint_target_t> Planner::step(Micros now) {
     std::ostringstream why;
     why << "authority REVOKED at " << static_cast<int>(100 * tau_ / std::max(traj.duration(), 1e-9)) << " % of the path: aborted";
     finish(plan_status_t::STATE_ABORTED, plan_status_t::FAILURE_REVOKED, why.str());
-    return std::nullopt;
+    return nullptr;
   }
   const bool go = authorized(now);
   if (!go && state_ == plan_status_t::STATE_EXECUTING) {
@@ -265,23 +272,18 @@ std::optional<joint_target_t> Planner::step(Micros now) {
       why << "the arm has not followed for " << cfg_.stall_timeout_s << " s (" << gap_to(traj.at(tau_).position)
           << " rad from the target): aborted";
       finish(plan_status_t::STATE_FAILED, plan_status_t::FAILURE_TRACKING, why.str());
-      return std::nullopt;
+      return nullptr;
     }
   }
   const Eigen::VectorXd q = traj.at(tau_).position;
-  joint_target_t t{};
+  // One message, filled once with the names and resized once: a step at 500 Hz writes numbers only.
+  joint_target_t& t = target_;
   t.seq = target_seq_++;
-  t.trace.device_seq = -1;  // no device sample behind it: the planner is the leader
   t.trace.utime_mapped = now;
-  t.num_joints = static_cast<int16_t>(n_);
-  t.joint_names = joint_names_;
-  t.position.assign(q.data(), q.data() + n_);
+  for (int i = 0; i < n_; ++i) t.position[static_cast<size_t>(i)] = q[i];
   t.gripper_opening = gripper_hold_;
-  t.engaged = true;
-  t.gate = joint_target_t::GATE_TRACKING;
   t.max_gap_rad = gap_to(q);
-  t.calibration_epoch = 0;
-  return t;
+  return &t;
 }
 
 plan_status_t Planner::status(Micros now) const {

@@ -45,10 +45,12 @@ class Planner {
 
   void on_state(const follower_state_t& s, Micros now_us);
   void on_authority(const authority_t& a, Micros now_us);
-  // Plans at once (synchronously) and starts executing (or fails with nothing moved).
-  void on_request(const plan_request_t& r, Micros now_us);
-  // The joint target for now while executing or paused; nullopt otherwise.
-  std::optional<joint_target_t> step(Micros now_us);
+  // Plans at once (synchronously) and starts executing (or fails with nothing moved). Returns why
+  // the request was refused without being taken ("" when taken: a plan, a failure or a cancel).
+  std::string on_request(const plan_request_t& r, Micros now_us);
+  // The joint target for now while executing or paused (the planner's own message, valid until
+  // the next step); nullptr otherwise.
+  const joint_target_t* step(Micros now_us);
   plan_status_t status(Micros now_us) const;
   // Whether the authority now asks for a pause, a resume or an abort (the node steps at once then;
   // otherwise only on its timer, so the servo gets targets at one even rate).
@@ -93,6 +95,7 @@ class Planner {
   std::string reason_, label_;
   bool changed_ = true;
   int64_t plan_id_ = 0, request_seq_ = -1, target_seq_ = 0;
+  joint_target_t target_{};  // what step() fills and returns (value-initialized: lcm-gen types have no defaults)
   PlanOutcome plan_;
   double gripper_hold_ = 1.0;
   double tau_ = 0;                            // trajectory time executed [s]

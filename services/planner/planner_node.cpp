@@ -45,16 +45,15 @@ void PlannerNode::setup(NodeContext& ctx) {
     core_->on_authority(a, i.now_us);
     if (core_->transition_due(i.now_us)) {
       // A pause, resume or abort is acted on and published at once, not at the next timer.
-      if (auto t = core_->step(i.now_us)) ctx.publish(channel::kJointTarget, *t);
+      if (const joint_target_t* t = core_->step(i.now_us)) ctx.publish(channel::kJointTarget, *t);
       if (core_->take_changed()) publish_status(ctx, i.now_us);
     }
   });
   ctx.subscribe<plan_request_t>(channel::kPlanRequest, [this, &ctx](const plan_request_t& r, const ReceiveInfo& i) {
-    const bool busy = core_->leading() && r.kind != plan_request_t::KIND_CANCEL;
-    core_->on_request(r, i.now_us);
-    if (busy) {
+    const std::string refused = core_->on_request(r, i.now_us);
+    if (!refused.empty()) {
       ctx.counters().add("request.refused_busy");
-      ctx.log("refused request '" + r.label + "' from " + r.source + ": a plan is executing (cancel it first)");
+      ctx.log("refused request '" + r.label + "' from " + r.source + ": " + refused);
       return;
     }
     ctx.counters().add("request.accepted");
@@ -68,11 +67,11 @@ void PlannerNode::setup(NodeContext& ctx) {
               std::to_string(p.straight_length_rad).substr(0, 5) + "), " + std::to_string(p.trajectory->duration()).substr(0, 5) +
               " s, planned in " + std::to_string(p.planning_time_s * 1000).substr(0, 5) + " ms");
     }
-    if (auto t = core_->step(i.now_us)) ctx.publish(channel::kJointTarget, *t);
+    if (const joint_target_t* t = core_->step(i.now_us)) ctx.publish(channel::kJointTarget, *t);
     if (core_->take_changed()) publish_status(ctx, i.now_us);
   });
   ctx.add_timer("target", period_from_rate_hz(options_.planner.rate_hz), [this, &ctx](Micros now) {
-    if (auto t = core_->step(now)) ctx.publish(channel::kJointTarget, *t);
+    if (const joint_target_t* t = core_->step(now)) ctx.publish(channel::kJointTarget, *t);
     if (core_->take_changed()) publish_status(ctx, now);
   });
   ctx.add_timer("status", period_from_rate_hz(options_.planner.status_rate_hz),

@@ -311,8 +311,8 @@ device_sample_t ScriptedOperator::sample(Micros now) {
       want_clutch = phase_ != Phase::kDone;
     }
   }
-  // Planned motion: hold the deadman, hand still (a silent planner no longer leads: 0.35 s).
-  const bool deadman = planner_leading_ && plan_seen_us_ >= 0 && now - plan_seen_us_ <= 350'000 && have_authority_ &&
+  // Planned motion: hold the deadman, hand still (a planner silent for its channel's max age no longer leads).
+  const bool deadman = planner_leading_ && plan_seen_us_ >= 0 && now - plan_seen_us_ <= plan_max_age_us_ && have_authority_ &&
                        authority_.state != authority_t::STATE_REVOKED;
   if (deadman) {
     want_clutch = true;

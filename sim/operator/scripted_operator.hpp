@@ -12,6 +12,7 @@
 
 #include <tether/all_types.hpp>
 
+#include "common/channels.hpp"
 #include "common/clock.hpp"
 #include "common/config.hpp"
 
@@ -92,6 +93,7 @@ class ScriptedOperator {
   bool have_authority_ = false;
   bool planner_leading_ = false;
   Micros plan_seen_us_ = -1;
+  Micros plan_max_age_us_ = from_seconds(find_channel(channel::kPlan)->max_age_s);
   Phase phase_ = Phase::kArm;
   Micros phase_since_ = 0, in_tolerance_since_ = -1, last_us_ = 0, last_ack_us_ = -1;
   Eigen::Vector3d chest_;  // device frame: where the hand rests

@@ -242,14 +242,24 @@ struct ExecutorRig {
     s.gripper_opening = 1.0;
     planner->on_state(s, now);
   }
+  // A copy of what step() returned (its message is reused by the next step).
   std::optional<joint_target_t> tick(int8_t auth) {
     now += 10'000;
     authority(auth);
     state();
-    auto t = planner->step(now);
-    if (t && follow)
+    const joint_target_t* t = planner->step(now);
+    if (!t) return std::nullopt;
+    if (follow)
       for (int i = 0; i < q.size(); ++i) q[i] = t->position[static_cast<size_t>(i)];
-    return t;
+    return *t;
+  }
+  // Asks for home under ACTIVE authority and ticks until the plan is no longer executing.
+  void run_home() {
+    authority(authority_t::STATE_ACTIVE);
+    state();
+    request_home();
+    for (int ticks = 0; planner->state() == plan_status_t::STATE_EXECUTING && ticks < 3000; ++ticks)
+      tick(authority_t::STATE_ACTIVE);
   }
   void request_home() {
     plan_request_t r{};
@@ -302,11 +312,7 @@ TEST(PlanExecutor, PausesOnHoldResumesFromRestAndAbortsOnRevoke) {
 
 TEST(PlanExecutor, RunsToTheGoalAndSucceedsOnlyWhenTheArmIsThere) {
   ExecutorRig rig;
-  rig.authority(authority_t::STATE_ACTIVE);
-  rig.state();
-  rig.request_home();
-  int ticks = 0;
-  while (rig.planner->state() == plan_status_t::STATE_EXECUTING && ticks++ < 3000) rig.tick(authority_t::STATE_ACTIVE);
+  rig.run_home();
   EXPECT_EQ(+rig.planner->state(), +plan_status_t::STATE_SUCCEEDED) << rig.planner->reason();
   EXPECT_LT((rig.q - rig.arm.home()).cwiseAbs().maxCoeff(), rig.cfg.goal_tolerance_rad);
   EXPECT_FALSE(rig.tick(authority_t::STATE_ACTIVE)) << "after success the planner no longer leads";
@@ -314,11 +320,7 @@ TEST(PlanExecutor, RunsToTheGoalAndSucceedsOnlyWhenTheArmIsThere) {
 
 TEST(PlanExecutor, APlanRightAfterASuccessStartsAtThatGoalNotAMilliradBehindIt) {
   ExecutorRig rig;
-  rig.authority(authority_t::STATE_ACTIVE);
-  rig.state();
-  rig.request_home();
-  int ticks = 0;
-  while (rig.planner->state() == plan_status_t::STATE_EXECUTING && ticks++ < 3000) rig.tick(authority_t::STATE_ACTIVE);
+  rig.run_home();
   ASSERT_EQ(+rig.planner->state(), +plan_status_t::STATE_SUCCEEDED);
   // The arm settles within the goal tolerance, not onto the goal: start from the goal (the
   // servo's last target), so the first target does not step back.

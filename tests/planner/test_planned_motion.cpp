@@ -3,11 +3,7 @@
 // collision detection judges the executed motion, not the planner's model of it.
 #include <gtest/gtest.h>
 
-#include <mujoco/mujoco.h>
-
 #include <cmath>
-#include <functional>
-#include <set>
 
 #include "common/channels.hpp"
 #include "common/frames.hpp"

@@ -26,7 +26,7 @@ namespace {
 
 struct ArmResult {
   std::string robot;
-  int pairs = 0, planned = 0, executed = 0, blocked = 0;
+  int pairs = 0, executed = 0, blocked = 0;
   std::vector<double> plan_ms, length_ratio, waypoints, clearance;
   std::map<std::string, int> failures;
   int contacts = 0;
@@ -85,7 +85,6 @@ ArmResult run_arm(const std::string& robot, int pairs, uint64_t seed, const Moti
     const bool done = rig.run(60, [&] { return rig.new_plan_finished(); });
     const PlanOutcome& p = rig.core().last_plan();
     if (p.ok()) {
-      ++r.planned;
       r.plan_ms.push_back(p.planning_time_s * 1000);
       r.length_ratio.push_back(p.straight_length_rad > 0 ? p.path_length_rad / p.straight_length_rad : 1.0);
       r.waypoints.push_back(static_cast<double>(p.waypoints.size()));
