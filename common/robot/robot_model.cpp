@@ -18,7 +18,7 @@
 namespace tether {
 namespace {
 
-void add_shapes(const urdf::Link& link, std::vector<CollisionShape>& out) {
+void add_shapes(const urdf::Link& link, std::vector<CollisionShape>& out, const std::string& source) {
   for (const auto& c : link.collision_array) {
     if (!c || !c->geometry) continue;
     CollisionShape s;
@@ -44,8 +44,14 @@ void add_shapes(const urdf::Link& link, std::vector<CollisionShape>& out) {
         d << "sphere r=" << sp->radius;
         break;
       }
-      default:
-        continue;  // meshes are not used by the shipped robots
+      default: {
+        // A mesh dropped here would be a link the collision limits let through anything.
+        const auto* mesh = dynamic_cast<const urdf::Mesh*>(c->geometry.get());
+        throw std::runtime_error(source + ": link '" + link.name + "': collision geometry is a mesh (" +
+                                 (mesh ? mesh->filename : "?") +
+                                 "); the collision limits take boxes, cylinders and spheres: give the link primitive "
+                                 "<collision> geometry (a visual mesh may stay)");
+      }
     }
     s.description = d.str();
     out.push_back(std::move(s));
@@ -56,9 +62,9 @@ void add_shapes(const urdf::Link& link, std::vector<CollisionShape>& out) {
 // joint as they are; through a prismatic joint as their envelope over its travel (a box along
 // one of its own axes grows exactly; any other shape is repeated every 1 cm of the travel).
 void add_off_chain_shapes(const urdf::Joint& j, const urdf::Link& child, const std::string& parent,
-                          std::vector<CollisionShape>& out) {
+                          std::vector<CollisionShape>& out, const std::string& source) {
   std::vector<CollisionShape> own;
-  add_shapes(child, own);
+  add_shapes(child, own, source);
   const Eigen::Isometry3d parent_from_joint = to_eigen(j.parent_to_joint_origin_transform);
   for (auto& sh : own) {
     sh.link = parent;
@@ -136,7 +142,7 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
     throw std::runtime_error(source + ": '" + options.tip_link + "' is not below '" + options.base_link + "'");
   std::reverse(path.begin(), path.end());
 
-  add_shapes(*path.front(), m.shapes_);
+  add_shapes(*path.front(), m.shapes_, source);
   for (size_t i = 1; i < path.size(); ++i) {
     const urdf::Link& link = *path[i];
     const urdf::Joint& j = *link.parent_joint;
@@ -160,7 +166,7 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
                                  " above its upper limit " + std::to_string(lim.upper) + " (or one is not finite)");
       m.limits_.push_back(lim);
     }
-    add_shapes(link, m.shapes_);
+    add_shapes(link, m.shapes_, source);
   }
   if (options.off_chain_envelopes)
     for (const auto& on_chain : path)
@@ -169,7 +175,7 @@ RobotModel RobotModel::load_urdf_string(const std::string& xml, const RobotModel
         const bool on_path = std::any_of(path.begin(), path.end(), [&](const auto& l) { return l->name == j->child_link_name; });
         if (!child || on_path) continue;
         if (j->type == urdf::Joint::FIXED || j->type == urdf::Joint::PRISMATIC)
-          add_off_chain_shapes(*j, *child, on_chain->name, m.shapes_);
+          add_off_chain_shapes(*j, *child, on_chain->name, m.shapes_, source);
       }
   // Links that hang off the chain (e.g. fingers) are collision bodies of their chain parent's
   // neighbourhood; they move with joints outside the chain and are handled by their owners.

@@ -137,6 +137,28 @@ TEST(RobotModel, LoadErrorsAreOneLineReasons) {
   EXPECT_NE(no_speed.find("velocity limit"), std::string::npos) << no_speed;
 }
 
+// A link whose collision geometry is a mesh must not silently become a link without geometry: the
+// servo's collision limit and the planner would then let it pass through the table.
+TEST(RobotModel, AMeshCollisionGeometryIsRefusedNotDropped) {
+  const std::string urdf =
+      "<robot name='r'><link name='base_link'/>"
+      "<link name='forearm'><collision><geometry><mesh filename='forearm.stl'/></geometry></collision></link>"
+      "<joint name='elbow' type='revolute'><parent link='base_link'/><child link='forearm'/><axis xyz='0 0 1'/>"
+      "<limit lower='-1' upper='1' velocity='1' effort='1'/></joint>"
+      "<link name='tcp'/><joint name='tcp_joint' type='fixed'><parent link='forearm'/><child link='tcp'/></joint></robot>";
+  std::string what;
+  try {
+    const RobotModel model = RobotModel::load_urdf_string(urdf, {}, "forearm.urdf");
+    what = "loaded with " + std::to_string(model.collision_shapes().size()) + " collision shapes";
+  } catch (const std::exception& e) {
+    what = e.what();
+  }
+  EXPECT_NE(what.find("link 'forearm'"), std::string::npos) << what;
+  EXPECT_NE(what.find("mesh"), std::string::npos) << what;
+  EXPECT_NE(what.find("forearm.stl"), std::string::npos) << what;
+  EXPECT_EQ(what.find('\n'), std::string::npos) << "one line: " << what;
+}
+
 TEST(RobotModel, TipOffsetMovesTheTcp) {
   RobotModelOptions o;
   o.tip_offset = Eigen::Isometry3d(Eigen::Translation3d(0, 0, 0.05));
