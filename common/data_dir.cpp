@@ -55,14 +55,6 @@ std::string data_path(const std::string& relative) {
   return data_dir() + "/" + relative;
 }
 
-std::string shipped_robot_config(const std::string& robot) {
-  return data_path("sim/models/" + robot + "/" + robot + ".toml");
-}
-
-std::string shipped_scene(const std::string& robot) {
-  return data_path("sim/scenes/pick_place_" + robot + ".xml");
-}
-
 void set_data_dir(const std::string& dir) {
   if (!holds_data(dir)) throw std::runtime_error("--data-dir " + dir + " holds no sim/models");
   std::lock_guard lock(g_mutex);

@@ -17,10 +17,7 @@ namespace tether {
 const std::string& data_dir();
 // data_dir() + "/" + relative, e.g. data_path("sim/models/arm7/arm7.toml").
 std::string data_path(const std::string& relative);
-// The shipped robot's TOML and its pick/place scene (sim/models/<robot>/<robot>.toml,
-// sim/scenes/pick_place_<robot>.xml): what --robot names when a config names no files.
-std::string shipped_robot_config(const std::string& robot);
-std::string shipped_scene(const std::string& robot);
+// (What --robot names, a shipped arm or a robot folder: robot_files() in common/robot.)
 // An explicit folder (the --data-dir flag); must hold sim/models. Throws when it does not.
 void set_data_dir(const std::string& dir);
 // The running binary's folder (from /proc/self/exe).

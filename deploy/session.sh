@@ -2,7 +2,7 @@
 # The simulated session as supervised processes: tether-supervisor runs deploy/sim-teleop.toml
 # (seven services on one bus, recorded by tether-logger, then the episode job) and stops
 # everything in reverse order when the episodes are done. This script only translates flags:
-#   deploy/session.sh [--lcm-url URL] [--episodes N] [--seed S] [--robot arm7|arm6] [--no-cameras] [--log-dir DIR]
+#   deploy/session.sh [--lcm-url URL] [--episodes N] [--seed S] [--robot arm7|arm6|FOLDER] [--no-cameras] [--log-dir DIR]
 set -uo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 build=${TETHER_BUILD_DIR:-$here/../build}

@@ -7,14 +7,14 @@
 #include "common/frames.hpp"
 #include "sim/follower/scene_obstacles.hpp"
 #include "common/data_dir.hpp"
+#include "common/robot/robot_description.hpp"
 
 namespace tether {
 
 SessionOptions SessionOptions::from(Config& cfg, const std::string& base_dir, const std::string& robot) {
   SessionOptions o;
   o.follower = FollowerSimOptions::from(cfg, base_dir);
-  if (o.follower.follower.robot_config.empty()) o.follower.follower.robot_config = shipped_robot_config(robot);
-  if (o.follower.follower.scene.empty()) o.follower.follower.scene = shipped_scene(robot);
+  fill_robot_files(o.follower.follower.robot_config, o.follower.follower.scene, robot);
   if (!cfg.has("follower_sim.cameras")) o.follower.cameras.clear();  // lockstep default: no cameras (speed)
   o.mapper = MapperConfig::from(cfg);
   o.servo = ServoNodeOptions::from(cfg, base_dir);

@@ -34,7 +34,9 @@ PlannedMotionRig::PlannedMotionRig(Options o) {
   Config empty;
   options = SessionOptions::from(o.overrides ? *o.overrides : empty, ".", o.robot);
   options.teleop = false;
-  options.follower.follower.scene = o.scene.empty() ? data_dir() + "/sim/scenes/pick_place_" + o.robot + "_pillar.xml" : o.scene;
+  options.follower.follower.scene = o.scene.empty() ? robot_files(o.robot).planner_scene : o.scene;
+  if (options.follower.follower.scene.empty())
+    throw std::runtime_error(o.robot + ": the robot has no planner_scene; give the rig a scene");
   options.servo.scene = options.follower.follower.scene;
   PlannerNodeOptions po;
   po.robot_config = options.servo.robot_config;

@@ -17,7 +17,7 @@ namespace tether {
 struct PlannedMotionRig {
   struct Options {
     std::string robot = "arm7";
-    std::string scene;  // "" = sim/scenes/pick_place_<robot>_pillar.xml
+    std::string scene;  // "" = the robot's planner_scene (the shipped arms: sim/scenes/pick_place_<robot>_pillar.xml)
     bool with_mapper = false;
     PlannerConfig planner;
     Config* overrides = nullptr;  // [sections] on top of the shipped session defaults

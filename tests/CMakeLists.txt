@@ -86,6 +86,19 @@ set_tests_properties(e2e.process_session_planned_home_is_recorded_and_audited PR
                      FIXTURES_REQUIRED process_session_log
                      PASS_REGULAR_EXPRESSION "1 planned motion segment.*no blockers" FAIL_REGULAR_EXPRESSION "BLOCKER")
 
+# Bring your own robot: a third arm (tests/robots) imported, checked, faults planted, run in lockstep.
+tether_gtest(test_robot_import unit robot/test_robot_import.cpp)
+target_link_libraries(test_robot_import PRIVATE tether_robot_tools)
+tether_gtest(test_robot_session lockstep robot/test_robot_session.cpp)
+target_link_libraries(test_robot_session PRIVATE tether_robot_tools tether_session)
+
+# The two commands a user types for a new arm: import (which checks), then the loop on it.
+add_test(NAME robot.import_then_lockstep
+         COMMAND /bin/sh -c "rm -rf robot-cli && ${PROJECT_BINARY_DIR}/bin/tether-robot import ${CMAKE_CURRENT_SOURCE_DIR}/robots/armx/armx.urdf --out robot-cli/armx && ${PROJECT_BINARY_DIR}/bin/tether-lockstep --robot robot-cli/armx --episodes 2 --out robot-cli/lockstep"
+         WORKING_DIRECTORY ${PROJECT_BINARY_DIR}/test-artifacts)
+set_tests_properties(robot.import_then_lockstep PROPERTIES TIMEOUT 120
+                     PASS_REGULAR_EXPRESSION "PASS: .*armx.*2/2 episodes succeeded" FAIL_REGULAR_EXPRESSION "FAIL ")
+
 tether_gtest(test_logger_process process services/test_logger_process.cpp)
 add_dependencies(test_logger_process tether-logger)
 
@@ -205,14 +218,14 @@ add_test(NAME deploy.installed_tree_runs_without_sources
 set_tests_properties(deploy.installed_tree_runs_without_sources PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE PASS_REGULAR_EXPRESSION "install: PASS")
 
 # Every other test (scripts, tools) gets the suite's bus key too, and a label by what it runs:
-# the shipped drills in lockstep; *_live, *deploy* and deploy.* run real processes under the
+# the shipped drills and robot imports in lockstep; *_live, *deploy* and deploy.* run real processes under the
 # supervisor or scripts; the generator and schema checks are unit.
 get_property(tether_script_tests DIRECTORY PROPERTY TESTS)
 foreach(t IN LISTS tether_script_tests)
   set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "TETHER_BUS_KEY=${TETHER_TEST_BUS_KEY}")
   if(t MATCHES "_live|deploy|^viewer\\.|^e2e\\.")
     set_property(TEST ${t} PROPERTY LABELS deploy)
-  elseif(t MATCHES "^fault\\.")
+  elseif(t MATCHES "^fault\\.|^robot\\.")
     set_property(TEST ${t} PROPERTY LABELS lockstep)
   else()
     set_property(TEST ${t} PROPERTY LABELS unit)

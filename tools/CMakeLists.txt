@@ -66,7 +66,7 @@ target_link_libraries(tether-bench-calibrate PRIVATE tether_calibrate tether_ope
 
 # Benchmarks of issue 8 (tools/bench/run-all runs them all and writes bench-results.json).
 add_executable(tether-bench-pipeline bench/pipeline_bench.cpp)
-target_link_libraries(tether-bench-pipeline PRIVATE tether_common tether_plot)
+target_link_libraries(tether-bench-pipeline PRIVATE tether_common tether_robot tether_plot)
 add_dependencies(tether-bench-pipeline tether-follower-sim tether-authority tether-mapper tether-servo tether-device-sim)
 add_executable(tether-bench-seal bench/seal_gbench.cpp)
 target_link_libraries(tether-bench-seal PRIVATE tether_common benchmark::benchmark)
@@ -115,7 +115,7 @@ pkg_check_modules(GLFW3 REQUIRED IMPORTED_TARGET glfw3)
 add_library(tether_viewer viewer/viewer_world.cpp viewer/keyboard_device.cpp)
 target_link_libraries(tether_viewer PUBLIC tether_mapper tether_authority mujoco::mujoco)
 add_executable(tether-viewer viewer/main.cpp)
-target_link_libraries(tether-viewer PRIVATE tether_viewer PkgConfig::GLFW3 ${OpenCV_LIBS})
+target_link_libraries(tether-viewer PRIVATE tether_viewer tether_robot PkgConfig::GLFW3 ${OpenCV_LIBS})
 target_include_directories(tether-viewer SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # Issue 9: the hand retargeter vs joint copy (pose suite x hand sizes, jerk, solve time).
@@ -138,3 +138,10 @@ tether_tool(timens two_host/timens.cpp)
 # Issue 25: planned motion around the pillar, executed in lockstep and judged by MuJoCo.
 add_executable(tether-bench-planner bench/planner_bench.cpp)
 target_link_libraries(tether-bench-planner PRIVATE tether_session)
+
+# Bring your own robot (issue 26): URDF -> robot folder (import), and what the stack needs of a
+# robot, check by check (check). The planner's IK solves the home and the reachability poses.
+add_library(tether_robot_tools robot/urdf_import.cpp robot/robot_check.cpp)
+target_link_libraries(tether_robot_tools PUBLIC tether_planner tether_servo_node tether_follower)
+add_executable(tether-robot robot/main.cpp)
+target_link_libraries(tether-robot PRIVATE tether_robot_tools)

@@ -2,6 +2,7 @@
 #include <filesystem>
 
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "common/runtime.hpp"
 #include "services/follower_sim/follower_sim_node.hpp"
 #include "common/data_dir.hpp"
@@ -15,7 +16,7 @@ int main(int argc, char** argv) {
   tether::add_common_flags(app, flags);
   std::string robot = "arm7";
   bool no_cameras = false;
-  app.add_option("--robot", robot, "shipped robot when the config names none")->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot, "the robot when the config names none");
   app.add_flag("--no-cameras", no_cameras, "do not render or publish camera images");
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
@@ -24,8 +25,7 @@ int main(int argc, char** argv) {
     tether::FollowerSimOptions o = tether::FollowerSimOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"follower", "follower_sim"});
     cfg.finish();
-    if (o.follower.robot_config.empty()) o.follower.robot_config = tether::shipped_robot_config(robot);
-    if (o.follower.scene.empty()) o.follower.scene = tether::shipped_scene(robot);
+    tether::fill_robot_files(o.follower.robot_config, o.follower.scene, robot);
     if (no_cameras) o.cameras.clear();
     o.render_in_thread = true;  // real time: cameras must never stall the state loop
     tether::FollowerSimNode node(std::move(o));

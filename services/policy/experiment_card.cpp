@@ -1,5 +1,6 @@
 #include "services/policy/experiment_card.hpp"
 
+#include "common/robot/robot_description.hpp"
 #include "services/policy/observation.hpp"
 
 namespace tether {
@@ -8,7 +9,7 @@ ExperimentCard ExperimentCard::from(Config& cfg) {
   ExperimentCard c;
   c.task = cfg.get_string("task.name", c.task);
   c.success_predicate = cfg.get_choice("task.success", c.success_predicate, {"task_state.success"});
-  c.robot = cfg.get_choice("task.robot", c.robot, {"arm7", "arm6"});
+  c.robot = get_robot(cfg, "task.robot", c.robot);
   c.start_region_x_m = cfg.get_doubles("task.start_region_x_m", c.start_region_x_m, 2);
   c.start_region_y_m = cfg.get_doubles("task.start_region_y_m", c.start_region_y_m, 2);
   c.start_yaw_max_rad = cfg.get_double("task.start_yaw_max_rad", c.start_yaw_max_rad, 0, 3.2);

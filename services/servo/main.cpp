@@ -2,6 +2,7 @@
 #include <filesystem>
 
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "common/runtime.hpp"
 #include "services/servo/servo_node.hpp"
 #include "sim/follower/scene_obstacles.hpp"
@@ -12,7 +13,7 @@ int main(int argc, char** argv) {
   tether::CommonFlags flags;
   tether::add_common_flags(app, flags);
   std::string robot = "arm7";
-  app.add_option("--robot", robot, "shipped robot when the config names none")->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot, "the robot when the config names none");
   return tether::run_main(app, argc, argv, [&] {
     tether::Config cfg = tether::load_config_or_defaults(flags.config_path);
     const std::string base =
@@ -20,8 +21,7 @@ int main(int argc, char** argv) {
     tether::ServoNodeOptions o = tether::ServoNodeOptions::from(cfg, base);
     tether::accept_other_service_sections(cfg, {"servo"});
     cfg.finish();
-    if (o.robot_config.empty()) o.robot_config = tether::shipped_robot_config(robot);
-    if (o.scene.empty()) o.scene = tether::shipped_scene(robot);
+    tether::fill_robot_files(o.robot_config, o.scene, robot);
     tether::ServoNode node(std::move(o), tether::read_scene_obstacles);
     tether::RealtimeOptions rt;
     if (!flags.lcm_url.empty()) rt.lcm_url = flags.lcm_url;

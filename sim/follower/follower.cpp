@@ -129,7 +129,7 @@ MujocoFollower::MujocoFollower(const FollowerConfig& config)
   cube_qpos_ = m_->jnt_qposadr[m_->body_jntadr[cube_body_]];
   cube_geom_ = m_->body_geomadr[cube_body_];
   goal_geom_ = require_id(m_, mjOBJ_GEOM, cfg_.goal_geom, "goal geom");
-  for (const auto& g : cfg_.finger_geoms) finger_geoms_.push_back(require_id(m_, mjOBJ_GEOM, g, "finger geom"));
+  for (const auto& g : robot_.finger_geoms) finger_geoms_.push_back(require_id(m_, mjOBJ_GEOM, g, "finger geom"));
   reset(0, "", 0);
 }
 

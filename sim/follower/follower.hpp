@@ -42,7 +42,6 @@ struct FollowerConfig {
   double success_hold_s = 0.5;   // [s]
   double rest_speed_m_s = 0.01;  // [m/s]
   std::string cube_body = "cube", goal_geom = "goal_zone", table_geom = "table";
-  std::vector<std::string> finger_geoms = {"finger_left_geom", "finger_right_geom"};
 
   // Reads [follower] keys; relative paths resolve against the config file's folder.
   static FollowerConfig from(Config& cfg, const std::string& base_dir);

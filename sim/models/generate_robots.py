@@ -246,6 +246,9 @@ def robot_toml(name, arm):
         'gripper_actuator = "gripper_act"',
         "gripper_travel_m = %s        # per finger; opening 1 = fully open" % fmt(g["finger_travel_m"]),
         "home = [%s]   # [rad] start and reset pose" % ", ".join(fmt(x) for x in arm["home"]),
+        'scene = "../../scenes/pick_place_%s.xml"           # the pick/place scene that includes %s.xml' % (name, name),
+        'planner_scene = "../../scenes/pick_place_%s_pillar.xml"  # the planner\'s tests and bench' % name,
+        'finger_geoms = ["finger_left_geom", "finger_right_geom"]  # their contact with the cube is a grasp',
         ""])
 
 

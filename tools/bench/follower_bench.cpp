@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "sim/follower/follower.hpp"
 #include "sim/render/offscreen_renderer.hpp"
 #include "common/data_dir.hpp"
@@ -65,7 +66,7 @@ int main(int argc, char** argv) {
   int width = 320, height = 240, frames = 60;
   double physics_seconds = 2.0, cpu_seconds = 5.0;
   bool json = false, skip_cpu = false;
-  app.add_option("--robot", robot)->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot);
   app.add_option("--width", width);
   app.add_option("--height", height);
   app.add_option("--frames", frames, "frames per render figure");
@@ -78,8 +79,8 @@ int main(int argc, char** argv) {
   return tether::run_main(app, argc, argv, [&] {
     if (follower_bin.empty()) follower_bin = TETHER_FOLLOWER_SIM_BIN;
     tether::FollowerConfig cfg;
-    cfg.robot_config = tether::shipped_robot_config(robot);
-    cfg.scene = tether::shipped_scene(robot);
+    cfg.robot_config = tether::robot_files(robot).config;
+    cfg.scene = tether::robot_files(robot).scene;
     nlohmann::json out;
     out["robot"] = robot;
     auto progress = [&](const std::string& what) {

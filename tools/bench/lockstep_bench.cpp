@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "tools/bench/bench_util.hpp"
 #include "session/lockstep_session.hpp"
 
@@ -97,14 +98,14 @@ int main(int argc, char** argv) {
   CLI::App app("Lockstep real-time factor, cameras off and on, beside bare mj_step of the same model.", "tether-bench-lockstep");
   std::string robot = "arm7", json;
   int episodes = 3;
-  app.add_option("--robot", robot)->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot);
   app.add_option("--episodes", episodes, "episodes per configuration");
   app.add_option("--json", json, "write the results here");
   return tether::run_main(app, argc, argv, [&]() -> int {
     using namespace tether;
     nlohmann::json out = {{"benchmark", "lockstep"}, {"robot", robot}};
     char err[1000] = "";
-    mjModel* scene = mj_loadXML(shipped_scene(robot).c_str(), nullptr, err, sizeof err);
+    mjModel* scene = mj_loadXML(robot_files(robot).scene.c_str(), nullptr, err, sizeof err);
     if (!scene) throw std::runtime_error(err);
     // The host is shared and its speed drifts over seconds: the bare references run right after
     // each cameras-off episode, so loop and bare see the same machine.

@@ -17,6 +17,7 @@
 
 #include "common/channels.hpp"
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "common/decode.hpp"
 #include "common/runtime.hpp"
 #include "common/seal.hpp"
@@ -358,7 +359,7 @@ int main(int argc, char** argv) {
   double rate = 0;
   app.add_option("--rates", rates, "device/servo/state rates to run [Hz]")->delimiter(',');
   app.add_option("--seconds", seconds, "measuring time per rate (after 2 s of warm-up)");
-  app.add_option("--robot", robot)->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot);
   app.add_option("--json", json, "write the results here");
   app.add_option("--png", png_dir, "write a latency histogram per rate into this folder");
   app.add_option("--role", role, "internal: hop (the bare hop's sender)")->group("");

@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
   std::string robots = "arm7,arm6", json_path;
   app.add_option("--pairs", pairs, "start/goal pairs per arm (each start is the previous goal)")->check(CLI::Range(1, 100000));
   app.add_option("--seed", seed, "the goals' random seed");
-  app.add_option("--robots", robots, "comma-separated shipped arms");
+  app.add_option("--robots", robots, "comma-separated robots: shipped arms (arm7, arm6) or robot folders");
   MotionPlannerConfig motion;
   app.add_option("--algorithm", motion.algorithm, "OMPL planner: rrtconnect, rrt, bitrrt")
       ->check(CLI::IsMember({"rrtconnect", "rrt", "bitrrt"}));

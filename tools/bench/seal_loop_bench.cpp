@@ -13,6 +13,7 @@
 #include <iostream>
 
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "tools/bench/bench_util.hpp"
 #include "session/lockstep_session.hpp"
 
@@ -37,7 +38,7 @@ int main(int argc, char** argv) {
                "tether-bench-seal-loop");
   std::string robot = "arm7", json;
   int episodes = 4, pairs = 5, seed = 3;
-  app.add_option("--robot", robot)->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot);
   app.add_option("--episodes", episodes, "episodes per run (seeds seed .. seed + episodes - 1)")->check(CLI::Range(1, 1000));
   app.add_option("--pairs", pairs, "sealed/unsealed pairs, alternating which runs first")->check(CLI::Range(1, 1000));
   app.add_option("--seed", seed, "first seed");

@@ -37,10 +37,10 @@ Arm& arm(const std::string& name) {
   auto& a = arms[name];
   if (a) return *a;
   a = std::make_unique<Arm>();
-  a->desc = RobotDescription::load(tether::shipped_robot_config(name));
+  a->desc = RobotDescription::load(tether::robot_files(name).config);
   a->model = std::make_unique<RobotModel>(RobotModel::load_urdf_file(a->desc.urdf, {a->desc.base_link, a->desc.tip_link}));
   char err[1000] = "";
-  mjModel* m = mj_loadXML(tether::shipped_scene(name).c_str(), nullptr, err, sizeof err);
+  mjModel* m = mj_loadXML(tether::robot_files(name).scene.c_str(), nullptr, err, sizeof err);
   if (!m) throw std::runtime_error(err);
   mjData* d = mj_makeData(m);
   mj_forward(m, d);

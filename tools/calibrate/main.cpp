@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "common/runtime.hpp"
 #include "tools/calibrate/calibrate_node.hpp"
 #include "session/lockstep_session.hpp"
@@ -27,7 +28,7 @@ int main(int argc, char** argv) {
   app.add_option("--report", report, "folder for report.json, report.txt and the step-test log");
   app.add_option("--log", log, "rehearse from a recorded LCM log's TETHER_DEVICE instead of live");
   app.add_flag("--lockstep", lockstep, "run the rig in lockstep: the config's device_sim.source must be \"rehearsal\"");
-  app.add_option("--robot", robot, "--lockstep: shipped robot")->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot, "--lockstep: the robot");
   app.add_option("--timeout", timeout_s, "--lockstep: give up after this many simulated seconds");
   app.add_option("--epoch", epoch, "the record's epoch (default: one more than any heard or in --out)")
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 40));

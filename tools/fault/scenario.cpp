@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "common/robot/robot_description.hpp"
 #include "services/authority/authority.hpp"
 
 namespace tether {
@@ -69,7 +70,7 @@ Scenario load_scenario(Config& cfg) {
   sc.path = cfg.source();
   sc.name = cfg.get_string("scenario.name", std::filesystem::path(cfg.source()).stem().string());
   sc.description = cfg.get_string("scenario.description", "");
-  sc.robot = cfg.get_choice("scenario.robot", sc.robot, {"arm7", "arm6"});
+  sc.robot = get_robot(cfg, "scenario.robot", sc.robot);
   sc.seed = cfg.get_int("scenario.seed", sc.seed, 0);
   sc.duration_s = cfg.get_double("scenario.duration_s", sc.duration_s, 0.1, 3600);
   sc.start_timeout_s = cfg.get_double("scenario.start_timeout_s", sc.start_timeout_s, 1, 600);

@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "common/random.hpp"
 #include "session/lockstep_session.hpp"
 
@@ -37,7 +38,7 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "first episode seed (episode k uses seed + k)");
   app.add_option("--episodes", episodes, "episodes to run")->check(CLI::Range(1, 100000));
   app.add_option("--out", out, "output folder (created)");
-  app.add_option("--robot", robot, "shipped robot")->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(app, robot);
   app.add_option("--failure", failure, "scripted operator failure for every episode")
       ->check(CLI::IsMember({"none", "miss_grasp", "drop", "abort"}));
   app.add_option("--failure-rate", failure_rate,

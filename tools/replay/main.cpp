@@ -12,6 +12,7 @@
 
 #include "common/channels.hpp"
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "session/lockstep_session.hpp"
 #include "tools/replay/replay_compare.hpp"
 
@@ -58,7 +59,7 @@ int main(int argc, char** argv) {
   fixture->add_option("--out", out, "folder")->required();
   fixture->add_option("--seed", seed, "episode seed");
   fixture->add_option("--seconds", seconds, "how much of the episode")->check(CLI::Range(0.5, 60.0));
-  fixture->add_option("--robot", robot, "arm7 | arm6")->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(*fixture, robot);
   auto* compare =
       app.add_subcommand("compare", "compare replayed outputs with recorded ones; exit 1 on a difference over tolerance");
   compare->add_option("recorded", recorded, "the reference log")->required()->check(CLI::ExistingFile);
@@ -85,7 +86,7 @@ int main(int argc, char** argv) {
       return cmp.pass() ? 0 : 1;
     }
     std::filesystem::create_directories(out);
-    const std::string path = out + "/replay-" + robot + ".lcmlog";
+    const std::string path = out + "/replay-" + tether::robot_files(robot).name + ".lcmlog";
     tether::Config cfg = tether::load_config_or_defaults(config_path);
     tether::SessionOptions so = tether::SessionOptions::from(cfg, ".", robot);
     // The replay tests run the replayed services in a time namespace whose clock reads the log's

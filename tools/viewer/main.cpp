@@ -16,6 +16,7 @@
 
 #include "common/channels.hpp"
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "common/clock.hpp"
 #include "common/decode.hpp"
 #include "common/frames.hpp"
@@ -214,7 +215,7 @@ int main(int argc, char** argv) {
   bool no_device = false;
   double exit_after = 0;
   int width = 960, height = 720;
-  cli.add_option("--robot", robot, "shipped robot (its scene)")->check(CLI::IsMember({"arm7", "arm6"}));
+  tether::add_robot_option(cli, robot, "the robot whose scene is shown");
   cli.add_option("--log", log, "play an episode log back instead of the bus (P pause, N step, [ ] speed)");
   cli.add_flag("--no-device", no_device, "watch only: do not publish the keyboard device");
   cli.add_option("--script", script, "synthetic input: lines 'T down|up|press KEY' or 'T drag DX DY' (seconds from start)");
@@ -231,7 +232,7 @@ int main(int argc, char** argv) {
     App app;
     g_app = &app;
     app.playback = !log.empty();
-    app.world = std::make_unique<tether::ViewerWorld>(tether::shipped_scene(robot), mapper.workspace, mapper.soft_margin_m);
+    app.world = std::make_unique<tether::ViewerWorld>(tether::robot_files(robot).scene, mapper.workspace, mapper.soft_margin_m);
     if (!glfwInit()) throw std::runtime_error("GLFW could not start (no display? run under xvfb-run for headless)");
     GLFWwindow* win = glfwCreateWindow(width, height, "tether-viewer", nullptr, nullptr);
     if (!win) throw std::runtime_error("GLFW could not open a window (OpenGL 1.5 or later needed)");
