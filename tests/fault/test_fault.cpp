@@ -216,6 +216,46 @@ TEST(FaultJudge, FailsAServoCommandThatJumps) {
   EXPECT_FALSE(find_check(judge(sc, o, 0, "test"), "largest servo command step")->pass);
 }
 
+// The gripper drill's checks: a hold that lets the grasp go (the opening changes while REVOKED),
+// and a gripper command beyond its travel or NaN, are each a FAIL.
+TEST(FaultJudge, FailsAHoldThatDropsTheGraspAndAGripperCommandBeyondItsTravel) {
+  Config cfg = Config::from_string(R"(
+[scenario]
+duration_s = 5
+[expect]
+gripper_command_in_range = true
+[[step]]
+at_s = 1.0
+action = "cover_tracker"
+expect_transitions = ["ACTIVE->REVOKED:tracking_lost"]
+within_s = 0.05
+max_gripper_change = 0.02
+)");
+  Scenario sc = load_scenario(cfg);
+  cfg.finish();
+  auto held = base_obs();
+  held.transitions.push_back({1'011'000, A::STATE_ACTIVE, A::STATE_REVOKED, W::REASON_TRACKING_LOST, "tracking lost"});
+  for (Micros t = 1'012'000; t < 2'000'000; t += 2000) {
+    held.commands.push_back({t, joint_command_t::MODE_HOLD_MEASURED, A::STATE_REVOKED, 0, 0.0});
+    held.states.push_back({t, Eigen::Vector3d::Zero(), follower_state_t::MODE_HOLD_NO_AUTHORITY, false, 0.446});
+  }
+  auto r = judge(sc, held, 0, "test");
+  EXPECT_TRUE(find_check(r, "cover_tracker: gripper opening change")->pass) << r.table();
+  EXPECT_TRUE(find_check(r, "gripper command range")->pass) << r.table();
+
+  auto dropped = held;
+  for (auto& st : dropped.states)
+    if (st.t > 1'300'000) st.gripper = 1.0;  // the hold opened the fingers: the cube falls
+  EXPECT_FALSE(find_check(judge(sc, dropped, 0, "test"), "cover_tracker: gripper opening change")->pass);
+
+  auto beyond = held;
+  beyond.commands[10].gripper = 1.3;
+  EXPECT_FALSE(find_check(judge(sc, beyond, 0, "test"), "gripper command range")->pass);
+  auto nan = held;
+  nan.commands[10].gripper = std::nan("");
+  EXPECT_FALSE(find_check(judge(sc, nan, 0, "test"), "gripper command range")->pass);
+}
+
 TEST(FaultScenario, MistakesAreRefusedWithTheReason) {
   auto error = [](const std::string& text) {
     try {

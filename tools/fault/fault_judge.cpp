@@ -1,6 +1,7 @@
 #include "tools/fault/fault_judge.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
@@ -181,6 +182,20 @@ void check_travel(const FaultStep& st, const FaultObservations& obs, Micros tran
           from && travel <= st.max_travel_m);
 }
 
+// The measured gripper in the state entered: a hold keeps the opening it had (a held object stays
+// held, an open gripper does not close).
+void check_gripper(const FaultStep& st, const FaultObservations& obs, Micros transition, Micros until, CheckList& out) {
+  bool any = false;
+  double from = 0, change = 0;
+  for (const auto& s : obs.states) {
+    if (s.t < transition || s.t >= until) continue;
+    if (!any) from = s.gripper, any = true;
+    change = std::max(change, std::abs(s.gripper - from));
+  }
+  out.add("gripper opening change", "<= " + fmt(st.max_gripper_change, "%.3f"), any ? fmt(change, "%.4f") : "no states",
+          any && change <= st.max_gripper_change);
+}
+
 void judge_step(const Scenario& sc, size_t i, const FaultObservations& obs, Micros grace, Micros slack, FaultReport& rep) {
   const FaultStep& st = sc.steps[i];
   CheckList out{rep, static_cast<int>(i), st.at_s, st.label + ": "};
@@ -217,6 +232,7 @@ void judge_step(const Scenario& sc, size_t i, const FaultObservations& obs, Micr
   if (!st.expect_output.empty()) check_output(st, obs, first->t + grace, state_end, out);
   if (!st.expect_indication.empty()) check_indication(st, obs, first->t, out);
   if (st.max_travel_m >= 0) check_travel(st, obs, first->t, state_end, out);
+  if (st.max_gripper_change >= 0) check_gripper(st, obs, first->t, state_end, out);
 }
 
 // REVOKED intervals [start, end), from the initial state and the transitions.
@@ -317,6 +333,19 @@ void check_command_step(const Scenario& sc, const FaultObservations& obs, CheckL
           !obs.commands.empty() && worst <= sc.max_command_step_rad);
 }
 
+// The servo's gripper command saturates at the gripper's travel: never beyond [0, 1], never NaN.
+void check_gripper_range(const FaultObservations& obs, CheckList& out) {
+  double lo = 1, hi = 0;
+  bool finite = true;
+  for (const auto& c : obs.commands) {
+    finite = finite && std::isfinite(c.gripper);
+    lo = std::min(lo, c.gripper), hi = std::max(hi, c.gripper);
+  }
+  out.add("gripper command range", "finite, within [0, 1]",
+          obs.commands.empty() ? "no commands" : (finite ? "" : "NaN; ") + fmt(lo, "%.3f") + " .. " + fmt(hi, "%.3f"),
+          !obs.commands.empty() && finite && lo >= 0 && hi <= 1);
+}
+
 // A counter summed over its service ("*": every service) within [min, max]; a FAIL lists the
 // service's other counters of the same family, for the diagnosis.
 void check_counter(const CounterExpectation& c, const FaultObservations& obs, CheckList& out) {
@@ -350,6 +379,7 @@ FaultReport judge(const Scenario& sc, const FaultObservations& obs, Micros grace
   if (!sc.final_state.empty()) check_final_state(sc, obs, run);
   if (sc.max_follower_step_m >= 0) check_follower_step(sc, obs, run);
   if (sc.max_command_step_rad >= 0) check_command_step(sc, obs, run);
+  if (sc.gripper_command_in_range) check_gripper_range(obs, run);
   for (const auto& c : sc.counters) check_counter(c, obs, run);
   return rep;
 }

@@ -24,12 +24,14 @@ struct FaultObservations {
     Micros t;
     int8_t mode, authority_state;
     double step_rad = 0;  // largest joint change from the servo's previous command
+    double gripper = 0;   // commanded opening [0..1]
   };
   struct State {
     Micros t;
     Eigen::Vector3d tcp;
     int8_t mode = 0;              // follower_state_t::MODE_*: FOLLOWING = it applies position commands
     bool forged_command = false;  // the command it last accepted is one the drill forged
+    double gripper = 0;           // measured opening [0..1]
   };
   struct Indication {
     Micros t;

@@ -66,7 +66,7 @@ void FaultRunner::setup(NodeContext& ctx) {
     last_command_ = c;
     have_command_ = true;
     feedback_.on_command(c, i.now_us);
-    if (started_ && !finished_) obs_.commands.push_back({i.now_us, c.mode, c.authority_state, step});
+    if (started_ && !finished_) obs_.commands.push_back({i.now_us, c.mode, c.authority_state, step, c.gripper_opening});
   });
   ctx.subscribe<follower_state_t>(channel::kState, [this](const follower_state_t& s, const ReceiveInfo& i) {
     if (i.now_us - s.trace.utime_state > 500'000) return;  // replayed by replay_bus
@@ -77,7 +77,7 @@ void FaultRunner::setup(NodeContext& ctx) {
     have_state_ = true;
     if (started_ && !finished_)
       obs_.states.push_back({i.now_us, Eigen::Vector3d(s.tcp_pose.position[0], s.tcp_pose.position[1], s.tcp_pose.position[2]),
-                             s.mode, s.trace.device_seq == kForgedDeviceSeq});
+                             s.mode, s.trace.device_seq == kForgedDeviceSeq, s.gripper_opening});
   });
   ctx.subscribe<operator_event_t>(channel::kOperator, [this](const operator_event_t& e, const ReceiveInfo& i) {
     if (e.kind == operator_event_t::KIND_ACK && started_ && !finished_) obs_.acks.push_back(i.now_us);

@@ -11,6 +11,7 @@
 
 #include "common/channels.hpp"
 #include "common/cli.hpp"
+#include "common/robot/robot_description.hpp"
 #include "common/runtime.hpp"
 #include "common/seal.hpp"
 #include "services/supervisor/deploy_file.hpp"
@@ -72,6 +73,8 @@ int main(int argc, char** argv) {
   run->add_option("--lcm-url", lcm_url, "live: the bus (default: $TETHER_LCM_URL or the Tether bus)");
   run->add_option("--log-dir", log_dir, "lockstep: record the drill there with tether-logger");
   run->add_option("--json", json_out, "write the report as JSON");
+  std::string robot;
+  tether::add_robot_option(*run, robot, "lockstep: the robot instead of the scenario's scenario.robot");
   std::string flood_channel = tether::channel::kCommand, seal = "wrong_key";
   double rate_hz = 20000, seconds = 1;
   auto* fl = app.add_subcommand("flood", "live: forged commands at a rate from this process (the bad-MAC drill's forger)");
@@ -113,6 +116,9 @@ int main(int argc, char** argv) {
     }
     tether::LockstepRunOptions lo;
     lo.log_dir = log_dir;
+    lo.robot = robot;
+    if (live && !robot.empty())
+      throw std::runtime_error("--robot is for lockstep runs: live, the deploy file's services name the robot");
     const tether::FaultReport rep =
         live ? tether::run_scenario_live(scenario, {lcm_url, socket}) : tether::run_scenario_lockstep(scenario, lo);
     std::cout << rep.table();

@@ -12,6 +12,7 @@ namespace tether {
 FaultReport run_scenario_lockstep(const std::string& path, const LockstepRunOptions& options) {
   Config cfg = Config::load_file(path);
   Scenario sc = load_scenario(cfg);
+  if (!options.robot.empty()) sc.robot = options.robot;
   SessionOptions so = SessionOptions::from(cfg, std::filesystem::path(path).parent_path().string(), sc.robot);
   accept_other_service_sections(cfg, {"scenario", "step", "expect"});
   cfg.finish();

@@ -11,6 +11,7 @@ namespace tether {
 
 struct LockstepRunOptions {
   std::string log_dir;                             // record the drill with tether-logger ("" = no)
+  std::string robot;                               // the robot ("" = the scenario's scenario.robot)
   std::function<void(SessionOptions&)> customize;  // tests: e.g. a broken watchdog
 };
 FaultReport run_scenario_lockstep(const std::string& path, const LockstepRunOptions& options = {});

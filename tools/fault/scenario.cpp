@@ -86,6 +86,7 @@ Scenario load_scenario(Config& cfg) {
   }
   sc.max_follower_step_m = cfg.get_double("expect.max_follower_step_m", -1, -1, 10);
   sc.max_command_step_rad = cfg.get_double("expect.max_command_step_rad", -1, -1, 10);
+  sc.gripper_command_in_range = cfg.get_bool("expect.gripper_command_in_range", sc.gripper_command_in_range);
   for (size_t i = 0, n = cfg.array_size("expect.counter"); i < n; ++i) {
     const std::string k = "expect.counter[" + std::to_string(i) + "].";
     CounterExpectation c;
@@ -132,6 +133,7 @@ Scenario load_scenario(Config& cfg) {
     st.expect_output = cfg.get_choice(k + "expect_output", "", {"", "position", "hold", "hold_measured"});
     st.expect_indication = cfg.get_string(k + "expect_indication", "");
     st.max_travel_m = cfg.get_double(k + "max_travel_m", -1, -1, 10);
+    st.max_gripper_change = cfg.get_double(k + "max_gripper_change", -1, -1, 1);
     st.expect_never = cfg.get_string(k + "expect_never", "");
     if (!st.expect_never.empty() && authority_state_from_name(st.expect_never) < 0)
       throw ConfigError(where + ": expect_never \"" + st.expect_never + "\": one of REVOKED, HOLD, ACTIVE, DEGRADED");
@@ -139,9 +141,11 @@ Scenario load_scenario(Config& cfg) {
     const bool process = st.action == "kill_service" || st.action == "stop_service" || st.action == "restart_service";
     if (process && st.target.empty()) throw ConfigError(where + ": " + st.action + " needs a target service");
     if (st.action == "flood" && st.target.empty()) throw ConfigError(where + ": flood needs a target channel");
-    if ((!st.expect_output.empty() || !st.expect_indication.empty() || st.max_travel_m >= 0) && st.expect_transitions.empty())
-      throw ConfigError(where +
-                        ": expect_output/expect_indication/max_travel_m need expect_transitions (the state they apply to)");
+    if ((!st.expect_output.empty() || !st.expect_indication.empty() || st.max_travel_m >= 0 || st.max_gripper_change >= 0) &&
+        st.expect_transitions.empty())
+      throw ConfigError(
+          where +
+          ": expect_output/expect_indication/max_travel_m/max_gripper_change need expect_transitions (the state they apply to)");
     sc.steps.push_back(st);
   }
   if (sc.steps.empty()) throw ConfigError(sc.path + ": no [[step]] entries");

@@ -46,8 +46,9 @@ struct FaultStep {
   std::string expect_output;                          // position | hold | hold_measured: every command in the state entered
   std::string expect_indication;                      // the operator's status line says this
   double max_travel_m = -1;                           // [m] TCP travel in the state entered (-1: not checked)
-  std::string expect_never;                           // a state no transition may enter before the next step ("REVOKED")
-  std::string label;                                  // for the report (default: the action)
+  double max_gripper_change = -1;  // [0..1] measured gripper opening change in the state entered (-1: not checked)
+  std::string expect_never;        // a state no transition may enter before the next step ("REVOKED")
+  std::string label;               // for the report (default: the action)
 };
 
 struct CounterExpectation {
@@ -66,9 +67,10 @@ struct Scenario {
   // Over the whole run:
   bool no_motion_while_revoked = true;
   bool recovery_only_after_ack = true;
-  std::string final_state;           // "" = not checked
-  double max_follower_step_m = -1;   // [m] between consecutive follower states
-  double max_command_step_rad = -1;  // [rad] largest joint change between consecutive servo commands
+  std::string final_state;                // "" = not checked
+  double max_follower_step_m = -1;        // [m] between consecutive follower states
+  double max_command_step_rad = -1;       // [rad] largest joint change between consecutive servo commands
+  bool gripper_command_in_range = false;  // every commanded gripper opening is finite and in [0, 1] (saturated, never beyond)
   std::vector<CounterExpectation> counters;
 };
 
