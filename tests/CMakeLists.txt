@@ -92,12 +92,16 @@ target_link_libraries(test_robot_import PRIVATE tether_robot_tools)
 tether_gtest(test_robot_session lockstep robot/test_robot_session.cpp)
 target_link_libraries(test_robot_session PRIVATE tether_robot_tools tether_session)
 
-# The two commands a user types for a new arm: import (which checks), then the loop on it.
-add_test(NAME robot.import_then_lockstep
-         COMMAND /bin/sh -c "rm -rf robot-cli && ${PROJECT_BINARY_DIR}/bin/tether-robot import ${CMAKE_CURRENT_SOURCE_DIR}/robots/armx/armx.urdf --out robot-cli/armx && ${PROJECT_BINARY_DIR}/bin/tether-lockstep --robot robot-cli/armx --episodes 2 --out robot-cli/lockstep"
+# The two commands a user types for a new arm: import (which checks), then the commissioning
+# ladder on it (a lockstep collection, calibration, checks, drills, dataset).
+add_test(NAME robot.import_then_commission
+         COMMAND /bin/sh -c "rm -rf robot-cli && ${PROJECT_BINARY_DIR}/bin/tether-robot import ${CMAKE_CURRENT_SOURCE_DIR}/robots/armx/armx.urdf --out robot-cli/armx && ${PROJECT_BINARY_DIR}/bin/tether-commission --robot robot-cli/armx --out robot-cli/commission"
          WORKING_DIRECTORY ${PROJECT_BINARY_DIR}/test-artifacts)
-set_tests_properties(robot.import_then_lockstep PROPERTIES TIMEOUT 120
-                     PASS_REGULAR_EXPRESSION "PASS: .*armx.*2/2 episodes succeeded" FAIL_REGULAR_EXPRESSION "FAIL ")
+set_tests_properties(robot.import_then_commission PROPERTIES TIMEOUT 300
+                     PASS_REGULAR_EXPRESSION "PASS: .*armx.*commission: PASS" FAIL_REGULAR_EXPRESSION "FAIL |NO-GO \\(")
+tether_gtest(test_commission lockstep robot/test_commission.cpp)
+target_link_libraries(test_commission PRIVATE tether_commission tether_robot_tools)
+add_dependencies(test_commission tether-commission)
 
 tether_gtest(test_logger_process process services/test_logger_process.cpp)
 add_dependencies(test_logger_process tether-logger)

@@ -145,3 +145,11 @@ add_library(tether_robot_tools robot/urdf_import.cpp robot/robot_check.cpp)
 target_link_libraries(tether_robot_tools PUBLIC tether_planner tether_servo_node tether_follower)
 add_executable(tether-robot robot/main.cpp)
 target_link_libraries(tether-robot PRIVATE tether_robot_tools)
+
+# The commissioning ladder (issue 26): gates run by the tools above, as child processes.
+add_library(tether_commission commission/ladder.cpp)
+target_link_libraries(tether_commission PUBLIC tether_robot)
+add_executable(tether-commission commission/main.cpp)
+target_link_libraries(tether-commission PRIVATE tether_commission)
+add_dependencies(tether-commission tether-lockstep tether-latency tether-fault tether-calibrate tether-robot tether-bench-planner
+                 tether-dataset tether-audit tether-eval)
