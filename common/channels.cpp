@@ -18,6 +18,8 @@ const std::vector<ChannelSpec>& channel_table() {
        "mapped TCP target in the robot base frame, raw and filtered"},
       {channel::kCommand, "tether.joint_command_t", &joint_command_t::getHash, 500, 0.01, true, false,
        "follower joint command; one owner holds the lease"},
+      {channel::kCommandShadow, "tether.joint_command_t", &joint_command_t::getHash, 500, 0.01, true, false,
+       "what a servo in shadow (servo.shadow) would command: never on TETHER_COMMAND, no follower takes it"},
       {channel::kState, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false, "measured follower state"},
       {channel::kStateUpstream, "tether.follower_state_t", &follower_state_t::getHash, 500, 0.01, true, false,
        "follower states before a delay relay (session/step_rig.cpp delays them onto TETHER_STATE: feedback delay)"},

@@ -63,6 +63,7 @@ inline constexpr const char* kDevice = "TETHER_DEVICE";
 inline constexpr const char* kDeviceUpstream = "TETHER_DEVICE_UPSTREAM";
 inline constexpr const char* kTarget = "TETHER_TARGET";
 inline constexpr const char* kCommand = "TETHER_COMMAND";
+inline constexpr const char* kCommandShadow = "TETHER_COMMAND_SHADOW";
 inline constexpr const char* kState = "TETHER_STATE";
 inline constexpr const char* kStateUpstream = "TETHER_STATE_UPSTREAM";
 inline constexpr const char* kTask = "TETHER_TASK";

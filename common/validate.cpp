@@ -165,7 +165,7 @@ Check validate(const follower_state_t& m) {
   TETHER_TRY(finite_vector(m.effort, "effort"));
   TETHER_TRY(in_unit_interval(m.gripper_opening, "gripper_opening"));
   TETHER_TRY(check_pose(m.tcp_pose, "tcp_pose"));
-  TETHER_TRY(enum_ok(m.mode, follower_state_t::MODE_IDLE, follower_state_t::MODE_HOLD_NO_AUTHORITY, "mode"));
+  TETHER_TRY(enum_ok(m.mode, follower_state_t::MODE_IDLE, follower_state_t::MODE_READ_ONLY, "mode"));
   return std::nullopt;
 }
 

@@ -227,6 +227,8 @@ Health FollowerSimNode::health() const {
       return {heartbeat_t::STATUS_OK, "holding as commanded"};
     case follower_state_t::MODE_HOLD_NO_AUTHORITY:
       return {heartbeat_t::STATUS_OK, "holding: no motion authority heard"};
+    case follower_state_t::MODE_READ_ONLY:
+      return {heartbeat_t::STATUS_OK, "read-only: publishing state, refusing every command"};
     default:
       return {heartbeat_t::STATUS_OK, "idle at home, no commands yet"};
   }

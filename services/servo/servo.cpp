@@ -17,6 +17,10 @@ ServoConfig ServoConfig::from(Config& cfg) {
   c.rate_hz =
       cfg.get_double({"servo.rate_hz", "Hz", "command rate when no new target arrives: holds, timeouts and the ramp (the floor)"},
                      c.rate_hz, 10, 5000);
+  c.shadow = cfg.get_bool({"servo.shadow", "",
+                           "shadow: compute every command and publish it on TETHER_COMMAND_SHADOW, never on TETHER_COMMAND "
+                           "(it never owns the follower; beside a read-only real arm)"},
+                          c.shadow);
   c.command_on_target = cfg.get_bool({"servo.command_on_target", "",
                                       "also command at once on every new target or joint target (event-driven: no wait for "
                                       "the timer); each step integrates over the time since the last, at most 1.5 periods"},

@@ -34,6 +34,7 @@ namespace tether {
 struct ServoConfig {
   double rate_hz = 500;                    // [Hz] command rate when no new target arrives (the floor)
   bool command_on_target = true;           // also command at once on every new target / joint target
+  bool shadow = false;                     // compute and publish on TETHER_COMMAND_SHADOW only, never TETHER_COMMAND
   double linear_gain = 8.0;                // [1/s] position error -> linear velocity
   double angular_gain = 8.0;               // [1/s] rotation error -> angular velocity
   double joint_gain = 25.0;                // [1/s] joint error -> joint velocity (joint targets: a leader's

@@ -79,18 +79,20 @@ void ServoNode::setup(NodeContext& ctx) {
   });
   ctx.subscribe<command_lease_t>(channel::kLease,
                                  [this](const command_lease_t& l, const ReceiveInfo& i) { servo_->on_lease(l, i.now_us); });
-  ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& i) {
-    const bool was = servo_->in_conflict();
-    const int64_t intruders = servo_->intruder_commands();
-    servo_->on_command_heard(c, i.now_us);
-    if (!was && servo_->in_conflict())
-      ctx.log("the authority announced another servo ('" + c.owner + "') for TETHER_COMMAND: standing by");
-    if (servo_->intruder_commands() > intruders) {
-      ctx.counters().add("intruder_commands");
-      if (intruders == 0)
-        ctx.log("'" + c.owner + "' publishes on TETHER_COMMAND while we hold the follower: ignored by the follower");
-    }
-  });
+  // A shadow servo never owns TETHER_COMMAND, so whoever commands there is nothing to it.
+  if (!options_.servo.shadow)
+    ctx.subscribe<joint_command_t>(channel::kCommand, [this, &ctx](const joint_command_t& c, const ReceiveInfo& i) {
+      const bool was = servo_->in_conflict();
+      const int64_t intruders = servo_->intruder_commands();
+      servo_->on_command_heard(c, i.now_us);
+      if (!was && servo_->in_conflict())
+        ctx.log("the authority announced another servo ('" + c.owner + "') for TETHER_COMMAND: standing by");
+      if (servo_->intruder_commands() > intruders) {
+        ctx.counters().add("intruder_commands");
+        if (intruders == 0)
+          ctx.log("'" + c.owner + "' publishes on TETHER_COMMAND while we hold the follower: ignored by the follower");
+      }
+    });
   ctx.add_timer("counters", kMicrosPerSecond / 5, [this, &ctx](Micros) {
     auto& c = ctx.counters();
     c.add("state.foreign_ignored", servo_->foreign_states() - c.get("state.foreign_ignored"));
@@ -103,7 +105,7 @@ void ServoNode::setup(NodeContext& ctx) {
 
 void ServoNode::command(NodeContext& ctx, Micros now) {
   if (auto c = servo_->step(now)) {
-    ctx.publish(channel::kCommand, *c);
+    ctx.publish(command_channel(), *c);
     for (int bit = 0; bit < 10; ++bit)
       if (c->limiting & (1 << bit)) ctx.counters().add(limit_keys_[static_cast<size_t>(bit)]);
   } else {
@@ -125,7 +127,7 @@ void ServoNode::command_if_due(NodeContext& ctx, Micros now) {
 
 void ServoNode::on_shutdown(NodeContext& ctx) {
   if (servo_) {
-    if (auto c = servo_->shutdown_command(ctx.now_us())) ctx.publish(channel::kCommand, *c);  // HOLD on the way out
+    if (auto c = servo_->shutdown_command(ctx.now_us())) ctx.publish(command_channel(), *c);  // HOLD on the way out
   }
 }
 

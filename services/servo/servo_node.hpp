@@ -12,8 +12,9 @@
 #include <string>
 #include <vector>
 
-#include "common/robot/collision_checker.hpp"
+#include "common/channels.hpp"
 #include "common/node.hpp"
+#include "common/robot/collision_checker.hpp"
 #include "services/servo/servo.hpp"
 
 namespace tether {
@@ -51,6 +52,8 @@ class ServoNode final : public Node {
   const Servo& core() const { return *servo_; }
 
  private:
+  // TETHER_COMMAND, or TETHER_COMMAND_SHADOW in shadow (servo.shadow): the one place that decides.
+  const char* command_channel() const { return options_.servo.shadow ? channel::kCommandShadow : channel::kCommand; }
   joint_target_t remote_joint_target_;  // a leader arm on another host: its trace read on this host's clock
   void command(NodeContext& ctx, Micros now);
   void command_if_due(NodeContext& ctx, Micros now);

@@ -49,6 +49,8 @@ const char* to_string(CommandGate::Verdict v) {
       return "seq_jump";
     case CommandGate::Verdict::kNoAuthority:
       return "no_authority";
+    case CommandGate::Verdict::kReadOnly:
+      return "read_only";
   }
   return "?";
 }

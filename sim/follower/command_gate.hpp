@@ -30,7 +30,8 @@ class CommandGate {
     kJointMismatch,
     kNotAnnounced,
     kSeqJump,
-    kNoAuthority  // passed the gate, but the follower refused the motion (decided by the caller)
+    kNoAuthority,  // passed the gate, but the follower refused the motion (decided by the caller)
+    kReadOnly      // the follower is configured read-only: every command is refused (decided by the caller)
   };
   // The fastest a real owner numbers its commands: seq may rise by at most
   // kSeqSlack + elapsed / kMinCommandPeriod_us since the last accepted command.

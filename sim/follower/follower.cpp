@@ -66,6 +66,10 @@ FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
                               "an episode reset puts the arm at home (a teleport); false: only the object and the gripper "
                               "are reset, the arm stays where it is (it went home by a planned path: `tether-episode --home`)"},
                              c.reset_arm);
+  c.read_only = cfg.get_bool({"follower.read_only", "",
+                              "publish state and refuse every command, the announced owner's under ACTIVE authority "
+                              "included (a real arm connected before it may move: docs/follower-contract.md, \"Read-only\")"},
+                             c.read_only);
   c.gravity_compensation =
       cfg.get_bool({"follower.gravity_compensation", "", "arm joints get MuJoCo's bias forces"}, c.gravity_compensation);
   c.cube_x_min_m = cfg.get_double({"follower.cube_x_min_m", "m", "cube start region (base frame)"}, c.cube_x_min_m);
@@ -177,7 +181,7 @@ void MujocoFollower::reset(int64_t seed, const std::string& episode_id, Micros n
 
   t0_us_ = now_us;
   steps_ = 0;
-  mode_ = follower_state_t::MODE_IDLE;
+  mode_ = cfg_.read_only ? follower_state_t::MODE_READ_ONLY : follower_state_t::MODE_IDLE;
   gate_.clear();
   last_trace_ = trace_t{};
   last_trace_.device_seq = -1;
@@ -271,6 +275,12 @@ void MujocoFollower::refuse_motion() {
 }
 
 CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Micros now_us) {
+  // Read-only by configuration: before the gate, so nobody even takes the lease.
+  if (cfg_.read_only) {
+    ++rejected_;
+    ++refused_read_only_;
+    return CommandGate::Verdict::kReadOnly;
+  }
   const bool lease_fresh = lease_rx_ >= 0 && now_us - lease_rx_ <= lease_max_age_us();
   const auto v = gate_.check(c, now_us, stale_timeout_us_, lease_fresh ? lease_holder_ : std::string());
   if (v != CommandGate::Verdict::kAccepted && v != CommandGate::Verdict::kTakeover) {

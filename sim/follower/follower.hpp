@@ -34,6 +34,7 @@ struct FollowerConfig {
                                      //     velocity limit per physics step (a far command is slewed)
   bool gravity_compensation = true;  // arm joints get qfrc_bias, as a real arm's controller does
   bool reset_arm = true;             // a reset teleports the arm home; false: only the object and gripper
+  bool read_only = false;            // publish state, refuse every command (commissioning a real arm)
   // Cube start region in the base frame (uniform), yaw uniform in [-yaw, yaw].
   double cube_x_min_m = 0.42, cube_x_max_m = 0.58;
   double cube_y_min_m = -0.02, cube_y_max_m = 0.18;
@@ -92,6 +93,7 @@ class MujocoFollower {
   // lack of authority.
   int64_t clamped_steps() const { return clamped_steps_; }
   int64_t refused_no_authority() const { return refused_no_authority_; }
+  int64_t refused_read_only() const { return refused_read_only_; }
   Micros physics_period_us() const { return dt_us_; }
   // Wall time spent inside mj_step since construction, and how many steps: the physics share of
   // a run (tether-bench-lockstep compares the loop with the physics of the same episodes).
@@ -131,6 +133,7 @@ class MujocoFollower {
   bool measured_hold_latched_ = false;  // MODE_HOLD_MEASURED latched its pose already
   trace_t last_trace_{};
   int64_t rejected_ = 0, stale_holds_ = 0, clamped_steps_ = 0, refused_no_authority_ = 0, stale_authority_ = 0;
+  int64_t refused_read_only_ = 0;
   double mj_step_s_ = 0;  // two steady-clock reads a step: about 60 ns of a 15-30 us step
   int64_t mj_steps_total_ = 0;
   std::function<void(const mjModel*, const mjData*)> step_observer_;

@@ -186,6 +186,39 @@ TEST(Session, AnOperatorStopRevokesAndNoMotionCommandLeavesUntilReArmed) {
   EXPECT_EQ(r.outcome, "success") << "the operator re-arms after the stop and finishes";
 }
 
+// Ladder rung 6: the real arm connected read-only publishes its state, and the servo runs in
+// shadow beside it. Nothing at all reaches TETHER_COMMAND; the shadow commands (what the servo
+// would have sent) follow the operator; the arm does not move and is never offered a command.
+TEST(Session, AShadowServoNeverCommandsTheFollowerAndAReadOnlyArmNeverMoves) {
+  Config cfg = Config::from_string("[servo]\nshadow = true\n[follower]\nread_only = true\n");
+  SessionOptions o = SessionOptions::from(cfg, ".", "arm7");
+  o.episode_timeout_s = 6;
+  LockstepSession session(o);
+  BusRecorder rec(session.lockstep().bus(), "TETHER_(COMMAND|COMMAND_SHADOW|STATE)");
+  const EpisodeResult r = session.run_episode(1);
+  std::printf("recorded %zu messages; episode %s in %.1f s\n", rec.messages().size(), r.outcome.c_str(), r.duration_s);
+  EXPECT_EQ(rec.decoded<joint_command_t>(channel::kCommand).size(), 0u) << "a shadow servo published on TETHER_COMMAND";
+  const auto shadow = rec.decoded<joint_command_t>("TETHER_COMMAND_SHADOW");
+  ASSERT_GT(shadow.size(), 1000u);
+  double commanded = 0;
+  int positions = 0;
+  for (const auto& c : shadow) {
+    positions += c.mode == joint_command_t::MODE_POSITION;
+    for (size_t k = 0; k < c.position.size(); ++k)
+      commanded = std::max(commanded, std::abs(c.position[k] - shadow.front().position[k]));
+  }
+  EXPECT_GT(positions, 500) << "the shadow servo computes what it would command";
+  EXPECT_GT(commanded, 0.05) << "and its commands follow the operator";
+  const auto states = rec.decoded<follower_state_t>(channel::kState);
+  ASSERT_GT(states.size(), 1000u);
+  double moved = 0;
+  for (const auto& s : states)
+    for (size_t k = 0; k < s.position.size(); ++k) moved = std::max(moved, std::abs(s.position[k] - states.front().position[k]));
+  EXPECT_LT(moved, 1e-3) << "the read-only arm moved";
+  EXPECT_EQ(states.back().mode, +follower_state_t::MODE_READ_ONLY);
+  EXPECT_EQ(states.back().rejected_commands, 0) << "no command was even offered to it";
+}
+
 TEST(Session, ARequiredServiceWithoutAHeartbeatKeepsAuthorityRevokedAndTheArmStill) {
   SessionOptions o = options();
   o.authority.required_services = {"servo", "follower-sim", "logger"};  // no logger runs here

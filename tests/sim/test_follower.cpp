@@ -359,6 +359,44 @@ TEST(FollowerAuthority, RevokedStopsTheArmAtOnceEvenIfTheOwnerKeepsCommanding) {
 
 // A legal command far from the current posture is not applied in one step: the control target
 // moves at max_speed_factor x the URDF velocity limit, and the clamp is counted.
+// Read-only (commissioning against a real arm, before it may move): configured, not a convention.
+// The follower publishes state, and refuses every command, from the announced owner under ACTIVE
+// authority included; the arm does not move and every refusal is counted.
+TEST(FollowerReadOnly, ARealArmConnectedReadOnlyRefusesEveryCommandAndKeepsPublishingState) {
+  Config text = Config::from_string("[follower]\nread_only = true\n");
+  FollowerConfig cfg = FollowerConfig::from(text, ".");
+  text.finish();
+  const FollowerConfig shipped = shipped_follower_config();
+  cfg.robot_config = shipped.robot_config;
+  cfg.scene = shipped.scene;
+  MujocoFollower f(cfg);
+  const auto home = f.measured_positions();
+  auto q = home;
+  Micros t = 2000;
+  int64_t states = 0;
+  for (int k = 0; k < 500; ++k, t += 2000) {  // 1 s of a valid owner driving joint 1 by 0.5 rad
+    q[0] = home[0] + 0.5 * k / 500.0;
+    authorize(f, "servo", t);
+    f.apply_command(position_command(f, "servo", 1, k, q, 0.0, t), t);
+    for (auto mode : {joint_command_t::MODE_HOLD, joint_command_t::MODE_HOLD_MEASURED}) {
+      joint_command_t hold =
+          position_command(f, "servo", 1, 1000 + 2 * k + (mode == joint_command_t::MODE_HOLD ? 0 : 1), q, 0.0, t);
+      hold.mode = mode;
+      f.apply_command(hold, t);
+    }
+    f.advance_to(t);
+    const follower_state_t s = f.state(t);
+    states += s.num_joints == static_cast<int16_t>(home.size());
+    ASSERT_NE(s.mode, +follower_state_t::MODE_FOLLOWING) << "k " << k;
+  }
+  EXPECT_EQ(states, 500) << "the state stream goes on";
+  EXPECT_NEAR(f.measured_positions()[0], home[0], 1e-3) << "the arm moved";
+  EXPECT_NEAR(f.state(t).gripper_opening, 1.0, 1e-2) << "the gripper closed";
+  EXPECT_EQ(f.state(t).rejected_commands, 1500) << "every command refused and counted";
+  EXPECT_EQ(f.state(t).mode, +follower_state_t::MODE_READ_ONLY);
+  EXPECT_EQ(f.state(t).accepted_owner, "") << "nobody holds a read-only arm";
+}
+
 TEST(FollowerStepBound, AFarCommandIsSlewedAtTheVelocityBoundAndCounted) {
   FollowerConfig cfg = shipped_follower_config();
   MujocoFollower f(cfg);
