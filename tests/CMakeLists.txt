@@ -99,8 +99,8 @@ add_test(NAME robot.import_then_commission
          WORKING_DIRECTORY ${PROJECT_BINARY_DIR}/test-artifacts)
 set_tests_properties(robot.import_then_commission PROPERTIES TIMEOUT 300
                      PASS_REGULAR_EXPRESSION "PASS: .*armx.*commission: PASS" FAIL_REGULAR_EXPRESSION "FAIL |NO-GO \\(")
-tether_gtest(test_commission lockstep robot/test_commission.cpp)
-target_link_libraries(test_commission PRIVATE tether_commission tether_robot_tools)
+tether_gtest(test_commission lockstep robot/test_commission.cpp robot/test_twin.cpp)
+target_link_libraries(test_commission PRIVATE tether_commission tether_robot_tools tether_session)
 add_dependencies(test_commission tether-commission)
 
 tether_gtest(test_logger_process process services/test_logger_process.cpp)

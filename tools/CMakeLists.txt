@@ -151,5 +151,9 @@ add_library(tether_commission commission/ladder.cpp)
 target_link_libraries(tether_commission PUBLIC tether_robot)
 add_executable(tether-commission commission/main.cpp)
 target_link_libraries(tether-commission PRIVATE tether_commission)
-add_dependencies(tether-commission tether-lockstep tether-latency tether-fault tether-calibrate tether-robot tether-bench-planner
+add_dependencies(tether-commission tether-lockstep tether-latency tether-fault tether-calibrate tether-robot tether-bench-planner tether-twin
                  tether-dataset tether-audit tether-eval)
+
+# tether-twin (issue 26): the model's follower beside a stand-in for the real arm, in lockstep.
+add_executable(tether-twin twin/main.cpp)
+target_link_libraries(tether-twin PRIVATE tether_session)

@@ -70,6 +70,18 @@ FollowerConfig FollowerConfig::from(Config& cfg, const std::string& base_dir) {
                               "publish state and refuse every command, the announced owner's under ACTIVE authority "
                               "included (a real arm connected before it may move: docs/follower-contract.md, \"Read-only\")"},
                              c.read_only);
+  c.plant.payload_kg = cfg.get_double({"follower.plant.payload_kg", "kg",
+                                       "stand-in for a real arm: a weight at the hand that gravity compensation does not know"},
+                                      c.plant.payload_kg, 0, 50);
+  c.plant.friction_nm = cfg.get_double({"follower.plant.friction_nm", "N m", "stand-in: dry friction on every arm joint"},
+                                       c.plant.friction_nm, 0, 100);
+  c.plant.damping_scale =
+      cfg.get_double({"follower.plant.damping_scale", "", "stand-in: arm joint damping ×"}, c.plant.damping_scale, 0.01, 100);
+  c.plant.gain_scale =
+      cfg.get_double({"follower.plant.gain_scale", "", "stand-in: arm position-actuator gain ×"}, c.plant.gain_scale, 0.05, 20);
+  c.plant.joint_offset_rad = cfg.get_doubles(
+      {"follower.plant.joint_offset_rad", "rad", "stand-in: encoder offset per joint (reported = true + offset; [] = none)"},
+      c.plant.joint_offset_rad);
   c.gravity_compensation =
       cfg.get_bool({"follower.gravity_compensation", "", "arm joints get MuJoCo's bias forces"}, c.gravity_compensation);
   c.cube_x_min_m = cfg.get_double({"follower.cube_x_min_m", "m", "cube start region (base frame)"}, c.cube_x_min_m);
@@ -123,6 +135,7 @@ MujocoFollower::MujocoFollower(const FollowerConfig& config)
     if (act < 0) throw std::runtime_error(cfg_.scene + ": joint '" + name + "' has no actuator");
     actuator_.push_back(act);
   }
+  apply_plant();
   const int gj = require_id(m_, mjOBJ_JOINT, robot_.gripper_joint, "gripper joint");
   gripper_qpos_ = m_->jnt_qposadr[gj];
   gripper_dof_ = m_->jnt_dofadr[gj];
@@ -135,6 +148,30 @@ MujocoFollower::MujocoFollower(const FollowerConfig& config)
   goal_geom_ = require_id(m_, mjOBJ_GEOM, cfg_.goal_geom, "goal geom");
   for (const auto& g : robot_.finger_geoms) finger_geoms_.push_back(require_id(m_, mjOBJ_GEOM, g, "finger geom"));
   reset(0, "", 0);
+}
+
+// The stand-in's differences from the model, on the loaded mjModel: friction and damping on the
+// arm's dofs, the arm actuators' gain (a position actuator's bias is -kp q: both scale).
+void MujocoFollower::apply_plant() {
+  const auto& p = cfg_.plant;
+  if (!p.joint_offset_rad.empty() && p.joint_offset_rad.size() != qpos_adr_.size())
+    throw std::runtime_error(cfg_.robot_config + ": follower.plant.joint_offset_rad has " +
+                             std::to_string(p.joint_offset_rad.size()) + " values for " + std::to_string(qpos_adr_.size()) +
+                             " joints");
+  for (size_t i = 0; i < dof_adr_.size(); ++i) {
+    m_->dof_frictionloss[dof_adr_[i]] += p.friction_nm;
+    m_->dof_damping[dof_adr_[i]] *= p.damping_scale;
+    m_->actuator_gainprm[mjNGAIN * actuator_[i]] *= p.gain_scale;
+    m_->actuator_biasprm[mjNBIAS * actuator_[i] + 1] *= p.gain_scale;
+  }
+  const int site = mj_name2id(m_, mjOBJ_SITE, robot_.tip_link.c_str());
+  payload_body_ = site >= 0 ? m_->site_bodyid[site] : -1;
+  // The TCP site's body may be a massless frame: the weight goes on the first body up with mass.
+  while (payload_body_ > 0 && m_->body_mass[payload_body_] <= 0) payload_body_ = m_->body_parentid[payload_body_];
+}
+
+double MujocoFollower::offset(size_t i) const {
+  return cfg_.plant.joint_offset_rad.empty() ? 0.0 : cfg_.plant.joint_offset_rad[i];
 }
 
 MujocoFollower::~MujocoFollower() {
@@ -211,6 +248,8 @@ void MujocoFollower::step_once() {
   slew_control();
   if (cfg_.gravity_compensation)  // bias forces of the current state (computed by the last step)
     for (int dof : dof_adr_) d_->qfrc_applied[dof] = d_->qfrc_bias[dof];
+  if (cfg_.plant.payload_kg > 0 && payload_body_ > 0)  // the unknown payload's weight
+    d_->xfrc_applied[6 * payload_body_ + 2] = -cfg_.plant.payload_kg * 9.81;
   if (step_observer_) step_observer_(m_, d_);
   const auto t_step = std::chrono::steady_clock::now();
   mj_step(m_, d_);
@@ -297,7 +336,7 @@ CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Mic
   }
   switch (c.mode) {
     case joint_command_t::MODE_POSITION:
-      for (size_t i = 0; i < actuator_.size(); ++i) goal_[i] = c.position[i];
+      for (size_t i = 0; i < actuator_.size(); ++i) goal_[i] = c.position[i] - offset(i);  // commands are in encoder terms
       gripper_cmd_ = std::clamp(c.gripper_opening, 0.0, 1.0);
       d_->ctrl[gripper_actuator_] = gripper_cmd_ * robot_.gripper_travel_m;
       mode_ = follower_state_t::MODE_FOLLOWING;
@@ -369,7 +408,7 @@ void MujocoFollower::update_task() {
 
 std::vector<double> MujocoFollower::measured_positions() const {
   std::vector<double> q;
-  for (int a : qpos_adr_) q.push_back(d_->qpos[a]);
+  for (size_t i = 0; i < qpos_adr_.size(); ++i) q.push_back(d_->qpos[qpos_adr_[i]] + offset(i));
   return q;
 }
 
@@ -381,7 +420,7 @@ follower_state_t MujocoFollower::state(Micros now_us) const {
   s.num_joints = static_cast<int16_t>(joint_names_.size());
   s.joint_names = joint_names_;
   for (size_t i = 0; i < joint_names_.size(); ++i) {
-    s.position.push_back(d_->qpos[qpos_adr_[i]]);
+    s.position.push_back(d_->qpos[qpos_adr_[i]] + offset(i));
     s.velocity.push_back(d_->qvel[dof_adr_[i]]);
     s.effort.push_back(d_->actuator_force[actuator_[i]]);
   }

@@ -43,6 +43,15 @@ struct FollowerConfig {
   double success_hold_s = 0.5;   // [s]
   double rest_speed_m_s = 0.01;  // [m/s]
   std::string cube_body = "cube", goal_geom = "goal_zone", table_geom = "table";
+  // A stand-in for a real arm (tether-twin): how the plant differs from the model the stack
+  // plans with. All zero / one: the model itself.
+  struct Plant {
+    double payload_kg = 0;                 // a weight at the hand the controller does not know (no gravity compensation for it)
+    double friction_nm = 0;                // [N m] dry friction on every arm joint (MuJoCo frictionloss)
+    double damping_scale = 1;              // arm joint damping x
+    double gain_scale = 1;                 // arm position-actuator gain x
+    std::vector<double> joint_offset_rad;  // encoder offset per joint: reported = true + offset (empty: none)
+  } plant;
 
   // Reads [follower] keys; relative paths resolve against the config file's folder.
   static FollowerConfig from(Config& cfg, const std::string& base_dir);
@@ -134,6 +143,9 @@ class MujocoFollower {
   trace_t last_trace_{};
   int64_t rejected_ = 0, stale_holds_ = 0, clamped_steps_ = 0, refused_no_authority_ = 0, stale_authority_ = 0;
   int64_t refused_read_only_ = 0;
+  int payload_body_ = -1;
+  void apply_plant();
+  double offset(size_t joint) const;
   double mj_step_s_ = 0;  // two steady-clock reads a step: about 60 ns of a 15-30 us step
   int64_t mj_steps_total_ = 0;
   std::function<void(const mjModel*, const mjData*)> step_observer_;

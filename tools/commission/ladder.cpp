@@ -37,6 +37,9 @@ const std::vector<GateInfo>& ladder_gates() {
       {"watchdog", "watchdog: the authority drill; frozen, lost and slowed input revoke deterministically"},
       {"gripper_hand", "gripper and hand: stale and lost input while carrying keep the grasp; the gripper command saturates"},
       {"dataset", "dataset: the collection as the card's dataset, its schema and split audited"},
+      {"real_free_space",
+       "real free space: the model's follower beside the real arm (a stand-in here) on the same commands; divergence within "
+       "budget, contract kept"},
       {"policy", "policy: closed-loop evaluation of a checkpoint through the same limits"},
   };
   return gates;
@@ -109,7 +112,10 @@ class Gate {
     if (rc == 0 || (accept_exit_1 && rc == 1)) return true;
     const std::string why =
         rc == kTimedOut ? "timed out after " + std::to_string(o_.gate_timeout_s) + " s" : "exited " + std::to_string(rc);
-    return fail(tool + " " + why + ": " + reason_line(dir_ / "log.txt"));
+    // A tool that writes its report to stdout says why there; its stderr is the log.
+    std::string reason = stdout_file.empty() ? "" : reason_line(dir_ / stdout_file);
+    if (reason.rfind("FAIL", 0) != 0) reason = reason_line(dir_ / "log.txt");
+    return fail(tool + " " + why + ": " + reason);
   }
   bool fail(const std::string& why) {
     r_.verdict = Verdict::kNoGo;
@@ -271,7 +277,22 @@ void gate_dataset(Context& c, Gate& g) {
          std::to_string(a.value("attempted", 0)) + " episodes retained, no blockers, split without leakage");
 }
 
-// 7. Closed-loop evaluation of a checkpoint for this robot.
+// 7. The twin: the model's follower beside the real arm (or its stand-in) on the same commands.
+void gate_real_free_space(Context& c, Gate& g, GateResult& r) {
+  if (c.o.twin_plant.empty()) {
+    r.verdict = Verdict::kNotRun;
+    r.summary = "no real arm connected: --twin-plant FILE runs its stand-in (deploy/twin/standin-arm7.toml)";
+    return;
+  }
+  if (!g.run("tether-twin", {"--robot", c.o.robot, "--plant", c.o.twin_plant, "--json", (g.dir() / "twin.json").string()},
+             "twin.txt"))
+    return;
+  const nlohmann::json t = read_json(g.dir() / "twin.json");
+  g.pass("divergence within budget (settled TCP " + fixed(t.at("tcp_settled_m").get<double>() * 1000, 2) + " mm, state latency " +
+         fixed(t.at("latency_p50_s").get<double>() * 1000, 1) + " ms), follower contract kept (twin.txt)");
+}
+
+// 8. Closed-loop evaluation of a checkpoint for this robot.
 void gate_policy(Context& c, Gate& g, GateResult& r) {
   if (c.o.checkpoint.empty()) {
     r.verdict = Verdict::kNotRun;
@@ -391,6 +412,7 @@ LadderReport run_ladder(const LadderOptions& options, const std::function<void(c
       if (info.name == "watchdog") gate_watchdog(c, g);
       if (info.name == "gripper_hand") gate_gripper_hand(c, g);
       if (info.name == "dataset") gate_dataset(c, g);
+      if (info.name == "real_free_space") gate_real_free_space(c, g, r);
       if (info.name == "policy") gate_policy(c, g, r);
     } catch (const std::exception& e) {
       g.fail(std::string("the gate's artifacts do not read: ") + e.what());

@@ -22,6 +22,7 @@ struct LadderOptions {
   std::string checkpoint;           // policy gate: a checkpoint for this robot ("" = the gate is not run)
   std::string policy_dataset;       // policy gate: the checkpoint's dataset folder (its held-out seeds)
   double policy_min_success = 0.5;  // policy gate: Wilson 95 % lower bound of the closed-loop rate
+  std::string twin_plant;           // real_free_space: the stand-in's differences ("" = no real arm: not run)
   std::vector<std::string> only;    // run only these gates (names), in ladder order
   int gate_timeout_s = 900;         // per command
 };

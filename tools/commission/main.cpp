@@ -36,6 +36,8 @@ int main(int argc, char** argv) {
   app.add_option("--policy-min-success", o.policy_min_success, "policy: the closed-loop Wilson 95 % lower bound to pass")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--twin-plant", o.twin_plant,
+                 "real_free_space: the real arm's stand-in (a [follower.plant] file); without it the gate is not run");
   app.add_option("--only", o.only, "run only these gates (comma-separated names), in ladder order")->delimiter(',');
   app.add_option("--gate-timeout", o.gate_timeout_s, "[s] per command")->capture_default_str()->check(CLI::Range(10, 86400));
   return tether::run_main(app, argc, argv, [&] {
