@@ -188,6 +188,7 @@ TwinReport run_twin(const TwinOptions& o) {
   FollowerConfig nominal = so.follower.follower;
   so.follower.follower.plant = o.plant;
   so.follower.state_channel = channel::kStateUpstream;
+  if (o.standin_tweak) o.standin_tweak(so.follower);
   const double run_s = kOnset_s + o.hold_s * static_cast<double>(o.steps.size()) + kTail_s;
   const Micros revoke_after = from_seconds(run_s - kTail_s);
 

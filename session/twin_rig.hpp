@@ -7,12 +7,14 @@
 // state rate and stamps, owner rejection, hold on revoke. tether-twin prints it; the
 // commissioning ladder's real_free_space gate judges it against a budget.
 #include <Eigen/Geometry>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "common/clock.hpp"
+#include "services/follower_sim/follower_sim_node.hpp"
 #include "sim/follower/follower.hpp"
 
 namespace tether {
@@ -24,6 +26,8 @@ struct TwinOptions {
   // TCP steps from home (base frame, each from the previous), each held hold_s.
   std::vector<Eigen::Vector3d> steps = {{0, 0.08, 0}, {0, 0, -0.08}, {0.08, 0, 0}, {-0.08, -0.08, 0.08}};
   double hold_s = 1.5;
+  // Tests: a stand-in whose driver breaks the contract (its state rate, say), to see the check fail.
+  std::function<void(FollowerSimOptions&)> standin_tweak;
 };
 
 struct TwinBudget {

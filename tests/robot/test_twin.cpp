@@ -51,6 +51,21 @@ TEST(Twin, TheModelBesideItselfDiffersByNothingAndKeepsTheContract) {
   ASSERT_EQ(r.contract.size(), 4u);  // state rate, seq and stamps, owner rejection, hold on revoke
 }
 
+// The contract checks can fail: a driver that publishes its state only on a 200 Hz timer (not
+// after each command) breaks the state-rate line, and nothing else.
+TEST(Twin, ADriverThatPublishesItsStateTooSlowlyBreaksTheContract) {
+  TwinOptions o;
+  o.standin_tweak = [](FollowerSimOptions& f) {
+    f.state_on_command = false;
+    f.state_rate_hz = 200;
+  };
+  TwinReport r = run_twin(o);
+  r.judge({});
+  EXPECT_FALSE(r.contract_ok()) << r.table();
+  for (const auto& c : r.contract)
+    if (c.name == "state rate") EXPECT_FALSE(c.pass) << c.observed;
+}
+
 TEST(Twin, AnEncoderOffsetIsFoundPerJointFromTheMeasuredTcp) {
   FollowerConfig::Plant p;
   p.joint_offset_rad = {0, 0.02, 0, -0.01, 0, 0, 0.015};
