@@ -62,8 +62,11 @@ TEST(Twin, ADriverThatPublishesItsStateTooSlowlyBreaksTheContract) {
   TwinReport r = run_twin(o);
   r.judge({});
   EXPECT_FALSE(r.contract_ok()) << r.table();
-  for (const auto& c : r.contract)
-    if (c.name == "state rate") EXPECT_FALSE(c.pass) << c.observed;
+  for (const auto& c : r.contract) {
+    if (c.name == "state rate") {
+      EXPECT_FALSE(c.pass) << c.observed;
+    }
+  }
 }
 
 TEST(Twin, AnEncoderOffsetIsFoundPerJointFromTheMeasuredTcp) {
