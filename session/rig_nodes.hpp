@@ -6,13 +6,31 @@
 #include <utility>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <tether/authority_t.hpp>
 #include <tether/command_lease_t.hpp>
+#include <tether/target_t.hpp>
 
 #include "common/channels.hpp"
+#include "common/frames.hpp"
 #include "common/node.hpp"
 
 namespace tether {
+
+// A rig's operator target: the TCP at `goal`, clutch held, gripper open, acquired now.
+inline target_t rig_target(int64_t seq, Micros now, const std::string& base_frame, const Eigen::Isometry3d& goal) {
+  target_t t{};
+  t.seq = seq;
+  t.trace.utime_device = t.trace.utime_acquire = t.trace.utime_mapped = now;
+  t.trace.device_seq = seq;
+  t.base_frame = base_frame;
+  t.tcp_target = t.tcp_target_raw = to_pose(goal);
+  t.gripper_opening = 1;
+  t.clutch_engaged = true;
+  t.mapping_epoch = 1;
+  t.scale_translation = t.scale_rotation = 1;
+  return t;
+}
 
 // What the authority says for a granted operator, and the lease for the servo's instance.
 class GrantNode final : public Node {

@@ -38,17 +38,7 @@ class StepLeader final : public Node {
       if (!have_home_) return;
       Eigen::Isometry3d goal = home_;
       if (now >= onset_us()) goal.translation() += o_.step;
-      target_t t{};
-      t.seq = seq_;
-      t.trace.utime_device = t.trace.utime_acquire = t.trace.utime_mapped = now;
-      t.trace.device_seq = seq_++;
-      t.base_frame = model_.base_link();
-      t.tcp_target = t.tcp_target_raw = to_pose(goal);
-      t.gripper_opening = 1;
-      t.clutch_engaged = true;
-      t.mapping_epoch = 1;
-      t.scale_translation = t.scale_rotation = 1;
-      ctx.publish(channel::kTarget, t);
+      ctx.publish(channel::kTarget, rig_target(seq_++, now, model_.base_link(), goal));
     });
   }
   Micros onset_us() const { return start_ + from_seconds(o_.onset_s); }

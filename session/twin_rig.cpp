@@ -45,17 +45,7 @@ class TwinLeader final : public Node {
       Eigen::Isometry3d goal = home_;
       for (size_t k = 0; k < o_.steps.size(); ++k)
         if (now >= onset_us(k)) goal.translation() += o_.steps[k];
-      target_t t{};
-      t.seq = seq_;
-      t.trace.utime_device = t.trace.utime_acquire = t.trace.utime_mapped = now;
-      t.trace.device_seq = seq_++;
-      t.base_frame = "base_link";
-      t.tcp_target = t.tcp_target_raw = to_pose(goal);
-      t.gripper_opening = 1;
-      t.clutch_engaged = true;
-      t.mapping_epoch = 1;
-      t.scale_translation = t.scale_rotation = 1;
-      ctx.publish(channel::kTarget, t);
+      ctx.publish(channel::kTarget, rig_target(seq_++, now, "base_link", goal));
     });
   }
   Micros onset_us(size_t k) const { return start_ + from_seconds(kOnset_s + o_.hold_s * static_cast<double>(k)); }
@@ -281,8 +271,7 @@ TwinReport run_twin(const TwinOptions& o) {
     TwinStep st;
     const Micros onset = t0 + from_seconds(kOnset_s + o.hold_s * static_cast<double>(k));
     const Micros end = onset + from_seconds(o.hold_s);
-    std::vector<Sample> real_here(twin.real_.begin(), twin.real_.end());
-    step_response(real_here, onset, end, o.steps[k], st.real_t90_s, st.real_overshoot_m);
+    step_response(twin.real_, onset, end, o.steps[k], st.real_t90_s, st.real_overshoot_m);
     step_response(model_at_real, onset, end, o.steps[k], st.model_t90_s, st.model_overshoot_m);
     r.steps.push_back(st);
   }
@@ -301,21 +290,20 @@ TwinReport run_twin(const TwinOptions& o) {
                           seq_breaks == 0 && stamp_breaks == 0 && !twin.real_.empty()});
   }
   {
-    // Owner rejection: the intruder's command (joint 1 + 0.1 rad) is counted and not followed.
+    // Owner rejection: the intruder's command (joint 1 + 0.1 rad) is counted and not followed:
+    // joint 1's difference from the model moves by less than 5 mrad in the next 100 ms.
     int64_t before = -1, after = -1;
-    double moved = 0;
-    const Sample* at = nullptr;
+    double moved = 0, at_intrusion = 0;
+    bool first = true;
     for (size_t i = 0; i < twin.real_.size(); ++i) {
       const Micros t = twin.real_[i].t;
       if (t < twin.intruded_at_) before = twin.rejected_[i];
-      if (t >= twin.intruded_at_ && t < twin.intruded_at_ + 100'000) {
-        after = twin.rejected_[i];
-        const Sample* m = twin.model_at(t);
-        if (!at) at = &twin.real_[i];
-        if (m)
-          moved = std::max(moved, std::abs((twin.real_[i].q[0] - m->q[0]) -
-                                           (at->q[0] - (twin.model_at(at->t) ? twin.model_at(at->t)->q[0] : 0))));
-      }
+      const Sample* m = twin.model_at(t);
+      if (t < twin.intruded_at_ || t >= twin.intruded_at_ + 100'000 || !m) continue;
+      after = twin.rejected_[i];
+      const double d = twin.real_[i].q[0] - m->q[0];
+      if (first) at_intrusion = d, first = false;
+      moved = std::max(moved, std::abs(d - at_intrusion));
     }
     const bool counted = twin.intruded_at_ >= 0 && after > before;
     r.contract.push_back({"owner rejection", "an intruder's command counted, not followed (< 5 mrad)",

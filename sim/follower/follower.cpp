@@ -316,8 +316,7 @@ void MujocoFollower::refuse_motion() {
 CommandGate::Verdict MujocoFollower::apply_command(const joint_command_t& c, Micros now_us) {
   // Read-only by configuration: before the gate, so nobody even takes the lease.
   if (cfg_.read_only) {
-    ++rejected_;
-    ++refused_read_only_;
+    ++rejected_;  // the node counts command.read_only from the verdict
     return CommandGate::Verdict::kReadOnly;
   }
   const bool lease_fresh = lease_rx_ >= 0 && now_us - lease_rx_ <= lease_max_age_us();

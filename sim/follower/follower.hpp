@@ -102,7 +102,6 @@ class MujocoFollower {
   // lack of authority.
   int64_t clamped_steps() const { return clamped_steps_; }
   int64_t refused_no_authority() const { return refused_no_authority_; }
-  int64_t refused_read_only() const { return refused_read_only_; }
   Micros physics_period_us() const { return dt_us_; }
   // Wall time spent inside mj_step since construction, and how many steps: the physics share of
   // a run (tether-bench-lockstep compares the loop with the physics of the same episodes).
@@ -142,7 +141,6 @@ class MujocoFollower {
   bool measured_hold_latched_ = false;  // MODE_HOLD_MEASURED latched its pose already
   trace_t last_trace_{};
   int64_t rejected_ = 0, stale_holds_ = 0, clamped_steps_ = 0, refused_no_authority_ = 0, stale_authority_ = 0;
-  int64_t refused_read_only_ = 0;
   int payload_body_ = -1;
   void apply_plant();
   double offset(size_t joint) const;

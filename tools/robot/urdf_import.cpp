@@ -218,6 +218,7 @@ std::string mjcf_from_urdf(const std::string& urdf_xml, const UrdfImportOptions&
   if (!gj->limits || !(gj->limits->upper > gj->limits->lower))
     throw std::runtime_error("gripper joint '" + gripper + "' needs ordered limits (its travel)");
   result.gripper_joint = gripper;
+  result.gripper_travel = gj->limits->upper;
   e.finger_links.insert(gj->child_link_name);
   std::vector<urdf::JointSharedPtr> mimics;
   for (const auto& j : off_chain) {
@@ -352,8 +353,7 @@ UrdfImportResult import_urdf(const std::string& urdf_path, const std::string& fo
   write_file(r.scene, scene);
   write_file(r.planner_scene, pillar);
 
-  const urdf::ModelInterfaceSharedPtr model = urdf::parseURDF(urdf_xml);
-  const double open = model->getJoint(r.gripper_joint)->limits->upper;
+  const double open = r.gripper_travel;
   const RobotModel arm = RobotModel::load_urdf_file(urdf_copy, {opt.base_link, opt.tip_link});
   if (!opt.home.empty()) {
     if (static_cast<int>(opt.home.size()) != arm.num_joints())

@@ -27,6 +27,7 @@ struct UrdfImportResult {
   std::string folder, name, robot_toml, mjcf, scene, planner_scene;
   std::vector<std::string> arm_joints;    // base -> tip, each with a position actuator
   std::string gripper_joint;              // "" when the robot has none
+  double gripper_travel = 0;              // [m] the gripper joint's upper limit
   std::vector<std::string> finger_geoms;  // the gripper's moving geoms (grasp contacts)
   std::vector<double> home;
   std::string home_source;         // "given" or "IK to the task's home TCP"
@@ -39,7 +40,7 @@ struct UrdfImportResult {
 // the IK cannot reach collision-free.
 UrdfImportResult import_urdf(const std::string& urdf_path, const std::string& folder, const UrdfImportOptions& options);
 
-// The MJCF text alone (the tests compare it with MuJoCo's view of the same URDF).
+// The MJCF text alone (import_urdf writes it; fills what it decided into result).
 std::string mjcf_from_urdf(const std::string& urdf_xml, const UrdfImportOptions& options, UrdfImportResult* result);
 
 }  // namespace tether
